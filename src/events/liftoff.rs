@@ -1,0 +1,339 @@
+//! Lift-off detection: the root of the smooth contact pressure at C.
+//!
+//! MODEL.md explains why "first node released" and "first multiplier at zero" fire about a
+//! third too early (every node arriving at C is a small inelastic impact and chatters) and
+//! why a gap threshold is late. The rule used here:
+//!
+//! 1. **Main arc.** At every observation, take the longest contiguous run of nodes in contact.
+//! 2. **Pressure law on the arc.** Nodes in contact slide along the circle as one body with
+//!    a common speed `v(t)` and tangential acceleration, so the tension on the arc is
+//!    `T = c0 + c1 psi + g R (c2 sin psi + c3 cos psi)` and the pressure
+//!    `P = (T - v^2) / R + g n . e_y` has the form `A + B psi + C sin psi + D cos psi` in the
+//!    angle `psi` travelled from C = `(-R, 0)` (`A + B psi` without gravity). This holds
+//!    before and after lift-off; it is the structure of contact on a circle, not a fit to the
+//!    answer. Least squares over the arc's nodes, leaving out [`ARC_END_SKIP`] nodes at each
+//!    end (the node that just arrived and the one about to leave carry half a segment and
+//!    the impact), gives the arc's pressure extrapolated to `psi = 0`: `P_C(t)`.
+//!    The nodes of the arc are `dtheta = 2 asin(ds / 2R)` apart in angle (chords of length
+//!    `ds` on the circle), so one `atan2` per observation places them all.
+//! 3. **Root in time.** `P_C(t)` carries the step-scale noise of the arrivals; once it first
+//!    goes negative at `t_x`, a quadratic least-squares fit of `P_C` over the samples in
+//!    `[t_x (1 - LO_WINDOW), t_x]` (the exact `P_C` is quadratic in `t` before lift-off) has
+//!    its root nearest `t_x` taken as `t_lo`.
+//!
+//! The hanging length `s_C(t)` is the material coordinate where the free side crosses
+//! `y = 0`, linearly interpolated between nodes (exact for the straight vertical free side);
+//! `s_c_lo` is its linear interpolation in time at `t_lo`.
+
+use crate::cpu::solve::Vec2;
+use nalgebra::{Matrix3, Matrix4, Vector3, Vector4};
+use std::f64::consts::PI;
+
+/// Nodes left out of the pressure fit at each end of the main arc. The end nodes carry only
+/// half a segment of contact; their neighbours carry the arrival (or departure) impulse.
+/// In the resolution study (100 to 1600 segments per L, the four scenes of issue 2) leaving
+/// out 2 or 4 nodes gave the same `t_lo` to within the 800-to-1600 change, 1 did not.
+pub const ARC_END_SKIP: usize = 2;
+/// Length of the time window of the quadratic fit of `P_C(t)`, relative to the first
+/// negative sample time `t_x`: the fit uses `[t_x (1 - LO_WINDOW), t_x]`. Only samples before
+/// the crossing are used (after lift-off `P_C` leaves the quadratic law). The window must
+/// hold many arrival periods `ds / v` to average their noise. Chosen from self-convergence:
+/// windows of 0.1 and 0.2 left the sequence over 100..1600 segments per L non-monotone
+/// (noise), windows 0.4 to 0.8 agreed at 1600 segments per L to within the 800-to-1600
+/// change; 0.5 (the second half of the pre-lift-off history) is inside that plateau.
+pub const LO_WINDOW: f64 = 0.5;
+/// Fewest nodes in the fit of the arc pressure beyond the basis size.
+const MIN_EXTRA_FIT_NODES: usize = 2;
+
+/// One observation of the contact pressure at C and the hanging length.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Sample {
+    t: f64,
+    p_c: f64,
+    s_c: f64,
+}
+
+/// The lift-off event as measured.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LiftOff {
+    /// Lift-off time `tbar_LO`.
+    pub t_lo: f64,
+    /// Hanging length at lift-off (units of `L`).
+    pub s_c_lo: f64,
+    /// Time window of the fit of `P_C(t)`.
+    pub window: (f64, f64),
+    /// `d P_C / dt` at `t_lo` from the fit (units of `rho a / sqrt(L/a)`).
+    pub dp_dt: f64,
+}
+
+/// The free choices of the rule (module docs), with the defaults of the engine.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LiftOffRule {
+    /// Nodes left out at each end of the main arc ([`ARC_END_SKIP`]).
+    pub arc_end_skip: usize,
+    /// Relative length of the time window of the `P_C(t)` fit ([`LO_WINDOW`]).
+    pub window: f64,
+}
+
+impl Default for LiftOffRule {
+    fn default() -> Self {
+        Self {
+            arc_end_skip: ARC_END_SKIP,
+            window: LO_WINDOW,
+        }
+    }
+}
+
+/// Follows `P_C(t)` run by run; see the module docs.
+#[derive(Debug, Clone)]
+pub struct LiftOffDetector {
+    rule: LiftOffRule,
+    ds: f64,
+    dtheta: f64,
+    with_gravity: bool,
+    samples: Vec<Sample>,
+    first_negative: Option<f64>,
+    result: Option<LiftOff>,
+    done: bool,
+    /// Node index where the free side last crossed `y = 0` (search hint).
+    hint: usize,
+}
+
+impl LiftOffDetector {
+    /// A detector for a pulley of radius `radius`, segments of `ds`, gravity on or off.
+    pub fn new(radius: f64, ds: f64, with_gravity: bool, i_contact: usize) -> Self {
+        Self::with_rule(LiftOffRule::default(), radius, ds, with_gravity, i_contact)
+    }
+
+    /// A detector with another rule (for studies of the rule's dependence).
+    pub fn with_rule(
+        rule: LiftOffRule,
+        radius: f64,
+        ds: f64,
+        with_gravity: bool,
+        i_contact: usize,
+    ) -> Self {
+        Self {
+            rule,
+            ds,
+            dtheta: 2.0 * (ds / (2.0 * radius)).asin(),
+            with_gravity,
+            samples: Vec::new(),
+            first_negative: None,
+            result: None,
+            done: false,
+            hint: i_contact,
+        }
+    }
+
+    /// Whether the detector has finished (found lift-off or given up).
+    pub fn is_done(&self) -> bool {
+        self.done
+    }
+
+    /// The lift-off event, once found.
+    pub fn result(&self) -> Option<LiftOff> {
+        self.result
+    }
+
+    /// Time `P_C` first went negative, if it has.
+    pub fn first_negative(&self) -> Option<f64> {
+        self.first_negative
+    }
+
+    /// Reads one observation: time, node positions, contact set and `(mu, lambda)` forces.
+    pub fn observe(&mut self, t: f64, x: &[Vec2], contact: &[bool], force: &[Vec2]) {
+        if self.done {
+            return;
+        }
+        let Some(p_c) = self.pressure_at_c(x, contact, force) else {
+            // No arc to fit: the contact is gone or under-resolved.
+            self.finish();
+            return;
+        };
+        let s_c = self.hanging_length(x);
+        self.samples.push(Sample { t, p_c, s_c });
+        if p_c < 0.0 {
+            self.first_negative = Some(t);
+            self.finish();
+        }
+    }
+
+    /// Ends the detection with what the samples allow (also at the end of a run).
+    pub fn finish(&mut self) {
+        if self.done {
+            return;
+        }
+        self.done = true;
+        if let Some(tx) = self.first_negative {
+            self.result = self.root_near(tx);
+        }
+        self.samples = Vec::new();
+    }
+
+    /// Pressure of the main arc extrapolated to `psi = 0` (units of `rho a`), or `None`
+    /// without enough nodes.
+    pub fn pressure_at_c(&self, x: &[Vec2], contact: &[bool], force: &[Vec2]) -> Option<f64> {
+        let (lo, hi) = main_arc_interior(contact, self.rule.arc_end_skip);
+        let basis = if self.with_gravity { 4 } else { 2 };
+        if hi <= lo || hi - lo < basis + MIN_EXTRA_FIT_NODES {
+            return None;
+        }
+        // Angle travelled from C of the first fitted node; the others follow by dtheta.
+        let p0 = x[lo];
+        let psi0 = PI - p0.y.atan2(p0.x).rem_euclid(2.0 * PI);
+        if self.with_gravity {
+            let mut ata = Matrix4::<f64>::zeros();
+            let mut atb = Vector4::<f64>::zeros();
+            for i in lo..hi {
+                let psi = psi0 + (i - lo) as f64 * self.dtheta;
+                let row = Vector4::new(1.0, psi, psi.sin(), psi.cos());
+                ata += row * row.transpose();
+                atb += row * (force[i].x / self.ds);
+            }
+            let c = ata.lu().solve(&atb)?;
+            Some(c[0] + c[3])
+        } else {
+            let mut ata = nalgebra::Matrix2::<f64>::zeros();
+            let mut atb = nalgebra::Vector2::<f64>::zeros();
+            for i in lo..hi {
+                let psi = psi0 + (i - lo) as f64 * self.dtheta;
+                let row = nalgebra::Vector2::new(1.0, psi);
+                ata += row * row.transpose();
+                atb += row * (force[i].x / self.ds);
+            }
+            let c = ata.lu().solve(&atb)?;
+            Some(c[0])
+        }
+    }
+
+    /// Material coordinate where the free side crosses `y = 0` (the hanging length).
+    fn hanging_length(&mut self, x: &[Vec2]) -> f64 {
+        let mut j = self.hint.min(x.len() - 2);
+        // Move to the segment j -> j+1 with y_j < 0 <= y_{j+1}.
+        while j > 0 && x[j].y >= 0.0 {
+            j -= 1;
+        }
+        while j + 2 < x.len() && x[j + 1].y < 0.0 {
+            j += 1;
+        }
+        self.hint = j;
+        let (ya, yb) = (x[j].y, x[j + 1].y);
+        let frac = if yb > ya {
+            (-ya / (yb - ya)).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        (j as f64 + frac) * self.ds
+    }
+
+    /// Root of a quadratic fit of `P_C(t)` over the window around `tx`.
+    fn root_near(&self, tx: f64) -> Option<LiftOff> {
+        let (ta, tb) = (tx * (1.0 - self.rule.window), tx);
+        let mut ata = Matrix3::<f64>::zeros();
+        let mut atb = Vector3::<f64>::zeros();
+        let mut n = 0;
+        for s in self.samples.iter().filter(|s| s.t >= ta && s.t <= tb) {
+            // Centred and scaled time keeps the normal equations well conditioned.
+            let u = (s.t - tx) / tx;
+            let row = Vector3::new(1.0, u, u * u);
+            ata += row * row.transpose();
+            atb += row * s.p_c;
+            n += 1;
+        }
+        if n < 8 {
+            return None;
+        }
+        let c = ata.lu().solve(&atb)?;
+        let u = quadratic_root_near_zero(c[0], c[1], c[2])?;
+        let t_lo = tx + u * tx;
+        let dp_dt = (c[1] + 2.0 * c[2] * u) / tx;
+        let s_c_lo = self.interpolate_s_c(t_lo)?;
+        Some(LiftOff {
+            t_lo,
+            s_c_lo,
+            window: (ta, tb.min(self.samples.last()?.t)),
+            dp_dt,
+        })
+    }
+
+    fn interpolate_s_c(&self, t: f64) -> Option<f64> {
+        // The root lies at most a step or so past the last sample: extrapolate linearly
+        // from the nearest pair there.
+        if self.samples.len() < 2 {
+            return None;
+        }
+        let k = self
+            .samples
+            .partition_point(|s| s.t <= t)
+            .clamp(1, self.samples.len() - 1);
+        let (a, b) = (self.samples[k - 1], self.samples[k]);
+        let f = (t - a.t) / (b.t - a.t);
+        Some(a.s_c + f * (b.s_c - a.s_c))
+    }
+}
+
+/// The main contact arc: the longest contiguous run of nodes in contact, as the node range
+/// `[start, end)` (the first such run on a tie; empty when no node is in contact).
+pub fn main_arc(contact: &[bool]) -> (usize, usize) {
+    let (mut best, mut run_start) = ((0usize, 0usize), None);
+    for i in 0..=contact.len() {
+        let on = i < contact.len() && contact[i];
+        match (on, run_start) {
+            (true, None) => run_start = Some(i),
+            (false, Some(s)) => {
+                if i - s > best.1 - best.0 {
+                    best = (s, i);
+                }
+                run_start = None;
+            }
+            _ => {}
+        }
+    }
+    best
+}
+
+/// The main arc without `skip` nodes at each end, as `[lo, hi)` (possibly empty: `hi <= lo`).
+pub fn main_arc_interior(contact: &[bool], skip: usize) -> (usize, usize) {
+    let (a, b) = main_arc(contact);
+    (a + skip, b.saturating_sub(skip))
+}
+
+/// Root of `c0 + c1 u + c2 u^2` nearest `u = 0`, computed without cancellation.
+fn quadratic_root_near_zero(c0: f64, c1: f64, c2: f64) -> Option<f64> {
+    if c2 == 0.0 || (c2 * c0 / (c1 * c1)).abs() < 1e-14 {
+        return (c1 != 0.0).then(|| -c0 / c1);
+    }
+    let disc = c1 * c1 - 4.0 * c2 * c0;
+    if disc < 0.0 {
+        return None;
+    }
+    let q = -0.5 * (c1 + c1.signum() * disc.sqrt());
+    let (r1, r2) = (q / c2, c0 / q);
+    Some(if r1.abs() < r2.abs() { r1 } else { r2 })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn main_arc_is_the_longest_run() {
+        let c = [
+            false, true, true, false, true, true, true, true, false, true,
+        ];
+        assert_eq!(main_arc(&c), (4, 8));
+        assert_eq!(main_arc_interior(&c, 1), (5, 7));
+        assert_eq!(main_arc(&[false; 4]), (0, 0));
+        assert_eq!(main_arc(&[true; 3]), (0, 3));
+    }
+
+    #[test]
+    fn quadratic_root_is_the_one_near_zero() {
+        // (u - 0.01)(u + 50) = u^2 + 49.99 u - 0.5
+        let u = quadratic_root_near_zero(-0.5, 49.99, 1.0).unwrap();
+        assert!((u - 0.01).abs() < 1e-15);
+        assert!((quadratic_root_near_zero(1.0, -2.0, 0.0).unwrap() - 0.5).abs() < 1e-15);
+        assert_eq!(quadratic_root_near_zero(1.0, 0.0, 1.0), None);
+    }
+}

@@ -1,0 +1,3 @@
+//! Events and diagnostics: they read each step's state and never step it.
+
+pub mod liftoff;

@@ -1,0 +1,519 @@
+//! Scene files (TOML) and `--set key=value` overrides, validated into a [`Scene`].
+//!
+//! ```toml
+//! [chain]
+//! pi2 = 0.15915494309189535   # R / L, > 0
+//! pi3 = 0.0                   # g / a, >= 0
+//! pulled_length = 1.0         # pulled-side length / L (default 1)
+//!
+//! [numerics]
+//! segments_per_length = 400   # segments per L
+//! cfl = 0.5                   # c dt / ds with c = sqrt(max T / rho) (default DEFAULT_CFL)
+//! t_end = 1.2                 # in units of sqrt(L/a)
+//! t_lo_rtol = 1e-2            # requested relative accuracy of t_LO (default 1e-2)
+//! ```
+//!
+//! Every error names where the value came from (file and line, or the `--set` flag), the
+//! key and the allowed range. Unknown keys are errors.
+
+use serde::Deserialize;
+use std::fmt;
+use std::path::{Path, PathBuf};
+use toml::Spanned;
+
+/// Default CFL number `c dt / ds`. In the stability study of the issue-2 note (reference
+/// scene to `tbar = 1.75`, 200 to 1600 segments per L) 0.5 and 0.6 ran through, 0.7 stalled
+/// after lift-off from 800 segments per L on; 0.5 leaves margin for the tension growth.
+pub const DEFAULT_CFL: f64 = 0.5;
+/// Default end time (units of `sqrt(L/a)`).
+pub const DEFAULT_T_END: f64 = 1.2;
+/// Default resolution (segments per `L`).
+pub const DEFAULT_SEGMENTS_PER_LENGTH: u32 = 200;
+/// Most nodes one run may have (memory and step cost bound: about 1 KB per node).
+pub const MAX_NODES: u64 = 2_000_000;
+
+/// A validated, dimensionless scene (`L = a = rho = 1`).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Scene {
+    /// Pulley radius over chain half-length, `R / L`.
+    pub pi2: f64,
+    /// Gravity over pull acceleration, `g / a`.
+    pub pi3: f64,
+    /// Pulled-side hanging length at rest (units of `L`).
+    pub pulled_length: f64,
+    /// Segments per `L`.
+    pub segments_per_length: u32,
+    /// CFL number `c dt / ds`, `c = sqrt(max T / rho)`.
+    pub cfl: f64,
+    /// End time (units of `sqrt(L/a)`).
+    pub t_end: f64,
+    /// Requested relative accuracy of the lift-off time; a run whose pulley has too few
+    /// segments across its radius for it ends `under_resolved`
+    /// ([`crate::run::min_segments_per_radius`]).
+    pub t_lo_rtol: f64,
+}
+
+/// Where a value came from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Origin {
+    /// A scene file, at a 1-based line.
+    File {
+        /// The scene file.
+        path: PathBuf,
+        /// 1-based line.
+        line: usize,
+    },
+    /// A command-line override `--set key=value`.
+    Flag(String),
+    /// The built-in default.
+    Default,
+}
+
+impl fmt::Display for Origin {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Origin::File { path, line } => write!(f, "{}:{line}", path.display()),
+            Origin::Flag(text) => write!(f, "--set {text}"),
+            Origin::Default => write!(f, "default"),
+        }
+    }
+}
+
+/// What is wrong with a scene.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SceneError {
+    /// The file could not be read.
+    #[error("{path}: cannot read: {message}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The operating system's reason.
+        message: String,
+    },
+    /// Not TOML, an unknown key, or a value of the wrong type.
+    #[error("{origin}: {message}")]
+    Syntax {
+        /// File and line, or flag.
+        origin: Origin,
+        /// The parser's message.
+        message: String,
+    },
+    /// A `--set` argument without `=` or with a key not of the form `section.key`.
+    #[error("--set {text}: expected section.key=value, e.g. --set chain.pi2=0.5")]
+    BadOverride {
+        /// The argument.
+        text: String,
+    },
+    /// A value outside its allowed range.
+    #[error("{origin}: {key} = {value} is out of range: allowed {allowed}")]
+    OutOfRange {
+        /// File and line, or flag.
+        origin: Origin,
+        /// `section.key`.
+        key: &'static str,
+        /// The value given.
+        value: String,
+        /// The allowed range, e.g. `(0, 10]`.
+        allowed: String,
+    },
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawScene {
+    chain: Option<RawChain>,
+    numerics: Option<RawNumerics>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawChain {
+    pi2: Option<Spanned<f64>>,
+    pi3: Option<Spanned<f64>>,
+    pulled_length: Option<Spanned<f64>>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawNumerics {
+    segments_per_length: Option<Spanned<i64>>,
+    cfl: Option<Spanned<f64>>,
+    t_end: Option<Spanned<f64>>,
+    t_lo_rtol: Option<Spanned<f64>>,
+}
+
+/// A value with its origin.
+#[derive(Debug, Clone, PartialEq)]
+struct Sourced<T> {
+    value: T,
+    origin: Origin,
+}
+
+/// Where spans point: a file's text or a `--set` flag.
+enum Source<'a> {
+    File { path: &'a Path, text: &'a str },
+    Flag(&'a str),
+}
+
+impl Source<'_> {
+    fn origin(&self, offset: usize) -> Origin {
+        match self {
+            Source::File { path, text } => Origin::File {
+                path: path.to_path_buf(),
+                line: line_of(text, offset),
+            },
+            Source::Flag(text) => Origin::Flag(text.to_string()),
+        }
+    }
+
+    fn parse(&self, text: &str) -> Result<RawScene, SceneError> {
+        toml::from_str(text).map_err(|e| SceneError::Syntax {
+            origin: self.origin(e.span().map_or(0, |s| s.start)),
+            message: e.message().to_string(),
+        })
+    }
+}
+
+fn line_of(text: &str, offset: usize) -> usize {
+    text[..offset.min(text.len())].matches('\n').count() + 1
+}
+
+/// All keys of one scene with their origins; later sources override earlier ones.
+#[derive(Debug, Default)]
+struct SceneKeys {
+    pi2: Option<Sourced<f64>>,
+    pi3: Option<Sourced<f64>>,
+    pulled_length: Option<Sourced<f64>>,
+    segments_per_length: Option<Sourced<i64>>,
+    cfl: Option<Sourced<f64>>,
+    t_end: Option<Sourced<f64>>,
+    t_lo_rtol: Option<Sourced<f64>>,
+}
+
+impl SceneKeys {
+    fn overlay(&mut self, raw: RawScene, src: &Source) {
+        fn put<T>(slot: &mut Option<Sourced<T>>, v: Option<Spanned<T>>, src: &Source) {
+            if let Some(v) = v {
+                let origin = src.origin(v.span().start);
+                *slot = Some(Sourced {
+                    value: v.into_inner(),
+                    origin,
+                });
+            }
+        }
+        let chain = raw.chain.unwrap_or_default();
+        put(&mut self.pi2, chain.pi2, src);
+        put(&mut self.pi3, chain.pi3, src);
+        put(&mut self.pulled_length, chain.pulled_length, src);
+        let num = raw.numerics.unwrap_or_default();
+        put(&mut self.segments_per_length, num.segments_per_length, src);
+        put(&mut self.cfl, num.cfl, src);
+        put(&mut self.t_end, num.t_end, src);
+        put(&mut self.t_lo_rtol, num.t_lo_rtol, src);
+    }
+}
+
+/// An allowed interval, printed in interval notation.
+#[derive(Debug, Clone, Copy)]
+struct Range {
+    lo: f64,
+    lo_open: bool,
+    hi: f64,
+}
+
+impl Range {
+    fn contains(&self, v: f64) -> bool {
+        v.is_finite()
+            && (if self.lo_open {
+                v > self.lo
+            } else {
+                v >= self.lo
+            })
+            && v <= self.hi
+    }
+    fn describe(&self) -> String {
+        format!(
+            "{}{}, {}]",
+            if self.lo_open { "(" } else { "[" },
+            self.lo,
+            self.hi
+        )
+    }
+}
+
+/// Allowed range of `chain.pi2`.
+const PI2_RANGE: Range = Range {
+    lo: 0.0,
+    lo_open: true,
+    hi: 10.0,
+};
+/// Allowed range of `chain.pi3`.
+const PI3_RANGE: Range = Range {
+    lo: 0.0,
+    lo_open: false,
+    hi: 100.0,
+};
+/// Allowed range of `chain.pulled_length`.
+const PULLED_RANGE: Range = Range {
+    lo: 0.0,
+    lo_open: true,
+    hi: 100.0,
+};
+/// Allowed range of `numerics.segments_per_length`.
+const SEGMENTS_RANGE: Range = Range {
+    lo: 4.0,
+    lo_open: false,
+    hi: 100_000.0,
+};
+/// Allowed range of `numerics.cfl`. Above the stability limit (about 1) a run ends
+/// `unstable`; more than 4 is refused outright as meaningless.
+const CFL_RANGE: Range = Range {
+    lo: 0.0,
+    lo_open: true,
+    hi: 4.0,
+};
+/// Allowed range of `numerics.t_lo_rtol`.
+const T_LO_RTOL_RANGE: Range = Range {
+    lo: 1e-6,
+    lo_open: false,
+    hi: 0.5,
+};
+/// Default requested accuracy of `t_lo`.
+pub const DEFAULT_T_LO_RTOL: f64 = 1e-2;
+/// Allowed range of `numerics.t_end`.
+const T_END_RANGE: Range = Range {
+    lo: 0.0,
+    lo_open: true,
+    hi: 100.0,
+};
+
+fn checked(
+    v: Option<Sourced<f64>>,
+    key: &'static str,
+    range: Range,
+    default: Option<f64>,
+) -> Result<(f64, Origin), SceneError> {
+    let Some(v) = v.or(default.map(|value| Sourced {
+        value,
+        origin: Origin::Default,
+    })) else {
+        return Err(SceneError::OutOfRange {
+            origin: Origin::Default,
+            key,
+            value: "(missing)".into(),
+            allowed: format!("a value in {} (the key is required)", range.describe()),
+        });
+    };
+    if range.contains(v.value) {
+        Ok((v.value, v.origin))
+    } else {
+        Err(SceneError::OutOfRange {
+            origin: v.origin,
+            key,
+            value: v.value.to_string(),
+            allowed: range.describe(),
+        })
+    }
+}
+
+impl Scene {
+    /// A scene with every numerics key at its default and a pulled side of `L`.
+    pub fn with_defaults(pi2: f64, pi3: f64, segments_per_length: u32) -> Scene {
+        Scene {
+            pi2,
+            pi3,
+            pulled_length: 1.0,
+            segments_per_length,
+            cfl: DEFAULT_CFL,
+            t_end: DEFAULT_T_END,
+            t_lo_rtol: DEFAULT_T_LO_RTOL,
+        }
+    }
+
+    /// Reads a scene file and applies `--set section.key=value` overrides in order.
+    pub fn load(path: &Path, overrides: &[String]) -> Result<Scene, SceneError> {
+        let text = std::fs::read_to_string(path).map_err(|e| SceneError::Io {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        Self::from_text(path, &text, overrides)
+    }
+
+    /// Parses scene text (named `path` in errors) and applies overrides.
+    pub fn from_text(path: &Path, text: &str, overrides: &[String]) -> Result<Scene, SceneError> {
+        let src = Source::File { path, text };
+        let mut keys = SceneKeys::default();
+        keys.overlay(src.parse(text)?, &src);
+        for o in overrides {
+            let (key, value) = o
+                .split_once('=')
+                .ok_or_else(|| SceneError::BadOverride { text: o.clone() })?;
+            let (section, name) = key
+                .trim()
+                .split_once('.')
+                .ok_or_else(|| SceneError::BadOverride { text: o.clone() })?;
+            let snippet = format!("[{section}]\n{name} = {value}\n");
+            let src = Source::Flag(o);
+            keys.overlay(src.parse(&snippet)?, &src);
+        }
+        Self::validate(keys)
+    }
+
+    fn validate(keys: SceneKeys) -> Result<Scene, SceneError> {
+        let (pi2, _) = checked(keys.pi2, "chain.pi2", PI2_RANGE, None)?;
+        let (pi3, _) = checked(keys.pi3, "chain.pi3", PI3_RANGE, Some(0.0))?;
+        let (pulled_length, pulled_origin) = checked(
+            keys.pulled_length,
+            "chain.pulled_length",
+            PULLED_RANGE,
+            Some(1.0),
+        )?;
+        let segs = keys.segments_per_length.map(|s| Sourced {
+            value: s.value as f64,
+            origin: s.origin,
+        });
+        let (segments, seg_origin) = checked(
+            segs,
+            "numerics.segments_per_length",
+            SEGMENTS_RANGE,
+            Some(DEFAULT_SEGMENTS_PER_LENGTH as f64),
+        )?;
+        let segments_per_length = segments as u32;
+        let (cfl, _) = checked(keys.cfl, "numerics.cfl", CFL_RANGE, Some(DEFAULT_CFL))?;
+        let (t_end, _) = checked(
+            keys.t_end,
+            "numerics.t_end",
+            T_END_RANGE,
+            Some(DEFAULT_T_END),
+        )?;
+        let (t_lo_rtol, _) = checked(
+            keys.t_lo_rtol,
+            "numerics.t_lo_rtol",
+            T_LO_RTOL_RANGE,
+            Some(DEFAULT_T_LO_RTOL),
+        )?;
+        // Resolution must put at least two segments on the pulled side and a chord on the
+        // pulley, and keep the run within memory.
+        let n = segments_per_length as f64;
+        if pulled_length * n < 2.0 {
+            return Err(SceneError::OutOfRange {
+                origin: pulled_origin,
+                key: "chain.pulled_length",
+                value: pulled_length.to_string(),
+                allowed: format!(
+                    "at least 2 segments: >= {} at {segments_per_length} segments per L",
+                    2.0 / n
+                ),
+            });
+        }
+        if 2.0 * pi2 * n <= 1.0 {
+            return Err(SceneError::OutOfRange {
+                origin: seg_origin,
+                key: "numerics.segments_per_length",
+                value: segments_per_length.to_string(),
+                allowed: format!(
+                    "> {} for pi2 = {pi2} (a segment must be shorter than the pulley diameter)",
+                    (1.0 / (2.0 * pi2)).floor()
+                ),
+            });
+        }
+        let nodes = n * (1.0 + std::f64::consts::PI * pi2 + pulled_length) + 2.0;
+        if nodes > MAX_NODES as f64 {
+            return Err(SceneError::OutOfRange {
+                origin: seg_origin,
+                key: "numerics.segments_per_length",
+                value: segments_per_length.to_string(),
+                allowed: format!(
+                    "at most {MAX_NODES} nodes in all: <= {} for this chain",
+                    (MAX_NODES as f64 / (1.0 + std::f64::consts::PI * pi2 + pulled_length)).floor()
+                ),
+            });
+        }
+        Ok(Scene {
+            pi2,
+            pi3,
+            pulled_length,
+            segments_per_length,
+            cfl,
+            t_end,
+            t_lo_rtol,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str, overrides: &[&str]) -> Result<Scene, SceneError> {
+        let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+        Scene::from_text(Path::new("s.toml"), text, &o)
+    }
+
+    #[test]
+    fn reads_keys_defaults_and_overrides() {
+        let s = parse(
+            "[chain]\npi2 = 0.5\npi3 = 1\n[numerics]\nsegments_per_length = 100\n",
+            &["chain.pi2=0.25", "numerics.t_end = 0.9"],
+        )
+        .unwrap();
+        assert_eq!(s.pi2, 0.25);
+        assert_eq!(s.pi3, 1.0);
+        assert_eq!(s.pulled_length, 1.0);
+        assert_eq!(s.segments_per_length, 100);
+        assert_eq!(s.cfl, DEFAULT_CFL);
+        assert_eq!(s.t_end, 0.9);
+    }
+
+    #[test]
+    fn out_of_range_names_file_line_key_and_range() {
+        let e = parse("[chain]\n\npi2 = -1.0\n", &[])
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "s.toml:3: chain.pi2 = -1 is out of range: allowed (0, 10]"
+        );
+        let e = parse("[chain]\npi2 = 0.5\n", &["numerics.cfl=0"])
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "--set numerics.cfl=0: numerics.cfl = 0 is out of range: allowed (0, 4]"
+        );
+    }
+
+    #[test]
+    fn unknown_keys_and_bad_types_are_errors_with_lines() {
+        let e = parse("[chain]\npi2 = 0.5\n[numerics]\ncfll = 0.3\n", &[])
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("s.toml:4: unknown field `cfll`"), "{e}");
+        let e = parse("[chain]\npi2 = \"big\"\n", &[])
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("s.toml:2: "), "{e}");
+        let e = parse("[chain]\npi2 = 0.5\n", &["chain.radius=2"])
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("--set chain.radius=2: unknown field"), "{e}");
+        let e = parse("[chain]\npi2 = 0.5\n", &["pi2=2"]).unwrap_err();
+        assert!(matches!(e, SceneError::BadOverride { .. }));
+    }
+
+    #[test]
+    fn resolution_must_fit_the_pulley_and_the_pulled_side() {
+        let e = parse(
+            "[chain]\npi2 = 0.02\n[numerics]\nsegments_per_length = 20\n",
+            &[],
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.starts_with("s.toml:4: numerics.segments_per_length = 20 is out of range"),
+            "{e}"
+        );
+        assert!(parse("[chain]\npi2 = 0.5\npulled_length = 0.001\n", &[]).is_err());
+        assert!(parse("[chain]\npi3 = 1\n", &[]).is_err(), "pi2 is required");
+    }
+}
