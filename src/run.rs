@@ -109,6 +109,8 @@ pub struct RunSummary {
     pub dt_max: f64,
     /// Largest Newton iteration count of one step.
     pub newton_iters_max: usize,
+    /// Mean Newton iterations (linear solves of the position stage) per step.
+    pub newton_iters_mean: f64,
     /// Measured lift-off time.
     pub t_lo: Option<f64>,
     /// `sqrt(2 (1 + pi3) / (3 + pi3))`.
@@ -190,6 +192,7 @@ pub fn run_scene_observed(
     let (mut steps, mut dt_prev) = (0u64, None::<f64>);
     let (mut dt_min, mut dt_max) = (f64::INFINITY, 0.0f64);
     let (mut newton_iters_max, mut max_res) = (0usize, 0.0f64);
+    let mut newton_iters_total = 0u64;
     let (mut t_min, mut t_max) = (f64::INFINITY, f64::NEG_INFINITY);
     let mut energy = EnergyLedger::new(&st);
 
@@ -198,6 +201,7 @@ pub fn run_scene_observed(
         match st.step(h) {
             Ok(r) => {
                 newton_iters_max = newton_iters_max.max(r.newton_iters);
+                newton_iters_total += r.newton_iters as u64;
                 max_res = max_res.max(r.length_residual);
             }
             Err(e) => {
@@ -232,12 +236,7 @@ pub fn run_scene_observed(
         observer(&st);
         let t_obs = st.t_obs;
         lo.observe(t_obs, &st.x_obs, &st.contact_obs, &st.force_obs);
-        let (tmin, tmax) = st
-            .force_obs
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), f| {
-                (a.min(f.y), b.max(f.y))
-            });
+        let (tmin, tmax) = st.tension_range_obs;
         if tmin < -COMPRESSION_RTOL * tmax.abs() {
             status = Status::Compressed;
             status_reason = format!("minimum tension {tmin:.3e} < 0: the chain would go slack");
@@ -291,6 +290,7 @@ pub fn run_scene_observed(
         dt_min: if steps > 0 { dt_min } else { 0.0 },
         dt_max,
         newton_iters_max,
+        newton_iters_mean: newton_iters_total as f64 / steps.max(1) as f64,
         t_lo: liftoff.map(|l| l.t_lo),
         t_lo_theory,
         t_lo_rel_err: liftoff.map(|l| l.t_lo / t_lo_theory - 1.0),

@@ -37,8 +37,10 @@ pub struct BlockTridiagonal {
     pub upper: Vec<Mat2>,
     /// Right-hand side on entry to [`BlockTridiagonal::solve`], the solution on exit.
     pub rhs: Vec<Vec2>,
-    /// Scratch: eliminated super-diagonal blocks.
+    /// Factorisation: eliminated super-diagonal blocks.
     c_prime: Vec<Mat2>,
+    /// Factorisation: inverses of the eliminated pivot blocks.
+    pivot_inv: Vec<Mat2>,
 }
 
 impl BlockTridiagonal {
@@ -50,6 +52,7 @@ impl BlockTridiagonal {
             upper: vec![Mat2::zeros(); n_rows],
             rhs: vec![Vec2::zeros(); n_rows],
             c_prime: vec![Mat2::zeros(); n_rows],
+            pivot_inv: vec![Mat2::zeros(); n_rows],
         }
     }
 
@@ -59,56 +62,119 @@ impl BlockTridiagonal {
     }
 
     /// Solves the system in place: on success `rhs` holds the solution.
-    pub fn solve(&mut self) -> Result<(), SingularBlock> {
+    ///
+    /// `coupled[i] = false` may be given for a row whose first unknown is fixed by its own
+    /// equation alone (row 0 of `diag[i]` is `[1, 0]`, row 0 of `lower[i]` and `upper[i]`
+    /// zero) and appears in no other row (column 0 of `diag[i]`, `upper[i-1]` and `lower[i+1]`
+    /// zero): an inactive contact. Such rows are eliminated with scalar work only, reading
+    /// only `diag[i][(1,1)]`, `lower[i][(1,1)]` and row 1 of `upper[i]`; the result is the same
+    /// as the general path's (see the test).
+    pub fn solve(&mut self, coupled: &[bool]) -> Result<(), SingularBlock> {
         let n = self.n_rows();
-        forward_sweep(
-            &self.lower,
-            &self.diag,
-            &self.upper,
-            &mut self.rhs,
-            &mut self.c_prime,
-            0..n,
-        )?;
-        backward_sweep(&self.c_prime, &mut self.rhs, 0..n);
+        self.forward_sweep(coupled, 0..n)?;
+        self.backward_sweep(coupled, 0..n);
         Ok(())
     }
-}
 
-/// Forward elimination over `rows`: afterwards row `i` reads `u[i] + c_prime[i] u[i+1] = rhs[i]`.
-/// The first row of the range is treated as having no lower neighbour.
-pub fn forward_sweep(
-    lower: &[Mat2],
-    diag: &[Mat2],
-    upper: &[Mat2],
-    rhs: &mut [Vec2],
-    c_prime: &mut [Mat2],
-    rows: std::ops::Range<usize>,
-) -> Result<(), SingularBlock> {
-    let first = rows.start;
-    for i in rows {
-        let (pivot, r) = if i == first {
-            (diag[i], rhs[i])
-        } else {
-            (
-                diag[i] - lower[i] * c_prime[i - 1],
-                rhs[i] - lower[i] * rhs[i - 1],
-            )
-        };
-        let inv = pivot.try_inverse().ok_or(SingularBlock { row: i })?;
-        c_prime[i] = inv * upper[i];
-        rhs[i] = inv * r;
+    /// Solves for a new `rhs` with the factorisation of the last [`BlockTridiagonal::solve`]
+    /// (the blocks must not have changed since): the chord iterations of a Newton solve.
+    pub fn solve_again(&mut self, coupled: &[bool]) {
+        let n = self.n_rows();
+        self.forward_substitute(coupled, 0..n);
+        self.backward_sweep(coupled, 0..n);
     }
-    Ok(())
-}
 
-/// Back substitution over `rows` after [`forward_sweep`]; the last row of the range is
-/// taken as having no upper neighbour.
-pub fn backward_sweep(c_prime: &[Mat2], rhs: &mut [Vec2], rows: std::ops::Range<usize>) {
-    let last = rows.end - 1;
-    for i in rows.rev() {
-        if i != last {
-            let next = rhs[i + 1];
-            rhs[i] -= c_prime[i] * next;
+    /// Forward elimination over `rows`: afterwards row `i` reads
+    /// `u[i] + c_prime[i] u[i+1] = rhs[i]`. The first row of the range is treated as having
+    /// no lower neighbour. `coupled` as in [`BlockTridiagonal::solve`].
+    pub fn forward_sweep(
+        &mut self,
+        coupled: &[bool],
+        rows: std::ops::Range<usize>,
+    ) -> Result<(), SingularBlock> {
+        let Self {
+            lower,
+            diag,
+            upper,
+            rhs,
+            c_prime,
+            pivot_inv,
+        } = self;
+        let first = rows.start;
+        for i in rows {
+            if !coupled[i] {
+                // Pivot [[1, 0], [0, p]]: only the second unknown couples to the neighbours.
+                let (mut p, mut r1) = (diag[i][(1, 1)], rhs[i].y);
+                if i != first {
+                    let l = lower[i][(1, 1)];
+                    p -= l * c_prime[i - 1][(1, 1)];
+                    r1 -= l * rhs[i - 1].y;
+                }
+                if p == 0.0 {
+                    return Err(SingularBlock { row: i });
+                }
+                let inv_p = 1.0 / p;
+                // Row 0 of c_prime is zero here; the backward sweep skips it for this row and
+                // the next row reads only row 1 (column 0 of every lower block is zero).
+                c_prime[i][(1, 0)] = upper[i][(1, 0)] * inv_p;
+                c_prime[i][(1, 1)] = upper[i][(1, 1)] * inv_p;
+                rhs[i].y = r1 * inv_p;
+                pivot_inv[i][(1, 1)] = inv_p;
+                continue;
+            }
+            let (pivot, r) = if i == first {
+                (diag[i], rhs[i])
+            } else {
+                (
+                    diag[i] - lower[i] * c_prime[i - 1],
+                    rhs[i] - lower[i] * rhs[i - 1],
+                )
+            };
+            let inv = pivot.try_inverse().ok_or(SingularBlock { row: i })?;
+            c_prime[i] = inv * upper[i];
+            rhs[i] = inv * r;
+            pivot_inv[i] = inv;
+        }
+        Ok(())
+    }
+
+    /// The right-hand side part of [`BlockTridiagonal::forward_sweep`], with its stored
+    /// pivot inverses.
+    pub fn forward_substitute(&mut self, coupled: &[bool], rows: std::ops::Range<usize>) {
+        let (lower, pivot_inv, rhs) = (&self.lower, &self.pivot_inv, &mut self.rhs);
+        let first = rows.start;
+        for i in rows {
+            if !coupled[i] {
+                let mut r1 = rhs[i].y;
+                if i != first {
+                    r1 -= lower[i][(1, 1)] * rhs[i - 1].y;
+                }
+                rhs[i].y = r1 * pivot_inv[i][(1, 1)];
+                continue;
+            }
+            let r = if i == first {
+                rhs[i]
+            } else {
+                rhs[i] - lower[i] * rhs[i - 1]
+            };
+            rhs[i] = pivot_inv[i] * r;
+        }
+    }
+
+    /// Back substitution over `rows` after [`BlockTridiagonal::forward_sweep`]; the last row
+    /// of the range is taken as having no upper neighbour.
+    pub fn backward_sweep(&mut self, coupled: &[bool], rows: std::ops::Range<usize>) {
+        let (c_prime, rhs) = (&self.c_prime, &mut self.rhs);
+        let last = rows.end - 1;
+        for i in rows.rev() {
+            if i != last {
+                let next = rhs[i + 1];
+                if coupled[i] {
+                    rhs[i] -= c_prime[i] * next;
+                } else {
+                    rhs[i].y -= c_prime[i][(1, 0)] * next.x + c_prime[i][(1, 1)] * next.y;
+                }
+            }
         }
     }
 }
@@ -149,11 +215,51 @@ mod tests {
             }
             sys.rhs[i] = r;
         }
-        sys.solve().unwrap();
+        sys.solve(&vec![true; n]).unwrap();
         for i in 0..n {
             let err = (sys.rhs[i] - exact[i]).norm();
             assert!(err <= SOLVE_RTOL, "row {i}: error {err:e}");
         }
+    }
+
+    #[test]
+    fn decoupled_rows_give_the_general_solution() {
+        // A chain-like system where every third row has a decoupled first unknown.
+        let n = 90;
+        let mut sys = BlockTridiagonal::new(n);
+        let coupled: Vec<bool> = (0..n).map(|i| i % 3 == 0).collect();
+        for i in 0..n {
+            let k = i as f64;
+            sys.diag[i] = Mat2::new(1.5 + 0.01 * k, 0.2, 0.3, -2.0 - 0.001 * k);
+            sys.lower[i] = Mat2::new(0.0, -0.4, 0.0, 0.9);
+            sys.upper[i] = Mat2::new(0.0, 0.0, 0.1, 1.1);
+            sys.rhs[i] = Vec2::new((0.3 * k).sin(), (0.7 * k).cos());
+        }
+        for i in 0..n {
+            if !coupled[i] {
+                sys.diag[i] = Mat2::new(1.0, 0.0, 0.0, sys.diag[i][(1, 1)]);
+                sys.lower[i][(0, 1)] = 0.0;
+                if i > 0 {
+                    sys.upper[i - 1][(1, 0)] = 0.0;
+                }
+            }
+        }
+        let mut general = sys.clone();
+        let rhs = sys.rhs.clone();
+        general.solve(&vec![true; n]).unwrap();
+        sys.solve(&coupled).unwrap();
+        for i in 0..n {
+            let d = (sys.rhs[i] - general.rhs[i]).norm();
+            assert!(
+                d <= SOLVE_RTOL * general.rhs[i].norm().max(1.0),
+                "row {i}: {d:e}"
+            );
+        }
+        // The stored factorisation solves the same right-hand side again.
+        let first = sys.rhs.clone();
+        sys.rhs.copy_from_slice(&rhs);
+        sys.solve_again(&coupled);
+        assert_eq!(sys.rhs, first);
     }
 
     #[test]
@@ -162,6 +268,6 @@ mod tests {
         sys.diag[0] = Mat2::identity();
         sys.diag[1] = Mat2::zeros();
         sys.diag[2] = Mat2::identity();
-        assert_eq!(sys.solve(), Err(SingularBlock { row: 1 }));
+        assert_eq!(sys.solve(&[true; 3]), Err(SingularBlock { row: 1 }));
     }
 }

@@ -100,8 +100,13 @@ pub struct Stepper {
     pub contact_obs: Vec<bool>,
     /// `(contact force mu_i, tension lambda_i)` at `t_obs`, second order (module docs).
     pub force_obs: Vec<Vec2>,
+    /// Smallest and largest tension at `t_obs`.
+    pub tension_range_obs: (f64, f64),
+    tension_max_vel: f64,
 
     force_pos: Vec<Vec2>,
+    force_pos_prev: Vec<Vec2>,
+    h_prev: f64,
     force_vel: Vec<Vec2>,
     have_force_vel: bool,
     e_old: Vec<Vec2>,
@@ -122,6 +127,12 @@ fn unit(d: Vec2) -> Vec2 {
     d / d.norm()
 }
 
+/// `max` that propagates NaN: a NaN residual must not hide behind a finite one.
+#[inline]
+fn max_nan(a: f64, b: f64) -> f64 {
+    if b.is_nan() { b } else { a.max(b) }
+}
+
 impl Stepper {
     /// A run at rest in configuration `x` (node 0 the free end, the last node the pulled end),
     /// segments of length `ds`, nodes with `|x| - R <= contact_tol` starting in contact.
@@ -138,6 +149,7 @@ impl Stepper {
             .map(|p| p.norm() - radius <= 1e-12 * radius.max(ds))
             .collect();
         let x_scale = x.iter().map(|p| p.norm()).fold(radius, f64::max);
+        let e_old: Vec<Vec2> = (0..n_dyn).map(|k| unit(x[k + 1] - x[k])).collect();
         let zeros = vec![Vec2::zeros(); n_nodes];
         Self {
             ds,
@@ -155,10 +167,14 @@ impl Stepper {
             v_obs: zeros.clone(),
             contact_obs: contact.clone(),
             force_obs: vec![Vec2::zeros(); n_dyn],
+            tension_range_obs: (0.0, 0.0),
+            tension_max_vel: 0.0,
             force_pos: vec![Vec2::zeros(); n_dyn],
+            force_pos_prev: vec![Vec2::zeros(); n_dyn],
+            h_prev: 0.0,
             force_vel: vec![Vec2::zeros(); n_dyn],
             have_force_vel: false,
-            e_old: vec![Vec2::zeros(); n_dyn],
+            e_old,
             n_old: vec![Vec2::zeros(); n_dyn],
             e_new: vec![Vec2::zeros(); n_dyn],
             n_new: vec![Vec2::zeros(); n_dyn],
@@ -194,143 +210,160 @@ impl Stepper {
     }
 
     /// Largest tension of the latest velocity stage (or `None` before the first step).
-    /// Largest tension of the latest velocity stage (or `None` before the first step).
     pub fn tension_max_latest(&self) -> Option<f64> {
-        self.have_force_vel
-            .then(|| self.force_vel.iter().map(|f| f.y).fold(0.0, f64::max))
+        self.have_force_vel.then_some(self.tension_max_vel)
     }
 
-    /// Largest rate of rotation of a segment at `t`, `|e_k x (v_{k+1} - v_k)| / ds` (1/time).
+    /// Largest rate of rotation of a segment at `t`, `|d_k x (v_{k+1} - v_k)| / ds^2`
+    /// (1/time; `|d_k| = ds` to round-off).
     pub fn rotation_rate_max(&self) -> f64 {
         let mut w_max = 0.0f64;
         for k in 0..self.n_segments() {
             let d = self.x[k + 1] - self.x[k];
             let dv = self.v[k + 1] - self.v[k];
-            let w = (d.x * dv.y - d.y * dv.x).abs() / (self.ds * d.norm());
-            w_max = w_max.max(w);
+            w_max = w_max.max((d.x * dv.y - d.y * dv.x).abs());
         }
-        w_max
+        w_max / (self.ds * self.ds)
     }
 
     /// Advances the run by `h`. On success the observation fields hold the state and the
     /// forces at the old time.
     pub fn step(&mut self, h: f64) -> Result<StepReport, StepError> {
         let t1 = self.t + h;
-        let newton_iters = self.position_stage(h, t1)?;
+        let (newton_iters, length_residual) = self.position_stage(h, t1)?;
         // The position stage's active set is the geometric contact at t_{n+1}; the
         // velocity stage works on its own copy.
         self.contact_new.copy_from_slice(&self.active);
-        // Forces at t_n (second order), see the module docs.
-        for i in 0..self.n_segments() {
-            self.force_obs[i] = if self.have_force_vel {
-                0.5 * (self.force_vel[i] + self.force_pos[i])
-            } else {
-                self.force_pos[i]
-            };
-        }
         self.velocity_stage(h, t1)?;
-        let length_residual = self.length_residual(&self.x_new);
-        if !length_residual.is_finite() {
-            return Err(StepError::NonFinite);
-        }
-        // Shift: the old state becomes the observation, the new one the current state.
+        // Shift: the old state becomes the observation, the new one the current state; the
+        // directions at x_{n+1} computed by the last Newton iterate serve the next step.
         std::mem::swap(&mut self.x_obs, &mut self.x);
         std::mem::swap(&mut self.x, &mut self.x_new);
         std::mem::swap(&mut self.v_obs, &mut self.v);
         std::mem::swap(&mut self.v, &mut self.v_new);
         std::mem::swap(&mut self.contact_obs, &mut self.contact);
         std::mem::swap(&mut self.contact, &mut self.contact_new);
+        std::mem::swap(&mut self.e_old, &mut self.e_new);
         self.t_obs = self.t;
         self.t = t1;
+        self.h_prev = h;
         Ok(StepReport {
             newton_iters,
             length_residual,
         })
     }
 
-    /// Largest relative length residual `| |x_{k+1} - x_k| - ds | / ds` of a configuration.
-    pub fn length_residual(&self, x: &[Vec2]) -> f64 {
-        let mut r = 0.0f64;
-        for k in 0..self.n_segments() {
-            let e = ((x[k + 1] - x[k]).norm() - self.ds).abs() / self.ds;
-            // NaN-propagating max: a NaN residual must not hide behind a finite one.
-            r = if e.is_nan() { e } else { r.max(e) };
-        }
-        r
-    }
-
     /// Positions `x_new` from the scaled multipliers `mult = h^2/2 Lambda` (SHAKE map).
     fn positions_from_multipliers(&mut self, x_end: Vec2) {
         let n = self.n_segments();
+        let (mult, w) = (&self.mult[..n], &self.inv_mass[..n]);
+        let (e, nrm, x_tilde) = (&self.e_old[..n], &self.n_old[..n], &self.x_tilde[..n]);
+        let x_new = &mut self.x_new[..n + 1];
+        let mut f_prev = Vec2::zeros();
         for i in 0..n {
-            let mut f = self.mult[i].y * self.e_old[i] + self.mult[i].x * self.n_old[i];
-            if i > 0 {
-                f -= self.mult[i - 1].y * self.e_old[i - 1];
-            }
-            self.x_new[i] = self.x_tilde[i] + self.inv_mass[i] * f;
+            let f_len = mult[i].y * e[i];
+            x_new[i] = x_tilde[i] + w[i] * (f_len + mult[i].x * nrm[i] - f_prev);
+            f_prev = f_len;
         }
-        self.x_new[n] = x_end;
+        x_new[n] = x_end;
     }
 
     /// Velocities `v_new` from `mult = h/2 Lambda`, starting from `v_tilde` (held in `x_tilde`).
     fn velocities_from_multipliers(&mut self, v_end: Vec2) {
         let n = self.n_segments();
+        let (mult, w) = (&self.mult[..n], &self.inv_mass[..n]);
+        let (e, nrm, v_tilde) = (&self.e_new[..n], &self.n_new[..n], &self.x_tilde[..n]);
+        let v_new = &mut self.v_new[..n + 1];
+        let mut f_prev = Vec2::zeros();
         for i in 0..n {
-            let mut f = self.mult[i].y * self.e_new[i] + self.mult[i].x * self.n_new[i];
-            if i > 0 {
-                f -= self.mult[i - 1].y * self.e_new[i - 1];
-            }
-            self.v_new[i] = self.x_tilde[i] + self.inv_mass[i] * f;
+            let f_len = mult[i].y * e[i];
+            v_new[i] = v_tilde[i] + w[i] * (f_len + mult[i].x * nrm[i] - f_prev);
+            f_prev = f_len;
         }
-        self.v_new[n] = v_end;
+        v_new[n] = v_end;
     }
 
-    fn position_stage(&mut self, h: f64, t1: f64) -> Result<usize, StepError> {
+    /// SHAKE: Newton on the position constraints. Returns the iterations and the largest
+    /// relative length residual reached.
+    fn position_stage(&mut self, h: f64, t1: f64) -> Result<(usize, f64), StepError> {
         let n = self.n_segments();
+        let (r, r2) = (self.radius, self.radius * self.radius);
         let gvec = Vec2::new(0.0, -self.gravity);
+        // Column directions at x_n: the segment tangents are the last step's row directions
+        // (kept in e_old); contact normals are needed only where contact may act.
+        let scale = 0.5 * h * h;
+        let ratio = if self.h_prev > 0.0 {
+            h / self.h_prev
+        } else {
+            0.0
+        };
         for i in 0..n {
-            self.e_old[i] = unit(self.x[i + 1] - self.x[i]);
-            self.n_old[i] = unit(self.x[i]);
             self.x_tilde[i] = self.x[i] + h * self.v[i] + 0.5 * h * h * gvec;
+            // Warm start from the previous steps' forces, extrapolated linearly in time, and
+            // the previous active set; contact forces only where contact is active.
+            let f = self.force_pos[i];
+            let mut m = scale * (f + ratio * (f - self.force_pos_prev[i]));
+            self.force_pos_prev[i] = f;
+            self.active[i] = self.contact[i];
+            if self.active[i] {
+                self.n_old[i] = unit(self.x[i]);
+            } else {
+                m.x = 0.0;
+            }
+            self.mult[i] = m;
         }
         let x_end = self.x_end(t1);
-        // Warm start from the previous step's forces and active set.
-        let scale = 0.5 * h * h;
-        for i in 0..n {
-            self.mult[i] = scale * self.force_pos[i];
-            self.active[i] = self.contact[i];
-        }
         let tol = NEWTON_EPS_FACTOR * f64::EPSILON * self.x_scale / self.ds;
+        let inv_ds = 1.0 / self.ds;
         let mut residual = f64::INFINITY;
+        // Chord iterations reuse the factorisation while the active set stays as it was.
+        let mut factorised = false;
         for iter in 0..MAX_NEWTON_ITERS {
             self.positions_from_multipliers(x_end);
-            // Primal-dual active set: active while q_mu - m gap > 0.
+            // One pass: primal-dual active set (active while q_mu - m gap > 0), residuals,
+            // and the row directions of the Jacobian at this iterate.
+            let freeze = iter >= FREEZE_ACTIVE_SET_AFTER;
             let mut changed = false;
-            if iter < FREEZE_ACTIVE_SET_AFTER {
-                for i in 0..n {
-                    let gap = self.x_new[i].norm() - self.radius;
-                    let want = self.mult[i].x - self.mass[i] * gap > 0.0;
-                    if want != self.active[i] {
-                        self.active[i] = want;
+            let (mut res_len, mut res_con) = (0.0f64, 0.0f64);
+            // Local slices of one length let the compiler drop the bounds checks.
+            let x_new = &self.x_new[..n + 1];
+            let x_old = &self.x[..n];
+            let (mult, mass) = (&self.mult[..n], &self.mass[..n]);
+            let active = &mut self.active[..n];
+            let (n_old, n_new) = (&mut self.n_old[..n], &mut self.n_new[..n]);
+            let e_new = &mut self.e_new[..n];
+            let rhs = &mut self.sys.rhs[..n];
+            for i in 0..n {
+                let xi = x_new[i];
+                let rho2 = xi.norm_squared();
+                // An inactive node (q_mu = 0) turns active only inside the disk: no sqrt for
+                // the test, and none for the many nodes far from the disk.
+                let mut con_res = mult[i].x;
+                if active[i] || rho2 < r2 {
+                    let rho = rho2.sqrt();
+                    let gap = rho - r;
+                    let want = mult[i].x - mass[i] * gap > 0.0;
+                    if !freeze && want != active[i] {
+                        if want {
+                            n_old[i] = unit(x_old[i]);
+                        }
+                        active[i] = want;
                         changed = true;
                     }
+                    if active[i] {
+                        n_new[i] = xi / rho;
+                        con_res = gap;
+                        res_con = max_nan(res_con, gap.abs());
+                    }
                 }
+                let d = x_new[i + 1] - xi;
+                let len = d.norm();
+                e_new[i] = d * (1.0 / len);
+                let len_res = len - self.ds;
+                res_len = max_nan(res_len, len_res.abs());
+                rhs[i] = -Vec2::new(con_res, len_res);
             }
-            residual = 0.0;
-            for i in 0..n {
-                let len = (self.x_new[i + 1] - self.x_new[i]).norm() - self.ds;
-                let gap = if self.active[i] {
-                    self.x_new[i].norm() - self.radius
-                } else {
-                    0.0
-                };
-                let r = len.abs().max(gap.abs()) / self.ds;
-                residual = if r.is_nan() { r } else { residual.max(r) };
-                self.e_new[i] = unit(self.x_new[i + 1] - self.x_new[i]);
-                self.n_new[i] = unit(self.x_new[i]);
-                self.sys.rhs[i] =
-                    -Vec2::new(if self.active[i] { gap } else { self.mult[i].x }, len);
-            }
+            residual = max_nan(res_len, res_con) * inv_ds;
             if !residual.is_finite() {
                 return Err(StepError::NonFinite);
             }
@@ -338,18 +371,23 @@ impl Stepper {
                 for i in 0..n {
                     self.force_pos[i] = self.mult[i] / scale;
                 }
-                return Ok(iter);
+                return Ok((iter, res_len * inv_ds));
             }
-            assemble(
-                &mut self.sys,
-                &self.e_new,
-                &self.n_new,
-                &self.e_old,
-                &self.n_old,
-                &self.inv_mass,
-                &self.active,
-            );
-            self.sys.solve().map_err(StepError::Singular)?;
+            if factorised && !changed {
+                self.sys.solve_again(&self.active);
+            } else {
+                assemble(
+                    &mut self.sys,
+                    &self.e_new,
+                    &self.n_new,
+                    &self.e_old,
+                    &self.n_old,
+                    &self.inv_mass,
+                    &self.active,
+                );
+                self.sys.solve(&self.active).map_err(StepError::Singular)?;
+                factorised = true;
+            }
             for i in 0..n {
                 self.mult[i] += self.sys.rhs[i];
             }
@@ -362,24 +400,28 @@ impl Stepper {
         let gvec = Vec2::new(0.0, -self.gravity);
         let v_end = self.v_end(t1);
         // v_tilde = (x_new - x)/h + h/2 g, kept in x_tilde (no longer needed).
-        for i in 0..n {
-            self.x_tilde[i] = (self.x_new[i] - self.x[i]) / h + 0.5 * h * gvec;
+        let inv_h = 1.0 / h;
+        {
+            let (x_new, x) = (&self.x_new[..n], &self.x[..n]);
+            let v_tilde = &mut self.x_tilde[..n];
+            for i in 0..n {
+                v_tilde[i] = (x_new[i] - x[i]) * inv_h + 0.5 * h * gvec;
+            }
         }
         // Candidates for velocity contact: the nodes on the disk after the position stage.
         // `mult.x` carries nothing over between passes; the set does.
         for pass in 0..MAX_VELOCITY_PASSES {
+            let v_tilde = &self.x_tilde[..n];
+            let (e, nrm, active) = (&self.e_new[..n], &self.n_new[..n], &self.active[..n]);
+            let rhs = &mut self.sys.rhs[..n];
             for i in 0..n {
-                let dv = if i + 1 < n {
-                    self.x_tilde[i + 1] - self.x_tilde[i]
-                } else {
-                    v_end - self.x_tilde[i]
-                };
-                let r_con = if self.active[i] {
-                    self.n_new[i].dot(&self.x_tilde[i])
+                let v_next = if i + 1 < n { v_tilde[i + 1] } else { v_end };
+                let r_con = if active[i] {
+                    nrm[i].dot(&v_tilde[i])
                 } else {
                     0.0
                 };
-                self.sys.rhs[i] = -Vec2::new(r_con, self.e_new[i].dot(&dv));
+                rhs[i] = -Vec2::new(r_con, e[i].dot(&(v_next - v_tilde[i])));
             }
             assemble(
                 &mut self.sys,
@@ -390,7 +432,7 @@ impl Stepper {
                 &self.inv_mass,
                 &self.active,
             );
-            self.sys.solve().map_err(StepError::Singular)?;
+            self.sys.solve(&self.active).map_err(StepError::Singular)?;
             self.mult.copy_from_slice(&self.sys.rhs);
             self.velocities_from_multipliers(v_end);
             if pass + 1 == MAX_VELOCITY_PASSES {
@@ -409,13 +451,32 @@ impl Stepper {
                 break;
             }
         }
+        // Forces at t_n (second order, module docs) before this stage's replace the last.
         let scale = 0.5 * h;
+        let (mut t_min, mut t_max, mut t_max_vel) = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
+        let inv_scale = 1.0 / scale;
+        let (mult, force_pos) = (&self.mult[..n], &self.force_pos[..n]);
+        let (force_vel, force_obs) = (&mut self.force_vel[..n], &mut self.force_obs[..n]);
+        let mut finite = true;
         for i in 0..n {
-            self.force_vel[i] = self.mult[i] / scale;
-            if !(self.force_vel[i].x.is_finite() && self.force_vel[i].y.is_finite()) {
-                return Err(StepError::NonFinite);
-            }
+            let f_obs = if self.have_force_vel {
+                0.5 * (force_vel[i] + force_pos[i])
+            } else {
+                force_pos[i]
+            };
+            force_obs[i] = f_obs;
+            t_min = t_min.min(f_obs.y);
+            t_max = t_max.max(f_obs.y);
+            let f = mult[i] * inv_scale;
+            finite &= f.x.is_finite() && f.y.is_finite();
+            t_max_vel = t_max_vel.max(f.y);
+            force_vel[i] = f;
         }
+        if !finite {
+            return Err(StepError::NonFinite);
+        }
+        self.tension_range_obs = (t_min, t_max);
+        self.tension_max_vel = t_max_vel;
         self.have_force_vel = true;
         Ok(())
     }
@@ -426,7 +487,8 @@ impl Stepper {
 /// Rows are the constraints with gradients at the current configuration (`e_row` unit
 /// segment tangents, `n_row` unit disk normals); columns are the force directions of the
 /// multipliers (`e_col`, `n_col`): at the old configuration for SHAKE, at the current one
-/// for the velocity stage. Inactive contacts get the row `mu_i = value`.
+/// for the velocity stage. Inactive contacts get the row `mu_i = value` and no column; for
+/// such a decoupled row only the entries the solve's scalar path reads are written.
 fn assemble(
     sys: &mut BlockTridiagonal,
     e_row: &[Vec2],
@@ -437,30 +499,49 @@ fn assemble(
     active: &[bool],
 ) {
     let n = e_row.len();
+    let (n_row, e_col, n_col) = (&n_row[..n], &e_col[..n], &n_col[..n]);
+    let (inv_mass, active) = (&inv_mass[..n + 1], &active[..n]);
+    let (lower_out, diag_out, upper_out) =
+        (&mut sys.lower[..n], &mut sys.diag[..n], &mut sys.upper[..n]);
     for i in 0..n {
         let (w, w1) = (inv_mass[i], inv_mass[i + 1]);
         let (er, nr) = (e_row[i], n_row[i]);
         let e_prev = if i > 0 { e_col[i - 1] } else { Vec2::zeros() };
-        // Row 0: contact of node i (gap |x_i| - R). Row 1: length of segment i.
-        let mut lower = Mat2::zeros();
-        let mut diag = Mat2::zeros();
-        let mut upper = Mat2::zeros();
-        if active[i] {
-            lower[(0, 1)] = -w * nr.dot(&e_prev);
-            diag[(0, 0)] = w * nr.dot(&n_col[i]);
-            diag[(0, 1)] = w * nr.dot(&e_col[i]);
+        // Row 1: length of segment i; its coupling to mu_{i+1} only if that contact acts
+        // (an inactive contact's column is left out: its mu is 0 once set).
+        let l11 = w * er.dot(&e_prev);
+        let d11 = -(w + w1) * er.dot(&e_col[i]);
+        let (u10, u11) = if i + 1 < n {
+            (
+                if active[i + 1] {
+                    w1 * er.dot(&n_col[i + 1])
+                } else {
+                    0.0
+                },
+                w1 * er.dot(&e_col[i + 1]),
+            )
         } else {
-            diag[(0, 0)] = 1.0;
+            (0.0, 0.0)
+        };
+        if !active[i] {
+            // Row 0 is `mu_i = value`: a decoupled row, of which the solve reads only these.
+            lower_out[i][(1, 1)] = l11;
+            diag_out[i][(1, 1)] = d11;
+            upper_out[i][(1, 0)] = u10;
+            upper_out[i][(1, 1)] = u11;
+            continue;
         }
-        lower[(1, 1)] = w * er.dot(&e_prev);
-        diag[(1, 0)] = -w * er.dot(&n_col[i]);
-        diag[(1, 1)] = -(w + w1) * er.dot(&e_col[i]);
-        if i + 1 < n {
-            upper[(1, 0)] = w1 * er.dot(&n_col[i + 1]);
-            upper[(1, 1)] = w1 * er.dot(&e_col[i + 1]);
-        }
-        sys.lower[i] = lower;
-        sys.diag[i] = diag;
-        sys.upper[i] = upper;
+        // Row 0: contact of node i (gap |x_i| - R).
+        let lower = Mat2::new(0.0, -w * nr.dot(&e_prev), 0.0, l11);
+        let diag = Mat2::new(
+            w * nr.dot(&n_col[i]),
+            w * nr.dot(&e_col[i]),
+            -w * er.dot(&n_col[i]),
+            d11,
+        );
+        let upper = Mat2::new(0.0, 0.0, u10, u11);
+        lower_out[i] = lower;
+        diag_out[i] = diag;
+        upper_out[i] = upper;
     }
 }
