@@ -23,6 +23,9 @@ pub const COMPRESSION_RTOL: f64 = 1e-6;
 /// pulled end) exceeds this fraction of `W_in`. Contact impacts only dissipate, so a
 /// healthy run stays at or below zero up to the O(dt^2) error of the work integral.
 pub const ENERGY_GAIN_RTOL: f64 = 0.02;
+/// Steps between two energy checks (an energy is a pass over all nodes; a blow-up grows over
+/// many steps).
+pub const ENERGY_CHECK_INTERVAL: u64 = 8;
 /// Measured envelope of the lift-off error against the segments across the pulley radius:
 /// `|t_lo / t_lo_theory - 1| <= LIFT_OFF_ERROR_COEFF / (R / ds)`. In the resolution study of
 /// the issue-2 note (pi2 = 0.02 and 0.05, pi3 = 0, R/ds = 4 to 32; the four scenes of issue 2
@@ -246,7 +249,7 @@ pub fn run_scene_observed(
         }
         t_min = t_min.min(tmin);
         t_max = t_max.max(tmax);
-        if let Some(gain) = energy.observe(&st) {
+        if let Some(gain) = energy.observe(&st, steps) {
             status = Status::Unstable;
             status_reason = format!("energy grew by {gain:.2e} of the work done on the chain");
             status_time = Some(t_obs);
@@ -254,6 +257,9 @@ pub fn run_scene_observed(
         }
     }
     lo.finish();
+    if status == Status::Completed {
+        energy.check(&st);
+    }
     let wall_s = start.elapsed().as_secs_f64();
 
     let segments_per_radius = scene.pi2 / chain.ds;
@@ -333,8 +339,9 @@ impl EnergyLedger {
         e
     }
 
-    /// Books one observation; returns the relative energy gain if it is too large.
-    fn observe(&mut self, st: &Stepper) -> Option<f64> {
+    /// Books one observation (the pull's work every step, the energy every
+    /// [`ENERGY_CHECK_INTERVAL`] steps); returns the relative energy gain if it is too large.
+    fn observe(&mut self, st: &Stepper, step: u64) -> Option<f64> {
         let n = st.n_segments();
         let e: Vec2 = (st.x_obs[n] - st.x_obs[n - 1]) / st.ds;
         let power = st.force_obs[n - 1].y * e.dot(&st.v_end(st.t_obs));
@@ -342,6 +349,14 @@ impl EnergyLedger {
             self.work_in += 0.5 * (power + p_prev) * (st.t_obs - t_prev);
         }
         self.last = Some((st.t_obs, power));
+        if self.work_in <= 0.0 || !step.is_multiple_of(ENERGY_CHECK_INTERVAL) {
+            return None;
+        }
+        self.check(st)
+    }
+
+    /// The relative energy gain at the observation, if it is too large.
+    fn check(&mut self, st: &Stepper) -> Option<f64> {
         if self.work_in <= 0.0 {
             return None;
         }

@@ -5,12 +5,16 @@
 //! `lower[i] u[i-1] + diag[i] u[i] + upper[i] u[i+1] = rhs[i]` is block tridiagonal
 //! (pentadiagonal once expanded).
 //!
-//! The solve is block Thomas (Gaussian elimination without pivoting, exact for the
-//! diagonally dominant chain matrices): a forward sweep that eliminates `lower`, then a
-//! backward sweep. It is written over a contiguous range of rows with all scratch passed in,
-//! so that the partitioned form that the WGSL twin needs (each invocation eliminates its own
-//! chunk of rows with this sweep, a small reduced system on the chunk boundaries is solved
-//! in workgroup memory, then each chunk back-substitutes) reuses it chunk by chunk.
+//! Gaussian elimination without pivoting (the chain matrices are diagonally dominant), run
+//! from both ends at once: a *top* front eliminates `lower` going down rows `0..m`, a
+//! *bottom* front eliminates `upper` going up rows `m..n`, the two meet in one 4×4 (two
+//! block rows) solve, and back substitution runs outwards from the middle. This is the
+//! two-chunk case of the partitioned solve the WGSL twin splits across a workgroup (each
+//! invocation eliminates its own chunk, a reduced system on the chunk boundaries is solved,
+//! each chunk back-substitutes); on the CPU the two fronts are independent dependency
+//! chains that the processor overlaps, which halves the latency of the sweep.
+//!
+//! Rows whose contact is inactive (`coupled[i] = false`) are eliminated with scalar work.
 
 use nalgebra::{Matrix2, Vector2};
 
@@ -26,7 +30,7 @@ pub struct SingularBlock {
     pub row: usize,
 }
 
-/// Storage of one block-tridiagonal system and its elimination scratch, allocated once.
+/// Storage of one block-tridiagonal system and its factorisation, allocated once.
 #[derive(Debug, Clone)]
 pub struct BlockTridiagonal {
     /// Sub-diagonal blocks (`lower[0]` is unused).
@@ -37,22 +41,30 @@ pub struct BlockTridiagonal {
     pub upper: Vec<Mat2>,
     /// Right-hand side on entry to [`BlockTridiagonal::solve`], the solution on exit.
     pub rhs: Vec<Vec2>,
-    /// Factorisation: eliminated super-diagonal blocks.
-    c_prime: Vec<Mat2>,
+    /// Factorisation: eliminated off-diagonal blocks (`upper` in the top rows, `lower` in
+    /// the bottom rows).
+    fac: Vec<Mat2>,
     /// Factorisation: inverses of the eliminated pivot blocks.
     pivot_inv: Vec<Mat2>,
+    /// Factorisation: inverse of the meeting block `I - fac[m-1] fac[m]`.
+    meet_inv: Mat2,
 }
 
 impl BlockTridiagonal {
     /// A system of `n_rows` block rows, all blocks zero.
     pub fn new(n_rows: usize) -> Self {
+        assert!(
+            n_rows >= 2,
+            "a block-tridiagonal system of at least two rows"
+        );
         Self {
             lower: vec![Mat2::zeros(); n_rows],
             diag: vec![Mat2::zeros(); n_rows],
             upper: vec![Mat2::zeros(); n_rows],
             rhs: vec![Vec2::zeros(); n_rows],
-            c_prime: vec![Mat2::zeros(); n_rows],
+            fac: vec![Mat2::zeros(); n_rows],
             pivot_inv: vec![Mat2::zeros(); n_rows],
+            meet_inv: Mat2::zeros(),
         }
     }
 
@@ -68,11 +80,55 @@ impl BlockTridiagonal {
     /// zero) and appears in no other row (column 0 of `diag[i]`, `upper[i-1]` and `lower[i+1]`
     /// zero): an inactive contact. Such rows are eliminated with scalar work only, reading
     /// only `diag[i][(1,1)]`, `lower[i][(1,1)]` and row 1 of `upper[i]`; the result is the same
-    /// as the general path's (see the test).
+    /// as the general path's (see the test). Column 0 of every `lower` block must be zero
+    /// (no row couples to the first unknown of the row above), as it is for the chain.
     pub fn solve(&mut self, coupled: &[bool]) -> Result<(), SingularBlock> {
         let n = self.n_rows();
-        self.forward_sweep(coupled, 0..n)?;
-        self.backward_sweep(coupled, 0..n);
+        let m = n / 2;
+        let (lower, diag, upper) = (&self.lower[..n], &self.diag[..n], &self.upper[..n]);
+        let (rhs, fac, pinv) = (
+            &mut self.rhs[..n],
+            &mut self.fac[..n],
+            &mut self.pivot_inv[..n],
+        );
+        let coupled = &coupled[..n];
+        // Both fronts in one loop: independent chains the processor overlaps.
+        for k in 0..n - m {
+            if k < m {
+                let i = k;
+                let prev = (i > 0).then(|| (fac[i - 1], rhs[i - 1]));
+                let (f, p, r) = eliminate(
+                    diag[i],
+                    lower[i],
+                    upper[i],
+                    rhs[i],
+                    prev,
+                    coupled[i],
+                    Front::Top,
+                )
+                .ok_or(SingularBlock { row: i })?;
+                (fac[i], pinv[i], rhs[i]) = (f, p, r);
+            }
+            let j = n - 1 - k;
+            let next = (j + 1 < n).then(|| (fac[j + 1], rhs[j + 1]));
+            let (f, p, r) = eliminate(
+                diag[j],
+                upper[j],
+                lower[j],
+                rhs[j],
+                next,
+                coupled[j],
+                Front::Bottom,
+            )
+            .ok_or(SingularBlock { row: j })?;
+            (fac[j], pinv[j], rhs[j]) = (f, p, r);
+        }
+        // Meeting: u_a + F_a u_b = d_a (top), u_b + F_b u_a = g_b (bottom).
+        let (a, b) = (m - 1, m);
+        self.meet_inv = (Mat2::identity() - fac[a] * fac[b])
+            .try_inverse()
+            .ok_or(SingularBlock { row: a })?;
+        meet_and_back_substitute(rhs, fac, self.meet_inv, m);
         Ok(())
     }
 
@@ -80,102 +136,132 @@ impl BlockTridiagonal {
     /// (the blocks must not have changed since): the chord iterations of a Newton solve.
     pub fn solve_again(&mut self, coupled: &[bool]) {
         let n = self.n_rows();
-        self.forward_substitute(coupled, 0..n);
-        self.backward_sweep(coupled, 0..n);
-    }
-
-    /// Forward elimination over `rows`: afterwards row `i` reads
-    /// `u[i] + c_prime[i] u[i+1] = rhs[i]`. The first row of the range is treated as having
-    /// no lower neighbour. `coupled` as in [`BlockTridiagonal::solve`].
-    pub fn forward_sweep(
-        &mut self,
-        coupled: &[bool],
-        rows: std::ops::Range<usize>,
-    ) -> Result<(), SingularBlock> {
-        let Self {
-            lower,
-            diag,
-            upper,
-            rhs,
-            c_prime,
-            pivot_inv,
-        } = self;
-        let first = rows.start;
-        for i in rows {
-            if !coupled[i] {
-                // Pivot [[1, 0], [0, p]]: only the second unknown couples to the neighbours.
-                let (mut p, mut r1) = (diag[i][(1, 1)], rhs[i].y);
-                if i != first {
-                    let l = lower[i][(1, 1)];
-                    p -= l * c_prime[i - 1][(1, 1)];
-                    r1 -= l * rhs[i - 1].y;
-                }
-                if p == 0.0 {
-                    return Err(SingularBlock { row: i });
-                }
-                let inv_p = 1.0 / p;
-                // Row 0 of c_prime is zero here; the backward sweep skips it for this row and
-                // the next row reads only row 1 (column 0 of every lower block is zero).
-                c_prime[i][(1, 0)] = upper[i][(1, 0)] * inv_p;
-                c_prime[i][(1, 1)] = upper[i][(1, 1)] * inv_p;
-                rhs[i].y = r1 * inv_p;
-                pivot_inv[i][(1, 1)] = inv_p;
-                continue;
-            }
-            let (pivot, r) = if i == first {
-                (diag[i], rhs[i])
-            } else {
-                (
-                    diag[i] - lower[i] * c_prime[i - 1],
-                    rhs[i] - lower[i] * rhs[i - 1],
-                )
-            };
-            let inv = pivot.try_inverse().ok_or(SingularBlock { row: i })?;
-            c_prime[i] = inv * upper[i];
-            rhs[i] = inv * r;
-            pivot_inv[i] = inv;
-        }
-        Ok(())
-    }
-
-    /// The right-hand side part of [`BlockTridiagonal::forward_sweep`], with its stored
-    /// pivot inverses.
-    pub fn forward_substitute(&mut self, coupled: &[bool], rows: std::ops::Range<usize>) {
-        let (lower, pivot_inv, rhs) = (&self.lower, &self.pivot_inv, &mut self.rhs);
-        let first = rows.start;
-        for i in rows {
-            if !coupled[i] {
-                let mut r1 = rhs[i].y;
-                if i != first {
-                    r1 -= lower[i][(1, 1)] * rhs[i - 1].y;
-                }
-                rhs[i].y = r1 * pivot_inv[i][(1, 1)];
-                continue;
-            }
-            let r = if i == first {
-                rhs[i]
-            } else {
-                rhs[i] - lower[i] * rhs[i - 1]
-            };
-            rhs[i] = pivot_inv[i] * r;
-        }
-    }
-
-    /// Back substitution over `rows` after [`BlockTridiagonal::forward_sweep`]; the last row
-    /// of the range is taken as having no upper neighbour.
-    pub fn backward_sweep(&mut self, coupled: &[bool], rows: std::ops::Range<usize>) {
-        let (c_prime, rhs) = (&self.c_prime, &mut self.rhs);
-        let last = rows.end - 1;
-        for i in rows.rev() {
-            if i != last {
-                let next = rhs[i + 1];
-                if coupled[i] {
-                    rhs[i] -= c_prime[i] * next;
+        let m = n / 2;
+        let (lower, upper) = (&self.lower[..n], &self.upper[..n]);
+        let (rhs, fac, pinv) = (&mut self.rhs[..n], &self.fac[..n], &self.pivot_inv[..n]);
+        let coupled = &coupled[..n];
+        for k in 0..n - m {
+            if k < m {
+                let i = k;
+                let r = if i > 0 {
+                    subtract_coupling(rhs[i], lower[i], rhs[i - 1], coupled[i], Front::Top)
                 } else {
-                    rhs[i].y -= c_prime[i][(1, 0)] * next.x + c_prime[i][(1, 1)] * next.y;
-                }
+                    rhs[i]
+                };
+                rhs[i] = apply_pivot_inv(pinv[i], r, coupled[i]);
             }
+            let j = n - 1 - k;
+            let r = if j + 1 < n {
+                subtract_coupling(rhs[j], upper[j], rhs[j + 1], coupled[j], Front::Bottom)
+            } else {
+                rhs[j]
+            };
+            rhs[j] = apply_pivot_inv(pinv[j], r, coupled[j]);
         }
+        meet_and_back_substitute(rhs, fac, self.meet_inv, m);
+    }
+}
+
+/// Which way an elimination front runs.
+#[derive(Clone, Copy, PartialEq)]
+enum Front {
+    /// Down from row 0: eliminates `lower`, keeps `upper`.
+    Top,
+    /// Up from row n-1: eliminates `upper`, keeps `lower`.
+    Bottom,
+}
+
+/// `r - coupling * neighbour`, the right-hand side of one row once its already eliminated
+/// neighbour is taken out. For a decoupled row only the second component couples: to both
+/// components of the row below (`upper`, bottom front) or to the second of the row above
+/// (`lower`, top front; column 0 of `lower` is zero).
+#[inline(always)]
+fn subtract_coupling(
+    r: Vec2,
+    coupling: Mat2,
+    neighbour: Vec2,
+    coupled: bool,
+    front: Front,
+) -> Vec2 {
+    if coupled {
+        r - coupling * neighbour
+    } else {
+        let c = match front {
+            Front::Top => coupling[(1, 1)] * neighbour.y,
+            Front::Bottom => coupling[(1, 0)] * neighbour.x + coupling[(1, 1)] * neighbour.y,
+        };
+        Vec2::new(r.x, r.y - c)
+    }
+}
+
+#[inline(always)]
+fn apply_pivot_inv(pinv: Mat2, r: Vec2, coupled: bool) -> Vec2 {
+    if coupled {
+        pinv * r
+    } else {
+        Vec2::new(r.x, pinv[(1, 1)] * r.y)
+    }
+}
+
+/// Eliminates one row. `keep` is the off-diagonal block toward the rows not yet eliminated,
+/// `drop` the one toward the eliminated neighbour, whose `(fac, rhs)` is `neighbour`.
+/// Returns `(fac, pivot inverse, eliminated rhs)`, or `None` for a singular pivot.
+#[inline(always)]
+fn eliminate(
+    diag: Mat2,
+    drop: Mat2,
+    keep: Mat2,
+    rhs: Vec2,
+    neighbour: Option<(Mat2, Vec2)>,
+    coupled: bool,
+    front: Front,
+) -> Option<(Mat2, Mat2, Vec2)> {
+    if !coupled {
+        // Pivot [[1, 0], [0, p]]: only the second unknown couples to the neighbours.
+        let (mut p, mut r) = (diag[(1, 1)], rhs);
+        if let Some((f, g)) = neighbour {
+            // drop * f: row 1 of drop times column 1 of f (column 0 of f is zero for the
+            // top front, whose drop is `lower`; for the bottom front drop is `upper`).
+            p -= drop[(1, 0)] * f[(0, 1)] + drop[(1, 1)] * f[(1, 1)];
+            r = subtract_coupling(rhs, drop, g, false, front);
+        }
+        if p == 0.0 {
+            return None;
+        }
+        let inv_p = 1.0 / p;
+        // keep's row 0 is zero for a decoupled row.
+        let f = Mat2::new(0.0, 0.0, keep[(1, 0)] * inv_p, keep[(1, 1)] * inv_p);
+        return Some((
+            f,
+            Mat2::new(1.0, 0.0, 0.0, inv_p),
+            Vec2::new(r.x, r.y * inv_p),
+        ));
+    }
+    let (pivot, r) = match neighbour {
+        Some((f, g)) => (diag - drop * f, rhs - drop * g),
+        None => (diag, rhs),
+    };
+    let inv = pivot.try_inverse()?;
+    Some((inv * keep, inv, inv * r))
+}
+
+/// Solves the meeting rows `m-1`, `m` and substitutes outwards from them.
+#[inline(always)]
+fn meet_and_back_substitute(rhs: &mut [Vec2], fac: &[Mat2], meet_inv: Mat2, m: usize) {
+    let n = rhs.len();
+    let (a, b) = (m - 1, m);
+    let ua = meet_inv * (rhs[a] - fac[a] * rhs[b]);
+    let ub = rhs[b] - fac[b] * ua;
+    (rhs[a], rhs[b]) = (ua, ub);
+    for k in 1..n - m {
+        if k <= a {
+            let i = a - k;
+            let next = rhs[i + 1];
+            rhs[i] -= fac[i] * next;
+        }
+        let j = b + k;
+        let prev = rhs[j - 1];
+        rhs[j] -= fac[j] * prev;
     }
 }
 

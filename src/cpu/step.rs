@@ -127,12 +127,6 @@ fn unit(d: Vec2) -> Vec2 {
     d / d.norm()
 }
 
-/// `max` that propagates NaN: a NaN residual must not hide behind a finite one.
-#[inline]
-fn max_nan(a: f64, b: f64) -> f64 {
-    if b.is_nan() { b } else { a.max(b) }
-}
-
 impl Stepper {
     /// A run at rest in configuration `x` (node 0 the free end, the last node the pulled end),
     /// segments of length `ds`, nodes with `|x| - R <= contact_tol` starting in contact.
@@ -253,21 +247,6 @@ impl Stepper {
         })
     }
 
-    /// Positions `x_new` from the scaled multipliers `mult = h^2/2 Lambda` (SHAKE map).
-    fn positions_from_multipliers(&mut self, x_end: Vec2) {
-        let n = self.n_segments();
-        let (mult, w) = (&self.mult[..n], &self.inv_mass[..n]);
-        let (e, nrm, x_tilde) = (&self.e_old[..n], &self.n_old[..n], &self.x_tilde[..n]);
-        let x_new = &mut self.x_new[..n + 1];
-        let mut f_prev = Vec2::zeros();
-        for i in 0..n {
-            let f_len = mult[i].y * e[i];
-            x_new[i] = x_tilde[i] + w[i] * (f_len + mult[i].x * nrm[i] - f_prev);
-            f_prev = f_len;
-        }
-        x_new[n] = x_end;
-    }
-
     /// Velocities `v_new` from `mult = h/2 Lambda`, starting from `v_tilde` (held in `x_tilde`).
     fn velocities_from_multipliers(&mut self, v_end: Vec2) {
         let n = self.n_segments();
@@ -319,22 +298,36 @@ impl Stepper {
         // Chord iterations reuse the factorisation while the active set stays as it was.
         let mut factorised = false;
         for iter in 0..MAX_NEWTON_ITERS {
-            self.positions_from_multipliers(x_end);
-            // One pass: primal-dual active set (active while q_mu - m gap > 0), residuals,
-            // and the row directions of the Jacobian at this iterate.
+            // One pass: positions from the multipliers (the SHAKE map), primal-dual active
+            // set (active while q_mu - m gap > 0), residuals, and the row directions of the
+            // Jacobian at this iterate.
             let freeze = iter >= FREEZE_ACTIVE_SET_AFTER;
             let mut changed = false;
-            let (mut res_len, mut res_con) = (0.0f64, 0.0f64);
+            let (mut res_len, mut res_con, mut nan_probe) = (0.0f64, 0.0f64, 0.0f64);
             // Local slices of one length let the compiler drop the bounds checks.
-            let x_new = &self.x_new[..n + 1];
-            let x_old = &self.x[..n];
-            let (mult, mass) = (&self.mult[..n], &self.mass[..n]);
+            let x_new = &mut self.x_new[..n + 1];
+            let (x_old, x_tilde) = (&self.x[..n], &self.x_tilde[..n]);
+            let (mult, mass, w) = (&self.mult[..n], &self.mass[..n], &self.inv_mass[..n]);
             let active = &mut self.active[..n];
-            let (n_old, n_new) = (&mut self.n_old[..n], &mut self.n_new[..n]);
+            let (e_old, n_old, n_new) =
+                (&self.e_old[..n], &mut self.n_old[..n], &mut self.n_new[..n]);
             let e_new = &mut self.e_new[..n];
             let rhs = &mut self.sys.rhs[..n];
+            // x_i = x_tilde_i + w_i (lambda_i e_i - lambda_{i-1} e_{i-1} + mu_i n_i), scaled.
+            let mut f_len = mult[0].y * e_old[0];
+            let mut xi = x_tilde[0] + w[0] * (f_len + mult[0].x * n_old[0]);
+            x_new[0] = xi;
             for i in 0..n {
-                let xi = x_new[i];
+                let x_next = if i + 1 < n {
+                    let f_next = mult[i + 1].y * e_old[i + 1];
+                    let x =
+                        x_tilde[i + 1] + w[i + 1] * (f_next + mult[i + 1].x * n_old[i + 1] - f_len);
+                    f_len = f_next;
+                    x
+                } else {
+                    x_end
+                };
+                x_new[i + 1] = x_next;
                 let rho2 = xi.norm_squared();
                 // An inactive node (q_mu = 0) turns active only inside the disk: no sqrt for
                 // the test, and none for the many nodes far from the disk.
@@ -353,18 +346,21 @@ impl Stepper {
                     if active[i] {
                         n_new[i] = xi / rho;
                         con_res = gap;
-                        res_con = max_nan(res_con, gap.abs());
+                        res_con = res_con.max(gap.abs());
                     }
                 }
-                let d = x_new[i + 1] - xi;
+                let d = x_next - xi;
+                xi = x_next;
                 let len = d.norm();
                 e_new[i] = d * (1.0 / len);
                 let len_res = len - self.ds;
-                res_len = max_nan(res_len, len_res.abs());
+                res_len = res_len.max(len_res.abs());
+                // f64::max drops NaN: a running sum keeps it, for the check below.
+                nan_probe += len_res + con_res;
                 rhs[i] = -Vec2::new(con_res, len_res);
             }
-            residual = max_nan(res_len, res_con) * inv_ds;
-            if !residual.is_finite() {
+            residual = res_len.max(res_con) * inv_ds;
+            if !(residual.is_finite() && nan_probe.is_finite()) {
                 return Err(StepError::NonFinite);
             }
             if !changed && residual <= tol {
@@ -433,7 +429,7 @@ impl Stepper {
                 &self.active,
             );
             self.sys.solve(&self.active).map_err(StepError::Singular)?;
-            self.mult.copy_from_slice(&self.sys.rhs);
+            std::mem::swap(&mut self.mult, &mut self.sys.rhs);
             self.velocities_from_multipliers(v_end);
             if pass + 1 == MAX_VELOCITY_PASSES {
                 break;
