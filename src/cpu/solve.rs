@@ -92,12 +92,14 @@ impl BlockTridiagonal {
             &mut self.pivot_inv[..n],
         );
         let coupled = &coupled[..n];
-        // Both fronts in one loop: independent chains the processor overlaps.
+        // Both fronts in one loop: independent chains the processor overlaps. `*_scalar`
+        // carries the pivot and kept coupling of a decoupled neighbour row.
+        let (mut top_scalar, mut bottom_scalar) = (None, None);
         for k in 0..n - m {
             if k < m {
                 let i = k;
-                let prev = (i > 0).then(|| (fac[i - 1], rhs[i - 1]));
-                let (f, p, r) = eliminate(
+                let prev = (i > 0).then(|| (fac[i - 1], rhs[i - 1], top_scalar));
+                let (f, p, r, sc) = eliminate(
                     diag[i],
                     lower[i],
                     upper[i],
@@ -107,11 +109,11 @@ impl BlockTridiagonal {
                     Front::Top,
                 )
                 .ok_or(SingularBlock { row: i })?;
-                (fac[i], pinv[i], rhs[i]) = (f, p, r);
+                (fac[i], pinv[i], rhs[i], top_scalar) = (f, p, r, sc);
             }
             let j = n - 1 - k;
-            let next = (j + 1 < n).then(|| (fac[j + 1], rhs[j + 1]));
-            let (f, p, r) = eliminate(
+            let next = (j + 1 < n).then(|| (fac[j + 1], rhs[j + 1], bottom_scalar));
+            let (f, p, r, sc) = eliminate(
                 diag[j],
                 upper[j],
                 lower[j],
@@ -121,7 +123,7 @@ impl BlockTridiagonal {
                 Front::Bottom,
             )
             .ok_or(SingularBlock { row: j })?;
-            (fac[j], pinv[j], rhs[j]) = (f, p, r);
+            (fac[j], pinv[j], rhs[j], bottom_scalar) = (f, p, r, sc);
         }
         // Meeting: u_a + F_a u_b = d_a (top), u_b + F_b u_a = g_b (bottom).
         let (a, b) = (m - 1, m);
@@ -203,26 +205,35 @@ fn apply_pivot_inv(pinv: Mat2, r: Vec2, coupled: bool) -> Vec2 {
     }
 }
 
+/// What a decoupled row hands its next row: its pivot `p` and the `(1,1)` entry of its kept
+/// coupling, so that the next pivot is `d - drop11 keep11 / p`: one division on the
+/// dependency chain from pivot to pivot instead of a division and two products.
+type ScalarPivot = Option<(f64, f64)>;
+
 /// Eliminates one row. `keep` is the off-diagonal block toward the rows not yet eliminated,
-/// `drop` the one toward the eliminated neighbour, whose `(fac, rhs)` is `neighbour`.
-/// Returns `(fac, pivot inverse, eliminated rhs)`, or `None` for a singular pivot.
+/// `drop` the one toward the eliminated neighbour, whose `(fac, rhs, scalar pivot)` is
+/// `neighbour`. Returns `(fac, pivot inverse, eliminated rhs, scalar pivot)`, or `None` for
+/// a singular pivot.
 #[inline(always)]
 fn eliminate(
     diag: Mat2,
     drop: Mat2,
     keep: Mat2,
     rhs: Vec2,
-    neighbour: Option<(Mat2, Vec2)>,
+    neighbour: Option<(Mat2, Vec2, ScalarPivot)>,
     coupled: bool,
     front: Front,
-) -> Option<(Mat2, Mat2, Vec2)> {
+) -> Option<(Mat2, Mat2, Vec2, ScalarPivot)> {
     if !coupled {
         // Pivot [[1, 0], [0, p]]: only the second unknown couples to the neighbours.
         let (mut p, mut r) = (diag[(1, 1)], rhs);
-        if let Some((f, g)) = neighbour {
+        if let Some((f, g, scalar)) = neighbour {
             // drop * f: row 1 of drop times column 1 of f (column 0 of f is zero for the
             // top front, whose drop is `lower`; for the bottom front drop is `upper`).
-            p -= drop[(1, 0)] * f[(0, 1)] + drop[(1, 1)] * f[(1, 1)];
+            p -= match scalar {
+                Some((p_nb, keep11_nb)) => drop[(1, 1)] * keep11_nb / p_nb,
+                None => drop[(1, 0)] * f[(0, 1)] + drop[(1, 1)] * f[(1, 1)],
+            };
             r = subtract_coupling(rhs, drop, g, false, front);
         }
         if p == 0.0 {
@@ -235,14 +246,15 @@ fn eliminate(
             f,
             Mat2::new(1.0, 0.0, 0.0, inv_p),
             Vec2::new(r.x, r.y * inv_p),
+            Some((p, keep[(1, 1)])),
         ));
     }
     let (pivot, r) = match neighbour {
-        Some((f, g)) => (diag - drop * f, rhs - drop * g),
+        Some((f, g, _)) => (diag - drop * f, rhs - drop * g),
         None => (diag, rhs),
     };
     let inv = pivot.try_inverse()?;
-    Some((inv * keep, inv, inv * r))
+    Some((inv * keep, inv, inv * r, None))
 }
 
 /// Solves the meeting rows `m-1`, `m` and substitutes outwards from them.

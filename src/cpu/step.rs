@@ -293,7 +293,7 @@ impl Stepper {
         }
         let x_end = self.x_end(t1);
         let tol = NEWTON_EPS_FACTOR * f64::EPSILON * self.x_scale / self.ds;
-        let inv_ds = 1.0 / self.ds;
+        let (inv_ds, inv_r) = (1.0 / self.ds, 1.0 / self.radius);
         let mut residual = f64::INFINITY;
         // Chord iterations reuse the factorisation while the active set stays as it was.
         let mut factorised = false;
@@ -344,7 +344,8 @@ impl Stepper {
                         changed = true;
                     }
                     if active[i] {
-                        n_new[i] = xi / rho;
+                        // x / R rather than x / |x|, as for the tangents: unit up to the gap.
+                        n_new[i] = xi * inv_r;
                         con_res = gap;
                         res_con = res_con.max(gap.abs());
                     }
@@ -352,7 +353,11 @@ impl Stepper {
                 let d = x_next - xi;
                 xi = x_next;
                 let len = d.norm();
-                e_new[i] = d * (1.0 / len);
+                // d / ds rather than d / |d|: unit up to the length residual (round-off once
+                // converged; 1e-5 at the first iterate, where it only perturbs the Jacobian
+                // as little as a chord step would), and it spares the divider, which bounds
+                // this loop.
+                e_new[i] = d * inv_ds;
                 let len_res = len - self.ds;
                 res_len = res_len.max(len_res.abs());
                 // f64::max drops NaN: a running sum keeps it, for the check below.
