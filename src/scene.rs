@@ -241,51 +241,42 @@ impl Range {
     }
 }
 
+impl Range {
+    /// `(lo, hi]`.
+    const fn above(lo: f64, hi: f64) -> Range {
+        Range {
+            lo,
+            lo_open: true,
+            hi,
+        }
+    }
+    /// `[lo, hi]`.
+    const fn within(lo: f64, hi: f64) -> Range {
+        Range {
+            lo,
+            lo_open: false,
+            hi,
+        }
+    }
+}
+
 /// Allowed range of `chain.pi2`.
-const PI2_RANGE: Range = Range {
-    lo: 0.0,
-    lo_open: true,
-    hi: 10.0,
-};
+const PI2_RANGE: Range = Range::above(0.0, 10.0);
 /// Allowed range of `chain.pi3`.
-const PI3_RANGE: Range = Range {
-    lo: 0.0,
-    lo_open: false,
-    hi: 100.0,
-};
+const PI3_RANGE: Range = Range::within(0.0, 100.0);
 /// Allowed range of `chain.pulled_length`.
-const PULLED_RANGE: Range = Range {
-    lo: 0.0,
-    lo_open: true,
-    hi: 100.0,
-};
+const PULLED_RANGE: Range = Range::above(0.0, 100.0);
 /// Allowed range of `numerics.segments_per_length`.
-const SEGMENTS_RANGE: Range = Range {
-    lo: 4.0,
-    lo_open: false,
-    hi: 100_000.0,
-};
-/// Allowed range of `numerics.cfl`. Above the stability limit (about 1) a run ends
-/// `unstable`; more than 4 is refused outright as meaningless.
-const CFL_RANGE: Range = Range {
-    lo: 0.0,
-    lo_open: true,
-    hi: 4.0,
-};
+const SEGMENTS_RANGE: Range = Range::within(4.0, 100_000.0);
+/// Allowed range of `numerics.cfl`. Above the stability limit (0.6 to 0.7, see
+/// [`DEFAULT_CFL`]) a run ends `unstable` or stalls; more than 4 is refused as meaningless.
+const CFL_RANGE: Range = Range::above(0.0, 4.0);
 /// Allowed range of `numerics.t_lo_rtol`.
-const T_LO_RTOL_RANGE: Range = Range {
-    lo: 1e-6,
-    lo_open: false,
-    hi: 0.5,
-};
+const T_LO_RTOL_RANGE: Range = Range::within(1e-6, 0.5);
 /// Default requested accuracy of `t_lo`.
 pub const DEFAULT_T_LO_RTOL: f64 = 1e-2;
 /// Allowed range of `numerics.t_end`.
-const T_END_RANGE: Range = Range {
-    lo: 0.0,
-    lo_open: true,
-    hi: 100.0,
-};
+const T_END_RANGE: Range = Range::above(0.0, 100.0);
 
 fn checked(
     v: Option<Sourced<f64>>,

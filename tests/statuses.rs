@@ -97,3 +97,30 @@ fn runs_are_deterministic() {
     b.wall_s = 0.0;
     assert_eq!(a, b);
 }
+
+#[test]
+fn contact_only_pushes_nodes_stay_outside_and_the_end_follows_the_pull() {
+    use atwood::events::liftoff::LiftOffRule;
+    use atwood::run::run_scene_observed;
+    // Through lift-off and into the arch, with gravity.
+    let sc = scene(0.5 / PI, 1.0, 100, DEFAULT_CFL, 1.25);
+    let (mut min_gap, mut min_push, mut max_end_err) = (f64::INFINITY, f64::INFINITY, 0.0f64);
+    let mut observations = 0;
+    let s = run_scene_observed(&sc, LiftOffRule::default(), &mut |st| {
+        let n = st.n_segments();
+        for i in 0..n {
+            min_gap = min_gap.min(st.x_obs[i].norm() - st.radius);
+            min_push = min_push.min(st.force_obs[i].x);
+        }
+        max_end_err = max_end_err.max((st.x_obs[n] - st.x_end(st.t_obs)).norm());
+        observations += 1;
+    });
+    assert_eq!(s.status, Status::Completed, "{s:?}");
+    assert!(observations as u64 == s.steps);
+    // Nodes in contact sit on the circle to round-off; none is inside it.
+    assert!(min_gap >= -1e-12, "a node {min_gap:e} inside the disk");
+    // A contact force never pulls (multipliers are exactly 0 off contact).
+    assert!(min_push >= 0.0, "a contact pulled: {min_push:e}");
+    // The pulled end is prescribed, not integrated.
+    assert_eq!(max_end_err, 0.0);
+}
