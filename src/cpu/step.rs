@@ -15,9 +15,12 @@
 //!   `mu_i >= 0` pushes node `i` out along the disk normal (contact force, units `rho a L`),
 //!   `lambda_i` is the tension of segment `i` (units `rho a L`).
 //! - Position stage (SHAKE): `x_{n+1} = x_n + h v_n + h^2/2 (g + M^-1 F(Lambda_p))` with the
-//!   constraint directions taken at `x_n`, solved for `Lambda_p` by exact Newton on the
-//!   banded system (its Jacobian uses the directions at the current iterate) and a
-//!   primal-dual active set for contact (node `i` active while `q_mu - m_i gap_i > 0`).
+//!   constraint directions taken at `x_n`, solved for `Lambda_p` by Newton on the banded
+//!   system (its Jacobian uses the directions at the current iterate; it is factorised once
+//!   per step and reused for chord steps while the active set holds, which converge as fast
+//!   here because the first correction is already small) and a primal-dual active set for
+//!   contact (node `i` active while `q_mu - m_i gap_i > 0`). Directions are `d/ds` and `x/R`:
+//!   unit up to the residual, which is round-off at convergence.
 //! - Velocity stage (RATTLE): `v_{n+1} = (x_{n+1} - x_n)/h + h/2 (g + M^-1 F(Lambda_v))`
 //!   with `G(x_{n+1}) v_{n+1}` matching the pulled end, contact again an active set.
 //! - Forces reported for time `t_n` are `(Lambda_v of step n-1 + Lambda_p of step n) / 2`:
@@ -78,7 +81,8 @@ pub struct Stepper {
     pub inv_mass: Vec<f64>,
     /// Initial position of the pulled end.
     pub x_end0: Vec2,
-    /// Size of the coordinates, for the round-off floor of the Newton tolerance.
+    /// Size of the coordinates at the last step (the largest `|x|`), for the round-off floor
+    /// of the Newton tolerance.
     pub x_scale: f64,
 
     /// Current time `tbar`.
@@ -129,7 +133,7 @@ fn unit(d: Vec2) -> Vec2 {
 
 impl Stepper {
     /// A run at rest in configuration `x` (node 0 the free end, the last node the pulled end),
-    /// segments of length `ds`, nodes with `|x| - R <= contact_tol` starting in contact.
+    /// segments of length `ds`; nodes on the circle (to round-off) start in contact.
     pub fn new(x: Vec<Vec2>, ds: f64, radius: f64, gravity: f64) -> Self {
         let n_nodes = x.len();
         assert!(n_nodes >= 3, "a chain needs at least two segments");
@@ -276,8 +280,10 @@ impl Stepper {
         } else {
             0.0
         };
+        let mut x2_max = self.x_end(t1).norm_squared();
         for i in 0..n {
             self.x_tilde[i] = self.x[i] + h * self.v[i] + 0.5 * h * h * gvec;
+            x2_max = x2_max.max(self.x_tilde[i].norm_squared());
             // Warm start from the previous steps' forces, extrapolated linearly in time, and
             // the previous active set; contact forces only where contact is active.
             let f = self.force_pos[i];
@@ -292,6 +298,7 @@ impl Stepper {
             self.mult[i] = m;
         }
         let x_end = self.x_end(t1);
+        self.x_scale = x2_max.sqrt().max(self.radius);
         let tol = NEWTON_EPS_FACTOR * f64::EPSILON * self.x_scale / self.ds;
         let (inv_ds, inv_r) = (1.0 / self.ds, 1.0 / self.radius);
         let mut residual = f64::INFINITY;
