@@ -75,6 +75,33 @@ fn print_summary(s: &RunSummary) {
         s.s_c_lo_theory,
         rel(s.s_c_lo_rel_err)
     );
+    let window =
+        |w: Option<[f64; 2]>| w.map_or("-".to_string(), |w| format!("[{:.6}, {:.6}]", w[0], w[1]));
+    println!(
+        "  snap          t* = {}, alpha = {} over {} (p = 8: t* = {}, alpha = {})",
+        opt(s.t_star),
+        opt(s.alpha),
+        window(s.alpha_window),
+        opt(s.t_star_p8),
+        opt(s.alpha_p8)
+    );
+    println!(
+        "                t_kpeak = {}, t_reversal = {}, beta = {}",
+        opt(s.t_kpeak),
+        opt(s.t_reversal),
+        opt(s.beta)
+    );
+    if !s.alpha_local.is_empty() {
+        let pairs: Vec<String> = s
+            .alpha_local
+            .iter()
+            .map(|[tau, a]| format!("{tau:.2e}:{a:.3}"))
+            .collect();
+        println!(
+            "                local exponent (t*-t : alpha) {}",
+            pairs.join(" ")
+        );
+    }
     println!(
         "  constraints   max |len - ds|/ds = {:.2e}, Newton <= {} iterations",
         s.max_length_residual, s.newton_iters_max

@@ -4,6 +4,7 @@
 use crate::cpu::solve::Vec2;
 use crate::cpu::step::{StepError, Stepper};
 use crate::events::liftoff::{LiftOffDetector, LiftOffRule};
+use crate::events::snap::SnapDetector;
 use crate::exact::Exact;
 use crate::geometry::initial_chain;
 use crate::scene::Scene;
@@ -136,6 +137,28 @@ pub struct RunSummary {
     pub max_tension: f64,
     /// `(E(t) - E(0) - W_in(t)) / W_in(t)` at the end (negative: dissipated at contact).
     pub energy_balance: Option<f64>,
+    /// Snapping time from the fit of `(d ln Kbar_6 / dt)^(-1)` ([`crate::events::snap`]).
+    pub t_star: Option<f64>,
+    /// Exponent of `Kbar_6 ~ (t* - t)^(-alpha)` from the same fit.
+    pub alpha: Option<f64>,
+    /// `[t_from, t_to]` of the fit window.
+    pub alpha_window: Option<[f64; 2]>,
+    /// `Kbar_6` at both ends of the fit window.
+    pub alpha_window_kbar: Option<[f64; 2]>,
+    /// `t_star` from `Kbar_8` (a check: must agree with `p = 6`).
+    pub t_star_p8: Option<f64>,
+    /// `alpha` from `Kbar_8`.
+    pub alpha_p8: Option<f64>,
+    /// Time of the first maximum of `Kbar_6` in the blow-up (fit-free).
+    pub t_kpeak: Option<f64>,
+    /// `Kbar_6` at that maximum.
+    pub kbar_peak: Option<f64>,
+    /// Time the curvature near the free end changed sign (the snap itself).
+    pub t_reversal: Option<f64>,
+    /// `[t* - t, -d ln Kbar_6 / d ln(t* - t)]` pairs on `t* - t = tau_0 2^-k`.
+    pub alpha_local: Vec<[f64; 2]>,
+    /// Exponent of `l ~ (t* - t)^beta` (length of the straight free-end part) over the window.
+    pub beta: Option<f64>,
 }
 
 /// Chooses the next step from the current tension and rotation rate.
@@ -198,6 +221,7 @@ pub fn run_scene_observed(
     let mut newton_iters_total = 0u64;
     let (mut t_min, mut t_max) = (f64::INFINITY, f64::NEG_INFINITY);
     let mut energy = EnergyLedger::new(&st);
+    let mut snap = SnapDetector::new(chain.ds, scene.segments_per_length as usize);
 
     while st.t < scene.t_end {
         let h = next_dt(&st, scene, tension_bound, dt_prev);
@@ -239,6 +263,9 @@ pub fn run_scene_observed(
         observer(&st);
         let t_obs = st.t_obs;
         lo.observe(t_obs, &st.x_obs, &st.contact_obs, &st.force_obs);
+        if lo.first_negative().is_some() {
+            snap.observe(t_obs, &st.x_obs);
+        }
         let (tmin, tmax) = st.tension_range_obs;
         if tmin < -COMPRESSION_RTOL * tmax.abs() {
             status = Status::Compressed;
@@ -262,6 +289,23 @@ pub fn run_scene_observed(
     }
     let wall_s = start.elapsed().as_secs_f64();
 
+    let snap = snap.finish();
+    if let (Some(fit), Some(window)) = (snap.fit_p6, snap.window) {
+        // The blow-up was seen and fitted. A run that failed afterwards (the whip after the
+        // snap compresses the chain, or the solve stalls at the peak) keeps that time.
+        let after = status_time.is_none_or(|t| t > window[1]);
+        if after && status != Status::UnderResolved {
+            status_reason = match status {
+                Status::Completed => format!("blow-up fitted, t* = {:.6}", fit.t_star),
+                _ => format!(
+                    "blow-up fitted, t* = {:.6}; then {} ({status_reason})",
+                    fit.t_star,
+                    status.as_str()
+                ),
+            };
+            status = Status::Snapped;
+        }
+    }
     let segments_per_radius = scene.pi2 / chain.ds;
     let min_spr = min_segments_per_radius(scene.t_lo_rtol);
     if status == Status::Completed && segments_per_radius < min_spr {
@@ -308,6 +352,17 @@ pub fn run_scene_observed(
         min_tension: if t_min.is_finite() { t_min } else { 0.0 },
         max_tension: if t_max.is_finite() { t_max } else { 0.0 },
         energy_balance: energy.balance(),
+        t_star: snap.fit_p6.map(|f| f.t_star),
+        alpha: snap.fit_p6.map(|f| f.alpha),
+        alpha_window: snap.window,
+        alpha_window_kbar: snap.window_kbar,
+        t_star_p8: snap.fit_p8.map(|f| f.t_star),
+        alpha_p8: snap.fit_p8.map(|f| f.alpha),
+        t_kpeak: snap.t_kpeak,
+        kbar_peak: snap.kbar_peak,
+        t_reversal: snap.t_reversal,
+        alpha_local: snap.alpha_local,
+        beta: snap.beta,
     }
 }
 

@@ -25,8 +25,8 @@ use toml::Spanned;
 /// scene to `tbar = 1.75`, 200 to 1600 segments per L) 0.5 and 0.6 ran through, 0.7 stalled
 /// after lift-off from 800 segments per L on; 0.5 leaves margin for the tension growth.
 pub const DEFAULT_CFL: f64 = 0.5;
-/// Default end time (units of `sqrt(L/a)`).
-pub const DEFAULT_T_END: f64 = 1.2;
+/// Default end time (units of `sqrt(L/a)`): past the snap of the reference scenes.
+pub const DEFAULT_T_END: f64 = 2.0;
 /// Default resolution (segments per `L`).
 pub const DEFAULT_SEGMENTS_PER_LENGTH: u32 = 200;
 /// Most nodes one run may have (memory and step cost bound: about 1 KB per node).

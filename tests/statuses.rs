@@ -29,7 +29,17 @@ fn assert_finite(s: &RunSummary) {
                     "s_c_lo",
                     "s_c_lo_rel_err",
                     "t_lo_window",
-                    "energy_balance"
+                    "energy_balance",
+                    "t_star",
+                    "alpha",
+                    "alpha_window",
+                    "alpha_window_kbar",
+                    "t_star_p8",
+                    "alpha_p8",
+                    "t_kpeak",
+                    "kbar_peak",
+                    "t_reversal",
+                    "beta"
                 ]
                 .contains(&k.as_str()),
                 "{k} is null"

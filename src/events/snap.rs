@@ -1,0 +1,469 @@
+//! Snapping diagnostics after lift-off (MODEL.md, "After lift-off: what to measure").
+//!
+//! Every observation after lift-off records, over the material free side `sbar in [0, 1]`:
+//! the curvature norms `Kbar_p = (int kappabar^p dsbar)^(1/(p-1))` for `p = 6` and `p = 8`,
+//! the largest turning angle between two segments (`kappa ds`, how well the peak is
+//! resolved), the curvature-weighted position `<sbar>`, the length `l` of the straight part
+//! containing the free end, and the signed turning near the free end. At the end of the run
+//! [`SnapDetector::finish`] measures:
+//!
+//! - **Fit window.** It ends at the first sample whose largest turning angle reaches
+//!   [`THETA_RESOLVED`] (beyond it the peak is carried by too few segments: the unresolved
+//!   last steps) and starts where `Kbar` was [`WINDOW_K_RATIO`] times smaller, walking back.
+//!   Under refinement the same angle is reached at larger `Kbar`, so the window moves towards
+//!   `t*` as the mesh resolves more of the approach.
+//! - **`t*` and `alpha`.** `y = (d ln Kbar / dt)^(-1)` (centred differences between the
+//!   neighbouring samples) is fitted by least squares with `y = (t* - t) / alpha` over the
+//!   window: `t*` is its zero, `alpha` minus the reciprocal of its slope. For `p = 6` (the
+//!   reported values) and `p = 8` (reported beside them as a check).
+//! - **`t_kpeak`**: the time of the largest `Kbar_6` over the first excursion of `Kbar_6`
+//!   above its window-end value (the blow-up), refined by a parabola through the three samples
+//!   around the maximum. A fit-free estimate of `t*`.
+//! - **Local exponent** `-d ln Kbar / d ln(t* - t) = (t* - t) d ln Kbar / dt` at
+//!   `t* - t = tau_0 2^-k`, from the lift-off to the window end (`alpha_local` pairs).
+//! - **`beta`**: `l ~ (t* - t)^beta` fitted on `ln l` against `ln(t* - t)` over the window.
+//!   `l` is found walking back from the curvature peak towards the free end to the first node
+//!   whose turning angle is below [`STRAIGHT_FRACTION`] of the peak's (MODEL.md: a walk from
+//!   the free end is fooled by the zig-zag of the straight part).
+//! - **`t_reversal`**: the first time after the window end when the signed turning over the
+//!   free end's [`TIP_LENGTH`] has the opposite sign to the one it had while the peak entered
+//!   that tip region (the snap itself).
+
+use crate::cpu::solve::Vec2;
+use serde::Serialize;
+
+/// Largest turning angle between two segments (radians) at which the curvature peak still
+/// counts as resolved: the fit window ends where the peak first turns this much per segment.
+pub const THETA_RESOLVED: f64 = 0.2;
+/// The fit window spans this factor in `Kbar` below its end.
+pub const WINDOW_K_RATIO: f64 = 4.0;
+/// Turning angle, relative to the peak's, below which a segment counts as straight.
+pub const STRAIGHT_FRACTION: f64 = 0.1;
+/// Material length (units of `L`) of the tip region whose signed turning defines the reversal.
+pub const TIP_LENGTH: f64 = 0.02;
+/// Half-width of the smoothing of `d ln Kbar / dt` (first pass), relative to the fit
+/// window's length.
+pub const DERIVATIVE_SPAN: f64 = 1.0 / 16.0;
+/// Half-width of the smoothing of `d ln Kbar / dt` (second pass), relative to `t* - t`.
+pub const DERIVATIVE_SPAN_TO_TSTAR: f64 = 0.2;
+
+/// One post-lift-off observation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Sample {
+    t: f64,
+    k6: f64,
+    k8: f64,
+    theta_max: f64,
+    i_peak: usize,
+    s_mean: f64,
+    l_straight: f64,
+    tip_turn: f64,
+}
+
+/// A linear fit of `y = (t* - t) / alpha` over a window.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct BlowUpFit {
+    /// Zero of the fitted line (units of `sqrt(L/a)`).
+    pub t_star: f64,
+    /// Exponent of `Kbar ~ (t* - t)^(-alpha)`.
+    pub alpha: f64,
+}
+
+/// What the snapping diagnostics measured (all `None` when no blow-up was resolved).
+#[derive(Debug, Clone, PartialEq, Default, Serialize)]
+pub struct SnapReport {
+    /// Fit with `p = 6`.
+    pub fit_p6: Option<BlowUpFit>,
+    /// Fit with `p = 8`.
+    pub fit_p8: Option<BlowUpFit>,
+    /// `[t_from, t_to]` of the fit window.
+    pub window: Option<[f64; 2]>,
+    /// `Kbar_6` at both ends of the window.
+    pub window_kbar: Option<[f64; 2]>,
+    /// Time of the first maximum of `Kbar_6` in the blow-up.
+    pub t_kpeak: Option<f64>,
+    /// `Kbar_6` there.
+    pub kbar_peak: Option<f64>,
+    /// Time the curvature near the free end changed sign.
+    pub t_reversal: Option<f64>,
+    /// `[t* - t, -d ln Kbar / d ln(t* - t)]` pairs.
+    pub alpha_local: Vec<[f64; 2]>,
+    /// Exponent of `l ~ (t* - t)^beta` over the window.
+    pub beta: Option<f64>,
+}
+
+/// Records the post-lift-off curvature history of one run; see the module docs.
+#[derive(Debug, Clone)]
+pub struct SnapDetector {
+    ds: f64,
+    n_free: usize,
+    tip_nodes: usize,
+    samples: Vec<Sample>,
+    /// Scratch: `|theta_i|` of the last measured configuration, node `i` at `i - 1`.
+    theta_abs: Vec<f64>,
+}
+
+/// Signed turning angle between the segments `a` and `b` (radians, counter-clockwise > 0).
+#[inline]
+pub fn turning_angle(a: Vec2, b: Vec2) -> f64 {
+    (a.x * b.y - a.y * b.x).atan2(a.dot(&b))
+}
+
+impl SnapDetector {
+    /// A detector for a chain of segment `ds` whose free side holds `segments_per_length`
+    /// segments.
+    pub fn new(ds: f64, segments_per_length: usize) -> Self {
+        Self {
+            ds,
+            n_free: segments_per_length,
+            tip_nodes: ((TIP_LENGTH / ds).round() as usize).max(2),
+            samples: Vec::new(),
+            theta_abs: vec![0.0; segments_per_length],
+        }
+    }
+
+    /// Number of samples recorded.
+    pub fn len(&self) -> usize {
+        self.samples.len()
+    }
+
+    /// Whether nothing was recorded.
+    pub fn is_empty(&self) -> bool {
+        self.samples.is_empty()
+    }
+
+    /// Curvature norms of one configuration: `(Kbar_6, Kbar_8)` over `sbar in [0, 1]`.
+    pub fn kbar(&mut self, x: &[Vec2]) -> (f64, f64) {
+        let s = self.measure(x);
+        (s.k6, s.k8)
+    }
+
+    /// The largest turning angle between two segments on the free side.
+    pub fn theta_max(&mut self, x: &[Vec2]) -> f64 {
+        self.measure(x).theta_max
+    }
+
+    /// Records the configuration `x` at time `t` (after lift-off).
+    pub fn observe(&mut self, t: f64, x: &[Vec2]) {
+        let mut s = self.measure(x);
+        s.t = t;
+        self.samples.push(s);
+    }
+
+    fn measure(&mut self, x: &[Vec2]) -> Sample {
+        let n = self.n_free.min(x.len() - 2);
+        let ds = self.ds;
+        // Node i in 1..=n joins segments i-1 and i; curvature kappa_i = theta_i / ds,
+        // trapezoid weights over [0, 1] (node 0, the free end, carries no curvature).
+        let (mut sum6, mut sum8, mut sum_s) = (0.0, 0.0, 0.0);
+        let (mut theta_max, mut i_peak) = (0.0f64, 1usize);
+        let mut tip_turn = 0.0;
+        let mut prev = x[1] - x[0];
+        self.theta_abs.resize(n, 0.0);
+        for i in 1..=n {
+            let next = x[i + 1] - x[i];
+            let th = turning_angle(prev, next);
+            prev = next;
+            let w = if i == n { 0.5 * ds } else { ds };
+            let k2 = (th / ds) * (th / ds);
+            let k6 = k2 * k2 * k2;
+            sum6 += w * k6;
+            sum8 += w * k6 * k2;
+            sum_s += w * k6 * (i as f64 * ds);
+            if th.abs() > theta_max {
+                theta_max = th.abs();
+                i_peak = i;
+            }
+            if i <= self.tip_nodes {
+                tip_turn += th;
+            }
+            self.theta_abs[i - 1] = th.abs();
+        }
+        // Straight part: walk back from the peak to the first node turning less than the
+        // fraction of the peak's angle.
+        let mut j = i_peak;
+        while j > 1 && self.theta_abs[j - 1] >= STRAIGHT_FRACTION * theta_max {
+            j -= 1;
+        }
+        Sample {
+            t: 0.0,
+            k6: sum6.powf(1.0 / 5.0),
+            k8: sum8.powf(1.0 / 7.0),
+            theta_max,
+            i_peak,
+            s_mean: if sum6 > 0.0 { sum_s / sum6 } else { 0.0 },
+            l_straight: j as f64 * ds,
+            tip_turn,
+        }
+    }
+
+    /// Fits and events from the recorded history; see the module docs.
+    pub fn finish(&self) -> SnapReport {
+        let s = &self.samples;
+        let mut out = SnapReport::default();
+        let Some(i_end) = s.iter().position(|x| x.theta_max >= THETA_RESOLVED) else {
+            return out;
+        };
+        if i_end < 3 {
+            return out;
+        }
+        let k_end = s[i_end].k6;
+        let mut i_start = i_end;
+        while i_start > 1 && s[i_start - 1].k6 >= k_end / WINDOW_K_RATIO {
+            i_start -= 1;
+        }
+        if i_end - i_start < 4 {
+            return out;
+        }
+        out.window = Some([s[i_start].t, s[i_end].t]);
+        out.window_kbar = Some([s[i_start].k6, k_end]);
+        out.fit_p6 = fit_blow_up(s, i_start, i_end, |x| x.k6);
+        out.fit_p8 = fit_blow_up(s, i_start, i_end, |x| x.k8);
+
+        // First maximum of the blow-up excursion above the window-end value.
+        let mut i_max = i_end;
+        let mut i = i_end;
+        while i < s.len() && s[i].k6 >= k_end {
+            if s[i].k6 > s[i_max].k6 {
+                i_max = i;
+            }
+            i += 1;
+        }
+        if i_max > 0 && i_max + 1 < s.len() && i < s.len() {
+            let (t, k) = parabola_vertex(
+                [s[i_max - 1].t, s[i_max].t, s[i_max + 1].t],
+                [s[i_max - 1].k6, s[i_max].k6, s[i_max + 1].k6],
+            );
+            out.t_kpeak = Some(t);
+            out.kbar_peak = Some(k);
+        }
+
+        // Reversal: sign of the tip's turning once the peak is inside the tip region.
+        if let Some(i_tip) = (i_end..s.len()).find(|&i| s[i].i_peak <= self.tip_nodes) {
+            let sign = s[i_tip].tip_turn.signum();
+            if let Some(i_rev) = (i_tip..s.len()).find(|&i| s[i].tip_turn * sign < 0.0) {
+                out.t_reversal = Some(s[i_rev].t);
+            }
+        }
+
+        if let Some(fit) = out.fit_p6 {
+            out.alpha_local = local_exponents(s, i_end, fit.t_star);
+            out.beta = fit_power(s, i_start, i_end, fit.t_star, |x| x.l_straight);
+        }
+        out
+    }
+}
+
+/// `d ln K / dt` at sample `i`: slope at `t_i` of the least-squares cubic through `ln K` over
+/// the samples within `half_width` of `t_i` (at least two on each side). The curvature of the
+/// free side carries step-scale noise from the arrivals of nodes at C before lift-off, which
+/// a two-sample difference amplifies by `1/dt`; a cubic leaves the slope of a smooth `ln K`
+/// with a relative error of order `(half_width / (t* - t))^4 / 10` for a power law.
+fn dlnk_dt(s: &[Sample], i: usize, half_width: f64, k: impl Fn(&Sample) -> f64) -> f64 {
+    let t = s[i].t;
+    let mut lo = i.saturating_sub(2);
+    while lo > 0 && t - s[lo - 1].t <= half_width {
+        lo -= 1;
+    }
+    let mut hi = (i + 2).min(s.len() - 1);
+    while hi + 1 < s.len() && s[hi + 1].t - t <= half_width {
+        hi += 1;
+    }
+    let pts: Vec<(f64, f64)> = (lo..=hi).map(|j| (s[j].t - t, k(&s[j]).ln())).collect();
+    cubic_slope_at_zero(&pts)
+}
+
+/// Slope at `x = 0` of the least-squares cubic through `pts` (`NaN` if under-determined).
+fn cubic_slope_at_zero(pts: &[(f64, f64)]) -> f64 {
+    if pts.len() < 4 {
+        return f64::NAN;
+    }
+    // Scale x for conditioning.
+    let scale = pts.iter().fold(0.0f64, |m, p| m.max(p.0.abs()));
+    let mut ata = nalgebra::Matrix4::<f64>::zeros();
+    let mut atb = nalgebra::Vector4::<f64>::zeros();
+    for &(x, y) in pts {
+        let u = x / scale;
+        let row = nalgebra::Vector4::new(1.0, u, u * u, u * u * u);
+        ata += row * row.transpose();
+        atb += row * y;
+    }
+    ata.lu().solve(&atb).map_or(f64::NAN, |c| c[1] / scale)
+}
+
+/// Least-squares fit of `(d ln K/dt)^-1 = a + b t` over samples `i_start..=i_end`. A first
+/// pass smooths the derivative over [`DERIVATIVE_SPAN`] of the window; the second over
+/// [`DERIVATIVE_SPAN_TO_TSTAR`] of each sample's distance to the first pass's `t*`, so that
+/// the smoothing shrinks with `t* - t` as the power law steepens.
+fn fit_blow_up(
+    s: &[Sample],
+    i_start: usize,
+    i_end: usize,
+    k: impl Fn(&Sample) -> f64 + Copy,
+) -> Option<BlowUpFit> {
+    let width = s[i_end].t - s[i_start].t;
+    let pass = |half_width: &dyn Fn(f64) -> f64| -> Option<BlowUpFit> {
+        let pts: Vec<(f64, f64)> = (i_start..=i_end)
+            .map(|i| (s[i].t, 1.0 / dlnk_dt(s, i, half_width(s[i].t), k)))
+            .filter(|p| p.1.is_finite())
+            .collect();
+        let (a, b) = line_fit(&pts)?;
+        (b < 0.0).then(|| BlowUpFit {
+            t_star: -a / b,
+            alpha: -1.0 / b,
+        })
+    };
+    let first = pass(&|_| DERIVATIVE_SPAN * width)?;
+    if first.t_star <= s[i_end].t {
+        return Some(first);
+    }
+    pass(&|t| DERIVATIVE_SPAN_TO_TSTAR * (first.t_star - t))
+}
+
+/// Least-squares line `y = a + b x` through points (centred for conditioning).
+pub fn line_fit(pts: &[(f64, f64)]) -> Option<(f64, f64)> {
+    if pts.len() < 2 {
+        return None;
+    }
+    let n = pts.len() as f64;
+    let xm = pts.iter().map(|p| p.0).sum::<f64>() / n;
+    let ym = pts.iter().map(|p| p.1).sum::<f64>() / n;
+    let (mut sxx, mut sxy) = (0.0, 0.0);
+    for &(x, y) in pts {
+        sxx += (x - xm) * (x - xm);
+        sxy += (x - xm) * (y - ym);
+    }
+    if sxx.is_nan() || sxx <= 0.0 || !sxy.is_finite() {
+        return None;
+    }
+    let b = sxy / sxx;
+    Some((ym - b * xm, b))
+}
+
+/// Vertex of the parabola through three points.
+fn parabola_vertex(t: [f64; 3], k: [f64; 3]) -> (f64, f64) {
+    let (d1, d2) = (t[1] - t[0], t[2] - t[1]);
+    let (s1, s2) = ((k[1] - k[0]) / d1, (k[2] - k[1]) / d2);
+    let c = (s2 - s1) / (t[2] - t[0]);
+    if c >= 0.0 {
+        return (t[1], k[1]);
+    }
+    // k = k1 + s (t - t1) + c (t - t1)(t - t_other); with the slope at t1.
+    let slope1 = s1 + c * d1;
+    let dt = (-slope1 / (2.0 * c)).clamp(-d1, d2);
+    (t[1] + dt, k[1] + slope1 * dt + c * dt * dt)
+}
+
+/// Local exponents at `t* - t = tau_0 2^-k` for the recorded history up to `i_end`.
+fn local_exponents(s: &[Sample], i_end: usize, t_star: f64) -> Vec<[f64; 2]> {
+    let mut out = Vec::new();
+    if i_end < 2 || s[1].t >= t_star {
+        return out;
+    }
+    let tau_min = t_star - s[i_end].t;
+    let mut tau = t_star - s[1].t;
+    // Start on a power of two for a grid shared between runs.
+    tau = 2f64.powf(tau.log2().floor());
+    while tau >= tau_min && tau > 0.0 {
+        let t = t_star - tau;
+        let i = s
+            .partition_point(|x| x.t < t)
+            .clamp(1, i_end.min(s.len() - 2));
+        let hw = DERIVATIVE_SPAN_TO_TSTAR * tau;
+        out.push([tau, dlnk_dt(s, i, hw, |x| x.k6) * (t_star - s[i].t)]);
+        tau *= 0.5;
+    }
+    out
+}
+
+/// Exponent of `q ~ (t* - t)^beta` over samples `i_start..=i_end`.
+fn fit_power(
+    s: &[Sample],
+    i_start: usize,
+    i_end: usize,
+    t_star: f64,
+    q: impl Fn(&Sample) -> f64,
+) -> Option<f64> {
+    let pts: Vec<(f64, f64)> = (i_start..=i_end)
+        .filter(|&i| s[i].t < t_star && q(&s[i]) > 0.0)
+        .map(|i| ((t_star - s[i].t).ln(), q(&s[i]).ln()))
+        .collect();
+    line_fit(&pts).map(|(_, b)| b)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A synthetic history `Kbar_p = c_p (t* - t)^(-alpha)`, `l = (t* - t)^beta`, with the
+    /// largest turning angle reaching THETA_RESOLVED at `t* - tau_end`.
+    fn synthetic(t_star: f64, alpha: f64, beta: f64, tau_end: f64, dt: f64) -> SnapDetector {
+        let mut d = SnapDetector::new(1e-3, 1000);
+        let mut t = 0.0;
+        let k_end = tau_end.powf(-alpha);
+        while t < t_star - 0.5 * tau_end {
+            let tau = t_star - t;
+            let k = tau.powf(-alpha);
+            d.samples.push(Sample {
+                t,
+                k6: 3.0 * k,
+                k8: 5.0 * k,
+                theta_max: THETA_RESOLVED * k / k_end,
+                i_peak: 500,
+                s_mean: 0.5,
+                l_straight: tau.powf(beta),
+                tip_turn: 0.0,
+            });
+            t += dt;
+        }
+        d
+    }
+
+    /// The smoothed derivative's relative error for a power law is about
+    /// `(DERIVATIVE_SPAN_TO_TSTAR)^4 / 10 = 1.6e-4`, the same at every sample: it scales the
+    /// fitted line, which moves `alpha` by as much and leaves its zero `t*` where it is.
+    const SMOOTHING_BIAS: f64 = 2e-4;
+
+    #[test]
+    fn the_fit_recovers_a_power_law() {
+        for (t_star, alpha, beta) in [(1.4, 0.75, 0.5), (2.0, 1.2, 1.0)] {
+            let d = synthetic(t_star, alpha, beta, 0.01, 1e-4);
+            let r = d.finish();
+            for fit in [r.fit_p6.unwrap(), r.fit_p8.unwrap()] {
+                assert!((fit.t_star - t_star).abs() < 1e-6 * t_star, "{fit:?}");
+                assert!((fit.alpha / alpha - 1.0).abs() < SMOOTHING_BIAS, "{fit:?}");
+            }
+            // The window ends at the first sample past t* - 0.01 and starts WINDOW_K_RATIO
+            // lower in Kbar, to within the sampling step.
+            let w = r.window.unwrap();
+            let tau_end = t_star - w[1];
+            assert!(tau_end <= 0.01 && tau_end > 0.01 - 2e-4, "{w:?}");
+            let tau_start = tau_end * WINDOW_K_RATIO.powf(1.0 / alpha);
+            assert!(
+                (t_star - w[0] - tau_start).abs() < 2e-4,
+                "{w:?} vs {tau_start}"
+            );
+            assert!((r.beta.unwrap() - beta).abs() < 1e-3, "{:?}", r.beta);
+            for [tau, a] in &r.alpha_local {
+                assert!((a / alpha - 1.0).abs() < SMOOTHING_BIAS, "tau {tau}: {a}");
+            }
+            assert!(!r.alpha_local.is_empty());
+        }
+    }
+
+    #[test]
+    fn no_resolved_blow_up_means_no_fit() {
+        let mut d = synthetic(1.4, 0.75, 0.5, 0.01, 1e-4);
+        for s in d.samples.iter_mut() {
+            s.theta_max = 0.5 * THETA_RESOLVED;
+        }
+        assert_eq!(d.finish(), SnapReport::default());
+    }
+
+    #[test]
+    fn line_fit_is_exact_on_a_line() {
+        let pts: Vec<(f64, f64)> = (0..10).map(|i| (i as f64, 2.0 - 0.5 * i as f64)).collect();
+        let (a, b) = line_fit(&pts).unwrap();
+        assert!((a - 2.0).abs() < 1e-14 && (b + 0.5).abs() < 1e-15);
+    }
+}
