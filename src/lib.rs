@@ -16,4 +16,5 @@ pub mod exact;
 pub mod geometry;
 pub mod run;
 pub mod scene;
+pub mod store;
 pub mod verify;

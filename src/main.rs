@@ -1,7 +1,7 @@
 //! The `atwood` command line: parse, call the library, print. No numerics here.
 
 use anyhow::{Context, Result};
-use atwood::run::{RunSummary, run_scene};
+use atwood::run::{RunSummary, run_scene_recorded};
 use atwood::scene::Scene;
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -29,6 +29,12 @@ enum Command {
         /// Print one JSON object instead of the readable summary.
         #[arg(long)]
         json: bool,
+        /// Write the summary and the series the scene asks for to this HDF5 file.
+        #[arg(long, value_name = "FILE.h5")]
+        out: Option<PathBuf>,
+        /// Overwrite an existing --out file.
+        #[arg(long)]
+        force: bool,
     },
     /// Measure CPU node-steps per second for one run (single thread).
     Bench {
@@ -115,9 +121,31 @@ fn print_summary(s: &RunSummary) {
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
-        Command::Run { scene, set, json } => {
-            let scene = Scene::load(&scene, &set)?;
-            let summary = run_scene(&scene);
+        Command::Run {
+            scene: path,
+            set,
+            json,
+            out,
+            force,
+        } => {
+            let scene = Scene::load(&path, &set)?;
+            if let Some(out) = &out
+                && out.exists()
+                && !force
+            {
+                anyhow::bail!("{}: exists; pass --force to overwrite it", out.display());
+            }
+            let (summary, recorded) = run_scene_recorded(&scene);
+            if let Some(out) = &out {
+                // The scene as run: the file, then the overrides.
+                let mut text = std::fs::read_to_string(&path)
+                    .with_context(|| format!("{}: cannot read", path.display()))?;
+                for o in &set {
+                    text.push_str(&format!("\n# --set {o}"));
+                }
+                let bytes = atwood::store::run_file(&summary, recorded.as_ref(), &text)?;
+                atwood::store::write_atomic(out, &bytes)?;
+            }
             if json {
                 println!(
                     "{}",

@@ -4,6 +4,7 @@
 use crate::cpu::solve::Vec2;
 use crate::cpu::step::{StepError, Stepper};
 use crate::events::liftoff::{LiftOffDetector, LiftOffRule};
+use crate::events::series::{Recorded, SeriesRecorder};
 use crate::events::snap::SnapDetector;
 use crate::exact::Exact;
 use crate::geometry::initial_chain;
@@ -197,6 +198,21 @@ pub fn run_scene_observed(
     rule: LiftOffRule,
     observer: &mut dyn FnMut(&Stepper),
 ) -> RunSummary {
+    run_scene_full(scene, rule, observer).0
+}
+
+/// Runs one scene on the CPU, with the series its `[output]` asks for (`None` when it asks
+/// for none).
+pub fn run_scene_recorded(scene: &Scene) -> (RunSummary, Option<Recorded>) {
+    run_scene_full(scene, LiftOffRule::default(), &mut |_| {})
+}
+
+/// [`run_scene_observed`] that also returns the recorded series.
+pub fn run_scene_full(
+    scene: &Scene,
+    rule: LiftOffRule,
+    observer: &mut dyn FnMut(&Stepper),
+) -> (RunSummary, Option<Recorded>) {
     let start = Instant::now();
     let exact = Exact {
         pi2: scene.pi2,
@@ -222,6 +238,7 @@ pub fn run_scene_observed(
     let (mut t_min, mut t_max) = (f64::INFINITY, f64::NEG_INFINITY);
     let mut energy = EnergyLedger::new(&st);
     let mut snap = SnapDetector::new(chain.ds, scene.segments_per_length as usize);
+    let mut recorder = SeriesRecorder::new(scene.output);
 
     while st.t < scene.t_end {
         let h = next_dt(&st, scene, tension_bound, dt_prev);
@@ -263,8 +280,14 @@ pub fn run_scene_observed(
         observer(&st);
         let t_obs = st.t_obs;
         lo.observe(t_obs, &st.x_obs, &st.contact_obs, &st.force_obs);
-        if lo.first_negative().is_some() {
-            snap.observe(t_obs, &st.x_obs);
+        let lifted = lo.first_negative().is_some();
+        let need_curvature = lifted || recorder.as_ref().is_some_and(|r| r.needs_curvature());
+        let curv = need_curvature.then(|| snap.measure(&st.x_obs));
+        if let (true, Some(c)) = (lifted, curv) {
+            snap.record(t_obs, c);
+        }
+        if let Some(r) = recorder.as_mut() {
+            r.observe(&st, curv.as_ref(), &snap, lifted);
         }
         let (tmin, tmax) = st.tension_range_obs;
         if tmin < -COMPRESSION_RTOL * tmax.abs() {
@@ -323,7 +346,7 @@ pub fn run_scene_observed(
     let liftoff = lo.result().filter(|l| l.t_lo <= valid_until);
     let t_lo_theory = exact.t_lo();
     let s_c_lo_theory = exact.s_c_lo();
-    RunSummary {
+    let summary = RunSummary {
         pi2: scene.pi2,
         pi3: scene.pi3,
         pulled_length: chain.pulled_length,
@@ -363,7 +386,8 @@ pub fn run_scene_observed(
         t_reversal: snap.t_reversal,
         alpha_local: snap.alpha_local,
         beta: snap.beta,
-    }
+    };
+    (summary, recorder.map(SeriesRecorder::finish))
 }
 
 /// Energy of the dynamic nodes against the work done by the pulled end.

@@ -51,6 +51,104 @@ pub struct Scene {
     /// segments across its radius for it ends `under_resolved`
     /// ([`crate::run::min_segments_per_radius`]).
     pub t_lo_rtol: f64,
+    /// What the run records beyond its summary (`[output]`).
+    pub output: Output,
+}
+
+/// A time series (or profile set) a scene may ask for in `[output] series = [...]`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Series {
+    /// `Kbar_6(t)`, the curvature norm.
+    Kbar,
+    /// `<sbar>(t)`, the curvature-weighted position of the peak.
+    SMean,
+    /// Speed of the straight free-side part (region I).
+    VHang,
+    /// Speed of the free end.
+    VFreeEnd,
+    /// Length of chain off the pulley between C and C*.
+    DeltaS,
+    /// Angle between C and C* at the centre.
+    ThetaStar,
+    /// Excess length `Delta s - R theta*`.
+    DeltaL,
+    /// Largest tension.
+    TensionMax,
+    /// Node positions at every `shape_interval`.
+    Shape,
+    /// `kappabar / Kbar` against `stilde = (sbar - <sbar>) Kbar` near `t*`.
+    Collapse,
+}
+
+impl Series {
+    /// Every series, in the order of the docs.
+    pub const ALL: [Series; 10] = [
+        Series::Kbar,
+        Series::SMean,
+        Series::VHang,
+        Series::VFreeEnd,
+        Series::DeltaS,
+        Series::ThetaStar,
+        Series::DeltaL,
+        Series::TensionMax,
+        Series::Shape,
+        Series::Collapse,
+    ];
+
+    /// The name used in scene files and HDF5.
+    pub fn name(self) -> &'static str {
+        match self {
+            Series::Kbar => "kbar",
+            Series::SMean => "s_mean",
+            Series::VHang => "v_hang",
+            Series::VFreeEnd => "v_free_end",
+            Series::DeltaS => "delta_s",
+            Series::ThetaStar => "theta_star",
+            Series::DeltaL => "delta_l",
+            Series::TensionMax => "tension_max",
+            Series::Shape => "shape",
+            Series::Collapse => "collapse",
+        }
+    }
+}
+
+/// What a run records beyond its summary. A scene that asks for nothing pays nothing.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+pub struct Output {
+    /// Bit `k` set: `Series::ALL[k]` requested.
+    series: u16,
+    /// Time between two samples of the time series (units of `sqrt(L/a)`); 0: every step.
+    pub interval: f64,
+    /// Time between two shape snapshots (units of `sqrt(L/a)`).
+    pub shape_interval: f64,
+}
+
+/// Default time between shape snapshots.
+pub const DEFAULT_SHAPE_INTERVAL: f64 = 0.05;
+
+impl Output {
+    /// Whether `s` was requested.
+    pub fn wants(&self, s: Series) -> bool {
+        let k = Series::ALL.iter().position(|&x| x == s).expect("listed");
+        self.series & (1 << k) != 0
+    }
+
+    /// Whether any series was requested.
+    pub fn any(&self) -> bool {
+        self.series != 0
+    }
+
+    /// Requests `s`.
+    pub fn request(&mut self, s: Series) {
+        let k = Series::ALL.iter().position(|&x| x == s).expect("listed");
+        self.series |= 1 << k;
+    }
+
+    /// The requested series, in the order of [`Series::ALL`].
+    pub fn requested(&self) -> Vec<Series> {
+        Series::ALL.into_iter().filter(|&s| self.wants(s)).collect()
+    }
 }
 
 /// Where a value came from.
@@ -104,6 +202,16 @@ pub enum SceneError {
         /// The argument.
         text: String,
     },
+    /// A series name that does not exist.
+    #[error("{origin}: output.series has no series {name:?}: allowed {allowed}")]
+    UnknownSeries {
+        /// File and line, or flag.
+        origin: Origin,
+        /// The name given.
+        name: String,
+        /// The names allowed.
+        allowed: String,
+    },
     /// A value outside its allowed range.
     #[error("{origin}: {key} = {value} is out of range: allowed {allowed}")]
     OutOfRange {
@@ -123,6 +231,15 @@ pub enum SceneError {
 struct RawScene {
     chain: Option<RawChain>,
     numerics: Option<RawNumerics>,
+    output: Option<RawOutput>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawOutput {
+    series: Option<Vec<Spanned<String>>>,
+    interval: Option<Spanned<f64>>,
+    shape_interval: Option<Spanned<f64>>,
 }
 
 #[derive(Debug, Default, Deserialize)]
@@ -188,6 +305,9 @@ struct SceneKeys {
     cfl: Option<Sourced<f64>>,
     t_end: Option<Sourced<f64>>,
     t_lo_rtol: Option<Sourced<f64>>,
+    series: Option<Vec<Sourced<String>>>,
+    interval: Option<Sourced<f64>>,
+    shape_interval: Option<Sourced<f64>>,
 }
 
 impl SceneKeys {
@@ -210,6 +330,19 @@ impl SceneKeys {
         put(&mut self.cfl, num.cfl, src);
         put(&mut self.t_end, num.t_end, src);
         put(&mut self.t_lo_rtol, num.t_lo_rtol, src);
+        let out = raw.output.unwrap_or_default();
+        if let Some(list) = out.series {
+            self.series = Some(
+                list.into_iter()
+                    .map(|v| Sourced {
+                        origin: src.origin(v.span().start),
+                        value: v.into_inner(),
+                    })
+                    .collect(),
+            );
+        }
+        put(&mut self.interval, out.interval, src);
+        put(&mut self.shape_interval, out.shape_interval, src);
     }
 }
 
@@ -275,6 +408,8 @@ const CFL_RANGE: Range = Range::above(0.0, 4.0);
 const T_LO_RTOL_RANGE: Range = Range::within(1e-6, 0.5);
 /// Default requested accuracy of `t_lo`.
 pub const DEFAULT_T_LO_RTOL: f64 = 1e-2;
+/// Allowed range of `output.interval` and `output.shape_interval`.
+const INTERVAL_RANGE: Range = Range::within(0.0, 100.0);
 /// Allowed range of `numerics.t_end`.
 const T_END_RANGE: Range = Range::above(0.0, 100.0);
 
@@ -318,6 +453,11 @@ impl Scene {
             cfl: DEFAULT_CFL,
             t_end: DEFAULT_T_END,
             t_lo_rtol: DEFAULT_T_LO_RTOL,
+            output: Output {
+                series: 0,
+                interval: 0.0,
+                shape_interval: DEFAULT_SHAPE_INTERVAL,
+            },
         }
     }
 
@@ -383,6 +523,28 @@ impl Scene {
             T_LO_RTOL_RANGE,
             Some(DEFAULT_T_LO_RTOL),
         )?;
+        let mut output = Output {
+            series: 0,
+            interval: checked(keys.interval, "output.interval", INTERVAL_RANGE, Some(0.0))?.0,
+            shape_interval: checked(
+                keys.shape_interval,
+                "output.shape_interval",
+                INTERVAL_RANGE,
+                Some(DEFAULT_SHAPE_INTERVAL),
+            )?
+            .0,
+        };
+        for name in keys.series.unwrap_or_default() {
+            let series = Series::ALL
+                .into_iter()
+                .find(|s| s.name() == name.value)
+                .ok_or_else(|| SceneError::UnknownSeries {
+                    origin: name.origin.clone(),
+                    name: name.value.clone(),
+                    allowed: Series::ALL.map(|s| s.name()).join(", "),
+                })?;
+            output.request(series);
+        }
         // Resolution must put at least two segments on the pulled side and a chord on the
         // pulley, and keep the run within memory.
         let n = segments_per_length as f64;
@@ -428,6 +590,7 @@ impl Scene {
             cfl,
             t_end,
             t_lo_rtol,
+            output,
         })
     }
 }
@@ -490,6 +653,32 @@ mod tests {
         assert!(e.starts_with("--set chain.radius=2: unknown field"), "{e}");
         let e = parse("[chain]\npi2 = 0.5\n", &["pi2=2"]).unwrap_err();
         assert!(matches!(e, SceneError::BadOverride { .. }));
+    }
+
+    #[test]
+    fn output_series_are_named_and_checked() {
+        let s = parse(
+            "[chain]\npi2 = 0.5\n[output]\nseries = [\"kbar\", \"delta_l\"]\ninterval = 0.01\n",
+            &[],
+        )
+        .unwrap();
+        assert!(s.output.wants(Series::Kbar) && s.output.wants(Series::DeltaL));
+        assert!(!s.output.wants(Series::Shape));
+        assert_eq!(s.output.requested(), vec![Series::Kbar, Series::DeltaL]);
+        assert_eq!(s.output.interval, 0.01);
+        assert!(!parse("[chain]\npi2 = 0.5\n", &[]).unwrap().output.any());
+        let e = parse(
+            "[chain]\npi2 = 0.5\n[output]\nseries = [\n  \"kbar\",\n  \"kbr\"]\n",
+            &[],
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.starts_with("s.toml:6: output.series has no series \"kbr\": allowed kbar, s_mean"),
+            "{e}"
+        );
+        let e = parse("[chain]\npi2 = 0.5\n", &["output.series=[\"shape\", 3]"]).unwrap_err();
+        assert!(e.to_string().starts_with("--set output.series="), "{e}");
     }
 
     #[test]

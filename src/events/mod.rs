@@ -2,4 +2,5 @@
 
 pub mod arch;
 pub mod liftoff;
+pub mod series;
 pub mod snap;

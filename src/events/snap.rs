@@ -47,17 +47,25 @@ pub const DERIVATIVE_SPAN: f64 = 1.0 / 16.0;
 /// Half-width of the smoothing of `d ln Kbar / dt` (second pass), relative to `t* - t`.
 pub const DERIVATIVE_SPAN_TO_TSTAR: f64 = 0.2;
 
-/// One post-lift-off observation.
+/// The curvature measures of one configuration over the free side (`t` unset).
 #[derive(Debug, Clone, Copy, PartialEq)]
-struct Sample {
-    t: f64,
-    k6: f64,
-    k8: f64,
-    theta_max: f64,
-    i_peak: usize,
-    s_mean: f64,
-    l_straight: f64,
-    tip_turn: f64,
+pub struct Sample {
+    /// Time (set when recorded).
+    pub t: f64,
+    /// `Kbar_6`.
+    pub k6: f64,
+    /// `Kbar_8`.
+    pub k8: f64,
+    /// Largest turning angle between two segments (radians).
+    pub theta_max: f64,
+    /// Node of the largest turning angle.
+    pub i_peak: usize,
+    /// `<sbar>`, the `kappa^6`-weighted mean position.
+    pub s_mean: f64,
+    /// Length of the straight part containing the free end (units of `L`).
+    pub l_straight: f64,
+    /// Signed turning over the tip region (radians).
+    pub tip_turn: f64,
 }
 
 /// A linear fit of `y = (t* - t) / alpha` over a window.
@@ -145,12 +153,23 @@ impl SnapDetector {
 
     /// Records the configuration `x` at time `t` (after lift-off).
     pub fn observe(&mut self, t: f64, x: &[Vec2]) {
-        let mut s = self.measure(x);
+        let s = self.measure(x);
+        self.record(t, s);
+    }
+
+    /// Records measures taken by [`SnapDetector::measure`] at time `t`.
+    pub fn record(&mut self, t: f64, mut s: Sample) {
         s.t = t;
         self.samples.push(s);
     }
 
-    fn measure(&mut self, x: &[Vec2]) -> Sample {
+    /// `|theta_i|` (radians) of the last measured configuration, node `i` at index `i - 1`.
+    pub fn last_turning_angles(&self) -> &[f64] {
+        &self.theta_abs
+    }
+
+    /// Measures the curvature of configuration `x` over the free side.
+    pub fn measure(&mut self, x: &[Vec2]) -> Sample {
         let n = self.n_free.min(x.len() - 2);
         let ds = self.ds;
         // Node i in 1..=n joins segments i-1 and i; curvature kappa_i = theta_i / ds,
@@ -313,11 +332,9 @@ fn fit_blow_up(
             alpha: -1.0 / b,
         })
     };
-    let first = pass(&|_| DERIVATIVE_SPAN * width)?;
-    if first.t_star <= s[i_end].t {
-        return Some(first);
-    }
-    pass(&|t| DERIVATIVE_SPAN_TO_TSTAR * (first.t_star - t))
+    // A zero before the window's end is no blow-up ahead of the data: no fit.
+    let first = pass(&|_| DERIVATIVE_SPAN * width).filter(|f| f.t_star > s[i_end].t)?;
+    pass(&|t| DERIVATIVE_SPAN_TO_TSTAR * (first.t_star - t)).filter(|f| f.t_star > s[i_end].t)
 }
 
 /// Least-squares line `y = a + b x` through points (centred for conditioning).

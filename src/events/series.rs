@@ -1,0 +1,166 @@
+//! Time series, shape snapshots and collapse profiles, recorded only when a scene asks for
+//! them (`[output] series = [...]`). The run builds a [`SeriesRecorder`] only then: a scene
+//! that asks for none pays nothing.
+
+use crate::cpu::step::Stepper;
+use crate::events::arch::arch;
+use crate::events::snap::{Sample, SnapDetector, THETA_RESOLVED};
+use crate::scene::{Output, Series};
+
+/// The scalar time series, in the order of [`Series::ALL`] (the first eight).
+pub const SCALAR_SERIES: [Series; 8] = [
+    Series::Kbar,
+    Series::SMean,
+    Series::VHang,
+    Series::VFreeEnd,
+    Series::DeltaS,
+    Series::ThetaStar,
+    Series::DeltaL,
+    Series::TensionMax,
+];
+
+/// Fractions of [`THETA_RESOLVED`] at which a collapse profile is taken: the last resolved
+/// approach to `t*`, where `kappabar / Kbar` against `stilde` should fall on one curve.
+pub const COLLAPSE_AT: [f64; 3] = [0.25, 0.5, 1.0];
+
+/// One collapse profile over the free side's nodes `1..=n`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CollapseProfile {
+    /// Time of the profile.
+    pub t: f64,
+    /// `Kbar_6` then.
+    pub kbar: f64,
+    /// `<sbar>` then.
+    pub s_mean: f64,
+    /// `stilde = (sbar - <sbar>) Kbar` per node.
+    pub stilde: Vec<f64>,
+    /// `kappabar / Kbar` per node.
+    pub kappa_over_kbar: Vec<f64>,
+}
+
+/// What was recorded.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Recorded {
+    /// Sample times of the scalar series.
+    pub t: Vec<f64>,
+    /// `(series, values)` for each requested scalar series.
+    pub scalars: Vec<(Series, Vec<f64>)>,
+    /// Snapshot times.
+    pub shape_t: Vec<f64>,
+    /// Node positions per snapshot, `[x0, y0, x1, y1, ...]`.
+    pub shape_x: Vec<Vec<f64>>,
+    /// Collapse profiles near `t*`.
+    pub collapse: Vec<CollapseProfile>,
+}
+
+/// Records what a scene asked for; see the module docs.
+#[derive(Debug, Clone)]
+pub struct SeriesRecorder {
+    output: Output,
+    next_sample: f64,
+    next_shape: f64,
+    next_collapse: usize,
+    data: Recorded,
+}
+
+impl SeriesRecorder {
+    /// A recorder for `output`, or `None` when it asks for nothing.
+    pub fn new(output: Output) -> Option<Self> {
+        output.any().then(|| Self {
+            output,
+            next_sample: 0.0,
+            next_shape: 0.0,
+            next_collapse: 0,
+            data: Recorded {
+                scalars: SCALAR_SERIES
+                    .into_iter()
+                    .filter(|&s| output.wants(s))
+                    .map(|s| (s, Vec::new()))
+                    .collect(),
+                ..Recorded::default()
+            },
+        })
+    }
+
+    /// Whether the recorder needs the curvature measures of this observation.
+    pub fn needs_curvature(&self) -> bool {
+        self.output.wants(Series::Kbar)
+            || self.output.wants(Series::SMean)
+            || self.output.wants(Series::VHang)
+            || self.output.wants(Series::Collapse)
+    }
+
+    /// Records the observation of `st` (at `st.t_obs`); `curv` are its curvature measures
+    /// (from `detector`, whose last turning angles belong to it) when
+    /// [`SeriesRecorder::needs_curvature`] or the run measured them anyway.
+    pub fn observe(
+        &mut self,
+        st: &Stepper,
+        curv: Option<&Sample>,
+        detector: &SnapDetector,
+        lifted: bool,
+    ) {
+        let t = st.t_obs;
+        if self.output.wants(Series::Shape) && t >= self.next_shape {
+            self.data.shape_t.push(t);
+            self.data
+                .shape_x
+                .push(st.x_obs.iter().flat_map(|p| [p.x, p.y]).collect());
+            self.next_shape = t + self.output.shape_interval;
+        }
+        if let (true, true, Some(c)) = (self.output.wants(Series::Collapse), lifted, curv)
+            && self.next_collapse < COLLAPSE_AT.len()
+            && c.theta_max >= COLLAPSE_AT[self.next_collapse] * THETA_RESOLVED
+        {
+            let ds = st.ds;
+            let theta = detector.last_turning_angles();
+            self.data.collapse.push(CollapseProfile {
+                t,
+                kbar: c.k6,
+                s_mean: c.s_mean,
+                stilde: (1..=theta.len())
+                    .map(|i| (i as f64 * ds - c.s_mean) * c.k6)
+                    .collect(),
+                kappa_over_kbar: theta.iter().map(|th| th / ds / c.k6).collect(),
+            });
+            self.next_collapse += 1;
+        }
+        if self.data.scalars.is_empty() || t < self.next_sample {
+            return;
+        }
+        self.next_sample = t + self.output.interval;
+        self.data.t.push(t);
+        let nan = f64::NAN;
+        let a = if self.output.wants(Series::DeltaS)
+            || self.output.wants(Series::ThetaStar)
+            || self.output.wants(Series::DeltaL)
+        {
+            arch(&st.x_obs, &st.contact_obs, st.ds, st.radius)
+        } else {
+            None
+        };
+        for (series, values) in self.data.scalars.iter_mut() {
+            let v = match series {
+                Series::Kbar => curv.map_or(nan, |c| c.k6),
+                Series::SMean => curv.map_or(nan, |c| c.s_mean),
+                Series::VHang => curv.map_or(nan, |c| {
+                    // Mean speed of the nodes of the straight free-end part.
+                    let j = ((c.l_straight / st.ds).round() as usize).clamp(1, st.n_segments());
+                    st.v_obs[..j].iter().map(|v| v.norm()).sum::<f64>() / j as f64
+                }),
+                Series::VFreeEnd => st.v_obs[0].norm(),
+                Series::DeltaS => a.map_or(nan, |a| a.delta_s),
+                Series::ThetaStar => a.map_or(nan, |a| a.theta_star),
+                Series::DeltaL => a.map_or(nan, |a| a.delta_l),
+                Series::TensionMax => st.tension_range_obs.1,
+                Series::Shape | Series::Collapse => unreachable!("not scalar series"),
+            };
+            values.push(v);
+        }
+    }
+
+    /// What was recorded.
+    pub fn finish(self) -> Recorded {
+        self.data
+    }
+}
