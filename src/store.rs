@@ -331,7 +331,7 @@ mod tests {
         for key in v.as_object().unwrap().keys() {
             assert!(summary_meta(key).is_some(), "{key}");
         }
-        for series in crate::events::series::SCALAR_SERIES {
+        for series in crate::events::series::scalar_series() {
             assert!(
                 !series_meta(series.name()).1.is_empty(),
                 "{}",

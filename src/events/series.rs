@@ -7,17 +7,13 @@ use crate::events::arch::arch;
 use crate::events::snap::{Sample, SnapDetector, THETA_RESOLVED};
 use crate::scene::{Output, Series};
 
-/// The scalar time series, in the order of [`Series::ALL`] (the first eight).
-pub const SCALAR_SERIES: [Series; 8] = [
-    Series::Kbar,
-    Series::SMean,
-    Series::VHang,
-    Series::VFreeEnd,
-    Series::DeltaS,
-    Series::ThetaStar,
-    Series::DeltaL,
-    Series::TensionMax,
-];
+/// The scalar time series (every series but the shape snapshots and collapse profiles), in
+/// the order of [`Series::ALL`].
+pub fn scalar_series() -> impl Iterator<Item = Series> {
+    Series::ALL
+        .into_iter()
+        .filter(|s| !matches!(s, Series::Shape | Series::Collapse))
+}
 
 /// Fractions of [`THETA_RESOLVED`] at which a collapse profile is taken: the last resolved
 /// approach to `t*`, where `kappabar / Kbar` against `stilde` should fall on one curve.
@@ -72,8 +68,7 @@ impl SeriesRecorder {
             next_shape: 0.0,
             next_collapse: 0,
             data: Recorded {
-                scalars: SCALAR_SERIES
-                    .into_iter()
+                scalars: scalar_series()
                     .filter(|&s| output.wants(s))
                     .map(|s| (s, Vec::new()))
                     .collect(),
