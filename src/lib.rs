@@ -17,4 +17,5 @@ pub mod geometry;
 pub mod run;
 pub mod scene;
 pub mod store;
+pub mod sweep;
 pub mod verify;

@@ -36,6 +36,29 @@ enum Command {
         #[arg(long)]
         force: bool,
     },
+    /// Run a grid of scenes in parallel and write one HDF5 file.
+    Sweep {
+        /// Sweep file (TOML): a base scene and [[sweep.axis]] tables.
+        sweep: PathBuf,
+        /// Output file (default: the sweep file's name with .h5, in the current folder).
+        #[arg(long, value_name = "FILE.h5")]
+        out: Option<PathBuf>,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Continue an interrupted sweep, skipping its finished runs.
+        #[arg(long)]
+        resume: bool,
+        /// Overwrite an existing output.
+        #[arg(long)]
+        force: bool,
+        /// Print the number of runs, the estimated cost and memory, and stop.
+        #[arg(long)]
+        dry_run: bool,
+        /// No progress output.
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Measure CPU node-steps per second for one run (single thread).
     Bench {
         /// Segments per L.
@@ -47,6 +70,9 @@ enum Command {
         /// Repetitions; the best is reported.
         #[arg(long, default_value_t = 3)]
         repeat: u32,
+        /// Instead: a 64-run sweep at 200 segments per L on 1 and on this many threads.
+        #[arg(long, value_name = "THREADS")]
+        sweep: Option<usize>,
     },
 }
 
@@ -155,11 +181,152 @@ fn main() -> Result<()> {
                 print_summary(&summary);
             }
         }
+        Command::Sweep {
+            sweep,
+            out,
+            threads,
+            resume,
+            force,
+            dry_run,
+            quiet,
+        } => run_sweep_command(&sweep, out, threads, resume, force, dry_run, quiet)?,
         Command::Bench {
             segments_per_length,
             t_end,
             repeat,
-        } => atwood::bench::node_steps(segments_per_length, t_end, repeat)?,
+            sweep,
+        } => match sweep {
+            Some(threads) => atwood::bench::sweep_speedup(threads)?,
+            None => atwood::bench::node_steps(segments_per_length, t_end, repeat)?,
+        },
     }
     Ok(())
+}
+
+fn run_sweep_command(
+    path: &std::path::Path,
+    out: Option<PathBuf>,
+    threads: Option<usize>,
+    resume: bool,
+    force: bool,
+    dry_run: bool,
+    quiet: bool,
+) -> Result<()> {
+    use atwood::sweep::Sweep;
+    use atwood::sweep::exec::{SweepOptions, run_sweep};
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let sweep = Sweep::load(path)?;
+    let threads = threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1);
+    let out = out.unwrap_or_else(|| {
+        PathBuf::from(path.file_stem().unwrap_or_default()).with_extension("h5")
+    });
+    let (cost, memory) = sweep.estimate(threads);
+    let axes: Vec<String> = sweep
+        .axes
+        .iter()
+        .map(|a| format!("{} ({})", a.key, a.values.len()))
+        .collect();
+    println!(
+        "atwood sweep {}: {} runs over [{}], about {cost:.2e} node-steps, about {:.0} MiB with {threads} threads",
+        path.display(),
+        sweep.runs.len(),
+        axes.join(", "),
+        memory / (1024.0 * 1024.0)
+    );
+    if dry_run {
+        return Ok(());
+    }
+    let stop = Arc::new(AtomicBool::new(false));
+    let handler_stop = stop.clone();
+    // First Ctrl-C: finish the runs in flight, keep everything, write the file.
+    ctrlc::set_handler(move || {
+        if handler_stop.swap(true, Ordering::Relaxed) {
+            std::process::exit(130);
+        }
+        eprintln!("atwood sweep: stopping after the runs in flight (Ctrl-C again to quit now)");
+    })
+    .context("Ctrl-C handler")?;
+    let opts = SweepOptions {
+        out: out.clone(),
+        threads,
+        resume,
+        force,
+        progress: !quiet,
+    };
+    let outcome = run_sweep(&sweep, &opts, &stop)?;
+    let done = outcome.results.iter().filter(|r| r.is_some()).count();
+    let counts: Vec<String> = outcome
+        .counts
+        .iter()
+        .map(|(k, v)| format!("{k} {v}"))
+        .collect();
+    println!(
+        "{}: {done}/{} runs ({} from the journal) in {:.1} s: {}",
+        out.display(),
+        sweep.runs.len(),
+        outcome.resumed,
+        outcome.wall_s,
+        counts.join(", ")
+    );
+    print_t_lo_independence(&sweep, &outcome.results);
+    if outcome.stopped {
+        println!(
+            "stopped: {} runs not run; continue with --resume",
+            sweep.runs.len() - done
+        );
+    }
+    Ok(())
+}
+
+/// The use case of tlo-independence.toml, for every sweep: the largest deviation of t_LO
+/// from theory over the runs whose lift-off is valid, and the runs left out.
+fn print_t_lo_independence(
+    sweep: &atwood::sweep::Sweep,
+    results: &[Option<(RunSummary, Option<atwood::events::series::Recorded>)>],
+) {
+    use atwood::run::Status;
+    let mut worst: Option<(f64, usize)> = None;
+    let mut excluded = Vec::new();
+    for (i, r) in results.iter().enumerate() {
+        let Some((s, _)) = r else { continue };
+        // A reported t_lo is valid (runs that went slack before lift-off report none).
+        match (s.status, s.t_lo_rel_err) {
+            (status, Some(e)) if status != Status::UnderResolved => {
+                if worst.is_none_or(|(w, _)| e.abs() > w) {
+                    worst = Some((e.abs(), i));
+                }
+            }
+            (status, e) => excluded.push(format!(
+                "run {i} (pi2 = {:.4}, pi3 = {:.4}): {}{}",
+                s.pi2,
+                s.pi3,
+                status.as_str(),
+                if e.is_none() {
+                    ", no lift-off measured".to_string()
+                } else {
+                    format!(" ({})", s.status_reason)
+                }
+            )),
+        }
+    }
+    let _ = sweep;
+    match worst {
+        Some((w, i)) => {
+            let s = &results[i].as_ref().expect("counted").0;
+            println!(
+                "t_LO vs theory: largest |t_lo/t_lo_theory - 1| = {w:.2e} (run {i}: pi2 = {:.4}, pi3 = {:.4}) over the resolved runs",
+                s.pi2, s.pi3
+            );
+        }
+        None => println!("t_LO vs theory: no resolved run measured a lift-off"),
+    }
+    if !excluded.is_empty() {
+        println!("excluded from the t_LO comparison ({}):", excluded.len());
+        for e in excluded {
+            println!("  {e}");
+        }
+    }
 }

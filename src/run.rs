@@ -9,7 +9,7 @@ use crate::events::snap::SnapDetector;
 use crate::exact::Exact;
 use crate::geometry::initial_chain;
 use crate::scene::Scene;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
 /// Largest angle (radians) any segment may turn in one step. The CFL bound alone lets the
@@ -45,10 +45,11 @@ pub fn min_segments_per_radius(t_lo_rtol: f64) -> f64 {
 }
 
 /// How a run ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Status {
     /// Reached `t_end`.
+    #[default]
     Completed,
     /// The curvature blow-up was seen and fitted (snapping diagnostics).
     Snapped,
@@ -80,7 +81,7 @@ impl Status {
 
 /// The measured results of one run. Times in units of `sqrt(L/a)`, lengths of `L`,
 /// forces of `rho a L`. `None` (JSON `null`) where a value was not measured.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct RunSummary {
     /// `R / L`.
     pub pi2: f64,

@@ -56,7 +56,7 @@ pub struct Scene {
 }
 
 /// A time series (or profile set) a scene may ask for in `[output] series = [...]`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Series {
     /// `Kbar_6(t)`, the curvature norm.
@@ -232,6 +232,9 @@ struct RawScene {
     chain: Option<RawChain>,
     numerics: Option<RawNumerics>,
     output: Option<RawOutput>,
+    /// A sweep file is a scene file with a `[sweep]` section (read by [`crate::sweep`]).
+    #[allow(dead_code)]
+    sweep: Option<toml::Value>,
 }
 
 #[derive(Debug, Default, Deserialize)]
@@ -266,10 +269,30 @@ struct Sourced<T> {
     origin: Origin,
 }
 
-/// Where spans point: a file's text or a `--set` flag.
+/// Where spans point: a file's text, or an override whose origin is given.
 enum Source<'a> {
     File { path: &'a Path, text: &'a str },
-    Flag(&'a str),
+    Given(&'a Origin),
+}
+
+/// A `section.key=value` override of a scene key, and where it came from (a `--set` flag, or
+/// the axis of a sweep file).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Override {
+    /// `section.key=value`, the value in TOML syntax.
+    pub text: String,
+    /// Named in errors.
+    pub origin: Origin,
+}
+
+impl Override {
+    /// A `--set` flag.
+    pub fn flag(text: &str) -> Override {
+        Override {
+            text: text.to_string(),
+            origin: Origin::Flag(text.to_string()),
+        }
+    }
 }
 
 impl Source<'_> {
@@ -279,7 +302,7 @@ impl Source<'_> {
                 path: path.to_path_buf(),
                 line: line_of(text, offset),
             },
-            Source::Flag(text) => Origin::Flag(text.to_string()),
+            Source::Given(origin) => (*origin).clone(),
         }
     }
 
@@ -472,19 +495,27 @@ impl Scene {
 
     /// Parses scene text (named `path` in errors) and applies overrides.
     pub fn from_text(path: &Path, text: &str, overrides: &[String]) -> Result<Scene, SceneError> {
+        let overrides: Vec<Override> = overrides.iter().map(|o| Override::flag(o)).collect();
+        Self::from_text_with(path, text, &overrides)
+    }
+
+    /// Parses scene text (named `path` in errors) and applies overrides with their origins.
+    pub fn from_text_with(
+        path: &Path,
+        text: &str,
+        overrides: &[Override],
+    ) -> Result<Scene, SceneError> {
         let src = Source::File { path, text };
         let mut keys = SceneKeys::default();
         keys.overlay(src.parse(text)?, &src);
         for o in overrides {
-            let (key, value) = o
-                .split_once('=')
-                .ok_or_else(|| SceneError::BadOverride { text: o.clone() })?;
-            let (section, name) = key
-                .trim()
-                .split_once('.')
-                .ok_or_else(|| SceneError::BadOverride { text: o.clone() })?;
+            let bad = || SceneError::BadOverride {
+                text: o.text.clone(),
+            };
+            let (key, value) = o.text.split_once('=').ok_or_else(bad)?;
+            let (section, name) = key.trim().split_once('.').ok_or_else(bad)?;
             let snippet = format!("[{section}]\n{name} = {value}\n");
-            let src = Source::Flag(o);
+            let src = Source::Given(&o.origin);
             keys.overlay(src.parse(&snippet)?, &src);
         }
         Self::validate(keys)

@@ -133,19 +133,18 @@ fn dataset(g: &mut GroupBuilder, name: &str, data: &[f64], shape: &[u64], units:
     }
 }
 
-/// Builds the file of one run.
-pub fn run_file(
-    summary: &RunSummary,
-    recorded: Option<&Recorded>,
-    scene_text: &str,
-) -> Result<Vec<u8>, StoreError> {
-    let mut fb = FileBuilder::new();
+/// Engine, version, commit, backend, precision, creation time and the input text.
+fn root_attrs(fb: &mut FileBuilder, input_name: &str, input_text: &str) {
     for (k, v) in [
         ("engine", "atwood"),
         ("engine_version", env!("CARGO_PKG_VERSION")),
+        (
+            "git_commit",
+            option_env!("ATWOOD_GIT_COMMIT").unwrap_or("unknown"),
+        ),
         ("backend", "cpu"),
         ("precision", "f64"),
-        ("scene", scene_text),
+        (input_name, input_text),
     ] {
         fb.set_attr(k, AttrValue::VarLenString(v.to_string()));
     }
@@ -153,6 +152,16 @@ pub fn run_file(
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.as_secs());
     fb.set_attr("created_unix_s", AttrValue::U64(created));
+}
+
+/// Builds the file of one run.
+pub fn run_file(
+    summary: &RunSummary,
+    recorded: Option<&Recorded>,
+    scene_text: &str,
+) -> Result<Vec<u8>, StoreError> {
+    let mut fb = FileBuilder::new();
+    root_attrs(&mut fb, "scene", scene_text);
 
     let mut run = fb.create_group("run0000");
     run.set_attr(
@@ -200,97 +209,102 @@ pub fn run_file(
     run.add_group(sg.finish());
 
     if let Some(rec) = recorded {
-        if !rec.scalars.is_empty() {
-            let mut g = run.create_group("series");
-            let n = rec.t.len() as u64;
-            dataset(&mut g, "t", &rec.t, &[n], "sqrt(L/a)", "sample time");
-            for (series, values) in &rec.scalars {
-                let (u, d) = series_meta(series.name());
-                dataset(&mut g, series.name(), values, &[n], u, d);
-            }
-            run.add_group(g.finish());
-        }
-        if !rec.shape_t.is_empty() {
-            let mut g = run.create_group("shape");
-            let m = rec.shape_t.len() as u64;
-            dataset(
-                &mut g,
-                "t",
-                &rec.shape_t,
-                &[m],
-                "sqrt(L/a)",
-                "snapshot time",
-            );
-            let nodes = (rec.shape_x[0].len() / 2) as u64;
-            let flat: Vec<f64> = rec.shape_x.iter().flatten().copied().collect();
-            dataset(
-                &mut g,
-                "x",
-                &flat,
-                &[m, nodes, 2],
-                "L",
-                "node positions [snapshot, node, (x, y)], node 0 the free end, pulley centre at 0",
-            );
-            run.add_group(g.finish());
-        }
-        if !rec.collapse.is_empty() {
-            let mut g = run.create_group("collapse");
-            let k = rec.collapse.len() as u64;
-            let col = |f: fn(&crate::events::series::CollapseProfile) -> f64| -> Vec<f64> {
-                rec.collapse.iter().map(f).collect()
-            };
-            dataset(
-                &mut g,
-                "t",
-                &col(|c| c.t),
-                &[k],
-                "sqrt(L/a)",
-                "profile time",
-            );
-            dataset(
-                &mut g,
-                "kbar",
-                &col(|c| c.kbar),
-                &[k],
-                "1",
-                "Kbar_6 at the profile",
-            );
-            dataset(
-                &mut g,
-                "s_mean",
-                &col(|c| c.s_mean),
-                &[k],
-                "L",
-                "<sbar> at the profile",
-            );
-            let n = rec.collapse[0].stilde.len() as u64;
-            let st: Vec<f64> = rec.collapse.iter().flat_map(|c| c.stilde.clone()).collect();
-            let ko: Vec<f64> = rec
-                .collapse
-                .iter()
-                .flat_map(|c| c.kappa_over_kbar.clone())
-                .collect();
-            dataset(
-                &mut g,
-                "stilde",
-                &st,
-                &[k, n],
-                "1",
-                "(sbar - <sbar>) Kbar per node",
-            );
-            dataset(
-                &mut g,
-                "kappa_over_kbar",
-                &ko,
-                &[k, n],
-                "1",
-                "|kappabar| / Kbar per node of the free side",
-            );
-            run.add_group(g.finish());
-        }
+        write_recorded(&mut run, rec);
     }
     fb.add_group(run.finish());
     fb.finish().map_err(|e| StoreError::Encode(e.to_string()))
+}
+
+/// Writes the series, snapshots and collapse profiles of one run into its group.
+fn write_recorded(run: &mut GroupBuilder, rec: &Recorded) {
+    if !rec.scalars.is_empty() {
+        let mut g = run.create_group("series");
+        let n = rec.t.len() as u64;
+        dataset(&mut g, "t", &rec.t, &[n], "sqrt(L/a)", "sample time");
+        for (series, values) in &rec.scalars {
+            let (u, d) = series_meta(series.name());
+            dataset(&mut g, series.name(), values, &[n], u, d);
+        }
+        run.add_group(g.finish());
+    }
+    if !rec.shape_t.is_empty() {
+        let mut g = run.create_group("shape");
+        let m = rec.shape_t.len() as u64;
+        dataset(
+            &mut g,
+            "t",
+            &rec.shape_t,
+            &[m],
+            "sqrt(L/a)",
+            "snapshot time",
+        );
+        let nodes = (rec.shape_x[0].len() / 2) as u64;
+        let flat: Vec<f64> = rec.shape_x.iter().flatten().copied().collect();
+        dataset(
+            &mut g,
+            "x",
+            &flat,
+            &[m, nodes, 2],
+            "L",
+            "node positions [snapshot, node, (x, y)], node 0 the free end, pulley centre at 0",
+        );
+        run.add_group(g.finish());
+    }
+    if !rec.collapse.is_empty() {
+        let mut g = run.create_group("collapse");
+        let k = rec.collapse.len() as u64;
+        let col = |f: fn(&crate::events::series::CollapseProfile) -> f64| -> Vec<f64> {
+            rec.collapse.iter().map(f).collect()
+        };
+        dataset(
+            &mut g,
+            "t",
+            &col(|c| c.t),
+            &[k],
+            "sqrt(L/a)",
+            "profile time",
+        );
+        dataset(
+            &mut g,
+            "kbar",
+            &col(|c| c.kbar),
+            &[k],
+            "1",
+            "Kbar_6 at the profile",
+        );
+        dataset(
+            &mut g,
+            "s_mean",
+            &col(|c| c.s_mean),
+            &[k],
+            "L",
+            "<sbar> at the profile",
+        );
+        let n = rec.collapse[0].stilde.len() as u64;
+        let st: Vec<f64> = rec.collapse.iter().flat_map(|c| c.stilde.clone()).collect();
+        let ko: Vec<f64> = rec
+            .collapse
+            .iter()
+            .flat_map(|c| c.kappa_over_kbar.clone())
+            .collect();
+        dataset(
+            &mut g,
+            "stilde",
+            &st,
+            &[k, n],
+            "1",
+            "(sbar - <sbar>) Kbar per node",
+        );
+        dataset(
+            &mut g,
+            "kappa_over_kbar",
+            &ko,
+            &[k, n],
+            "1",
+            "|kappabar| / Kbar per node of the free side",
+        );
+        run.add_group(g.finish());
+    }
 }
 
 fn number(v: &serde_json::Value) -> f64 {
@@ -313,6 +327,201 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
     f.sync_all().map_err(io)?;
     drop(f);
     std::fs::rename(&tmp, path).map_err(io)
+}
+
+/// Summary fields that get a grid-shaped copy (`/grid/KEY`, shape = the axes' lengths).
+pub const GRID_FIELDS: [&str; 10] = [
+    "t_lo",
+    "t_lo_rel_err",
+    "s_c_lo",
+    "t_star",
+    "alpha",
+    "t_kpeak",
+    "t_reversal",
+    "beta",
+    "min_tension",
+    "max_tension",
+];
+
+/// Builds the file of a sweep from the results known so far (`None`: not run yet).
+///
+/// ```text
+/// /                 attrs: engine, engine_version, git_commit, backend, precision,
+///                   created_unix_s, sweep (the file's text), axes (keys), shape
+/// /axes/NAME        coordinate values of each axis (NAME = the key without its section)
+/// /runs/KEY         one 1-D dataset per summary field over all runs (NaN where missing or
+///                   not run); /runs/done (1 where the run finished); KEY = status: strings
+/// /runs/AXIS        the axis value of each run (chain.pi2 -> pi2, ...)
+/// /grid/KEY         GRID_FIELDS reshaped to the grid, for pcolormesh
+/// /runNNNNNN/...    series of run NNNNNN, only when the scene asks for series
+/// ```
+pub fn sweep_file(
+    sweep: &crate::sweep::Sweep,
+    results: &[Option<(RunSummary, Option<Recorded>)>],
+) -> Result<Vec<u8>, StoreError> {
+    let mut fb = FileBuilder::new();
+    root_attrs(&mut fb, "sweep", &sweep.text);
+    let keys: Vec<String> = sweep.axes.iter().map(|a| a.key.clone()).collect();
+    fb.set_attr("axes", AttrValue::VarLenStringArray(keys));
+    let shape: Vec<u64> = sweep.shape().iter().map(|&n| n as u64).collect();
+    fb.set_attr("shape", AttrValue::U64Array(shape.clone()));
+    let n = results.len() as u64;
+
+    let mut ag = fb.create_group("axes");
+    for a in &sweep.axes {
+        let name = axis_name(&a.key);
+        let (units, _) = summary_meta(name).unwrap_or(("1", ""));
+        dataset(
+            &mut ag,
+            name,
+            &a.values,
+            &[a.values.len() as u64],
+            units,
+            &format!("values of the axis {}", a.key),
+        );
+    }
+    fb.add_group(ag.finish());
+
+    let values: Vec<Option<serde_json::Map<String, serde_json::Value>>> = results
+        .iter()
+        .map(|r| {
+            r.as_ref().map(|(s, _)| {
+                serde_json::to_value(s)
+                    .ok()
+                    .and_then(|v| v.as_object().cloned())
+                    .unwrap_or_default()
+            })
+        })
+        .collect();
+    let template = serde_json::to_value(
+        results
+            .iter()
+            .flatten()
+            .map(|(s, _)| s.clone())
+            .next()
+            .unwrap_or_default(),
+    )
+    .map_err(|e| StoreError::Encode(e.to_string()))?;
+    let fields: Vec<String> = if sweep.fields.is_empty() {
+        template
+            .as_object()
+            .map_or(Vec::new(), |o| o.keys().cloned().collect())
+    } else {
+        sweep.fields.clone()
+    };
+
+    let mut rg = fb.create_group("runs");
+    let done: Vec<f64> = results.iter().map(|r| r.is_some() as u8 as f64).collect();
+    dataset(
+        &mut rg,
+        "done",
+        &done,
+        &[n],
+        "1",
+        "1 where the run finished, 0 where it did not run",
+    );
+    for (k, a) in sweep.axes.iter().enumerate() {
+        let col: Vec<f64> = (0..results.len())
+            .map(|i| crate::sweep::grid_point(&sweep.axes, i)[k])
+            .collect();
+        let name = axis_name(&a.key);
+        let (units, _) = summary_meta(name).unwrap_or(("1", ""));
+        if !fields.iter().any(|f| f == name) {
+            dataset(
+                &mut rg,
+                name,
+                &col,
+                &[n],
+                units,
+                &format!("{} of each run", a.key),
+            );
+        }
+    }
+    let mut grid_columns = Vec::new();
+    for key in &fields {
+        let (units, description) =
+            summary_meta(key).ok_or_else(|| StoreError::NoMetadata(key.clone()))?;
+        let sample = template.get(key);
+        match sample {
+            Some(serde_json::Value::String(_)) => {
+                let texts: Vec<String> = values
+                    .iter()
+                    .map(|v| {
+                        v.as_ref()
+                            .and_then(|m| m.get(key))
+                            .and_then(|x| x.as_str())
+                            .unwrap_or("not_run")
+                            .to_string()
+                    })
+                    .collect();
+                let refs: Vec<&str> = texts.iter().map(|s| s.as_str()).collect();
+                let ds = rg.create_dataset(key);
+                ds.with_vlen_strings(&refs);
+                for (k, a) in meta(units, description) {
+                    ds.set_attr(k, a);
+                }
+            }
+            Some(serde_json::Value::Array(_)) | Some(serde_json::Value::Null)
+                if is_pair_field(key) =>
+            {
+                let mut flat = Vec::with_capacity(2 * results.len());
+                for v in &values {
+                    let pair = v
+                        .as_ref()
+                        .and_then(|m| m.get(key))
+                        .and_then(|x| x.as_array())
+                        .map(|a| a.iter().map(number).collect::<Vec<_>>())
+                        .unwrap_or_else(|| vec![f64::NAN, f64::NAN]);
+                    flat.extend(pair);
+                }
+                dataset(&mut rg, key, &flat, &[n, 2], units, description);
+            }
+            Some(serde_json::Value::Array(_)) => {} // variable length (alpha_local): per run
+            _ => {
+                let col: Vec<f64> = values
+                    .iter()
+                    .map(|v| v.as_ref().and_then(|m| m.get(key)).map_or(f64::NAN, number))
+                    .collect();
+                if GRID_FIELDS.contains(&key.as_str()) {
+                    grid_columns.push((key.clone(), col.clone(), units, description));
+                }
+                dataset(&mut rg, key, &col, &[n], units, description);
+            }
+        }
+    }
+    fb.add_group(rg.finish());
+
+    let mut gg = fb.create_group("grid");
+    for (key, col, units, description) in grid_columns {
+        dataset(
+            &mut gg,
+            &key,
+            &col,
+            &shape,
+            units,
+            &format!("{description} (on the grid)"),
+        );
+    }
+    fb.add_group(gg.finish());
+
+    for (i, r) in results.iter().enumerate() {
+        if let Some((_, Some(rec))) = r {
+            let mut g = fb.create_group(&format!("run{i:06}"));
+            write_recorded(&mut g, rec);
+            fb.add_group(g.finish());
+        }
+    }
+    fb.finish().map_err(|e| StoreError::Encode(e.to_string()))
+}
+
+/// Summary fields that hold a pair (a window).
+fn is_pair_field(key: &str) -> bool {
+    matches!(key, "t_lo_window" | "alpha_window" | "alpha_window_kbar")
+}
+
+/// `chain.pi2` -> `pi2`.
+pub fn axis_name(key: &str) -> &str {
+    key.rsplit('.').next().unwrap_or(key)
 }
 
 #[cfg(test)]

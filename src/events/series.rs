@@ -20,7 +20,7 @@ pub fn scalar_series() -> impl Iterator<Item = Series> {
 pub const COLLAPSE_AT: [f64; 3] = [0.25, 0.5, 1.0];
 
 /// One collapse profile over the free side's nodes `1..=n`.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct CollapseProfile {
     /// Time of the profile.
     pub t: f64,
@@ -35,7 +35,7 @@ pub struct CollapseProfile {
 }
 
 /// What was recorded.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct Recorded {
     /// Sample times of the scalar series.
     pub t: Vec<f64>,

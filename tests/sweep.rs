@@ -1,0 +1,299 @@
+//! `atwood sweep`: the HDF5 file read by h5py against `atwood run --json` of the same scenes,
+//! results independent of the thread count, and a sweep killed with SIGKILL, resumed, ends
+//! with the file of an uninterrupted sweep.
+
+use atwood::sweep::Sweep;
+use atwood::sweep::exec::{SweepOptions, journal_path, run_sweep};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::atomic::AtomicBool;
+
+fn tmp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("atwood-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn atwood(args: &[&str], dir: &Path) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_atwood"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("atwood runs")
+}
+
+fn quick() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("sweeps/quick.toml")
+}
+
+/// h5py is installed by .ci/run; without it (a developer machine) the test skips, in CI fails.
+fn have_h5py() -> bool {
+    let ok = Command::new("python3")
+        .args(["-c", "import h5py"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    assert!(
+        ok || std::env::var_os("CI").is_none(),
+        "h5py is needed in CI"
+    );
+    if !ok {
+        eprintln!("skipping: h5py not available");
+    }
+    ok
+}
+
+#[test]
+fn results_do_not_depend_on_the_thread_count() {
+    let sweep = Sweep::load(&quick()).unwrap();
+    let dir = tmp_dir("threads");
+    let mut all = Vec::new();
+    for threads in [1, 2] {
+        let opts = SweepOptions {
+            out: dir.join(format!("t{threads}.h5")),
+            threads,
+            resume: false,
+            force: true,
+            progress: false,
+        };
+        let out = run_sweep(&sweep, &opts, &AtomicBool::new(false)).unwrap();
+        assert!(!out.stopped);
+        let mut summaries: Vec<_> = out.results.into_iter().map(|r| r.unwrap().0).collect();
+        for s in summaries.iter_mut() {
+            s.wall_s = 0.0;
+        }
+        all.push(summaries);
+    }
+    // Bitwise: PartialEq on f64 fields.
+    assert_eq!(all[0], all[1]);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn an_existing_output_is_kept_without_force_and_dry_run_runs_nothing() {
+    let dir = tmp_dir("force");
+    let q = quick();
+    let dry = atwood(&["sweep", q.to_str().unwrap(), "--dry-run"], &dir);
+    assert!(dry.status.success());
+    let text = String::from_utf8_lossy(&dry.stdout);
+    assert!(
+        text.contains(": 4 runs over [chain.pi2 (2), chain.pi3 (2)]"),
+        "{text}"
+    );
+    assert!(text.contains("node-steps"), "{text}");
+    assert!(!dir.join("quick.h5").exists());
+    std::fs::write(dir.join("quick.h5"), b"precious").unwrap();
+    let again = atwood(&["sweep", q.to_str().unwrap(), "--quiet"], &dir);
+    assert!(!again.status.success());
+    assert!(String::from_utf8_lossy(&again.stderr).contains("--force"));
+    assert_eq!(std::fs::read(dir.join("quick.h5")).unwrap(), b"precious");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn h5py_reads_the_sweep_as_the_json_of_its_runs() {
+    if !have_h5py() {
+        return;
+    }
+    let dir = tmp_dir("h5sweep");
+    let q = quick();
+    let run = atwood(
+        &["sweep", q.to_str().unwrap(), "--out", "q.h5", "--quiet"],
+        &dir,
+    );
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    assert!(String::from_utf8_lossy(&run.stdout).contains("t_LO vs theory: largest"));
+    assert!(
+        !journal_path(&dir.join("q.h5")).exists(),
+        "journal removed when done"
+    );
+    // The same four scenes through `atwood run --json`, in grid order.
+    let mut lines = String::new();
+    for pi2 in ["0.15915494309189535", "0.5"] {
+        for pi3 in ["0", "1"] {
+            let r = atwood(
+                &[
+                    "run",
+                    q.to_str().unwrap(),
+                    "--set",
+                    &format!("chain.pi2={pi2}"),
+                    "--set",
+                    &format!("chain.pi3={pi3}"),
+                    "--json",
+                ],
+                &dir,
+            );
+            assert!(r.status.success());
+            lines.push_str(&String::from_utf8(r.stdout).unwrap());
+        }
+    }
+    std::fs::write(dir.join("runs.jsonl"), lines).unwrap();
+    let check = r#"
+import h5py, json, math
+f = h5py.File("q.h5", "r")
+runs = [json.loads(l) for l in open("runs.jsonl")]
+assert list(f.attrs["axes"]) == ["chain.pi2", "chain.pi3"], f.attrs["axes"]
+assert list(f.attrs["shape"]) == [2, 2]
+assert "[[sweep.axis]]" in f.attrs["sweep"] and f.attrs["backend"] == "cpu"
+assert list(f["axes/pi2"][()]) == [0.15915494309189535, 0.5]
+assert list(f["runs/done"][()]) == [1, 1, 1, 1]
+for key, first in runs[0].items():
+    if key == "alpha_local":
+        continue
+    d = f["runs"][key]
+    assert d.attrs["description"] and "units" in d.attrs, key
+    assert d.shape[0] == 4, (key, d.shape)
+    for i, r in enumerate(runs):
+        v = r[key]
+        if key == "wall_s":
+            continue
+        if isinstance(v, str):
+            assert d.asstr()[i] == v, (key, i)
+        elif v is None:
+            assert all(math.isnan(x) for x in d[i].ravel()) if d.ndim > 1 else math.isnan(d[i]), (key, i)
+        elif isinstance(v, list):
+            assert list(d[i]) == v, (key, i, d[i], v)
+        else:
+            assert d[i] == v, (key, i, d[i], v)
+g = f["grid/t_lo"]
+assert g.shape == (2, 2) and g.attrs["units"] == "sqrt(L/a)"
+assert g[1, 0] == runs[2]["t_lo"]
+print("ok")
+"#;
+    let py = Command::new("python3")
+        .args(["-c", check])
+        .current_dir(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        py.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&py.stdout),
+        String::from_utf8_lossy(&py.stderr)
+    );
+    let dump = Command::new("h5dump")
+        .args(["-H", "q.h5"])
+        .current_dir(&dir)
+        .output();
+    match dump {
+        Ok(d) => assert!(d.status.success(), "{}", String::from_utf8_lossy(&d.stderr)),
+        Err(_) => assert!(std::env::var_os("CI").is_none(), "h5dump is needed in CI"),
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_killed_sweep_resumes_to_the_file_of_an_uninterrupted_one() {
+    if !have_h5py() {
+        return;
+    }
+    let dir = tmp_dir("resume");
+    // 12 runs of about 0.1 s on one thread.
+    let text = std::fs::read_to_string(quick())
+        .unwrap()
+        .replace("segments_per_length = 100", "segments_per_length = 200")
+        .replace("values = [0, 1]", "values = [0, 0.5, 1, 1.5, 2, 2.5]");
+    std::fs::write(dir.join("s.toml"), &text).unwrap();
+    let full = atwood(
+        &[
+            "sweep",
+            "s.toml",
+            "--out",
+            "full.h5",
+            "--threads",
+            "1",
+            "--quiet",
+        ],
+        &dir,
+    );
+    assert!(
+        full.status.success(),
+        "{}",
+        String::from_utf8_lossy(&full.stderr)
+    );
+
+    let mut child = Command::new(env!("CARGO_BIN_EXE_atwood"))
+        .args([
+            "sweep",
+            "s.toml",
+            "--out",
+            "part.h5",
+            "--threads",
+            "1",
+            "--quiet",
+        ])
+        .current_dir(&dir)
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let journal = journal_path(&dir.join("part.h5"));
+    let start = std::time::Instant::now();
+    loop {
+        let lines = std::fs::read_to_string(&journal).map_or(0, |t| t.lines().count());
+        if lines >= 3 || start.elapsed().as_secs() > 60 {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    let done_before = std::fs::read_to_string(&journal).unwrap().lines().count();
+    assert!(
+        (3..12).contains(&done_before),
+        "killed after {done_before} runs"
+    );
+
+    let resumed = atwood(
+        &[
+            "sweep",
+            "s.toml",
+            "--out",
+            "part.h5",
+            "--threads",
+            "2",
+            "--resume",
+            "--quiet",
+        ],
+        &dir,
+    );
+    assert!(
+        resumed.status.success(),
+        "{}",
+        String::from_utf8_lossy(&resumed.stderr)
+    );
+    let out = String::from_utf8_lossy(&resumed.stdout);
+    assert!(out.contains("from the journal"), "{out}");
+    let compare = r#"
+import h5py
+a, b = h5py.File("full.h5", "r"), h5py.File("part.h5", "r")
+for k in a.attrs:
+    if k != "created_unix_s":
+        assert (a.attrs[k] == b.attrs[k]).all() if hasattr(a.attrs[k], "all") else a.attrs[k] == b.attrs[k], k
+names = []
+a.visit(names.append)
+other = []
+b.visit(other.append)
+assert sorted(names) == sorted(other)
+for n in names:
+    if isinstance(a[n], h5py.Dataset) and not n.endswith("wall_s"):
+        x, y = a[n][()], b[n][()]
+        assert x.shape == y.shape, n
+        assert (x == y).all() or ((x != x) == (y != y)).all() and ((x == y) | (x != x)).all(), n
+print("same")
+"#;
+    let py = Command::new("python3")
+        .args(["-c", compare])
+        .current_dir(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        py.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&py.stdout),
+        String::from_utf8_lossy(&py.stderr)
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
