@@ -230,7 +230,7 @@ fn run_sweep_command(
         .map(|a| format!("{} ({})", a.key, a.values.len()))
         .collect();
     println!(
-        "atwood sweep {}: {} runs over [{}], about {cost:.2e} node-steps, about {:.0} MiB with {threads} threads",
+        "atwood sweep {}: {} runs over [{}], about {cost:.2e} node-steps, about {:.1} MiB with {threads} threads",
         path.display(),
         sweep.runs.len(),
         axes.join(", "),

@@ -297,3 +297,55 @@ print("same")
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn ctrl_c_stops_cleanly_and_keeps_the_finished_runs() {
+    let dir = tmp_dir("sigint");
+    let text = std::fs::read_to_string(quick())
+        .unwrap()
+        .replace("segments_per_length = 100", "segments_per_length = 200")
+        .replace("values = [0, 1]", "values = [0, 0.5, 1, 1.5, 2, 2.5]");
+    std::fs::write(dir.join("s.toml"), &text).unwrap();
+    let child = Command::new(env!("CARGO_BIN_EXE_atwood"))
+        .args([
+            "sweep",
+            "s.toml",
+            "--out",
+            "i.h5",
+            "--threads",
+            "1",
+            "--quiet",
+        ])
+        .current_dir(&dir)
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let journal = journal_path(&dir.join("i.h5"));
+    let start = std::time::Instant::now();
+    while std::fs::read_to_string(&journal).map_or(0, |t| t.lines().count()) < 2
+        && start.elapsed().as_secs() < 60
+    {
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    let kill = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success(), "exit {:?}", out.status);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("stopped:") && text.contains("--resume"),
+        "{text}"
+    );
+    assert!(dir.join("i.h5").exists() && journal.exists());
+    let resumed = atwood(
+        &["sweep", "s.toml", "--out", "i.h5", "--resume", "--quiet"],
+        &dir,
+    );
+    assert!(resumed.status.success());
+    assert!(String::from_utf8_lossy(&resumed.stdout).contains("12/12 runs"));
+    assert!(!journal.exists());
+    std::fs::remove_dir_all(&dir).ok();
+}
