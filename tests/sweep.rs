@@ -42,6 +42,40 @@ fn have_h5py() -> bool {
     ok
 }
 
+/// Writes `s.toml`: quick.toml at 200 segments per L with 2 x 6 runs of about 0.1 s each.
+fn twelve_runs(dir: &Path) {
+    let text = std::fs::read_to_string(quick())
+        .unwrap()
+        .replace("segments_per_length = 100", "segments_per_length = 200")
+        .replace("values = [0, 1]", "values = [0, 0.5, 1, 1.5, 2, 2.5]");
+    std::fs::write(dir.join("s.toml"), &text).unwrap();
+}
+
+/// Waits (at most a minute) until the journal holds `lines` finished runs.
+fn wait_for_journal(journal: &Path, lines: usize) {
+    let start = std::time::Instant::now();
+    while std::fs::read_to_string(journal).map_or(0, |t| t.lines().count()) < lines
+        && start.elapsed().as_secs() < 60
+    {
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+}
+
+/// Runs a Python check in `dir` and fails with its output.
+fn python(dir: &Path, script: &str) {
+    let py = Command::new("python3")
+        .args(["-c", script])
+        .current_dir(dir)
+        .output()
+        .unwrap();
+    assert!(
+        py.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&py.stdout),
+        String::from_utf8_lossy(&py.stderr)
+    );
+}
+
 #[test]
 fn results_do_not_depend_on_the_thread_count() {
     let sweep = Sweep::load(&quick()).unwrap();
@@ -163,17 +197,7 @@ assert g.shape == (2, 2) and g.attrs["units"] == "sqrt(L/a)"
 assert g[1, 0] == runs[2]["t_lo"]
 print("ok")
 "#;
-    let py = Command::new("python3")
-        .args(["-c", check])
-        .current_dir(&dir)
-        .output()
-        .unwrap();
-    assert!(
-        py.status.success(),
-        "{}{}",
-        String::from_utf8_lossy(&py.stdout),
-        String::from_utf8_lossy(&py.stderr)
-    );
+    python(&dir, check);
     let dump = Command::new("h5dump")
         .args(["-H", "q.h5"])
         .current_dir(&dir)
@@ -191,12 +215,7 @@ fn a_killed_sweep_resumes_to_the_file_of_an_uninterrupted_one() {
         return;
     }
     let dir = tmp_dir("resume");
-    // 12 runs of about 0.1 s on one thread.
-    let text = std::fs::read_to_string(quick())
-        .unwrap()
-        .replace("segments_per_length = 100", "segments_per_length = 200")
-        .replace("values = [0, 1]", "values = [0, 0.5, 1, 1.5, 2, 2.5]");
-    std::fs::write(dir.join("s.toml"), &text).unwrap();
+    twelve_runs(&dir);
     let full = atwood(
         &[
             "sweep",
@@ -230,14 +249,7 @@ fn a_killed_sweep_resumes_to_the_file_of_an_uninterrupted_one() {
         .spawn()
         .unwrap();
     let journal = journal_path(&dir.join("part.h5"));
-    let start = std::time::Instant::now();
-    loop {
-        let lines = std::fs::read_to_string(&journal).map_or(0, |t| t.lines().count());
-        if lines >= 3 || start.elapsed().as_secs() > 60 {
-            break;
-        }
-        std::thread::sleep(std::time::Duration::from_millis(5));
-    }
+    wait_for_journal(&journal, 3);
     child.kill().unwrap(); // SIGKILL
     child.wait().unwrap();
     let done_before = std::fs::read_to_string(&journal).unwrap().lines().count();
@@ -284,28 +296,14 @@ for n in names:
         assert (x == y).all() or ((x != x) == (y != y)).all() and ((x == y) | (x != x)).all(), n
 print("same")
 "#;
-    let py = Command::new("python3")
-        .args(["-c", compare])
-        .current_dir(&dir)
-        .output()
-        .unwrap();
-    assert!(
-        py.status.success(),
-        "{}{}",
-        String::from_utf8_lossy(&py.stdout),
-        String::from_utf8_lossy(&py.stderr)
-    );
+    python(&dir, compare);
     std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
 fn ctrl_c_stops_cleanly_and_keeps_the_finished_runs() {
     let dir = tmp_dir("sigint");
-    let text = std::fs::read_to_string(quick())
-        .unwrap()
-        .replace("segments_per_length = 100", "segments_per_length = 200")
-        .replace("values = [0, 1]", "values = [0, 0.5, 1, 1.5, 2, 2.5]");
-    std::fs::write(dir.join("s.toml"), &text).unwrap();
+    twelve_runs(&dir);
     let child = Command::new(env!("CARGO_BIN_EXE_atwood"))
         .args([
             "sweep",
@@ -321,12 +319,7 @@ fn ctrl_c_stops_cleanly_and_keeps_the_finished_runs() {
         .spawn()
         .unwrap();
     let journal = journal_path(&dir.join("i.h5"));
-    let start = std::time::Instant::now();
-    while std::fs::read_to_string(&journal).map_or(0, |t| t.lines().count()) < 2
-        && start.elapsed().as_secs() < 60
-    {
-        std::thread::sleep(std::time::Duration::from_millis(5));
-    }
+    wait_for_journal(&journal, 2);
     let kill = Command::new("kill")
         .args(["-INT", &child.id().to_string()])
         .status()
