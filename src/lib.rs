@@ -14,6 +14,7 @@ pub mod cpu;
 pub mod events;
 pub mod exact;
 pub mod geometry;
+pub mod gpu;
 pub mod run;
 pub mod scene;
 pub mod store;

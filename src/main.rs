@@ -59,6 +59,8 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// List the GPU adapters found, their type, and whether each has SHADER_F64.
+    Info,
     /// Measure CPU node-steps per second for one run (single thread).
     Bench {
         /// Segments per L.
@@ -190,6 +192,23 @@ fn main() -> Result<()> {
             dry_run,
             quiet,
         } => run_sweep_command(&sweep, out, threads, resume, force, dry_run, quiet)?,
+        Command::Info => {
+            let all = atwood::gpu::adapters();
+            if all.is_empty() {
+                println!("no GPU adapter found: the CPU path runs everything");
+            }
+            for a in all {
+                println!(
+                    "{} ({}, {}): SHADER_F64 {}, workgroup memory {} B, storage binding {} MiB",
+                    a.name,
+                    a.device_type,
+                    a.backend,
+                    if a.shader_f64 { "yes" } else { "no" },
+                    a.max_workgroup_storage,
+                    a.max_storage_binding >> 20
+                );
+            }
+        }
         Command::Bench {
             segments_per_length,
             t_end,

@@ -126,6 +126,20 @@ pub struct Stepper {
     sys: BlockTridiagonal,
 }
 
+/// The free (unconstrained) part of the SHAKE position stage for one node:
+/// `x + h v + h^2/2 g` with `g = (0, -gravity)`.
+#[inline]
+pub fn free_update_node(x: Vec2, v: Vec2, h: f64, gravity: f64) -> Vec2 {
+    x + h * v + 0.5 * h * h * Vec2::new(0.0, -gravity)
+}
+
+/// Twin of the kernel `free_update` (kernels/free_update.wgsl) over one run's nodes.
+pub fn free_update(x: &[Vec2], v: &[Vec2], h: f64, gravity: f64, x_tilde: &mut [Vec2]) {
+    for i in 0..x.len() {
+        x_tilde[i] = free_update_node(x[i], v[i], h, gravity);
+    }
+}
+
 #[inline]
 fn unit(d: Vec2) -> Vec2 {
     d / d.norm()
@@ -271,7 +285,6 @@ impl Stepper {
     fn position_stage(&mut self, h: f64, t1: f64) -> Result<(usize, f64), StepError> {
         let n = self.n_segments();
         let (r, r2) = (self.radius, self.radius * self.radius);
-        let gvec = Vec2::new(0.0, -self.gravity);
         // Column directions at x_n: the segment tangents are the last step's row directions
         // (kept in e_old); contact normals are needed only where contact may act.
         let scale = 0.5 * h * h;
@@ -282,7 +295,7 @@ impl Stepper {
         };
         let mut x2_max = self.x_end(t1).norm_squared();
         for i in 0..n {
-            self.x_tilde[i] = self.x[i] + h * self.v[i] + 0.5 * h * h * gvec;
+            self.x_tilde[i] = free_update_node(self.x[i], self.v[i], h, self.gravity);
             x2_max = x2_max.max(self.x_tilde[i].norm_squared());
             // Warm start from the previous steps' forces, extrapolated linearly in time, and
             // the previous active set; contact forces only where contact is active.

@@ -1,0 +1,239 @@
+//! Host side of the WGSL kernels: adapter choice, device, pipelines and buffers.
+//!
+//! f64 kernels need `Features::SHADER_F64` (lavapipe, Mesa's software Vulkan, has it; the GL
+//! llvmpipe adapter does not). Without such an adapter the engine uses the CPU path.
+
+use crate::cpu::solve::Vec2;
+use bytemuck::{Pod, Zeroable};
+
+/// What an adapter is and whether it can run the f64 kernels.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AdapterSummary {
+    /// Adapter name.
+    pub name: String,
+    /// Discrete, integrated, virtual, CPU or other.
+    pub device_type: String,
+    /// Vulkan, Metal, DX12 or GL.
+    pub backend: String,
+    /// Whether it has `SHADER_F64`.
+    pub shader_f64: bool,
+    /// Largest workgroup memory (bytes).
+    pub max_workgroup_storage: u32,
+    /// Largest storage-buffer binding (bytes).
+    pub max_storage_binding: u64,
+}
+
+/// Why no GPU context could be made.
+#[derive(Debug, thiserror::Error)]
+pub enum GpuError {
+    /// No adapter at all.
+    #[error("no GPU adapter found (WGPU_BACKEND selects the backends tried)")]
+    NoAdapter,
+    /// Adapters, but none with `SHADER_F64`.
+    #[error("no adapter with SHADER_F64 (f64 kernels); found: {0}")]
+    NoF64(String),
+    /// The device could not be made.
+    #[error("request_device: {0}")]
+    Device(String),
+    /// Mapping a result buffer failed.
+    #[error("reading results back: {0}")]
+    Readback(String),
+}
+
+fn instance() -> wgpu::Instance {
+    // Honours WGPU_BACKEND (CI: vulkan, i.e. lavapipe).
+    wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env())
+}
+
+fn summary(a: &wgpu::Adapter) -> AdapterSummary {
+    let info = a.get_info();
+    let limits = a.limits();
+    AdapterSummary {
+        name: info.name,
+        device_type: format!("{:?}", info.device_type),
+        backend: format!("{:?}", info.backend),
+        shader_f64: a.features().contains(wgpu::Features::SHADER_F64),
+        max_workgroup_storage: limits.max_compute_workgroup_storage_size,
+        max_storage_binding: limits.max_storage_buffer_binding_size,
+    }
+}
+
+/// Every adapter the instance finds.
+pub fn adapters() -> Vec<AdapterSummary> {
+    pollster::block_on(instance().enumerate_adapters(wgpu::Backends::all()))
+        .iter()
+        .map(summary)
+        .collect()
+}
+
+/// Parameters of one run, as the kernels read them.
+/// Must match `struct RunParams` in kernels/free_update.wgsl.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct RunParams {
+    /// First node of the run in the ensemble buffers.
+    pub offset: u32,
+    /// Nodes of the run.
+    pub n_nodes: u32,
+    /// Padding to the 8-byte alignment of the f64 fields.
+    pub _pad0: u32,
+    /// Padding.
+    pub _pad1: u32,
+    /// Time step (units of `sqrt(L/a)`).
+    pub h: f64,
+    /// `g / a`.
+    pub gravity: f64,
+}
+const _: () = assert!(std::mem::size_of::<RunParams>() == 32);
+
+/// The WGSL sources, for validation.
+pub const KERNELS: [(&str, &str); 1] = [(
+    "free_update.wgsl",
+    include_str!("../../kernels/free_update.wgsl"),
+)];
+
+/// A device with `SHADER_F64` and the pipelines, set up once.
+pub struct GpuContext {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    /// The adapter in use.
+    pub adapter: AdapterSummary,
+    free_update: wgpu::ComputePipeline,
+}
+
+impl GpuContext {
+    /// The first adapter with `SHADER_F64` (by wgpu's preference for high performance).
+    pub fn new() -> Result<GpuContext, GpuError> {
+        let inst = instance();
+        let all = pollster::block_on(inst.enumerate_adapters(wgpu::Backends::all()));
+        if all.is_empty() {
+            return Err(GpuError::NoAdapter);
+        }
+        let Some(adapter) = all
+            .iter()
+            .find(|a| a.features().contains(wgpu::Features::SHADER_F64))
+        else {
+            let names: Vec<String> = all.iter().map(|a| a.get_info().name).collect();
+            return Err(GpuError::NoF64(names.join(", ")));
+        };
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("atwood device"),
+            required_features: wgpu::Features::SHADER_F64,
+            // The adapter's own limits: batches are sized from them.
+            required_limits: adapter.limits(),
+            ..Default::default()
+        }))
+        .map_err(|e| GpuError::Device(e.to_string()))?;
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("free_update.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(KERNELS[0].1.into()),
+        });
+        let free_update = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some("free_update"),
+            layout: None,
+            module: &module,
+            entry_point: Some("free_update"),
+            compilation_options: Default::default(),
+            cache: None,
+        });
+        Ok(GpuContext {
+            device,
+            queue,
+            adapter: summary(adapter),
+            free_update,
+        })
+    }
+
+    /// Runs `free_update` over an ensemble: `x`, `v` hold every run's nodes back to back as
+    /// `params` says; returns `x_tilde` for all of them.
+    pub fn free_update(
+        &self,
+        params: &[RunParams],
+        x: &[Vec2],
+        v: &[Vec2],
+    ) -> Result<Vec<Vec2>, GpuError> {
+        use wgpu::util::DeviceExt;
+        let flat = |a: &[Vec2]| -> Vec<[f64; 2]> { a.iter().map(|p| [p.x, p.y]).collect() };
+        let storage = |label: &str, bytes: &[u8]| {
+            self.device
+                .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some(label),
+                    contents: bytes,
+                    usage: wgpu::BufferUsages::STORAGE,
+                })
+        };
+        let p_buf = storage("params", bytemuck::cast_slice(params));
+        let x_buf = storage("x", bytemuck::cast_slice(&flat(x)));
+        let v_buf = storage("v", bytemuck::cast_slice(&flat(v)));
+        let size = std::mem::size_of_val(x) as u64;
+        let out = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("x_tilde"),
+            size,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: false,
+        });
+        // Only the result is read back, through a mappable staging buffer.
+        let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("x_tilde readback"),
+            size,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let layout = self.free_update.get_bind_group_layout(0);
+        let bind = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("free_update bindings"),
+            layout: &layout,
+            entries: &[
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: p_buf.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: x_buf.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 2,
+                    resource: v_buf.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 3,
+                    resource: out.as_entire_binding(),
+                },
+            ],
+        });
+        let mut enc = self
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("free_update"),
+            });
+        {
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("free_update"),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(&self.free_update);
+            pass.set_bind_group(0, &bind, &[]);
+            // One workgroup per run.
+            pass.dispatch_workgroups(params.len() as u32, 1, 1);
+        }
+        enc.copy_buffer_to_buffer(&out, 0, &staging, 0, size);
+        self.queue.submit([enc.finish()]);
+        let slice = staging.slice(..);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| GpuError::Readback(e.to_string()))?;
+        rx.recv()
+            .map_err(|e| GpuError::Readback(e.to_string()))?
+            .map_err(|e| GpuError::Readback(e.to_string()))?;
+        let data = slice
+            .get_mapped_range()
+            .map_err(|e| GpuError::Readback(e.to_string()))?;
+        let pairs: &[[f64; 2]] = bytemuck::cast_slice(&data);
+        Ok(pairs.iter().map(|p| Vec2::new(p[0], p[1])).collect())
+    }
+}
