@@ -117,6 +117,27 @@ pub fn turning_angle(a: Vec2, b: Vec2) -> f64 {
     (a.x * b.y - a.y * b.x).atan2(a.dot(&b))
 }
 
+/// Below this `|sin theta|` the turning angle comes from the arcsine series.
+const SERIES_BELOW: f64 = 0.05;
+
+/// [`turning_angle`] for two segments of length `sqrt(len2)` each (a chain's, to the
+/// constraint residual): `theta = asin(s)` with `s = (a x b) / len2` by its series through
+/// `s^9` where `|s| < 0.05` and the segments do not fold back (truncation below 3e-15
+/// relative there, plus the length residual's ~1e-11), `atan2` elsewhere. Nearly every node of a
+/// chain turns by far less than 0.05 rad, and the series is a few multiplications where
+/// `atan2` is a library call.
+#[inline]
+pub fn turning_angle_chain(a: Vec2, b: Vec2, len2: f64) -> f64 {
+    let c = a.x * b.y - a.y * b.x;
+    let s = c / len2;
+    if s.abs() < SERIES_BELOW && a.dot(&b) > 0.0 {
+        let s2 = s * s;
+        s * (1.0 + s2 * (1.0 / 6.0 + s2 * (3.0 / 40.0 + s2 * (5.0 / 112.0 + s2 * (35.0 / 1152.0)))))
+    } else {
+        c.atan2(a.dot(&b))
+    }
+}
+
 impl SnapDetector {
     /// A detector for a chain of segment `ds` whose free side holds `segments_per_length`
     /// segments.
@@ -179,9 +200,10 @@ impl SnapDetector {
         let mut tip_turn = 0.0;
         let mut prev = x[1] - x[0];
         self.theta_abs.resize(n, 0.0);
+        let len2 = ds * ds;
         for i in 1..=n {
             let next = x[i + 1] - x[i];
-            let th = turning_angle(prev, next);
+            let th = turning_angle_chain(prev, next, len2);
             prev = next;
             let w = if i == n { 0.5 * ds } else { ds };
             let k2 = (th / ds) * (th / ds);
@@ -475,6 +497,25 @@ mod tests {
             s.theta_max = 0.5 * THETA_RESOLVED;
         }
         assert_eq!(d.finish(), SnapReport::default());
+    }
+
+    #[test]
+    fn the_chain_turning_angle_equals_atan2() {
+        let ds = 1e-3;
+        for k in 0..2000 {
+            // Angles from 1e-9 to 3 rad, both signs.
+            let th =
+                (if k % 2 == 0 { 1.0 } else { -1.0 }) * 10f64.powf(-9.0 + 9.5 * k as f64 / 2000.0);
+            let a = Vec2::new(ds * 0.6, ds * 0.8);
+            let (sn, cs) = th.sin_cos();
+            let b = Vec2::new(a.x * cs - a.y * sn, a.x * sn + a.y * cs);
+            let exact = turning_angle(a, b);
+            let fast = turning_angle_chain(a, b, ds * ds);
+            assert!(
+                (fast - exact).abs() <= 1e-13 * exact.abs() + 1e-300,
+                "theta {th}: {fast} vs {exact}"
+            );
+        }
     }
 
     #[test]
