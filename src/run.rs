@@ -28,6 +28,10 @@ pub const ENERGY_GAIN_RTOL: f64 = 0.02;
 /// Steps between two energy checks (an energy is a pass over all nodes; a blow-up grows over
 /// many steps).
 pub const ENERGY_CHECK_INTERVAL: u64 = 8;
+/// A Newton stall whose relative length residual is above this is a blow-up (`unstable`), not
+/// the stall at a curvature peak, which stops short of round-off (measured 2.5e-10 at 800
+/// per L; an unstable step at cfl 1 reached 4e96).
+pub const STALL_BLOW_UP: f64 = 1e-3;
 /// Measured envelope of the lift-off error against the segments across the pulley radius:
 /// `|t_lo / t_lo_theory - 1| <= LIFT_OFF_ERROR_COEFF / (R / ds)`. In the resolution study of
 /// the issue-2 note (pi2 = 0.02 and 0.05, pi3 = 0, R/ds = 4 to 32; the four scenes of issue 2
@@ -53,7 +57,9 @@ pub enum Status {
     Completed,
     /// The curvature blow-up was seen and fitted (snapping diagnostics).
     Snapped,
-    /// The constraint solve stopped converging after lift-off (at the curvature peak).
+    /// The constraint solve stopped converging while a curvature peak was forming after
+    /// lift-off (largest turning angle at least a quarter of
+    /// [`crate::events::snap::THETA_RESOLVED`]).
     SolverStalledAtPeak,
     /// The minimum tension went negative: the chain would go slack. Results after
     /// `status_time` are not valid.
@@ -253,12 +259,16 @@ pub fn run_scene_full(
                 let lifted = lo.first_negative().is_some();
                 status_time = Some(st.t);
                 (status, status_reason) = match e {
-                    StepError::NewtonStalled { residual } if lifted => (
-                        Status::SolverStalledAtPeak,
-                        format!(
-                            "constraint solve stalled after lift-off (residual {residual:.1e})"
-                        ),
-                    ),
+                    StepError::NewtonStalled { residual }
+                        if lifted && snap.peak_forming() && residual < STALL_BLOW_UP =>
+                    {
+                        (
+                            Status::SolverStalledAtPeak,
+                            format!(
+                                "constraint solve stalled at the curvature peak (residual {residual:.1e})"
+                            ),
+                        )
+                    }
                     StepError::NewtonStalled { residual } => (
                         Status::Unstable,
                         format!("constraint solve stalled (residual {residual:.1e})"),

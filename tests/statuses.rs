@@ -92,11 +92,15 @@ fn a_pulley_of_two_segments_radius_is_under_resolved() {
 }
 
 #[test]
-fn a_step_far_above_the_stability_limit_ends_unstable() {
-    let s = run_scene(&scene(0.5 / PI, 0.0, 100, 4.0, 1.0));
-    assert_eq!(s.status, Status::Unstable, "{s:?}");
-    assert!(s.status_time.unwrap() < 1.0);
-    assert_finite(&s);
+fn a_step_above_the_stability_limit_ends_unstable() {
+    // cfl 4: the solve fails within steps; cfl 1: a zig-zag grows until the solve blows up
+    // (a residual of 1e96, not the stall at a curvature peak).
+    for cfl in [4.0, 1.0] {
+        let s = run_scene(&scene(0.5 / PI, 0.0, 100, cfl, 1.0));
+        assert_eq!(s.status, Status::Unstable, "cfl {cfl}: {s:?}");
+        assert!(s.status_time.unwrap() < 1.0);
+        assert_finite(&s);
+    }
 }
 
 #[test]

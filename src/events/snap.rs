@@ -178,6 +178,14 @@ impl SnapDetector {
         self.record(t, s);
     }
 
+    /// Whether the last recorded configuration turned by at least a quarter of
+    /// [`THETA_RESOLVED`] between two segments: a curvature peak is forming.
+    pub fn peak_forming(&self) -> bool {
+        self.samples
+            .last()
+            .is_some_and(|s| s.theta_max >= 0.25 * THETA_RESOLVED)
+    }
+
     /// Records measures taken by [`SnapDetector::measure`] at time `t`.
     pub fn record(&mut self, t: f64, mut s: Sample) {
         s.t = t;
