@@ -26,6 +26,31 @@ fn every_kernel_validates_with_f64() {
 }
 
 #[test]
+fn workgroup_memory_is_counted_and_bounded() {
+    use atwood::gpu::{WORKGROUP_MEMORY_BUDGET, check_workgroup_memory, workgroup_bytes};
+    for (name, src) in KERNELS {
+        let bytes = check_workgroup_memory(name, src, 32768).unwrap();
+        assert!(bytes <= WORKGROUP_MEMORY_BUDGET);
+    }
+    let kernel = |n: u32| {
+        format!(
+            "var<workgroup> a: array<f64, {n}>;\nvar<workgroup> b: array<vec2<f64>, 2>;\n\
+             @compute @workgroup_size(1) fn main() {{ a[0] = b[1].x; }}\n"
+        )
+    };
+    // 8 n + 32 bytes.
+    assert_eq!(workgroup_bytes(&kernel(10)).unwrap(), 112);
+    assert!(check_workgroup_memory("fits", &kernel(4092), 32768).is_ok());
+    let e = check_workgroup_memory("too big", &kernel(4093), 32768).unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("32776 bytes of workgroup memory, allowed 32768"),
+        "{e}"
+    );
+    assert!(check_workgroup_memory("small adapter", &kernel(2100), 16384).is_err());
+}
+
+#[test]
 fn run_params_matches_the_wgsl_struct() {
     let m = module(KERNELS[0].1);
     let mut layouter = naga::proc::Layouter::default();

@@ -35,6 +35,9 @@ pub enum GpuError {
     /// The device could not be made.
     #[error("request_device: {0}")]
     Device(String),
+    /// A kernel does not fit the device (or does not parse).
+    #[error("kernel {0}")]
+    Kernel(String),
     /// Mapping a result buffer failed.
     #[error("reading results back: {0}")]
     Readback(String),
@@ -92,6 +95,38 @@ pub const KERNELS: [(&str, &str); 1] = [(
     include_str!("../../kernels/free_update.wgsl"),
 )];
 
+/// Workgroup memory a kernel may use (bytes): the 32 KiB that lavapipe and most GPUs offer.
+/// wgpu does not check a kernel's workgroup memory against the device's limit (lavapipe ran a
+/// 64 KiB kernel, GL failed with an error that escaped error scopes), so we do.
+pub const WORKGROUP_MEMORY_BUDGET: u32 = 32 * 1024;
+
+/// Bytes of `var<workgroup>` storage a WGSL source declares (all entry points together).
+pub fn workgroup_bytes(source: &str) -> Result<u32, String> {
+    let module = naga::front::wgsl::parse_str(source).map_err(|e| e.to_string())?;
+    let mut layouter = naga::proc::Layouter::default();
+    layouter
+        .update(module.to_ctx())
+        .map_err(|e| format!("{e:?}"))?;
+    Ok(module
+        .global_variables
+        .iter()
+        .filter(|(_, g)| g.space == naga::AddressSpace::WorkGroup)
+        .map(|(_, g)| layouter[g.ty].size)
+        .sum())
+}
+
+/// Checks a kernel's workgroup memory against the budget and the adapter's limit.
+pub fn check_workgroup_memory(name: &str, source: &str, limit: u32) -> Result<u32, GpuError> {
+    let bytes = workgroup_bytes(source).map_err(|e| GpuError::Kernel(format!("{name}: {e}")))?;
+    let allowed = WORKGROUP_MEMORY_BUDGET.min(limit);
+    if bytes > allowed {
+        return Err(GpuError::Kernel(format!(
+            "{name}: {bytes} bytes of workgroup memory, allowed {allowed} (budget {WORKGROUP_MEMORY_BUDGET}, adapter {limit})"
+        )));
+    }
+    Ok(bytes)
+}
+
 /// A device with `SHADER_F64` and the pipelines, set up once.
 pub struct GpuContext {
     device: wgpu::Device,
@@ -124,6 +159,13 @@ impl GpuContext {
             ..Default::default()
         }))
         .map_err(|e| GpuError::Device(e.to_string()))?;
+        for (name, src) in KERNELS {
+            check_workgroup_memory(
+                name,
+                src,
+                adapter.limits().max_compute_workgroup_storage_size,
+            )?;
+        }
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("free_update.wgsl"),
             source: wgpu::ShaderSource::Wgsl(KERNELS[0].1.into()),
