@@ -125,6 +125,14 @@ fn meta(units: &str, description: &str) -> [(&'static str, AttrValue); 2] {
     ]
 }
 
+fn strings_dataset(g: &mut GroupBuilder, name: &str, values: &[&str], units: &str, d: &str) {
+    let ds = g.create_dataset(name);
+    ds.with_vlen_strings(values);
+    for (k, v) in meta(units, d) {
+        ds.set_attr(k, v);
+    }
+}
+
 fn dataset(g: &mut GroupBuilder, name: &str, data: &[f64], shape: &[u64], units: &str, d: &str) {
     let ds = g.create_dataset(name);
     ds.with_f64_data(data).with_shape(shape);
@@ -180,11 +188,7 @@ pub fn run_file(
             summary_meta(key).ok_or_else(|| StoreError::NoMetadata(key.clone()))?;
         match v {
             serde_json::Value::String(text) => {
-                let ds = sg.create_dataset(key);
-                ds.with_vlen_strings(&[text.as_str()]);
-                for (k, a) in meta(units, description) {
-                    ds.set_attr(k, a);
-                }
+                strings_dataset(&mut sg, key, &[text.as_str()], units, description)
             }
             serde_json::Value::Array(items) => {
                 let rows: Vec<Vec<f64>> = items
@@ -455,11 +459,7 @@ pub fn sweep_file(
                     })
                     .collect();
                 let refs: Vec<&str> = texts.iter().map(|s| s.as_str()).collect();
-                let ds = rg.create_dataset(key);
-                ds.with_vlen_strings(&refs);
-                for (k, a) in meta(units, description) {
-                    ds.set_attr(k, a);
-                }
+                strings_dataset(&mut rg, key, &refs, units, description);
             }
             Some(serde_json::Value::Array(_)) | Some(serde_json::Value::Null)
                 if is_pair_field(key) =>

@@ -1,28 +1,13 @@
 //! `atwood run --out run.h5`: h5py (as a user would) and h5dump read the file back, and its
 //! summary equals the `--json` output of the same run.
 
-use std::process::Command;
+mod common;
 
-/// h5py and h5dump are installed by .ci/run; on a developer machine without them the test
-/// says so and skips, in CI it fails.
-fn tool_available(program: &str, args: &[&str]) -> bool {
-    let ok = Command::new(program)
-        .args(args)
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !ok {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "{program} {args:?} is needed in CI (.ci/run installs it)"
-        );
-        eprintln!("skipping: {program} {args:?} is not available");
-    }
-    ok
-}
+use std::process::Command;
 
 #[test]
 fn h5py_reads_back_the_summary_series_and_snapshots() {
-    if !tool_available("python3", &["-c", "import h5py"]) {
+    if !common::have_h5py() {
         return;
     }
     let dir = std::env::temp_dir().join(format!("atwood-h5-{}", std::process::id()));
@@ -114,28 +99,9 @@ print("checked", n, "summary keys,", m, "samples")
         h5 = out.to_str().unwrap(),
         js = json.to_str().unwrap()
     );
-    let py = Command::new("python3")
-        .args(["-c", &check])
-        .output()
-        .unwrap();
-    assert!(
-        py.status.success(),
-        "{}\n{}",
-        String::from_utf8_lossy(&py.stdout),
-        String::from_utf8_lossy(&py.stderr)
-    );
-    if tool_available("h5dump", &["--version"]) {
-        let dump = Command::new("h5dump")
-            .args(["-H", out.to_str().unwrap()])
-            .output()
-            .unwrap();
-        assert!(
-            dump.status.success(),
-            "{}",
-            String::from_utf8_lossy(&dump.stderr)
-        );
-        let text = String::from_utf8_lossy(&dump.stdout);
-        assert!(text.contains("DATASET \"kappa_over_kbar\""), "{text}");
+    common::python(&dir, &check);
+    if let Some(header) = common::h5dump_header(&dir, out.to_str().unwrap()) {
+        assert!(header.contains("DATASET \"kappa_over_kbar\""), "{header}");
     }
     std::fs::remove_dir_all(&dir).ok();
 }

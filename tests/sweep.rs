@@ -2,6 +2,8 @@
 //! results independent of the thread count, and a sweep killed with SIGKILL, resumed, ends
 //! with the file of an uninterrupted sweep.
 
+mod common;
+
 use atwood::sweep::Sweep;
 use atwood::sweep::exec::{SweepOptions, journal_path, run_sweep};
 use std::path::{Path, PathBuf};
@@ -26,22 +28,6 @@ fn quick() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("sweeps/quick.toml")
 }
 
-/// h5py is installed by .ci/run; without it (a developer machine) the test skips, in CI fails.
-fn have_h5py() -> bool {
-    let ok = Command::new("python3")
-        .args(["-c", "import h5py"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    assert!(
-        ok || std::env::var_os("CI").is_none(),
-        "h5py is needed in CI"
-    );
-    if !ok {
-        eprintln!("skipping: h5py not available");
-    }
-    ok
-}
-
 /// Writes `s.toml`: quick.toml at 200 segments per L with 2 x 6 runs of about 0.1 s each.
 fn twelve_runs(dir: &Path) {
     let text = std::fs::read_to_string(quick())
@@ -59,21 +45,6 @@ fn wait_for_journal(journal: &Path, lines: usize) {
     {
         std::thread::sleep(std::time::Duration::from_millis(5));
     }
-}
-
-/// Runs a Python check in `dir` and fails with its output.
-fn python(dir: &Path, script: &str) {
-    let py = Command::new("python3")
-        .args(["-c", script])
-        .current_dir(dir)
-        .output()
-        .unwrap();
-    assert!(
-        py.status.success(),
-        "{}{}",
-        String::from_utf8_lossy(&py.stdout),
-        String::from_utf8_lossy(&py.stderr)
-    );
 }
 
 #[test]
@@ -125,7 +96,7 @@ fn an_existing_output_is_kept_without_force_and_dry_run_runs_nothing() {
 
 #[test]
 fn h5py_reads_the_sweep_as_the_json_of_its_runs() {
-    if !have_h5py() {
+    if !common::have_h5py() {
         return;
     }
     let dir = tmp_dir("h5sweep");
@@ -197,21 +168,14 @@ assert g.shape == (2, 2) and g.attrs["units"] == "sqrt(L/a)"
 assert g[1, 0] == runs[2]["t_lo"]
 print("ok")
 "#;
-    python(&dir, check);
-    let dump = Command::new("h5dump")
-        .args(["-H", "q.h5"])
-        .current_dir(&dir)
-        .output();
-    match dump {
-        Ok(d) => assert!(d.status.success(), "{}", String::from_utf8_lossy(&d.stderr)),
-        Err(_) => assert!(std::env::var_os("CI").is_none(), "h5dump is needed in CI"),
-    }
+    common::python(&dir, check);
+    common::h5dump_header(&dir, "q.h5");
     std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
 fn a_killed_sweep_resumes_to_the_file_of_an_uninterrupted_one() {
-    if !have_h5py() {
+    if !common::have_h5py() {
         return;
     }
     let dir = tmp_dir("resume");
@@ -296,7 +260,7 @@ for n in names:
         assert (x == y).all() or ((x != x) == (y != y)).all() and ((x == y) | (x != x)).all(), n
 print("same")
 "#;
-    python(&dir, compare);
+    common::python(&dir, compare);
     std::fs::remove_dir_all(&dir).ok();
 }
 

@@ -151,33 +151,6 @@ impl SnapDetector {
         }
     }
 
-    /// Number of samples recorded.
-    pub fn len(&self) -> usize {
-        self.samples.len()
-    }
-
-    /// Whether nothing was recorded.
-    pub fn is_empty(&self) -> bool {
-        self.samples.is_empty()
-    }
-
-    /// Curvature norms of one configuration: `(Kbar_6, Kbar_8)` over `sbar in [0, 1]`.
-    pub fn kbar(&mut self, x: &[Vec2]) -> (f64, f64) {
-        let s = self.measure(x);
-        (s.k6, s.k8)
-    }
-
-    /// The largest turning angle between two segments on the free side.
-    pub fn theta_max(&mut self, x: &[Vec2]) -> f64 {
-        self.measure(x).theta_max
-    }
-
-    /// Records the configuration `x` at time `t` (after lift-off).
-    pub fn observe(&mut self, t: f64, x: &[Vec2]) {
-        let s = self.measure(x);
-        self.record(t, s);
-    }
-
     /// Whether the last recorded configuration turned by at least a quarter of
     /// [`THETA_RESOLVED`] between two segments: a curvature peak is forming.
     pub fn peak_forming(&self) -> bool {
