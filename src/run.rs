@@ -318,8 +318,13 @@ pub fn run_scene_full(
         }
     }
     lo.finish();
-    if status == Status::Completed {
-        energy.check(&st);
+    // The last steps since the previous check are checked too.
+    if status == Status::Completed
+        && let Some(gain) = energy.check(&st)
+    {
+        status = Status::Unstable;
+        status_reason = format!("energy grew by {gain:.2e} of the work done on the chain");
+        status_time = Some(st.t_obs);
     }
     let wall_s = start.elapsed().as_secs_f64();
 
