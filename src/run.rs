@@ -7,7 +7,7 @@ use crate::events::liftoff::{LiftOffDetector, LiftOffRule};
 use crate::events::series::{Recorded, SeriesRecorder};
 use crate::events::snap::SnapDetector;
 use crate::exact::Exact;
-use crate::geometry::initial_chain;
+use crate::geometry::{InitialChain, initial_chain};
 use crate::scene::Scene;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
@@ -170,7 +170,7 @@ pub struct RunSummary {
 }
 
 /// Chooses the next step from the current tension and rotation rate.
-fn next_dt(st: &Stepper, scene: &Scene, tension_bound: f64, dt_prev: Option<f64>) -> f64 {
+pub fn next_dt(st: &Stepper, scene: &Scene, tension_bound: f64, dt_prev: Option<f64>) -> f64 {
     let t_max = st.tension_max_latest().unwrap_or(tension_bound).max(1e-300);
     let mut h = scene.cfl * st.ds / t_max.sqrt();
     let w = st.rotation_rate_max();
@@ -221,193 +221,304 @@ pub fn run_scene_full(
     observer: &mut dyn FnMut(&Stepper),
 ) -> (RunSummary, Option<Recorded>) {
     let start = Instant::now();
-    let exact = Exact {
-        pi2: scene.pi2,
-        pi3: scene.pi3,
-    };
     let chain = initial_chain(scene.pi2, scene.pulled_length, scene.segments_per_length)
         .expect("Scene::validate keeps ds below the pulley diameter");
-    let n_seg = chain.x.len() - 1;
-    let l_end = n_seg as f64 * chain.ds;
     let mut st = Stepper::new(chain.x.clone(), chain.ds, scene.pi2, scene.pi3);
-    let mut lo =
-        LiftOffDetector::with_rule(rule, scene.pi2, chain.ds, scene.pi3 > 0.0, chain.i_contact);
-    // MODEL.md: tension at most about (a + g) L_end; used before the first step only.
-    let tension_bound = (1.0 + scene.pi3) * l_end;
-
-    let mut status = Status::Completed;
-    let mut status_reason = String::from("reached t_end");
-    let mut status_time = None;
-    let (mut steps, mut dt_prev) = (0u64, None::<f64>);
-    let (mut dt_min, mut dt_max) = (f64::INFINITY, 0.0f64);
-    let (mut newton_iters_max, mut max_res) = (0usize, 0.0f64);
-    let mut newton_iters_total = 0u64;
-    let (mut t_min, mut t_max) = (f64::INFINITY, f64::NEG_INFINITY);
-    let mut energy = EnergyLedger::new(&st);
-    let mut snap = SnapDetector::new(chain.ds, scene.segments_per_length as usize);
+    let mut rec = RunRecord::new(scene, rule, &chain);
+    rec.energy.start(energy_of(&st));
     let mut recorder = SeriesRecorder::new(scene.output);
 
     while st.t < scene.t_end {
-        let h = next_dt(&st, scene, tension_bound, dt_prev);
+        let h = next_dt(&st, scene, rec.tension_bound, rec.dt_prev);
         match st.step(h) {
-            Ok(r) => {
-                newton_iters_max = newton_iters_max.max(r.newton_iters);
-                newton_iters_total += r.newton_iters as u64;
-                max_res = max_res.max(r.length_residual);
-            }
+            Ok(r) => rec.step_ok(h, r.newton_iters, r.length_residual),
             Err(e) => {
-                let lifted = lo.first_negative().is_some();
-                status_time = Some(st.t);
-                (status, status_reason) = match e {
-                    StepError::NewtonStalled { residual }
-                        if lifted && snap.peak_forming() && residual < STALL_BLOW_UP =>
-                    {
-                        (
-                            Status::SolverStalledAtPeak,
-                            format!(
-                                "constraint solve stalled at the curvature peak (residual {residual:.1e})"
-                            ),
-                        )
-                    }
-                    StepError::NewtonStalled { residual } => (
-                        Status::Unstable,
-                        format!("constraint solve stalled (residual {residual:.1e})"),
-                    ),
-                    StepError::Singular(s) => (
-                        Status::Unstable,
-                        format!("singular constraint system at block row {}", s.row),
-                    ),
-                    StepError::NonFinite => (Status::Unstable, "non-finite state".to_string()),
-                };
+                rec.step_failed(st.t, e);
                 break;
             }
         }
-        steps += 1;
-        dt_prev = Some(h);
-        dt_min = dt_min.min(h);
-        dt_max = dt_max.max(h);
-
         // Events read the observation (the state at the start of the step).
         observer(&st);
         let t_obs = st.t_obs;
-        lo.observe(t_obs, &st.x_obs, &st.contact_obs, &st.force_obs);
-        let lifted = lo.first_negative().is_some();
+        rec.lo.observe(t_obs, &st.x_obs, &st.contact_obs, &st.force_obs);
+        let lifted = rec.lifted();
         let need_curvature = lifted || recorder.as_ref().is_some_and(|r| r.needs_curvature());
-        let curv = need_curvature.then(|| snap.measure(&st.x_obs));
+        let curv = need_curvature.then(|| rec.snap.measure(&st.x_obs));
         if let (true, Some(c)) = (lifted, curv) {
-            snap.record(t_obs, c);
+            rec.snap.record(t_obs, c);
         }
         if let Some(r) = recorder.as_mut() {
-            r.observe(&st, curv.as_ref(), &snap, lifted);
+            r.observe(&st, curv.as_ref(), &rec.snap, lifted);
         }
-        let (tmin, tmax) = st.tension_range_obs;
-        if tmin < -COMPRESSION_RTOL * tmax.abs() {
-            status = Status::Compressed;
-            status_reason = format!("minimum tension {tmin:.3e} < 0: the chain would go slack");
-            status_time = Some(t_obs);
-            t_min = t_min.min(tmin);
+        if rec.tension(t_obs, st.tension_range_obs) {
             break;
         }
-        t_min = t_min.min(tmin);
-        t_max = t_max.max(tmax);
-        if let Some(gain) = energy.observe(&st, steps) {
-            status = Status::Unstable;
-            status_reason = format!("energy grew by {gain:.2e} of the work done on the chain");
-            status_time = Some(t_obs);
+        if rec.energy_due(t_obs, power_of(&st)) && rec.energy_check(t_obs, energy_of(&st)) {
             break;
         }
     }
-    lo.finish();
     // The last steps since the previous check are checked too.
-    if status == Status::Completed
-        && let Some(gain) = energy.check(&st)
-    {
-        status = Status::Unstable;
-        status_reason = format!("energy grew by {gain:.2e} of the work done on the chain");
-        status_time = Some(st.t_obs);
+    if rec.status == Status::Completed {
+        rec.energy_check(st.t_obs, energy_of(&st));
     }
     let wall_s = start.elapsed().as_secs_f64();
+    (
+        rec.finish(st.t, wall_s),
+        recorder.map(SeriesRecorder::finish),
+    )
+}
 
-    let snap = snap.finish();
-    if let (Some(fit), Some(window)) = (snap.fit_p6, snap.window) {
-        // The blow-up was seen and fitted. A run that failed afterwards (the whip after the
-        // snap compresses the chain, or the solve stalls at the peak) keeps that time.
-        let after = status_time.is_none_or(|t| t > window[1]);
-        if after && status != Status::UnderResolved {
-            status_reason = match status {
-                Status::Completed => format!("blow-up fitted, t* = {:.6}", fit.t_star),
-                _ => format!(
-                    "blow-up fitted, t* = {:.6}; then {} ({status_reason})",
-                    fit.t_star,
-                    status.as_str()
-                ),
-            };
-            status = Status::Snapped;
+/// Kinetic plus gravitational energy of the dynamic nodes at the observation.
+fn energy_of(st: &Stepper) -> f64 {
+    let n = st.n_segments();
+    let mut e = 0.0;
+    for i in 0..n {
+        e += st.mass[i] * (0.5 * st.v_obs[i].norm_squared() + st.gravity * st.x_obs[i].y);
+    }
+    e
+}
+
+/// Power of the pulled end at the observation: the last segment's tension times the end's
+/// speed along it.
+fn power_of(st: &Stepper) -> f64 {
+    let n = st.n_segments();
+    let e: Vec2 = (st.x_obs[n] - st.x_obs[n - 1]) / st.ds;
+    st.force_obs[n - 1].y * e.dot(&st.v_end(st.t_obs))
+}
+
+/// The bookkeeping of one run that the CPU loop and the GPU host loop share: step statistics,
+/// the lift-off and snapping detectors, the tension and energy checks, the status, and the
+/// summary. Both feed it in the same order, once per step.
+pub struct RunRecord {
+    /// Lift-off detector.
+    pub lo: LiftOffDetector,
+    /// Snapping detector.
+    pub snap: SnapDetector,
+    /// Energy ledger.
+    pub energy: EnergyLedger,
+    /// Status so far.
+    pub status: Status,
+    status_reason: String,
+    status_time: Option<f64>,
+    /// Tension bound used before the first step (MODEL.md: at most about `(a + g) L_end`).
+    pub tension_bound: f64,
+    /// Last step, `None` before the first.
+    pub dt_prev: Option<f64>,
+    /// Steps taken.
+    pub steps: u64,
+    dt_min: f64,
+    dt_max: f64,
+    newton_iters_max: usize,
+    newton_iters_total: u64,
+    max_res: f64,
+    t_min: f64,
+    t_max: f64,
+    scene: Scene,
+    chain_ds: f64,
+    n_seg: usize,
+    pulled_length: f64,
+}
+
+impl RunRecord {
+    /// A record for a run of `scene` on `chain`.
+    pub fn new(scene: &Scene, rule: LiftOffRule, chain: &InitialChain) -> Self {
+        let n_seg = chain.x.len() - 1;
+        Self {
+            lo: LiftOffDetector::with_rule(
+                rule,
+                scene.pi2,
+                chain.ds,
+                scene.pi3 > 0.0,
+                chain.i_contact,
+            ),
+            snap: SnapDetector::new(chain.ds, scene.segments_per_length as usize),
+            energy: EnergyLedger::default(),
+            status: Status::Completed,
+            status_reason: String::from("reached t_end"),
+            status_time: None,
+            tension_bound: (1.0 + scene.pi3) * n_seg as f64 * chain.ds,
+            dt_prev: None,
+            steps: 0,
+            dt_min: f64::INFINITY,
+            dt_max: 0.0,
+            newton_iters_max: 0,
+            newton_iters_total: 0,
+            max_res: 0.0,
+            t_min: f64::INFINITY,
+            t_max: f64::NEG_INFINITY,
+            scene: scene.clone(),
+            chain_ds: chain.ds,
+            n_seg,
+            pulled_length: chain.pulled_length,
         }
     }
-    let segments_per_radius = scene.pi2 / chain.ds;
-    let min_spr = min_segments_per_radius(scene.t_lo_rtol);
-    if status == Status::Completed && segments_per_radius < min_spr {
-        status = Status::UnderResolved;
-        status_reason = format!(
-            "R/ds = {segments_per_radius:.2} < {min_spr:.1}: contact arc under-resolved for t_lo_rtol = {:e}",
-            scene.t_lo_rtol
-        );
+
+    /// Books a successful step of size `h`.
+    pub fn step_ok(&mut self, h: f64, newton_iters: usize, length_residual: f64) {
+        self.newton_iters_max = self.newton_iters_max.max(newton_iters);
+        self.newton_iters_total += newton_iters as u64;
+        self.max_res = self.max_res.max(length_residual);
+        self.steps += 1;
+        self.dt_prev = Some(h);
+        self.dt_min = self.dt_min.min(h);
+        self.dt_max = self.dt_max.max(h);
     }
-    // A lift-off after the chain went slack is not valid.
-    let valid_until = match status {
-        Status::Compressed | Status::Unstable => status_time.unwrap_or(f64::INFINITY),
-        _ => f64::INFINITY,
-    };
-    let liftoff = lo.result().filter(|l| l.t_lo <= valid_until);
-    let t_lo_theory = exact.t_lo();
-    let s_c_lo_theory = exact.s_c_lo();
-    let summary = RunSummary {
-        pi2: scene.pi2,
-        pi3: scene.pi3,
-        pulled_length: chain.pulled_length,
-        segments_per_length: scene.segments_per_length,
-        segments: n_seg,
-        segments_per_radius,
-        status,
-        status_reason,
-        status_time,
-        t_end: scene.t_end,
-        t_final: st.t,
-        steps,
-        wall_s,
-        dt_min: if steps > 0 { dt_min } else { 0.0 },
-        dt_max,
-        newton_iters_max,
-        newton_iters_mean: newton_iters_total as f64 / steps.max(1) as f64,
-        t_lo: liftoff.map(|l| l.t_lo),
-        t_lo_theory,
-        t_lo_rel_err: liftoff.map(|l| l.t_lo / t_lo_theory - 1.0),
-        s_c_lo: liftoff.map(|l| l.s_c_lo),
-        s_c_lo_theory,
-        s_c_lo_rel_err: liftoff.map(|l| l.s_c_lo / s_c_lo_theory - 1.0),
-        t_lo_window: liftoff.map(|l| [l.window.0, l.window.1]),
-        max_length_residual: max_res,
-        min_tension: if t_min.is_finite() { t_min } else { 0.0 },
-        max_tension: if t_max.is_finite() { t_max } else { 0.0 },
-        energy_balance: energy.balance(),
-        t_star: snap.fit_p6.map(|f| f.t_star),
-        alpha: snap.fit_p6.map(|f| f.alpha),
-        alpha_window: snap.window,
-        alpha_window_kbar: snap.window_kbar,
-        t_star_p8: snap.fit_p8.map(|f| f.t_star),
-        alpha_p8: snap.fit_p8.map(|f| f.alpha),
-        t_kpeak: snap.t_kpeak,
-        kbar_peak: snap.kbar_peak,
-        t_reversal: snap.t_reversal,
-        alpha_local: snap.alpha_local,
-        beta: snap.beta,
-    };
-    (summary, recorder.map(SeriesRecorder::finish))
+
+    /// Books a failed step started at `t`.
+    pub fn step_failed(&mut self, t: f64, e: StepError) {
+        let lifted = self.lifted();
+        self.status_time = Some(t);
+        (self.status, self.status_reason) = match e {
+            StepError::NewtonStalled { residual }
+                if lifted && self.snap.peak_forming() && residual < STALL_BLOW_UP =>
+            {
+                (
+                    Status::SolverStalledAtPeak,
+                    format!(
+                        "constraint solve stalled at the curvature peak (residual {residual:.1e})"
+                    ),
+                )
+            }
+            StepError::NewtonStalled { residual } => (
+                Status::Unstable,
+                format!("constraint solve stalled (residual {residual:.1e})"),
+            ),
+            StepError::Singular(s) => (
+                Status::Unstable,
+                format!("singular constraint system at block row {}", s.row),
+            ),
+            StepError::NonFinite => (Status::Unstable, "non-finite state".to_string()),
+        };
+    }
+
+    /// Whether the pressure at C has gone negative.
+    pub fn lifted(&self) -> bool {
+        self.lo.first_negative().is_some()
+    }
+
+    /// Books the tension range at `t_obs`; true when the chain is compressed (stop).
+    pub fn tension(&mut self, t_obs: f64, (tmin, tmax): (f64, f64)) -> bool {
+        self.t_min = self.t_min.min(tmin);
+        if tmin < -COMPRESSION_RTOL * tmax.abs() {
+            self.status = Status::Compressed;
+            self.status_reason =
+                format!("minimum tension {tmin:.3e} < 0: the chain would go slack");
+            self.status_time = Some(t_obs);
+            return true;
+        }
+        self.t_max = self.t_max.max(tmax);
+        false
+    }
+
+    /// Books the pull's power at `t_obs`; true when the energy is due for a check.
+    pub fn energy_due(&mut self, t_obs: f64, power: f64) -> bool {
+        self.energy.book_power(t_obs, power);
+        self.energy.work_in > 0.0 && self.steps.is_multiple_of(ENERGY_CHECK_INTERVAL)
+    }
+
+    /// Checks the energy `energy` at `t_obs`; true when it grew too much (`unstable`, stop).
+    pub fn energy_check(&mut self, t_obs: f64, energy: f64) -> bool {
+        if let Some(gain) = self.energy.check(energy) {
+            self.status = Status::Unstable;
+            self.status_reason = format!("energy grew by {gain:.2e} of the work done on the chain");
+            self.status_time = Some(t_obs);
+            return true;
+        }
+        false
+    }
+
+    /// The summary of the run, ended at `t_final` after `wall_s` seconds.
+    pub fn finish(mut self, t_final: f64, wall_s: f64) -> RunSummary {
+        let scene = &self.scene;
+        let exact = Exact {
+            pi2: scene.pi2,
+            pi3: scene.pi3,
+        };
+        self.lo.finish();
+        let snap = self.snap.finish();
+        let (mut status, mut status_reason) = (self.status, self.status_reason);
+        let status_time = self.status_time;
+        if let (Some(fit), Some(window)) = (snap.fit_p6, snap.window) {
+            // The blow-up was seen and fitted. A run that failed afterwards (the whip after the
+            // snap compresses the chain, or the solve stalls at the peak) keeps that time.
+            let after = status_time.is_none_or(|t| t > window[1]);
+            if after && status != Status::UnderResolved {
+                status_reason = match status {
+                    Status::Completed => format!("blow-up fitted, t* = {:.6}", fit.t_star),
+                    _ => format!(
+                        "blow-up fitted, t* = {:.6}; then {} ({status_reason})",
+                        fit.t_star,
+                        status.as_str()
+                    ),
+                };
+                status = Status::Snapped;
+            }
+        }
+        let segments_per_radius = scene.pi2 / self.chain_ds;
+        let min_spr = min_segments_per_radius(scene.t_lo_rtol);
+        if status == Status::Completed && segments_per_radius < min_spr {
+            status = Status::UnderResolved;
+            status_reason = format!(
+                "R/ds = {segments_per_radius:.2} < {min_spr:.1}: contact arc under-resolved for t_lo_rtol = {:e}",
+                scene.t_lo_rtol
+            );
+        }
+        // A lift-off after the chain went slack is not valid.
+        let valid_until = match status {
+            Status::Compressed | Status::Unstable => status_time.unwrap_or(f64::INFINITY),
+            _ => f64::INFINITY,
+        };
+        let liftoff = self.lo.result().filter(|l| l.t_lo <= valid_until);
+        let t_lo_theory = exact.t_lo();
+        let s_c_lo_theory = exact.s_c_lo();
+        let steps = self.steps;
+        RunSummary {
+            pi2: scene.pi2,
+            pi3: scene.pi3,
+            pulled_length: self.pulled_length,
+            segments_per_length: scene.segments_per_length,
+            segments: self.n_seg,
+            segments_per_radius,
+            status,
+            status_reason,
+            status_time,
+            t_end: scene.t_end,
+            t_final,
+            steps,
+            wall_s,
+            dt_min: if steps > 0 { self.dt_min } else { 0.0 },
+            dt_max: self.dt_max,
+            newton_iters_max: self.newton_iters_max,
+            newton_iters_mean: self.newton_iters_total as f64 / steps.max(1) as f64,
+            t_lo: liftoff.map(|l| l.t_lo),
+            t_lo_theory,
+            t_lo_rel_err: liftoff.map(|l| l.t_lo / t_lo_theory - 1.0),
+            s_c_lo: liftoff.map(|l| l.s_c_lo),
+            s_c_lo_theory,
+            s_c_lo_rel_err: liftoff.map(|l| l.s_c_lo / s_c_lo_theory - 1.0),
+            t_lo_window: liftoff.map(|l| [l.window.0, l.window.1]),
+            max_length_residual: self.max_res,
+            min_tension: if self.t_min.is_finite() { self.t_min } else { 0.0 },
+            max_tension: if self.t_max.is_finite() { self.t_max } else { 0.0 },
+            energy_balance: self.energy.balance,
+            t_star: snap.fit_p6.map(|f| f.t_star),
+            alpha: snap.fit_p6.map(|f| f.alpha),
+            alpha_window: snap.window,
+            alpha_window_kbar: snap.window_kbar,
+            t_star_p8: snap.fit_p8.map(|f| f.t_star),
+            alpha_p8: snap.fit_p8.map(|f| f.alpha),
+            t_kpeak: snap.t_kpeak,
+            kbar_peak: snap.kbar_peak,
+            t_reversal: snap.t_reversal,
+            alpha_local: snap.alpha_local,
+            beta: snap.beta,
+        }
+    }
 }
 
 /// Energy of the dynamic nodes against the work done by the pulled end.
-struct EnergyLedger {
+#[derive(Debug, Clone, Default)]
+pub struct EnergyLedger {
     e0: f64,
     work_in: f64,
     last: Option<(f64, f64)>,
@@ -415,52 +526,26 @@ struct EnergyLedger {
 }
 
 impl EnergyLedger {
-    fn new(st: &Stepper) -> Self {
-        Self {
-            e0: Self::energy(st),
-            work_in: 0.0,
-            last: None,
-            balance: None,
-        }
+    /// Sets the energy at rest.
+    pub fn start(&mut self, e0: f64) {
+        self.e0 = e0;
     }
 
-    /// Kinetic plus gravitational energy of the dynamic nodes at the observation.
-    fn energy(st: &Stepper) -> f64 {
-        let n = st.n_segments();
-        let mut e = 0.0;
-        for i in 0..n {
-            e += st.mass[i] * (0.5 * st.v_obs[i].norm_squared() + st.gravity * st.x_obs[i].y);
-        }
-        e
-    }
-
-    /// Books one observation (the pull's work every step, the energy every
-    /// [`ENERGY_CHECK_INTERVAL`] steps); returns the relative energy gain if it is too large.
-    fn observe(&mut self, st: &Stepper, step: u64) -> Option<f64> {
-        let n = st.n_segments();
-        let e: Vec2 = (st.x_obs[n] - st.x_obs[n - 1]) / st.ds;
-        let power = st.force_obs[n - 1].y * e.dot(&st.v_end(st.t_obs));
+    /// Books the pull's power at `t` (trapezoidal work integral).
+    pub fn book_power(&mut self, t: f64, power: f64) {
         if let Some((t_prev, p_prev)) = self.last {
-            self.work_in += 0.5 * (power + p_prev) * (st.t_obs - t_prev);
+            self.work_in += 0.5 * (power + p_prev) * (t - t_prev);
         }
-        self.last = Some((st.t_obs, power));
-        if self.work_in <= 0.0 || !step.is_multiple_of(ENERGY_CHECK_INTERVAL) {
-            return None;
-        }
-        self.check(st)
+        self.last = Some((t, power));
     }
 
-    /// The relative energy gain at the observation, if it is too large.
-    fn check(&mut self, st: &Stepper) -> Option<f64> {
+    /// The relative energy gain for the energy `e` now, if it is too large.
+    pub fn check(&mut self, e: f64) -> Option<f64> {
         if self.work_in <= 0.0 {
             return None;
         }
-        let gain = (Self::energy(st) - self.e0 - self.work_in) / self.work_in;
+        let gain = (e - self.e0 - self.work_in) / self.work_in;
         self.balance = Some(gain);
         (gain > ENERGY_GAIN_RTOL).then_some(gain)
-    }
-
-    fn balance(&self) -> Option<f64> {
-        self.balance
     }
 }

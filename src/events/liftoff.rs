@@ -146,12 +146,27 @@ impl LiftOffDetector {
         if self.done {
             return;
         }
-        let Some(p_c) = self.pressure_at_c(x, contact, force) else {
+        let p_c = self.pressure_at_c(x, contact, force);
+        let s_c = if p_c.is_some() {
+            self.hanging_length(x)
+        } else {
+            0.0
+        };
+        self.observe_sample(t, p_c, s_c);
+    }
+
+    /// Reads one observation measured elsewhere (the GPU kernel measures `P_C` and `s_C` the
+    /// way [`LiftOffDetector::pressure_at_c`] and the hanging length do): `p_c` is `None`
+    /// where the arc had too few nodes to fit.
+    pub fn observe_sample(&mut self, t: f64, p_c: Option<f64>, s_c: f64) {
+        if self.done {
+            return;
+        }
+        let Some(p_c) = p_c else {
             // No arc to fit: the contact is gone or under-resolved.
             self.finish();
             return;
         };
-        let s_c = self.hanging_length(x);
         self.samples.push(Sample { t, p_c, s_c });
         if p_c < 0.0 {
             self.first_negative = Some(t);

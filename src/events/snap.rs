@@ -68,6 +68,29 @@ pub struct Sample {
     pub tip_turn: f64,
 }
 
+impl Sample {
+    /// The measures from the sums over the free side `[sum w kappa^6, sum w kappa^8,
+    /// sum w kappa^6 sbar]` and the peak's data (the GPU kernel measures these sums).
+    pub fn from_sums(
+        [sum6, sum8, sum_s]: [f64; 3],
+        theta_max: f64,
+        i_peak: usize,
+        l_straight: f64,
+        tip_turn: f64,
+    ) -> Sample {
+        Sample {
+            t: 0.0,
+            k6: sum6.powf(1.0 / 5.0),
+            k8: sum8.powf(1.0 / 7.0),
+            theta_max,
+            i_peak,
+            s_mean: if sum6 > 0.0 { sum_s / sum6 } else { 0.0 },
+            l_straight,
+            tip_turn,
+        }
+    }
+}
+
 /// A linear fit of `y = (t* - t) / alpha` over a window.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct BlowUpFit {
@@ -207,16 +230,13 @@ impl SnapDetector {
         while j > 1 && self.theta_abs[j - 1] >= STRAIGHT_FRACTION * theta_max {
             j -= 1;
         }
-        Sample {
-            t: 0.0,
-            k6: sum6.powf(1.0 / 5.0),
-            k8: sum8.powf(1.0 / 7.0),
+        Sample::from_sums(
+            [sum6, sum8, sum_s],
             theta_max,
             i_peak,
-            s_mean: if sum6 > 0.0 { sum_s / sum6 } else { 0.0 },
-            l_straight: j as f64 * ds,
+            j as f64 * ds,
             tip_turn,
-        }
+        )
     }
 
     /// Fits and events from the recorded history; see the module docs.

@@ -6,6 +6,8 @@
 use crate::cpu::solve::Vec2;
 use bytemuck::{Pod, Zeroable};
 
+pub mod step;
+
 /// What an adapter is and whether it can run the f64 kernels.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AdapterSummary {
@@ -90,10 +92,13 @@ pub struct RunParams {
 const _: () = assert!(std::mem::size_of::<RunParams>() == 32);
 
 /// The WGSL sources, for validation.
-pub const KERNELS: [(&str, &str); 1] = [(
-    "free_update.wgsl",
-    include_str!("../../kernels/free_update.wgsl"),
-)];
+pub const KERNELS: [(&str, &str); 2] = [
+    (
+        "free_update.wgsl",
+        include_str!("../../kernels/free_update.wgsl"),
+    ),
+    ("step.wgsl", include_str!("../../kernels/step.wgsl")),
+];
 
 /// Workgroup memory a kernel may use (bytes): the 32 KiB that lavapipe and most GPUs offer.
 /// wgpu does not check a kernel's workgroup memory against the device's limit (lavapipe ran a
@@ -133,7 +138,17 @@ pub struct GpuContext {
     queue: wgpu::Queue,
     /// The adapter in use.
     pub adapter: AdapterSummary,
+    limits: wgpu::Limits,
     free_update: wgpu::ComputePipeline,
+    step: wgpu::ComputePipeline,
+}
+
+impl std::fmt::Debug for GpuContext {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("GpuContext")
+            .field("adapter", &self.adapter)
+            .finish_non_exhaustive()
+    }
 }
 
 impl GpuContext {
@@ -166,23 +181,29 @@ impl GpuContext {
                 adapter.limits().max_compute_workgroup_storage_size,
             )?;
         }
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("free_update.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(KERNELS[0].1.into()),
-        });
-        let free_update = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some("free_update"),
-            layout: None,
-            module: &module,
-            entry_point: Some("free_update"),
-            compilation_options: Default::default(),
-            cache: None,
-        });
+        let pipeline = |(file, src): (&str, &str), entry: &str| {
+            let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some(file),
+                source: wgpu::ShaderSource::Wgsl(src.into()),
+            });
+            device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(entry),
+                layout: None,
+                module: &module,
+                entry_point: Some(entry),
+                compilation_options: Default::default(),
+                cache: None,
+            })
+        };
+        let free_update = pipeline(KERNELS[0], "free_update");
+        let step = pipeline(KERNELS[1], "step");
         Ok(GpuContext {
             device,
             queue,
             adapter: summary(adapter),
+            limits: adapter.limits(),
             free_update,
+            step,
         })
     }
 

@@ -1,0 +1,1153 @@
+// One RATTLE step per loop trip, up to `steps_per_dispatch` trips per dispatch, one workgroup
+// per run. CPU twin: `Stepper::step` (src/cpu/step.rs) for the step, `run_scene_full`
+// (src/run.rs) for the step size and the per-run stop, `LiftOffDetector::pressure_at_c`,
+// `hanging_length` (src/events/liftoff.rs) and `SnapDetector::measure` (src/events/snap.rs)
+// for the per-step observation. The phases below keep the CPU's order and its formulas; the
+// differences are where the work is split across the workgroup:
+//
+// - node loops are strided over the invocations, each reduction a tree in workgroup memory;
+// - the banded solve is partitioned (`solve_partitioned`): chunk c (invocation c) eliminates
+//   its rows in storage down to its two separator rows, the reduced block-tridiagonal system
+//   on the separators is solved in workgroup memory by invocation 0, then every chunk
+//   back-substitutes. The CPU eliminates from both ends of the chain (its two-chunk case);
+// - Newton refactorises at every iterate (the CPU reuses its factorisation for chord steps
+//   while the active set holds): both stop at the same round-off tolerance.
+// - angles (psi0 of the contact arc, large turning angles) come from `atan2_f64`, built from
+//   sqrt and arithmetic: f64 transcendentals are wrong on the software adapter.
+//
+// Units: lengths in L, times in sqrt(L/a), forces in rho a L. f64 throughout (SHADER_F64).
+
+const WG: u32 = 64u;
+const PI: f64 = 3.141592653589793lf;
+
+// Named constants of the CPU path (src/cpu/step.rs, src/run.rs, src/events/snap.rs).
+const NEWTON_EPS_FACTOR: f64 = 64.0lf;
+const EPS: f64 = 2.220446049250313e-16lf;
+const MAX_NEWTON_ITERS: u32 = 40u;
+const FREEZE_ACTIVE_SET_AFTER: u32 = 16u;
+const MAX_VELOCITY_PASSES: u32 = 6u;
+const MAX_ROTATION_PER_STEP: f64 = 0.05lf;
+const MAX_DT_GROWTH: f64 = 1.25lf;
+const SERIES_BELOW: f64 = 0.05lf;
+const STRAIGHT_FRACTION: f64 = 0.1lf;
+const MIN_EXTRA_FIT_NODES: u32 = 2u;
+const BIG: f64 = 1.0e300lf;
+// A dispatch ends (the runs go on in the next one) once its invocations have passed this many
+// barriers. lavapipe (Mesa's software Vulkan) silently drops all subgroups but the first after
+// about 24000 to 26000 barriers in one dispatch (measured: 50 segments per L went wrong at the
+// 131st step of one dispatch, 22.1k to 26.2k barriers as counted here; with 64 steps per
+// dispatch the same run matched the CPU to t_end). One step takes at most about 1500 (40
+// Newton iterations), so 16384 keeps every dispatch below 18000.
+const BARRIER_BUDGET: u32 = 16384u;
+
+// Step outcome codes (`RunState.status`, `StepSample.error`); mirrored in src/gpu/step.rs.
+const RUNNING: u32 = 0u;
+const REACHED_T_END: u32 = 1u;
+const ERR_NEWTON_STALLED: u32 = 2u;
+const ERR_SINGULAR: u32 = 3u;
+const ERR_NON_FINITE: u32 = 4u;
+const STOPPED_BY_HOST: u32 = 5u;
+
+// Lift-off watch (`RunState.lo_state`).
+const LO_WATCHING: u32 = 0u;
+const LO_LIFTED: u32 = 1u;
+const LO_GAVE_UP: u32 = 2u;
+
+// Mirrors `StepParams` in src/gpu/step.rs (128 bytes).
+struct StepParams {
+    x_end0: vec2<f64>,
+    ds: f64,
+    radius: f64,
+    gravity: f64,
+    cfl: f64,
+    t_end: f64,
+    tension_bound: f64,
+    dtheta: f64,
+    _padf: f64,
+    offset: u32,
+    n_nodes: u32,
+    n_chunks: u32,
+    chunk_rows: u32,
+    n_free: u32,
+    tip_nodes: u32,
+    arc_skip: u32,
+    with_gravity: u32,
+    sample_offset: u32,
+    steps_per_dispatch: u32,
+    _pad0: u32,
+    _pad1: u32,
+}
+
+// Mirrors `RunState` in src/gpu/step.rs (64 bytes).
+struct RunState {
+    t: f64,
+    h_prev: f64,
+    tension_max_vel: f64,
+    fail_residual: f64,
+    status: u32,
+    have_force_vel: u32,
+    steps: u32,
+    lo_state: u32,
+    samples_written: u32,
+    stop_request: u32,
+    _pad0: u32,
+    _pad1: u32,
+}
+
+// Mirrors `GpuNode` in src/gpu/step.rs (272 bytes).
+struct Node {
+    x: vec2<f64>,
+    v: vec2<f64>,
+    x_new: vec2<f64>,
+    x_tilde: vec2<f64>,
+    e_old: vec2<f64>,
+    e_new: vec2<f64>,
+    n_old: vec2<f64>,
+    n_new: vec2<f64>,
+    mult: vec2<f64>,
+    f_pos: vec2<f64>,
+    f_pos_prev: vec2<f64>,
+    f_vel: vec2<f64>,
+    f_obs: vec2<f64>,
+    v_new: vec2<f64>,
+    rot: vec2<f64>,
+    theta_abs: f64,
+    _padf: f64,
+    contact: u32,
+    is_active: u32,
+    contact_new: u32,
+    _pad: u32,
+}
+
+// One block row of the constraint system and its partitioned factorisation (192 bytes).
+struct Row {
+    lower: mat2x2<f64>,
+    diag: mat2x2<f64>,
+    upper: mat2x2<f64>,
+    f: mat2x2<f64>,
+    g: mat2x2<f64>,
+    rhs: vec2<f64>,
+    d: vec2<f64>,
+}
+
+// Mirrors `StepSample` in src/gpu/step.rs (144 bytes): what one step observed at t_obs.
+struct StepSample {
+    t: f64,
+    h: f64,
+    p_c: f64,
+    s_c: f64,
+    t_min: f64,
+    t_max: f64,
+    energy: f64,
+    power: f64,
+    length_residual: f64,
+    sum6: f64,
+    sum8: f64,
+    sum_s: f64,
+    theta_max: f64,
+    l_straight: f64,
+    tip_turn: f64,
+    fail_residual: f64,
+    newton_iters: u32,
+    i_peak: u32,
+    flags: u32,
+    error: u32,
+}
+
+const SAMPLE_PC_VALID: u32 = 1u;
+const SAMPLE_CURVATURE: u32 = 2u;
+
+@group(0) @binding(0) var<storage, read> params: array<StepParams>;
+@group(0) @binding(1) var<storage, read_write> state: array<RunState>;
+@group(0) @binding(2) var<storage, read_write> nodes: array<Node>;
+@group(0) @binding(3) var<storage, read_write> rows: array<Row>;
+@group(0) @binding(4) var<storage, read_write> samples: array<StepSample>;
+
+// Reductions.
+var<workgroup> red_a: array<vec2<f64>, WG>;
+var<workgroup> red_b: array<vec2<f64>, WG>;
+var<workgroup> red_sum: array<array<f64, 16>, WG>;
+var<workgroup> wg_flags: atomic<u32>;
+var<workgroup> wg_index: atomic<u32>;
+var<workgroup> wg_decision: u32;
+// Main contact arc: per-chunk summaries (prefix run, suffix run, best start, best length).
+var<workgroup> arc_chunks: array<vec4<u32>, WG>;
+var<workgroup> wg_arc: vec2<u32>;
+// Reduced system on the separators (at most WG - 1 rows) and its solution.
+var<workgroup> red_lower: array<mat2x2<f64>, WG>;
+var<workgroup> red_diag: array<mat2x2<f64>, WG>;
+var<workgroup> red_upper: array<mat2x2<f64>, WG>;
+var<workgroup> red_rhs: array<vec2<f64>, WG>;
+// Scalars shared by the workgroup within one step.
+var<workgroup> wg_scalars: array<f64, 8>;
+
+const FLAG_CHANGED: u32 = 1u;
+const FLAG_NON_FINITE: u32 = 2u;
+const FLAG_SINGULAR: u32 = 4u;
+
+// Barriers this invocation has passed in this dispatch (all invocations pass the same ones).
+var<private> n_barriers: u32;
+
+fn wbar() {
+    workgroupBarrier();
+    n_barriers += 1u;
+}
+
+fn sync() {
+    storageBarrier();
+    n_barriers += 1u;
+    wbar();
+}
+
+// nalgebra's Mat2::new(a00, a01, a10, a11) (row-major arguments); WGSL matrices are columns.
+fn m2(a00: f64, a01: f64, a10: f64, a11: f64) -> mat2x2<f64> {
+    return mat2x2<f64>(vec2<f64>(a00, a10), vec2<f64>(a01, a11));
+}
+
+fn zero2() -> mat2x2<f64> {
+    return m2(0.0lf, 0.0lf, 0.0lf, 0.0lf);
+}
+
+// Inverse of a 2x2 block; sets FLAG_SINGULAR for a zero determinant.
+fn inv2(a: mat2x2<f64>) -> mat2x2<f64> {
+    let det = a[0][0] * a[1][1] - a[1][0] * a[0][1];
+    if !(abs(det) > 0.0lf) {
+        atomicOr(&wg_flags, FLAG_SINGULAR);
+        return zero2();
+    }
+    let r = 1.0lf / det;
+    return m2(a[1][1] * r, -a[1][0] * r, -a[0][1] * r, a[0][0] * r);
+}
+
+fn is_finite(v: f64) -> bool {
+    return abs(v) <= BIG;
+}
+
+fn cross2(a: vec2<f64>, b: vec2<f64>) -> f64 {
+    return a.x * b.y - a.y * b.x;
+}
+
+fn unit(d: vec2<f64>) -> vec2<f64> {
+    return d / length(d);
+}
+
+// atan(q) for |q| <= 1 from sqrt and arithmetic: three half-angle reductions
+// (atan q = 2 atan(q / (1 + sqrt(1 + q^2)))) bring |q| below tan(pi/32) = 0.0985, where the
+// series through q^19 is exact to 1e-21 relative.
+fn atan_unit(q0: f64) -> f64 {
+    var q = q0;
+    for (var k = 0u; k < 3u; k++) {
+        q = q / (1.0lf + sqrt(1.0lf + q * q));
+    }
+    let q2 = q * q;
+    var s = 1.0lf / 19.0lf;
+    s = 1.0lf / 17.0lf - q2 * s;
+    s = 1.0lf / 15.0lf - q2 * s;
+    s = 1.0lf / 13.0lf - q2 * s;
+    s = 1.0lf / 11.0lf - q2 * s;
+    s = 1.0lf / 9.0lf - q2 * s;
+    s = 1.0lf / 7.0lf - q2 * s;
+    s = 1.0lf / 5.0lf - q2 * s;
+    s = 1.0lf / 3.0lf - q2 * s;
+    s = 1.0lf - q2 * s;
+    return 8.0lf * q * s;
+}
+
+// atan2(y, x) in (-pi, pi] from the half-angle forms, without cancellation on either side.
+fn atan2_f64(y: f64, x: f64) -> f64 {
+    let r = sqrt(x * x + y * y);
+    if r == 0.0lf {
+        return 0.0lf;
+    }
+    if x >= 0.0lf {
+        return 2.0lf * atan_unit(y / (r + x));
+    }
+    let a = PI - 2.0lf * atan_unit(abs(y) / (r - x));
+    return select(a, -a, y < 0.0lf);
+}
+
+// Twin of `turning_angle_chain` (src/events/snap.rs).
+fn turning_angle_chain(a: vec2<f64>, b: vec2<f64>, len2: f64) -> f64 {
+    let c = cross2(a, b);
+    let s = c / len2;
+    if abs(s) < SERIES_BELOW && dot(a, b) > 0.0lf {
+        let s2 = s * s;
+        return s * (1.0lf + s2 * (1.0lf / 6.0lf + s2 * (3.0lf / 40.0lf + s2 * (5.0lf / 112.0lf + s2 * (35.0lf / 1152.0lf)))));
+    }
+    return atan2_f64(c, dot(a, b));
+}
+
+fn reduce_max2(lid: u32, v: vec2<f64>) -> vec2<f64> {
+    red_a[lid] = v;
+    wbar();
+    for (var s = WG / 2u; s > 0u; s >>= 1u) {
+        if lid < s {
+            red_a[lid] = max(red_a[lid], red_a[lid + s]);
+        }
+        wbar();
+    }
+    let r = red_a[0];
+    wbar();
+    return r;
+}
+
+fn reduce_min2(lid: u32, v: vec2<f64>) -> vec2<f64> {
+    red_b[lid] = v;
+    wbar();
+    for (var s = WG / 2u; s > 0u; s >>= 1u) {
+        if lid < s {
+            red_b[lid] = min(red_b[lid], red_b[lid + s]);
+        }
+        wbar();
+    }
+    let r = red_b[0];
+    wbar();
+    return r;
+}
+
+// Sums the first `m` entries of every invocation's red_sum row into red_sum[0].
+fn reduce_sums(lid: u32, m: u32) {
+    wbar();
+    for (var s = WG / 2u; s > 0u; s >>= 1u) {
+        if lid < s {
+            for (var k = 0u; k < m; k++) {
+                red_sum[lid][k] += red_sum[lid + s][k];
+            }
+        }
+        wbar();
+    }
+}
+
+fn inv_mass(i: u32, n: u32, ds: f64) -> f64 {
+    if i == n {
+        return 0.0lf;
+    }
+    if i == 0u {
+        return 1.0lf / (0.5lf * ds);
+    }
+    return 1.0lf / ds;
+}
+
+fn node_mass(i: u32, ds: f64) -> f64 {
+    return select(ds, 0.5lf * ds, i == 0u);
+}
+
+// Twin of `assemble` (src/cpu/step.rs). `rows_old` selects the column directions: the old
+// configuration's (SHAKE) or the current one's (velocity stage). Inactive contacts get the
+// decoupled row `mu_i = value` written in full (the CPU writes only what its scalar path reads).
+fn assemble(lid: u32, o: u32, n: u32, ds: f64, cols_old: bool) {
+    for (var i = lid; i < n; i += WG) {
+        let nd = nodes[o + i];
+        let w = inv_mass(i, n, ds);
+        let w1 = inv_mass(i + 1u, n, ds);
+        let er = nd.e_new;
+        let nr = nd.n_new;
+        var e_col_i = nd.e_new;
+        var n_col_i = nd.n_new;
+        if cols_old {
+            e_col_i = nd.e_old;
+            n_col_i = nd.n_old;
+        }
+        var e_prev = vec2<f64>(0.0lf, 0.0lf);
+        if i > 0u {
+            e_prev = select(nodes[o + i - 1u].e_new, nodes[o + i - 1u].e_old, cols_old);
+        }
+        let l11 = w * dot(er, e_prev);
+        let d11 = -(w + w1) * dot(er, e_col_i);
+        var u10 = 0.0lf;
+        var u11 = 0.0lf;
+        if i + 1u < n {
+            let nx = nodes[o + i + 1u];
+            let e_col_next = select(nx.e_new, nx.e_old, cols_old);
+            let n_col_next = select(nx.n_new, nx.n_old, cols_old);
+            if nx.is_active != 0u {
+                u10 = w1 * dot(er, n_col_next);
+            }
+            u11 = w1 * dot(er, e_col_next);
+        }
+        if nd.is_active == 0u {
+            rows[o + i].lower = m2(0.0lf, 0.0lf, 0.0lf, l11);
+            rows[o + i].diag = m2(1.0lf, 0.0lf, 0.0lf, d11);
+            rows[o + i].upper = m2(0.0lf, 0.0lf, u10, u11);
+        } else {
+            rows[o + i].lower = m2(0.0lf, -w * dot(nr, e_prev), 0.0lf, l11);
+            rows[o + i].diag = m2(w * dot(nr, n_col_i), w * dot(nr, e_col_i), -w * dot(er, n_col_i), d11);
+            rows[o + i].upper = m2(0.0lf, 0.0lf, u10, u11);
+        }
+    }
+}
+
+// Rows of chunk c: interior [c B, end), left separator c B - 1 (c > 0), right separator
+// (c + 1) B - 1 (c < nc - 1). The host chooses nc and B so that every chunk has interior rows.
+fn chunk_end(c: u32, nc: u32, b: u32, n: u32) -> u32 {
+    return select((c + 1u) * b - 1u, n, c + 1u == nc);
+}
+
+// Solves the block-tridiagonal system in `rows` (rhs in, solution out). Partitioned: see the
+// header. Invocations `lid < nc` own a chunk each.
+fn solve_partitioned(lid: u32, o: u32, n: u32, nc: u32, b: u32) {
+    // Phase A: forward elimination of each chunk's interior, carrying the left separator's
+    // column (g), then backward to u_i = d_i + g_i u_left + f_i u_right (stored in d, g, f).
+    if lid < nc {
+        let a0 = lid * b;
+        let a1 = chunk_end(lid, nc, b, n);
+        for (var i = a0; i < a1; i++) {
+            let rw = rows[o + i];
+            var piv = rw.diag;
+            var gt = zero2();
+            var r = rw.rhs;
+            if i == a0 {
+                if lid > 0u {
+                    gt = rw.lower;
+                }
+            } else {
+                let pr = rows[o + i - 1u];
+                piv = rw.diag - rw.lower * pr.f;
+                gt = (rw.lower * pr.g) * -1.0lf;
+                r = rw.rhs - rw.lower * pr.d;
+            }
+            let pinv = inv2(piv);
+            rows[o + i].f = pinv * rw.upper;
+            rows[o + i].g = pinv * gt;
+            rows[o + i].d = pinv * r;
+        }
+        // Backward: the last interior row first.
+        let last = a1 - 1u;
+        let rl = rows[o + last];
+        rows[o + last].g = rl.g * -1.0lf;
+        rows[o + last].f = rl.f * -1.0lf;
+        for (var k = last; k > a0; k--) {
+            let i = k - 1u;
+            let rw = rows[o + i];
+            let nx = rows[o + i + 1u];
+            rows[o + i].d = rw.d - rw.f * nx.d;
+            rows[o + i].g = rw.g * -1.0lf - rw.f * nx.g;
+            rows[o + i].f = (rw.f * nx.f) * -1.0lf;
+        }
+    }
+    sync();
+    // Phase B: the reduced row of separator c (between chunks c and c + 1).
+    let ns = nc - 1u;
+    if lid < ns {
+        let s = (lid + 1u) * b - 1u;
+        let rs = rows[o + s];
+        let lo = rows[o + s - 1u];
+        let up = rows[o + s + 1u];
+        red_lower[lid] = rs.lower * lo.g;
+        red_diag[lid] = rs.diag + rs.lower * lo.f + rs.upper * up.g;
+        red_upper[lid] = rs.upper * up.f;
+        red_rhs[lid] = rs.rhs - rs.lower * lo.d - rs.upper * up.d;
+    }
+    wbar();
+    // Phase C: block Thomas on the reduced system by one invocation (upper blocks become the
+    // eliminated factors in place, rhs the forward-substituted values).
+    if lid == 0u && ns > 0u {
+        for (var k = 0u; k < ns; k++) {
+            var piv = red_diag[k];
+            var r = red_rhs[k];
+            if k > 0u {
+                piv = red_diag[k] - red_lower[k] * red_upper[k - 1u];
+                r = red_rhs[k] - red_lower[k] * red_rhs[k - 1u];
+            }
+            let pinv = inv2(piv);
+            red_upper[k] = pinv * red_upper[k];
+            red_rhs[k] = pinv * r;
+        }
+        for (var k = ns - 1u; k > 0u; k--) {
+            red_rhs[k - 1u] = red_rhs[k - 1u] - red_upper[k - 1u] * red_rhs[k];
+        }
+    }
+    wbar();
+    // Phase D: back-substitution in every chunk, separators from the reduced solution.
+    if lid < nc {
+        let a0 = lid * b;
+        let a1 = chunk_end(lid, nc, b, n);
+        var u_left = vec2<f64>(0.0lf, 0.0lf);
+        var u_right = vec2<f64>(0.0lf, 0.0lf);
+        if lid > 0u {
+            u_left = red_rhs[lid - 1u];
+        }
+        if lid + 1u < nc {
+            u_right = red_rhs[lid];
+            rows[o + a1].rhs = u_right;
+        }
+        for (var i = a0; i < a1; i++) {
+            let rw = rows[o + i];
+            rows[o + i].rhs = rw.d + rw.g * u_left + rw.f * u_right;
+        }
+    }
+    sync();
+}
+
+// lid 0 decides, every invocation reads the decision as a uniform value.
+fn decide(lid: u32, value: u32) -> u32 {
+    wbar();
+    if lid == 0u {
+        wg_decision = value;
+    }
+    let v = workgroupUniformLoad(&wg_decision);
+    n_barriers += 2u;
+    // No invocation may see the next decision's write before every one has read this one.
+    wbar();
+    return v;
+}
+
+// Solves the normal equations of the arc pressure fit (m = 2 or 4 unknowns) by Gaussian
+// elimination with partial pivoting (nalgebra's LU); returns p_C, or a value `is_finite` rejects where singular.
+fn arc_fit_solve(m: u32) -> f64 {
+    var a: array<array<f64, 5>, 4>;
+    var k = 0u;
+    for (var r = 0u; r < m; r++) {
+        for (var c = r; c < m; c++) {
+            a[r][c] = red_sum[0][k];
+            a[c][r] = red_sum[0][k];
+            k++;
+        }
+    }
+    for (var r = 0u; r < m; r++) {
+        a[r][4] = red_sum[0][10u + r];
+    }
+    for (var c = 0u; c < m; c++) {
+        var p = c;
+        for (var r = c + 1u; r < m; r++) {
+            if abs(a[r][c]) > abs(a[p][c]) {
+                p = r;
+            }
+        }
+        if a[p][c] == 0.0lf {
+            return 2.0lf * BIG; // not finite by `is_finite`: no fit
+        }
+        if p != c {
+            let tmp = a[p];
+            a[p] = a[c];
+            a[c] = tmp;
+        }
+        for (var r = c + 1u; r < m; r++) {
+            let f = a[r][c] / a[c][c];
+            for (var j = c; j < 5u; j++) {
+                a[r][j] -= f * a[c][j];
+            }
+        }
+    }
+    var x: array<f64, 4>;
+    for (var kk = m; kk > 0u; kk--) {
+        let r = kk - 1u;
+        var s = a[r][4];
+        for (var j = r + 1u; j < m; j++) {
+            s -= a[r][j] * x[j];
+        }
+        x[r] = s / a[r][r];
+    }
+    if m == 4u {
+        return x[0] + x[3];
+    }
+    return x[0];
+}
+
+@compute @workgroup_size(64)
+fn step(
+    @builtin(workgroup_id) wid: vec3<u32>,
+    @builtin(local_invocation_index) lid: u32,
+) {
+    let p = params[wid.x];
+    let r = wid.x;
+    let o = p.offset;
+    let n = p.n_nodes - 1u;
+    let ds = p.ds;
+    let inv_ds = 1.0lf / ds;
+    let rad = p.radius;
+    let r2 = rad * rad;
+    let inv_r = 1.0lf / rad;
+    let gvec = vec2<f64>(0.0lf, -p.gravity);
+    let nc = p.n_chunks;
+    let bsz = p.chunk_rows;
+
+    var written = 0u;
+    loop {
+        // --- Per-run stop: t_end reached, a failure, the host's request, or the dispatch's share.
+        var go = 1u;
+        if lid == 0u {
+            let st = state[r];
+            if st.status != RUNNING || st.stop_request != 0u || written >= p.steps_per_dispatch {
+                go = 0u;
+            }
+            if st.status == RUNNING && st.stop_request != 0u {
+                state[r].status = STOPPED_BY_HOST;
+            }
+        }
+        if n_barriers > BARRIER_BUDGET {
+            go = 0u;
+        }
+        if decide(lid, go) == 0u {
+            break;
+        }
+        let t0 = state[r].t;
+        // --- Step size (twin of `next_dt`): tension-following CFL, rotation limit, growth.
+        var w_loc = 0.0lf;
+        for (var k = lid; k < n; k += WG) {
+            let a = nodes[o + k];
+            let b = nodes[o + k + 1u];
+            w_loc = max(w_loc, abs(cross2(b.x - a.x, b.v - a.v)));
+        }
+        let w_max = reduce_max2(lid, vec2<f64>(w_loc, 0.0lf)).x / (ds * ds);
+        let st0 = state[r];
+        var t_max = p.tension_bound;
+        if st0.have_force_vel != 0u {
+            t_max = st0.tension_max_vel;
+        }
+        t_max = max(t_max, 1e-300lf);
+        var h = p.cfl * ds / sqrt(t_max);
+        if w_max > 0.0lf {
+            h = min(h, MAX_ROTATION_PER_STEP / w_max);
+        }
+        if st0.steps > 0u {
+            h = min(h, MAX_DT_GROWTH * st0.h_prev);
+        }
+        let left = p.t_end - t0;
+        if h >= left || left - h < 1e-3lf * h {
+            h = left;
+        }
+        let t1 = t0 + h;
+        let x_end = p.x_end0 - vec2<f64>(0.0lf, 0.5lf * t1 * t1);
+        let v_end = vec2<f64>(0.0lf, -t1);
+
+        // --- Position stage (SHAKE). Free update and warm start.
+        let scale = 0.5lf * h * h;
+        var ratio = 0.0lf;
+        if st0.h_prev > 0.0lf {
+            ratio = h / st0.h_prev;
+        }
+        var x2_loc = dot(x_end, x_end);
+        for (var i = lid; i < n; i += WG) {
+            let nd = nodes[o + i];
+            let xt = nd.x + h * nd.v + 0.5lf * h * h * gvec;
+            nodes[o + i].x_tilde = xt;
+            x2_loc = max(x2_loc, dot(xt, xt));
+            let f = nd.f_pos;
+            var m = scale * (f + ratio * (f - nd.f_pos_prev));
+            nodes[o + i].f_pos_prev = f;
+            nodes[o + i].is_active = nd.contact;
+            if nd.contact != 0u {
+                nodes[o + i].n_old = unit(nd.x);
+            } else {
+                m.x = 0.0lf;
+            }
+            nodes[o + i].mult = m;
+        }
+        let x_scale = max(sqrt(reduce_max2(lid, vec2<f64>(x2_loc, 0.0lf)).x), rad);
+        let tol = NEWTON_EPS_FACTOR * EPS * x_scale / ds;
+        if lid == 0u {
+            nodes[o + n].x_new = x_end;
+        }
+        sync();
+
+        var outcome = RUNNING;
+        var iters = 0u;
+        var res_len_out = 0.0lf;
+        var residual = BIG;
+        for (var iter = 0u; iter < MAX_NEWTON_ITERS; iter++) {
+            if lid == 0u {
+                atomicStore(&wg_flags, 0u);
+            }
+            // The SHAKE map: positions from the multipliers.
+            for (var i = lid; i < n; i += WG) {
+                let nd = nodes[o + i];
+                let f_len = nd.mult.y * nd.e_old;
+                var f_prev = vec2<f64>(0.0lf, 0.0lf);
+                if i > 0u {
+                    let pr = nodes[o + i - 1u];
+                    f_prev = pr.mult.y * pr.e_old;
+                }
+                nodes[o + i].x_new = nd.x_tilde + inv_mass(i, n, ds) * (f_len + nd.mult.x * nd.n_old - f_prev);
+            }
+            sync();
+            // Active set, residuals, row directions at this iterate.
+            let freeze = iter >= FREEZE_ACTIVE_SET_AFTER;
+            var res_len = 0.0lf;
+            var res_con = 0.0lf;
+            var finite = true;
+            for (var i = lid; i < n; i += WG) {
+                let nd = nodes[o + i];
+                let xi = nd.x_new;
+                let x_next = nodes[o + i + 1u].x_new;
+                let rho2 = dot(xi, xi);
+                var con_res = nd.mult.x;
+                var act = nd.is_active;
+                if act != 0u || rho2 < r2 {
+                    let rho = sqrt(rho2);
+                    let gap = rho - rad;
+                    let want = nd.mult.x - node_mass(i, ds) * gap > 0.0lf;
+                    if !freeze && want != (act != 0u) {
+                        if want {
+                            nodes[o + i].n_old = unit(nd.x);
+                        }
+                        act = select(0u, 1u, want);
+                        nodes[o + i].is_active = act;
+                        atomicOr(&wg_flags, FLAG_CHANGED);
+                    }
+                    if act != 0u {
+                        nodes[o + i].n_new = xi * inv_r;
+                        con_res = gap;
+                        res_con = max(res_con, abs(gap));
+                    }
+                }
+                let d = x_next - xi;
+                let len = length(d);
+                nodes[o + i].e_new = d * inv_ds;
+                let len_res = len - ds;
+                res_len = max(res_len, abs(len_res));
+                finite = finite && is_finite(len_res) && is_finite(con_res);
+                rows[o + i].rhs = -vec2<f64>(con_res, len_res);
+            }
+            if !finite {
+                atomicOr(&wg_flags, FLAG_NON_FINITE);
+            }
+            let res = reduce_max2(lid, vec2<f64>(res_len, res_con));
+            residual = max(res.x, res.y) * inv_ds;
+            let flags = atomicLoad(&wg_flags);
+            var what = 0u;
+            if (flags & FLAG_NON_FINITE) != 0u || !is_finite(residual) {
+                what = 1u;
+            } else if (flags & FLAG_CHANGED) == 0u && residual <= tol {
+                what = 2u;
+            }
+            let dec = decide(lid, what);
+            if dec == 1u {
+                outcome = ERR_NON_FINITE;
+                break;
+            }
+            if dec == 2u {
+                iters = iter;
+                res_len_out = res.x * inv_ds;
+                for (var i = lid; i < n; i += WG) {
+                    nodes[o + i].f_pos = nodes[o + i].mult / scale;
+                }
+                break;
+            }
+            sync();
+            assemble(lid, o, n, ds, true);
+            sync();
+            solve_partitioned(lid, o, n, nc, bsz);
+            if decide(lid, atomicLoad(&wg_flags) & FLAG_SINGULAR) != 0u {
+                outcome = ERR_SINGULAR;
+                break;
+            }
+            for (var i = lid; i < n; i += WG) {
+                nodes[o + i].mult += rows[o + i].rhs;
+            }
+            sync();
+            if iter + 1u == MAX_NEWTON_ITERS {
+                outcome = ERR_NEWTON_STALLED;
+            }
+        }
+
+        // --- Velocity stage (RATTLE).
+        if outcome == RUNNING {
+            for (var i = lid; i < n; i += WG) {
+                let nd = nodes[o + i];
+                nodes[o + i].contact_new = nd.is_active;
+                nodes[o + i].x_tilde = (nd.x_new - nd.x) * (1.0lf / h) + 0.5lf * h * gvec;
+            }
+            sync();
+            for (var vpass = 0u; vpass < MAX_VELOCITY_PASSES; vpass++) {
+
+                for (var i = lid; i < n; i += WG) {
+                    let nd = nodes[o + i];
+                    var v_next = v_end;
+                    if i + 1u < n {
+                        v_next = nodes[o + i + 1u].x_tilde;
+                    }
+                    var r_con = 0.0lf;
+                    if nd.is_active != 0u {
+                        r_con = dot(nd.n_new, nd.x_tilde);
+                    }
+                    rows[o + i].rhs = -vec2<f64>(r_con, dot(nd.e_new, v_next - nd.x_tilde));
+                }
+                sync();
+                if lid == 0u {
+                    atomicStore(&wg_flags, 0u);
+                }
+                assemble(lid, o, n, ds, false);
+                sync();
+                solve_partitioned(lid, o, n, nc, bsz);
+                if decide(lid, atomicLoad(&wg_flags) & FLAG_SINGULAR) != 0u {
+                    outcome = ERR_SINGULAR;
+                    break;
+                }
+                for (var i = lid; i < n; i += WG) {
+                    nodes[o + i].mult = rows[o + i].rhs;
+                }
+                sync();
+                // Velocities from the multipliers (twin of `velocities_from_multipliers`).
+                for (var i = lid; i < n; i += WG) {
+                    let nd = nodes[o + i];
+                    let f_len = nd.mult.y * nd.e_new;
+                    var f_prev = vec2<f64>(0.0lf, 0.0lf);
+                    if i > 0u {
+                        let pr = nodes[o + i - 1u];
+                        f_prev = pr.mult.y * pr.e_new;
+                    }
+                    nodes[o + i].v_new = nd.x_tilde + inv_mass(i, n, ds) * (f_len + nd.mult.x * nd.n_new - f_prev);
+                }
+                if lid == 0u {
+                    nodes[o + n].v_new = v_end;
+                }
+                if vpass + 1u == MAX_VELOCITY_PASSES {
+                    break;
+                }
+                // A contact may only push: release pulling ones.
+                for (var i = lid; i < n; i += WG) {
+                    let nd = nodes[o + i];
+                    if nd.is_active != 0u && nd.mult.x < 0.0lf {
+                        nodes[o + i].is_active = 0u;
+                        atomicOr(&wg_flags, FLAG_CHANGED);
+                    }
+                }
+                sync();
+                if decide(lid, atomicLoad(&wg_flags) & FLAG_CHANGED) == 0u {
+                    break;
+                }
+            }
+            sync();
+        }
+
+        // --- Forces at t_n (mean of the last velocity stage's and this position stage's).
+        var t_range = vec2<f64>(BIG, -BIG);
+        var t_max_vel = 0.0lf;
+        if outcome == RUNNING {
+            let inv_scale = 1.0lf / (0.5lf * h);
+            var finite = true;
+            var tmin = BIG;
+            var tmax = -BIG;
+            for (var i = lid; i < n; i += WG) {
+                let nd = nodes[o + i];
+                var f_obs = nd.f_pos;
+                if st0.have_force_vel != 0u {
+                    f_obs = 0.5lf * (nd.f_vel + nd.f_pos);
+                }
+                nodes[o + i].f_obs = f_obs;
+                tmin = min(tmin, f_obs.y);
+                tmax = max(tmax, f_obs.y);
+                let f = nd.mult * inv_scale;
+                finite = finite && is_finite(f.x) && is_finite(f.y);
+                t_max_vel = max(t_max_vel, f.y);
+                nodes[o + i].f_vel = f;
+            }
+            let mn = reduce_min2(lid, vec2<f64>(tmin, select(-1.0lf, 1.0lf, finite)));
+            let mx = reduce_max2(lid, vec2<f64>(tmax, t_max_vel));
+            t_range = vec2<f64>(mn.x, mx.x);
+            t_max_vel = mx.y;
+            if decide(lid, select(0u, 1u, mn.y < 0.0lf)) != 0u {
+                outcome = ERR_NON_FINITE;
+            }
+            sync();
+        }
+
+        if outcome != RUNNING {
+            // The CPU breaks before observing: the sample carries only the failure.
+            if lid == 0u {
+                let k = p.sample_offset + written;
+                samples[k].t = t0;
+                samples[k].h = h;
+                samples[k].error = outcome;
+                samples[k].fail_residual = residual;
+                samples[k].flags = 0u;
+                state[r].status = outcome;
+                state[r].fail_residual = residual;
+            }
+            written += 1u;
+            sync();
+            break;
+        }
+
+        // --- Observation of the old state (x, v, contact, f_obs at t0).
+        // Energy, hanging length and the main contact arc's chunk summaries.
+        let cs = (n + WG - 1u) / WG;
+        if lid == 0u {
+            atomicStore(&wg_index, 0xffffffffu);
+        }
+        wbar();
+        var energy = 0.0lf;
+        for (var i = lid; i < n; i += WG) {
+            let nd = nodes[o + i];
+            energy += node_mass(i, ds) * (0.5lf * dot(nd.v, nd.v) + p.gravity * nd.x.y);
+            if nd.x.y < 0.0lf && nodes[o + i + 1u].x.y >= 0.0lf {
+                atomicMin(&wg_index, i);
+            }
+        }
+        {
+            let a0 = min(lid * cs, n);
+            let a1 = min(a0 + cs, n);
+            var pre = 0u;
+            var in_pre = true;
+            var run_start = 0u;
+            var run_on = false;
+            var best_s = 0u;
+            var best_l = 0u;
+            for (var i = a0; i < a1; i++) {
+                let on = nodes[o + i].contact != 0u;
+                if in_pre {
+                    if on {
+                        pre += 1u;
+                        continue;
+                    }
+                    in_pre = false;
+                    continue;
+                }
+                if on && !run_on {
+                    run_on = true;
+                    run_start = i;
+                } else if !on && run_on {
+                    run_on = false;
+                    if i - run_start > best_l {
+                        best_l = i - run_start;
+                        best_s = run_start;
+                    }
+                }
+            }
+            var suf = 0u;
+            if run_on {
+                suf = a1 - run_start;
+            }
+            // pre == a1 - a0 (and a1 > a0) marks a chunk in contact throughout.
+            arc_chunks[lid] = vec4<u32>(pre, suf, best_s, best_l);
+        }
+        red_sum[lid][0] = energy;
+        reduce_sums(lid, 1u);
+        energy = red_sum[0][0];
+        wbar();
+        if lid == 0u {
+            // Twin of `main_arc`: runs in order of their start, the first longest kept.
+            var open = false;
+            var open_s = 0u;
+            var bs = 0u;
+            var bl = 0u;
+            for (var c = 0u; c < WG; c++) {
+                let a0 = min(c * cs, n);
+                let a1 = min(a0 + cs, n);
+                if a1 == a0 {
+                    continue;
+                }
+                let s = arc_chunks[c];
+                if s.x == a1 - a0 {
+                    if !open {
+                        open = true;
+                        open_s = a0;
+                    }
+                    continue;
+                }
+                if open || s.x > 0u {
+                    let st = select(a0, open_s, open);
+                    if a0 + s.x - st > bl {
+                        bl = a0 + s.x - st;
+                        bs = st;
+                    }
+                    open = false;
+                }
+                if s.w > bl {
+                    bl = s.w;
+                    bs = s.z;
+                }
+                if s.y > 0u {
+                    open = true;
+                    open_s = a1 - s.y;
+                }
+            }
+            if open && n - open_s > bl {
+                bl = n - open_s;
+                bs = open_s;
+            }
+            wg_arc = vec2<u32>(bs + p.arc_skip, select(0u, bs + bl - p.arc_skip, bs + bl >= p.arc_skip));
+        }
+        let lo_state = decide(lid, state[r].lo_state);
+        let arc = workgroupUniformLoad(&wg_arc);
+        n_barriers += 2u;
+        let basis = select(2u, 4u, p.with_gravity != 0u);
+        var p_c = 0.0lf;
+        var pc_valid = false;
+        var lo_next = lo_state;
+        if lo_state == LO_WATCHING {
+            let fit_ok = arc.y > arc.x && arc.y - arc.x >= basis + MIN_EXTRA_FIT_NODES;
+            if fit_ok {
+                // Pressure fit on the arc (twin of `pressure_at_c`).
+                let p0 = nodes[o + arc.x].x;
+                var phi = atan2_f64(p0.y, p0.x);
+                if phi < 0.0lf {
+                    phi += 2.0lf * PI;
+                }
+                let psi0 = PI - phi;
+                let rp = length(p0);
+                let s0 = p0.y / rp;
+                let c0 = -p0.x / rp;
+                var acc: array<f64, 14>;
+                for (var i = arc.x + lid; i < arc.y; i += WG) {
+                    let k = i - arc.x;
+                    let rot = nodes[o + k].rot;
+                    let psi = psi0 + f64(k) * p.dtheta;
+                    let sn = s0 * rot.x + c0 * rot.y;
+                    let cn = c0 * rot.x - s0 * rot.y;
+                    let row = array<f64, 4>(1.0lf, psi, sn, cn);
+                    let b = nodes[o + i].f_obs.x / ds;
+                    var q = 0u;
+                    for (var a = 0u; a < basis; a++) {
+                        for (var c = a; c < basis; c++) {
+                            acc[q] += row[a] * row[c];
+                            q++;
+                        }
+                    }
+                    for (var a = 0u; a < basis; a++) {
+                        acc[10u + a] += row[a] * b;
+                    }
+                }
+                for (var q = 0u; q < 14u; q++) {
+                    red_sum[lid][q] = acc[q];
+                }
+                reduce_sums(lid, 14u);
+                if lid == 0u {
+                    p_c = arc_fit_solve(basis);
+                }
+                pc_valid = true;
+            }
+        }
+        var s_c = 0.0lf;
+        var flags = 0u;
+        if lid == 0u {
+            var j = atomicLoad(&wg_index);
+            if j == 0xffffffffu {
+                j = 0u;
+            }
+            let ya = nodes[o + j].x.y;
+            let yb = nodes[o + j + 1u].x.y;
+            var frac = 0.0lf;
+            if yb > ya {
+                frac = clamp(-ya / (yb - ya), 0.0lf, 1.0lf);
+            }
+            s_c = (f64(j) + frac) * ds;
+            if lo_state == LO_WATCHING {
+                if !pc_valid || !is_finite(p_c) {
+                    lo_next = LO_GAVE_UP;
+                    pc_valid = false;
+                } else if p_c < 0.0lf {
+                    lo_next = LO_LIFTED;
+                }
+                state[r].lo_state = lo_next;
+            }
+            if pc_valid {
+                flags |= SAMPLE_PC_VALID;
+            }
+        }
+        sync();
+        // Curvature over the free side once lifted (twin of `SnapDetector::measure`).
+        let lifted = decide(lid, state[r].lo_state) == LO_LIFTED;
+        var sums = array<f64, 4>(0.0lf, 0.0lf, 0.0lf, 0.0lf);
+        var theta_max = 0.0lf;
+        var i_peak = 1u;
+        var l_straight = 0.0lf;
+        if lifted {
+            let ns = min(p.n_free, p.n_nodes - 2u);
+            let len2 = ds * ds;
+            var tm = 0.0lf;
+            var ip = 1u;
+            for (var i = 1u + lid; i <= ns; i += WG) {
+                let prev = nodes[o + i].x - nodes[o + i - 1u].x;
+                let next = nodes[o + i + 1u].x - nodes[o + i].x;
+                let th = turning_angle_chain(prev, next, len2);
+                let w = select(ds, 0.5lf * ds, i == ns);
+                let k2 = (th / ds) * (th / ds);
+                let k6 = k2 * k2 * k2;
+                sums[0] += w * k6;
+                sums[1] += w * k6 * k2;
+                sums[2] += w * k6 * (f64(i) * ds);
+                if i <= p.tip_nodes {
+                    sums[3] += th;
+                }
+                if abs(th) > tm {
+                    tm = abs(th);
+                    ip = i;
+                }
+                nodes[o + i].theta_abs = abs(th);
+            }
+            for (var q = 0u; q < 4u; q++) {
+                red_sum[lid][q] = sums[q];
+            }
+            reduce_sums(lid, 4u);
+            for (var q = 0u; q < 4u; q++) {
+                sums[q] = red_sum[0][q];
+            }
+            // Largest angle, the first node on a tie (each invocation keeps its first).
+            theta_max = reduce_max2(lid, vec2<f64>(tm, 0.0lf)).x;
+            let ipk = reduce_min2(lid, vec2<f64>(select(BIG, f64(ip), tm == theta_max), 0.0lf)).x;
+            i_peak = u32(ipk);
+            if lid == 0u {
+                atomicStore(&wg_index, 1u);
+            }
+            sync();
+            let thr = STRAIGHT_FRACTION * theta_max;
+            for (var i = 2u + lid; i <= i_peak; i += WG) {
+                if nodes[o + i].theta_abs < thr {
+                    atomicMax(&wg_index, i);
+                }
+            }
+            wbar();
+            l_straight = f64(atomicLoad(&wg_index)) * ds;
+            if lid == 0u {
+                flags |= SAMPLE_CURVATURE;
+            }
+        }
+
+        // --- The sample, and the shift: the new state becomes the current one.
+        if lid == 0u {
+            let k = p.sample_offset + written;
+            let nd1 = nodes[o + n - 1u];
+            let e = (nodes[o + n].x - nd1.x) / ds;
+            let v_end0 = vec2<f64>(0.0lf, -t0);
+            var sm: StepSample;
+            sm.t = t0;
+            sm.h = h;
+            sm.p_c = p_c;
+            sm.s_c = s_c;
+            sm.t_min = t_range.x;
+            sm.t_max = t_range.y;
+            sm.energy = energy;
+            sm.power = nd1.f_obs.y * dot(e, v_end0);
+            sm.length_residual = res_len_out;
+            sm.sum6 = sums[0];
+            sm.sum8 = sums[1];
+            sm.sum_s = sums[2];
+            sm.theta_max = theta_max;
+            sm.l_straight = l_straight;
+            sm.tip_turn = sums[3];
+            sm.fail_residual = 0.0lf;
+            sm.newton_iters = iters;
+            sm.i_peak = i_peak;
+            sm.flags = flags;
+            sm.error = 0u;
+            samples[k] = sm;
+        }
+        sync();
+        for (var i = lid; i <= n; i += WG) {
+            let nd = nodes[o + i];
+            nodes[o + i].x = nd.x_new;
+            nodes[o + i].v = nd.v_new;
+            if i < n {
+                nodes[o + i].contact = nd.contact_new;
+                nodes[o + i].e_old = nd.e_new;
+            }
+        }
+        if lid == 0u {
+            state[r].t = t1;
+            state[r].h_prev = h;
+            state[r].tension_max_vel = t_max_vel;
+            state[r].have_force_vel = 1u;
+            state[r].steps += 1u;
+            if t1 >= p.t_end {
+                state[r].status = REACHED_T_END;
+            }
+        }
+        written += 1u;
+        sync();
+    }
+    if lid == 0u {
+        state[r].samples_written = written;
+    }
+}
