@@ -60,6 +60,7 @@ pub fn sweep_speedup(threads: usize) -> anyhow::Result<()> {
     let mut rates = Vec::new();
     for t in [1, threads] {
         let opts = SweepOptions {
+            backend: crate::gpu::Backend::Cpu,
             out: dir.join(format!("t{t}.h5")),
             threads: t,
             resume: false,

@@ -58,6 +58,11 @@ enum Command {
         /// No progress output.
         #[arg(long)]
         quiet: bool,
+        /// Where to compute: `auto` takes a hardware GPU adapter with SHADER_F64 and falls
+        /// back to the CPU with a notice; `gpu` takes any such adapter (software ones too) or
+        /// fails.
+        #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
+        backend: BackendArg,
     },
     /// List the GPU adapters found, their type, and whether each has SHADER_F64.
     Info,
@@ -191,7 +196,19 @@ fn main() -> Result<()> {
             force,
             dry_run,
             quiet,
-        } => run_sweep_command(&sweep, out, threads, resume, force, dry_run, quiet)?,
+            backend,
+        } => run_sweep_command(
+            &sweep,
+            SweepFlags {
+                out,
+                threads,
+                resume,
+                force,
+                dry_run,
+                quiet,
+                backend,
+            },
+        )?,
         Command::Info => {
             let all = atwood::gpu::adapters();
             if all.is_empty() {
@@ -222,15 +239,36 @@ fn main() -> Result<()> {
     Ok(())
 }
 
-fn run_sweep_command(
-    path: &std::path::Path,
+/// `--backend`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum BackendArg {
+    Auto,
+    Cpu,
+    Gpu,
+}
+
+/// The flags of `atwood sweep`.
+struct SweepFlags {
     out: Option<PathBuf>,
     threads: Option<usize>,
     resume: bool,
     force: bool,
     dry_run: bool,
     quiet: bool,
-) -> Result<()> {
+    backend: BackendArg,
+}
+
+fn run_sweep_command(path: &std::path::Path, flags: SweepFlags) -> Result<()> {
+    use atwood::gpu::{Backend, BackendChoice, choose_backend};
+    let SweepFlags {
+        out,
+        threads,
+        resume,
+        force,
+        dry_run,
+        quiet,
+        backend,
+    } = flags;
     use atwood::sweep::Sweep;
     use atwood::sweep::exec::{SweepOptions, run_sweep};
     use std::sync::Arc;
@@ -258,6 +296,22 @@ fn run_sweep_command(
     if dry_run {
         return Ok(());
     }
+    let choice = match backend {
+        BackendArg::Auto => BackendChoice::Auto,
+        BackendArg::Cpu => BackendChoice::Cpu,
+        BackendArg::Gpu => BackendChoice::Gpu,
+    };
+    let wants_series = sweep.runs.iter().any(|s| s.output.any());
+    let (backend, notice) = choose_backend(choice, wants_series)?;
+    if let Some(n) = notice {
+        println!("{n}");
+    }
+    if let Backend::Gpu(ctx) = &backend {
+        println!(
+            "GPU path: {} ({}, {})",
+            ctx.adapter.name, ctx.adapter.device_type, ctx.adapter.backend
+        );
+    }
     let stop = Arc::new(AtomicBool::new(false));
     let handler_stop = stop.clone();
     // First Ctrl-C: finish the runs in flight, keep everything, write the file.
@@ -269,6 +323,7 @@ fn run_sweep_command(
     })
     .context("Ctrl-C handler")?;
     let opts = SweepOptions {
+        backend,
         out: out.clone(),
         threads,
         resume,

@@ -240,7 +240,8 @@ pub fn run_scene_full(
         // Events read the observation (the state at the start of the step).
         observer(&st);
         let t_obs = st.t_obs;
-        rec.lo.observe(t_obs, &st.x_obs, &st.contact_obs, &st.force_obs);
+        rec.lo
+            .observe(t_obs, &st.x_obs, &st.contact_obs, &st.force_obs);
         let lifted = rec.lifted();
         let need_curvature = lifted || recorder.as_ref().is_some_and(|r| r.needs_curvature());
         let curv = need_curvature.then(|| rec.snap.measure(&st.x_obs));
@@ -346,7 +347,7 @@ impl RunRecord {
             max_res: 0.0,
             t_min: f64::INFINITY,
             t_max: f64::NEG_INFINITY,
-            scene: scene.clone(),
+            scene: *scene,
             chain_ds: chain.ds,
             n_seg,
             pulled_length: chain.pulled_length,
@@ -498,8 +499,16 @@ impl RunRecord {
             s_c_lo_rel_err: liftoff.map(|l| l.s_c_lo / s_c_lo_theory - 1.0),
             t_lo_window: liftoff.map(|l| [l.window.0, l.window.1]),
             max_length_residual: self.max_res,
-            min_tension: if self.t_min.is_finite() { self.t_min } else { 0.0 },
-            max_tension: if self.t_max.is_finite() { self.t_max } else { 0.0 },
+            min_tension: if self.t_min.is_finite() {
+                self.t_min
+            } else {
+                0.0
+            },
+            max_tension: if self.t_max.is_finite() {
+                self.t_max
+            } else {
+                0.0
+            },
             energy_balance: self.energy.balance,
             t_star: snap.fit_p6.map(|f| f.t_star),
             alpha: snap.fit_p6.map(|f| f.alpha),

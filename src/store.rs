@@ -5,7 +5,7 @@
 //! Layout of `atwood run --out run.h5`:
 //!
 //! ```text
-//! /                      attrs: engine, engine_version, backend, precision, created_unix_s, scene
+//! /                      attrs: engine, engine_version, backend, adapter, precision, created_unix_s, scene
 //! /run0000               attrs: status, status_reason
 //! /run0000/summary/KEY   one dataset per summary key (1 value, or [2], or [k, 2]); NaN if missing
 //! /run0000/series/t      sample times; /run0000/series/NAME for each requested scalar series
@@ -141,8 +141,27 @@ fn dataset(g: &mut GroupBuilder, name: &str, data: &[f64], shape: &[u64], units:
     }
 }
 
-/// Engine, version, commit, backend, precision, creation time and the input text.
-fn root_attrs(fb: &mut FileBuilder, input_name: &str, input_text: &str) {
+/// Which path computed a file's runs: `backend` is `cpu` or `gpu`, `adapter` names the
+/// GPU adapter (`none` on the CPU path).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Provenance {
+    /// `cpu` or `gpu`.
+    pub backend: String,
+    /// The adapter: name, device type and graphics backend.
+    pub adapter: String,
+}
+
+impl Default for Provenance {
+    fn default() -> Self {
+        Provenance {
+            backend: "cpu".into(),
+            adapter: "none".into(),
+        }
+    }
+}
+
+/// Engine, version, commit, backend, adapter, precision, creation time and the input text.
+fn root_attrs(fb: &mut FileBuilder, input_name: &str, input_text: &str, prov: &Provenance) {
     for (k, v) in [
         ("engine", "atwood"),
         ("engine_version", env!("CARGO_PKG_VERSION")),
@@ -150,7 +169,8 @@ fn root_attrs(fb: &mut FileBuilder, input_name: &str, input_text: &str) {
             "git_commit",
             option_env!("ATWOOD_GIT_COMMIT").unwrap_or("unknown"),
         ),
-        ("backend", "cpu"),
+        ("backend", prov.backend.as_str()),
+        ("adapter", prov.adapter.as_str()),
         ("precision", "f64"),
         (input_name, input_text),
     ] {
@@ -169,7 +189,7 @@ pub fn run_file(
     scene_text: &str,
 ) -> Result<Vec<u8>, StoreError> {
     let mut fb = FileBuilder::new();
-    root_attrs(&mut fb, "scene", scene_text);
+    root_attrs(&mut fb, "scene", scene_text, &Provenance::default());
 
     let mut run = fb.create_group("run0000");
     run.set_attr(
@@ -350,7 +370,7 @@ pub const GRID_FIELDS: [&str; 10] = [
 /// Builds the file of a sweep from the results known so far (`None`: not run yet).
 ///
 /// ```text
-/// /                 attrs: engine, engine_version, git_commit, backend, precision,
+/// /                 attrs: engine, engine_version, git_commit, backend, adapter, precision,
 ///                   created_unix_s, sweep (the file's text), axes (keys), shape
 /// /axes/NAME        coordinate values of each axis (NAME = the key without its section)
 /// /runs/KEY         one 1-D dataset per summary field over all runs (NaN where missing or
@@ -362,9 +382,10 @@ pub const GRID_FIELDS: [&str; 10] = [
 pub fn sweep_file(
     sweep: &crate::sweep::Sweep,
     results: &[Option<(RunSummary, Option<Recorded>)>],
+    prov: &Provenance,
 ) -> Result<Vec<u8>, StoreError> {
     let mut fb = FileBuilder::new();
-    root_attrs(&mut fb, "sweep", &sweep.text);
+    root_attrs(&mut fb, "sweep", &sweep.text, prov);
     let keys: Vec<String> = sweep.axes.iter().map(|a| a.key.clone()).collect();
     fb.set_attr("axes", AttrValue::VarLenStringArray(keys));
     let shape: Vec<u64> = sweep.shape().iter().map(|&n| n as u64).collect();

@@ -1,12 +1,37 @@
 //! The WGSL kernels: validated by naga (no GPU needed), mirrored structs checked against
-//! naga's layout, and each kernel run on an adapter against its CPU twin.
+//! naga's layout, and each kernel run on an adapter against its CPU twin: `free_update` value
+//! by value, `step` node by node after hundreds of steps, and whole runs and a sweep summary
+//! by summary.
 //!
-//! Without an adapter with SHADER_F64 the GPU test prints why and passes, unless
-//! `ATWOOD_REQUIRE_GPU=1` (CI, on lavapipe), where it fails.
+//! Without an adapter with SHADER_F64 the GPU tests print why and pass, unless
+//! `ATWOOD_REQUIRE_GPU=1` (CI, on lavapipe), where they fail.
 
 use atwood::cpu::solve::Vec2;
-use atwood::cpu::step::free_update;
+use atwood::cpu::step::{Stepper, free_update};
+use atwood::geometry::initial_chain;
+use atwood::gpu::step::{GpuNode, GpuRow, RunState, StepParams, StepSample, field, partition};
 use atwood::gpu::{GpuContext, KERNELS, RunParams};
+use atwood::run::{RunSummary, next_dt, run_scene};
+use atwood::scene::Scene;
+use std::f64::consts::PI;
+
+/// A context on the first adapter with SHADER_F64, or `None` (skip) off CI.
+fn context() -> Option<GpuContext> {
+    match GpuContext::new() {
+        Ok(c) => {
+            eprintln!("adapter: {:?}", c.adapter);
+            Some(c)
+        }
+        Err(e) => {
+            assert!(
+                std::env::var("ATWOOD_REQUIRE_GPU").as_deref() != Ok("1"),
+                "ATWOOD_REQUIRE_GPU=1 but no suitable adapter: {e}"
+            );
+            eprintln!("skipping the GPU test: {e}");
+            None
+        }
+    }
+}
 
 fn module(src: &str) -> naga::Module {
     naga::front::wgsl::parse_str(src).expect("WGSL parses")
@@ -78,18 +103,7 @@ const FREE_UPDATE_RTOL: f64 = 4.0 * f64::EPSILON;
 
 #[test]
 fn free_update_kernel_matches_its_cpu_twin() {
-    let ctx = match GpuContext::new() {
-        Ok(c) => c,
-        Err(e) => {
-            assert!(
-                std::env::var("ATWOOD_REQUIRE_GPU").as_deref() != Ok("1"),
-                "ATWOOD_REQUIRE_GPU=1 but no suitable adapter: {e}"
-            );
-            eprintln!("skipping the GPU test: {e}");
-            return;
-        }
-    };
-    eprintln!("adapter: {:?}", ctx.adapter);
+    let Some(ctx) = context() else { return };
     // Three runs of different sizes back to back, deterministic pseudo-random states.
     let sizes = [5usize, 130, 1001];
     let mut seed = 7u64;
@@ -128,5 +142,253 @@ fn free_update_kernel_matches_its_cpu_twin() {
                 p.offset
             );
         }
+    }
+}
+
+/// Offsets of a WGSL struct's members by name, from naga's layout, and its size.
+fn wgsl_layout(src: &str, name: &str) -> (Vec<(String, u32)>, u32) {
+    let m = module(src);
+    let mut layouter = naga::proc::Layouter::default();
+    layouter.update(m.to_ctx()).unwrap();
+    let (handle, ty) = m
+        .types
+        .iter()
+        .find(|(_, t)| t.name.as_deref() == Some(name))
+        .unwrap_or_else(|| panic!("struct {name} in the kernel"));
+    let naga::TypeInner::Struct { members, .. } = &ty.inner else {
+        panic!("{name} is a struct");
+    };
+    (
+        members
+            .iter()
+            .map(|x| (x.name.clone().unwrap(), x.offset))
+            .collect(),
+        layouter[handle].size,
+    )
+}
+
+macro_rules! offsets {
+    ($t:ty; $($f:ident),*) => {
+        vec![$((stringify!($f).to_string(), std::mem::offset_of!($t, $f) as u32)),*]
+    };
+}
+
+#[test]
+fn step_structs_match_the_wgsl_structs() {
+    let src = KERNELS[1].1;
+    // Same names, same offsets, same size.
+    let cases = [
+        (
+            "StepParams",
+            offsets!(StepParams; x_end0, ds, radius, gravity, cfl, t_end, tension_bound, dtheta,
+                _padf, offset, n_nodes, n_chunks, chunk_rows, n_free, tip_nodes, arc_skip,
+                with_gravity, sample_offset, steps_per_dispatch, _pad0, _pad1),
+            std::mem::size_of::<StepParams>(),
+        ),
+        (
+            "RunState",
+            offsets!(RunState; t, h_prev, tension_max_vel, fail_residual, status,
+                have_force_vel, steps, lo_state, samples_written, stop_request, _pad0, _pad1),
+            std::mem::size_of::<RunState>(),
+        ),
+        (
+            "StepSample",
+            offsets!(StepSample; t, h, p_c, s_c, t_min, t_max, energy, power, length_residual,
+                sum6, sum8, sum_s, theta_max, l_straight, tip_turn, fail_residual, newton_iters,
+                i_peak, flags, error),
+            std::mem::size_of::<StepSample>(),
+        ),
+    ];
+    for (name, rust, size) in cases {
+        let (wgsl, wsize) = wgsl_layout(src, name);
+        assert_eq!(wgsl, rust, "{name}: members or offsets differ");
+        assert_eq!(wsize as usize, size, "{name}: size differs");
+    }
+    // The node and the row are arrays on the Rust side: 15 vec2, 2 f64, 4 u32; 5 mat2, 2 vec2.
+    let (node, size) = wgsl_layout(src, "Node");
+    assert_eq!(size as usize, std::mem::size_of::<GpuNode>());
+    let at = |name: &str| node.iter().find(|(n, _)| n == name).unwrap().1 as usize;
+    for (name, k) in [
+        ("x", field::X),
+        ("v", field::V),
+        ("e_old", field::E_OLD),
+        ("f_obs", field::F_OBS),
+        ("rot", field::ROT),
+    ] {
+        assert_eq!(at(name), 16 * k, "Node.{name}");
+    }
+    assert_eq!(at("theta_abs"), 240);
+    assert_eq!(at("contact"), 256);
+    let (row, size) = wgsl_layout(src, "Row");
+    assert_eq!(size as usize, std::mem::size_of::<GpuRow>());
+    assert_eq!(row.last().unwrap(), &("d".to_string(), 176));
+}
+
+#[test]
+fn partition_leaves_every_chunk_interior_rows() {
+    for n in 2..=6000usize {
+        let (nc, b) = partition(n);
+        let (nc, b) = (nc as usize, b as usize);
+        assert!((1..=64).contains(&nc), "n = {n}: {nc} chunks");
+        for c in 0..nc {
+            let end = if c + 1 == nc { n } else { (c + 1) * b - 1 };
+            assert!(
+                end > c * b,
+                "n = {n}: chunk {c} of {nc} (rows {b}) is empty"
+            );
+        }
+    }
+    // About sqrt(n) chunks, all 64 for the meshes of the sweeps.
+    assert_eq!(partition(5000).0, 64);
+}
+
+/// The four scenes of the verification: pi2 in {1/(2 pi), 0.5}, pi3 in {0, 1}.
+fn scenes(segments_per_length: u32, t_end: f64) -> Vec<Scene> {
+    let mut out = Vec::new();
+    for pi2 in [1.0 / (2.0 * PI), 0.5] {
+        for pi3 in [0.0, 1.0] {
+            let mut s = Scene::with_defaults(pi2, pi3, segments_per_length);
+            s.t_end = t_end;
+            out.push(s);
+        }
+    }
+    out
+}
+
+/// Node-by-node agreement after [`NODE_STEPS`] steps. Both paths take the same steps with the
+/// same formulas; they differ in round-off only: the partitioned solve eliminates in another
+/// order than the CPU's two fronts, and the kernel's Newton refactorises where the CPU takes
+/// chord steps (both stop at the 64 eps round-off tolerance). The arrivals' impacts amplify
+/// such differences from step to step: measured after 200 steps at 40 segments per L (the
+/// CPU taking the kernel's step sizes), at most 1.1e-12 (positions, units of L) and 1.4e-10
+/// (velocities, units of sqrt(a L)). The tolerances leave a factor of about 100.
+const NODE_POSITION_ATOL: f64 = 1e-10;
+const NODE_VELOCITY_ATOL: f64 = 1e-8;
+/// Forces (units of rho a L) relative to the largest tension. The multipliers are fixed by
+/// the Newton stop on the lengths (round-off floor 64 eps |x| / ds) times the inverse of the
+/// constraint Jacobian, whose norm grows like n^2: Newton and chord iterates stopping at the
+/// same length residual leave the forces further apart than the positions. Measured 3e-10 to
+/// 9e-10 (pi3 = 0) and 4e-9 to 1.1e-8 (pi3 = 1) after 200 steps at 40 per L.
+const NODE_FORCE_RTOL: f64 = 1e-6;
+/// Steps: past lift-off for every scene (about 0.8 at 40 per L), across several dispatches.
+const NODE_STEPS: u32 = 200;
+
+#[test]
+fn step_kernel_matches_the_cpu_stepper_node_by_node() {
+    let Some(ctx) = context() else { return };
+    for scene in scenes(40, 2.0) {
+        let (nodes, st, samples) = ctx.step_run(&scene, NODE_STEPS).unwrap();
+        assert_eq!(st.steps, NODE_STEPS, "{scene:?}: {st:?}");
+        assert_eq!(samples.len(), NODE_STEPS as usize);
+        let chain =
+            initial_chain(scene.pi2, scene.pulled_length, scene.segments_per_length).unwrap();
+        let mut cpu = Stepper::new(chain.x.clone(), chain.ds, scene.pi2, scene.pi3);
+        let bound = (1.0 + scene.pi3) * (chain.x.len() - 1) as f64 * chain.ds;
+        let mut prev = None;
+        for (k, s) in samples.iter().enumerate() {
+            // The step-size rule reads the forces, which agree to NODE_FORCE_RTOL; the CPU then
+            // takes the kernel's step, so that the states compare the steps themselves.
+            let h = next_dt(&cpu, &scene, bound, prev);
+            assert!(
+                (s.h - h).abs() <= NODE_FORCE_RTOL * h,
+                "step {k}: h {} vs {h}",
+                s.h
+            );
+            cpu.step(s.h).unwrap();
+            prev = Some(s.h);
+        }
+        let t_max = cpu.tension_range_obs.1;
+        let (mut dx, mut dv, mut df) = (0.0f64, 0.0f64, 0.0f64);
+        for (i, nd) in nodes.iter().enumerate() {
+            let g = |f: usize| Vec2::new(nd.vec[f][0], nd.vec[f][1]);
+            dx = dx.max((g(field::X) - cpu.x[i]).norm());
+            dv = dv.max((g(field::V) - cpu.v[i]).norm());
+            if i + 1 < nodes.len() {
+                df = df.max((g(field::F_OBS) - cpu.force_obs[i]).norm() / t_max);
+                assert_eq!(nd.flags[0] != 0, cpu.contact[i], "contact of node {i}");
+            }
+        }
+        eprintln!(
+            "pi2 {:.4} pi3 {}: t = {:.4}, max |dx| {dx:.1e}, |dv| {dv:.1e}, |dF|/T_max {df:.1e}",
+            scene.pi2, scene.pi3, cpu.t
+        );
+        assert_eq!(st.t, cpu.t, "the same steps give the same time");
+        assert!(dx <= NODE_POSITION_ATOL, "positions differ by {dx:e}");
+        assert!(dv <= NODE_VELOCITY_ATOL, "velocities differ by {dv:e}");
+        assert!(df <= NODE_FORCE_RTOL, "forces differ by {df:e} of T_max");
+    }
+}
+
+/// Whole runs, GPU against CPU. The fits read step-by-step samples whose values agree to the
+/// node-level differences above (1e-11..1e-9); the least-squares fits and root finding
+/// amplify them by at most 1e2..1e3 (measured on the four scenes at 60 per L: t_lo up to
+/// 6.7e-11, t* up to 5.9e-9 relative; at 50 per L alpha 3e-9).
+const RUN_T_LO_RTOL: f64 = 1e-9;
+const RUN_T_STAR_RTOL: f64 = 1e-7;
+const RUN_ALPHA_RTOL: f64 = 1e-6;
+
+fn close(a: Option<f64>, b: Option<f64>, rtol: f64, what: &str) {
+    match (a, b) {
+        (Some(a), Some(b)) => assert!(
+            (a - b).abs() <= rtol * a.abs(),
+            "{what}: cpu {a} gpu {b} ({:.1e})",
+            (a - b).abs() / a.abs()
+        ),
+        (None, None) => {}
+        _ => panic!("{what}: cpu {a:?} gpu {b:?}"),
+    }
+}
+
+#[test]
+fn gpu_runs_match_cpu_runs() {
+    let Some(ctx) = context() else { return };
+    let scenes = scenes(60, 1.6);
+    let mut gpu: Vec<Option<RunSummary>> = vec![None; scenes.len()];
+    ctx.run_scenes(&scenes, 64, &mut |i, s| gpu[i] = Some(s), &|| false)
+        .unwrap();
+    let mut snapped = 0;
+    for (scene, g) in scenes.iter().zip(gpu) {
+        let g = g.expect("every run reported");
+        let c = run_scene(scene);
+        eprintln!(
+            "pi2 {:.4} pi3 {}: {} / {}, t_lo {:?} / {:?}, t* {:?} / {:?}",
+            scene.pi2,
+            scene.pi3,
+            c.status.as_str(),
+            g.status.as_str(),
+            c.t_lo,
+            g.t_lo,
+            c.t_star,
+            g.t_star
+        );
+        assert_eq!(c.status, g.status);
+        assert_eq!(c.steps, g.steps);
+        assert!(c.t_lo.is_some());
+        close(c.t_lo, g.t_lo, RUN_T_LO_RTOL, "t_lo");
+        close(c.s_c_lo, g.s_c_lo, RUN_T_LO_RTOL, "s_c_lo");
+        close(c.t_star, g.t_star, RUN_T_STAR_RTOL, "t_star");
+        close(c.t_kpeak, g.t_kpeak, RUN_T_STAR_RTOL, "t_kpeak");
+        close(c.alpha, g.alpha, RUN_ALPHA_RTOL, "alpha");
+        close(c.status_time, g.status_time, RUN_T_STAR_RTOL, "status_time");
+        snapped += c.t_star.is_some() as usize;
+    }
+    // The comparison covers the snapping diagnostics, not only lift-off.
+    assert!(snapped >= 1, "no run of the four snapped");
+}
+
+#[test]
+fn backend_choice_follows_the_flag() {
+    use atwood::gpu::{Backend, BackendChoice, choose_backend};
+    let (b, notice) = choose_backend(BackendChoice::Cpu, false).unwrap();
+    assert!(matches!(b, Backend::Cpu) && notice.is_none());
+    // Series are recorded on the CPU path only: gpu refuses, auto falls back and says so.
+    let e = choose_backend(BackendChoice::Gpu, true).unwrap_err();
+    assert!(e.to_string().contains("--backend cpu"), "{e}");
+    let (b, notice) = choose_backend(BackendChoice::Auto, true).unwrap();
+    assert!(matches!(b, Backend::Cpu));
+    assert!(notice.unwrap().starts_with("CPU path: "));
+    // auto never takes a software adapter.
+    if let (Backend::Gpu(ctx), _) = choose_backend(BackendChoice::Auto, false).unwrap() {
+        assert_ne!(ctx.adapter.device_type, "Cpu");
     }
 }

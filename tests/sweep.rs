@@ -54,6 +54,7 @@ fn results_do_not_depend_on_the_thread_count() {
     let mut all = Vec::new();
     for threads in [1, 2] {
         let opts = SweepOptions {
+            backend: atwood::gpu::Backend::Cpu,
             out: dir.join(format!("t{threads}.h5")),
             threads,
             resume: false,
@@ -101,8 +102,17 @@ fn h5py_reads_the_sweep_as_the_json_of_its_runs() {
     }
     let dir = tmp_dir("h5sweep");
     let q = quick();
+    // The CPU path, whatever adapter this machine has: compared bit by bit with `atwood run`.
     let run = atwood(
-        &["sweep", q.to_str().unwrap(), "--out", "q.h5", "--quiet"],
+        &[
+            "sweep",
+            q.to_str().unwrap(),
+            "--out",
+            "q.h5",
+            "--quiet",
+            "--backend",
+            "cpu",
+        ],
         &dir,
     );
     assert!(
@@ -304,5 +314,72 @@ fn ctrl_c_stops_cleanly_and_keeps_the_finished_runs() {
     assert!(resumed.status.success());
     assert!(String::from_utf8_lossy(&resumed.stdout).contains("12/12 runs"));
     assert!(!journal.exists());
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Summary fields of one sweep on both backends agree to this (relative, with an absolute
+/// floor of `BACKEND_ATOL` for values near zero such as `energy_balance`): the fits amplify
+/// the node-level round-off differences (tests/gpu.rs) to at most 6e-8 (measured on quick.toml:
+/// dt_min 6.1e-8, Kbar at the window ends 2.3e-9, t_lo 6e-11, t* 3e-11).
+const BACKEND_RTOL: f64 = 1e-6;
+const BACKEND_ATOL: f64 = 1e-8;
+
+#[test]
+fn a_sweep_gives_the_same_summaries_on_both_backends() {
+    if !common::have_h5py() {
+        return;
+    }
+    let dir = tmp_dir("backends");
+    let q = quick();
+    for (backend, out) in [("cpu", "c.h5"), ("gpu", "g.h5")] {
+        let r = atwood(
+            &[
+                "sweep",
+                q.to_str().unwrap(),
+                "--out",
+                out,
+                "--quiet",
+                "--backend",
+                backend,
+            ],
+            &dir,
+        );
+        if !r.status.success() {
+            let err = String::from_utf8_lossy(&r.stderr);
+            assert!(
+                backend == "gpu"
+                    && err.contains("adapter")
+                    && std::env::var("ATWOOD_REQUIRE_GPU").as_deref() != Ok("1"),
+                "{backend}: {err}"
+            );
+            eprintln!("skipping the GPU half: {err}");
+            return;
+        }
+    }
+    let check = format!(
+        r#"
+import h5py, numpy as np
+c, g = h5py.File("c.h5", "r"), h5py.File("g.h5", "r")
+assert c.attrs["backend"] == "cpu" and c.attrs["adapter"] == "none"
+assert g.attrs["backend"] == "gpu" and g.attrs["adapter"] != "none", dict(g.attrs)
+# Solver internals (Newton against chord iterations, round-off-level residuals) and timings
+# are not results.
+skip = {{"wall_s", "newton_iters_max", "newton_iters_mean", "max_length_residual"}}
+assert set(c["runs"]) == set(g["runs"])
+for k in c["runs"]:
+    if k in skip:
+        continue
+    a, b = c["runs"][k], g["runs"][k]
+    if a.dtype.kind in "fiu":
+        a, b = a[()].astype(float), b[()].astype(float)
+        assert (np.isnan(a) == np.isnan(b)).all(), k
+        m = ~np.isnan(a)
+        assert np.allclose(a[m], b[m], rtol={BACKEND_RTOL}, atol={BACKEND_ATOL}), (k, a, b)
+    else:
+        assert list(a.asstr()) == list(b.asstr()), (k, list(a.asstr()), list(b.asstr()))
+print("ok")
+"#
+    );
+    common::python(&dir, &check);
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -43,6 +43,57 @@ pub enum GpuError {
     /// Mapping a result buffer failed.
     #[error("reading results back: {0}")]
     Readback(String),
+    /// The scene asks for something the GPU path does not compute.
+    #[error("{0}")]
+    Unsupported(String),
+}
+
+/// Where the runs are computed.
+#[derive(Debug, Clone)]
+pub enum Backend {
+    /// The CPU reference path, one run per thread.
+    Cpu,
+    /// The WGSL kernels on this device, batches of runs at once.
+    Gpu(std::sync::Arc<GpuContext>),
+}
+
+/// What the user asked for with `--backend`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BackendChoice {
+    /// The CPU path.
+    Cpu,
+    /// The GPU path, or an error.
+    Gpu,
+    /// A hardware adapter with `SHADER_F64` if there is one, else the CPU path with a notice.
+    /// Software adapters (lavapipe) are slower than the CPU path on the same cores, so `auto`
+    /// passes them over; `gpu` takes them.
+    Auto,
+}
+
+/// Resolves `choice` for runs that ask for series (`wants_series`: the GPU path records none
+/// yet). Returns the backend and, where `auto` fell back to the CPU, the one-line notice.
+pub fn choose_backend(
+    choice: BackendChoice,
+    wants_series: bool,
+) -> Result<(Backend, Option<String>), GpuError> {
+    const SERIES: &str = "the GPU path records no series or snapshots yet ([output] asks for some)";
+    match choice {
+        BackendChoice::Cpu => Ok((Backend::Cpu, None)),
+        BackendChoice::Gpu if wants_series => Err(GpuError::Unsupported(format!(
+            "--backend gpu: {SERIES}; use --backend cpu"
+        ))),
+        BackendChoice::Gpu => Ok((
+            Backend::Gpu(std::sync::Arc::new(GpuContext::with_options(true)?)),
+            None,
+        )),
+        BackendChoice::Auto if wants_series => {
+            Ok((Backend::Cpu, Some(format!("CPU path: {SERIES}"))))
+        }
+        BackendChoice::Auto => match GpuContext::with_options(false) {
+            Ok(ctx) => Ok((Backend::Gpu(std::sync::Arc::new(ctx)), None)),
+            Err(e) => Ok((Backend::Cpu, Some(format!("CPU path: {e}")))),
+        },
+    }
 }
 
 fn instance() -> wgpu::Instance {
@@ -152,19 +203,37 @@ impl std::fmt::Debug for GpuContext {
 }
 
 impl GpuContext {
-    /// The first adapter with `SHADER_F64` (by wgpu's preference for high performance).
+    /// The first adapter with `SHADER_F64`, software adapters included.
     pub fn new() -> Result<GpuContext, GpuError> {
+        Self::with_options(true)
+    }
+
+    /// The first adapter with `SHADER_F64` (hardware before software); software adapters
+    /// (device type CPU, such as lavapipe) only with `software`.
+    pub fn with_options(software: bool) -> Result<GpuContext, GpuError> {
         let inst = instance();
-        let all = pollster::block_on(inst.enumerate_adapters(wgpu::Backends::all()));
+        let mut all = pollster::block_on(inst.enumerate_adapters(wgpu::Backends::all()));
         if all.is_empty() {
             return Err(GpuError::NoAdapter);
         }
-        let Some(adapter) = all
-            .iter()
-            .find(|a| a.features().contains(wgpu::Features::SHADER_F64))
-        else {
-            let names: Vec<String> = all.iter().map(|a| a.get_info().name).collect();
-            return Err(GpuError::NoF64(names.join(", ")));
+        let is_soft = |a: &wgpu::Adapter| a.get_info().device_type == wgpu::DeviceType::Cpu;
+        all.sort_by_key(is_soft);
+        let Some(adapter) = all.iter().find(|a| {
+            a.features().contains(wgpu::Features::SHADER_F64) && (software || !is_soft(a))
+        }) else {
+            let names: Vec<String> = all
+                .iter()
+                .map(|a| {
+                    let i = a.get_info();
+                    format!("{} ({:?})", i.name, i.device_type)
+                })
+                .collect();
+            let only = if software {
+                ""
+            } else {
+                " (software adapters are taken only with --backend gpu)"
+            };
+            return Err(GpuError::NoF64(format!("{}{only}", names.join(", "))));
         };
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("atwood device"),

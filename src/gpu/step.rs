@@ -382,7 +382,9 @@ impl GpuContext {
             // Grow the batch while every buffer fits one binding and the batch the budget.
             let mut end = start;
             let (mut nodes, mut bytes) = (0u64, 0u64);
-            while end < scenes.len() && end - start < limits.max_compute_workgroups_per_dimension as usize {
+            while end < scenes.len()
+                && end - start < limits.max_compute_workgroups_per_dimension as usize
+            {
                 let sc = &scenes[end];
                 let n_nodes = node_count(sc);
                 let node_bytes = (nodes + n_nodes as u64) * std::mem::size_of::<GpuNode>() as u64;
@@ -390,7 +392,9 @@ impl GpuContext {
                     * steps_per_dispatch as u64
                     * std::mem::size_of::<StepSample>() as u64;
                 let b = bytes + bytes_per_run(n_nodes, steps_per_dispatch);
-                if end > start && (node_bytes > binding || sample_bytes > binding || b > MAX_BATCH_BYTES) {
+                if end > start
+                    && (node_bytes > binding || sample_bytes > binding || b > MAX_BATCH_BYTES)
+                {
                     break;
                 }
                 if end == start && node_bytes > binding {
@@ -402,7 +406,14 @@ impl GpuContext {
                 bytes = b;
                 end += 1;
             }
-            self.run_batch(&scenes[start..end], start, rule, steps_per_dispatch, on_done, stop)?;
+            self.run_batch(
+                &scenes[start..end],
+                start,
+                rule,
+                steps_per_dispatch,
+                on_done,
+                stop,
+            )?;
             start = end;
         }
         Ok(())

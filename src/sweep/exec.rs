@@ -12,8 +12,9 @@
 
 use super::Sweep;
 use crate::events::series::Recorded;
+use crate::gpu::step::DEFAULT_STEPS_PER_DISPATCH;
 use crate::run::{RunSummary, Status, run_scene_recorded};
-use crate::store::{StoreError, sweep_file, write_atomic};
+use crate::store::{Provenance, StoreError, sweep_file, write_atomic};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -41,6 +42,26 @@ pub struct SweepOptions {
     pub force: bool,
     /// Show progress on stderr.
     pub progress: bool,
+    /// Where the runs are computed.
+    pub backend: Backend,
+}
+
+pub use crate::gpu::Backend;
+
+impl Backend {
+    /// What the HDF5 root attributes record.
+    pub fn provenance(&self) -> Provenance {
+        match self {
+            Backend::Cpu => Provenance::default(),
+            Backend::Gpu(ctx) => Provenance {
+                backend: "gpu".into(),
+                adapter: format!(
+                    "{} ({}, {})",
+                    ctx.adapter.name, ctx.adapter.device_type, ctx.adapter.backend
+                ),
+            },
+        }
+    }
 }
 
 /// Why a sweep could not run.
@@ -76,6 +97,9 @@ pub enum SweepRunError {
     /// The thread pool could not be built.
     #[error("thread pool: {0}")]
     Pool(String),
+    /// The GPU path failed (the runs finished before are kept).
+    #[error("GPU: {0}")]
+    Gpu(#[from] crate::gpu::GpuError),
 }
 
 /// One journal line.
@@ -172,18 +196,36 @@ pub fn run_sweep(
     let (tx, rx) = mpsc::channel::<(usize, RunSummary, Option<Recorded>)>();
     let mut last_checkpoint = Instant::now();
     let mut outcome_err = None;
+    let prov = opts.backend.provenance();
     std::thread::scope(|scope| {
         let runs = &sweep.runs;
-        scope.spawn(move || {
-            pool.install(|| {
-                todo.par_iter().for_each_with(tx, |tx, &i| {
-                    if stop.load(Ordering::Relaxed) {
-                        return;
-                    }
-                    let (s, rec) = run_scene_recorded(&runs[i]);
-                    let _ = tx.send((i, s, rec));
-                });
-            });
+        let backend = &opts.backend;
+        let worker = scope.spawn(move || -> Result<(), crate::gpu::GpuError> {
+            match backend {
+                Backend::Cpu => pool.install(|| {
+                    todo.par_iter().for_each_with(tx, |tx, &i| {
+                        if stop.load(Ordering::Relaxed) {
+                            return;
+                        }
+                        let (s, rec) = run_scene_recorded(&runs[i]);
+                        let _ = tx.send((i, s, rec));
+                    });
+                }),
+                Backend::Gpu(ctx) => {
+                    // Runs of a batch share the device; a stop abandons the batch in flight
+                    // at its next dispatch (--resume runs those again).
+                    let scenes: Vec<_> = todo.iter().map(|&i| runs[i]).collect();
+                    ctx.run_scenes(
+                        &scenes,
+                        DEFAULT_STEPS_PER_DISPATCH,
+                        &mut |j, s| {
+                            let _ = tx.send((todo[j], s, None));
+                        },
+                        &|| stop.load(Ordering::Relaxed),
+                    )?;
+                }
+            }
+            Ok(())
         });
         for (i, s, rec) in rx {
             let entry = Entry {
@@ -207,20 +249,28 @@ pub fn run_sweep(
                 if let Err(e) = journal_file
                     .sync_data()
                     .map_err(io(&journal))
-                    .and_then(|_| checkpoint(sweep, &results, &opts.out))
+                    .and_then(|_| checkpoint(sweep, &results, &opts.out, &prov))
                 {
                     outcome_err.get_or_insert(e);
                     stop.store(true, Ordering::Relaxed);
                 }
             }
         }
+        if let Ok(Err(e)) = worker.join() {
+            outcome_err.get_or_insert(e.into());
+        }
     });
     progress.done();
     if let Some(e) = outcome_err {
+        if matches!(e, SweepRunError::Gpu(_)) {
+            // The device failed: the runs finished before it are kept in the file.
+            let _ = journal_file.sync_data();
+            let _ = checkpoint(sweep, &results, &opts.out, &prov);
+        }
         return Err(e);
     }
     journal_file.sync_data().map_err(io(&journal))?;
-    checkpoint(sweep, &results, &opts.out)?;
+    checkpoint(sweep, &results, &opts.out, &prov)?;
     let stopped = results.iter().any(|r| r.is_none());
     if !stopped {
         // Finished: the file is complete, the journal is no longer needed.
@@ -243,8 +293,9 @@ fn checkpoint(
     sweep: &Sweep,
     results: &[Option<(RunSummary, Option<Recorded>)>],
     out: &Path,
+    prov: &Provenance,
 ) -> Result<(), SweepRunError> {
-    let bytes = sweep_file(sweep, results)?;
+    let bytes = sweep_file(sweep, results, prov)?;
     write_atomic(out, &bytes)?;
     Ok(())
 }
