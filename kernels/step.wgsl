@@ -32,13 +32,16 @@ const SERIES_BELOW: f64 = 0.05lf;
 const STRAIGHT_FRACTION: f64 = 0.1lf;
 const MIN_EXTRA_FIT_NODES: u32 = 2u;
 const BIG: f64 = 1.0e300lf;
-// A dispatch ends (the runs go on in the next one) once its invocations have passed this many
-// barriers. lavapipe (Mesa's software Vulkan) silently drops all subgroups but the first after
-// about 24000 to 26000 barriers in one dispatch (measured: 50 segments per L went wrong at the
-// 131st step of one dispatch, 22.1k to 26.2k barriers as counted here; with 64 steps per
-// dispatch the same run matched the CPU to t_end). One step takes at most about 1500 (40
-// Newton iterations), so 16384 keeps every dispatch below 18000.
-const BARRIER_BUDGET: u32 = 16384u;
+// llvmpipe/lavapipe (Mesa's software Vulkan) stops every loop of an invocation once all its
+// loops together have taken 65535 trips in one dispatch (its loop limiter, a guard against
+// infinite loops): the rest of the dispatch then runs each loop once, silently (measured: a
+// run at 200 segments per L went wrong at the 18th step of a dispatch with 8 invocations, and
+// always at the same step; with at most 8 steps per dispatch it matched the CPU for 300 steps).
+// So every loop trip is counted (`n_trips`), a dispatch takes no step that could push the count
+// past `StepParams.trip_budget` in the worst case (40 Newton iterations, 6 velocity passes), and
+// a step that ends above it is reported as failed. The host sets the budget from the adapter:
+// 65535 on a software adapter, unlimited elsewhere.
+const LAVAPIPE_LOOP_LIMIT: u32 = 65535u;
 
 // Step outcome codes (`RunState.status`, `StepSample.error`); mirrored in src/gpu/step.rs.
 const RUNNING: u32 = 0u;
@@ -47,6 +50,7 @@ const ERR_NEWTON_STALLED: u32 = 2u;
 const ERR_SINGULAR: u32 = 3u;
 const ERR_NON_FINITE: u32 = 4u;
 const STOPPED_BY_HOST: u32 = 5u;
+const ERR_LOOP_LIMIT: u32 = 6u;
 
 // Lift-off watch (`RunState.lo_state`).
 const LO_WATCHING: u32 = 0u;
@@ -74,8 +78,8 @@ struct StepParams {
     with_gravity: u32,
     sample_offset: u32,
     steps_per_dispatch: u32,
-    _pad0: u32,
-    _pad1: u32,
+    trip_budget: u32,
+    worst_trips: u32,
 }
 
 // Mirrors `RunState` in src/gpu/step.rs (64 bytes).
@@ -178,24 +182,25 @@ var<workgroup> red_lower: array<mat2x2<f64>, WG>;
 var<workgroup> red_diag: array<mat2x2<f64>, WG>;
 var<workgroup> red_upper: array<mat2x2<f64>, WG>;
 var<workgroup> red_rhs: array<vec2<f64>, WG>;
-// Scalars shared by the workgroup within one step.
-var<workgroup> wg_scalars: array<f64, 8>;
+// Scratch of the arc pressure fit (invocation 0 only). Kept in workgroup memory rather than
+// in function-local arrays: lavapipe corrupted dynamically indexed local arrays in this
+// barrier-heavy kernel while chasing LAVAPIPE_LOOP_LIMIT; kept out of the loops since.
+var<workgroup> fit_a: array<array<f64, 5>, 4>;
+var<workgroup> fit_x: array<f64, 4>;
 
 const FLAG_CHANGED: u32 = 1u;
 const FLAG_NON_FINITE: u32 = 2u;
 const FLAG_SINGULAR: u32 = 4u;
 
-// Barriers this invocation has passed in this dispatch (all invocations pass the same ones).
-var<private> n_barriers: u32;
+// Loop trips this invocation has taken in this dispatch (see LAVAPIPE_LOOP_LIMIT).
+var<private> n_trips: u32;
 
 fn wbar() {
     workgroupBarrier();
-    n_barriers += 1u;
 }
 
 fn sync() {
     storageBarrier();
-    n_barriers += 1u;
     wbar();
 }
 
@@ -209,13 +214,15 @@ fn zero2() -> mat2x2<f64> {
 }
 
 // Inverse of a 2x2 block; sets FLAG_SINGULAR for a zero determinant.
+// Functions here have a single exit: no early `return`s (see the header).
 fn inv2(a: mat2x2<f64>) -> mat2x2<f64> {
     let det = a[0][0] * a[1][1] - a[1][0] * a[0][1];
-    if !(abs(det) > 0.0lf) {
+    var r = 0.0lf;
+    if abs(det) > 0.0lf {
+        r = 1.0lf / det;
+    } else {
         atomicOr(&wg_flags, FLAG_SINGULAR);
-        return zero2();
     }
-    let r = 1.0lf / det;
     return m2(a[1][1] * r, -a[1][0] * r, -a[0][1] * r, a[0][0] * r);
 }
 
@@ -237,6 +244,7 @@ fn unit(d: vec2<f64>) -> vec2<f64> {
 fn atan_unit(q0: f64) -> f64 {
     var q = q0;
     for (var k = 0u; k < 3u; k++) {
+        n_trips += 1u;
         q = q / (1.0lf + sqrt(1.0lf + q * q));
     }
     let q2 = q * q;
@@ -256,31 +264,37 @@ fn atan_unit(q0: f64) -> f64 {
 // atan2(y, x) in (-pi, pi] from the half-angle forms, without cancellation on either side.
 fn atan2_f64(y: f64, x: f64) -> f64 {
     let r = sqrt(x * x + y * y);
+    var out = 0.0lf;
     if r == 0.0lf {
-        return 0.0lf;
+        out = 0.0lf;
+    } else if x >= 0.0lf {
+        out = 2.0lf * atan_unit(y / (r + x));
+    } else {
+        let a = PI - 2.0lf * atan_unit(abs(y) / (r - x));
+        out = select(a, -a, y < 0.0lf);
     }
-    if x >= 0.0lf {
-        return 2.0lf * atan_unit(y / (r + x));
-    }
-    let a = PI - 2.0lf * atan_unit(abs(y) / (r - x));
-    return select(a, -a, y < 0.0lf);
+    return out;
 }
 
 // Twin of `turning_angle_chain` (src/events/snap.rs).
 fn turning_angle_chain(a: vec2<f64>, b: vec2<f64>, len2: f64) -> f64 {
     let c = cross2(a, b);
     let s = c / len2;
+    var th = 0.0lf;
     if abs(s) < SERIES_BELOW && dot(a, b) > 0.0lf {
         let s2 = s * s;
-        return s * (1.0lf + s2 * (1.0lf / 6.0lf + s2 * (3.0lf / 40.0lf + s2 * (5.0lf / 112.0lf + s2 * (35.0lf / 1152.0lf)))));
+        th = s * (1.0lf + s2 * (1.0lf / 6.0lf + s2 * (3.0lf / 40.0lf + s2 * (5.0lf / 112.0lf + s2 * (35.0lf / 1152.0lf)))));
+    } else {
+        th = atan2_f64(c, dot(a, b));
     }
-    return atan2_f64(c, dot(a, b));
+    return th;
 }
 
 fn reduce_max2(lid: u32, v: vec2<f64>) -> vec2<f64> {
     red_a[lid] = v;
     wbar();
     for (var s = WG / 2u; s > 0u; s >>= 1u) {
+        n_trips += 1u;
         if lid < s {
             red_a[lid] = max(red_a[lid], red_a[lid + s]);
         }
@@ -295,6 +309,7 @@ fn reduce_min2(lid: u32, v: vec2<f64>) -> vec2<f64> {
     red_b[lid] = v;
     wbar();
     for (var s = WG / 2u; s > 0u; s >>= 1u) {
+        n_trips += 1u;
         if lid < s {
             red_b[lid] = min(red_b[lid], red_b[lid + s]);
         }
@@ -309,8 +324,10 @@ fn reduce_min2(lid: u32, v: vec2<f64>) -> vec2<f64> {
 fn reduce_sums(lid: u32, m: u32) {
     wbar();
     for (var s = WG / 2u; s > 0u; s >>= 1u) {
+        n_trips += 1u;
         if lid < s {
             for (var k = 0u; k < m; k++) {
+                n_trips += 1u;
                 red_sum[lid][k] += red_sum[lid + s][k];
             }
         }
@@ -319,13 +336,8 @@ fn reduce_sums(lid: u32, m: u32) {
 }
 
 fn inv_mass(i: u32, n: u32, ds: f64) -> f64 {
-    if i == n {
-        return 0.0lf;
-    }
-    if i == 0u {
-        return 1.0lf / (0.5lf * ds);
-    }
-    return 1.0lf / ds;
+    let w = select(1.0lf / ds, 1.0lf / (0.5lf * ds), i == 0u);
+    return select(w, 0.0lf, i == n);
 }
 
 fn node_mass(i: u32, ds: f64) -> f64 {
@@ -337,6 +349,7 @@ fn node_mass(i: u32, ds: f64) -> f64 {
 // decoupled row `mu_i = value` written in full (the CPU writes only what its scalar path reads).
 fn assemble(lid: u32, o: u32, n: u32, ds: f64, cols_old: bool) {
     for (var i = lid; i < n; i += WG) {
+        n_trips += 1u;
         let nd = nodes[o + i];
         let w = inv_mass(i, n, ds);
         let w1 = inv_mass(i + 1u, n, ds);
@@ -392,6 +405,7 @@ fn solve_partitioned(lid: u32, o: u32, n: u32, nc: u32, b: u32) {
         let a0 = lid * b;
         let a1 = chunk_end(lid, nc, b, n);
         for (var i = a0; i < a1; i++) {
+            n_trips += 1u;
             let rw = rows[o + i];
             var piv = rw.diag;
             var gt = zero2();
@@ -417,6 +431,7 @@ fn solve_partitioned(lid: u32, o: u32, n: u32, nc: u32, b: u32) {
         rows[o + last].g = rl.g * -1.0lf;
         rows[o + last].f = rl.f * -1.0lf;
         for (var k = last; k > a0; k--) {
+            n_trips += 1u;
             let i = k - 1u;
             let rw = rows[o + i];
             let nx = rows[o + i + 1u];
@@ -443,6 +458,7 @@ fn solve_partitioned(lid: u32, o: u32, n: u32, nc: u32, b: u32) {
     // eliminated factors in place, rhs the forward-substituted values).
     if lid == 0u && ns > 0u {
         for (var k = 0u; k < ns; k++) {
+            n_trips += 1u;
             var piv = red_diag[k];
             var r = red_rhs[k];
             if k > 0u {
@@ -454,6 +470,7 @@ fn solve_partitioned(lid: u32, o: u32, n: u32, nc: u32, b: u32) {
             red_rhs[k] = pinv * r;
         }
         for (var k = ns - 1u; k > 0u; k--) {
+            n_trips += 1u;
             red_rhs[k - 1u] = red_rhs[k - 1u] - red_upper[k - 1u] * red_rhs[k];
         }
     }
@@ -472,6 +489,7 @@ fn solve_partitioned(lid: u32, o: u32, n: u32, nc: u32, b: u32) {
             rows[o + a1].rhs = u_right;
         }
         for (var i = a0; i < a1; i++) {
+            n_trips += 1u;
             let rw = rows[o + i];
             rows[o + i].rhs = rw.d + rw.g * u_left + rw.f * u_right;
         }
@@ -486,7 +504,6 @@ fn decide(lid: u32, value: u32) -> u32 {
         wg_decision = value;
     }
     let v = workgroupUniformLoad(&wg_decision);
-    n_barriers += 2u;
     // No invocation may see the next decision's write before every one has read this one.
     wbar();
     return v;
@@ -495,53 +512,64 @@ fn decide(lid: u32, value: u32) -> u32 {
 // Solves the normal equations of the arc pressure fit (m = 2 or 4 unknowns) by Gaussian
 // elimination with partial pivoting (nalgebra's LU); returns p_C, or a value `is_finite` rejects where singular.
 fn arc_fit_solve(m: u32) -> f64 {
-    var a: array<array<f64, 5>, 4>;
     var k = 0u;
     for (var r = 0u; r < m; r++) {
+        n_trips += 1u;
         for (var c = r; c < m; c++) {
-            a[r][c] = red_sum[0][k];
-            a[c][r] = red_sum[0][k];
+            n_trips += 1u;
+            fit_a[r][c] = red_sum[0][k];
+            fit_a[c][r] = red_sum[0][k];
             k++;
         }
     }
     for (var r = 0u; r < m; r++) {
-        a[r][4] = red_sum[0][10u + r];
+        n_trips += 1u;
+        fit_a[r][4] = red_sum[0][10u + r];
     }
+    var singular = false;
     for (var c = 0u; c < m; c++) {
+        n_trips += 1u;
         var p = c;
         for (var r = c + 1u; r < m; r++) {
-            if abs(a[r][c]) > abs(a[p][c]) {
+            n_trips += 1u;
+            if abs(fit_a[r][c]) > abs(fit_a[p][c]) {
                 p = r;
             }
         }
-        if a[p][c] == 0.0lf {
-            return 2.0lf * BIG; // not finite by `is_finite`: no fit
+        if fit_a[p][c] == 0.0lf {
+            singular = true;
+            fit_a[p][c] = 1.0lf;
         }
         if p != c {
-            let tmp = a[p];
-            a[p] = a[c];
-            a[c] = tmp;
+            let tmp = fit_a[p];
+            fit_a[p] = fit_a[c];
+            fit_a[c] = tmp;
         }
         for (var r = c + 1u; r < m; r++) {
-            let f = a[r][c] / a[c][c];
+            n_trips += 1u;
+            let f = fit_a[r][c] / fit_a[c][c];
             for (var j = c; j < 5u; j++) {
-                a[r][j] -= f * a[c][j];
+                n_trips += 1u;
+                fit_a[r][j] -= f * fit_a[c][j];
             }
         }
     }
-    var x: array<f64, 4>;
     for (var kk = m; kk > 0u; kk--) {
+        n_trips += 1u;
         let r = kk - 1u;
-        var s = a[r][4];
+        var s = fit_a[r][4];
         for (var j = r + 1u; j < m; j++) {
-            s -= a[r][j] * x[j];
+            n_trips += 1u;
+            s -= fit_a[r][j] * fit_x[j];
         }
-        x[r] = s / a[r][r];
+        fit_x[r] = s / fit_a[r][r];
     }
-    if m == 4u {
-        return x[0] + x[3];
+    // Singular: a value `is_finite` rejects (no fit).
+    var p_c = select(fit_x[0], fit_x[0] + fit_x[3], m == 4u);
+    if singular {
+        p_c = 2.0lf * BIG;
     }
-    return x[0];
+    return p_c;
 }
 
 @compute @workgroup_size(64)
@@ -564,6 +592,7 @@ fn step(
 
     var written = 0u;
     loop {
+        n_trips += 1u;
         // --- Per-run stop: t_end reached, a failure, the host's request, or the dispatch's share.
         var go = 1u;
         if lid == 0u {
@@ -575,7 +604,9 @@ fn step(
                 state[r].status = STOPPED_BY_HOST;
             }
         }
-        if n_barriers > BARRIER_BUDGET {
+        // The first step of a dispatch always runs (worst case checked by the host for the
+        // mesh); later ones only if a worst-case step still fits the budget.
+        if written > 0u && n_trips > p.trip_budget - p.worst_trips {
             go = 0u;
         }
         if decide(lid, go) == 0u {
@@ -585,6 +616,7 @@ fn step(
         // --- Step size (twin of `next_dt`): tension-following CFL, rotation limit, growth.
         var w_loc = 0.0lf;
         for (var k = lid; k < n; k += WG) {
+            n_trips += 1u;
             let a = nodes[o + k];
             let b = nodes[o + k + 1u];
             w_loc = max(w_loc, abs(cross2(b.x - a.x, b.v - a.v)));
@@ -619,6 +651,7 @@ fn step(
         }
         var x2_loc = dot(x_end, x_end);
         for (var i = lid; i < n; i += WG) {
+            n_trips += 1u;
             let nd = nodes[o + i];
             let xt = nd.x + h * nd.v + 0.5lf * h * h * gvec;
             nodes[o + i].x_tilde = xt;
@@ -646,11 +679,13 @@ fn step(
         var res_len_out = 0.0lf;
         var residual = BIG;
         for (var iter = 0u; iter < MAX_NEWTON_ITERS; iter++) {
+            n_trips += 1u;
             if lid == 0u {
                 atomicStore(&wg_flags, 0u);
             }
             // The SHAKE map: positions from the multipliers.
             for (var i = lid; i < n; i += WG) {
+                n_trips += 1u;
                 let nd = nodes[o + i];
                 let f_len = nd.mult.y * nd.e_old;
                 var f_prev = vec2<f64>(0.0lf, 0.0lf);
@@ -667,6 +702,7 @@ fn step(
             var res_con = 0.0lf;
             var finite = true;
             for (var i = lid; i < n; i += WG) {
+                n_trips += 1u;
                 let nd = nodes[o + i];
                 let xi = nd.x_new;
                 let x_next = nodes[o + i + 1u].x_new;
@@ -720,6 +756,7 @@ fn step(
                 iters = iter;
                 res_len_out = res.x * inv_ds;
                 for (var i = lid; i < n; i += WG) {
+                    n_trips += 1u;
                     nodes[o + i].f_pos = nodes[o + i].mult / scale;
                 }
                 break;
@@ -733,6 +770,7 @@ fn step(
                 break;
             }
             for (var i = lid; i < n; i += WG) {
+                n_trips += 1u;
                 nodes[o + i].mult += rows[o + i].rhs;
             }
             sync();
@@ -744,14 +782,17 @@ fn step(
         // --- Velocity stage (RATTLE).
         if outcome == RUNNING {
             for (var i = lid; i < n; i += WG) {
+                n_trips += 1u;
                 let nd = nodes[o + i];
                 nodes[o + i].contact_new = nd.is_active;
                 nodes[o + i].x_tilde = (nd.x_new - nd.x) * (1.0lf / h) + 0.5lf * h * gvec;
             }
             sync();
             for (var vpass = 0u; vpass < MAX_VELOCITY_PASSES; vpass++) {
+                n_trips += 1u;
 
                 for (var i = lid; i < n; i += WG) {
+                    n_trips += 1u;
                     let nd = nodes[o + i];
                     var v_next = v_end;
                     if i + 1u < n {
@@ -775,11 +816,13 @@ fn step(
                     break;
                 }
                 for (var i = lid; i < n; i += WG) {
+                    n_trips += 1u;
                     nodes[o + i].mult = rows[o + i].rhs;
                 }
                 sync();
                 // Velocities from the multipliers (twin of `velocities_from_multipliers`).
                 for (var i = lid; i < n; i += WG) {
+                    n_trips += 1u;
                     let nd = nodes[o + i];
                     let f_len = nd.mult.y * nd.e_new;
                     var f_prev = vec2<f64>(0.0lf, 0.0lf);
@@ -797,6 +840,7 @@ fn step(
                 }
                 // A contact may only push: release pulling ones.
                 for (var i = lid; i < n; i += WG) {
+                    n_trips += 1u;
                     let nd = nodes[o + i];
                     if nd.is_active != 0u && nd.mult.x < 0.0lf {
                         nodes[o + i].is_active = 0u;
@@ -820,6 +864,7 @@ fn step(
             var tmin = BIG;
             var tmax = -BIG;
             for (var i = lid; i < n; i += WG) {
+                n_trips += 1u;
                 let nd = nodes[o + i];
                 var f_obs = nd.f_pos;
                 if st0.have_force_vel != 0u {
@@ -869,6 +914,7 @@ fn step(
         wbar();
         var energy = 0.0lf;
         for (var i = lid; i < n; i += WG) {
+            n_trips += 1u;
             let nd = nodes[o + i];
             energy += node_mass(i, ds) * (0.5lf * dot(nd.v, nd.v) + p.gravity * nd.x.y);
             if nd.x.y < 0.0lf && nodes[o + i + 1u].x.y >= 0.0lf {
@@ -884,17 +930,18 @@ fn step(
             var run_on = false;
             var best_s = 0u;
             var best_l = 0u;
+            // No `continue` here: lavapipe mishandled divergent `continue` in this kernel
+            // (lanes lost for the rest of the dispatch).
             for (var i = a0; i < a1; i++) {
+                n_trips += 1u;
                 let on = nodes[o + i].contact != 0u;
                 if in_pre {
                     if on {
                         pre += 1u;
-                        continue;
+                    } else {
+                        in_pre = false;
                     }
-                    in_pre = false;
-                    continue;
-                }
-                if on && !run_on {
+                } else if on && !run_on {
                     run_on = true;
                     run_start = i;
                 } else if !on && run_on {
@@ -923,34 +970,35 @@ fn step(
             var bs = 0u;
             var bl = 0u;
             for (var c = 0u; c < WG; c++) {
+                n_trips += 1u;
                 let a0 = min(c * cs, n);
                 let a1 = min(a0 + cs, n);
-                if a1 == a0 {
-                    continue;
-                }
                 let s = arc_chunks[c];
-                if s.x == a1 - a0 {
+                if a1 == a0 {
+                    // An empty chunk (past the last node): nothing to combine.
+                } else if s.x == a1 - a0 {
+                    // In contact throughout: the open run goes on (or starts here).
                     if !open {
                         open = true;
                         open_s = a0;
                     }
-                    continue;
-                }
-                if open || s.x > 0u {
-                    let st = select(a0, open_s, open);
-                    if a0 + s.x - st > bl {
-                        bl = a0 + s.x - st;
-                        bs = st;
+                } else {
+                    if open || s.x > 0u {
+                        let st = select(a0, open_s, open);
+                        if a0 + s.x - st > bl {
+                            bl = a0 + s.x - st;
+                            bs = st;
+                        }
+                        open = false;
                     }
-                    open = false;
-                }
-                if s.w > bl {
-                    bl = s.w;
-                    bs = s.z;
-                }
-                if s.y > 0u {
-                    open = true;
-                    open_s = a1 - s.y;
+                    if s.w > bl {
+                        bl = s.w;
+                        bs = s.z;
+                    }
+                    if s.y > 0u {
+                        open = true;
+                        open_s = a1 - s.y;
+                    }
                 }
             }
             if open && n - open_s > bl {
@@ -961,7 +1009,6 @@ fn step(
         }
         let lo_state = decide(lid, state[r].lo_state);
         let arc = workgroupUniformLoad(&wg_arc);
-        n_barriers += 2u;
         let basis = select(2u, 4u, p.with_gravity != 0u);
         var p_c = 0.0lf;
         var pc_valid = false;
@@ -979,29 +1026,66 @@ fn step(
                 let rp = length(p0);
                 let s0 = p0.y / rp;
                 let c0 = -p0.x / rp;
-                var acc: array<f64, 14>;
+                // Normal equations of the basis (1, psi, sin psi, cos psi), in scalars (no
+                // function-local arrays live in this loop).
+                var s11 = 0.0lf;
+                var s1p = 0.0lf;
+                var s1s = 0.0lf;
+                var s1c = 0.0lf;
+                var spp = 0.0lf;
+                var sps = 0.0lf;
+                var spc = 0.0lf;
+                var sss = 0.0lf;
+                var ssc = 0.0lf;
+                var scc = 0.0lf;
+                var b1 = 0.0lf;
+                var bp = 0.0lf;
+                var bs = 0.0lf;
+                var bc = 0.0lf;
                 for (var i = arc.x + lid; i < arc.y; i += WG) {
+                    n_trips += 1u;
                     let k = i - arc.x;
                     let rot = nodes[o + k].rot;
                     let psi = psi0 + f64(k) * p.dtheta;
                     let sn = s0 * rot.x + c0 * rot.y;
                     let cn = c0 * rot.x - s0 * rot.y;
-                    let row = array<f64, 4>(1.0lf, psi, sn, cn);
                     let b = nodes[o + i].f_obs.x / ds;
-                    var q = 0u;
-                    for (var a = 0u; a < basis; a++) {
-                        for (var c = a; c < basis; c++) {
-                            acc[q] += row[a] * row[c];
-                            q++;
-                        }
-                    }
-                    for (var a = 0u; a < basis; a++) {
-                        acc[10u + a] += row[a] * b;
-                    }
+                    s11 += 1.0lf;
+                    s1p += psi;
+                    s1s += sn;
+                    s1c += cn;
+                    spp += psi * psi;
+                    sps += psi * sn;
+                    spc += psi * cn;
+                    sss += sn * sn;
+                    ssc += sn * cn;
+                    scc += cn * cn;
+                    b1 += b;
+                    bp += psi * b;
+                    bs += sn * b;
+                    bc += cn * b;
                 }
-                for (var q = 0u; q < 14u; q++) {
-                    red_sum[lid][q] = acc[q];
+                // Packed upper triangle, row by row, then the right-hand side at 10.
+                if basis == 4u {
+                    red_sum[lid][0] = s11;
+                    red_sum[lid][1] = s1p;
+                    red_sum[lid][2] = s1s;
+                    red_sum[lid][3] = s1c;
+                    red_sum[lid][4] = spp;
+                    red_sum[lid][5] = sps;
+                    red_sum[lid][6] = spc;
+                    red_sum[lid][7] = sss;
+                    red_sum[lid][8] = ssc;
+                    red_sum[lid][9] = scc;
+                } else {
+                    red_sum[lid][0] = s11;
+                    red_sum[lid][1] = s1p;
+                    red_sum[lid][2] = spp;
                 }
+                red_sum[lid][10] = b1;
+                red_sum[lid][11] = bp;
+                red_sum[lid][12] = bs;
+                red_sum[lid][13] = bc;
                 reduce_sums(lid, 14u);
                 if lid == 0u {
                     p_c = arc_fit_solve(basis);
@@ -1039,7 +1123,10 @@ fn step(
         sync();
         // Curvature over the free side once lifted (twin of `SnapDetector::measure`).
         let lifted = decide(lid, state[r].lo_state) == LO_LIFTED;
-        var sums = array<f64, 4>(0.0lf, 0.0lf, 0.0lf, 0.0lf);
+        var sum6 = 0.0lf;
+        var sum8 = 0.0lf;
+        var sum_s = 0.0lf;
+        var tip_turn = 0.0lf;
         var theta_max = 0.0lf;
         var i_peak = 1u;
         var l_straight = 0.0lf;
@@ -1049,17 +1136,18 @@ fn step(
             var tm = 0.0lf;
             var ip = 1u;
             for (var i = 1u + lid; i <= ns; i += WG) {
+                n_trips += 1u;
                 let prev = nodes[o + i].x - nodes[o + i - 1u].x;
                 let next = nodes[o + i + 1u].x - nodes[o + i].x;
                 let th = turning_angle_chain(prev, next, len2);
                 let w = select(ds, 0.5lf * ds, i == ns);
                 let k2 = (th / ds) * (th / ds);
                 let k6 = k2 * k2 * k2;
-                sums[0] += w * k6;
-                sums[1] += w * k6 * k2;
-                sums[2] += w * k6 * (f64(i) * ds);
+                sum6 += w * k6;
+                sum8 += w * k6 * k2;
+                sum_s += w * k6 * (f64(i) * ds);
                 if i <= p.tip_nodes {
-                    sums[3] += th;
+                    tip_turn += th;
                 }
                 if abs(th) > tm {
                     tm = abs(th);
@@ -1067,13 +1155,15 @@ fn step(
                 }
                 nodes[o + i].theta_abs = abs(th);
             }
-            for (var q = 0u; q < 4u; q++) {
-                red_sum[lid][q] = sums[q];
-            }
+            red_sum[lid][0] = sum6;
+            red_sum[lid][1] = sum8;
+            red_sum[lid][2] = sum_s;
+            red_sum[lid][3] = tip_turn;
             reduce_sums(lid, 4u);
-            for (var q = 0u; q < 4u; q++) {
-                sums[q] = red_sum[0][q];
-            }
+            sum6 = red_sum[0][0];
+            sum8 = red_sum[0][1];
+            sum_s = red_sum[0][2];
+            tip_turn = red_sum[0][3];
             // Largest angle, the first node on a tie (each invocation keeps its first).
             theta_max = reduce_max2(lid, vec2<f64>(tm, 0.0lf)).x;
             let ipk = reduce_min2(lid, vec2<f64>(select(BIG, f64(ip), tm == theta_max), 0.0lf)).x;
@@ -1084,6 +1174,7 @@ fn step(
             sync();
             let thr = STRAIGHT_FRACTION * theta_max;
             for (var i = 2u + lid; i <= i_peak; i += WG) {
+                n_trips += 1u;
                 if nodes[o + i].theta_abs < thr {
                     atomicMax(&wg_index, i);
                 }
@@ -1111,12 +1202,12 @@ fn step(
             sm.energy = energy;
             sm.power = nd1.f_obs.y * dot(e, v_end0);
             sm.length_residual = res_len_out;
-            sm.sum6 = sums[0];
-            sm.sum8 = sums[1];
-            sm.sum_s = sums[2];
+            sm.sum6 = sum6;
+            sm.sum8 = sum8;
+            sm.sum_s = sum_s;
             sm.theta_max = theta_max;
             sm.l_straight = l_straight;
-            sm.tip_turn = sums[3];
+            sm.tip_turn = tip_turn;
             sm.fail_residual = 0.0lf;
             sm.newton_iters = iters;
             sm.i_peak = i_peak;
@@ -1126,6 +1217,7 @@ fn step(
         }
         sync();
         for (var i = lid; i <= n; i += WG) {
+            n_trips += 1u;
             let nd = nodes[o + i];
             nodes[o + i].x = nd.x_new;
             nodes[o + i].v = nd.v_new;
@@ -1142,6 +1234,11 @@ fn step(
             state[r].steps += 1u;
             if t1 >= p.t_end {
                 state[r].status = REACHED_T_END;
+            }
+            // A step that ran into the software adapter's loop limit is not to be trusted
+            // (invocation 0 takes the most trips: it also runs the serial parts).
+            if n_trips >= p.trip_budget {
+                state[r].status = ERR_LOOP_LIMIT;
             }
         }
         written += 1u;

@@ -89,3 +89,89 @@ pub fn sweep_speedup(threads: usize) -> anyhow::Result<()> {
     std::fs::remove_dir_all(&dir).ok();
     Ok(())
 }
+
+/// `runs` scenes on a near-square grid: `pi2` log-spaced over [0.1, 1], `pi3` over [0, 1], at
+/// `segments_per_length`, to `t_end`.
+pub fn bench_scenes(runs: usize, segments_per_length: u32, t_end: f64) -> Vec<Scene> {
+    let n2 = (runs as f64).sqrt().ceil().max(1.0) as usize;
+    let n3 = runs.div_ceil(n2);
+    let mut out = Vec::with_capacity(runs);
+    'grid: for i in 0..n2 {
+        for j in 0..n3 {
+            if out.len() == runs {
+                break 'grid;
+            }
+            let f2 = if n2 > 1 {
+                i as f64 / (n2 - 1) as f64
+            } else {
+                0.0
+            };
+            let f3 = if n3 > 1 {
+                j as f64 / (n3 - 1) as f64
+            } else {
+                0.0
+            };
+            let pi2 = 0.1 * 10f64.powf(f2);
+            out.push(Scene {
+                t_end,
+                ..Scene::with_defaults(pi2, f3, segments_per_length)
+            });
+        }
+    }
+    out
+}
+
+/// Runs [`bench_scenes`] on the first adapter with `SHADER_F64` (software ones included) and,
+/// with `cpu`, the same runs on the CPU path on all cores; prints runs per second and
+/// node-steps per second for each.
+pub fn gpu_throughput(
+    runs: usize,
+    segments_per_length: u32,
+    t_end: f64,
+    cpu: bool,
+) -> anyhow::Result<()> {
+    use rayon::prelude::*;
+    let scenes = bench_scenes(runs, segments_per_length, t_end);
+    let ctx = crate::gpu::GpuContext::new()?;
+    println!(
+        "gpu bench: {} runs at {segments_per_length} segments per L to t = {t_end}, adapter {} ({}, {})",
+        scenes.len(),
+        ctx.adapter.name,
+        ctx.adapter.device_type,
+        ctx.adapter.backend
+    );
+    let start = std::time::Instant::now();
+    let mut summaries = vec![None; scenes.len()];
+    ctx.run_scenes(
+        &scenes,
+        crate::gpu::step::DEFAULT_STEPS_PER_DISPATCH,
+        &mut |i, s| summaries[i] = Some(s),
+        &|| false,
+    )?;
+    let wall = start.elapsed().as_secs_f64();
+    let report = |label: &str, wall: f64, s: &[crate::run::RunSummary]| {
+        let node_steps: f64 = s
+            .iter()
+            .map(|s| (s.segments + 1) as f64 * s.steps as f64)
+            .sum();
+        println!(
+            "{label}: {:.2} s, {:.3} runs/s, {node_steps:.3e} node-steps, {:.3e} node-steps/s",
+            wall,
+            s.len() as f64 / wall,
+            node_steps / wall
+        );
+    };
+    let gpu: Vec<_> = summaries.into_iter().flatten().collect();
+    report("gpu", wall, &gpu);
+    if cpu {
+        let start = std::time::Instant::now();
+        let cpu: Vec<_> = scenes.par_iter().map(crate::run::run_scene).collect();
+        let threads = rayon::current_num_threads();
+        report(
+            &format!("cpu ({threads} threads)"),
+            start.elapsed().as_secs_f64(),
+            &cpu,
+        );
+    }
+    Ok(())
+}

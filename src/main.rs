@@ -66,14 +66,24 @@ enum Command {
     },
     /// List the GPU adapters found, their type, and whether each has SHADER_F64.
     Info,
-    /// Measure CPU node-steps per second for one run (single thread).
+    /// Measure CPU node-steps per second for one run (single thread); with --gpu, runs per
+    /// second and node-steps per second of an ensemble on the GPU path.
     Bench {
-        /// Segments per L.
-        #[arg(long, default_value_t = 1000)]
-        segments_per_length: u32,
-        /// End time (units of sqrt(L/a)).
-        #[arg(long, default_value_t = 1.0)]
-        t_end: f64,
+        /// Segments per L (default 1000; 200 with --gpu).
+        #[arg(long)]
+        segments_per_length: Option<u32>,
+        /// End time (units of sqrt(L/a); default 1; 1.5 with --gpu).
+        #[arg(long)]
+        t_end: Option<f64>,
+        /// Instead: an ensemble of --runs runs on the GPU path (any adapter with SHADER_F64).
+        #[arg(long)]
+        gpu: bool,
+        /// Runs of the --gpu ensemble (pi2 log-spaced over [0.1, 1], pi3 over [0, 1]).
+        #[arg(long, default_value_t = 64)]
+        runs: usize,
+        /// With --gpu: the same runs on the CPU path too, on all cores.
+        #[arg(long)]
+        cpu: bool,
         /// Repetitions; the best is reported.
         #[arg(long, default_value_t = 3)]
         repeat: u32,
@@ -225,15 +235,35 @@ fn main() -> Result<()> {
                     a.max_storage_binding >> 20
                 );
             }
+            match atwood::gpu::GpuContext::with_options(false) {
+                Ok(ctx) => println!(
+                    "--backend auto runs on: {} ({}, {})",
+                    ctx.adapter.name, ctx.adapter.device_type, ctx.adapter.backend
+                ),
+                Err(e) => println!("--backend auto runs on: the CPU path ({e})"),
+            }
         }
         Command::Bench {
             segments_per_length,
             t_end,
+            gpu,
+            runs,
+            cpu,
             repeat,
             sweep,
-        } => match sweep {
-            Some(threads) => atwood::bench::sweep_speedup(threads)?,
-            None => atwood::bench::node_steps(segments_per_length, t_end, repeat)?,
+        } => match (gpu, sweep) {
+            (true, _) => atwood::bench::gpu_throughput(
+                runs,
+                segments_per_length.unwrap_or(200),
+                t_end.unwrap_or(1.5),
+                cpu,
+            )?,
+            (false, Some(threads)) => atwood::bench::sweep_speedup(threads)?,
+            (false, None) => atwood::bench::node_steps(
+                segments_per_length.unwrap_or(1000),
+                t_end.unwrap_or(1.0),
+                repeat,
+            )?,
         },
     }
     Ok(())

@@ -389,6 +389,10 @@ impl RunRecord {
                 format!("singular constraint system at block row {}", s.row),
             ),
             StepError::NonFinite => (Status::Unstable, "non-finite state".to_string()),
+            StepError::DeviceLimit => (
+                Status::Unstable,
+                "the software adapter's loop limit (65535 trips per dispatch) was reached inside one step: the mesh is too large for it".to_string(),
+            ),
         };
     }
 

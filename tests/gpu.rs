@@ -182,7 +182,7 @@ fn step_structs_match_the_wgsl_structs() {
             "StepParams",
             offsets!(StepParams; x_end0, ds, radius, gravity, cfl, t_end, tension_bound, dtheta,
                 _padf, offset, n_nodes, n_chunks, chunk_rows, n_free, tip_nodes, arc_skip,
-                with_gravity, sample_offset, steps_per_dispatch, _pad0, _pad1),
+                with_gravity, sample_offset, steps_per_dispatch, trip_budget, worst_trips),
             std::mem::size_of::<StepParams>(),
         ),
         (
@@ -219,6 +219,13 @@ fn step_structs_match_the_wgsl_structs() {
     }
     assert_eq!(at("theta_abs"), 240);
     assert_eq!(at("contact"), 256);
+    // The host's partition and trip bound assume the kernel's workgroup size.
+    let m = module(src);
+    let ep = m.entry_points.iter().find(|e| e.name == "step").unwrap();
+    assert_eq!(
+        ep.workgroup_size,
+        [atwood::gpu::step::WORKGROUP_SIZE as u32, 1, 1]
+    );
     let (row, size) = wgsl_layout(src, "Row");
     assert_eq!(size as usize, std::mem::size_of::<GpuRow>());
     assert_eq!(row.last().unwrap(), &("d".to_string(), 176));
@@ -317,6 +324,38 @@ fn step_kernel_matches_the_cpu_stepper_node_by_node() {
         assert!(dv <= NODE_VELOCITY_ATOL, "velocities differ by {dv:e}");
         assert!(df <= NODE_FORCE_RTOL, "forces differ by {df:e} of T_max");
     }
+}
+
+/// A mesh whose steps take many loop trips: on lavapipe (65535 trips per invocation per
+/// dispatch, see `SOFTWARE_TRIP_BUDGET`) 300 steps need several dispatches, each ended before
+/// the limit. Before dispatches were cut by trips this run went wrong at the 55th step.
+#[test]
+fn long_runs_stay_within_the_software_loop_limit() {
+    use atwood::gpu::step::{SOFTWARE_TRIP_BUDGET, worst_step_trips};
+    let Some(ctx) = context() else { return };
+    let scene = Scene::with_defaults(1.0, 1.0 / 7.0, 200);
+    let chain = initial_chain(scene.pi2, scene.pulled_length, scene.segments_per_length).unwrap();
+    let n = chain.x.len() - 1;
+    // A worst-case step fits one dispatch of the software adapter at this mesh.
+    assert!(
+        worst_step_trips(n) < SOFTWARE_TRIP_BUDGET,
+        "{}",
+        worst_step_trips(n)
+    );
+    let steps = 300;
+    let (nodes, st, samples) = ctx.step_run(&scene, steps).unwrap();
+    assert_eq!(st.steps, steps, "{st:?}");
+    let mut cpu = Stepper::new(chain.x.clone(), chain.ds, scene.pi2, scene.pi3);
+    for s in &samples {
+        cpu.step(s.h).unwrap();
+    }
+    let dx = nodes
+        .iter()
+        .zip(&cpu.x)
+        .map(|(nd, c)| (Vec2::new(nd.vec[field::X][0], nd.vec[field::X][1]) - c).norm())
+        .fold(0.0f64, f64::max);
+    eprintln!("{} nodes, {steps} steps: max |dx| {dx:.1e}", nodes.len());
+    assert!(dx <= NODE_POSITION_ATOL, "positions differ by {dx:e}");
 }
 
 /// Whole runs, GPU against CPU. The fits read step-by-step samples whose values agree to the

@@ -55,6 +55,8 @@ pub enum StepError {
     Singular(SingularBlock),
     /// A position, velocity or multiplier became NaN or infinite.
     NonFinite,
+    /// The GPU path only: the step ran into a limit of the device (lavapipe's loop limit).
+    DeviceLimit,
 }
 
 /// What one step did.

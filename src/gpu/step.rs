@@ -46,6 +46,26 @@ pub mod code {
     pub const NON_FINITE: u32 = 4;
     /// Stopped at the host's request (an event the host detected).
     pub const STOPPED_BY_HOST: u32 = 5;
+    /// The step ran into the software adapter's loop limit.
+    pub const LOOP_LIMIT: u32 = 6;
+}
+
+/// llvmpipe/lavapipe ends every loop of an invocation once all its loops have taken 65535
+/// trips in one dispatch (`LAVAPIPE_LOOP_LIMIT` in the kernel): the budget of a dispatch there.
+pub const SOFTWARE_TRIP_BUDGET: u32 = 65535;
+
+/// An upper bound on the loop trips one invocation takes in one step of a run with `n_rows`
+/// block rows: 40 Newton iterations and 6 velocity passes, each at most 5 strided node loops,
+/// the three sweeps of its chunk and the serial reduced solve (2 trips per separator) plus the
+/// reductions (6 trips each); the step's other loops are 14 strided loops and about 300 fixed
+/// trips (reductions, the arc combine over the 64 chunks, the fit). Counted from the kernel's
+/// code, with a margin of 25 %.
+pub fn worst_step_trips(n_rows: usize) -> u32 {
+    let l = n_rows.div_ceil(WORKGROUP_SIZE) as u64;
+    let (nc, b) = partition(n_rows);
+    let per_pass = 5 * l + 3 * b as u64 + 2 * nc as u64 + 20;
+    let bound = (40 + 6) * per_pass + 14 * l + 300;
+    (bound + bound / 4).min(u32::MAX as u64) as u32
 }
 
 /// Per-run constants. Mirrors `struct StepParams` in kernels/step.wgsl.
@@ -90,10 +110,11 @@ pub struct StepParams {
     pub sample_offset: u32,
     /// Steps per dispatch.
     pub steps_per_dispatch: u32,
-    /// Padding.
-    pub _pad0: u32,
-    /// Padding.
-    pub _pad1: u32,
+    /// Loop trips a dispatch may take per invocation ([`SOFTWARE_TRIP_BUDGET`] on a software
+    /// adapter, `u32::MAX` elsewhere).
+    pub trip_budget: u32,
+    /// Loop trips of a worst-case step ([`worst_step_trips`]), at most `trip_budget`.
+    pub worst_trips: u32,
 }
 const _: () = assert!(std::mem::size_of::<StepParams>() == 128);
 
@@ -240,8 +261,15 @@ pub struct RunSetup {
     pub nodes: Vec<GpuNode>,
 }
 
-/// Builds the device state of `scene` at rest, as [`crate::cpu::step::Stepper::new`] does.
-pub fn setup(scene: &Scene, rule: LiftOffRule, steps_per_dispatch: u32) -> RunSetup {
+/// Builds the device state of `scene` at rest, as [`crate::cpu::step::Stepper::new`] does;
+/// `trip_budget` is the adapter's loop budget per dispatch ([`SOFTWARE_TRIP_BUDGET`] or
+/// `u32::MAX`).
+pub fn setup(
+    scene: &Scene,
+    rule: LiftOffRule,
+    steps_per_dispatch: u32,
+    trip_budget: u32,
+) -> RunSetup {
     let chain = initial_chain(scene.pi2, scene.pulled_length, scene.segments_per_length)
         .expect("Scene::validate keeps ds below the pulley diameter");
     let (x, ds, radius) = (&chain.x, chain.ds, scene.pi2);
@@ -282,8 +310,8 @@ pub fn setup(scene: &Scene, rule: LiftOffRule, steps_per_dispatch: u32) -> RunSe
         with_gravity: (scene.pi3 > 0.0) as u32,
         sample_offset: 0,
         steps_per_dispatch,
-        _pad0: 0,
-        _pad1: 0,
+        trip_budget,
+        worst_trips: worst_step_trips(n).min(trip_budget),
     };
     RunSetup { params, nodes }
 }
@@ -302,6 +330,7 @@ fn step_error(s: &StepSample) -> StepError {
         },
         // The kernel does not report which block row was singular.
         code::SINGULAR => StepError::Singular(SingularBlock { row: 0 }),
+        code::LOOP_LIMIT => StepError::DeviceLimit,
         _ => StepError::NonFinite,
     }
 }
@@ -359,6 +388,15 @@ impl Live {
 }
 
 impl GpuContext {
+    /// The loop budget of one dispatch on this adapter (see [`SOFTWARE_TRIP_BUDGET`]).
+    pub fn trip_budget(&self) -> u32 {
+        if self.adapter.device_type == "Cpu" {
+            SOFTWARE_TRIP_BUDGET
+        } else {
+            u32::MAX
+        }
+    }
+
     /// Runs `scenes` on the device, in batches sized from the adapter's limits; `on_done` gets
     /// each run's index and summary as it finishes. `wall_s` of a run is the wall time of its
     /// batch up to its end (the runs of a batch share the device).
@@ -434,7 +472,7 @@ impl GpuContext {
         let (mut params, mut nodes) = (Vec::with_capacity(m), Vec::new());
         let mut live = Vec::with_capacity(m);
         for (r, sc) in scenes.iter().enumerate() {
-            let s = setup(sc, rule, k);
+            let s = setup(sc, rule, k, self.trip_budget());
             let mut p = s.params;
             p.offset = nodes.len() as u32;
             p.sample_offset = r as u32 * k;
@@ -466,13 +504,11 @@ impl GpuContext {
         let s_buf = storage("run state", bytemuck::cast_slice(&states));
         let n_buf = storage("nodes", bytemuck::cast_slice(&nodes));
         drop(nodes);
-        let r_buf = dev.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("rows"),
-            size: (params.iter().map(|p| p.n_nodes as u64).sum::<u64>())
-                * std::mem::size_of::<GpuRow>() as u64,
-            usage: wgpu::BufferUsages::STORAGE,
-            mapped_at_creation: false,
-        });
+        let total_nodes: usize = params.iter().map(|p| p.n_nodes as usize).sum();
+        let r_buf = storage(
+            "rows",
+            bytemuck::cast_slice(&vec![GpuRow::zeroed(); total_nodes]),
+        );
         let sample_size = m as u64 * k as u64 * std::mem::size_of::<StepSample>() as u64;
         let smp_buf = dev.create_buffer(&wgpu::BufferDescriptor {
             label: Some("samples"),
@@ -549,6 +585,13 @@ impl GpuContext {
                     self.queue
                         .write_buffer(&s_buf, offset, bytemuck::bytes_of(&1u32));
                 }
+                if go && st[r].status == code::LOOP_LIMIT {
+                    // The last step ran into the software adapter's loop limit.
+                    let t = lv.t_final;
+                    if let Some(rec) = lv.rec.as_mut() {
+                        rec.step_failed(t, StepError::DeviceLimit);
+                    }
+                }
                 if !go || st[r].status != code::RUNNING {
                     let summary = lv.finish(began.elapsed().as_secs_f64());
                     on_done(first_index + r, summary);
@@ -590,7 +633,7 @@ impl GpuContext {
         steps: u32,
     ) -> Result<(Vec<GpuNode>, RunState, Vec<StepSample>), GpuError> {
         use wgpu::util::DeviceExt;
-        let mut s = setup(scene, LiftOffRule::default(), steps);
+        let mut s = setup(scene, LiftOffRule::default(), steps, self.trip_budget());
         let dev = &self.device;
         let storage = |label: &str, bytes: &[u8]| {
             dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -662,9 +705,11 @@ impl GpuContext {
                 return Ok((self.read::<GpuNode>(&n_rb)?, st, samples));
             }
             // The next dispatch takes only the steps still to go.
-            s.params.steps_per_dispatch = left;
-            self.queue
-                .write_buffer(&p_buf, 0, bytemuck::bytes_of(&s.params));
+            if s.params.steps_per_dispatch != left {
+                s.params.steps_per_dispatch = left;
+                self.queue
+                    .write_buffer(&p_buf, 0, bytemuck::bytes_of(&s.params));
+            }
         }
     }
 }
