@@ -358,6 +358,39 @@ fn long_runs_stay_within_the_software_loop_limit() {
     assert!(dx <= NODE_POSITION_ATOL, "positions differ by {dx:e}");
 }
 
+/// One workgroup handles any mesh whose nodes fit one storage binding (workgroup memory does
+/// not grow with the mesh); a larger run is refused before anything runs, with both numbers.
+#[test]
+fn a_run_beyond_the_binding_limit_is_refused() {
+    use atwood::gpu::step::node_count;
+    let Some(ctx) = context() else { return };
+    let limit = ctx.adapter.max_storage_binding;
+    let node_bytes = std::mem::size_of::<GpuNode>() as u64;
+    // About 540 000 nodes (250 000 segments per L): above lavapipe's 128 MiB, within the
+    // scene's 2 000 000-node limit. Adapters with larger bindings would run it: skip there.
+    let scene = Scene::with_defaults(0.05, 0.0, 250_000);
+    let nodes = node_count(&scene) as u64;
+    if nodes * node_bytes <= limit {
+        eprintln!("skipping: {nodes} nodes fit this adapter's {limit}-byte binding");
+        return;
+    }
+    let started = std::time::Instant::now();
+    let e = ctx
+        .run_scenes(
+            &[scene],
+            64,
+            &mut |_, _| panic!("no run may finish"),
+            &|| false,
+        )
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("binding limit") && e.contains(&nodes.to_string()),
+        "{e}"
+    );
+    assert!(started.elapsed().as_secs() < 30, "refused before running");
+}
+
 /// Whole runs, GPU against CPU. The fits read step-by-step samples whose values agree to the
 /// node-level differences above (1e-11..1e-9); the least-squares fits and root finding
 /// amplify them by at most 1e2..1e3 (measured on the four scenes at 60 per L: t_lo up to

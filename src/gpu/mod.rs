@@ -46,6 +46,9 @@ pub enum GpuError {
     /// The scene asks for something the GPU path does not compute.
     #[error("{0}")]
     Unsupported(String),
+    /// A run does not fit the adapter's buffers.
+    #[error("{0}")]
+    TooLarge(String),
 }
 
 /// Where the runs are computed.
