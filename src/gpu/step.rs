@@ -437,8 +437,7 @@ impl GpuContext {
                 }
                 if end == start && node_bytes > binding {
                     return Err(GpuError::TooLarge(format!(
-                        "run {}: {n_nodes} nodes need {node_bytes} bytes of node storage, above the adapter's {binding}-byte binding limit (one workgroup per run keeps a run's nodes in one binding); use --backend cpu",
-                        start + (end - start)
+                        "a run of {n_nodes} nodes needs {node_bytes} bytes of node storage, above the adapter's {binding}-byte binding limit (one workgroup per run keeps a run's nodes in one binding); use --backend cpu"
                     )));
                 }
                 nodes += n_nodes as u64;
