@@ -604,9 +604,11 @@ fn step(
                 state[r].status = STOPPED_BY_HOST;
             }
         }
-        // The first step of a dispatch always runs (worst case checked by the host for the
-        // mesh); later ones only if a worst-case step still fits the budget.
-        if written > 0u && n_trips > p.trip_budget - p.worst_trips {
+        // The first step of a dispatch always runs; later ones only if a worst-case step still
+        // fits the budget (the host clamps worst_trips to the budget; a step that ends above
+        // it fails below). The count of the busiest invocation decides.
+        let trips = u32(reduce_max2(lid, vec2<f64>(f64(n_trips), 0.0lf)).x);
+        if written > 0u && trips > p.trip_budget - p.worst_trips {
             go = 0u;
         }
         if decide(lid, go) == 0u {
@@ -690,8 +692,8 @@ fn step(
                 let f_len = nd.mult.y * nd.e_old;
                 var f_prev = vec2<f64>(0.0lf, 0.0lf);
                 if i > 0u {
-                    let pr = nodes[o + i - 1u];
-                    f_prev = pr.mult.y * pr.e_old;
+                    // Field loads: the neighbour's owner writes its x_new meanwhile.
+                    f_prev = nodes[o + i - 1u].mult.y * nodes[o + i - 1u].e_old;
                 }
                 nodes[o + i].x_new = nd.x_tilde + inv_mass(i, n, ds) * (f_len + nd.mult.x * nd.n_old - f_prev);
             }
@@ -827,8 +829,8 @@ fn step(
                     let f_len = nd.mult.y * nd.e_new;
                     var f_prev = vec2<f64>(0.0lf, 0.0lf);
                     if i > 0u {
-                        let pr = nodes[o + i - 1u];
-                        f_prev = pr.mult.y * pr.e_new;
+                        // Field loads: the neighbour's owner writes its v_new meanwhile.
+                        f_prev = nodes[o + i - 1u].mult.y * nodes[o + i - 1u].e_new;
                     }
                     nodes[o + i].v_new = nd.x_tilde + inv_mass(i, n, ds) * (f_len + nd.mult.x * nd.n_new - f_prev);
                 }
@@ -838,6 +840,7 @@ fn step(
                 if vpass + 1u == MAX_VELOCITY_PASSES {
                     break;
                 }
+                sync();
                 // A contact may only push: release pulling ones.
                 for (var i = lid; i < n; i += WG) {
                     n_trips += 1u;
@@ -1186,6 +1189,23 @@ fn step(
             }
         }
 
+        // A step that ran into the software adapter's loop limit (or would, in the shift below)
+        // is not to be trusted: it is reported as failed, like any failed step, and not taken.
+        let trips_now = u32(reduce_max2(lid, vec2<f64>(f64(n_trips), 0.0lf)).x);
+        if decide(lid, select(0u, 1u, trips_now + cs + 8u >= p.trip_budget)) != 0u {
+            if lid == 0u {
+                let k = p.sample_offset + written;
+                samples[k].t = t0;
+                samples[k].h = h;
+                samples[k].error = ERR_LOOP_LIMIT;
+                samples[k].fail_residual = 0.0lf;
+                samples[k].flags = 0u;
+                state[r].status = ERR_LOOP_LIMIT;
+            }
+            written += 1u;
+            sync();
+            break;
+        }
         // --- The sample, and the shift: the new state becomes the current one.
         if lid == 0u {
             let k = p.sample_offset + written;
@@ -1235,11 +1255,7 @@ fn step(
             if t1 >= p.t_end {
                 state[r].status = REACHED_T_END;
             }
-            // A step that ran into the software adapter's loop limit is not to be trusted
-            // (invocation 0 takes the most trips: it also runs the serial parts).
-            if n_trips >= p.trip_budget {
-                state[r].status = ERR_LOOP_LIMIT;
-            }
+
         }
         written += 1u;
         sync();

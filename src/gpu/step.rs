@@ -585,13 +585,6 @@ impl GpuContext {
                     self.queue
                         .write_buffer(&s_buf, offset, bytemuck::bytes_of(&1u32));
                 }
-                if go && st[r].status == code::LOOP_LIMIT {
-                    // The last step ran into the software adapter's loop limit.
-                    let t = lv.t_final;
-                    if let Some(rec) = lv.rec.as_mut() {
-                        rec.step_failed(t, StepError::DeviceLimit);
-                    }
-                }
                 if !go || st[r].status != code::RUNNING {
                     let summary = lv.finish(began.elapsed().as_secs_f64());
                     on_done(first_index + r, summary);
