@@ -13,7 +13,9 @@
 // - Newton refactorises at every iterate (the CPU reuses its factorisation for chord steps
 //   while the active set holds): both stop at the same round-off tolerance.
 // - angles (psi0 of the contact arc, large turning angles) come from `atan2_f64`, built from
-//   sqrt and arithmetic: f64 transcendentals are wrong on the software adapter.
+//   sqrt and arithmetic: f64 transcendentals are wrong on the software adapter;
+// - every loop trip is counted (`n_trips`) so that a dispatch ends before lavapipe's loop
+//   limit (LAVAPIPE_LOOP_LIMIT); functions have a single exit and loops no `continue`.
 //
 // Units: lengths in L, times in sqrt(L/a), forces in rho a L. f64 throughout (SHADER_F64).
 
@@ -214,7 +216,6 @@ fn zero2() -> mat2x2<f64> {
 }
 
 // Inverse of a 2x2 block; sets FLAG_SINGULAR for a zero determinant.
-// Functions here have a single exit: no early `return`s (see the header).
 fn inv2(a: mat2x2<f64>) -> mat2x2<f64> {
     let det = a[0][0] * a[1][1] - a[1][0] * a[0][1];
     var r = 0.0lf;
