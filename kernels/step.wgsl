@@ -30,6 +30,7 @@ const FREEZE_ACTIVE_SET_AFTER: u32 = 16u;
 const MAX_VELOCITY_PASSES: u32 = 6u;
 const MAX_ROTATION_PER_STEP: f64 = 0.05lf;
 const MAX_DT_GROWTH: f64 = 1.25lf;
+const COMPRESSION_RTOL: f64 = 1e-6lf;
 const SERIES_BELOW: f64 = 0.05lf;
 const STRAIGHT_FRACTION: f64 = 0.1lf;
 const MIN_EXTRA_FIT_NODES: u32 = 2u;
@@ -53,6 +54,7 @@ const ERR_SINGULAR: u32 = 3u;
 const ERR_NON_FINITE: u32 = 4u;
 const STOPPED_BY_HOST: u32 = 5u;
 const ERR_LOOP_LIMIT: u32 = 6u;
+const STOPPED_ON_EVENT: u32 = 7u;
 
 // Lift-off watch (`RunState.lo_state`).
 const LO_WATCHING: u32 = 0u;
@@ -1255,6 +1257,11 @@ fn step(
             state[r].steps += 1u;
             if t1 >= p.t_end {
                 state[r].status = REACHED_T_END;
+            }
+            // The chain went slack (twin of `RunRecord::tension`): the host books this step's
+            // sample and ends the run `compressed`; the device stops here too.
+            if t_range.x < -COMPRESSION_RTOL * abs(t_range.y) {
+                state[r].status = STOPPED_ON_EVENT;
             }
 
         }

@@ -231,6 +231,43 @@ fn step_structs_match_the_wgsl_structs() {
     assert_eq!(row.last().unwrap(), &("d".to_string(), 176));
 }
 
+/// The named constants the kernel repeats from the CPU path have the CPU path's values.
+#[test]
+fn step_constants_match_the_cpu_path() {
+    use atwood::cpu::step::{
+        FREEZE_ACTIVE_SET_AFTER, MAX_NEWTON_ITERS, MAX_VELOCITY_PASSES, NEWTON_EPS_FACTOR,
+    };
+    use atwood::events::snap::STRAIGHT_FRACTION;
+    use atwood::run::{COMPRESSION_RTOL, MAX_DT_GROWTH, MAX_ROTATION_PER_STEP};
+    let m = module(KERNELS[1].1);
+    let value = |name: &str| -> f64 {
+        let (_, c) = m
+            .constants
+            .iter()
+            .find(|(_, c)| c.name.as_deref() == Some(name))
+            .unwrap_or_else(|| panic!("const {name} in step.wgsl"));
+        match m.global_expressions[c.init] {
+            naga::Expression::Literal(naga::Literal::F64(v)) => v,
+            naga::Expression::Literal(naga::Literal::U32(v)) => v as f64,
+            ref e => panic!("{name}: {e:?}"),
+        }
+    };
+    for (name, cpu) in [
+        ("NEWTON_EPS_FACTOR", NEWTON_EPS_FACTOR),
+        ("EPS", f64::EPSILON),
+        ("MAX_NEWTON_ITERS", MAX_NEWTON_ITERS as f64),
+        ("FREEZE_ACTIVE_SET_AFTER", FREEZE_ACTIVE_SET_AFTER as f64),
+        ("MAX_VELOCITY_PASSES", MAX_VELOCITY_PASSES as f64),
+        ("MAX_ROTATION_PER_STEP", MAX_ROTATION_PER_STEP),
+        ("MAX_DT_GROWTH", MAX_DT_GROWTH),
+        ("COMPRESSION_RTOL", COMPRESSION_RTOL),
+        ("STRAIGHT_FRACTION", STRAIGHT_FRACTION),
+        ("PI", std::f64::consts::PI),
+    ] {
+        assert_eq!(value(name), cpu, "{name}");
+    }
+}
+
 #[test]
 fn partition_leaves_every_chunk_interior_rows() {
     for n in 2..=6000usize {
@@ -414,11 +451,12 @@ fn close(a: Option<f64>, b: Option<f64>, rtol: f64, what: &str) {
 #[test]
 fn gpu_runs_match_cpu_runs() {
     let Some(ctx) = context() else { return };
-    let scenes = scenes(60, 1.6);
+    // To t = 2: past the snap, where the whip compresses the chain (the device stops then).
+    let scenes = scenes(60, 2.0);
     let mut gpu: Vec<Option<RunSummary>> = vec![None; scenes.len()];
     ctx.run_scenes(&scenes, 64, &mut |i, s| gpu[i] = Some(s), &|| false)
         .unwrap();
-    let mut snapped = 0;
+    let (mut snapped, mut compressed) = (0, 0);
     for (scene, g) in scenes.iter().zip(gpu) {
         let g = g.expect("every run reported");
         let c = run_scene(scene);
@@ -434,7 +472,9 @@ fn gpu_runs_match_cpu_runs() {
             g.t_star
         );
         assert_eq!(c.status, g.status);
+        assert_eq!(c.status_reason, g.status_reason);
         assert_eq!(c.steps, g.steps);
+        compressed += c.status_reason.contains("compressed") as usize;
         assert!(c.t_lo.is_some());
         close(c.t_lo, g.t_lo, RUN_T_LO_RTOL, "t_lo");
         close(c.s_c_lo, g.s_c_lo, RUN_T_LO_RTOL, "s_c_lo");
@@ -444,8 +484,9 @@ fn gpu_runs_match_cpu_runs() {
         close(c.status_time, g.status_time, RUN_T_STAR_RTOL, "status_time");
         snapped += c.t_star.is_some() as usize;
     }
-    // The comparison covers the snapping diagnostics, not only lift-off.
+    // The comparison covers the snapping diagnostics and a compression stop, not only lift-off.
     assert!(snapped >= 1, "no run of the four snapped");
+    assert!(compressed >= 1, "no run of the four went slack");
 }
 
 #[test]

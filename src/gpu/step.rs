@@ -48,6 +48,9 @@ pub mod code {
     pub const STOPPED_BY_HOST: u32 = 5;
     /// The step ran into the software adapter's loop limit.
     pub const LOOP_LIMIT: u32 = 6;
+    /// Stopped after a step whose tension range ends the run (`compressed`); the host reads
+    /// the same event from that step's sample.
+    pub const STOPPED_ON_EVENT: u32 = 7;
 }
 
 /// llvmpipe/lavapipe ends every loop of an invocation once all its loops have taken 65535
