@@ -173,7 +173,6 @@ const SAMPLE_CURVATURE: u32 = 2u;
 
 // Reductions.
 var<workgroup> red_a: array<vec2<f64>, WG>;
-var<workgroup> red_b: array<vec2<f64>, WG>;
 var<workgroup> red_sum: array<array<f64, 16>, WG>;
 var<workgroup> wg_flags: atomic<u32>;
 var<workgroup> wg_index: atomic<u32>;
@@ -308,19 +307,9 @@ fn reduce_max2(lid: u32, v: vec2<f64>) -> vec2<f64> {
     return r;
 }
 
+// min(a, b) = -max(-a, -b) exactly (negation is exact).
 fn reduce_min2(lid: u32, v: vec2<f64>) -> vec2<f64> {
-    red_b[lid] = v;
-    wbar();
-    for (var s = WG / 2u; s > 0u; s >>= 1u) {
-        n_trips += 1u;
-        if lid < s {
-            red_b[lid] = min(red_b[lid], red_b[lid + s]);
-        }
-        wbar();
-    }
-    let r = red_b[0];
-    wbar();
-    return r;
+    return -reduce_max2(lid, -v);
 }
 
 // Sums the first `m` entries of every invocation's red_sum row into red_sum[0].

@@ -40,29 +40,8 @@ enum Command {
     Sweep {
         /// Sweep file (TOML): a base scene and [[sweep.axis]] tables.
         sweep: PathBuf,
-        /// Output file (default: the sweep file's name with .h5, in the current folder).
-        #[arg(long, value_name = "FILE.h5")]
-        out: Option<PathBuf>,
-        /// Worker threads (default: all cores).
-        #[arg(long)]
-        threads: Option<usize>,
-        /// Continue an interrupted sweep, skipping its finished runs.
-        #[arg(long)]
-        resume: bool,
-        /// Overwrite an existing output.
-        #[arg(long)]
-        force: bool,
-        /// Print the number of runs, the estimated cost and memory, and stop.
-        #[arg(long)]
-        dry_run: bool,
-        /// No progress output.
-        #[arg(long)]
-        quiet: bool,
-        /// Where to compute: `auto` takes a hardware GPU adapter with SHADER_F64 and falls
-        /// back to the CPU with a notice; `gpu` takes any such adapter (software ones too) or
-        /// fails.
-        #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
-        backend: BackendArg,
+        #[command(flatten)]
+        flags: SweepFlags,
     },
     /// List the GPU adapters found, their type, and whether each has SHADER_F64.
     Info,
@@ -198,27 +177,7 @@ fn main() -> Result<()> {
                 print_summary(&summary);
             }
         }
-        Command::Sweep {
-            sweep,
-            out,
-            threads,
-            resume,
-            force,
-            dry_run,
-            quiet,
-            backend,
-        } => run_sweep_command(
-            &sweep,
-            SweepFlags {
-                out,
-                threads,
-                resume,
-                force,
-                dry_run,
-                quiet,
-                backend,
-            },
-        )?,
+        Command::Sweep { sweep, flags } => run_sweep_command(&sweep, flags)?,
         Command::Info => {
             let all = atwood::gpu::adapters();
             if all.is_empty() {
@@ -278,13 +237,30 @@ enum BackendArg {
 }
 
 /// The flags of `atwood sweep`.
+#[derive(Debug, clap::Args)]
 struct SweepFlags {
+    /// Output file (default: the sweep file's name with .h5, in the current folder).
+    #[arg(long, value_name = "FILE.h5")]
     out: Option<PathBuf>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
     threads: Option<usize>,
+    /// Continue an interrupted sweep, skipping its finished runs.
+    #[arg(long)]
     resume: bool,
+    /// Overwrite an existing output.
+    #[arg(long)]
     force: bool,
+    /// Print the number of runs, the estimated cost and memory, and stop.
+    #[arg(long)]
     dry_run: bool,
+    /// No progress output.
+    #[arg(long)]
     quiet: bool,
+    /// Where to compute: `auto` takes a hardware GPU adapter with SHADER_F64 and falls
+    /// back to the CPU with a notice; `gpu` takes any such adapter (software ones too) or
+    /// fails.
+    #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
     backend: BackendArg,
 }
 

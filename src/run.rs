@@ -2,7 +2,7 @@
 //! step's state, and the run ends with a [`RunSummary`] and a [`Status`].
 
 use crate::cpu::solve::Vec2;
-use crate::cpu::step::{StepError, Stepper};
+use crate::cpu::step::{StepError, Stepper, node_mass};
 use crate::events::liftoff::{LiftOffDetector, LiftOffRule};
 use crate::events::series::{Recorded, SeriesRecorder};
 use crate::events::snap::SnapDetector;
@@ -225,7 +225,6 @@ pub fn run_scene_full(
         .expect("Scene::validate keeps ds below the pulley diameter");
     let mut st = Stepper::new(chain.x.clone(), chain.ds, scene.pi2, scene.pi3);
     let mut rec = RunRecord::new(scene, rule, &chain);
-    rec.energy.start(energy_of(&st));
     let mut recorder = SeriesRecorder::new(scene.output);
 
     while st.t < scene.t_end {
@@ -274,9 +273,15 @@ fn energy_of(st: &Stepper) -> f64 {
     let n = st.n_segments();
     let mut e = 0.0;
     for i in 0..n {
-        e += st.mass[i] * (0.5 * st.v_obs[i].norm_squared() + st.gravity * st.x_obs[i].y);
+        e += node_energy(st.mass[i], st.v_obs[i], st.x_obs[i].y, st.gravity);
     }
     e
+}
+
+/// Kinetic plus gravitational energy of one node of mass `m`, velocity `v`, height `y`.
+#[inline]
+fn node_energy(m: f64, v: Vec2, y: f64, gravity: f64) -> f64 {
+    m * (0.5 * v.norm_squared() + gravity * y)
 }
 
 /// Power of the pulled end at the observation: the last segment's tension times the end's
@@ -333,7 +338,20 @@ impl RunRecord {
                 chain.i_contact,
             ),
             snap: SnapDetector::new(chain.ds, scene.segments_per_length as usize),
-            energy: EnergyLedger::default(),
+            // The energy at rest, as `energy_of` reads it from a stepper at rest.
+            energy: EnergyLedger {
+                e0: (0..n_seg)
+                    .map(|i| {
+                        node_energy(
+                            node_mass(i, chain.ds),
+                            Vec2::zeros(),
+                            chain.x[i].y,
+                            scene.pi3,
+                        )
+                    })
+                    .fold(0.0, |e, x| e + x),
+                ..EnergyLedger::default()
+            },
             status: Status::Completed,
             status_reason: String::from("reached t_end"),
             status_time: None,
@@ -539,11 +557,6 @@ pub struct EnergyLedger {
 }
 
 impl EnergyLedger {
-    /// Sets the energy at rest.
-    pub fn start(&mut self, e0: f64) {
-        self.e0 = e0;
-    }
-
     /// Books the pull's power at `t` (trapezoidal work integral).
     pub fn book_power(&mut self, t: f64, power: f64) {
         if let Some((t_prev, p_prev)) = self.last {

@@ -142,6 +142,17 @@ pub fn free_update(x: &[Vec2], v: &[Vec2], h: f64, gravity: f64, x_tilde: &mut [
     }
 }
 
+/// Lumped mass of node `i` (units of `rho L`): `ds`, half of it at the free end (node 0).
+pub fn node_mass(i: usize, ds: f64) -> f64 {
+    if i == 0 { 0.5 * ds } else { ds }
+}
+
+/// Whether a node of the chain at rest lies on the circle of radius `radius` (to round-off)
+/// and so starts in contact.
+pub fn starts_on_disk(p: Vec2, radius: f64, ds: f64) -> bool {
+    p.norm() - radius <= 1e-12 * radius.max(ds)
+}
+
 #[inline]
 fn unit(d: Vec2) -> Vec2 {
     d / d.norm()
@@ -154,13 +165,12 @@ impl Stepper {
         let n_nodes = x.len();
         assert!(n_nodes >= 3, "a chain needs at least two segments");
         let n_dyn = n_nodes - 1;
-        let mut mass = vec![ds; n_nodes];
-        mass[0] = 0.5 * ds;
+        let mass: Vec<f64> = (0..n_nodes).map(|i| node_mass(i, ds)).collect();
         let mut inv_mass: Vec<f64> = mass.iter().map(|m| 1.0 / m).collect();
         inv_mass[n_nodes - 1] = 0.0;
         let contact: Vec<bool> = x[..n_dyn]
             .iter()
-            .map(|p| p.norm() - radius <= 1e-12 * radius.max(ds))
+            .map(|&p| starts_on_disk(p, radius, ds))
             .collect();
         let x_scale = x.iter().map(|p| p.norm()).fold(radius, f64::max);
         let e_old: Vec<Vec2> = (0..n_dyn).map(|k| unit(x[k + 1] - x[k])).collect();

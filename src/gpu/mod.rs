@@ -287,19 +287,10 @@ impl GpuContext {
         x: &[Vec2],
         v: &[Vec2],
     ) -> Result<Vec<Vec2>, GpuError> {
-        use wgpu::util::DeviceExt;
         let flat = |a: &[Vec2]| -> Vec<[f64; 2]> { a.iter().map(|p| [p.x, p.y]).collect() };
-        let storage = |label: &str, bytes: &[u8]| {
-            self.device
-                .create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                    label: Some(label),
-                    contents: bytes,
-                    usage: wgpu::BufferUsages::STORAGE,
-                })
-        };
-        let p_buf = storage("params", bytemuck::cast_slice(params));
-        let x_buf = storage("x", bytemuck::cast_slice(&flat(x)));
-        let v_buf = storage("v", bytemuck::cast_slice(&flat(v)));
+        let p_buf = self.storage_buffer("params", bytemuck::cast_slice(params));
+        let x_buf = self.storage_buffer("x", bytemuck::cast_slice(&flat(x)));
+        let v_buf = self.storage_buffer("v", bytemuck::cast_slice(&flat(v)));
         let size = std::mem::size_of_val(x) as u64;
         let out = self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("x_tilde"),
@@ -308,33 +299,16 @@ impl GpuContext {
             mapped_at_creation: false,
         });
         // Only the result is read back, through a mappable staging buffer.
-        let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("x_tilde readback"),
-            size,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
+        let staging = self.readback_buffer("x_tilde readback", size);
         let layout = self.free_update.get_bind_group_layout(0);
         let bind = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("free_update bindings"),
             layout: &layout,
             entries: &[
-                wgpu::BindGroupEntry {
-                    binding: 0,
-                    resource: p_buf.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 1,
-                    resource: x_buf.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 2,
-                    resource: v_buf.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 3,
-                    resource: out.as_entire_binding(),
-                },
+                entry(0, &p_buf),
+                entry(1, &x_buf),
+                entry(2, &v_buf),
+                entry(3, &out),
             ],
         });
         let mut enc = self
@@ -354,7 +328,36 @@ impl GpuContext {
         }
         enc.copy_buffer_to_buffer(&out, 0, &staging, 0, size);
         self.queue.submit([enc.finish()]);
-        let slice = staging.slice(..);
+        let pairs: Vec<[f64; 2]> = self.read(&staging)?;
+        Ok(pairs.iter().map(|p| Vec2::new(p[0], p[1])).collect())
+    }
+
+    /// A storage buffer holding `bytes` (also copied from and to).
+    fn storage_buffer(&self, label: &str, bytes: &[u8]) -> wgpu::Buffer {
+        use wgpu::util::DeviceExt;
+        self.device
+            .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some(label),
+                contents: bytes,
+                usage: wgpu::BufferUsages::STORAGE
+                    | wgpu::BufferUsages::COPY_SRC
+                    | wgpu::BufferUsages::COPY_DST,
+            })
+    }
+
+    /// A mappable buffer of `size` bytes that results are copied into.
+    fn readback_buffer(&self, label: &str, size: u64) -> wgpu::Buffer {
+        self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(label),
+            size,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        })
+    }
+
+    /// Waits for the queue and reads a mappable buffer back whole.
+    fn read<T: Pod>(&self, buf: &wgpu::Buffer) -> Result<Vec<T>, GpuError> {
+        let slice = buf.slice(..);
         let (tx, rx) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
@@ -365,10 +368,21 @@ impl GpuContext {
         rx.recv()
             .map_err(|e| GpuError::Readback(e.to_string()))?
             .map_err(|e| GpuError::Readback(e.to_string()))?;
-        let data = slice
-            .get_mapped_range()
-            .map_err(|e| GpuError::Readback(e.to_string()))?;
-        let pairs: &[[f64; 2]] = bytemuck::cast_slice(&data);
-        Ok(pairs.iter().map(|p| Vec2::new(p[0], p[1])).collect())
+        let out = {
+            let data = slice
+                .get_mapped_range()
+                .map_err(|e| GpuError::Readback(e.to_string()))?;
+            bytemuck::cast_slice::<u8, T>(&data).to_vec()
+        };
+        buf.unmap();
+        Ok(out)
+    }
+}
+
+/// Binds the whole of `buf` at `binding`.
+fn entry(binding: u32, buf: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
+    wgpu::BindGroupEntry {
+        binding,
+        resource: buf.as_entire_binding(),
     }
 }

@@ -16,10 +16,10 @@
 
 use super::{GpuContext, GpuError};
 use crate::cpu::solve::{SingularBlock, Vec2};
-use crate::cpu::step::StepError;
+use crate::cpu::step::{StepError, starts_on_disk};
 use crate::events::liftoff::LiftOffRule;
 use crate::events::snap::{Sample, TIP_LENGTH};
-use crate::geometry::initial_chain;
+use crate::geometry::{InitialChain, initial_chain};
 use crate::run::{RunRecord, RunSummary};
 use crate::scene::Scene;
 use bytemuck::{Pod, Zeroable};
@@ -262,6 +262,8 @@ pub struct RunSetup {
     pub params: StepParams,
     /// Nodes at rest.
     pub nodes: Vec<GpuNode>,
+    /// The chain they were built from.
+    pub chain: InitialChain,
 }
 
 /// Builds the device state of `scene` at rest, as [`crate::cpu::step::Stepper::new`] does;
@@ -288,8 +290,7 @@ pub fn setup(
             let d: Vec2 = x[j + 1] - x[j];
             let e = d / d.norm();
             nd.vec[field::E_OLD] = [e.x, e.y];
-            let on = x[j].norm() - radius <= 1e-12 * radius.max(ds);
-            nd.flags[0] = on as u32;
+            nd.flags[0] = starts_on_disk(x[j], radius, ds) as u32;
         }
     }
     let (n_chunks, chunk_rows) = partition(n);
@@ -316,7 +317,11 @@ pub fn setup(
         trip_budget,
         worst_trips: worst_step_trips(n).min(trip_budget),
     };
-    RunSetup { params, nodes }
+    RunSetup {
+        params,
+        nodes,
+        chain,
+    }
 }
 
 /// Device bytes one run takes with `n_nodes` nodes and `k` samples per dispatch.
@@ -343,7 +348,6 @@ struct Live {
     rec: Option<RunRecord>,
     t_final: f64,
     last_obs: Option<(f64, f64)>,
-    host_stop: bool,
 }
 
 impl Live {
@@ -469,7 +473,6 @@ impl GpuContext {
         on_done: &mut dyn FnMut(usize, RunSummary),
         stop: &dyn Fn() -> bool,
     ) -> Result<(), GpuError> {
-        use wgpu::util::DeviceExt;
         let began = Instant::now();
         let m = scenes.len();
         let (mut params, mut nodes) = (Vec::with_capacity(m), Vec::new());
@@ -480,113 +483,36 @@ impl GpuContext {
             p.offset = nodes.len() as u32;
             p.sample_offset = r as u32 * k;
             params.push(p);
-            let chain = initial_chain(sc.pi2, sc.pulled_length, sc.segments_per_length)
-                .expect("validated scene");
-            let mut rec = RunRecord::new(sc, rule, &chain);
-            rec.energy.start(rest_energy(&s.nodes, p.ds, p.gravity));
             nodes.extend_from_slice(&s.nodes);
             live.push(Live {
-                rec: Some(rec),
+                rec: Some(RunRecord::new(sc, rule, &s.chain)),
                 t_final: 0.0,
                 last_obs: None,
-                host_stop: false,
             });
         }
-        let dev = &self.device;
-        let storage = |label: &str, bytes: &[u8]| {
-            dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some(label),
-                contents: bytes,
-                usage: wgpu::BufferUsages::STORAGE
-                    | wgpu::BufferUsages::COPY_SRC
-                    | wgpu::BufferUsages::COPY_DST,
-            })
-        };
-        let p_buf = storage("step params", bytemuck::cast_slice(&params));
-        let states = vec![RunState::zeroed(); m];
-        let s_buf = storage("run state", bytemuck::cast_slice(&states));
-        let n_buf = storage("nodes", bytemuck::cast_slice(&nodes));
+        let bufs = StepBuffers::new(self, &params, &nodes, k);
         drop(nodes);
-        let total_nodes: usize = params.iter().map(|p| p.n_nodes as usize).sum();
-        let r_buf = storage(
-            "rows",
-            bytemuck::cast_slice(&vec![GpuRow::zeroed(); total_nodes]),
-        );
-        let sample_size = m as u64 * k as u64 * std::mem::size_of::<StepSample>() as u64;
-        let smp_buf = dev.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("samples"),
-            size: sample_size,
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
-            mapped_at_creation: false,
-        });
-        let state_size = (m * std::mem::size_of::<RunState>()) as u64;
-        let readback = |label: &str, size: u64| {
-            dev.create_buffer(&wgpu::BufferDescriptor {
-                label: Some(label),
-                size,
-                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-                mapped_at_creation: false,
-            })
-        };
-        let state_rb = readback("run state readback", state_size);
-        let smp_rb = readback("samples readback", sample_size);
-        let layout = self.step.get_bind_group_layout(0);
-        let bind = dev.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("step bindings"),
-            layout: &layout,
-            entries: &[
-                entry(0, &p_buf),
-                entry(1, &s_buf),
-                entry(2, &n_buf),
-                entry(3, &r_buf),
-                entry(4, &smp_buf),
-            ],
-        });
         let mut remaining = m;
         while remaining > 0 {
             if stop() {
                 return Ok(());
             }
-            let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                label: Some("steps"),
-            });
-            {
-                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                    label: Some("step"),
-                    timestamp_writes: None,
-                });
-                pass.set_pipeline(&self.step);
-                pass.set_bind_group(0, &bind, &[]);
-                pass.dispatch_workgroups(m as u32, 1, 1);
-            }
-            enc.copy_buffer_to_buffer(&s_buf, 0, &state_rb, 0, state_size);
-            enc.copy_buffer_to_buffer(&smp_buf, 0, &smp_rb, 0, sample_size);
-            self.queue.submit([enc.finish()]);
-            let st: Vec<RunState> = self.read(&state_rb)?;
-            let smp: Vec<StepSample> = self.read(&smp_rb)?;
+            let (st, smp) = bufs.dispatch(self, m)?;
             for r in 0..m {
                 let lv = &mut live[r];
                 if lv.rec.is_none() {
                     continue;
                 }
-                let mut go = !lv.host_stop;
-                if go {
-                    let base = r * k as usize;
-                    for s in &smp[base..base + st[r].samples_written as usize] {
-                        if !lv.feed(s) {
-                            go = false;
-                            break;
-                        }
-                    }
-                }
-                if !go && !lv.host_stop && st[r].status == code::RUNNING {
-                    // An event the host saw (compression, energy): the device stops the run.
-                    lv.host_stop = true;
+                let base = r * k as usize;
+                let samples = &smp[base..base + st[r].samples_written as usize];
+                let go = samples.iter().all(|s| lv.feed(s));
+                if !go && st[r].status == code::RUNNING {
+                    // An event the host saw (an energy gain): the device stops the run.
                     let offset = (r * std::mem::size_of::<RunState>()
                         + std::mem::offset_of!(RunState, stop_request))
                         as u64;
                     self.queue
-                        .write_buffer(&s_buf, offset, bytemuck::bytes_of(&1u32));
+                        .write_buffer(&bufs.state, offset, bytemuck::bytes_of(&1u32));
                 }
                 if !go || st[r].status != code::RUNNING {
                     let summary = lv.finish(began.elapsed().as_secs_f64());
@@ -598,29 +524,6 @@ impl GpuContext {
         Ok(())
     }
 
-    /// Reads a mappable buffer back whole.
-    fn read<T: Pod>(&self, buf: &wgpu::Buffer) -> Result<Vec<T>, GpuError> {
-        let slice = buf.slice(..);
-        let (tx, rx) = std::sync::mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
-        });
-        self.device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| GpuError::Readback(e.to_string()))?;
-        rx.recv()
-            .map_err(|e| GpuError::Readback(e.to_string()))?
-            .map_err(|e| GpuError::Readback(e.to_string()))?;
-        let out = {
-            let data = slice
-                .get_mapped_range()
-                .map_err(|e| GpuError::Readback(e.to_string()))?;
-            bytemuck::cast_slice::<u8, T>(&data).to_vec()
-        };
-        buf.unmap();
-        Ok(out)
-    }
-
     /// Steps one run `steps` times (or until it stops) and returns its nodes, its state and
     /// the samples of every step, for the node-by-node comparison with the CPU path.
     pub fn step_run(
@@ -628,75 +531,19 @@ impl GpuContext {
         scene: &Scene,
         steps: u32,
     ) -> Result<(Vec<GpuNode>, RunState, Vec<StepSample>), GpuError> {
-        use wgpu::util::DeviceExt;
         let mut s = setup(scene, LiftOffRule::default(), steps, self.trip_budget());
-        let dev = &self.device;
-        let storage = |label: &str, bytes: &[u8]| {
-            dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some(label),
-                contents: bytes,
-                usage: wgpu::BufferUsages::STORAGE
-                    | wgpu::BufferUsages::COPY_SRC
-                    | wgpu::BufferUsages::COPY_DST,
-            })
-        };
-        let p_buf = storage("params", bytemuck::bytes_of(&s.params));
-        let s_buf = storage("state", bytemuck::bytes_of(&RunState::zeroed()));
-        let n_buf = storage("nodes", bytemuck::cast_slice(&s.nodes));
-        let r_buf = storage(
-            "rows",
-            bytemuck::cast_slice(&vec![GpuRow::zeroed(); s.nodes.len()]),
-        );
-        let smp_buf = storage(
-            "samples",
-            bytemuck::cast_slice(&vec![StepSample::zeroed(); steps as usize]),
-        );
-        let layout = self.step.get_bind_group_layout(0);
-        let bind = dev.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("step bindings"),
-            layout: &layout,
-            entries: &[
-                entry(0, &p_buf),
-                entry(1, &s_buf),
-                entry(2, &n_buf),
-                entry(3, &r_buf),
-                entry(4, &smp_buf),
-            ],
-        });
-        let readback = |label: &str, size: u64| {
-            dev.create_buffer(&wgpu::BufferDescriptor {
-                label: Some(label),
-                size,
-                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-                mapped_at_creation: false,
-            })
-        };
-        let n_size = std::mem::size_of_val(s.nodes.as_slice()) as u64;
-        let smp_size = steps as u64 * std::mem::size_of::<StepSample>() as u64;
-        let (n_rb, st_rb, smp_rb) = (
-            readback("nodes readback", n_size),
-            readback("state readback", 64),
-            readback("samples readback", smp_size),
-        );
+        let bufs = StepBuffers::new(self, &[s.params], &s.nodes, steps);
         let mut samples = Vec::new();
         loop {
-            let mut enc = dev.create_command_encoder(&Default::default());
-            {
-                let mut pass = enc.begin_compute_pass(&Default::default());
-                pass.set_pipeline(&self.step);
-                pass.set_bind_group(0, &bind, &[]);
-                pass.dispatch_workgroups(1, 1, 1);
-            }
-            enc.copy_buffer_to_buffer(&s_buf, 0, &st_rb, 0, 64);
-            enc.copy_buffer_to_buffer(&smp_buf, 0, &smp_rb, 0, smp_size);
-            self.queue.submit([enc.finish()]);
-            let st = self.read::<RunState>(&st_rb)?[0];
-            let smp = self.read::<StepSample>(&smp_rb)?;
+            let (st, smp) = bufs.dispatch(self, 1)?;
+            let st = st[0];
             samples.extend_from_slice(&smp[..st.samples_written as usize]);
             let left = steps.saturating_sub(st.steps);
             if left == 0 || st.status != code::RUNNING || st.samples_written == 0 {
-                let mut enc = dev.create_command_encoder(&Default::default());
-                enc.copy_buffer_to_buffer(&n_buf, 0, &n_rb, 0, n_size);
+                let n_size = std::mem::size_of_val(s.nodes.as_slice()) as u64;
+                let n_rb = self.readback_buffer("nodes readback", n_size);
+                let mut enc = self.device.create_command_encoder(&Default::default());
+                enc.copy_buffer_to_buffer(&bufs.nodes, 0, &n_rb, 0, n_size);
                 self.queue.submit([enc.finish()]);
                 return Ok((self.read::<GpuNode>(&n_rb)?, st, samples));
             }
@@ -704,16 +551,86 @@ impl GpuContext {
             if s.params.steps_per_dispatch != left {
                 s.params.steps_per_dispatch = left;
                 self.queue
-                    .write_buffer(&p_buf, 0, bytemuck::bytes_of(&s.params));
+                    .write_buffer(&bufs.params, 0, bytemuck::bytes_of(&s.params));
             }
         }
     }
 }
 
-fn entry(binding: u32, buf: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
-    wgpu::BindGroupEntry {
-        binding,
-        resource: buf.as_entire_binding(),
+/// The device buffers of a batch of runs, their bind group, and the mappable copies of the
+/// state and the samples that each dispatch reads back.
+struct StepBuffers {
+    params: wgpu::Buffer,
+    state: wgpu::Buffer,
+    nodes: wgpu::Buffer,
+    samples: wgpu::Buffer,
+    state_rb: wgpu::Buffer,
+    samples_rb: wgpu::Buffer,
+    bind: wgpu::BindGroup,
+}
+
+impl StepBuffers {
+    /// Buffers for `params.len()` runs whose nodes lie back to back in `nodes`, with room for
+    /// `k` samples per run and dispatch.
+    fn new(ctx: &GpuContext, params: &[StepParams], nodes: &[GpuNode], k: u32) -> Self {
+        let m = params.len();
+        let states = vec![RunState::zeroed(); m];
+        let rows = vec![GpuRow::zeroed(); nodes.len()];
+        let samples = vec![StepSample::zeroed(); m * k as usize];
+        let bufs = [
+            ctx.storage_buffer("step params", bytemuck::cast_slice(params)),
+            ctx.storage_buffer("run state", bytemuck::cast_slice(&states)),
+            ctx.storage_buffer("nodes", bytemuck::cast_slice(nodes)),
+            ctx.storage_buffer("rows", bytemuck::cast_slice(&rows)),
+            ctx.storage_buffer("samples", bytemuck::cast_slice(&samples)),
+        ];
+        let layout = ctx.step.get_bind_group_layout(0);
+        let entries: Vec<_> = bufs
+            .iter()
+            .enumerate()
+            .map(|(i, b)| super::entry(i as u32, b))
+            .collect();
+        let bind = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("step bindings"),
+            layout: &layout,
+            entries: &entries,
+        });
+        let [params, state, nodes, _rows, samples] = bufs;
+        StepBuffers {
+            state_rb: ctx.readback_buffer("run state readback", state.size()),
+            samples_rb: ctx.readback_buffer("samples readback", samples.size()),
+            params,
+            state,
+            nodes,
+            samples,
+            bind,
+        }
+    }
+
+    /// One dispatch of `runs` workgroups; returns every run's state and the sample buffer.
+    fn dispatch(
+        &self,
+        ctx: &GpuContext,
+        runs: usize,
+    ) -> Result<(Vec<RunState>, Vec<StepSample>), GpuError> {
+        let mut enc = ctx
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("steps"),
+            });
+        {
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("step"),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(&ctx.step);
+            pass.set_bind_group(0, &self.bind, &[]);
+            pass.dispatch_workgroups(runs as u32, 1, 1);
+        }
+        enc.copy_buffer_to_buffer(&self.state, 0, &self.state_rb, 0, self.state.size());
+        enc.copy_buffer_to_buffer(&self.samples, 0, &self.samples_rb, 0, self.samples.size());
+        ctx.queue.submit([enc.finish()]);
+        Ok((ctx.read(&self.state_rb)?, ctx.read(&self.samples_rb)?))
     }
 }
 
@@ -722,15 +639,4 @@ pub fn node_count(scene: &Scene) -> usize {
     initial_chain(scene.pi2, scene.pulled_length, scene.segments_per_length)
         .map(|c| c.x.len())
         .unwrap_or(0)
-}
-
-/// Energy at rest (zero velocities): the gravitational part, as the CPU ledger computes it.
-fn rest_energy(nodes: &[GpuNode], ds: f64, gravity: f64) -> f64 {
-    let n = nodes.len() - 1;
-    let mut e = 0.0;
-    for (i, nd) in nodes[..n].iter().enumerate() {
-        let m = if i == 0 { 0.5 * ds } else { ds };
-        e += m * (gravity * nd.vec[field::X][1]);
-    }
-    e
 }
