@@ -2,7 +2,8 @@
 // per run. CPU twin: `Stepper::step` (src/cpu/step.rs) for the step, `run_scene_full`
 // (src/run.rs) for the step size and the per-run stop, `LiftOffDetector::pressure_at_c`,
 // `hanging_length` (src/events/liftoff.rs) and `SnapDetector::measure` (src/events/snap.rs)
-// for the per-step observation. The phases below keep the CPU's order and its formulas; the
+// for the per-step observation, and `RunRecord` (src/run.rs) for the per-step bookkeeping
+// (`book_step`: step statistics, tension range, energy ledger, the run's history). The phases below keep the CPU's order and its formulas; the
 // differences are where the work is split across the workgroup:
 //
 // - node loops are strided over the invocations, each reduction a tree in workgroup memory;
@@ -31,6 +32,8 @@ const MAX_VELOCITY_PASSES: u32 = 6u;
 const MAX_ROTATION_PER_STEP: f64 = 0.05lf;
 const MAX_DT_GROWTH: f64 = 1.25lf;
 const COMPRESSION_RTOL: f64 = 1e-6lf;
+const ENERGY_GAIN_RTOL: f64 = 0.02lf;
+const ENERGY_CHECK_INTERVAL: u32 = 8u;
 const SERIES_BELOW: f64 = 0.05lf;
 const STRAIGHT_FRACTION: f64 = 0.1lf;
 const MIN_EXTRA_FIT_NODES: u32 = 2u;
@@ -52,16 +55,18 @@ const REACHED_T_END: u32 = 1u;
 const ERR_NEWTON_STALLED: u32 = 2u;
 const ERR_SINGULAR: u32 = 3u;
 const ERR_NON_FINITE: u32 = 4u;
-const STOPPED_BY_HOST: u32 = 5u;
 const ERR_LOOP_LIMIT: u32 = 6u;
-const STOPPED_ON_EVENT: u32 = 7u;
+// The chain went slack (`Book.event_value`: the minimum tension).
+const STOPPED_COMPRESSED: u32 = 7u;
+// The energy grew beyond the work done (`Book.event_value`: the relative gain).
+const STOPPED_ENERGY_GAIN: u32 = 8u;
 
 // Lift-off watch (`RunState.lo_state`).
 const LO_WATCHING: u32 = 0u;
 const LO_LIFTED: u32 = 1u;
 const LO_GAVE_UP: u32 = 2u;
 
-// Mirrors `StepParams` in src/gpu/step.rs (128 bytes).
+// Mirrors `StepParams` in src/gpu/step.rs (144 bytes).
 struct StepParams {
     x_end0: vec2<f64>,
     ds: f64,
@@ -71,7 +76,7 @@ struct StepParams {
     t_end: f64,
     tension_bound: f64,
     dtheta: f64,
-    _padf: f64,
+    e0: f64,
     offset: u32,
     n_nodes: u32,
     n_chunks: u32,
@@ -84,6 +89,10 @@ struct StepParams {
     steps_per_dispatch: u32,
     trip_budget: u32,
     worst_trips: u32,
+    hist_offset: u32,
+    hist_cap: u32,
+    trace: u32,
+    _pad: u32,
 }
 
 // Mirrors `RunState` in src/gpu/step.rs (64 bytes).
@@ -97,10 +106,51 @@ struct RunState {
     steps: u32,
     lo_state: u32,
     samples_written: u32,
-    stop_request: u32,
+    hist_len: u32,
     _pad0: u32,
     _pad1: u32,
 }
+
+// Mirrors `Book` in src/gpu/step.rs (104 bytes): the run's bookkeeping, twin of the per-step
+// part of `RunRecord` (src/run.rs). Read back after every dispatch.
+struct Book {
+    dt_min: f64,
+    dt_max: f64,
+    max_res: f64,
+    t_min: f64,
+    t_max: f64,
+    work_in: f64,
+    p_last_t: f64,
+    p_last: f64,
+    balance: f64,
+    event_time: f64,
+    event_value: f64,
+    newton_total: u32,
+    newton_max: u32,
+    have_power: u32,
+    have_balance: u32,
+}
+
+// Mirrors `HistRecord` in src/gpu/step.rs (64 bytes): one entry of the run's history, kept on
+// the device and read back once the run ends (or its buffer is full). `HIST_LO`: the lift-off
+// watch's sample (`v0` = P_C, `v1` = s_C); `HIST_LO_NONE`: no arc to fit (the watch ends);
+// `HIST_SNAP`: the curvature sums (`v0..v5` = sum6, sum8, sum_s, theta_max, l_straight,
+// tip_turn; `i_peak`).
+struct HistRecord {
+    t: f64,
+    v0: f64,
+    v1: f64,
+    v2: f64,
+    v3: f64,
+    v4: f64,
+    v5: f64,
+    i_peak: u32,
+    kind: u32,
+}
+
+const HIST_LO: u32 = 1u;
+const HIST_LO_NONE: u32 = 2u;
+const HIST_SNAP: u32 = 3u;
 
 // Mirrors `GpuNode` in src/gpu/step.rs (272 bytes).
 struct Node {
@@ -169,7 +219,10 @@ const SAMPLE_CURVATURE: u32 = 2u;
 @group(0) @binding(1) var<storage, read_write> state: array<RunState>;
 @group(0) @binding(2) var<storage, read_write> nodes: array<Node>;
 @group(0) @binding(3) var<storage, read_write> rows: array<Row>;
+// Written only with `StepParams.trace` (the node-by-node tests); one element otherwise.
 @group(0) @binding(4) var<storage, read_write> samples: array<StepSample>;
+@group(0) @binding(5) var<storage, read_write> books: array<Book>;
+@group(0) @binding(6) var<storage, read_write> hist: array<HistRecord>;
 
 // Reductions.
 var<workgroup> red_a: array<vec2<f64>, WG>;
@@ -564,6 +617,77 @@ fn arc_fit_solve(m: u32) -> f64 {
     return p_c;
 }
 
+// Twin of the per-step calls of `RunRecord` in `run_scene_full` (src/run.rs), in their order:
+// `step_ok`, the lift-off watch's sample (`lo_watching`: the watch was on at this step's
+// observation), the snapping sample, `tension`, `energy_due` and `energy_check`, and the last
+// energy check once the step reaches `t_end`. Invocation 0 only. Returns the status the run
+// takes: RUNNING, or the event that ends it (its time and value in `Book`).
+fn book_step(r: u32, p: StepParams, sm: StepSample, lo_watching: bool, t_end_reached: bool) -> u32 {
+    var b = books[r];
+    var status = RUNNING;
+    b.dt_min = min(b.dt_min, sm.h);
+    b.dt_max = max(b.dt_max, sm.h);
+    b.max_res = max(b.max_res, sm.length_residual);
+    b.newton_max = max(b.newton_max, sm.newton_iters);
+    b.newton_total += sm.newton_iters;
+    // The history (the loop's top keeps room for two entries).
+    var n_hist = state[r].hist_len;
+    if lo_watching {
+        var e: HistRecord;
+        e.t = sm.t;
+        e.v0 = sm.p_c;
+        e.v1 = sm.s_c;
+        e.kind = select(HIST_LO_NONE, HIST_LO, (sm.flags & SAMPLE_PC_VALID) != 0u);
+        hist[p.hist_offset + n_hist] = e;
+        n_hist += 1u;
+    }
+    if (sm.flags & SAMPLE_CURVATURE) != 0u {
+        var e: HistRecord;
+        e.t = sm.t;
+        e.v0 = sm.sum6;
+        e.v1 = sm.sum8;
+        e.v2 = sm.sum_s;
+        e.v3 = sm.theta_max;
+        e.v4 = sm.l_straight;
+        e.v5 = sm.tip_turn;
+        e.i_peak = sm.i_peak;
+        e.kind = HIST_SNAP;
+        hist[p.hist_offset + n_hist] = e;
+        n_hist += 1u;
+    }
+    state[r].hist_len = n_hist;
+    // Tension range: the chain went slack, or the largest tension is booked.
+    b.t_min = min(b.t_min, sm.t_min);
+    if sm.t_min < -COMPRESSION_RTOL * abs(sm.t_max) {
+        status = STOPPED_COMPRESSED;
+        b.event_time = sm.t;
+        b.event_value = sm.t_min;
+    } else {
+        b.t_max = max(b.t_max, sm.t_max);
+        // Energy ledger: the trapezoidal work of the pull, the gain every
+        // ENERGY_CHECK_INTERVAL steps (counted with this one) and at t_end.
+        if b.have_power != 0u {
+            b.work_in += 0.5lf * (sm.power + b.p_last) * (sm.t - b.p_last_t);
+        }
+        b.p_last_t = sm.t;
+        b.p_last = sm.power;
+        b.have_power = 1u;
+        let steps = state[r].steps + 1u;
+        if b.work_in > 0.0lf && (steps % ENERGY_CHECK_INTERVAL == 0u || t_end_reached) {
+            let gain = (sm.energy - p.e0 - b.work_in) / b.work_in;
+            b.balance = gain;
+            b.have_balance = 1u;
+            if gain > ENERGY_GAIN_RTOL {
+                status = STOPPED_ENERGY_GAIN;
+                b.event_time = sm.t;
+                b.event_value = gain;
+            }
+        }
+    }
+    books[r] = b;
+    return status;
+}
+
 @compute @workgroup_size(64)
 fn step(
     @builtin(workgroup_id) wid: vec3<u32>,
@@ -585,15 +709,13 @@ fn step(
     var written = 0u;
     loop {
         n_trips += 1u;
-        // --- Per-run stop: t_end reached, a failure, the host's request, or the dispatch's share.
+        // --- Per-run stop: the run has ended, the dispatch's share is done, or the history
+        // has no room for this step's two entries (the host reads it back and empties it).
         var go = 1u;
         if lid == 0u {
             let st = state[r];
-            if st.status != RUNNING || st.stop_request != 0u || written >= p.steps_per_dispatch {
+            if st.status != RUNNING || written >= p.steps_per_dispatch || st.hist_len + 2u > p.hist_cap {
                 go = 0u;
-            }
-            if st.status == RUNNING && st.stop_request != 0u {
-                state[r].status = STOPPED_BY_HOST;
             }
         }
         // The first step of a dispatch always runs; later ones only if a worst-case step still
@@ -884,14 +1006,17 @@ fn step(
         }
 
         if outcome != RUNNING {
-            // The CPU breaks before observing: the sample carries only the failure.
+            // The CPU breaks before observing: the run ends at t0 with the failure (and the
+            // trace's sample carries only the failure).
             if lid == 0u {
-                let k = p.sample_offset + written;
-                samples[k].t = t0;
-                samples[k].h = h;
-                samples[k].error = outcome;
-                samples[k].fail_residual = residual;
-                samples[k].flags = 0u;
+                if p.trace != 0u {
+                    let k = p.sample_offset + written;
+                    samples[k].t = t0;
+                    samples[k].h = h;
+                    samples[k].error = outcome;
+                    samples[k].fail_residual = residual;
+                    samples[k].flags = 0u;
+                }
                 state[r].status = outcome;
                 state[r].fail_residual = residual;
             }
@@ -1186,19 +1311,22 @@ fn step(
         let trips_now = u32(reduce_max2(lid, vec2<f64>(f64(n_trips), 0.0lf)).x);
         if decide(lid, select(0u, 1u, trips_now + cs + 8u >= p.trip_budget)) != 0u {
             if lid == 0u {
-                let k = p.sample_offset + written;
-                samples[k].t = t0;
-                samples[k].h = h;
-                samples[k].error = ERR_LOOP_LIMIT;
-                samples[k].fail_residual = 0.0lf;
-                samples[k].flags = 0u;
+                if p.trace != 0u {
+                    let k = p.sample_offset + written;
+                    samples[k].t = t0;
+                    samples[k].h = h;
+                    samples[k].error = ERR_LOOP_LIMIT;
+                    samples[k].fail_residual = 0.0lf;
+                    samples[k].flags = 0u;
+                }
                 state[r].status = ERR_LOOP_LIMIT;
             }
             written += 1u;
             sync();
             break;
         }
-        // --- The sample, and the shift: the new state becomes the current one.
+        // --- The sample and its bookkeeping, and the shift: the new state becomes the current one.
+        var ended = RUNNING;
         if lid == 0u {
             let k = p.sample_offset + written;
             let nd1 = nodes[o + n - 1u];
@@ -1225,7 +1353,10 @@ fn step(
             sm.i_peak = i_peak;
             sm.flags = flags;
             sm.error = 0u;
-            samples[k] = sm;
+            if p.trace != 0u {
+                samples[k] = sm;
+            }
+            ended = book_step(r, p, sm, lo_state == LO_WATCHING, t1 >= p.t_end);
         }
         sync();
         for (var i = lid; i <= n; i += WG) {
@@ -1244,15 +1375,11 @@ fn step(
             state[r].tension_max_vel = t_max_vel;
             state[r].have_force_vel = 1u;
             state[r].steps += 1u;
-            if t1 >= p.t_end {
+            if ended != RUNNING {
+                state[r].status = ended;
+            } else if t1 >= p.t_end {
                 state[r].status = REACHED_T_END;
             }
-            // The chain went slack (twin of `RunRecord::tension`): the host books this step's
-            // sample and ends the run `compressed`; the device stops here too.
-            if t_range.x < -COMPRESSION_RTOL * abs(t_range.y) {
-                state[r].status = STOPPED_ON_EVENT;
-            }
-
         }
         written += 1u;
         sync();

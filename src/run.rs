@@ -278,6 +278,14 @@ fn energy_of(st: &Stepper) -> f64 {
     e
 }
 
+/// The energy of `chain` at rest under gravity `pi3`, as `energy_of` reads it from a stepper
+/// at rest.
+pub fn rest_energy(chain: &InitialChain, pi3: f64) -> f64 {
+    (0..chain.x.len() - 1)
+        .map(|i| node_energy(node_mass(i, chain.ds), Vec2::zeros(), chain.x[i].y, pi3))
+        .fold(0.0, |e, x| e + x)
+}
+
 /// Kinetic plus gravitational energy of one node of mass `m`, velocity `v`, height `y`.
 #[inline]
 fn node_energy(m: f64, v: Vec2, y: f64, gravity: f64) -> f64 {
@@ -338,20 +346,7 @@ impl RunRecord {
                 chain.i_contact,
             ),
             snap: SnapDetector::new(chain.ds, scene.segments_per_length as usize),
-            // The energy at rest, as `energy_of` reads it from a stepper at rest.
-            energy: EnergyLedger {
-                e0: (0..n_seg)
-                    .map(|i| {
-                        node_energy(
-                            node_mass(i, chain.ds),
-                            Vec2::zeros(),
-                            chain.x[i].y,
-                            scene.pi3,
-                        )
-                    })
-                    .fold(0.0, |e, x| e + x),
-                ..EnergyLedger::default()
-            },
+            energy: EnergyLedger::new(rest_energy(chain, scene.pi3)),
             status: Status::Completed,
             status_reason: String::from("reached t_end"),
             status_time: None,
@@ -423,14 +418,40 @@ impl RunRecord {
     pub fn tension(&mut self, t_obs: f64, (tmin, tmax): (f64, f64)) -> bool {
         self.t_min = self.t_min.min(tmin);
         if tmin < -COMPRESSION_RTOL * tmax.abs() {
-            self.status = Status::Compressed;
-            self.status_reason =
-                format!("minimum tension {tmin:.3e} < 0: the chain would go slack");
-            self.status_time = Some(t_obs);
+            self.compressed(t_obs, tmin);
             return true;
         }
         self.t_max = self.t_max.max(tmax);
         false
+    }
+
+    /// Ends the run `compressed` at `t_obs`, the minimum tension being `tmin`.
+    pub fn compressed(&mut self, t_obs: f64, tmin: f64) {
+        self.status = Status::Compressed;
+        self.status_reason = format!("minimum tension {tmin:.3e} < 0: the chain would go slack");
+        self.status_time = Some(t_obs);
+    }
+
+    /// Ends the run `unstable` at `t_obs` for an energy gain of `gain` (relative to the work).
+    pub fn energy_gained(&mut self, t_obs: f64, gain: f64) {
+        self.status = Status::Unstable;
+        self.status_reason = format!("energy grew by {gain:.2e} of the work done on the chain");
+        self.status_time = Some(t_obs);
+    }
+
+    /// Takes the step statistics, the tension range and the energy balance that the device
+    /// booked (the GPU path's twin of the calls to [`RunRecord::step_ok`],
+    /// [`RunRecord::tension`] and [`RunRecord::energy_check`]).
+    pub fn set_totals(&mut self, t: &Totals) {
+        self.steps = t.steps;
+        self.dt_min = t.dt_min;
+        self.dt_max = t.dt_max;
+        self.newton_iters_max = t.newton_iters_max;
+        self.newton_iters_total = t.newton_iters_total;
+        self.max_res = t.max_length_residual;
+        self.t_min = t.min_tension;
+        self.t_max = t.max_tension;
+        self.energy.balance = t.energy_balance;
     }
 
     /// Books the pull's power at `t_obs`; true when the energy is due for a check.
@@ -442,9 +463,7 @@ impl RunRecord {
     /// Checks the energy `energy` at `t_obs`; true when it grew too much (`unstable`, stop).
     pub fn energy_check(&mut self, t_obs: f64, energy: f64) -> bool {
         if let Some(gain) = self.energy.check(energy) {
-            self.status = Status::Unstable;
-            self.status_reason = format!("energy grew by {gain:.2e} of the work done on the chain");
-            self.status_time = Some(t_obs);
+            self.energy_gained(t_obs, gain);
             return true;
         }
         false
@@ -547,6 +566,30 @@ impl RunRecord {
     }
 }
 
+/// The step statistics, tension range and energy balance of a run, as the GPU path's device
+/// books them ([`RunRecord::set_totals`]). Infinite extremes where nothing was booked.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Totals {
+    /// Steps taken.
+    pub steps: u64,
+    /// Smallest step.
+    pub dt_min: f64,
+    /// Largest step.
+    pub dt_max: f64,
+    /// Largest Newton iteration count of one step.
+    pub newton_iters_max: usize,
+    /// Newton iterations of all steps.
+    pub newton_iters_total: u64,
+    /// Largest relative segment-length residual.
+    pub max_length_residual: f64,
+    /// Smallest tension.
+    pub min_tension: f64,
+    /// Largest tension (up to a compression).
+    pub max_tension: f64,
+    /// Last energy balance checked.
+    pub energy_balance: Option<f64>,
+}
+
 /// Energy of the dynamic nodes against the work done by the pulled end.
 #[derive(Debug, Clone, Default)]
 pub struct EnergyLedger {
@@ -557,6 +600,24 @@ pub struct EnergyLedger {
 }
 
 impl EnergyLedger {
+    /// A ledger for a chain whose energy at rest is `e0`.
+    pub fn new(e0: f64) -> Self {
+        Self {
+            e0,
+            ..Self::default()
+        }
+    }
+
+    /// Work done by the pull so far.
+    pub fn work_in(&self) -> f64 {
+        self.work_in
+    }
+
+    /// The last balance checked.
+    pub fn balance(&self) -> Option<f64> {
+        self.balance
+    }
+
     /// Books the pull's power at `t` (trapezoidal work integral).
     pub fn book_power(&mut self, t: f64, power: f64) {
         if let Some((t_prev, p_prev)) = self.last {

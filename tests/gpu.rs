@@ -9,7 +9,9 @@
 use atwood::cpu::solve::Vec2;
 use atwood::cpu::step::{Stepper, free_update};
 use atwood::geometry::initial_chain;
-use atwood::gpu::step::{GpuNode, GpuRow, RunState, StepParams, StepSample, field, partition};
+use atwood::gpu::step::{
+    Book, GpuNode, GpuRow, HistRecord, RunState, StepParams, StepSample, code, field, partition,
+};
 use atwood::gpu::{GpuContext, KERNELS, RunParams};
 use atwood::run::{RunSummary, next_dt, run_scene};
 use atwood::scene::Scene;
@@ -181,15 +183,28 @@ fn step_structs_match_the_wgsl_structs() {
         (
             "StepParams",
             offsets!(StepParams; x_end0, ds, radius, gravity, cfl, t_end, tension_bound, dtheta,
-                _padf, offset, n_nodes, n_chunks, chunk_rows, n_free, tip_nodes, arc_skip,
-                with_gravity, sample_offset, steps_per_dispatch, trip_budget, worst_trips),
+                e0, offset, n_nodes, n_chunks, chunk_rows, n_free, tip_nodes, arc_skip,
+                with_gravity, sample_offset, steps_per_dispatch, trip_budget, worst_trips,
+                hist_offset, hist_cap, trace, _pad),
             std::mem::size_of::<StepParams>(),
         ),
         (
             "RunState",
             offsets!(RunState; t, h_prev, tension_max_vel, fail_residual, status,
-                have_force_vel, steps, lo_state, samples_written, stop_request, _pad0, _pad1),
+                have_force_vel, steps, lo_state, samples_written, hist_len, _pad0, _pad1),
             std::mem::size_of::<RunState>(),
+        ),
+        (
+            "Book",
+            offsets!(Book; dt_min, dt_max, max_res, t_min, t_max, work_in, p_last_t, p_last,
+                balance, event_time, event_value, newton_total, newton_max, have_power,
+                have_balance),
+            std::mem::size_of::<Book>(),
+        ),
+        (
+            "HistRecord",
+            offsets!(HistRecord; t, v0, v1, v2, v3, v4, v5, i_peak, kind),
+            std::mem::size_of::<HistRecord>(),
         ),
         (
             "StepSample",
@@ -238,7 +253,11 @@ fn step_constants_match_the_cpu_path() {
         FREEZE_ACTIVE_SET_AFTER, MAX_NEWTON_ITERS, MAX_VELOCITY_PASSES, NEWTON_EPS_FACTOR,
     };
     use atwood::events::snap::STRAIGHT_FRACTION;
-    use atwood::run::{COMPRESSION_RTOL, MAX_DT_GROWTH, MAX_ROTATION_PER_STEP};
+    use atwood::gpu::step::{HIST_LO, HIST_LO_NONE, HIST_SNAP};
+    use atwood::run::{
+        COMPRESSION_RTOL, ENERGY_CHECK_INTERVAL, ENERGY_GAIN_RTOL, MAX_DT_GROWTH,
+        MAX_ROTATION_PER_STEP,
+    };
     let m = module(KERNELS[1].1);
     let value = |name: &str| -> f64 {
         let (_, c) = m
@@ -261,8 +280,22 @@ fn step_constants_match_the_cpu_path() {
         ("MAX_ROTATION_PER_STEP", MAX_ROTATION_PER_STEP),
         ("MAX_DT_GROWTH", MAX_DT_GROWTH),
         ("COMPRESSION_RTOL", COMPRESSION_RTOL),
+        ("ENERGY_GAIN_RTOL", ENERGY_GAIN_RTOL),
+        ("ENERGY_CHECK_INTERVAL", ENERGY_CHECK_INTERVAL as f64),
         ("STRAIGHT_FRACTION", STRAIGHT_FRACTION),
         ("PI", std::f64::consts::PI),
+        // Codes the host decodes.
+        ("RUNNING", code::RUNNING as f64),
+        ("REACHED_T_END", code::REACHED_T_END as f64),
+        ("ERR_NEWTON_STALLED", code::NEWTON_STALLED as f64),
+        ("ERR_SINGULAR", code::SINGULAR as f64),
+        ("ERR_NON_FINITE", code::NON_FINITE as f64),
+        ("ERR_LOOP_LIMIT", code::LOOP_LIMIT as f64),
+        ("STOPPED_COMPRESSED", code::STOPPED_COMPRESSED as f64),
+        ("STOPPED_ENERGY_GAIN", code::STOPPED_ENERGY_GAIN as f64),
+        ("HIST_LO", HIST_LO as f64),
+        ("HIST_LO_NONE", HIST_LO_NONE as f64),
+        ("HIST_SNAP", HIST_SNAP as f64),
     ] {
         assert_eq!(value(name), cpu, "{name}");
     }
@@ -321,7 +354,8 @@ const NODE_STEPS: u32 = 200;
 fn step_kernel_matches_the_cpu_stepper_node_by_node() {
     let Some(ctx) = context() else { return };
     for scene in scenes(40, 2.0) {
-        let (nodes, st, samples) = ctx.step_run(&scene, NODE_STEPS).unwrap();
+        let run = ctx.step_run(&scene, NODE_STEPS).unwrap();
+        let (nodes, st, samples) = (run.nodes, run.state, run.samples);
         assert_eq!(st.steps, NODE_STEPS, "{scene:?}: {st:?}");
         assert_eq!(samples.len(), NODE_STEPS as usize);
         let chain =
@@ -363,6 +397,95 @@ fn step_kernel_matches_the_cpu_stepper_node_by_node() {
     }
 }
 
+/// The device's bookkeeping (`book_step`) is the twin of `RunRecord`'s per-step calls: fed
+/// the same per-step values (the trace), the host's ledger gives the same totals. Same
+/// numbers added in the same order, so equal up to fused multiply-adds on the device.
+const BOOK_RTOL: f64 = 1e-13;
+
+#[test]
+fn the_device_books_each_step_as_the_cpu_record_does() {
+    use atwood::run::{ENERGY_CHECK_INTERVAL, EnergyLedger, rest_energy};
+    let Some(ctx) = context() else { return };
+    let scene = &scenes(40, 2.0)[3];
+    let chain = initial_chain(scene.pi2, scene.pulled_length, scene.segments_per_length).unwrap();
+    let e0 = rest_energy(&chain, scene.pi3);
+    // The energy at rest lowered by `shift`: a shift of 1 makes the first check a large gain.
+    for shift in [0.0, 1.0] {
+        let run = ctx
+            .step_run_with(scene, NODE_STEPS, &|p| p.e0 = e0 - shift)
+            .unwrap();
+        let (b, st) = (run.book, run.state);
+        let mut ledger = EnergyLedger::new(e0 - shift);
+        let (mut t_min, mut t_max) = (f64::INFINITY, f64::NEG_INFINITY);
+        let (mut dt_min, mut dt_max, mut iters) = (f64::INFINITY, 0.0f64, 0u32);
+        let mut gain_at = None;
+        for (k, s) in run.samples.iter().enumerate() {
+            (dt_min, dt_max) = (dt_min.min(s.h), dt_max.max(s.h));
+            iters += s.newton_iters;
+            t_min = t_min.min(s.t_min);
+            t_max = t_max.max(s.t_max);
+            ledger.book_power(s.t, s.power);
+            let steps = k as u64 + 1;
+            if ledger.work_in() > 0.0
+                && steps.is_multiple_of(ENERGY_CHECK_INTERVAL)
+                && let Some(g) = ledger.check(s.energy)
+            {
+                gain_at = Some((steps, s.t, g));
+                break;
+            }
+        }
+        let rel = |a: f64, b: f64| (a - b).abs() <= BOOK_RTOL * a.abs();
+        assert!(
+            rel(b.work_in, ledger.work_in()),
+            "{} {}",
+            b.work_in,
+            ledger.work_in()
+        );
+        assert!(rel(b.balance, ledger.balance().unwrap()));
+        assert_eq!(
+            (b.dt_min, b.dt_max, b.newton_total),
+            (dt_min, dt_max, iters)
+        );
+        assert_eq!((b.t_min, b.t_max), (t_min, t_max));
+        match gain_at {
+            None => {
+                assert_eq!(shift, 0.0);
+                assert_eq!(st.steps, NODE_STEPS);
+                assert_eq!(st.status, code::RUNNING);
+            }
+            Some((steps, t, g)) => {
+                // The device stops at the step of the check, as the CPU loop does.
+                assert_eq!(shift, 1.0);
+                assert_eq!(st.status, code::STOPPED_ENERGY_GAIN);
+                assert_eq!(st.steps as u64, steps);
+                assert_eq!(b.event_time, t);
+                assert!(rel(b.event_value, g), "{} {g}", b.event_value);
+            }
+        }
+    }
+}
+
+/// A history buffer too small for a dispatch: the device waits for the host to empty it, and
+/// every summary is the same as with the default buffer (the same computation on the device).
+#[test]
+fn a_small_history_buffer_changes_nothing() {
+    let Some(ctx) = context() else { return };
+    let scenes = scenes(40, 1.6);
+    let mut runs: Vec<Vec<Option<RunSummary>>> = Vec::new();
+    for cap in [atwood::gpu::step::DEFAULT_HIST_CAP, 5] {
+        let mut out = vec![None; scenes.len()];
+        ctx.run_scenes_with(&scenes, 16, cap, &mut |i, s| out[i] = Some(s), &|| false)
+            .unwrap();
+        runs.push(out);
+    }
+    for (a, b) in runs[0].iter().zip(&runs[1]) {
+        let (mut a, mut b) = (a.clone().unwrap(), b.clone().unwrap());
+        (a.wall_s, b.wall_s) = (0.0, 0.0);
+        assert_eq!(a, b);
+    }
+    assert!(runs[0].iter().any(|s| s.as_ref().unwrap().t_star.is_some()));
+}
+
 /// A mesh whose steps take many loop trips: on lavapipe (65535 trips per invocation per
 /// dispatch, see `SOFTWARE_TRIP_BUDGET`) 300 steps need several dispatches, each ended before
 /// the limit. Before dispatches were cut by trips this run went wrong at the 55th step.
@@ -380,7 +503,8 @@ fn long_runs_stay_within_the_software_loop_limit() {
         worst_step_trips(n)
     );
     let steps = 300;
-    let (nodes, st, samples) = ctx.step_run(&scene, steps).unwrap();
+    let run = ctx.step_run(&scene, steps).unwrap();
+    let (nodes, st, samples) = (run.nodes, run.state, run.samples);
     assert_eq!(st.steps, steps, "{st:?}");
     let mut cpu = Stepper::new(chain.x.clone(), chain.ds, scene.pi2, scene.pi3);
     for s in &samples {
@@ -482,6 +606,26 @@ fn gpu_runs_match_cpu_runs() {
         close(c.t_kpeak, g.t_kpeak, RUN_T_STAR_RTOL, "t_kpeak");
         close(c.alpha, g.alpha, RUN_ALPHA_RTOL, "alpha");
         close(c.status_time, g.status_time, RUN_T_STAR_RTOL, "status_time");
+        // Booked on the device: the step sizes and tension extremes follow the forces
+        // (NODE_FORCE_RTOL); the energy balance (E - E0 - W) / W, with E and W of order 1,
+        // moves by about |v| |dv| where the velocities differ by dv (NODE_VELOCITY_ATOL; 1.9e-11
+        // measured at 60 per L).
+        close(Some(c.dt_min), Some(g.dt_min), NODE_FORCE_RTOL, "dt_min");
+        close(Some(c.dt_max), Some(g.dt_max), NODE_FORCE_RTOL, "dt_max");
+        close(
+            Some(c.max_tension),
+            Some(g.max_tension),
+            NODE_FORCE_RTOL,
+            "max_tension",
+        );
+        assert!(
+            (c.min_tension - g.min_tension).abs() <= NODE_FORCE_RTOL * c.max_tension,
+            "min_tension: {} / {}",
+            c.min_tension,
+            g.min_tension
+        );
+        let (ce, ge) = (c.energy_balance.unwrap(), g.energy_balance.unwrap());
+        assert!((ce - ge).abs() <= NODE_VELOCITY_ATOL, "balance {ce} / {ge}");
         snapped += c.t_star.is_some() as usize;
     }
     // The comparison covers the snapping diagnostics and a compression stop, not only lift-off.

@@ -1,18 +1,22 @@
 //! Host side of `kernels/step.wgsl`: ensembles of runs stepped on the device, one workgroup
-//! per run, and the per-step observations fed to the same detectors as the CPU path.
+//! per run, and the run's history fed to the same detectors as the CPU path.
 //!
 //! What lives where:
 //! - on the device: the whole step (free update, Newton on the position constraints with the
 //!   contact active set, the partitioned banded solve, the velocity stage, the forces), the
-//!   step size, the per-run stop (`t_end`, a failed step, or the host's request), and every
-//!   per-node measurement of the diagnostics: the pressure fit on the main contact arc
-//!   (`P_C`), the hanging length `s_C`, the energy and the pull's power, the tension range,
-//!   and the curvature sums over the free side (`sum w kappa^6`, `kappa^8`, the peak, the
-//!   straight tip, the tip's turning);
-//! - on the host: the O(1)-per-step time-series logic that reads those samples (the
-//!   quadratic fit of `P_C(t)`, the blow-up fits of `Kbar(t)`, the energy ledger, the
-//!   status), in [`RunRecord`], shared with the CPU path. Per step and run the device
-//!   returns one [`StepSample`] (144 bytes), never node data.
+//!   step size, every per-node measurement of the diagnostics (the pressure fit on the main
+//!   contact arc `P_C`, the hanging length `s_C`, the energy and the pull's power, the
+//!   tension range, the curvature sums over the free side: `sum w kappa^6`, `kappa^8`, the
+//!   peak, the straight tip, the tip's turning), the per-step bookkeeping of [`RunRecord`]
+//!   ([`Book`]: step statistics, tension range, the energy ledger) and the per-run stop
+//!   (`t_end`, a failed step, the chain going slack, an energy gain), at the step where the
+//!   CPU path stops;
+//! - the run's history ([`HistRecord`], 64 bytes per step: `P_C` and `s_C` while the
+//!   lift-off watch is on, then the curvature sums) stays on the device until the run ends
+//!   (or its buffer fills, then it is read and emptied); the host then runs the time-series
+//!   fits on it (the quadratic root of `P_C(t)`, the blow-up fits of `Kbar(t)`) with the CPU
+//!   path's code, in [`RunRecord`]. After each dispatch the host reads each run's
+//!   [`RunState`] and [`Book`] (168 bytes), never node data.
 
 use super::{GpuContext, GpuError};
 use crate::cpu::solve::{SingularBlock, Vec2};
@@ -20,7 +24,7 @@ use crate::cpu::step::{StepError, starts_on_disk};
 use crate::events::liftoff::LiftOffRule;
 use crate::events::snap::{Sample, TIP_LENGTH};
 use crate::geometry::{InitialChain, initial_chain};
-use crate::run::{RunRecord, RunSummary};
+use crate::run::{RunRecord, RunSummary, Totals, rest_energy};
 use crate::scene::Scene;
 use bytemuck::{Pod, Zeroable};
 use std::time::Instant;
@@ -31,6 +35,9 @@ pub const WORKGROUP_SIZE: usize = 64;
 pub const DEFAULT_STEPS_PER_DISPATCH: u32 = 64;
 /// Largest device memory one batch of runs may take (bytes), whatever the adapter allows.
 pub const MAX_BATCH_BYTES: u64 = 1 << 30;
+/// Entries of each run's history buffer (64 bytes each, at most two per step): a run of
+/// 3000 steps (500 segments per L to t = 1.5) is read back in two pieces.
+pub const DEFAULT_HIST_CAP: u32 = 2048;
 
 /// Run outcome codes of the kernel (`RunState.status`, `StepSample.error`).
 pub mod code {
@@ -44,13 +51,13 @@ pub mod code {
     pub const SINGULAR: u32 = 3;
     /// A non-finite state.
     pub const NON_FINITE: u32 = 4;
-    /// Stopped at the host's request (an event the host detected).
-    pub const STOPPED_BY_HOST: u32 = 5;
     /// The step ran into the software adapter's loop limit.
     pub const LOOP_LIMIT: u32 = 6;
-    /// Stopped after a step whose tension range ends the run (`compressed`); the host reads
-    /// the same event from that step's sample.
-    pub const STOPPED_ON_EVENT: u32 = 7;
+    /// Stopped after a step whose tension range ends the run (`compressed`;
+    /// [`super::Book::event_value`]: the minimum tension).
+    pub const STOPPED_COMPRESSED: u32 = 7;
+    /// Stopped after an energy check found a gain ([`super::Book::event_value`]: the gain).
+    pub const STOPPED_ENERGY_GAIN: u32 = 8;
 }
 
 /// llvmpipe/lavapipe ends every loop of an invocation once all its loops have taken 65535
@@ -91,8 +98,8 @@ pub struct StepParams {
     pub tension_bound: f64,
     /// Angle between two arc nodes, `2 asin(ds / 2R)`.
     pub dtheta: f64,
-    /// Padding.
-    pub _padf: f64,
+    /// Energy at rest ([`crate::run::rest_energy`]).
+    pub e0: f64,
     /// First node of the run in the ensemble buffers.
     pub offset: u32,
     /// Nodes of the run.
@@ -109,7 +116,7 @@ pub struct StepParams {
     pub arc_skip: u32,
     /// 1 with gravity.
     pub with_gravity: u32,
-    /// First sample of the run in the sample buffer.
+    /// First sample of the run in the trace buffer.
     pub sample_offset: u32,
     /// Steps per dispatch.
     pub steps_per_dispatch: u32,
@@ -118,8 +125,16 @@ pub struct StepParams {
     pub trip_budget: u32,
     /// Loop trips of a worst-case step ([`worst_step_trips`]), at most `trip_budget`.
     pub worst_trips: u32,
+    /// First entry of the run in the history buffer.
+    pub hist_offset: u32,
+    /// Entries of the run's history buffer (at least 2: a step writes at most two).
+    pub hist_cap: u32,
+    /// 1: write a [`StepSample`] per step (the node-by-node tests); 0: none.
+    pub trace: u32,
+    /// Padding.
+    pub _pad: u32,
 }
-const _: () = assert!(std::mem::size_of::<StepParams>() == 128);
+const _: () = assert!(std::mem::size_of::<StepParams>() == 144);
 
 /// Per-run state the kernel keeps between dispatches. Mirrors `struct RunState`.
 #[repr(C)]
@@ -141,16 +156,104 @@ pub struct RunState {
     pub steps: u32,
     /// Lift-off watch: 0 watching, 1 lifted, 2 gave up (no arc).
     pub lo_state: u32,
-    /// Samples written by the last dispatch.
+    /// Steps taken by the last dispatch (trace samples written).
     pub samples_written: u32,
-    /// Set by the host to stop the run.
-    pub stop_request: u32,
+    /// Entries in the run's history buffer (the host empties it).
+    pub hist_len: u32,
     /// Padding.
     pub _pad0: u32,
     /// Padding.
     pub _pad1: u32,
 }
 const _: () = assert!(std::mem::size_of::<RunState>() == 64);
+
+/// The run's bookkeeping on the device, twin of the per-step part of [`RunRecord`]. Mirrors
+/// `struct Book`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct Book {
+    /// Smallest step (infinite before the first).
+    pub dt_min: f64,
+    /// Largest step.
+    pub dt_max: f64,
+    /// Largest relative length residual.
+    pub max_res: f64,
+    /// Smallest tension (infinite before the first step).
+    pub t_min: f64,
+    /// Largest tension up to a compression (minus infinity before the first step).
+    pub t_max: f64,
+    /// Work done by the pull (trapezoidal).
+    pub work_in: f64,
+    /// Time of the last power booked.
+    pub p_last_t: f64,
+    /// Last power booked.
+    pub p_last: f64,
+    /// Last energy balance checked (with `have_balance`).
+    pub balance: f64,
+    /// Time of the event that ended the run (compression or energy gain).
+    pub event_time: f64,
+    /// Its value: the minimum tension, or the gain.
+    pub event_value: f64,
+    /// Newton iterations of all steps.
+    pub newton_total: u32,
+    /// Largest Newton iteration count of one step.
+    pub newton_max: u32,
+    /// 1 once a power was booked.
+    pub have_power: u32,
+    /// 1 once an energy balance was checked.
+    pub have_balance: u32,
+}
+const _: () = assert!(std::mem::size_of::<Book>() == 104);
+
+impl Book {
+    /// The bookkeeping of a run before its first step.
+    pub fn new() -> Self {
+        Book {
+            dt_min: f64::INFINITY,
+            t_min: f64::INFINITY,
+            t_max: f64::NEG_INFINITY,
+            ..Book::zeroed()
+        }
+    }
+}
+
+impl Default for Book {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// One entry of a run's history. Mirrors `struct HistRecord`; `kind` is one of
+/// [`HIST_LO`], [`HIST_LO_NONE`], [`HIST_SNAP`].
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct HistRecord {
+    /// Time of the observation.
+    pub t: f64,
+    /// `P_C`, or `sum w kappa^6`.
+    pub v0: f64,
+    /// `s_C`, or `sum w kappa^8`.
+    pub v1: f64,
+    /// `sum w kappa^6 sbar`.
+    pub v2: f64,
+    /// Largest turning angle.
+    pub v3: f64,
+    /// Straight tip length.
+    pub v4: f64,
+    /// Tip turning.
+    pub v5: f64,
+    /// Node of the largest turning angle.
+    pub i_peak: u32,
+    /// What the entry holds.
+    pub kind: u32,
+}
+const _: () = assert!(std::mem::size_of::<HistRecord>() == 64);
+/// The lift-off watch's sample: `v0` = `P_C`, `v1` = `s_C`.
+pub const HIST_LO: u32 = 1;
+/// The lift-off watch found no arc to fit (it ends).
+pub const HIST_LO_NONE: u32 = 2;
+/// The snapping sample: the curvature sums.
+pub const HIST_SNAP: u32 = 3;
 
 /// One node's state and scratch. Mirrors `struct Node` (fields in the kernel's order).
 #[repr(C)]
@@ -268,7 +371,7 @@ pub struct RunSetup {
 
 /// Builds the device state of `scene` at rest, as [`crate::cpu::step::Stepper::new`] does;
 /// `trip_budget` is the adapter's loop budget per dispatch ([`SOFTWARE_TRIP_BUDGET`] or
-/// `u32::MAX`).
+/// `u32::MAX`). Offsets are 0, the history holds [`DEFAULT_HIST_CAP`] entries, no trace.
 pub fn setup(
     scene: &Scene,
     rule: LiftOffRule,
@@ -303,7 +406,7 @@ pub fn setup(
         t_end: scene.t_end,
         tension_bound: (1.0 + scene.pi3) * n as f64 * ds,
         dtheta,
-        _padf: 0.0,
+        e0: rest_energy(&chain, scene.pi3),
         offset: 0,
         n_nodes: n_nodes as u32,
         n_chunks,
@@ -316,6 +419,10 @@ pub fn setup(
         steps_per_dispatch,
         trip_budget,
         worst_trips: worst_step_trips(n).min(trip_budget),
+        hist_offset: 0,
+        hist_cap: DEFAULT_HIST_CAP,
+        trace: 0,
+        _pad: 0,
     };
     RunSetup {
         params,
@@ -324,17 +431,20 @@ pub fn setup(
     }
 }
 
-/// Device bytes one run takes with `n_nodes` nodes and `k` samples per dispatch.
-pub fn bytes_per_run(n_nodes: usize, k: u32) -> u64 {
+/// Device bytes one run takes with `n_nodes` nodes and a history of `hist_cap` entries.
+pub fn bytes_per_run(n_nodes: usize, hist_cap: u32) -> u64 {
     (n_nodes * (std::mem::size_of::<GpuNode>() + std::mem::size_of::<GpuRow>())) as u64
-        + k as u64 * std::mem::size_of::<StepSample>() as u64
-        + (std::mem::size_of::<StepParams>() + std::mem::size_of::<RunState>()) as u64
+        + hist_cap as u64 * std::mem::size_of::<HistRecord>() as u64
+        + (std::mem::size_of::<StepParams>()
+            + std::mem::size_of::<RunState>()
+            + std::mem::size_of::<Book>()) as u64
 }
 
-fn step_error(s: &StepSample) -> StepError {
-    match s.error {
+/// The CPU path's error for a failure `code` with residual `fail_residual`.
+fn step_error(code: u32, fail_residual: f64) -> StepError {
+    match code {
         code::NEWTON_STALLED => StepError::NewtonStalled {
-            residual: s.fail_residual,
+            residual: fail_residual,
         },
         // The kernel does not report which block row was singular.
         code::SINGULAR => StepError::Singular(SingularBlock { row: 0 }),
@@ -343,54 +453,48 @@ fn step_error(s: &StepSample) -> StepError {
     }
 }
 
-/// A run being stepped on the device: its record and what the host has read so far.
+/// A run being stepped on the device: its record, fed with its history as it is read back.
 struct Live {
     rec: Option<RunRecord>,
-    t_final: f64,
-    last_obs: Option<(f64, f64)>,
 }
 
 impl Live {
-    /// Feeds one sample to the record in the CPU loop's order; false once the run must stop.
-    fn feed(&mut self, s: &StepSample) -> bool {
+    /// Feeds history entries to the record, as the CPU loop feeds its observations.
+    fn feed(&mut self, hist: &[HistRecord]) {
         let rec = self.rec.as_mut().expect("live run");
-        if s.error != 0 {
-            rec.step_failed(s.t, step_error(s));
-            self.t_final = s.t;
-            return false;
-        }
-        rec.step_ok(s.h, s.newton_iters as usize, s.length_residual);
-        self.t_final = s.t + s.h;
-        self.last_obs = Some((s.t, s.energy));
-        let p_c = (s.flags & SAMPLE_PC_VALID != 0).then_some(s.p_c);
-        rec.lo.observe_sample(s.t, p_c, s.s_c);
-        if rec.lifted() && s.flags & SAMPLE_CURVATURE != 0 {
-            rec.snap.record(
-                s.t,
-                Sample::from_sums(
-                    [s.sum6, s.sum8, s.sum_s],
-                    s.theta_max,
-                    s.i_peak as usize,
-                    s.l_straight,
-                    s.tip_turn,
+        for e in hist {
+            match e.kind {
+                HIST_LO => rec.lo.observe_sample(e.t, Some(e.v0), e.v1),
+                HIST_LO_NONE => rec.lo.observe_sample(e.t, None, e.v1),
+                _ => rec.snap.record(
+                    e.t,
+                    Sample::from_sums([e.v0, e.v1, e.v2], e.v3, e.i_peak as usize, e.v4, e.v5),
                 ),
-            );
+            }
         }
-        if rec.tension(s.t, (s.t_min, s.t_max)) {
-            return false;
-        }
-        !(rec.energy_due(s.t, s.power) && rec.energy_check(s.t, s.energy))
     }
 
-    fn finish(&mut self, wall_s: f64) -> RunSummary {
+    /// The summary, from the device's bookkeeping once the whole history is fed.
+    fn finish(&mut self, st: &RunState, b: &Book, wall_s: f64) -> RunSummary {
         let mut rec = self.rec.take().expect("live run");
-        if rec.status == crate::run::Status::Completed
-            && let Some((t, e)) = self.last_obs
-        {
-            // The last steps since the previous check are checked too.
-            rec.energy_check(t, e);
+        rec.set_totals(&Totals {
+            steps: st.steps as u64,
+            dt_min: b.dt_min,
+            dt_max: b.dt_max,
+            newton_iters_max: b.newton_max as usize,
+            newton_iters_total: b.newton_total as u64,
+            max_length_residual: b.max_res,
+            min_tension: b.t_min,
+            max_tension: b.t_max,
+            energy_balance: (b.have_balance != 0).then_some(b.balance),
+        });
+        match st.status {
+            code::REACHED_T_END => {}
+            code::STOPPED_COMPRESSED => rec.compressed(b.event_time, b.event_value),
+            code::STOPPED_ENERGY_GAIN => rec.energy_gained(b.event_time, b.event_value),
+            c => rec.step_failed(st.t, step_error(c, st.fail_residual)),
         }
-        rec.finish(self.t_final, wall_s)
+        rec.finish(st.t, wall_s)
     }
 }
 
@@ -414,11 +518,24 @@ impl GpuContext {
         on_done: &mut dyn FnMut(usize, RunSummary),
         stop: &dyn Fn() -> bool,
     ) -> Result<(), GpuError> {
-        let rule = LiftOffRule::default();
+        self.run_scenes_with(scenes, steps_per_dispatch, DEFAULT_HIST_CAP, on_done, stop)
+    }
+
+    /// [`GpuContext::run_scenes`] with `hist_cap` history entries per run (at least 2).
+    pub fn run_scenes_with(
+        &self,
+        scenes: &[Scene],
+        steps_per_dispatch: u32,
+        hist_cap: u32,
+        on_done: &mut dyn FnMut(usize, RunSummary),
+        stop: &dyn Fn() -> bool,
+    ) -> Result<(), GpuError> {
+        let hist_cap = hist_cap.max(2);
         let limits = &self.limits;
         let binding = limits
             .max_storage_buffer_binding_size
             .min(limits.max_buffer_size);
+        let hist_bytes = hist_cap as u64 * std::mem::size_of::<HistRecord>() as u64;
         let mut start = 0;
         while start < scenes.len() {
             if stop() {
@@ -433,18 +550,16 @@ impl GpuContext {
                 let sc = &scenes[end];
                 let n_nodes = node_count(sc);
                 let node_bytes = (nodes + n_nodes as u64) * std::mem::size_of::<GpuNode>() as u64;
-                let sample_bytes = (end - start + 1) as u64
-                    * steps_per_dispatch as u64
-                    * std::mem::size_of::<StepSample>() as u64;
-                let b = bytes + bytes_per_run(n_nodes, steps_per_dispatch);
+                let runs_hist_bytes = (end - start + 1) as u64 * hist_bytes;
+                let b = bytes + bytes_per_run(n_nodes, hist_cap);
                 if end > start
-                    && (node_bytes > binding || sample_bytes > binding || b > MAX_BATCH_BYTES)
+                    && (node_bytes > binding || runs_hist_bytes > binding || b > MAX_BATCH_BYTES)
                 {
                     break;
                 }
-                if end == start && node_bytes > binding {
+                if end == start && (node_bytes > binding || hist_bytes > binding) {
                     return Err(GpuError::TooLarge(format!(
-                        "a run of {n_nodes} nodes needs {node_bytes} bytes of node storage, above the adapter's {binding}-byte binding limit (one workgroup per run keeps a run's nodes in one binding); use --backend cpu"
+                        "a run of {n_nodes} nodes needs {node_bytes} bytes of node storage and {hist_bytes} of history, above the adapter's {binding}-byte binding limit (one workgroup per run keeps a run's nodes in one binding); use --backend cpu"
                     )));
                 }
                 nodes += n_nodes as u64;
@@ -454,8 +569,8 @@ impl GpuContext {
             self.run_batch(
                 &scenes[start..end],
                 start,
-                rule,
                 steps_per_dispatch,
+                hist_cap,
                 on_done,
                 stop,
             )?;
@@ -468,11 +583,12 @@ impl GpuContext {
         &self,
         scenes: &[Scene],
         first_index: usize,
-        rule: LiftOffRule,
         k: u32,
+        hist_cap: u32,
         on_done: &mut dyn FnMut(usize, RunSummary),
         stop: &dyn Fn() -> bool,
     ) -> Result<(), GpuError> {
+        let rule = LiftOffRule::default();
         let began = Instant::now();
         let m = scenes.len();
         let (mut params, mut nodes) = (Vec::with_capacity(m), Vec::new());
@@ -481,41 +597,45 @@ impl GpuContext {
             let s = setup(sc, rule, k, self.trip_budget());
             let mut p = s.params;
             p.offset = nodes.len() as u32;
-            p.sample_offset = r as u32 * k;
+            p.hist_offset = r as u32 * hist_cap;
+            p.hist_cap = hist_cap;
             params.push(p);
             nodes.extend_from_slice(&s.nodes);
             live.push(Live {
                 rec: Some(RunRecord::new(sc, rule, &s.chain)),
-                t_final: 0.0,
-                last_obs: None,
             });
         }
-        let bufs = StepBuffers::new(self, &params, &nodes, k);
+        let bufs = StepBuffers::new(self, &params, &nodes, 1);
         drop(nodes);
         let mut remaining = m;
         while remaining > 0 {
             if stop() {
                 return Ok(());
             }
-            let (st, smp) = bufs.dispatch(self, m)?;
-            for r in 0..m {
+            let (st, books) = bufs.dispatch(self, m)?;
+            // Read the history of the runs that ended, and of those whose buffer cannot take
+            // another dispatch (two entries per step at most), then empty the latter.
+            let drain: Vec<usize> = (0..m)
+                .filter(|&r| {
+                    live[r].rec.is_some()
+                        && (st[r].status != code::RUNNING || st[r].hist_len + 2 * k > hist_cap)
+                })
+                .collect();
+            let pieces: Vec<(u32, u32)> = drain
+                .iter()
+                .map(|&r| (params[r].hist_offset, st[r].hist_len))
+                .collect();
+            for (&r, hist) in drain.iter().zip(bufs.read_history(self, &pieces)?) {
                 let lv = &mut live[r];
-                if lv.rec.is_none() {
-                    continue;
-                }
-                let base = r * k as usize;
-                let samples = &smp[base..base + st[r].samples_written as usize];
-                let go = samples.iter().all(|s| lv.feed(s));
-                if !go && st[r].status == code::RUNNING {
-                    // An event the host saw (an energy gain): the device stops the run.
+                lv.feed(&hist);
+                if st[r].status == code::RUNNING {
                     let offset = (r * std::mem::size_of::<RunState>()
-                        + std::mem::offset_of!(RunState, stop_request))
+                        + std::mem::offset_of!(RunState, hist_len))
                         as u64;
                     self.queue
-                        .write_buffer(&bufs.state, offset, bytemuck::bytes_of(&1u32));
-                }
-                if !go || st[r].status != code::RUNNING {
-                    let summary = lv.finish(began.elapsed().as_secs_f64());
+                        .write_buffer(&bufs.state, offset, bytemuck::bytes_of(&0u32));
+                } else {
+                    let summary = lv.finish(&st[r], &books[r], began.elapsed().as_secs_f64());
                     on_done(first_index + r, summary);
                     remaining -= 1;
                 }
@@ -525,19 +645,30 @@ impl GpuContext {
     }
 
     /// Steps one run `steps` times (or until it stops) and returns its nodes, its state and
-    /// the samples of every step, for the node-by-node comparison with the CPU path.
-    pub fn step_run(
+    /// the trace of every step, for the node-by-node comparison with the CPU path.
+    pub fn step_run(&self, scene: &Scene, steps: u32) -> Result<Stepped, GpuError> {
+        self.step_run_with(scene, steps, &|_| {})
+    }
+
+    /// [`GpuContext::step_run`] with the run's constants changed by `edit` first (tests).
+    pub fn step_run_with(
         &self,
         scene: &Scene,
         steps: u32,
-    ) -> Result<(Vec<GpuNode>, RunState, Vec<StepSample>), GpuError> {
+        edit: &dyn Fn(&mut StepParams),
+    ) -> Result<Stepped, GpuError> {
         let mut s = setup(scene, LiftOffRule::default(), steps, self.trip_budget());
-        let bufs = StepBuffers::new(self, &[s.params], &s.nodes, steps);
+        edit(&mut s.params);
+        s.params.trace = 1;
+        // Room for the whole history: the run never waits for the host to empty it.
+        s.params.hist_cap = 2 * steps + 2;
+        let bufs = StepBuffers::new(self, &[s.params], &s.nodes, steps as usize);
         let mut samples = Vec::new();
         loop {
-            let (st, smp) = bufs.dispatch(self, 1)?;
+            let (st, book) = bufs.dispatch(self, 1)?;
             let st = st[0];
-            samples.extend_from_slice(&smp[..st.samples_written as usize]);
+            let trace = bufs.trace(self)?;
+            samples.extend_from_slice(&trace[..st.samples_written as usize]);
             let left = steps.saturating_sub(st.steps);
             if left == 0 || st.status != code::RUNNING || st.samples_written == 0 {
                 let n_size = std::mem::size_of_val(s.nodes.as_slice()) as u64;
@@ -545,7 +676,12 @@ impl GpuContext {
                 let mut enc = self.device.create_command_encoder(&Default::default());
                 enc.copy_buffer_to_buffer(&bufs.nodes, 0, &n_rb, 0, n_size);
                 self.queue.submit([enc.finish()]);
-                return Ok((self.read::<GpuNode>(&n_rb)?, st, samples));
+                return Ok(Stepped {
+                    nodes: self.read::<GpuNode>(&n_rb)?,
+                    state: st,
+                    book: book[0],
+                    samples,
+                });
             }
             // The next dispatch takes only the steps still to go.
             if s.params.steps_per_dispatch != left {
@@ -557,32 +693,56 @@ impl GpuContext {
     }
 }
 
+/// What [`GpuContext::step_run`] returns.
+pub struct Stepped {
+    /// The nodes at the end.
+    pub nodes: Vec<GpuNode>,
+    /// The run's state.
+    pub state: RunState,
+    /// Its bookkeeping.
+    pub book: Book,
+    /// The trace: one sample per step.
+    pub samples: Vec<StepSample>,
+}
+
 /// The device buffers of a batch of runs, their bind group, and the mappable copies of the
-/// state and the samples that each dispatch reads back.
+/// state and the bookkeeping that each dispatch reads back.
 struct StepBuffers {
     params: wgpu::Buffer,
     state: wgpu::Buffer,
     nodes: wgpu::Buffer,
     samples: wgpu::Buffer,
+    books: wgpu::Buffer,
+    hist: wgpu::Buffer,
     state_rb: wgpu::Buffer,
-    samples_rb: wgpu::Buffer,
+    books_rb: wgpu::Buffer,
     bind: wgpu::BindGroup,
 }
 
 impl StepBuffers {
     /// Buffers for `params.len()` runs whose nodes lie back to back in `nodes`, with room for
-    /// `k` samples per run and dispatch.
-    fn new(ctx: &GpuContext, params: &[StepParams], nodes: &[GpuNode], k: u32) -> Self {
+    /// `trace` trace samples (1 where `StepParams::trace` is off) and the histories the
+    /// params place.
+    fn new(ctx: &GpuContext, params: &[StepParams], nodes: &[GpuNode], trace: usize) -> Self {
         let m = params.len();
         let states = vec![RunState::zeroed(); m];
+        let books = vec![Book::new(); m];
         let rows = vec![GpuRow::zeroed(); nodes.len()];
-        let samples = vec![StepSample::zeroed(); m * k as usize];
+        let samples = vec![StepSample::zeroed(); trace.max(1)];
+        let hist_len = params
+            .iter()
+            .map(|p| p.hist_offset as usize + p.hist_cap as usize)
+            .max()
+            .unwrap_or(1);
+        let hist = vec![HistRecord::zeroed(); hist_len];
         let bufs = [
             ctx.storage_buffer("step params", bytemuck::cast_slice(params)),
             ctx.storage_buffer("run state", bytemuck::cast_slice(&states)),
             ctx.storage_buffer("nodes", bytemuck::cast_slice(nodes)),
             ctx.storage_buffer("rows", bytemuck::cast_slice(&rows)),
-            ctx.storage_buffer("samples", bytemuck::cast_slice(&samples)),
+            ctx.storage_buffer("trace samples", bytemuck::cast_slice(&samples)),
+            ctx.storage_buffer("books", bytemuck::cast_slice(&books)),
+            ctx.storage_buffer("history", bytemuck::cast_slice(&hist)),
         ];
         let layout = ctx.step.get_bind_group_layout(0);
         let entries: Vec<_> = bufs
@@ -595,24 +755,26 @@ impl StepBuffers {
             layout: &layout,
             entries: &entries,
         });
-        let [params, state, nodes, _rows, samples] = bufs;
+        let [params, state, nodes, _rows, samples, books, hist] = bufs;
         StepBuffers {
             state_rb: ctx.readback_buffer("run state readback", state.size()),
-            samples_rb: ctx.readback_buffer("samples readback", samples.size()),
+            books_rb: ctx.readback_buffer("books readback", books.size()),
             params,
             state,
             nodes,
             samples,
+            books,
+            hist,
             bind,
         }
     }
 
-    /// One dispatch of `runs` workgroups; returns every run's state and the sample buffer.
+    /// One dispatch of `runs` workgroups; returns every run's state and bookkeeping.
     fn dispatch(
         &self,
         ctx: &GpuContext,
         runs: usize,
-    ) -> Result<(Vec<RunState>, Vec<StepSample>), GpuError> {
+    ) -> Result<(Vec<RunState>, Vec<Book>), GpuError> {
         let mut enc = ctx
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
@@ -628,9 +790,55 @@ impl StepBuffers {
             pass.dispatch_workgroups(runs as u32, 1, 1);
         }
         enc.copy_buffer_to_buffer(&self.state, 0, &self.state_rb, 0, self.state.size());
-        enc.copy_buffer_to_buffer(&self.samples, 0, &self.samples_rb, 0, self.samples.size());
+        enc.copy_buffer_to_buffer(&self.books, 0, &self.books_rb, 0, self.books.size());
         ctx.queue.submit([enc.finish()]);
-        Ok((ctx.read(&self.state_rb)?, ctx.read(&self.samples_rb)?))
+        Ok((ctx.read(&self.state_rb)?, ctx.read(&self.books_rb)?))
+    }
+
+    /// The trace samples of the last dispatch.
+    fn trace(&self, ctx: &GpuContext) -> Result<Vec<StepSample>, GpuError> {
+        let rb = ctx.readback_buffer("trace readback", self.samples.size());
+        let mut enc = ctx.device.create_command_encoder(&Default::default());
+        enc.copy_buffer_to_buffer(&self.samples, 0, &rb, 0, self.samples.size());
+        ctx.queue.submit([enc.finish()]);
+        ctx.read(&rb)
+    }
+
+    /// The history entries `[offset, offset + len)` of each `(offset, len)` piece.
+    fn read_history(
+        &self,
+        ctx: &GpuContext,
+        pieces: &[(u32, u32)],
+    ) -> Result<Vec<Vec<HistRecord>>, GpuError> {
+        let size = std::mem::size_of::<HistRecord>() as u64;
+        let total: u64 = pieces.iter().map(|p| p.1 as u64).sum();
+        if total == 0 {
+            return Ok(vec![Vec::new(); pieces.len()]);
+        }
+        let rb = ctx.readback_buffer("history readback", total * size);
+        let mut enc = ctx.device.create_command_encoder(&Default::default());
+        let mut at = 0;
+        for &(offset, len) in pieces {
+            if len > 0 {
+                enc.copy_buffer_to_buffer(
+                    &self.hist,
+                    offset as u64 * size,
+                    &rb,
+                    at * size,
+                    len as u64 * size,
+                );
+            }
+            at += len as u64;
+        }
+        ctx.queue.submit([enc.finish()]);
+        let all: Vec<HistRecord> = ctx.read(&rb)?;
+        let mut out = Vec::with_capacity(pieces.len());
+        let mut at = 0;
+        for &(_, len) in pieces {
+            out.push(all[at..at + len as usize].to_vec());
+            at += len as usize;
+        }
+        Ok(out)
     }
 }
 
