@@ -34,6 +34,8 @@ const MAX_DT_GROWTH: f64 = 1.25lf;
 const COMPRESSION_RTOL: f64 = 1e-6lf;
 const ENERGY_GAIN_RTOL: f64 = 0.02lf;
 const ENERGY_CHECK_INTERVAL: u32 = 8u;
+const LO_WINDOW: f64 = 0.5lf;
+const MIN_LO_FIT_SAMPLES: u32 = 8u;
 const SERIES_BELOW: f64 = 0.05lf;
 const STRAIGHT_FRACTION: f64 = 0.1lf;
 const MIN_EXTRA_FIT_NODES: u32 = 2u;
@@ -107,12 +109,14 @@ struct RunState {
     lo_state: u32,
     samples_written: u32,
     hist_len: u32,
-    _pad0: u32,
+    drained: u32,
     _pad1: u32,
 }
 
-// Mirrors `Book` in src/gpu/step.rs (104 bytes): the run's bookkeeping, twin of the per-step
-// part of `RunRecord` (src/run.rs). Read back after every dispatch.
+// Mirrors `Book` in src/gpu/step.rs (160 bytes): the run's bookkeeping, twin of the per-step
+// part of `RunRecord` (src/run.rs), and the lift-off measured on the device (`lo_found`: 0 not
+// measured here, 1 P_C crossed zero at `lo_tx` but gave no root, 2 a root `lo_t`). Read back
+// after every dispatch.
 struct Book {
     dt_min: f64,
     dt_max: f64,
@@ -125,10 +129,18 @@ struct Book {
     balance: f64,
     event_time: f64,
     event_value: f64,
+    lo_tx: f64,
+    lo_t: f64,
+    lo_s_c: f64,
+    lo_window0: f64,
+    lo_window1: f64,
+    lo_dp_dt: f64,
     newton_total: u32,
     newton_max: u32,
     have_power: u32,
     have_balance: u32,
+    lo_found: u32,
+    _pad: u32,
 }
 
 // Mirrors `HistRecord` in src/gpu/step.rs (64 bytes): one entry of the run's history, kept on
@@ -233,6 +245,8 @@ var<workgroup> wg_decision: u32;
 // Main contact arc: per-chunk summaries (prefix run, suffix run, best start, best length).
 var<workgroup> arc_chunks: array<vec4<u32>, WG>;
 var<workgroup> wg_arc: vec2<u32>;
+// The lift-off root (t_lo, 1 where found) for every invocation.
+var<workgroup> wg_lo: vec2<f64>;
 // Reduced system on the separators (at most WG - 1 rows) and its solution.
 var<workgroup> red_lower: array<mat2x2<f64>, WG>;
 var<workgroup> red_diag: array<mat2x2<f64>, WG>;
@@ -554,9 +568,10 @@ fn decide(lid: u32, value: u32) -> u32 {
     return v;
 }
 
-// Solves the normal equations of the arc pressure fit (m = 2 or 4 unknowns) by Gaussian
-// elimination with partial pivoting (nalgebra's LU); returns p_C, or a value `is_finite` rejects where singular.
-fn arc_fit_solve(m: u32) -> f64 {
+// Solves normal equations of m <= 4 unknowns (upper triangle packed row by row in red_sum[0],
+// the right-hand side at 10) into fit_x by Gaussian elimination with partial pivoting
+// (nalgebra's LU); true where singular.
+fn lsq_solve(m: u32) -> bool {
     var k = 0u;
     for (var r = 0u; r < m; r++) {
         n_trips += 1u;
@@ -609,12 +624,132 @@ fn arc_fit_solve(m: u32) -> f64 {
         }
         fit_x[r] = s / fit_a[r][r];
     }
-    // Singular: a value `is_finite` rejects (no fit).
+    return singular;
+}
+
+// The arc pressure fit (m = 2 or 4 unknowns): p_C, or a value `is_finite` rejects where
+// singular.
+fn arc_fit_solve(m: u32) -> f64 {
+    let singular = lsq_solve(m);
     var p_c = select(fit_x[0], fit_x[0] + fit_x[3], m == 4u);
     if singular {
         p_c = 2.0lf * BIG;
     }
     return p_c;
+}
+
+// Twin of `quadratic_root_near_zero` (src/events/liftoff.rs): the root of c0 + c1 u + c2 u^2
+// nearest 0 as (root, 1), or (0, 0) where there is none.
+fn quadratic_root_near_zero(c0: f64, c1: f64, c2: f64) -> vec2<f64> {
+    var out = vec2<f64>(0.0lf, 0.0lf);
+    if c2 == 0.0lf || abs(c2 * c0 / (c1 * c1)) < 1e-14lf {
+        if c1 != 0.0lf {
+            out = vec2<f64>(-c0 / c1, 1.0lf);
+        }
+    } else {
+        let disc = c1 * c1 - 4.0lf * c2 * c0;
+        if disc >= 0.0lf {
+            let q = -0.5lf * (c1 + select(-1.0lf, 1.0lf, c1 >= 0.0lf) * sqrt(disc));
+            let r1 = q / c2;
+            let r2 = c0 / q;
+            out = vec2<f64>(select(r2, r1, abs(r1) < abs(r2)), 1.0lf);
+        }
+    }
+    return out;
+}
+
+// Twin of `LiftOffDetector::root_near` and `interpolate_s_c` (src/events/liftoff.rs), at the
+// step whose P_C first went negative (at `tx`): the quadratic least-squares fit of P_C(t) over
+// the history's lift-off entries in [tx (1 - LO_WINDOW), tx], its root nearest tx, and s_C
+// there by linear interpolation between the entries around it. All invocations; the result
+// goes to `books[r]` (invocation 0).
+fn lift_off_fit(lid: u32, r: u32, p: StepParams, tx: f64, n_hist: u32) {
+    let ta = tx * (1.0lf - LO_WINDOW);
+    var s0 = 0.0lf;
+    var s1 = 0.0lf;
+    var s2 = 0.0lf;
+    var s3 = 0.0lf;
+    var s4 = 0.0lf;
+    var b0 = 0.0lf;
+    var b1 = 0.0lf;
+    var b2 = 0.0lf;
+    var n_lo = 0.0lf;
+    for (var i = lid; i < n_hist; i += WG) {
+        n_trips += 1u;
+        let e = hist[p.hist_offset + i];
+        if e.kind == HIST_LO {
+            n_lo += 1.0lf;
+            if e.t >= ta && e.t <= tx {
+                // Centred and scaled time, as on the CPU.
+                let u = (e.t - tx) / tx;
+                s0 += 1.0lf;
+                s1 += u;
+                s2 += u * u;
+                s3 += u * u * u;
+                s4 += u * u * u * u;
+                b0 += e.v0;
+                b1 += u * e.v0;
+                b2 += u * u * e.v0;
+            }
+        }
+    }
+    // Packed upper triangle of the 3x3 normal equations, the right-hand side at 10.
+    red_sum[lid][0] = s0;
+    red_sum[lid][1] = s1;
+    red_sum[lid][2] = s2;
+    red_sum[lid][3] = s2;
+    red_sum[lid][4] = s3;
+    red_sum[lid][5] = s4;
+    red_sum[lid][10] = b0;
+    red_sum[lid][11] = b1;
+    red_sum[lid][12] = b2;
+    red_sum[lid][13] = n_lo;
+    reduce_sums(lid, 14u);
+    let n_lo_all = u32(red_sum[0][13]);
+    if lid == 0u {
+        var found = vec2<f64>(0.0lf, 0.0lf);
+        books[r].lo_found = 1u;
+        books[r].lo_tx = tx;
+        if u32(red_sum[0][0]) >= MIN_LO_FIT_SAMPLES && !lsq_solve(3u) {
+            let root = quadratic_root_near_zero(fit_x[0], fit_x[1], fit_x[2]);
+            if root.y != 0.0lf {
+                let u = root.x;
+                found = vec2<f64>(tx + u * tx, 1.0lf);
+                books[r].lo_t = found.x;
+                books[r].lo_dp_dt = (fit_x[1] + 2.0lf * fit_x[2] * u) / tx;
+                books[r].lo_window0 = ta;
+                books[r].lo_window1 = tx;
+            }
+        }
+        // s_C needs two entries around the root.
+        if n_lo_all < 2u {
+            found.y = 0.0lf;
+        }
+        wg_lo = found;
+    }
+    let lo = workgroupUniformLoad(&wg_lo);
+    if lo.y != 0.0lf {
+        // partition_point(t <= t_lo) over the lift-off entries (the first n_lo_all of the
+        // history, in time order).
+        var below = 0.0lf;
+        for (var i = lid; i < n_lo_all; i += WG) {
+            n_trips += 1u;
+            if hist[p.hist_offset + i].t <= lo.x {
+                below += 1.0lf;
+            }
+        }
+        red_sum[lid][0] = below;
+        reduce_sums(lid, 1u);
+        if lid == 0u {
+            let k = clamp(u32(red_sum[0][0]), 1u, n_lo_all - 1u);
+            let a = hist[p.hist_offset + k - 1u];
+            let b = hist[p.hist_offset + k];
+            let f = (lo.x - a.t) / (b.t - a.t);
+            books[r].lo_s_c = a.v1 + f * (b.v1 - a.v1);
+            books[r].lo_found = 2u;
+        }
+    }
+    sync();
 }
 
 // Twin of the per-step calls of `RunRecord` in `run_scene_full` (src/run.rs), in their order:
@@ -1309,7 +1444,9 @@ fn step(
         // A step that ran into the software adapter's loop limit (or would, in the shift below)
         // is not to be trusted: it is reported as failed, like any failed step, and not taken.
         let trips_now = u32(reduce_max2(lid, vec2<f64>(f64(n_trips), 0.0lf)).x);
-        if decide(lid, select(0u, 1u, trips_now + cs + 8u >= p.trip_budget)) != 0u {
+        // The shift takes cs + 8 trips, the lift-off fit at most 2 (hist_cap / WG + 1) + 64.
+        let trips_left = cs + 8u + 2u * (p.hist_cap / WG + 1u) + 64u;
+        if decide(lid, select(0u, 1u, trips_now + trips_left >= p.trip_budget)) != 0u {
             if lid == 0u {
                 if p.trace != 0u {
                     let k = p.sample_offset + written;
@@ -1359,6 +1496,28 @@ fn step(
             ended = book_step(r, p, sm, lo_state == LO_WATCHING, t1 >= p.t_end);
         }
         sync();
+        // --- Lift-off on the device: at the step whose P_C first went negative, the fit of
+        // P_C(t) over the history; the lift-off entries are then dropped (this step's snapping
+        // entry is kept), as are those of a watch that gave up. Not where the host has read
+        // part of the history already: it then has every entry and fits them itself.
+        let drained = decide(lid, state[r].drained);
+        let lo_after = decide(lid, state[r].lo_state);
+        if lo_state == LO_WATCHING && lo_after != LO_WATCHING && drained == 0u {
+            let n_hist = decide(lid, state[r].hist_len);
+            if lo_after == LO_LIFTED {
+                lift_off_fit(lid, r, p, t0, n_hist);
+            }
+            if lid == 0u {
+                let last = hist[p.hist_offset + n_hist - 1u];
+                if last.kind == HIST_SNAP {
+                    hist[p.hist_offset] = last;
+                    state[r].hist_len = 1u;
+                } else {
+                    state[r].hist_len = 0u;
+                }
+            }
+            sync();
+        }
         for (var i = lid; i <= n; i += WG) {
             n_trips += 1u;
             let nd = nodes[o + i];

@@ -191,14 +191,14 @@ fn step_structs_match_the_wgsl_structs() {
         (
             "RunState",
             offsets!(RunState; t, h_prev, tension_max_vel, fail_residual, status,
-                have_force_vel, steps, lo_state, samples_written, hist_len, _pad0, _pad1),
+                have_force_vel, steps, lo_state, samples_written, hist_len, drained, _pad1),
             std::mem::size_of::<RunState>(),
         ),
         (
             "Book",
             offsets!(Book; dt_min, dt_max, max_res, t_min, t_max, work_in, p_last_t, p_last,
-                balance, event_time, event_value, newton_total, newton_max, have_power,
-                have_balance),
+                balance, event_time, event_value, lo_tx, lo_t, lo_s_c, lo_window0, lo_window1,
+                lo_dp_dt, newton_total, newton_max, have_power, have_balance, lo_found, _pad),
             std::mem::size_of::<Book>(),
         ),
         (
@@ -282,6 +282,11 @@ fn step_constants_match_the_cpu_path() {
         ("COMPRESSION_RTOL", COMPRESSION_RTOL),
         ("ENERGY_GAIN_RTOL", ENERGY_GAIN_RTOL),
         ("ENERGY_CHECK_INTERVAL", ENERGY_CHECK_INTERVAL as f64),
+        ("LO_WINDOW", atwood::events::liftoff::LO_WINDOW),
+        (
+            "MIN_LO_FIT_SAMPLES",
+            atwood::events::liftoff::MIN_FIT_SAMPLES as f64,
+        ),
         ("STRAIGHT_FRACTION", STRAIGHT_FRACTION),
         ("PI", std::f64::consts::PI),
         // Codes the host decodes.
@@ -401,9 +406,19 @@ fn step_kernel_matches_the_cpu_stepper_node_by_node() {
 /// the same per-step values (the trace), the host's ledger gives the same totals. Same
 /// numbers added in the same order, so equal up to fused multiply-adds on the device.
 const BOOK_RTOL: f64 = 1e-13;
+/// The lift-off fit's sums are taken in another order on the device (strided, then a tree):
+/// the normal equations differ in the last bits, the root by their condition number
+/// (measured up to 2.2e-15 on t_lo, 2e-15 on dP_C/dt at 40 per L).
+const LO_FIT_TWIN_RTOL: f64 = 1e-13;
+
+fn rel_lo(a: f64, b: f64) -> bool {
+    (a - b).abs() <= LO_FIT_TWIN_RTOL * a.abs()
+}
 
 #[test]
 fn the_device_books_each_step_as_the_cpu_record_does() {
+    use atwood::events::liftoff::LiftOffDetector;
+    use atwood::gpu::step::SAMPLE_PC_VALID;
     use atwood::run::{ENERGY_CHECK_INTERVAL, EnergyLedger, rest_energy};
     let Some(ctx) = context() else { return };
     let scene = &scenes(40, 2.0)[3];
@@ -419,7 +434,10 @@ fn the_device_books_each_step_as_the_cpu_record_does() {
         let (mut t_min, mut t_max) = (f64::INFINITY, f64::NEG_INFINITY);
         let (mut dt_min, mut dt_max, mut iters) = (f64::INFINITY, 0.0f64, 0u32);
         let mut gain_at = None;
+        let mut lo = LiftOffDetector::new(scene.pi2, chain.ds, scene.pi3 > 0.0, chain.i_contact);
         for (k, s) in run.samples.iter().enumerate() {
+            let p_c = (s.flags & SAMPLE_PC_VALID != 0).then_some(s.p_c);
+            lo.observe_sample(s.t, p_c, s.s_c);
             (dt_min, dt_max) = (dt_min.min(s.h), dt_max.max(s.h));
             iters += s.newton_iters;
             t_min = t_min.min(s.t_min);
@@ -447,6 +465,29 @@ fn the_device_books_each_step_as_the_cpu_record_does() {
             (dt_min, dt_max, iters)
         );
         assert_eq!((b.t_min, b.t_max), (t_min, t_max));
+        // The lift-off fit on the device, against the CPU's on the same samples (sums in
+        // another order: LO_FIT_TWIN_RTOL).
+        lo.finish();
+        match (b.lift_off(), lo.first_negative()) {
+            (None, None) => assert_eq!(shift, 1.0, "lifted within {NODE_STEPS} steps"),
+            (Some((tx, dev)), Some(host_tx)) => {
+                assert_eq!(tx, host_tx);
+                let (d, h) = (dev.unwrap(), lo.result().unwrap());
+                eprintln!(
+                    "lift-off device/host: t_lo {:.1e}, s_c {:.1e}, dp/dt {:.1e}",
+                    d.t_lo / h.t_lo - 1.0,
+                    d.s_c_lo / h.s_c_lo - 1.0,
+                    d.dp_dt / h.dp_dt - 1.0
+                );
+                assert!(
+                    rel_lo(d.t_lo, h.t_lo) && rel_lo(d.s_c_lo, h.s_c_lo),
+                    "{d:?} {h:?}"
+                );
+                assert!(rel_lo(d.dp_dt, h.dp_dt), "{d:?} {h:?}");
+                assert_eq!(d.window, h.window);
+            }
+            (d, h) => panic!("device {d:?}, host {h:?}"),
+        }
         match gain_at {
             None => {
                 assert_eq!(shift, 0.0);
@@ -465,8 +506,10 @@ fn the_device_books_each_step_as_the_cpu_record_does() {
     }
 }
 
-/// A history buffer too small for a dispatch: the device waits for the host to empty it, and
-/// every summary is the same as with the default buffer (the same computation on the device).
+/// A history buffer too small for a dispatch: the device waits for the host to empty it, the
+/// host then fits the lift-off (the device fits it with the default buffer), and every summary
+/// is the same as with the default buffer: the same computation, the lift-off fit's sums aside
+/// (LO_FIT_TWIN_RTOL).
 #[test]
 fn a_small_history_buffer_changes_nothing() {
     let Some(ctx) = context() else { return };
@@ -481,6 +524,14 @@ fn a_small_history_buffer_changes_nothing() {
     for (a, b) in runs[0].iter().zip(&runs[1]) {
         let (mut a, mut b) = (a.clone().unwrap(), b.clone().unwrap());
         (a.wall_s, b.wall_s) = (0.0, 0.0);
+        let (ta, tb) = (a.t_lo.unwrap(), b.t_lo.unwrap());
+        eprintln!("t_lo device fit / host fit: {:.1e}", ta / tb - 1.0);
+        assert!(rel_lo(ta, tb), "t_lo {ta} / {tb}");
+        assert!(rel_lo(a.s_c_lo.unwrap(), b.s_c_lo.unwrap()));
+        b.t_lo = a.t_lo;
+        b.s_c_lo = a.s_c_lo;
+        b.t_lo_rel_err = a.t_lo_rel_err;
+        b.s_c_lo_rel_err = a.s_c_lo_rel_err;
         assert_eq!(a, b);
     }
     assert!(runs[0].iter().any(|s| s.as_ref().unwrap().t_star.is_some()));

@@ -42,6 +42,8 @@ pub const ARC_END_SKIP: usize = 2;
 /// (noise), windows 0.4 to 0.8 agreed at 1600 segments per L to within the 800-to-1600
 /// change; 0.5 (the second half of the pre-lift-off history) is inside that plateau.
 pub const LO_WINDOW: f64 = 0.5;
+/// Fewest samples in the window of the quadratic fit of `P_C(t)`.
+pub const MIN_FIT_SAMPLES: usize = 8;
 /// Fewest nodes in the fit of the arc pressure beyond the basis size.
 const MIN_EXTRA_FIT_NODES: usize = 2;
 
@@ -174,6 +176,16 @@ impl LiftOffDetector {
         }
     }
 
+    /// Takes a lift-off measured elsewhere (the GPU kernel fits `P_C(t)` as
+    /// [`LiftOffDetector::finish`] does): `P_C` first went negative at `first_negative`, and
+    /// the fit gave `result`. The detection is over.
+    pub fn set_measured(&mut self, first_negative: f64, result: Option<LiftOff>) {
+        self.first_negative = Some(first_negative);
+        self.result = result;
+        self.done = true;
+        self.samples = Vec::new();
+    }
+
     /// Ends the detection with what the samples allow (also at the end of a run).
     pub fn finish(&mut self) {
         if self.done {
@@ -256,7 +268,7 @@ impl LiftOffDetector {
             atb += row * s.p_c;
             n += 1;
         }
-        if n < 8 {
+        if n < MIN_FIT_SAMPLES {
             return None;
         }
         let c = ata.lu().solve(&atb)?;

@@ -12,16 +12,19 @@
 //!   (`t_end`, a failed step, the chain going slack, an energy gain), at the step where the
 //!   CPU path stops;
 //! - the run's history ([`HistRecord`], 64 bytes per step: `P_C` and `s_C` while the
-//!   lift-off watch is on, then the curvature sums) stays on the device until the run ends
-//!   (or its buffer fills, then it is read and emptied); the host then runs the time-series
-//!   fits on it (the quadratic root of `P_C(t)`, the blow-up fits of `Kbar(t)`) with the CPU
+//!   lift-off watch is on, then the curvature sums) stays on the device. At the step where
+//!   `P_C` first goes negative the device fits the lift-off (`lift_off_fit`, twin of
+//!   [`crate::events::liftoff::LiftOffDetector::finish`]) and drops those entries; the
+//!   curvature entries are read back once the run ends (or when its buffer cannot take another
+//!   dispatch: then it is read and emptied, and a lift-off still to come is fitted on the host
+//!   from the entries read). The host runs the blow-up fits of `Kbar(t)` on them with the CPU
 //!   path's code, in [`RunRecord`]. After each dispatch the host reads each run's
-//!   [`RunState`] and [`Book`] (168 bytes), never node data.
+//!   [`RunState`] and [`Book`] (224 bytes), never node data.
 
 use super::{GpuContext, GpuError};
 use crate::cpu::solve::{SingularBlock, Vec2};
 use crate::cpu::step::{StepError, starts_on_disk};
-use crate::events::liftoff::LiftOffRule;
+use crate::events::liftoff::{LiftOff, LiftOffRule};
 use crate::events::snap::{Sample, TIP_LENGTH};
 use crate::geometry::{InitialChain, initial_chain};
 use crate::run::{RunRecord, RunSummary, Totals, rest_energy};
@@ -160,8 +163,9 @@ pub struct RunState {
     pub samples_written: u32,
     /// Entries in the run's history buffer (the host empties it).
     pub hist_len: u32,
-    /// Padding.
-    pub _pad0: u32,
+    /// 1 once the host has read (and emptied) part of the history while the run went on:
+    /// the device then leaves the lift-off fit to the host.
+    pub drained: u32,
     /// Padding.
     pub _pad1: u32,
 }
@@ -194,6 +198,18 @@ pub struct Book {
     pub event_time: f64,
     /// Its value: the minimum tension, or the gain.
     pub event_value: f64,
+    /// Time `P_C` first went negative (with `lo_found` > 0).
+    pub lo_tx: f64,
+    /// Lift-off time (with `lo_found` = 2).
+    pub lo_t: f64,
+    /// Hanging length at lift-off.
+    pub lo_s_c: f64,
+    /// Start of the fit window.
+    pub lo_window0: f64,
+    /// End of the fit window.
+    pub lo_window1: f64,
+    /// `d P_C / dt` at the root.
+    pub lo_dp_dt: f64,
     /// Newton iterations of all steps.
     pub newton_total: u32,
     /// Largest Newton iteration count of one step.
@@ -202,8 +218,31 @@ pub struct Book {
     pub have_power: u32,
     /// 1 once an energy balance was checked.
     pub have_balance: u32,
+    /// The lift-off on the device: 0 not measured there, 1 `P_C` crossed zero without a root,
+    /// 2 a root.
+    pub lo_found: u32,
+    /// Padding.
+    pub _pad: u32,
 }
-const _: () = assert!(std::mem::size_of::<Book>() == 104);
+const _: () = assert!(std::mem::size_of::<Book>() == 160);
+
+impl Book {
+    /// The lift-off the device measured: `Some((first negative time, result))`, or `None`
+    /// where the host measures it from the history.
+    pub fn lift_off(&self) -> Option<(f64, Option<LiftOff>)> {
+        (self.lo_found != 0).then(|| {
+            (
+                self.lo_tx,
+                (self.lo_found == 2).then_some(LiftOff {
+                    t_lo: self.lo_t,
+                    s_c_lo: self.lo_s_c,
+                    window: (self.lo_window0, self.lo_window1),
+                    dp_dt: self.lo_dp_dt,
+                }),
+            )
+        })
+    }
+}
 
 impl Book {
     /// The bookkeeping of a run before its first step.
@@ -477,6 +516,9 @@ impl Live {
     /// The summary, from the device's bookkeeping once the whole history is fed.
     fn finish(&mut self, st: &RunState, b: &Book, wall_s: f64) -> RunSummary {
         let mut rec = self.rec.take().expect("live run");
+        if let Some((tx, result)) = b.lift_off() {
+            rec.lo.set_measured(tx, result);
+        }
         rec.set_totals(&Totals {
             steps: st.steps as u64,
             dt_min: b.dt_min,
@@ -629,11 +671,12 @@ impl GpuContext {
                 let lv = &mut live[r];
                 lv.feed(&hist);
                 if st[r].status == code::RUNNING {
+                    // Empty, and mark the history as no longer whole on the device.
                     let offset = (r * std::mem::size_of::<RunState>()
                         + std::mem::offset_of!(RunState, hist_len))
                         as u64;
                     self.queue
-                        .write_buffer(&bufs.state, offset, bytemuck::bytes_of(&0u32));
+                        .write_buffer(&bufs.state, offset, bytemuck::bytes_of(&[0u32, 1u32]));
                 } else {
                     let summary = lv.finish(&st[r], &books[r], began.elapsed().as_secs_f64());
                     on_done(first_index + r, summary);
