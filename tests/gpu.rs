@@ -247,6 +247,88 @@ fn step_structs_match_the_wgsl_structs() {
 }
 
 /// The named constants the kernel repeats from the CPU path have the CPU path's values.
+/// The value of a WGSL `const` (f64 or u32 literal).
+fn wgsl_const(src: &str, name: &str) -> f64 {
+    let m = module(src);
+    let (_, c) = m
+        .constants
+        .iter()
+        .find(|(_, c)| c.name.as_deref() == Some(name))
+        .unwrap_or_else(|| panic!("const {name} in the kernel"));
+    match m.global_expressions[c.init] {
+        naga::Expression::Literal(naga::Literal::F64(v)) => v,
+        naga::Expression::Literal(naga::Literal::U32(v)) => v as f64,
+        ref e => panic!("{name}: {e:?}"),
+    }
+}
+
+/// The snapping fit's kernel: constants, flags and structs as the CPU path and the host have.
+#[test]
+fn snap_fit_kernel_matches_the_host() {
+    use atwood::events::snap::{
+        DERIVATIVE_SPAN, DERIVATIVE_SPAN_TO_TSTAR, THETA_RESOLVED, WINDOW_K_RATIO,
+    };
+    use atwood::gpu::snap_fit::*;
+    use atwood::gpu::step::HIST_SNAP;
+    let src = KERNELS[2].1;
+    for (name, host) in [
+        ("THETA_RESOLVED", THETA_RESOLVED),
+        ("WINDOW_K_RATIO", WINDOW_K_RATIO),
+        ("DERIVATIVE_SPAN", DERIVATIVE_SPAN),
+        ("DERIVATIVE_SPAN_TO_TSTAR", DERIVATIVE_SPAN_TO_TSTAR),
+        ("MAX_ALPHA_LOCAL", MAX_ALPHA_LOCAL as f64),
+        ("FIT_WINDOW", FIT_WINDOW as f64),
+        ("FIT_P6", FIT_P6 as f64),
+        ("FIT_P8", FIT_P8 as f64),
+        ("FIT_KPEAK", FIT_KPEAK as f64),
+        ("FIT_REVERSAL", FIT_REVERSAL as f64),
+        ("FIT_BETA", FIT_BETA as f64),
+        ("FIT_DONE", FIT_DONE as f64),
+        ("FIT_LEFT_TO_HOST", FIT_LEFT_TO_HOST as f64),
+        ("HIST_SNAP", HIST_SNAP as f64),
+        ("LN2", std::f64::consts::LN_2),
+        ("SQRT2", std::f64::consts::SQRT_2),
+        ("TWO128", 2f64.powi(128)),
+        ("TWO_M128", 2f64.powi(-128)),
+    ] {
+        assert_eq!(wgsl_const(src, name), host, "{name}");
+    }
+    assert_eq!(
+        wgsl_const(src, "LN2_HI") + wgsl_const(src, "LN2_LO"),
+        std::f64::consts::LN_2
+    );
+    let cases = [
+        (
+            "FitParams",
+            offsets!(FitParams; hist_offset, n, tip_nodes, scratch_offset, trip_budget, _pad0,
+                _pad1, _pad2),
+            std::mem::size_of::<FitParams>(),
+        ),
+        (
+            "FitScratch",
+            offsets!(FitScratch; lnk6, lnk8, y, y_ok, lnk_ok),
+            std::mem::size_of::<FitScratch>(),
+        ),
+        (
+            "SnapFit",
+            offsets!(SnapFit; t_star6, alpha6, t_star8, alpha8, window0, window1, kbar0, kbar1,
+                t_kpeak, kbar_peak, t_reversal, beta, last_theta, flags, n_local, local_ok_lo,
+                local_ok_hi, status, _pad, local),
+            std::mem::size_of::<SnapFit>(),
+        ),
+        (
+            "HistRecord",
+            offsets!(HistRecord; t, v0, v1, v2, v3, v4, v5, i_peak, kind),
+            std::mem::size_of::<HistRecord>(),
+        ),
+    ];
+    for (name, rust, size) in cases {
+        let (wgsl, wsize) = wgsl_layout(src, name);
+        assert_eq!(wgsl, rust, "{name}: members or offsets differ");
+        assert_eq!(wsize as usize, size, "{name}: size differs");
+    }
+}
+
 #[test]
 fn step_constants_match_the_cpu_path() {
     use atwood::cpu::step::{
@@ -258,19 +340,7 @@ fn step_constants_match_the_cpu_path() {
         COMPRESSION_RTOL, ENERGY_CHECK_INTERVAL, ENERGY_GAIN_RTOL, MAX_DT_GROWTH,
         MAX_ROTATION_PER_STEP,
     };
-    let m = module(KERNELS[1].1);
-    let value = |name: &str| -> f64 {
-        let (_, c) = m
-            .constants
-            .iter()
-            .find(|(_, c)| c.name.as_deref() == Some(name))
-            .unwrap_or_else(|| panic!("const {name} in step.wgsl"));
-        match m.global_expressions[c.init] {
-            naga::Expression::Literal(naga::Literal::F64(v)) => v,
-            naga::Expression::Literal(naga::Literal::U32(v)) => v as f64,
-            ref e => panic!("{name}: {e:?}"),
-        }
-    };
+    let value = |name: &str| wgsl_const(KERNELS[1].1, name);
     for (name, cpu) in [
         ("NEWTON_EPS_FACTOR", NEWTON_EPS_FACTOR),
         ("EPS", f64::EPSILON),
@@ -506,35 +576,107 @@ fn the_device_books_each_step_as_the_cpu_record_does() {
     }
 }
 
-/// A history buffer too small for a dispatch: the device waits for the host to empty it, the
-/// host then fits the lift-off (the device fits it with the default buffer), and every summary
-/// is the same as with the default buffer: the same computation, the lift-off fit's sums aside
-/// (LO_FIT_TWIN_RTOL).
+/// The blow-up fits on the device (`snap_fit`) against the CPU path's (`SnapDetector::finish`)
+/// on the same history: ln and exp from arithmetic, Cholesky for LU, sums in another order.
+/// Measured at 40 per L on the four scenes to t = 1.6: up to 2.2e-16 on the Kbar values,
+/// t_kpeak and t_reversal equal, 5e-14 on t*, 4e-13 on alpha, beta and the local exponents.
+/// The tolerance leaves a factor of about 25 over alpha's.
+const SNAP_FIT_TWIN_RTOL: f64 = 1e-11;
+
+/// Every number of two summaries, key by key (`alpha_local` entry by entry), as
+/// `(key, a, b)`.
+fn numbers(a: &RunSummary, b: &RunSummary) -> Vec<(String, f64, f64)> {
+    fn walk(
+        key: &str,
+        a: &serde_json::Value,
+        b: &serde_json::Value,
+        out: &mut Vec<(String, f64, f64)>,
+    ) {
+        use serde_json::Value::*;
+        match (a, b) {
+            (Number(x), Number(y)) => {
+                out.push((key.to_string(), x.as_f64().unwrap(), y.as_f64().unwrap()))
+            }
+            (Array(x), Array(y)) => {
+                assert_eq!(x.len(), y.len(), "{key}: lengths");
+                for (u, v) in x.iter().zip(y) {
+                    walk(key, u, v, out);
+                }
+            }
+            (Object(x), Object(y)) => {
+                for (k, u) in x {
+                    walk(k, u, &y[k], out);
+                }
+            }
+            _ => assert_eq!(a, b, "{key}"),
+        }
+    }
+    let mut out = Vec::new();
+    walk(
+        "",
+        &serde_json::to_value(a).unwrap(),
+        &serde_json::to_value(b).unwrap(),
+        &mut out,
+    );
+    out
+}
+
+/// A history buffer too small for a dispatch: the device waits for the host to empty it and
+/// the host then makes the fits (lift-off and blow-up) from the history it read; with the
+/// default buffer the device makes them. Everything else is the same computation: equal.
 #[test]
-fn a_small_history_buffer_changes_nothing() {
+fn the_fits_on_the_device_match_the_fits_on_the_host() {
     let Some(ctx) = context() else { return };
     let scenes = scenes(40, 1.6);
     let mut runs: Vec<Vec<Option<RunSummary>>> = Vec::new();
-    for cap in [atwood::gpu::step::DEFAULT_HIST_CAP, 5] {
+    for cap in [atwood::gpu::step::default_hist_cap(&scenes), 5] {
         let mut out = vec![None; scenes.len()];
         ctx.run_scenes_with(&scenes, 16, cap, &mut |i, s| out[i] = Some(s), &|| false)
             .unwrap();
         runs.push(out);
     }
-    for (a, b) in runs[0].iter().zip(&runs[1]) {
-        let (mut a, mut b) = (a.clone().unwrap(), b.clone().unwrap());
-        (a.wall_s, b.wall_s) = (0.0, 0.0);
-        let (ta, tb) = (a.t_lo.unwrap(), b.t_lo.unwrap());
-        eprintln!("t_lo device fit / host fit: {:.1e}", ta / tb - 1.0);
-        assert!(rel_lo(ta, tb), "t_lo {ta} / {tb}");
-        assert!(rel_lo(a.s_c_lo.unwrap(), b.s_c_lo.unwrap()));
-        b.t_lo = a.t_lo;
-        b.s_c_lo = a.s_c_lo;
-        b.t_lo_rel_err = a.t_lo_rel_err;
-        b.s_c_lo_rel_err = a.s_c_lo_rel_err;
-        assert_eq!(a, b);
+    let lift_off = ["t_lo", "t_lo_rel_err", "s_c_lo", "s_c_lo_rel_err"];
+    let snap = [
+        "t_star",
+        "alpha",
+        "alpha_window_kbar",
+        "t_star_p8",
+        "alpha_p8",
+        "t_kpeak",
+        "kbar_peak",
+        "alpha_local",
+        "beta",
+    ];
+    let mut worst = std::collections::BTreeMap::<String, f64>::new();
+    for (dev, host) in runs[0].iter().zip(&runs[1]) {
+        let (dev, host) = (dev.as_ref().unwrap(), host.as_ref().unwrap());
+        for (key, d, h) in numbers(dev, host) {
+            let diff = (d - h).abs() / h.abs().max(f64::MIN_POSITIVE);
+            let tol = if key == "wall_s" {
+                continue;
+            } else if lift_off.contains(&key.as_str()) {
+                // The error fields are differences of order 1e-3: relative to t_lo.
+                LO_FIT_TWIN_RTOL * if key.ends_with("rel_err") { 1e3 } else { 1.0 }
+            } else if snap.contains(&key.as_str()) {
+                SNAP_FIT_TWIN_RTOL
+            } else {
+                0.0
+            };
+            assert!(
+                diff <= tol || d == h,
+                "{key}: device {d} host {h} ({diff:.1e})"
+            );
+            let w = worst.entry(key).or_insert(0.0);
+            *w = w.max(diff);
+        }
     }
-    assert!(runs[0].iter().any(|s| s.as_ref().unwrap().t_star.is_some()));
+    eprintln!("device fits / host fits, largest relative differences: {worst:?}");
+    // The comparison covers every part of the fits.
+    let all = || runs[0].iter().map(|s| s.as_ref().unwrap());
+    assert!(all().any(|s| s.t_star.is_some() && s.t_star_p8.is_some() && s.beta.is_some()));
+    assert!(all().any(|s| !s.alpha_local.is_empty()));
+    assert!(all().any(|s| s.t_kpeak.is_some()));
+    assert!(all().any(|s| s.t_reversal.is_some()));
 }
 
 /// A mesh whose steps take many loop trips: on lavapipe (65535 trips per invocation per

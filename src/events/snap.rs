@@ -132,6 +132,8 @@ pub struct SnapDetector {
     samples: Vec<Sample>,
     /// Scratch: `|theta_i|` of the last measured configuration, node `i` at `i - 1`.
     theta_abs: Vec<f64>,
+    /// A report made elsewhere (the GPU kernel) and the last sample's largest turning angle.
+    measured: Option<(SnapReport, f64)>,
 }
 
 /// Signed turning angle between the segments `a` and `b` (radians, counter-clockwise > 0).
@@ -171,15 +173,25 @@ impl SnapDetector {
             tip_nodes: ((TIP_LENGTH / ds).round() as usize).max(2),
             samples: Vec::new(),
             theta_abs: vec![0.0; segments_per_length],
+            measured: None,
         }
     }
 
     /// Whether the last recorded configuration turned by at least a quarter of
     /// [`THETA_RESOLVED`] between two segments: a curvature peak is forming.
     pub fn peak_forming(&self) -> bool {
-        self.samples
-            .last()
-            .is_some_and(|s| s.theta_max >= 0.25 * THETA_RESOLVED)
+        let last = match &self.measured {
+            Some((_, theta)) => Some(*theta),
+            None => self.samples.last().map(|s| s.theta_max),
+        };
+        last.is_some_and(|theta| theta >= 0.25 * THETA_RESOLVED)
+    }
+
+    /// Takes the report of a history fitted elsewhere (the GPU kernel `snap_fit`, twin of
+    /// [`SnapDetector::finish`]), whose last sample turned by `last_theta_max` at most:
+    /// [`SnapDetector::finish`] returns it.
+    pub fn set_measured(&mut self, report: SnapReport, last_theta_max: f64) {
+        self.measured = Some((report, last_theta_max));
     }
 
     /// Records measures taken by [`SnapDetector::measure`] at time `t`.
@@ -241,6 +253,9 @@ impl SnapDetector {
 
     /// Fits and events from the recorded history; see the module docs.
     pub fn finish(&self) -> SnapReport {
+        if let Some((report, _)) = &self.measured {
+            return report.clone();
+        }
         let s = &self.samples;
         let mut out = SnapReport::default();
         let Some(i_end) = s.iter().position(|x| x.theta_max >= THETA_RESOLVED) else {

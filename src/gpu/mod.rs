@@ -6,6 +6,7 @@
 use crate::cpu::solve::Vec2;
 use bytemuck::{Pod, Zeroable};
 
+pub mod snap_fit;
 pub mod step;
 
 /// What an adapter is and whether it can run the f64 kernels.
@@ -146,12 +147,13 @@ pub struct RunParams {
 const _: () = assert!(std::mem::size_of::<RunParams>() == 32);
 
 /// The WGSL sources, for validation.
-pub const KERNELS: [(&str, &str); 2] = [
+pub const KERNELS: [(&str, &str); 3] = [
     (
         "free_update.wgsl",
         include_str!("../../kernels/free_update.wgsl"),
     ),
     ("step.wgsl", include_str!("../../kernels/step.wgsl")),
+    ("snap_fit.wgsl", include_str!("../../kernels/snap_fit.wgsl")),
 ];
 
 /// Workgroup memory a kernel may use (bytes): the 32 KiB that lavapipe and most GPUs offer.
@@ -195,6 +197,7 @@ pub struct GpuContext {
     limits: wgpu::Limits,
     free_update: wgpu::ComputePipeline,
     step: wgpu::ComputePipeline,
+    snap_fit: wgpu::ComputePipeline,
 }
 
 impl std::fmt::Debug for GpuContext {
@@ -269,6 +272,7 @@ impl GpuContext {
         };
         let free_update = pipeline(KERNELS[0], "free_update");
         let step = pipeline(KERNELS[1], "step");
+        let snap_fit = pipeline(KERNELS[2], "snap_fit");
         Ok(GpuContext {
             device,
             queue,
@@ -276,6 +280,7 @@ impl GpuContext {
             limits: adapter.limits(),
             free_update,
             step,
+            snap_fit,
         })
     }
 

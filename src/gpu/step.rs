@@ -14,13 +14,19 @@
 //! - the run's history ([`HistRecord`], 64 bytes per step: `P_C` and `s_C` while the
 //!   lift-off watch is on, then the curvature sums) stays on the device. At the step where
 //!   `P_C` first goes negative the device fits the lift-off (`lift_off_fit`, twin of
-//!   [`crate::events::liftoff::LiftOffDetector::finish`]) and drops those entries; the
-//!   curvature entries are read back once the run ends (or when its buffer cannot take another
-//!   dispatch: then it is read and emptied, and a lift-off still to come is fitted on the host
-//!   from the entries read). The host runs the blow-up fits of `Kbar(t)` on them with the CPU
-//!   path's code, in [`RunRecord`]. After each dispatch the host reads each run's
-//!   [`RunState`] and [`Book`] (224 bytes), never node data.
+//!   [`crate::events::liftoff::LiftOffDetector::finish`]) and drops those entries; once the
+//!   run has ended, `kernels/snap_fit.wgsl` fits the blow-up on the curvature entries
+//!   ([`super::snap_fit`], twin of [`crate::events::snap::SnapDetector::finish`]);
+//! - on the host: [`RunRecord`] (shared with the CPU path) turns the device's [`Book`] and
+//!   [`super::snap_fit::SnapFit`] into the status and the summary. After each dispatch it
+//!   reads each run's [`RunState`] and [`Book`] (224 bytes), and once per lifted run its
+//!   `SnapFit` (1152 bytes); never node data, and no history while it fits the run's buffer.
+//!   A history that outgrows its buffer ([`default_hist_cap`] entries, when it cannot take
+//!   another dispatch) is read and emptied, and that run's fits are then made on the host
+//!   from the entries read, with the CPU path's code (as are those of a fit that would pass
+//!   the software adapter's loop limit).
 
+use super::snap_fit::FitParams;
 use super::{GpuContext, GpuError};
 use crate::cpu::solve::{SingularBlock, Vec2};
 use crate::cpu::step::{StepError, starts_on_disk};
@@ -38,9 +44,24 @@ pub const WORKGROUP_SIZE: usize = 64;
 pub const DEFAULT_STEPS_PER_DISPATCH: u32 = 64;
 /// Largest device memory one batch of runs may take (bytes), whatever the adapter allows.
 pub const MAX_BATCH_BYTES: u64 = 1 << 30;
-/// Entries of each run's history buffer (64 bytes each, at most two per step): a run of
-/// 3000 steps (500 segments per L to t = 1.5) is read back in two pieces.
-pub const DEFAULT_HIST_CAP: u32 = 2048;
+/// Entries of each run's history buffer per segment per L (64 bytes each; one per step, two at
+/// lift-off): the steps scale with the mesh, and a run at 500 segments per L to t = 1.5 takes
+/// 1684 steps after lift-off (pi2 = 1/(2 pi), pi3 = 0). A history that outgrows its buffer is
+/// read back and fitted on the host.
+pub const HIST_ENTRIES_PER_SEGMENT: u32 = 4;
+/// The fewest entries of a history buffer.
+pub const MIN_HIST_CAP: u32 = 1024;
+
+/// The history buffer's entries for a sweep of `scenes`.
+pub fn default_hist_cap(scenes: &[Scene]) -> u32 {
+    let spl = scenes
+        .iter()
+        .map(|s| s.segments_per_length)
+        .max()
+        .unwrap_or(0);
+    spl.saturating_mul(HIST_ENTRIES_PER_SEGMENT)
+        .max(MIN_HIST_CAP)
+}
 
 /// Run outcome codes of the kernel (`RunState.status`, `StepSample.error`).
 pub mod code {
@@ -410,7 +431,7 @@ pub struct RunSetup {
 
 /// Builds the device state of `scene` at rest, as [`crate::cpu::step::Stepper::new`] does;
 /// `trip_budget` is the adapter's loop budget per dispatch ([`SOFTWARE_TRIP_BUDGET`] or
-/// `u32::MAX`). Offsets are 0, the history holds [`DEFAULT_HIST_CAP`] entries, no trace.
+/// `u32::MAX`). Offsets are 0, the history holds [`MIN_HIST_CAP`] entries, no trace.
 pub fn setup(
     scene: &Scene,
     rule: LiftOffRule,
@@ -459,7 +480,7 @@ pub fn setup(
         trip_budget,
         worst_trips: worst_step_trips(n).min(trip_budget),
         hist_offset: 0,
-        hist_cap: DEFAULT_HIST_CAP,
+        hist_cap: MIN_HIST_CAP,
         trace: 0,
         _pad: 0,
     };
@@ -560,7 +581,13 @@ impl GpuContext {
         on_done: &mut dyn FnMut(usize, RunSummary),
         stop: &dyn Fn() -> bool,
     ) -> Result<(), GpuError> {
-        self.run_scenes_with(scenes, steps_per_dispatch, DEFAULT_HIST_CAP, on_done, stop)
+        self.run_scenes_with(
+            scenes,
+            steps_per_dispatch,
+            default_hist_cap(scenes),
+            on_done,
+            stop,
+        )
     }
 
     /// [`GpuContext::run_scenes`] with `hist_cap` history entries per run (at least 2).
@@ -655,12 +682,55 @@ impl GpuContext {
                 return Ok(());
             }
             let (st, books) = bufs.dispatch(self, m)?;
-            // Read the history of the runs that ended, and of those whose buffer cannot take
-            // another dispatch (two entries per step at most), then empty the latter.
+            let ended: Vec<bool> = (0..m)
+                .map(|r| live[r].rec.is_some() && st[r].status != code::RUNNING)
+                .collect();
+            // Runs that ended with their whole history on the device: lifted ones get the
+            // blow-up fits there; the others need nothing more (no lift-off, no samples).
+            let on_device: Vec<usize> = (0..m)
+                .filter(|&r| ended[r] && st[r].drained == 0 && books[r].lo_found != 0)
+                .collect();
+            let fit_params: Vec<FitParams> = on_device
+                .iter()
+                .scan(0u32, |at, &r| {
+                    let p = FitParams {
+                        hist_offset: params[r].hist_offset,
+                        n: st[r].hist_len,
+                        tip_nodes: params[r].tip_nodes,
+                        scratch_offset: *at,
+                        trip_budget: self.trip_budget(),
+                        _pad0: 0,
+                        _pad1: 0,
+                        _pad2: 0,
+                    };
+                    *at += st[r].hist_len;
+                    Some(p)
+                })
+                .collect();
+            let mut left_to_host = vec![false; m];
+            for (&r, fit) in on_device
+                .iter()
+                .zip(self.snap_fits(&bufs.hist, &fit_params)?)
+            {
+                match fit.report() {
+                    Some(report) => live[r]
+                        .rec
+                        .as_mut()
+                        .expect("live run")
+                        .snap
+                        .set_measured(report, fit.last_theta),
+                    None => left_to_host[r] = true,
+                }
+            }
+            // Read the history of the runs that ended and whose fits are the host's, and of
+            // those whose buffer cannot take another dispatch (two entries per step at most),
+            // then empty the latter.
             let drain: Vec<usize> = (0..m)
                 .filter(|&r| {
-                    live[r].rec.is_some()
-                        && (st[r].status != code::RUNNING || st[r].hist_len + 2 * k > hist_cap)
+                    (ended[r] && (st[r].drained != 0 || left_to_host[r]))
+                        || (live[r].rec.is_some()
+                            && st[r].status == code::RUNNING
+                            && st[r].hist_len + 2 * k > hist_cap)
                 })
                 .collect();
             let pieces: Vec<(u32, u32)> = drain
@@ -668,8 +738,7 @@ impl GpuContext {
                 .map(|&r| (params[r].hist_offset, st[r].hist_len))
                 .collect();
             for (&r, hist) in drain.iter().zip(bufs.read_history(self, &pieces)?) {
-                let lv = &mut live[r];
-                lv.feed(&hist);
+                live[r].feed(&hist);
                 if st[r].status == code::RUNNING {
                     // Empty, and mark the history as no longer whole on the device.
                     let offset = (r * std::mem::size_of::<RunState>()
@@ -677,11 +746,12 @@ impl GpuContext {
                         as u64;
                     self.queue
                         .write_buffer(&bufs.state, offset, bytemuck::bytes_of(&[0u32, 1u32]));
-                } else {
-                    let summary = lv.finish(&st[r], &books[r], began.elapsed().as_secs_f64());
-                    on_done(first_index + r, summary);
-                    remaining -= 1;
                 }
+            }
+            for r in (0..m).filter(|&r| ended[r]) {
+                let summary = live[r].finish(&st[r], &books[r], began.elapsed().as_secs_f64());
+                on_done(first_index + r, summary);
+                remaining -= 1;
             }
         }
         Ok(())

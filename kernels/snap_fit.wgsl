@@ -1,0 +1,700 @@
+// The blow-up fits of one run's curvature history, one workgroup per run, once the run has
+// ended. CPU twin: `SnapDetector::finish` (src/events/snap.rs), function by function
+// (`dlnk_dt`, `cubic_slope_at_zero`, `fit_blow_up`, `line_fit`, `parabola_vertex`,
+// `local_exponents`, `fit_power`), reading the history that kernels/step.wgsl left on the
+// device (its HIST_SNAP entries, in time order). The differences from the twin:
+//
+// - `ln K` is `ln(sum w kappa^p) / (p - 1)` from `ln_f64`, and `K` itself (window and peak
+//   values) `exp_f64` of it: both built from arithmetic, f64 `log`/`exp`/`pow` being wrong on
+//   the software adapter. A zero sum (a straight free side) has `ln K = -BIG`, which compares
+//   as the CPU's `K = 0` does and is left out of the derivative fits (the CPU's `ln 0` makes
+//   the fit's value non-finite there: left out too);
+// - the window and the peak compare `ln K` where the CPU compares `K` (the same order);
+// - the least-squares cubic of `dlnk_dt` is solved by Cholesky on its (symmetric positive
+//   definite) normal equations, where the CPU takes an LU with partial pivoting;
+// - sums over the samples are strided over the invocations and then a tree;
+// - local exponents: at most MAX_ALPHA_LOCAL of them (a run that would have more is left to
+//   the host, as is one that hits the software adapter's loop limit: `SnapFit.status`).
+//
+// Units: times in sqrt(L/a), K in 1/L (curvature norms of MODEL.md).
+
+const WG: u32 = 64u;
+const BIG: f64 = 1.0e300lf;
+const NONE: u32 = 0xffffffffu;
+const LN2: f64 = 0.6931471805599453lf;
+// fdlibm's split of ln 2: LN2_HI has trailing zeros, so k LN2_HI is exact for |k| < 2^20.
+const LN2_HI: f64 = 6.93147180369123816490e-01lf;
+const LN2_LO: f64 = 1.90821492927058770002e-10lf;
+const SQRT2: f64 = 1.4142135623730951lf;
+const TWO128: f64 = 3.402823669209385e38lf;
+const TWO_M128: f64 = 2.938735877055719e-39lf;
+
+// Named constants of the CPU path (src/events/snap.rs).
+const THETA_RESOLVED: f64 = 0.2lf;
+const WINDOW_K_RATIO: f64 = 4.0lf;
+const DERIVATIVE_SPAN: f64 = 0.0625lf;
+const DERIVATIVE_SPAN_TO_TSTAR: f64 = 0.2lf;
+const MAX_ALPHA_LOCAL: u32 = 64u;
+
+// `SnapFit.flags`.
+const FIT_WINDOW: u32 = 1u;
+const FIT_P6: u32 = 2u;
+const FIT_P8: u32 = 4u;
+const FIT_KPEAK: u32 = 8u;
+const FIT_REVERSAL: u32 = 16u;
+const FIT_BETA: u32 = 32u;
+// `SnapFit.status`.
+const FIT_DONE: u32 = 1u;
+const FIT_LEFT_TO_HOST: u32 = 2u;
+
+const HIST_SNAP: u32 = 3u;
+
+// Mirrors `FitParams` in src/gpu/snap_fit.rs (32 bytes).
+struct FitParams {
+    hist_offset: u32,
+    n: u32,
+    tip_nodes: u32,
+    scratch_offset: u32,
+    trip_budget: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
+}
+
+// Mirrors `HistRecord` in src/gpu/step.rs and kernels/step.wgsl (64 bytes).
+struct HistRecord {
+    t: f64,
+    v0: f64,
+    v1: f64,
+    v2: f64,
+    v3: f64,
+    v4: f64,
+    v5: f64,
+    i_peak: u32,
+    kind: u32,
+}
+
+// Per sample: ln Kbar_6, ln Kbar_8 (-BIG for a zero sum, `lnk_ok` bits 0 and 1 clear), and the
+// fit's value y = (d ln K / dt)^-1 (valid with `y_ok`). Mirrors `FitScratch` (32 bytes).
+struct FitScratch {
+    lnk6: f64,
+    lnk8: f64,
+    y: f64,
+    y_ok: u32,
+    lnk_ok: u32,
+}
+
+// Mirrors `SnapFit` in src/gpu/snap_fit.rs (1152 bytes).
+struct SnapFit {
+    t_star6: f64,
+    alpha6: f64,
+    t_star8: f64,
+    alpha8: f64,
+    window0: f64,
+    window1: f64,
+    kbar0: f64,
+    kbar1: f64,
+    t_kpeak: f64,
+    kbar_peak: f64,
+    t_reversal: f64,
+    beta: f64,
+    last_theta: f64,
+    flags: u32,
+    n_local: u32,
+    local_ok_lo: u32,
+    local_ok_hi: u32,
+    status: u32,
+    _pad: u32,
+    local: array<vec2<f64>, 64>,
+}
+
+@group(0) @binding(0) var<storage, read> fit_params: array<FitParams>;
+@group(0) @binding(1) var<storage, read> hist: array<HistRecord>;
+@group(0) @binding(2) var<storage, read_write> scratch: array<FitScratch>;
+@group(0) @binding(3) var<storage, read_write> fits: array<SnapFit>;
+
+var<workgroup> red: array<vec4<f64>, WG>;
+var<workgroup> wg_b: vec4<f64>;
+var<workgroup> wg_count: atomic<u32>;
+var<workgroup> wg_ok_lo: atomic<u32>;
+var<workgroup> wg_ok_hi: atomic<u32>;
+var<workgroup> wg_trips: atomic<u32>;
+
+// Loop trips of this invocation (the software adapter's loop limit: see kernels/step.wgsl).
+var<private> n_trips: u32;
+
+fn is_finite(v: f64) -> bool {
+    return abs(v) <= BIG;
+}
+
+// `v` of invocation 0, for every invocation, as a uniform value.
+fn bcast(lid: u32, v: vec4<f64>) -> vec4<f64> {
+    workgroupBarrier();
+    if lid == 0u {
+        wg_b = v;
+    }
+    return workgroupUniformLoad(&wg_b);
+}
+
+// The sum of `v` over the workgroup, for every invocation, as a uniform value.
+fn reduce_sum4(lid: u32, v: vec4<f64>) -> vec4<f64> {
+    workgroupBarrier();
+    red[lid] = v;
+    workgroupBarrier();
+    for (var s = WG / 2u; s > 0u; s >>= 1u) {
+        n_trips += 1u;
+        if lid < s {
+            red[lid] += red[lid + s];
+        }
+        workgroupBarrier();
+    }
+    return bcast(lid, red[0]);
+}
+
+// Natural logarithm of a positive finite x: x = 2^e m with m in [sqrt(1/2), sqrt(2)], then
+// ln m = 2 atanh(z), z = (m - 1) / (m + 1), |z| <= 0.1716, by its series through z^25
+// (truncation below 1e-21).
+fn ln_f64(x: f64) -> f64 {
+    var m = x;
+    var e = 0.0lf;
+    for (var k = 0u; k < 9u && m >= TWO128; k++) {
+        n_trips += 1u;
+        m *= TWO_M128;
+        e += 128.0lf;
+    }
+    for (var k = 0u; k < 9u && m < 1.0lf; k++) {
+        n_trips += 1u;
+        m *= TWO128;
+        e -= 128.0lf;
+    }
+    if m >= 18446744073709551616.0lf {
+        m *= 5.421010862427522e-20lf;
+        e += 64.0lf;
+    }
+    if m >= 4294967296.0lf {
+        m *= 2.3283064365386963e-10lf;
+        e += 32.0lf;
+    }
+    if m >= 65536.0lf {
+        m *= 1.52587890625e-05lf;
+        e += 16.0lf;
+    }
+    if m >= 256.0lf {
+        m *= 0.00390625lf;
+        e += 8.0lf;
+    }
+    if m >= 16.0lf {
+        m *= 0.0625lf;
+        e += 4.0lf;
+    }
+    if m >= 4.0lf {
+        m *= 0.25lf;
+        e += 2.0lf;
+    }
+    if m >= 2.0lf {
+        m *= 0.5lf;
+        e += 1.0lf;
+    }
+    if m > SQRT2 {
+        m *= 0.5lf;
+        e += 1.0lf;
+    }
+    let z = (m - 1.0lf) / (m + 1.0lf);
+    let z2 = z * z;
+    var s = 1.0lf / 25.0lf;
+    s = 1.0lf / 23.0lf + z2 * s;
+    s = 1.0lf / 21.0lf + z2 * s;
+    s = 1.0lf / 19.0lf + z2 * s;
+    s = 1.0lf / 17.0lf + z2 * s;
+    s = 1.0lf / 15.0lf + z2 * s;
+    s = 1.0lf / 13.0lf + z2 * s;
+    s = 1.0lf / 11.0lf + z2 * s;
+    s = 1.0lf / 9.0lf + z2 * s;
+    s = 1.0lf / 7.0lf + z2 * s;
+    s = 1.0lf / 5.0lf + z2 * s;
+    s = 1.0lf / 3.0lf + z2 * s;
+    s = 1.0lf + z2 * s;
+    return e * LN2_HI + (e * LN2_LO + 2.0lf * z * s);
+}
+
+// e^y for |y| < 700: y = k ln 2 + r, |r| <= ln(2) / 2, e^r by its Taylor series through r^17
+// (truncation below 1e-24), times 2^k by squaring.
+fn exp_f64(y: f64) -> f64 {
+    // Below -745 the CPU's value is 0; this gives the smallest subnormal or 0.
+    let q = clamp(y, -745.0lf, 709.0lf) / LN2;
+    let k = i32(q + select(-0.5lf, 0.5lf, q >= 0.0lf));
+    let kf = f64(k);
+    let r = (clamp(y, -745.0lf, 709.0lf) - kf * LN2_HI) - kf * LN2_LO;
+    var s = 1.0lf + r / 17.0lf;
+    s = 1.0lf + r / 16.0lf * s;
+    s = 1.0lf + r / 15.0lf * s;
+    s = 1.0lf + r / 14.0lf * s;
+    s = 1.0lf + r / 13.0lf * s;
+    s = 1.0lf + r / 12.0lf * s;
+    s = 1.0lf + r / 11.0lf * s;
+    s = 1.0lf + r / 10.0lf * s;
+    s = 1.0lf + r / 9.0lf * s;
+    s = 1.0lf + r / 8.0lf * s;
+    s = 1.0lf + r / 7.0lf * s;
+    s = 1.0lf + r / 6.0lf * s;
+    s = 1.0lf + r / 5.0lf * s;
+    s = 1.0lf + r / 4.0lf * s;
+    s = 1.0lf + r / 3.0lf * s;
+    s = 1.0lf + r / 2.0lf * s;
+    s = 1.0lf + r * s;
+    var kk = u32(abs(k));
+    var pw = select(0.5lf, 2.0lf, k > 0);
+    for (var b = 0u; b < 11u; b++) {
+        n_trips += 1u;
+        if (kk & 1u) != 0u {
+            s *= pw;
+        }
+        kk >>= 1u;
+        pw *= pw;
+    }
+    return s;
+}
+
+// Twin of `dlnk_dt` and `cubic_slope_at_zero`: the slope at t_i of the least-squares cubic
+// through ln K (`which`: 0 for Kbar_6, 1 for Kbar_8) over the samples within `half_width` of
+// t_i (at least two on each side), as (slope, 1), or (0, 0) where the CPU's is not finite.
+fn dlnk_dt(p: FitParams, i: u32, half_width: f64, which: u32) -> vec2<f64> {
+    let base = p.hist_offset;
+    let n = p.n;
+    let t = hist[base + i].t;
+    var lo = select(0u, i - 2u, i >= 2u);
+    loop {
+        n_trips += 1u;
+        if lo == 0u || t - hist[base + lo - 1u].t > half_width {
+            break;
+        }
+        lo -= 1u;
+    }
+    var hi = min(i + 2u, n - 1u);
+    loop {
+        n_trips += 1u;
+        if hi + 1u >= n || hist[base + hi + 1u].t - t > half_width {
+            break;
+        }
+        hi += 1u;
+    }
+    var out = vec2<f64>(0.0lf, 0.0lf);
+    if hi - lo + 1u >= 4u {
+        // Times increase: the largest |t_j - t_i| is at an end. Scaled for conditioning.
+        let scale = max(t - hist[base + lo].t, hist[base + hi].t - t);
+        var m0 = 0.0lf;
+        var m1 = 0.0lf;
+        var m2 = 0.0lf;
+        var m3 = 0.0lf;
+        var m4 = 0.0lf;
+        var m5 = 0.0lf;
+        var m6 = 0.0lf;
+        var b0 = 0.0lf;
+        var b1 = 0.0lf;
+        var b2 = 0.0lf;
+        var b3 = 0.0lf;
+        var ok = true;
+        for (var j = lo; j <= hi; j++) {
+            n_trips += 1u;
+            let sc = scratch[p.scratch_offset + j];
+            let y = select(sc.lnk6, sc.lnk8, which == 1u);
+            ok = ok && ((sc.lnk_ok >> which) & 1u) != 0u;
+            let u = (hist[base + j].t - t) / scale;
+            let u2 = u * u;
+            let u3 = u2 * u;
+            m0 += 1.0lf;
+            m1 += u;
+            m2 += u2;
+            m3 += u3;
+            m4 += u2 * u2;
+            m5 += u2 * u3;
+            m6 += u3 * u3;
+            b0 += y;
+            b1 += y * u;
+            b2 += y * u2;
+            b3 += y * u3;
+        }
+        // Cholesky of the normal equations [m_(r+c)] c = b; only c1 is needed.
+        let l00 = sqrt(m0);
+        let l10 = m1 / l00;
+        let l20 = m2 / l00;
+        let l30 = m3 / l00;
+        let l11 = sqrt(m2 - l10 * l10);
+        let l21 = (m3 - l20 * l10) / l11;
+        let l31 = (m4 - l30 * l10) / l11;
+        let l22 = sqrt(m4 - l20 * l20 - l21 * l21);
+        let l32 = (m5 - l30 * l20 - l31 * l21) / l22;
+        let l33 = sqrt(m6 - l30 * l30 - l31 * l31 - l32 * l32);
+        let z0 = b0 / l00;
+        let z1 = (b1 - l10 * z0) / l11;
+        let z2 = (b2 - l20 * z0 - l21 * z1) / l22;
+        let z3 = (b3 - l30 * z0 - l31 * z1 - l32 * z2) / l33;
+        let c3 = z3 / l33;
+        let c2 = (z2 - l32 * c3) / l22;
+        let c1 = (z1 - l21 * c2 - l31 * c3) / l11;
+        let slope = c1 / scale;
+        if ok && is_finite(slope) {
+            out = vec2<f64>(slope, 1.0lf);
+        }
+    }
+    return out;
+}
+
+// One pass of `fit_blow_up`: y = (d ln K / dt)^-1 over the window, smoothed over
+// DERIVATIVE_SPAN of the window's `width` (mode 0) or DERIVATIVE_SPAN_TO_TSTAR of t_first - t
+// (mode 1), and the line y = (t* - t) / alpha through them (twin of `line_fit`: centred
+// sums). Returns (t*, alpha, 1, 0), or zeros without a fit (too few points, or b >= 0).
+fn blow_up_pass(
+    lid: u32,
+    p: FitParams,
+    i_start: u32,
+    i_end: u32,
+    which: u32,
+    mode: u32,
+    width: f64,
+    t_first: f64,
+) -> vec4<f64> {
+    let base = p.hist_offset;
+    let so = p.scratch_offset;
+    var cnt = 0.0lf;
+    var sx = 0.0lf;
+    var sy = 0.0lf;
+    for (var i = i_start + lid; i <= i_end; i += WG) {
+        n_trips += 1u;
+        let t = hist[base + i].t;
+        let hw = select(DERIVATIVE_SPAN * width, DERIVATIVE_SPAN_TO_TSTAR * (t_first - t), mode == 1u);
+        let d = dlnk_dt(p, i, hw, which);
+        var y = 0.0lf;
+        var ok = 0u;
+        if d.y != 0.0lf && d.x != 0.0lf {
+            y = 1.0lf / d.x;
+            if is_finite(y) {
+                ok = 1u;
+            }
+        }
+        scratch[so + i].y = y;
+        scratch[so + i].y_ok = ok;
+        if ok != 0u {
+            cnt += 1.0lf;
+            sx += t;
+            sy += y;
+        }
+    }
+    let s1 = reduce_sum4(lid, vec4<f64>(cnt, sx, sy, 0.0lf));
+    let xm = s1.y / s1.x;
+    let ym = s1.z / s1.x;
+    var sxx = 0.0lf;
+    var sxy = 0.0lf;
+    // Each invocation reads back the entries it wrote.
+    for (var i = i_start + lid; i <= i_end; i += WG) {
+        n_trips += 1u;
+        let sc = scratch[so + i];
+        if sc.y_ok != 0u {
+            let dx = hist[base + i].t - xm;
+            sxx += dx * dx;
+            sxy += dx * (sc.y - ym);
+        }
+    }
+    let s2 = reduce_sum4(lid, vec4<f64>(sxx, sxy, 0.0lf, 0.0lf));
+    var out = vec4<f64>(0.0lf, 0.0lf, 0.0lf, 0.0lf);
+    if s1.x >= 2.0lf && s2.x > 0.0lf && is_finite(s2.y) {
+        let b = s2.y / s2.x;
+        let a = ym - b * xm;
+        if b < 0.0lf {
+            out = vec4<f64>(-a / b, -1.0lf / b, 1.0lf, 0.0lf);
+        }
+    }
+    return out;
+}
+
+// Twin of `fit_blow_up`: a first pass, and a second smoothed by the distance to the first's
+// t*; a zero before the window's end is no fit.
+fn fit_blow_up(lid: u32, p: FitParams, i_start: u32, i_end: u32, which: u32) -> vec4<f64> {
+    let t_end = hist[p.hist_offset + i_end].t;
+    let width = t_end - hist[p.hist_offset + i_start].t;
+    let first = blow_up_pass(lid, p, i_start, i_end, which, 0u, width, 0.0lf);
+    var out = vec4<f64>(0.0lf, 0.0lf, 0.0lf, 0.0lf);
+    if first.z != 0.0lf && first.x > t_end {
+        let second = blow_up_pass(lid, p, i_start, i_end, which, 1u, width, first.x);
+        if second.z != 0.0lf && second.x > t_end {
+            out = second;
+        }
+    }
+    return out;
+}
+
+// Twin of `parabola_vertex`: the vertex of the parabola through three points, or the middle
+// point where it opens upwards.
+fn parabola_vertex(t0: f64, t1: f64, t2: f64, k0: f64, k1: f64, k2: f64) -> vec2<f64> {
+    let d1 = t1 - t0;
+    let d2 = t2 - t1;
+    let s1 = (k1 - k0) / d1;
+    let s2 = (k2 - k1) / d2;
+    let c = (s2 - s1) / (t2 - t0);
+    var out = vec2<f64>(t1, k1);
+    if c < 0.0lf {
+        let slope1 = s1 + c * d1;
+        let dt = clamp(-slope1 / (2.0lf * c), -d1, d2);
+        out = vec2<f64>(t1 + dt, k1 + slope1 * dt + c * dt * dt);
+    }
+    return out;
+}
+
+// Twin of `fit_power` for the straight tip: the exponent of l ~ (t* - t)^beta over the window
+// (centred sums), as (beta, 1), or (0, 0).
+fn fit_power(lid: u32, p: FitParams, i_start: u32, i_end: u32, t_star: f64) -> vec2<f64> {
+    let base = p.hist_offset;
+    var cnt = 0.0lf;
+    var sx = 0.0lf;
+    var sy = 0.0lf;
+    for (var i = i_start + lid; i <= i_end; i += WG) {
+        n_trips += 1u;
+        let e = hist[base + i];
+        if e.t < t_star && e.v4 > 0.0lf {
+            cnt += 1.0lf;
+            sx += ln_f64(t_star - e.t);
+            sy += ln_f64(e.v4);
+        }
+    }
+    let s1 = reduce_sum4(lid, vec4<f64>(cnt, sx, sy, 0.0lf));
+    let xm = s1.y / s1.x;
+    let ym = s1.z / s1.x;
+    var sxx = 0.0lf;
+    var sxy = 0.0lf;
+    for (var i = i_start + lid; i <= i_end; i += WG) {
+        n_trips += 1u;
+        let e = hist[base + i];
+        if e.t < t_star && e.v4 > 0.0lf {
+            let dx = ln_f64(t_star - e.t) - xm;
+            sxx += dx * dx;
+            sxy += dx * (ln_f64(e.v4) - ym);
+        }
+    }
+    let s2 = reduce_sum4(lid, vec4<f64>(sxx, sxy, 0.0lf, 0.0lf));
+    var out = vec2<f64>(0.0lf, 0.0lf);
+    if s1.x >= 2.0lf && s2.x > 0.0lf && is_finite(s2.y) {
+        out = vec2<f64>(s2.y / s2.x, 1.0lf);
+    }
+    return out;
+}
+
+// Twin of `local_exponents`: invocation k takes t* - t = tau_0 2^-k, tau_0 the power of two
+// at or below t* - t_1, down to t* - t_end. Writes `fits[r].local` and counts them.
+fn local_exponents(lid: u32, r: u32, p: FitParams, i_end: u32, t_star: f64) {
+    let base = p.hist_offset;
+    let n = p.n;
+    if lid == 0u {
+        atomicStore(&wg_count, 0u);
+        atomicStore(&wg_ok_lo, 0u);
+        atomicStore(&wg_ok_hi, 0u);
+    }
+    workgroupBarrier();
+    if i_end >= 2u && hist[base + 1u].t < t_star {
+        let tau_min = t_star - hist[base + i_end].t;
+        let tau0 = t_star - hist[base + 1u].t;
+        var tau = 1.0lf;
+        for (var k = 0u; k < 1100u && tau > tau0; k++) {
+            n_trips += 1u;
+            tau *= 0.5lf;
+        }
+        for (var k = 0u; k < 1100u && 2.0lf * tau <= tau0; k++) {
+            n_trips += 1u;
+            tau *= 2.0lf;
+        }
+        for (var k = 0u; k < lid; k++) {
+            n_trips += 1u;
+            tau *= 0.5lf;
+        }
+        if tau >= tau_min && tau > 0.0lf {
+            // partition_point(t_j < t), clamped as on the CPU.
+            let t = t_star - tau;
+            var a = 0u;
+            var b = n;
+            for (var k = 0u; k < 32u && a < b; k++) {
+                n_trips += 1u;
+                let mid = (a + b) / 2u;
+                if hist[base + mid].t < t {
+                    a = mid + 1u;
+                } else {
+                    b = mid;
+                }
+            }
+            let i = clamp(a, 1u, min(i_end, n - 2u));
+            let d = dlnk_dt(p, i, DERIVATIVE_SPAN_TO_TSTAR * tau, 0u);
+            fits[r].local[lid] = vec2<f64>(tau, d.x * (t_star - hist[base + i].t));
+            if d.y != 0.0lf {
+                if lid < 32u {
+                    atomicOr(&wg_ok_lo, 1u << lid);
+                } else {
+                    atomicOr(&wg_ok_hi, 1u << (lid - 32u));
+                }
+            }
+            // One more than MAX_ALPHA_LOCAL marks the overflow.
+            atomicMax(&wg_count, select(lid + 1u, lid + 2u, lid + 1u == MAX_ALPHA_LOCAL && 0.5lf * tau >= tau_min));
+        }
+    }
+    workgroupBarrier();
+}
+
+@compute @workgroup_size(64)
+fn snap_fit(
+    @builtin(workgroup_id) wid: vec3<u32>,
+    @builtin(local_invocation_index) lid: u32,
+) {
+    let r = wid.x;
+    let p = fit_params[r];
+    let base = p.hist_offset;
+    let so = p.scratch_offset;
+    let n = p.n;
+    if lid == 0u {
+        atomicStore(&wg_trips, 0u);
+    }
+    // ln Kbar_6 and ln Kbar_8 of every sample.
+    for (var i = lid; i < n; i += WG) {
+        n_trips += 1u;
+        let e = hist[base + i];
+        var sc: FitScratch;
+        sc.lnk6 = -BIG;
+        sc.lnk8 = -BIG;
+        if e.v0 > 0.0lf {
+            sc.lnk6 = 0.2lf * ln_f64(e.v0);
+            sc.lnk_ok |= 1u;
+        }
+        if e.v1 > 0.0lf {
+            sc.lnk8 = ln_f64(e.v1) / 7.0lf;
+            sc.lnk_ok |= 2u;
+        }
+        scratch[so + i] = sc;
+    }
+    storageBarrier();
+    workgroupBarrier();
+    // The window (twin of the start of `finish`): it ends at the first sample turning by
+    // THETA_RESOLVED and starts where Kbar_6 was WINDOW_K_RATIO smaller, walking back.
+    var win = vec4<f64>(-1.0lf, 0.0lf, 0.0lf, 0.0lf);
+    if lid == 0u {
+        var i_end = NONE;
+        for (var i = 0u; i < n; i++) {
+            n_trips += 1u;
+            if hist[base + i].v3 >= THETA_RESOLVED {
+                i_end = i;
+                break;
+            }
+        }
+        if i_end != NONE && i_end >= 3u {
+            let thr = scratch[so + i_end].lnk6 - ln_f64(WINDOW_K_RATIO);
+            var i_start = i_end;
+            loop {
+                n_trips += 1u;
+                if i_start <= 1u || scratch[so + i_start - 1u].lnk6 < thr {
+                    break;
+                }
+                i_start -= 1u;
+            }
+            if i_end - i_start >= 4u {
+                win = vec4<f64>(f64(i_start), f64(i_end), 0.0lf, 0.0lf);
+            }
+        }
+        fits[r].flags = 0u;
+        fits[r].n_local = 0u;
+        fits[r].last_theta = select(0.0lf, hist[base + n - 1u].v3, n > 0u);
+    }
+    win = bcast(lid, win);
+    var flags = 0u;
+    if win.x >= 0.0lf {
+        let i_start = u32(win.x);
+        let i_end = u32(win.y);
+        let lnk_end = scratch[so + i_end].lnk6;
+        let f6 = fit_blow_up(lid, p, i_start, i_end, 0u);
+        let f8 = fit_blow_up(lid, p, i_start, i_end, 1u);
+        if f6.z != 0.0lf {
+            local_exponents(lid, r, p, i_end, f6.x);
+            let beta = fit_power(lid, p, i_start, i_end, f6.x);
+            if lid == 0u {
+                fits[r].n_local = atomicLoad(&wg_count);
+                fits[r].local_ok_lo = atomicLoad(&wg_ok_lo);
+                fits[r].local_ok_hi = atomicLoad(&wg_ok_hi);
+                if beta.y != 0.0lf {
+                    flags |= FIT_BETA;
+                    fits[r].beta = beta.x;
+                }
+            }
+        }
+        if lid == 0u {
+            flags |= FIT_WINDOW;
+            fits[r].window0 = hist[base + i_start].t;
+            fits[r].window1 = hist[base + i_end].t;
+            fits[r].kbar0 = exp_f64(scratch[so + i_start].lnk6);
+            fits[r].kbar1 = exp_f64(lnk_end);
+            if f6.z != 0.0lf {
+                flags |= FIT_P6;
+                fits[r].t_star6 = f6.x;
+                fits[r].alpha6 = f6.y;
+            }
+            if f8.z != 0.0lf {
+                flags |= FIT_P8;
+                fits[r].t_star8 = f8.x;
+                fits[r].alpha8 = f8.y;
+            }
+            // First maximum of the excursion above the window-end value (twin of the
+            // `t_kpeak` lines of `finish`).
+            var i_max = i_end;
+            var i = i_end;
+            loop {
+                n_trips += 1u;
+                if i >= n || scratch[so + i].lnk6 < lnk_end {
+                    break;
+                }
+                if scratch[so + i].lnk6 > scratch[so + i_max].lnk6 {
+                    i_max = i;
+                }
+                i += 1u;
+            }
+            if i_max > 0u && i_max + 1u < n && i < n {
+                let v = parabola_vertex(
+                    hist[base + i_max - 1u].t,
+                    hist[base + i_max].t,
+                    hist[base + i_max + 1u].t,
+                    exp_f64(scratch[so + i_max - 1u].lnk6),
+                    exp_f64(scratch[so + i_max].lnk6),
+                    exp_f64(scratch[so + i_max + 1u].lnk6),
+                );
+                flags |= FIT_KPEAK;
+                fits[r].t_kpeak = v.x;
+                fits[r].kbar_peak = v.y;
+            }
+            // Reversal: the tip's turning changes sign once the peak is in the tip region.
+            var i_tip = NONE;
+            for (var j = i_end; j < n; j++) {
+                n_trips += 1u;
+                if hist[base + j].i_peak <= p.tip_nodes {
+                    i_tip = j;
+                    break;
+                }
+            }
+            if i_tip != NONE {
+                let sign = select(-1.0lf, 1.0lf, hist[base + i_tip].v5 >= 0.0lf);
+                for (var j = i_tip; j < n; j++) {
+                    n_trips += 1u;
+                    if hist[base + j].v5 * sign < 0.0lf {
+                        flags |= FIT_REVERSAL;
+                        fits[r].t_reversal = hist[base + j].t;
+                        break;
+                    }
+                }
+            }
+        }
+    }
+    // A run near the software adapter's loop limit (a margin of 256 trips for any loop
+    // counted short), or with more local exponents than there is room for, is left to the host.
+    atomicMax(&wg_trips, n_trips);
+    workgroupBarrier();
+    if lid == 0u {
+        var status = FIT_DONE;
+        let limit = p.trip_budget - min(p.trip_budget, 256u);
+        if atomicLoad(&wg_trips) >= limit || fits[r].n_local > MAX_ALPHA_LOCAL {
+            status = FIT_LEFT_TO_HOST;
+        }
+        fits[r].flags = flags;
+        fits[r].status = status;
+    }
+}
