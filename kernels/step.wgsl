@@ -68,7 +68,7 @@ const LO_WATCHING: u32 = 0u;
 const LO_LIFTED: u32 = 1u;
 const LO_GAVE_UP: u32 = 2u;
 
-// Mirrors `StepParams` in src/gpu/step.rs (144 bytes).
+// Mirrors `StepParams` in src/gpu/step.rs (176 bytes).
 struct StepParams {
     x_end0: vec2<f64>,
     ds: f64,
@@ -95,6 +95,12 @@ struct StepParams {
     hist_cap: u32,
     trace: u32,
     _pad: u32,
+    interval: f64,
+    shape_interval: f64,
+    series: u32,
+    series_offset: u32,
+    series_cap: u32,
+    series_step_words: u32,
 }
 
 // Mirrors `RunState` in src/gpu/step.rs (64 bytes).
@@ -110,10 +116,10 @@ struct RunState {
     samples_written: u32,
     hist_len: u32,
     drained: u32,
-    _pad1: u32,
+    series_len: u32,
 }
 
-// Mirrors `Book` in src/gpu/step.rs (160 bytes): the run's bookkeeping, twin of the per-step
+// Mirrors `Book` in src/gpu/step.rs (184 bytes): the run's bookkeeping, twin of the per-step
 // part of `RunRecord` (src/run.rs), and the lift-off measured on the device (`lo_found`: 0 not
 // measured here, 1 P_C crossed zero at `lo_tx` but gave no root, 2 a root `lo_t`). Read back
 // after every dispatch.
@@ -141,6 +147,10 @@ struct Book {
     have_balance: u32,
     lo_found: u32,
     _pad: u32,
+    next_sample: f64,
+    next_shape: f64,
+    next_collapse: u32,
+    _pad2: u32,
 }
 
 // Mirrors `HistRecord` in src/gpu/step.rs (64 bytes): one entry of the run's history, kept on
@@ -159,6 +169,32 @@ struct HistRecord {
     i_peak: u32,
     kind: u32,
 }
+
+// The series a scene asks for (`StepParams.series`: bit k for `Series::ALL[k]`, src/scene.rs)
+// and the records of the series buffer (f64 words, read back as they fill; twin of
+// `SeriesRecorder::observe`, src/events/series.rs). A record starts with its tag:
+// SER_SCALAR + 16 (1 where the arch was found): t, sum w kappa^6, sum w kappa^6 sbar, v_hang,
+// v_free_end, Delta s, theta*, Delta L, T_max (10 words; unrequested values 0);
+// SER_SHAPE: t, then x, y of every node (2 + 2 n_nodes words);
+// SER_COLLAPSE: t, sum w kappa^6, sum w kappa^6 sbar, then |theta_i| of the free side's nodes
+// (4 + n_free words). The host turns sums into Kbar and <sbar> as the CPU path does.
+const SERIES_KBAR: u32 = 1u;
+const SERIES_S_MEAN: u32 = 2u;
+const SERIES_V_HANG: u32 = 4u;
+const SERIES_V_FREE_END: u32 = 8u;
+const SERIES_DELTA_S: u32 = 16u;
+const SERIES_THETA_STAR: u32 = 32u;
+const SERIES_DELTA_L: u32 = 64u;
+const SERIES_TENSION_MAX: u32 = 128u;
+const SERIES_SHAPE: u32 = 256u;
+const SERIES_COLLAPSE: u32 = 512u;
+const SERIES_SCALARS: u32 = 255u;
+const SERIES_CURVATURE: u32 = 519u;
+const SER_SCALAR: u32 = 1u;
+const SER_SHAPE: u32 = 2u;
+const SER_COLLAPSE: u32 = 3u;
+const SER_SCALAR_WORDS: u32 = 10u;
+const THETA_RESOLVED: f64 = 0.2lf;
 
 const HIST_LO: u32 = 1u;
 const HIST_LO_NONE: u32 = 2u;
@@ -235,6 +271,7 @@ const SAMPLE_CURVATURE: u32 = 2u;
 @group(0) @binding(4) var<storage, read_write> samples: array<StepSample>;
 @group(0) @binding(5) var<storage, read_write> books: array<Book>;
 @group(0) @binding(6) var<storage, read_write> hist: array<HistRecord>;
+@group(0) @binding(7) var<storage, read_write> series: array<f64>;
 
 // Reductions.
 var<workgroup> red_a: array<vec2<f64>, WG>;
@@ -245,6 +282,8 @@ var<workgroup> wg_decision: u32;
 // Main contact arc: per-chunk summaries (prefix run, suffix run, best start, best length).
 var<workgroup> arc_chunks: array<vec4<u32>, WG>;
 var<workgroup> wg_arc: vec2<u32>;
+// The main contact arc [start, end) (empty: start = end).
+var<workgroup> wg_arc_raw: vec2<u32>;
 // The lift-off root (t_lo, 1 where found) for every invocation.
 var<workgroup> wg_lo: vec2<f64>;
 // Reduced system on the separators (at most WG - 1 rows) and its solution.
@@ -823,6 +862,102 @@ fn book_step(r: u32, p: StepParams, sm: StepSample, lo_watching: bool, t_end_rea
     return status;
 }
 
+// Twin of `SeriesRecorder::observe` (src/events/series.rs): the shape snapshot, the collapse
+// profile and the scalar sample this observation (at t0) is due for, appended to the run's
+// series buffer. `curv`: sum w kappa^6, sum w kappa^6 sbar, the largest turning angle (measured
+// where a series needs them); `arch`: Delta s, theta*, Delta L, 1 where found (invocation 0).
+// All invocations.
+fn record_series(
+    lid: u32,
+    r: u32,
+    p: StepParams,
+    t0: f64,
+    curv: vec3<f64>,
+    l_straight: f64,
+    lifted: bool,
+    arch: vec4<f64>,
+    tension_max: f64,
+) {
+    let o = p.offset;
+    let n = p.n_nodes - 1u;
+    sync();
+    let shape = decide(lid, select(0u, 1u, (p.series & SERIES_SHAPE) != 0u && t0 >= books[r].next_shape));
+    if shape != 0u {
+        let base = p.series_offset + decide(lid, state[r].series_len);
+        for (var i = lid; i <= n; i += WG) {
+            n_trips += 1u;
+            let x = nodes[o + i].x;
+            series[base + 2u + 2u * i] = x.x;
+            series[base + 3u + 2u * i] = x.y;
+        }
+        if lid == 0u {
+            series[base] = f64(SER_SHAPE);
+            series[base + 1u] = t0;
+            state[r].series_len += 2u + 2u * (n + 1u);
+            books[r].next_shape = t0 + p.shape_interval;
+        }
+        sync();
+    }
+    // Collapse profiles at COLLAPSE_AT = 0.25, 0.5, 1 of THETA_RESOLVED, one per observation.
+    var c_due = 0u;
+    if lid == 0u {
+        let k = books[r].next_collapse;
+        let at = select(select(1.0lf, 0.5lf, k == 1u), 0.25lf, k == 0u);
+        if (p.series & SERIES_COLLAPSE) != 0u && lifted && k < 3u && curv.z >= at * THETA_RESOLVED {
+            c_due = 1u;
+        }
+    }
+    if decide(lid, c_due) != 0u {
+        let base = p.series_offset + decide(lid, state[r].series_len);
+        let ns = min(p.n_free, p.n_nodes - 2u);
+        for (var i = 1u + lid; i <= ns; i += WG) {
+            n_trips += 1u;
+            series[base + 3u + i] = nodes[o + i].theta_abs;
+        }
+        if lid == 0u {
+            series[base] = f64(SER_COLLAPSE);
+            series[base + 1u] = t0;
+            series[base + 2u] = curv.x;
+            series[base + 3u] = curv.y;
+            state[r].series_len += 4u + ns;
+            books[r].next_collapse += 1u;
+        }
+        sync();
+    }
+    let scalar = decide(lid, select(0u, 1u, (p.series & SERIES_SCALARS) != 0u && t0 >= books[r].next_sample));
+    if scalar != 0u {
+        // Mean speed of the nodes of the straight free-end part.
+        var v_hang = 0.0lf;
+        if (p.series & SERIES_V_HANG) != 0u {
+            let j = clamp(u32(l_straight / p.ds + 0.5lf), 1u, n);
+            var sum = 0.0lf;
+            for (var i = lid; i < j; i += WG) {
+                n_trips += 1u;
+                sum += length(nodes[o + i].v);
+            }
+            red_sum[lid][0] = sum;
+            reduce_sums(lid, 1u);
+            v_hang = red_sum[0][0] / f64(j);
+        }
+        if lid == 0u {
+            let base = p.series_offset + state[r].series_len;
+            series[base] = f64(SER_SCALAR + 16u * u32(arch.w));
+            series[base + 1u] = t0;
+            series[base + 2u] = curv.x;
+            series[base + 3u] = curv.y;
+            series[base + 4u] = v_hang;
+            series[base + 5u] = length(nodes[o].v);
+            series[base + 6u] = arch.x;
+            series[base + 7u] = arch.y;
+            series[base + 8u] = arch.z;
+            series[base + 9u] = tension_max;
+            state[r].series_len += SER_SCALAR_WORDS;
+            books[r].next_sample = t0 + p.interval;
+        }
+        sync();
+    }
+}
+
 @compute @workgroup_size(64)
 fn step(
     @builtin(workgroup_id) wid: vec3<u32>,
@@ -850,6 +985,9 @@ fn step(
         if lid == 0u {
             let st = state[r];
             if st.status != RUNNING || written >= p.steps_per_dispatch || st.hist_len + 2u > p.hist_cap {
+                go = 0u;
+            }
+            if st.series_len + p.series_step_words > p.series_cap {
                 go = 0u;
             }
         }
@@ -1261,6 +1399,7 @@ fn step(
                 bs = open_s;
             }
             wg_arc = vec2<u32>(bs + p.arc_skip, select(0u, bs + bl - p.arc_skip, bs + bl >= p.arc_skip));
+            wg_arc_raw = vec2<u32>(bs, bs + bl);
         }
         let lo_state = decide(lid, state[r].lo_state);
         let arc = workgroupUniformLoad(&wg_arc);
@@ -1350,6 +1489,7 @@ fn step(
         }
         var s_c = 0.0lf;
         var flags = 0u;
+        var arch = vec4<f64>(0.0lf, 0.0lf, 0.0lf, 0.0lf);
         if lid == 0u {
             var j = atomicLoad(&wg_index);
             if j == 0xffffffffu {
@@ -1362,6 +1502,23 @@ fn step(
                 frac = clamp(-ya / (yb - ya), 0.0lf, 1.0lf);
             }
             s_c = (f64(j) + frac) * ds;
+            // The arch (twin of `arch`, src/events/arch.rs): C where the free side first
+            // crosses y = 0 below the main arc's first node C*.
+            let arc_raw = wg_arc_raw;
+            let j0 = atomicLoad(&wg_index);
+            if (p.series & SERIES_SCALARS) != 0u && arc_raw.y > arc_raw.x && j0 < arc_raw.x {
+                let ya0 = nodes[o + j0].x.y;
+                let yb0 = nodes[o + j0 + 1u].x.y;
+                let s_c0 = (f64(j0) + (-ya0 / (yb0 - ya0))) * ds;
+                let pc = nodes[o + arc_raw.x].x;
+                var phi = atan2_f64(pc.y, pc.x);
+                if phi < 0.0lf {
+                    phi += 2.0lf * PI;
+                }
+                let theta_star = PI - phi;
+                let delta_s = f64(arc_raw.x) * ds - s_c0;
+                arch = vec4<f64>(delta_s, theta_star, delta_s - rad * theta_star, 1.0lf);
+            }
             if lo_state == LO_WATCHING {
                 if !pc_valid || !is_finite(p_c) {
                     lo_next = LO_GAVE_UP;
@@ -1385,7 +1542,8 @@ fn step(
         var theta_max = 0.0lf;
         var i_peak = 1u;
         var l_straight = 0.0lf;
-        if lifted {
+        // Also before lift-off where a series needs the curvature (as on the CPU).
+        if lifted || (p.series & SERIES_CURVATURE) != 0u {
             let ns = min(p.n_free, p.n_nodes - 2u);
             let len2 = ds * ds;
             var tm = 0.0lf;
@@ -1436,7 +1594,7 @@ fn step(
             }
             wbar();
             l_straight = f64(atomicLoad(&wg_index)) * ds;
-            if lid == 0u {
+            if lid == 0u && lifted {
                 flags |= SAMPLE_CURVATURE;
             }
         }
@@ -1444,8 +1602,9 @@ fn step(
         // A step that ran into the software adapter's loop limit (or would, in the shift below)
         // is not to be trusted: it is reported as failed, like any failed step, and not taken.
         let trips_now = u32(reduce_max2(lid, vec2<f64>(f64(n_trips), 0.0lf)).x);
-        // The shift takes cs + 8 trips, the lift-off fit at most 2 (hist_cap / WG + 1) + 64.
-        let trips_left = cs + 8u + 2u * (p.hist_cap / WG + 1u) + 64u;
+        // The shift takes cs + 8 trips, the lift-off fit at most 2 (hist_cap / WG + 1) + 64,
+        // the series at most 3 cs + 64.
+        let trips_left = cs + 8u + 2u * (p.hist_cap / WG + 1u) + 64u + 3u * cs + 64u;
         if decide(lid, select(0u, 1u, trips_now + trips_left >= p.trip_budget)) != 0u {
             if lid == 0u {
                 if p.trace != 0u {
@@ -1461,6 +1620,9 @@ fn step(
             written += 1u;
             sync();
             break;
+        }
+        if p.series != 0u {
+            record_series(lid, r, p, t0, vec3<f64>(sum6, sum_s, theta_max), l_straight, lifted, arch, t_range.y);
         }
         // --- The sample and its bookkeeping, and the shift: the new state becomes the current one.
         var ended = RUNNING;

@@ -145,7 +145,7 @@ pub fn gpu_throughput(
     ctx.run_scenes(
         &scenes,
         crate::gpu::step::DEFAULT_STEPS_PER_DISPATCH,
-        &mut |i, s| summaries[i] = Some(s),
+        &mut |i, s, _| summaries[i] = Some(s),
         &|| false,
     )?;
     let wall = start.elapsed().as_secs_f64();

@@ -307,8 +307,7 @@ fn run_sweep_command(path: &std::path::Path, flags: SweepFlags) -> Result<()> {
         BackendArg::Cpu => BackendChoice::Cpu,
         BackendArg::Gpu => BackendChoice::Gpu,
     };
-    let wants_series = sweep.runs.iter().any(|s| s.output.any());
-    let (backend, notice) = choose_backend(choice, wants_series)?;
+    let (backend, notice) = choose_backend(choice)?;
     if let Some(n) = notice {
         println!("{n}");
     }

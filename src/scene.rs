@@ -134,6 +134,11 @@ impl Output {
         self.series & (1 << k) != 0
     }
 
+    /// The requested series as bits: bit `k` for `Series::ALL[k]`.
+    pub fn mask(&self) -> u16 {
+        self.series
+    }
+
     /// Whether any series was requested.
     pub fn any(&self) -> bool {
         self.series != 0

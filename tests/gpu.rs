@@ -185,20 +185,22 @@ fn step_structs_match_the_wgsl_structs() {
             offsets!(StepParams; x_end0, ds, radius, gravity, cfl, t_end, tension_bound, dtheta,
                 e0, offset, n_nodes, n_chunks, chunk_rows, n_free, tip_nodes, arc_skip,
                 with_gravity, sample_offset, steps_per_dispatch, trip_budget, worst_trips,
-                hist_offset, hist_cap, trace, _pad),
+                hist_offset, hist_cap, trace, _pad, interval, shape_interval, series,
+                series_offset, series_cap, series_step_words),
             std::mem::size_of::<StepParams>(),
         ),
         (
             "RunState",
             offsets!(RunState; t, h_prev, tension_max_vel, fail_residual, status,
-                have_force_vel, steps, lo_state, samples_written, hist_len, drained, _pad1),
+                have_force_vel, steps, lo_state, samples_written, hist_len, drained, series_len),
             std::mem::size_of::<RunState>(),
         ),
         (
             "Book",
             offsets!(Book; dt_min, dt_max, max_res, t_min, t_max, work_in, p_last_t, p_last,
                 balance, event_time, event_value, lo_tx, lo_t, lo_s_c, lo_window0, lo_window1,
-                lo_dp_dt, newton_total, newton_max, have_power, have_balance, lo_found, _pad),
+                lo_dp_dt, newton_total, newton_max, have_power, have_balance, lo_found, _pad,
+                next_sample, next_shape, next_collapse, _pad2),
             std::mem::size_of::<Book>(),
         ),
         (
@@ -631,7 +633,7 @@ fn the_fits_on_the_device_match_the_fits_on_the_host() {
     let mut runs: Vec<Vec<Option<RunSummary>>> = Vec::new();
     for cap in [atwood::gpu::step::default_hist_cap(&scenes), 5] {
         let mut out = vec![None; scenes.len()];
-        ctx.run_scenes_with(&scenes, 16, cap, &mut |i, s| out[i] = Some(s), &|| false)
+        ctx.run_scenes_with(&scenes, 16, cap, &mut |i, s, _| out[i] = Some(s), &|| false)
             .unwrap();
         runs.push(out);
     }
@@ -733,7 +735,7 @@ fn a_run_beyond_the_binding_limit_is_refused() {
         .run_scenes(
             &[scene],
             64,
-            &mut |_, _| panic!("no run may finish"),
+            &mut |_, _, _| panic!("no run may finish"),
             &|| false,
         )
         .unwrap_err()
@@ -771,7 +773,7 @@ fn gpu_runs_match_cpu_runs() {
     // To t = 2: past the snap, where the whip compresses the chain (the device stops then).
     let scenes = scenes(60, 2.0);
     let mut gpu: Vec<Option<RunSummary>> = vec![None; scenes.len()];
-    ctx.run_scenes(&scenes, 64, &mut |i, s| gpu[i] = Some(s), &|| false)
+    ctx.run_scenes(&scenes, 64, &mut |i, s, _| gpu[i] = Some(s), &|| false)
         .unwrap();
     let (mut snapped, mut compressed) = (0, 0);
     for (scene, g) in scenes.iter().zip(gpu) {
@@ -829,16 +831,111 @@ fn gpu_runs_match_cpu_runs() {
 #[test]
 fn backend_choice_follows_the_flag() {
     use atwood::gpu::{Backend, BackendChoice, choose_backend};
-    let (b, notice) = choose_backend(BackendChoice::Cpu, false).unwrap();
+    let (b, notice) = choose_backend(BackendChoice::Cpu).unwrap();
     assert!(matches!(b, Backend::Cpu) && notice.is_none());
-    // Series are recorded on the CPU path only: gpu refuses, auto falls back and says so.
-    let e = choose_backend(BackendChoice::Gpu, true).unwrap_err();
-    assert!(e.to_string().contains("--backend cpu"), "{e}");
-    let (b, notice) = choose_backend(BackendChoice::Auto, true).unwrap();
-    assert!(matches!(b, Backend::Cpu));
-    assert!(notice.unwrap().starts_with("CPU path: "));
-    // auto never takes a software adapter.
-    if let (Backend::Gpu(ctx), _) = choose_backend(BackendChoice::Auto, false).unwrap() {
-        assert_ne!(ctx.adapter.device_type, "Cpu");
+    // gpu takes any adapter with f64 (software ones too); auto never takes a software adapter.
+    if context().is_some() {
+        let (b, notice) = choose_backend(BackendChoice::Gpu).unwrap();
+        assert!(matches!(b, Backend::Gpu(_)) && notice.is_none());
     }
+    match choose_backend(BackendChoice::Auto).unwrap() {
+        (Backend::Gpu(ctx), None) => assert_ne!(ctx.adapter.device_type, "Cpu"),
+        (Backend::Cpu, Some(notice)) => assert!(notice.starts_with("CPU path: "), "{notice}"),
+        (b, n) => panic!("{b:?} {n:?}"),
+    }
+}
+
+/// Largest difference of two series, relative to the largest magnitude of the first
+/// (`NaN` where one has a value and the other none).
+fn series_diff(a: &[f64], b: &[f64]) -> f64 {
+    assert_eq!(a.len(), b.len());
+    let scale = a
+        .iter()
+        .filter(|x| x.is_finite())
+        .fold(0.0f64, |m, x| m.max(x.abs()))
+        .max(f64::MIN_POSITIVE);
+    a.iter()
+        .zip(b)
+        .fold(0.0f64, |m, (x, y)| match (x.is_finite(), y.is_finite()) {
+            (true, true) => m.max((x - y).abs() / scale),
+            (false, false) => m,
+            _ => f64::NAN,
+        })
+}
+
+/// Series recorded on the GPU path against the CPU path's, every series at once. The same
+/// steps give the same sample times; the values carry the node-level differences
+/// (NODE_POSITION_ATOL, NODE_VELOCITY_ATOL after 200 steps) grown over the whole run and, for
+/// the curvature near t*, amplified by the blow-up. Measured at 40 per L to t = 1.6 on the four
+/// scenes, relative to each series' largest value: tension_max 1.8e-8 (the forces'
+/// NODE_FORCE_RTOL argument), kbar 5e-10, collapse profiles 2.4e-10, shapes 7e-12, sample times
+/// 1.6e-11. SERIES_RTOL leaves a factor of 50 over the largest.
+const SERIES_RTOL: f64 = 1e-6;
+
+#[test]
+fn gpu_series_match_cpu_series() {
+    use atwood::events::series::scalar_series;
+    use atwood::run::run_scene_recorded;
+    use atwood::scene::Series;
+    let Some(ctx) = context() else { return };
+    let mut scenes = scenes(40, 1.6);
+    for s in &mut scenes {
+        for x in Series::ALL {
+            s.output.request(x);
+        }
+        s.output.interval = 0.01;
+        s.output.shape_interval = 0.2;
+    }
+    let mut gpu = vec![None; scenes.len()];
+    ctx.run_scenes(
+        &scenes,
+        16,
+        &mut |i, s, rec| gpu[i] = Some((s, rec)),
+        &|| false,
+    )
+    .unwrap();
+    let mut worst = std::collections::BTreeMap::<&str, f64>::new();
+    let mut note = |k: &'static str, d: f64| {
+        assert!(d <= SERIES_RTOL, "{k}: {d:e}");
+        let w = worst.entry(k).or_insert(0.0);
+        *w = w.max(d);
+    };
+    let mut profiles = 0;
+    for (scene, g) in scenes.iter().zip(gpu) {
+        let (gs, grec) = g.expect("every run reported");
+        let grec = grec.expect("the GPU path recorded the series");
+        let (cs, crec) = run_scene_recorded(scene);
+        let crec = crec.unwrap();
+        assert_eq!(cs.steps, gs.steps);
+        note("t", series_diff(&crec.t, &grec.t));
+        for s in scalar_series() {
+            let find = |r: &atwood::events::series::Recorded| {
+                r.scalars.iter().find(|x| x.0 == s).unwrap().1.clone()
+            };
+            note(s.name(), series_diff(&find(&crec), &find(&grec)));
+        }
+        assert_eq!(crec.shape_t.len(), grec.shape_t.len());
+        note("shape_t", series_diff(&crec.shape_t, &grec.shape_t));
+        for (a, b) in crec.shape_x.iter().zip(&grec.shape_x) {
+            note("shape", series_diff(a, b));
+        }
+        assert_eq!(crec.collapse.len(), grec.collapse.len());
+        for (a, b) in crec.collapse.iter().zip(&grec.collapse) {
+            note("collapse t", series_diff(&[a.t], &[b.t]));
+            note(
+                "collapse kbar",
+                series_diff(&[a.kbar, a.s_mean], &[b.kbar, b.s_mean]),
+            );
+            note("collapse stilde", series_diff(&a.stilde, &b.stilde));
+            note(
+                "collapse kappa",
+                series_diff(&a.kappa_over_kbar, &b.kappa_over_kbar),
+            );
+            profiles += 1;
+        }
+    }
+    eprintln!(
+        "GPU / CPU series, largest differences relative to each series' largest value: {worst:?}"
+    );
+    assert!(profiles > 0, "no collapse profile to compare");
 }

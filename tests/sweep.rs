@@ -330,7 +330,14 @@ fn a_sweep_gives_the_same_summaries_on_both_backends() {
         return;
     }
     let dir = tmp_dir("backends");
-    let q = quick();
+    // quick.toml with series of every kind: the GPU path records them too.
+    let q = dir.join("q.toml");
+    std::fs::write(
+        &q,
+        std::fs::read_to_string(quick()).unwrap()
+            + "\n[output]\nseries = [\"kbar\", \"delta_s\", \"tension_max\", \"shape\", \"collapse\"]\ninterval = 0.02\nshape_interval = 0.25\n",
+    )
+    .unwrap();
     for (backend, out) in [("cpu", "c.h5"), ("gpu", "g.h5")] {
         let r = atwood(
             &[
@@ -377,6 +384,23 @@ for k in c["runs"]:
         assert np.allclose(a[m], b[m], rtol={BACKEND_RTOL}, atol={BACKEND_ATOL}), (k, a, b)
     else:
         assert list(a.asstr()) == list(b.asstr()), (k, list(a.asstr()), list(b.asstr()))
+# The series, snapshots and collapse profiles of every run.
+runs = sorted(k for k in c if k.startswith("run") and k != "runs")
+assert runs and runs == sorted(k for k in g if k.startswith("run") and k != "runs"), (list(c), list(g))
+n = 0
+def same(name, a):
+    global n
+    if isinstance(a, h5py.Dataset):
+        b = g[a.name]
+        x, y = a[()].astype(float), b[()].astype(float)
+        assert x.shape == y.shape, (a.name, x.shape, y.shape)
+        assert (np.isnan(x) == np.isnan(y)).all(), a.name
+        m = ~np.isnan(x)
+        assert np.allclose(x[m], y[m], rtol={BACKEND_RTOL}, atol={BACKEND_ATOL}), a.name
+        n += 1
+for r in runs:
+    c[r].visititems(same)
+assert n >= 4 * 6, n
 print("ok")
 "#
     );

@@ -49,6 +49,35 @@ pub struct Recorded {
     pub collapse: Vec<CollapseProfile>,
 }
 
+impl Recorded {
+    /// Nothing recorded yet of what `output` asks for.
+    pub fn empty(output: &Output) -> Self {
+        Recorded {
+            scalars: scalar_series()
+                .filter(|&s| output.wants(s))
+                .map(|s| (s, Vec::new()))
+                .collect(),
+            ..Recorded::default()
+        }
+    }
+}
+
+impl CollapseProfile {
+    /// The profile at `t` of a configuration with curvature measures `c` and turning angles
+    /// `|theta_i|` (radians) of the free side's nodes `1..=theta.len()`, segments of `ds`.
+    pub fn new(t: f64, c: &Sample, theta: &[f64], ds: f64) -> Self {
+        CollapseProfile {
+            t,
+            kbar: c.k6,
+            s_mean: c.s_mean,
+            stilde: (1..=theta.len())
+                .map(|i| (i as f64 * ds - c.s_mean) * c.k6)
+                .collect(),
+            kappa_over_kbar: theta.iter().map(|th| th / ds / c.k6).collect(),
+        }
+    }
+}
+
 /// Records what a scene asked for; see the module docs.
 #[derive(Debug, Clone)]
 pub struct SeriesRecorder {
@@ -67,13 +96,7 @@ impl SeriesRecorder {
             next_sample: 0.0,
             next_shape: 0.0,
             next_collapse: 0,
-            data: Recorded {
-                scalars: scalar_series()
-                    .filter(|&s| output.wants(s))
-                    .map(|s| (s, Vec::new()))
-                    .collect(),
-                ..Recorded::default()
-            },
+            data: Recorded::empty(&output),
         })
     }
 
@@ -107,17 +130,10 @@ impl SeriesRecorder {
             && self.next_collapse < COLLAPSE_AT.len()
             && c.theta_max >= COLLAPSE_AT[self.next_collapse] * THETA_RESOLVED
         {
-            let ds = st.ds;
             let theta = detector.last_turning_angles();
-            self.data.collapse.push(CollapseProfile {
-                t,
-                kbar: c.k6,
-                s_mean: c.s_mean,
-                stilde: (1..=theta.len())
-                    .map(|i| (i as f64 * ds - c.s_mean) * c.k6)
-                    .collect(),
-                kappa_over_kbar: theta.iter().map(|th| th / ds / c.k6).collect(),
-            });
+            self.data
+                .collapse
+                .push(CollapseProfile::new(t, c, theta, st.ds));
             self.next_collapse += 1;
         }
         if self.data.scalars.is_empty() || t < self.next_sample {

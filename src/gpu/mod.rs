@@ -44,9 +44,6 @@ pub enum GpuError {
     /// Mapping a result buffer failed.
     #[error("reading results back: {0}")]
     Readback(String),
-    /// The scene asks for something the GPU path does not compute.
-    #[error("{0}")]
-    Unsupported(String),
     /// A run does not fit the adapter's buffers.
     #[error("{0}")]
     TooLarge(String),
@@ -74,25 +71,15 @@ pub enum BackendChoice {
     Auto,
 }
 
-/// Resolves `choice` for runs that ask for series (`wants_series`: the GPU path records none
-/// yet). Returns the backend and, where `auto` fell back to the CPU, the one-line notice.
-pub fn choose_backend(
-    choice: BackendChoice,
-    wants_series: bool,
-) -> Result<(Backend, Option<String>), GpuError> {
-    const SERIES: &str = "the GPU path records no series or snapshots yet ([output] asks for some)";
+/// Resolves `choice`. Returns the backend and, where `auto` fell back to the CPU, the
+/// one-line notice.
+pub fn choose_backend(choice: BackendChoice) -> Result<(Backend, Option<String>), GpuError> {
     match choice {
         BackendChoice::Cpu => Ok((Backend::Cpu, None)),
-        BackendChoice::Gpu if wants_series => Err(GpuError::Unsupported(format!(
-            "--backend gpu: {SERIES}; use --backend cpu"
-        ))),
         BackendChoice::Gpu => Ok((
             Backend::Gpu(std::sync::Arc::new(GpuContext::with_options(true)?)),
             None,
         )),
-        BackendChoice::Auto if wants_series => {
-            Ok((Backend::Cpu, Some(format!("CPU path: {SERIES}"))))
-        }
         BackendChoice::Auto => match GpuContext::with_options(false) {
             Ok(ctx) => Ok((Backend::Gpu(std::sync::Arc::new(ctx)), None)),
             Err(e) => Ok((Backend::Cpu, Some(format!("CPU path: {e}")))),

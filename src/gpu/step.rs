@@ -19,22 +19,26 @@
 //!   ([`super::snap_fit`], twin of [`crate::events::snap::SnapDetector::finish`]);
 //! - on the host: [`RunRecord`] (shared with the CPU path) turns the device's [`Book`] and
 //!   [`super::snap_fit::SnapFit`] into the status and the summary. After each dispatch it
-//!   reads each run's [`RunState`] and [`Book`] (224 bytes), and once per lifted run its
+//!   reads each run's [`RunState`] and [`Book`] (248 bytes), and once per lifted run its
 //!   `SnapFit` (1152 bytes); never node data, and no history while it fits the run's buffer.
 //!   A history that outgrows its buffer ([`default_hist_cap`] entries, when it cannot take
 //!   another dispatch) is read and emptied, and that run's fits are then made on the host
 //!   from the entries read, with the CPU path's code (as are those of a fit that would pass
-//!   the software adapter's loop limit).
+//!   the software adapter's loop limit);
+//! - the series a scene asks for are recorded on the device (`record_series`, twin of
+//!   [`crate::events::series::SeriesRecorder::observe`]) into a per-run buffer of f64 words
+//!   that the host reads when half full and at the run's end ([`parse_series`]).
 
 use super::snap_fit::FitParams;
 use super::{GpuContext, GpuError};
 use crate::cpu::solve::{SingularBlock, Vec2};
 use crate::cpu::step::{StepError, starts_on_disk};
 use crate::events::liftoff::{LiftOff, LiftOffRule};
+use crate::events::series::{CollapseProfile, Recorded, scalar_series};
 use crate::events::snap::{Sample, TIP_LENGTH};
 use crate::geometry::{InitialChain, initial_chain};
 use crate::run::{RunRecord, RunSummary, Totals, rest_energy};
-use crate::scene::Scene;
+use crate::scene::{Output, Scene, Series};
 use bytemuck::{Pod, Zeroable};
 use std::time::Instant;
 
@@ -157,8 +161,20 @@ pub struct StepParams {
     pub trace: u32,
     /// Padding.
     pub _pad: u32,
+    /// Time between two scalar series samples.
+    pub interval: f64,
+    /// Time between two shape snapshots.
+    pub shape_interval: f64,
+    /// The series asked for: bit `k` for `Series::ALL[k]` ([`crate::scene::Output::mask`]).
+    pub series: u32,
+    /// First word of the run in the series buffer.
+    pub series_offset: u32,
+    /// Words of the run's series buffer.
+    pub series_cap: u32,
+    /// Most words one step writes ([`series_step_words`]).
+    pub series_step_words: u32,
 }
-const _: () = assert!(std::mem::size_of::<StepParams>() == 144);
+const _: () = assert!(std::mem::size_of::<StepParams>() == 176);
 
 /// Per-run state the kernel keeps between dispatches. Mirrors `struct RunState`.
 #[repr(C)]
@@ -187,8 +203,8 @@ pub struct RunState {
     /// 1 once the host has read (and emptied) part of the history while the run went on:
     /// the device then leaves the lift-off fit to the host.
     pub drained: u32,
-    /// Padding.
-    pub _pad1: u32,
+    /// Words in the run's series buffer (the host empties it).
+    pub series_len: u32,
 }
 const _: () = assert!(std::mem::size_of::<RunState>() == 64);
 
@@ -244,8 +260,16 @@ pub struct Book {
     pub lo_found: u32,
     /// Padding.
     pub _pad: u32,
+    /// Time of the next scalar series sample.
+    pub next_sample: f64,
+    /// Time of the next shape snapshot.
+    pub next_shape: f64,
+    /// Collapse profiles taken.
+    pub next_collapse: u32,
+    /// Padding.
+    pub _pad2: u32,
 }
-const _: () = assert!(std::mem::size_of::<Book>() == 160);
+const _: () = assert!(std::mem::size_of::<Book>() == 184);
 
 impl Book {
     /// The lift-off the device measured: `Some((first negative time, result))`, or `None`
@@ -308,6 +332,15 @@ pub struct HistRecord {
     pub kind: u32,
 }
 const _: () = assert!(std::mem::size_of::<HistRecord>() == 64);
+/// Words of a scalar series record (tag, t, 8 values).
+pub const SER_SCALAR_WORDS: u32 = 10;
+/// Series record tags (the low 4 bits of the tag word).
+pub const SER_SCALAR: u32 = 1;
+/// A shape snapshot.
+pub const SER_SHAPE: u32 = 2;
+/// A collapse profile.
+pub const SER_COLLAPSE: u32 = 3;
+
 /// The lift-off watch's sample: `v0` = `P_C`, `v1` = `s_C`.
 pub const HIST_LO: u32 = 1;
 /// The lift-off watch found no arc to fit (it ends).
@@ -483,11 +516,43 @@ pub fn setup(
         hist_cap: MIN_HIST_CAP,
         trace: 0,
         _pad: 0,
+        interval: scene.output.interval,
+        shape_interval: scene.output.shape_interval,
+        series: scene.output.mask() as u32,
+        series_offset: 0,
+        series_cap: 0,
+        series_step_words: series_step_words(&scene.output, n_nodes, scene.segments_per_length),
     };
     RunSetup {
         params,
         nodes,
         chain,
+    }
+}
+
+/// The most f64 words of series one step of a run with `n_nodes` nodes writes (see the
+/// records in kernels/step.wgsl): a shape snapshot, a collapse profile and a scalar sample.
+pub fn series_step_words(output: &Output, n_nodes: usize, n_free: u32) -> u32 {
+    let mut w = 0;
+    if output.wants(Series::Shape) {
+        w += 2 + 2 * n_nodes as u32;
+    }
+    if output.wants(Series::Collapse) {
+        w += 4 + n_free.min(n_nodes as u32 - 2);
+    }
+    if scalar_series().any(|s| output.wants(s)) {
+        w += SER_SCALAR_WORDS;
+    }
+    w
+}
+
+/// Words of a run's series buffer: room for 8 steps' worst case, and at least 8192 words,
+/// none without series.
+pub fn series_cap(step_words: u32) -> u32 {
+    if step_words == 0 {
+        0
+    } else {
+        (8 * step_words).max(8192)
     }
 }
 
@@ -513,9 +578,60 @@ fn step_error(code: u32, fail_residual: f64) -> StepError {
     }
 }
 
-/// A run being stepped on the device: its record, fed with its history as it is read back.
+/// A run being stepped on the device: its record, fed with its history as it is read back,
+/// and its series.
 struct Live {
     rec: Option<RunRecord>,
+    series: Option<Recorded>,
+    ds: f64,
+    n_nodes: usize,
+    n_free: usize,
+}
+
+/// Appends the series records `words` (kernels/step.wgsl, `record_series`) of a run with
+/// `n_nodes` nodes, `n_free` segments on the free side and segments of `ds` to `rec`, as the
+/// CPU path's `SeriesRecorder` would have recorded them.
+pub fn parse_series(words: &[f64], n_nodes: usize, n_free: usize, ds: f64, rec: &mut Recorded) {
+    let mut i = 0;
+    while i < words.len() {
+        let tag = words[i] as u32;
+        let t = words[i + 1];
+        match tag & 15 {
+            SER_SCALAR => {
+                let v = &words[i + 2..i + SER_SCALAR_WORDS as usize];
+                let c = Sample::from_sums([v[0], 0.0, v[1]], 0.0, 0, 0.0, 0.0);
+                let arch = |x: f64| if tag >> 4 & 1 != 0 { x } else { f64::NAN };
+                rec.t.push(t);
+                for (series, values) in rec.scalars.iter_mut() {
+                    values.push(match series {
+                        Series::Kbar => c.k6,
+                        Series::SMean => c.s_mean,
+                        Series::VHang => v[2],
+                        Series::VFreeEnd => v[3],
+                        Series::DeltaS => arch(v[4]),
+                        Series::ThetaStar => arch(v[5]),
+                        Series::DeltaL => arch(v[6]),
+                        Series::TensionMax => v[7],
+                        Series::Shape | Series::Collapse => unreachable!("not scalar series"),
+                    });
+                }
+                i += SER_SCALAR_WORDS as usize;
+            }
+            SER_SHAPE => {
+                rec.shape_t.push(t);
+                rec.shape_x.push(words[i + 2..i + 2 + 2 * n_nodes].to_vec());
+                i += 2 + 2 * n_nodes;
+            }
+            _ => {
+                // SER_COLLAPSE: then the angles of the free side's nodes.
+                let ns = n_free.min(n_nodes - 2);
+                let c = Sample::from_sums([words[i + 2], 0.0, words[i + 3]], 0.0, 0, 0.0, 0.0);
+                let theta = &words[i + 4..i + 4 + ns];
+                rec.collapse.push(CollapseProfile::new(t, &c, theta, ds));
+                i += 4 + ns;
+            }
+        }
+    }
 }
 
 impl Live {
@@ -578,7 +694,7 @@ impl GpuContext {
         &self,
         scenes: &[Scene],
         steps_per_dispatch: u32,
-        on_done: &mut dyn FnMut(usize, RunSummary),
+        on_done: &mut dyn FnMut(usize, RunSummary, Option<Recorded>),
         stop: &dyn Fn() -> bool,
     ) -> Result<(), GpuError> {
         self.run_scenes_with(
@@ -596,7 +712,7 @@ impl GpuContext {
         scenes: &[Scene],
         steps_per_dispatch: u32,
         hist_cap: u32,
-        on_done: &mut dyn FnMut(usize, RunSummary),
+        on_done: &mut dyn FnMut(usize, RunSummary, Option<Recorded>),
         stop: &dyn Fn() -> bool,
     ) -> Result<(), GpuError> {
         let hist_cap = hist_cap.max(2);
@@ -612,7 +728,7 @@ impl GpuContext {
             }
             // Grow the batch while every buffer fits one binding and the batch the budget.
             let mut end = start;
-            let (mut nodes, mut bytes) = (0u64, 0u64);
+            let (mut nodes, mut bytes, mut series) = (0u64, 0u64, 0u64);
             while end < scenes.len()
                 && end - start < limits.max_compute_workgroups_per_dimension as usize
             {
@@ -620,18 +736,30 @@ impl GpuContext {
                 let n_nodes = node_count(sc);
                 let node_bytes = (nodes + n_nodes as u64) * std::mem::size_of::<GpuNode>() as u64;
                 let runs_hist_bytes = (end - start + 1) as u64 * hist_bytes;
-                let b = bytes + bytes_per_run(n_nodes, hist_cap);
+                let run_series = 8 * series_cap(series_step_words(
+                    &sc.output,
+                    n_nodes,
+                    sc.segments_per_length,
+                )) as u64;
+                let series_bytes = series + run_series;
+                let b = bytes + bytes_per_run(n_nodes, hist_cap) + run_series;
                 if end > start
-                    && (node_bytes > binding || runs_hist_bytes > binding || b > MAX_BATCH_BYTES)
+                    && (node_bytes > binding
+                        || runs_hist_bytes > binding
+                        || series_bytes > binding
+                        || b > MAX_BATCH_BYTES)
                 {
                     break;
                 }
-                if end == start && (node_bytes > binding || hist_bytes > binding) {
+                if end == start
+                    && (node_bytes > binding || hist_bytes > binding || run_series > binding)
+                {
                     return Err(GpuError::TooLarge(format!(
-                        "a run of {n_nodes} nodes needs {node_bytes} bytes of node storage and {hist_bytes} of history, above the adapter's {binding}-byte binding limit (one workgroup per run keeps a run's nodes in one binding); use --backend cpu"
+                        "a run of {n_nodes} nodes needs {node_bytes} bytes of node storage, {hist_bytes} of history and {run_series} of series, above the adapter's {binding}-byte binding limit (one workgroup per run keeps a run's nodes in one binding); use --backend cpu"
                     )));
                 }
                 nodes += n_nodes as u64;
+                series = series_bytes;
                 bytes = b;
                 end += 1;
             }
@@ -654,7 +782,7 @@ impl GpuContext {
         first_index: usize,
         k: u32,
         hist_cap: u32,
-        on_done: &mut dyn FnMut(usize, RunSummary),
+        on_done: &mut dyn FnMut(usize, RunSummary, Option<Recorded>),
         stop: &dyn Fn() -> bool,
     ) -> Result<(), GpuError> {
         let rule = LiftOffRule::default();
@@ -662,16 +790,24 @@ impl GpuContext {
         let m = scenes.len();
         let (mut params, mut nodes) = (Vec::with_capacity(m), Vec::new());
         let mut live = Vec::with_capacity(m);
+        let mut series_words = 0u32;
         for (r, sc) in scenes.iter().enumerate() {
             let s = setup(sc, rule, k, self.trip_budget());
             let mut p = s.params;
             p.offset = nodes.len() as u32;
             p.hist_offset = r as u32 * hist_cap;
             p.hist_cap = hist_cap;
+            p.series_offset = series_words;
+            p.series_cap = series_cap(p.series_step_words);
+            series_words += p.series_cap;
             params.push(p);
             nodes.extend_from_slice(&s.nodes);
             live.push(Live {
                 rec: Some(RunRecord::new(sc, rule, &s.chain)),
+                series: sc.output.any().then(|| Recorded::empty(&sc.output)),
+                ds: s.chain.ds,
+                n_nodes: s.nodes.len(),
+                n_free: sc.segments_per_length as usize,
             });
         }
         let bufs = StepBuffers::new(self, &params, &nodes, 1);
@@ -737,7 +873,39 @@ impl GpuContext {
                 .iter()
                 .map(|&r| (params[r].hist_offset, st[r].hist_len))
                 .collect();
-            for (&r, hist) in drain.iter().zip(bufs.read_history(self, &pieces)?) {
+            // Series: read those of the runs that ended, and of those whose buffer is half full,
+            // then empty the latter.
+            let drain_series: Vec<usize> = (0..m)
+                .filter(|&r| {
+                    live[r].rec.is_some()
+                        && st[r].series_len > 0
+                        && (ended[r] || 2 * st[r].series_len > params[r].series_cap)
+                })
+                .collect();
+            let pieces_series: Vec<(u32, u32)> = drain_series
+                .iter()
+                .map(|&r| (params[r].series_offset, st[r].series_len))
+                .collect();
+            for (&r, words) in drain_series.iter().zip(bufs.read_pieces::<f64>(
+                self,
+                &bufs.series,
+                &pieces_series,
+            )?) {
+                let lv = &mut live[r];
+                let rec = lv.series.as_mut().expect("a run with series records");
+                parse_series(&words, lv.n_nodes, lv.n_free, lv.ds, rec);
+                if st[r].status == code::RUNNING {
+                    let offset = (r * std::mem::size_of::<RunState>()
+                        + std::mem::offset_of!(RunState, series_len))
+                        as u64;
+                    self.queue
+                        .write_buffer(&bufs.state, offset, bytemuck::bytes_of(&0u32));
+                }
+            }
+            for (&r, hist) in drain
+                .iter()
+                .zip(bufs.read_pieces::<HistRecord>(self, &bufs.hist, &pieces)?)
+            {
                 live[r].feed(&hist);
                 if st[r].status == code::RUNNING {
                     // Empty, and mark the history as no longer whole on the device.
@@ -750,7 +918,7 @@ impl GpuContext {
             }
             for r in (0..m).filter(|&r| ended[r]) {
                 let summary = live[r].finish(&st[r], &books[r], began.elapsed().as_secs_f64());
-                on_done(first_index + r, summary);
+                on_done(first_index + r, summary, live[r].series.take());
                 remaining -= 1;
             }
         }
@@ -775,6 +943,7 @@ impl GpuContext {
         s.params.trace = 1;
         // Room for the whole history: the run never waits for the host to empty it.
         s.params.hist_cap = 2 * steps + 2;
+        s.params.series_cap = series_cap(s.params.series_step_words);
         let bufs = StepBuffers::new(self, &[s.params], &s.nodes, steps as usize);
         let mut samples = Vec::new();
         loop {
@@ -827,6 +996,7 @@ struct StepBuffers {
     samples: wgpu::Buffer,
     books: wgpu::Buffer,
     hist: wgpu::Buffer,
+    series: wgpu::Buffer,
     state_rb: wgpu::Buffer,
     books_rb: wgpu::Buffer,
     bind: wgpu::BindGroup,
@@ -848,6 +1018,12 @@ impl StepBuffers {
             .max()
             .unwrap_or(1);
         let hist = vec![HistRecord::zeroed(); hist_len];
+        let series_len = params
+            .iter()
+            .map(|p| p.series_offset as usize + p.series_cap as usize)
+            .max()
+            .unwrap_or(1)
+            .max(1);
         let bufs = [
             ctx.storage_buffer("step params", bytemuck::cast_slice(params)),
             ctx.storage_buffer("run state", bytemuck::cast_slice(&states)),
@@ -856,6 +1032,7 @@ impl StepBuffers {
             ctx.storage_buffer("trace samples", bytemuck::cast_slice(&samples)),
             ctx.storage_buffer("books", bytemuck::cast_slice(&books)),
             ctx.storage_buffer("history", bytemuck::cast_slice(&hist)),
+            ctx.storage_buffer("series", bytemuck::cast_slice(&vec![0f64; series_len])),
         ];
         let layout = ctx.step.get_bind_group_layout(0);
         let entries: Vec<_> = bufs
@@ -868,7 +1045,7 @@ impl StepBuffers {
             layout: &layout,
             entries: &entries,
         });
-        let [params, state, nodes, _rows, samples, books, hist] = bufs;
+        let [params, state, nodes, _rows, samples, books, hist, series] = bufs;
         StepBuffers {
             state_rb: ctx.readback_buffer("run state readback", state.size()),
             books_rb: ctx.readback_buffer("books readback", books.size()),
@@ -878,6 +1055,7 @@ impl StepBuffers {
             samples,
             books,
             hist,
+            series,
             bind,
         }
     }
@@ -917,24 +1095,25 @@ impl StepBuffers {
         ctx.read(&rb)
     }
 
-    /// The history entries `[offset, offset + len)` of each `(offset, len)` piece.
-    fn read_history(
+    /// The elements `[offset, offset + len)` of `buf` (of `T`s) for each `(offset, len)` piece.
+    fn read_pieces<T: Pod>(
         &self,
         ctx: &GpuContext,
+        buf: &wgpu::Buffer,
         pieces: &[(u32, u32)],
-    ) -> Result<Vec<Vec<HistRecord>>, GpuError> {
-        let size = std::mem::size_of::<HistRecord>() as u64;
+    ) -> Result<Vec<Vec<T>>, GpuError> {
+        let size = std::mem::size_of::<T>() as u64;
         let total: u64 = pieces.iter().map(|p| p.1 as u64).sum();
         if total == 0 {
             return Ok(vec![Vec::new(); pieces.len()]);
         }
-        let rb = ctx.readback_buffer("history readback", total * size);
+        let rb = ctx.readback_buffer("pieces readback", total * size);
         let mut enc = ctx.device.create_command_encoder(&Default::default());
         let mut at = 0;
         for &(offset, len) in pieces {
             if len > 0 {
                 enc.copy_buffer_to_buffer(
-                    &self.hist,
+                    buf,
                     offset as u64 * size,
                     &rb,
                     at * size,
@@ -944,7 +1123,7 @@ impl StepBuffers {
             at += len as u64;
         }
         ctx.queue.submit([enc.finish()]);
-        let all: Vec<HistRecord> = ctx.read(&rb)?;
+        let all: Vec<T> = ctx.read(&rb)?;
         let mut out = Vec::with_capacity(pieces.len());
         let mut at = 0;
         for &(_, len) in pieces {

@@ -218,8 +218,8 @@ pub fn run_sweep(
                     ctx.run_scenes(
                         &scenes,
                         DEFAULT_STEPS_PER_DISPATCH,
-                        &mut |j, s| {
-                            let _ = tx.send((todo[j], s, None));
+                        &mut |j, s, rec| {
+                            let _ = tx.send((todo[j], s, rec));
                         },
                         &|| stop.load(Ordering::Relaxed),
                     )?;
