@@ -119,6 +119,7 @@ var<workgroup> wg_count: atomic<u32>;
 var<workgroup> wg_ok_lo: atomic<u32>;
 var<workgroup> wg_ok_hi: atomic<u32>;
 var<workgroup> wg_trips: atomic<u32>;
+var<workgroup> wg_not_snap: atomic<u32>;
 
 // Loop trips of this invocation (the software adapter's loop limit: see kernels/step.wgsl).
 var<private> n_trips: u32;
@@ -296,9 +297,10 @@ fn dlnk_dt(p: FitParams, i: u32, half_width: f64, which: u32) -> vec2<f64> {
         var ok = true;
         for (var j = lo; j <= hi; j++) {
             n_trips += 1u;
-            let sc = scratch[p.scratch_offset + j];
-            let y = select(sc.lnk6, sc.lnk8, which == 1u);
-            ok = ok && ((sc.lnk_ok >> which) & 1u) != 0u;
+            // Field by field: other invocations write `y` and `y_ok` of these entries.
+            let k = p.scratch_offset + j;
+            let y = select(scratch[k].lnk6, scratch[k].lnk8, which == 1u);
+            ok = ok && ((scratch[k].lnk_ok >> which) & 1u) != 0u;
             let u = (hist[base + j].t - t) / scale;
             let u2 = u * u;
             let u3 = u2 * u;
@@ -548,11 +550,16 @@ fn snap_fit(
     let n = p.n;
     if lid == 0u {
         atomicStore(&wg_trips, 0u);
+        atomicStore(&wg_not_snap, 0u);
     }
+    workgroupBarrier();
     // ln Kbar_6 and ln Kbar_8 of every sample.
     for (var i = lid; i < n; i += WG) {
         n_trips += 1u;
         let e = hist[base + i];
+        if e.kind != HIST_SNAP {
+            atomicOr(&wg_not_snap, 1u);
+        }
         var sc: FitScratch;
         sc.lnk6 = -BIG;
         sc.lnk8 = -BIG;
@@ -685,13 +692,15 @@ fn snap_fit(
         }
     }
     // A run near the software adapter's loop limit (a margin of 256 trips for any loop
-    // counted short), or with more local exponents than there is room for, is left to the host.
+    // counted short), with more local exponents than there is room for, or whose history holds
+    // anything but snapping entries (the host's choice of runs rules it out), is left to the
+    // host.
     atomicMax(&wg_trips, n_trips);
     workgroupBarrier();
     if lid == 0u {
         var status = FIT_DONE;
         let limit = p.trip_budget - min(p.trip_budget, 256u);
-        if atomicLoad(&wg_trips) >= limit || fits[r].n_local > MAX_ALPHA_LOCAL {
+        if atomicLoad(&wg_trips) >= limit || fits[r].n_local > MAX_ALPHA_LOCAL || atomicLoad(&wg_not_snap) != 0u {
             status = FIT_LEFT_TO_HOST;
         }
         fits[r].flags = flags;

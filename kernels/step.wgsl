@@ -50,6 +50,8 @@ const BIG: f64 = 1.0e300lf;
 // a step that ends above it is reported as failed. The host sets the budget from the adapter:
 // 65535 on a software adapter, unlimited elsewhere.
 const LAVAPIPE_LOOP_LIMIT: u32 = 65535u;
+// Fixed loop trips of a step after its loop-limit check (see `trips_left`).
+const STEP_TAIL_TRIPS: u32 = 224u;
 
 // Step outcome codes (`RunState.status`, `StepSample.error`); mirrored in src/gpu/step.rs.
 const RUNNING: u32 = 0u;
@@ -1602,9 +1604,11 @@ fn step(
         // A step that ran into the software adapter's loop limit (or would, in the shift below)
         // is not to be trusted: it is reported as failed, like any failed step, and not taken.
         let trips_now = u32(reduce_max2(lid, vec2<f64>(f64(n_trips), 0.0lf)).x);
-        // The shift takes cs + 8 trips, the lift-off fit at most 2 (hist_cap / WG + 1) + 64,
-        // the series at most 3 cs + 64.
-        let trips_left = cs + 8u + 2u * (p.hist_cap / WG + 1u) + 64u + 3u * cs + 64u;
+        // What is left of the step after this check: the series (at most 3 cs + 3 strided trips
+        // and a 12-trip reduction), the lift-off fit (two strided loops over the history, two
+        // reductions of 90 and 12 trips, the 41-trip solve) and the shift (cs + 1), with 32 to
+        // spare: STEP_TAIL_TRIPS + 4 cs + 2 hist_cap / WG in all (`worst_step_trips`, host).
+        let trips_left = STEP_TAIL_TRIPS + 4u * cs + 2u * (p.hist_cap / WG);
         if decide(lid, select(0u, 1u, trips_now + trips_left >= p.trip_budget)) != 0u {
             if lid == 0u {
                 if p.trace != 0u {

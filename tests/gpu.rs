@@ -299,6 +299,8 @@ fn snap_fit_kernel_matches_the_host() {
         wgsl_const(src, "LN2_HI") + wgsl_const(src, "LN2_LO"),
         std::f64::consts::LN_2
     );
+    // k LN2_HI is exact for the |k| <= 1075 of exp_f64: 20 trailing zero bits.
+    assert_eq!(wgsl_const(src, "LN2_HI").to_bits() & ((1 << 20) - 1), 0);
     let cases = [
         (
             "FitParams",
@@ -373,6 +375,7 @@ fn step_constants_match_the_cpu_path() {
         ("HIST_LO", HIST_LO as f64),
         ("HIST_LO_NONE", HIST_LO_NONE as f64),
         ("HIST_SNAP", HIST_SNAP as f64),
+        ("STEP_TAIL_TRIPS", atwood::gpu::step::STEP_TAIL_TRIPS as f64),
     ] {
         assert_eq!(value(name), cpu, "{name}");
     }
@@ -631,10 +634,17 @@ fn the_fits_on_the_device_match_the_fits_on_the_host() {
     let Some(ctx) = context() else { return };
     let scenes = scenes(40, 1.6);
     let mut runs: Vec<Vec<Option<RunSummary>>> = Vec::new();
-    for cap in [atwood::gpu::step::default_hist_cap(&scenes), 5] {
+    for (cap, on_device) in [
+        (atwood::gpu::step::default_hist_cap(&scenes), true),
+        (5, false),
+    ] {
         let mut out = vec![None; scenes.len()];
-        ctx.run_scenes_with(&scenes, 16, cap, &mut |i, s, _| out[i] = Some(s), &|| false)
+        let counts = ctx
+            .run_scenes_with(&scenes, 16, cap, &mut |i, s, _| out[i] = Some(s), &|| false)
             .unwrap();
+        // Every run lifts off: each is fitted on one side.
+        let (device, host) = if on_device { (4, 0) } else { (0, 4) };
+        assert_eq!((counts.device, counts.host), (device, host), "cap {cap}");
         runs.push(out);
     }
     let lift_off = ["t_lo", "t_lo_rel_err", "s_c_lo", "s_c_lo_rel_err"];
@@ -693,9 +703,9 @@ fn long_runs_stay_within_the_software_loop_limit() {
     let n = chain.x.len() - 1;
     // A worst-case step fits one dispatch of the software adapter at this mesh.
     assert!(
-        worst_step_trips(n) < SOFTWARE_TRIP_BUDGET,
+        worst_step_trips(n, 602) < SOFTWARE_TRIP_BUDGET,
         "{}",
-        worst_step_trips(n)
+        worst_step_trips(n, 602)
     );
     let steps = 300;
     let run = ctx.step_run(&scene, steps).unwrap();

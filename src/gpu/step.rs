@@ -96,15 +96,21 @@ pub const SOFTWARE_TRIP_BUDGET: u32 = 65535;
 /// block rows: 40 Newton iterations and 6 velocity passes, each at most 5 strided node loops,
 /// the three sweeps of its chunk and the serial reduced solve (2 trips per separator) plus the
 /// reductions (6 trips each); the step's other loops are 14 strided loops and about 300 fixed
-/// trips (reductions, the arc combine over the 64 chunks, the fit). Counted from the kernel's
-/// code, with a margin of 25 %.
-pub fn worst_step_trips(n_rows: usize) -> u32 {
+/// trips (reductions, the arc combine over the 64 chunks, the fit), counted from the kernel's
+/// code, with a margin of 25 %; then the tail the kernel allows after its loop-limit check
+/// (`trips_left`: [`STEP_TAIL_TRIPS`], 4 strided loops, two passes over a history of
+/// `hist_cap` entries).
+pub fn worst_step_trips(n_rows: usize, hist_cap: u32) -> u32 {
     let l = n_rows.div_ceil(WORKGROUP_SIZE) as u64;
     let (nc, b) = partition(n_rows);
     let per_pass = 5 * l + 3 * b as u64 + 2 * nc as u64 + 20;
     let bound = (40 + 6) * per_pass + 14 * l + 300;
-    (bound + bound / 4).min(u32::MAX as u64) as u32
+    let tail = STEP_TAIL_TRIPS as u64 + 4 * l + 2 * (hist_cap as u64 / WORKGROUP_SIZE as u64);
+    (bound + bound / 4 + tail).min(u32::MAX as u64) as u32
 }
+
+/// Fixed loop trips of a step after its loop-limit check (`STEP_TAIL_TRIPS` in the kernel).
+pub const STEP_TAIL_TRIPS: u32 = 224;
 
 /// Per-run constants. Mirrors `struct StepParams` in kernels/step.wgsl.
 #[repr(C)]
@@ -511,7 +517,7 @@ pub fn setup(
         sample_offset: 0,
         steps_per_dispatch,
         trip_budget,
-        worst_trips: worst_step_trips(n).min(trip_budget),
+        worst_trips: worst_step_trips(n, MIN_HIST_CAP).min(trip_budget),
         hist_offset: 0,
         hist_cap: MIN_HIST_CAP,
         trace: 0,
@@ -696,7 +702,7 @@ impl GpuContext {
         steps_per_dispatch: u32,
         on_done: &mut dyn FnMut(usize, RunSummary, Option<Recorded>),
         stop: &dyn Fn() -> bool,
-    ) -> Result<(), GpuError> {
+    ) -> Result<FitCounts, GpuError> {
         self.run_scenes_with(
             scenes,
             steps_per_dispatch,
@@ -714,7 +720,7 @@ impl GpuContext {
         hist_cap: u32,
         on_done: &mut dyn FnMut(usize, RunSummary, Option<Recorded>),
         stop: &dyn Fn() -> bool,
-    ) -> Result<(), GpuError> {
+    ) -> Result<FitCounts, GpuError> {
         let hist_cap = hist_cap.max(2);
         let limits = &self.limits;
         let binding = limits
@@ -722,9 +728,10 @@ impl GpuContext {
             .min(limits.max_buffer_size);
         let hist_bytes = hist_cap as u64 * std::mem::size_of::<HistRecord>() as u64;
         let mut start = 0;
+        let mut counts = FitCounts::default();
         while start < scenes.len() {
             if stop() {
-                return Ok(());
+                return Ok(counts);
             }
             // Grow the batch while every buffer fits one binding and the batch the budget.
             let mut end = start;
@@ -763,7 +770,7 @@ impl GpuContext {
                 bytes = b;
                 end += 1;
             }
-            self.run_batch(
+            let c = self.run_batch(
                 &scenes[start..end],
                 start,
                 steps_per_dispatch,
@@ -771,9 +778,11 @@ impl GpuContext {
                 on_done,
                 stop,
             )?;
+            counts.device += c.device;
+            counts.host += c.host;
             start = end;
         }
-        Ok(())
+        Ok(counts)
     }
 
     fn run_batch(
@@ -784,7 +793,7 @@ impl GpuContext {
         hist_cap: u32,
         on_done: &mut dyn FnMut(usize, RunSummary, Option<Recorded>),
         stop: &dyn Fn() -> bool,
-    ) -> Result<(), GpuError> {
+    ) -> Result<FitCounts, GpuError> {
         let rule = LiftOffRule::default();
         let began = Instant::now();
         let m = scenes.len();
@@ -797,6 +806,7 @@ impl GpuContext {
             p.offset = nodes.len() as u32;
             p.hist_offset = r as u32 * hist_cap;
             p.hist_cap = hist_cap;
+            p.worst_trips = worst_step_trips(p.n_nodes as usize - 1, hist_cap).min(p.trip_budget);
             p.series_offset = series_words;
             p.series_cap = series_cap(p.series_step_words);
             series_words += p.series_cap;
@@ -813,9 +823,10 @@ impl GpuContext {
         let bufs = StepBuffers::new(self, &params, &nodes, 1);
         drop(nodes);
         let mut remaining = m;
+        let mut counts = FitCounts::default();
         while remaining > 0 {
             if stop() {
-                return Ok(());
+                return Ok(counts);
             }
             let (st, books) = bufs.dispatch(self, m)?;
             let ended: Vec<bool> = (0..m)
@@ -849,12 +860,15 @@ impl GpuContext {
                 .zip(self.snap_fits(&bufs.hist, &fit_params)?)
             {
                 match fit.report() {
-                    Some(report) => live[r]
-                        .rec
-                        .as_mut()
-                        .expect("live run")
-                        .snap
-                        .set_measured(report, fit.last_theta),
+                    Some(report) => {
+                        counts.device += 1;
+                        live[r]
+                            .rec
+                            .as_mut()
+                            .expect("live run")
+                            .snap
+                            .set_measured(report, fit.last_theta)
+                    }
                     None => left_to_host[r] = true,
                 }
             }
@@ -916,13 +930,16 @@ impl GpuContext {
                         .write_buffer(&bufs.state, offset, bytemuck::bytes_of(&[0u32, 1u32]));
                 }
             }
+            counts.host += (0..m)
+                .filter(|&r| ended[r] && (st[r].drained != 0 || left_to_host[r]))
+                .count();
             for r in (0..m).filter(|&r| ended[r]) {
                 let summary = live[r].finish(&st[r], &books[r], began.elapsed().as_secs_f64());
                 on_done(first_index + r, summary, live[r].series.take());
                 remaining -= 1;
             }
         }
-        Ok(())
+        Ok(counts)
     }
 
     /// Steps one run `steps` times (or until it stops) and returns its nodes, its state and
@@ -943,6 +960,8 @@ impl GpuContext {
         s.params.trace = 1;
         // Room for the whole history: the run never waits for the host to empty it.
         s.params.hist_cap = 2 * steps + 2;
+        s.params.worst_trips = worst_step_trips(s.params.n_nodes as usize - 1, s.params.hist_cap)
+            .min(s.params.trip_budget);
         s.params.series_cap = series_cap(s.params.series_step_words);
         let bufs = StepBuffers::new(self, &[s.params], &s.nodes, steps as usize);
         let mut samples = Vec::new();
@@ -973,6 +992,15 @@ impl GpuContext {
             }
         }
     }
+}
+
+/// Runs whose fits were made on the device and on the host (from a history read back).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct FitCounts {
+    /// Fitted on the device.
+    pub device: usize,
+    /// Fitted on the host.
+    pub host: usize,
 }
 
 /// What [`GpuContext::step_run`] returns.
