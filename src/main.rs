@@ -43,6 +43,19 @@ enum Command {
         #[command(flatten)]
         flags: SweepFlags,
     },
+    /// Run a suite of stiff and extreme cases and say, case by case, whether each behaved as
+    /// its suite file expects; fails unless all did.
+    Check {
+        /// Suite file (TOML): a base scene and [[case]] tables.
+        #[arg(default_value = "sweeps/extreme.toml")]
+        suite: PathBuf,
+        /// Worker threads on the CPU path (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Where to compute (as for `atwood sweep`).
+        #[arg(long, value_enum, default_value_t = BackendArg::Cpu)]
+        backend: BackendArg,
+    },
     /// List the GPU adapters found, their type, and whether each has SHADER_F64.
     Info,
     /// Measure CPU node-steps per second for one run (single thread); with --gpu, runs per
@@ -178,6 +191,11 @@ fn main() -> Result<()> {
             }
         }
         Command::Sweep { sweep, flags } => run_sweep_command(&sweep, flags)?,
+        Command::Check {
+            suite,
+            threads,
+            backend,
+        } => run_check_command(&suite, threads, backend)?,
         Command::Info => {
             let all = atwood::gpu::adapters();
             if all.is_empty() {
@@ -264,8 +282,83 @@ struct SweepFlags {
     backend: BackendArg,
 }
 
+fn backend_choice(b: BackendArg) -> atwood::gpu::BackendChoice {
+    use atwood::gpu::BackendChoice;
+    match b {
+        BackendArg::Auto => BackendChoice::Auto,
+        BackendArg::Cpu => BackendChoice::Cpu,
+        BackendArg::Gpu => BackendChoice::Gpu,
+    }
+}
+
+fn run_check_command(
+    path: &std::path::Path,
+    threads: Option<usize>,
+    backend: BackendArg,
+) -> Result<()> {
+    use atwood::check::{Suite, report_line};
+    use atwood::gpu::{Backend, choose_backend};
+    use rayon::prelude::*;
+    let suite = Suite::load(path)?;
+    let (backend, notice) = choose_backend(backend_choice(backend))?;
+    if let Some(n) = notice {
+        println!("{n}");
+    }
+    let runnable: Vec<usize> = (0..suite.cases.len())
+        .filter(|&i| suite.cases[i].scene.is_ok())
+        .collect();
+    println!(
+        "atwood check {}: {} cases ({} to run)",
+        path.display(),
+        suite.cases.len(),
+        runnable.len()
+    );
+    let scenes: Vec<Scene> = runnable
+        .iter()
+        .map(|&i| *suite.cases[i].scene.as_ref().expect("runnable"))
+        .collect();
+    let mut summaries: Vec<Option<atwood::run::RunSummary>> = vec![None; suite.cases.len()];
+    match &backend {
+        Backend::Cpu => {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads.unwrap_or(0))
+                .build()
+                .context("thread pool")?;
+            let done: Vec<_> =
+                pool.install(|| scenes.par_iter().map(atwood::run::run_scene).collect());
+            for (&i, s) in runnable.iter().zip(done) {
+                summaries[i] = Some(s);
+            }
+        }
+        Backend::Gpu(ctx) => {
+            println!(
+                "GPU path: {} ({}, {})",
+                ctx.adapter.name, ctx.adapter.device_type, ctx.adapter.backend
+            );
+            ctx.run_scenes(
+                &scenes,
+                atwood::gpu::step::DEFAULT_STEPS_PER_DISPATCH,
+                &mut |j, s, _| summaries[runnable[j]] = Some(s),
+                &|| false,
+            )?;
+        }
+    }
+    let mut good = 0;
+    for (case, s) in suite.cases.iter().zip(summaries) {
+        let o = case.judge(s);
+        good += o.problems.is_empty() as usize;
+        println!("{}", report_line(case, &o));
+    }
+    let n = suite.cases.len();
+    println!("{good} of {n} cases behaved as expected");
+    if good < n {
+        anyhow::bail!("{} of {n} cases did not behave as expected", n - good);
+    }
+    Ok(())
+}
+
 fn run_sweep_command(path: &std::path::Path, flags: SweepFlags) -> Result<()> {
-    use atwood::gpu::{Backend, BackendChoice, choose_backend};
+    use atwood::gpu::{Backend, choose_backend};
     let SweepFlags {
         out,
         threads,
@@ -302,12 +395,7 @@ fn run_sweep_command(path: &std::path::Path, flags: SweepFlags) -> Result<()> {
     if dry_run {
         return Ok(());
     }
-    let choice = match backend {
-        BackendArg::Auto => BackendChoice::Auto,
-        BackendArg::Cpu => BackendChoice::Cpu,
-        BackendArg::Gpu => BackendChoice::Gpu,
-    };
-    let (backend, notice) = choose_backend(choice)?;
+    let (backend, notice) = choose_backend(backend_choice(backend))?;
     if let Some(n) = notice {
         println!("{n}");
     }

@@ -319,7 +319,8 @@ impl Source<'_> {
     }
 }
 
-fn line_of(text: &str, offset: usize) -> usize {
+/// The 1-based line of byte `offset` in `text` (for errors that name file and line).
+pub fn line_of(text: &str, offset: usize) -> usize {
     text[..offset.min(text.len())].matches('\n').count() + 1
 }
 
@@ -429,8 +430,11 @@ const PI3_RANGE: Range = Range::within(0.0, 100.0);
 const PULLED_RANGE: Range = Range::above(0.0, 100.0);
 /// Allowed range of `numerics.segments_per_length`.
 const SEGMENTS_RANGE: Range = Range::within(4.0, 100_000.0);
-/// Allowed range of `numerics.cfl`. Above the stability limit (0.6 to 0.7, see
-/// [`DEFAULT_CFL`]) a run ends `unstable` or stalls; more than 4 is refused as meaningless.
+/// Allowed range of `numerics.cfl`. Above the stability limit a run ends `unstable` or stalls
+/// (pi2 = 1/(2 pi) to t = 1.5: 0.7 holds and 0.8 diverges at 1000 per L; 0.8 stalls at the peak
+/// and 0.9 diverges at 200 per L), except on coarse meshes, where the instability may not grow
+/// before `t_end` (0.8 at 100 per L runs to the end: sweeps/extreme.toml); more than 4 is refused
+/// as meaningless.
 const CFL_RANGE: Range = Range::above(0.0, 4.0);
 /// Allowed range of `numerics.t_lo_rtol`.
 const T_LO_RTOL_RANGE: Range = Range::within(1e-6, 0.5);

@@ -24,7 +24,7 @@
 
 pub mod exec;
 
-use crate::scene::{Origin, Override, Scene, SceneError};
+use crate::scene::{Origin, Override, Scene, SceneError, line_of};
 use crate::store::summary_meta;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
@@ -117,10 +117,6 @@ pub struct Sweep {
     pub fields: Vec<String>,
     /// The scene of every run, in grid order (row-major over the axes).
     pub runs: Vec<Scene>,
-}
-
-fn line_of(text: &str, offset: usize) -> usize {
-    text[..offset.min(text.len())].matches('\n').count() + 1
 }
 
 /// Writes an axis value as TOML: integers without a fraction (so that integer keys accept

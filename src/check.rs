@@ -1,0 +1,384 @@
+//! `atwood check`: a suite of stiff and extreme cases, each with the behaviour it must show.
+//!
+//! A suite file (`sweeps/extreme.toml`) is a base scene, as in a scene file, and one
+//! `[[case]]` table per case:
+//!
+//! ```toml
+//! [[case]]
+//! name = "strong gravity, pi3 = 10"
+//! set = ["chain.pi3 = 10"]          # applied to the base scene, as `atwood run --set`
+//! expect = ["compressed"]           # the statuses the run may end with
+//! reason = "slack"                  # optional: part of its status_reason
+//! why = "the pulled side goes into compression before lift-off"
+//! ```
+//!
+//! or, for a scene that must be refused before anything runs, `refused = "text"` (part of the
+//! error) instead of `expect`. Besides its own expectation every run must keep the engine's
+//! general promises ([`promises`]): no NaN or infinite number in its summary, and a lift-off
+//! time within the measured error envelope wherever the run claims to be valid.
+
+use crate::run::{LIFT_OFF_ERROR_COEFF, RunSummary, Status};
+use crate::scene::{Origin, Override, Scene, SceneError, line_of};
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+/// What is wrong with a suite file.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SuiteError {
+    /// The file could not be read.
+    #[error("{path}: cannot read: {message}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The operating system's reason.
+        message: String,
+    },
+    /// Not TOML, a key of the wrong type, or a case without an expectation.
+    #[error("{origin}: {message}")]
+    Definition {
+        /// File and line.
+        origin: Origin,
+        /// What is wrong.
+        message: String,
+    },
+    /// The base scene is invalid.
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+}
+
+/// What a case must do.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Expect {
+    /// End with one of these statuses, with `reason` in its status reason if given.
+    Status {
+        /// Allowed statuses.
+        any_of: Vec<Status>,
+        /// A part of the status reason.
+        reason: Option<String>,
+    },
+    /// Be refused before running, with this text in the error.
+    Refused(String),
+}
+
+/// One case of a suite.
+#[derive(Debug, Clone)]
+pub struct Case {
+    /// Its name.
+    pub name: String,
+    /// Why it behaves as expected (printed).
+    pub why: String,
+    /// Line of its `[[case]]` table.
+    pub line: usize,
+    /// The scene, or why it was refused.
+    pub scene: Result<Scene, SceneError>,
+    /// What it must do.
+    pub expect: Expect,
+}
+
+/// A suite: its cases in file order.
+#[derive(Debug, Clone)]
+pub struct Suite {
+    /// The suite file.
+    pub path: PathBuf,
+    /// The cases.
+    pub cases: Vec<Case>,
+}
+
+#[derive(Deserialize)]
+struct RawSuite {
+    #[serde(default)]
+    case: Vec<toml::Spanned<RawCase>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawCase {
+    name: String,
+    #[serde(default)]
+    set: Vec<String>,
+    expect: Option<Vec<Status>>,
+    reason: Option<String>,
+    refused: Option<String>,
+    #[serde(default)]
+    why: String,
+}
+
+/// The base scene's sections and `[[case]]`: everything else in a suite file is an error.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(dead_code)]
+struct RawSections {
+    chain: Option<toml::Value>,
+    numerics: Option<toml::Value>,
+    output: Option<toml::Value>,
+    case: Option<toml::Value>,
+}
+
+impl Suite {
+    /// Reads a suite file.
+    pub fn load(path: &Path) -> Result<Suite, SuiteError> {
+        let text = std::fs::read_to_string(path).map_err(|e| SuiteError::Io {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        Self::from_text(path, &text)
+    }
+
+    /// Parses suite text (named `path` in errors).
+    pub fn from_text(path: &Path, text: &str) -> Result<Suite, SuiteError> {
+        let at = |offset: usize| Origin::File {
+            path: path.to_path_buf(),
+            line: line_of(text, offset),
+        };
+        let definition = |e: toml::de::Error| SuiteError::Definition {
+            origin: at(e.span().map_or(0, |s| s.start)),
+            message: e.message().to_string(),
+        };
+        toml::from_str::<RawSections>(text).map_err(definition)?;
+        let raw: RawSuite = toml::from_str(text).map_err(definition)?;
+        // The base scene alone: the lines before the first [[case]] (the only array of tables
+        // the file may have), so that its errors name its keys and lines.
+        let first_case = text
+            .lines()
+            .position(|l| l.trim_start().starts_with("[["))
+            .unwrap_or(usize::MAX);
+        if let Some((i, _)) = text.lines().enumerate().skip(first_case).find(|(_, l)| {
+            let l = l.trim_start();
+            l.starts_with('[') && !l.starts_with("[[")
+        }) {
+            return Err(SuiteError::Definition {
+                origin: Origin::File {
+                    path: path.to_path_buf(),
+                    line: i + 1,
+                },
+                message: "the base scene's tables must come before the first [[case]]".into(),
+            });
+        }
+        let base: String = text
+            .lines()
+            .take(first_case)
+            .map(|l| format!("{l}\n"))
+            .collect();
+        Scene::from_text(path, &base, &[])?;
+        let mut cases = Vec::new();
+        for c in raw.case {
+            let origin = at(c.span().start);
+            let line = line_of(text, c.span().start);
+            let c = c.into_inner();
+            let bad = |message: String| SuiteError::Definition {
+                origin: origin.clone(),
+                message,
+            };
+            let expect = match (c.expect, c.refused) {
+                (Some(any_of), None) if !any_of.is_empty() => Expect::Status {
+                    any_of,
+                    reason: c.reason,
+                },
+                (None, Some(text)) if c.reason.is_none() => Expect::Refused(text),
+                _ => {
+                    return Err(bad(format!(
+                        "case {:?} needs exactly one of expect = [statuses] (with an optional \
+                         reason) or refused = \"part of the error\"",
+                        c.name
+                    )));
+                }
+            };
+            let overrides: Vec<Override> = c
+                .set
+                .iter()
+                .map(|s| Override {
+                    text: s.clone(),
+                    origin: origin.clone(),
+                })
+                .collect();
+            cases.push(Case {
+                scene: Scene::from_text_with(path, &base, &overrides),
+                name: c.name,
+                why: c.why,
+                line,
+                expect,
+            });
+        }
+        if cases.is_empty() {
+            return Err(SuiteError::Definition {
+                origin: at(0),
+                message: "no [[case]] in the suite".into(),
+            });
+        }
+        Ok(Suite {
+            path: path.to_path_buf(),
+            cases,
+        })
+    }
+}
+
+/// The engine's promises for every run, whatever its case: the problems found (empty: kept).
+///
+/// - No number of the summary is NaN or infinite (a value not measured is missing instead).
+/// - Where the run claims its lift-off (status `completed` or `snapped`, a `t_lo`), the lift-off
+///   time lies within the measured envelope `LIFT_OFF_ERROR_COEFF / (R / ds)`: a run below
+///   the resolution where that holds must say `under_resolved`.
+pub fn promises(s: &RunSummary) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut finite = |name: &str, v: f64| {
+        if !v.is_finite() {
+            out.push(format!("{name} = {v}"));
+        }
+    };
+    for (name, v) in [
+        ("pulled_length", s.pulled_length),
+        ("segments_per_radius", s.segments_per_radius),
+        ("t_end", s.t_end),
+        ("t_final", s.t_final),
+        ("wall_s", s.wall_s),
+        ("dt_min", s.dt_min),
+        ("dt_max", s.dt_max),
+        ("newton_iters_mean", s.newton_iters_mean),
+        ("t_lo_theory", s.t_lo_theory),
+        ("s_c_lo_theory", s.s_c_lo_theory),
+        ("max_length_residual", s.max_length_residual),
+        ("min_tension", s.min_tension),
+        ("max_tension", s.max_tension),
+    ] {
+        finite(name, v);
+    }
+    for (name, v) in [
+        ("status_time", s.status_time),
+        ("t_lo", s.t_lo),
+        ("t_lo_rel_err", s.t_lo_rel_err),
+        ("s_c_lo", s.s_c_lo),
+        ("s_c_lo_rel_err", s.s_c_lo_rel_err),
+        ("energy_balance", s.energy_balance),
+        ("t_star", s.t_star),
+        ("alpha", s.alpha),
+        ("t_star_p8", s.t_star_p8),
+        ("alpha_p8", s.alpha_p8),
+        ("t_kpeak", s.t_kpeak),
+        ("kbar_peak", s.kbar_peak),
+        ("t_reversal", s.t_reversal),
+        ("beta", s.beta),
+    ] {
+        if let Some(v) = v {
+            finite(name, v);
+        }
+    }
+    for (name, w) in [
+        ("t_lo_window", s.t_lo_window),
+        ("alpha_window", s.alpha_window),
+        ("alpha_window_kbar", s.alpha_window_kbar),
+    ] {
+        for v in w.into_iter().flatten() {
+            finite(name, v);
+        }
+    }
+    // Local exponents: a pair whose exponent could not be measured is kept as NaN by the
+    // fit (`alpha_local`); its time must be finite.
+    for [tau, _] in &s.alpha_local {
+        finite("alpha_local", *tau);
+    }
+    if matches!(s.status, Status::Completed | Status::Snapped)
+        && let Some(e) = s.t_lo_rel_err
+    {
+        let bound = LIFT_OFF_ERROR_COEFF / s.segments_per_radius;
+        if e.abs() > bound {
+            out.push(format!(
+                "|t_lo / t_lo_theory - 1| = {:.2e} above the envelope {bound:.2e} at R/ds = {:.1}",
+                e.abs(),
+                s.segments_per_radius
+            ));
+        }
+    }
+    out
+}
+
+/// How one case went.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    /// The run's summary (`None`: refused).
+    pub summary: Option<RunSummary>,
+    /// The refusal's text.
+    pub refusal: Option<String>,
+    /// What did not go as expected (empty: as expected).
+    pub problems: Vec<String>,
+}
+
+impl Case {
+    /// Judges the case's result: its summary, or `None` where it did not run (refused).
+    pub fn judge(&self, summary: Option<RunSummary>) -> Outcome {
+        let mut problems = Vec::new();
+        let refusal = self.scene.as_ref().err().map(|e| e.to_string());
+        match (&self.expect, &summary, &refusal) {
+            (Expect::Refused(text), None, Some(err)) => {
+                if !err.contains(text.as_str()) {
+                    problems.push(format!("refused, but the error does not say {text:?}"));
+                }
+            }
+            (Expect::Refused(_), Some(s), _) => {
+                problems.push(format!(
+                    "ran (status {}) where it must be refused",
+                    s.status.as_str()
+                ));
+            }
+            (Expect::Status { .. }, None, Some(err)) => {
+                problems.push(format!("refused where it must run: {err}"));
+            }
+            (Expect::Status { any_of, reason }, Some(s), _) => {
+                if !any_of.contains(&s.status) {
+                    let allowed: Vec<&str> = any_of.iter().map(|x| x.as_str()).collect();
+                    problems.push(format!(
+                        "status {} where {} is expected",
+                        s.status.as_str(),
+                        allowed.join(" or ")
+                    ));
+                }
+                if let Some(r) = reason
+                    && !s.status_reason.contains(r.as_str())
+                {
+                    problems.push(format!("the status reason does not say {r:?}"));
+                }
+            }
+            (_, None, None) => problems.push("not run".into()),
+        }
+        if let Some(s) = &summary {
+            problems.extend(promises(s));
+        }
+        Outcome {
+            summary,
+            refusal,
+            problems,
+        }
+    }
+}
+
+/// One line of the report: case, status, why, what was measured, wall time, verdict.
+pub fn report_line(case: &Case, o: &Outcome) -> String {
+    let verdict = if o.problems.is_empty() {
+        "as expected".to_string()
+    } else {
+        format!("UNEXPECTED: {}", o.problems.join("; "))
+    };
+    match &o.summary {
+        Some(s) => {
+            let opt = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.4}"));
+            format!(
+                "{:<34} {:<22} {} | R/ds {:.1}, t_lo err {}, t* {}, alpha {}, {} steps | {:.2} s | {verdict}",
+                case.name,
+                s.status.as_str(),
+                s.status_reason,
+                s.segments_per_radius,
+                s.t_lo_rel_err
+                    .map_or("-".to_string(), |e| format!("{e:+.1e}")),
+                opt(s.t_star),
+                opt(s.alpha),
+                s.steps,
+                s.wall_s
+            )
+        }
+        None => format!(
+            "{:<34} {:<22} {} | - | - | {verdict}",
+            case.name,
+            "refused",
+            o.refusal.as_deref().unwrap_or("")
+        ),
+    }
+}
