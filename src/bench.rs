@@ -175,3 +175,85 @@ pub fn gpu_throughput(
     }
     Ok(())
 }
+
+/// The cost of asking for series: the runs of [`bench_scenes`] asking only for the summary
+/// (`t_lo` and the other diagnostics), and the same runs asking for every series at every step
+/// with shape snapshots every 0.05; node-steps per second of each, on the CPU path on all
+/// cores, or on the GPU path with `gpu`.
+pub fn economy(runs: usize, segments_per_length: u32, t_end: f64, gpu: bool) -> anyhow::Result<()> {
+    use crate::scene::Series;
+    use rayon::prelude::*;
+    let plain = bench_scenes(runs, segments_per_length, t_end);
+    let mut all = plain.clone();
+    for s in &mut all {
+        for x in Series::ALL {
+            s.output.request(x);
+        }
+        s.output.interval = 0.0;
+        s.output.shape_interval = 0.05;
+    }
+    let ctx = if gpu {
+        Some(crate::gpu::GpuContext::new()?)
+    } else {
+        None
+    };
+    let mut rates = Vec::new();
+    for (what, scenes) in [("summary only", &plain), ("every series", &all)] {
+        let start = std::time::Instant::now();
+        let mut node_steps = 0.0;
+        let mut words = 0usize;
+        match &ctx {
+            None => {
+                let done: Vec<_> = scenes
+                    .par_iter()
+                    .map(crate::run::run_scene_recorded)
+                    .collect();
+                for (s, rec) in &done {
+                    node_steps += (s.segments + 1) as f64 * s.steps as f64;
+                    words += rec.as_ref().map_or(0, recorded_words);
+                }
+            }
+            Some(ctx) => {
+                ctx.run_scenes(
+                    scenes,
+                    crate::gpu::step::DEFAULT_STEPS_PER_DISPATCH,
+                    &mut |_, s, rec| {
+                        node_steps += (s.segments + 1) as f64 * s.steps as f64;
+                        words += rec.as_ref().map_or(0, recorded_words);
+                    },
+                    &|| false,
+                )?;
+            }
+        }
+        let wall = start.elapsed().as_secs_f64();
+        let rate = node_steps / wall;
+        println!(
+            "economy bench ({}): {what}: {} runs at {segments_per_length} per L to t = {t_end}: {wall:.2} s, {node_steps:.3e} node-steps, {rate:.3e} node-steps/s, {:.1} MiB recorded",
+            if gpu {
+                "GPU path"
+            } else {
+                "CPU path, all cores"
+            },
+            scenes.len(),
+            words as f64 * 8.0 / (1024.0 * 1024.0)
+        );
+        rates.push(rate);
+    }
+    println!(
+        "every series / summary only: {:.2} of the node-steps per second",
+        rates[1] / rates[0]
+    );
+    Ok(())
+}
+
+/// f64 values a recording holds.
+fn recorded_words(r: &crate::events::series::Recorded) -> usize {
+    r.t.len()
+        + r.scalars.iter().map(|(_, v)| v.len()).sum::<usize>()
+        + r.shape_t.len()
+        + r.shape_x.iter().map(Vec::len).sum::<usize>()
+        + r.collapse
+            .iter()
+            .map(|c| 3 + c.stilde.len() + c.kappa_over_kbar.len())
+            .sum::<usize>()
+}

@@ -18,33 +18,12 @@
 //! time within the measured error envelope wherever the run claims to be valid.
 
 use crate::run::{LIFT_OFF_ERROR_COEFF, RunSummary, Status};
-use crate::scene::{Origin, Override, Scene, SceneError, line_of};
+use crate::scene::{InputError, Origin, Override, Scene, SceneError, line_of, read_input};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
 /// What is wrong with a suite file.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum SuiteError {
-    /// The file could not be read.
-    #[error("{path}: cannot read: {message}")]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// The operating system's reason.
-        message: String,
-    },
-    /// Not TOML, a key of the wrong type, or a case without an expectation.
-    #[error("{origin}: {message}")]
-    Definition {
-        /// File and line.
-        origin: Origin,
-        /// What is wrong.
-        message: String,
-    },
-    /// The base scene is invalid.
-    #[error(transparent)]
-    Scene(#[from] SceneError),
-}
+pub type SuiteError = InputError;
 
 /// What a case must do.
 #[derive(Debug, Clone, PartialEq)]
@@ -117,11 +96,7 @@ struct RawSections {
 impl Suite {
     /// Reads a suite file.
     pub fn load(path: &Path) -> Result<Suite, SuiteError> {
-        let text = std::fs::read_to_string(path).map_err(|e| SuiteError::Io {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        })?;
-        Self::from_text(path, &text)
+        Self::from_text(path, &read_input(path)?)
     }
 
     /// Parses suite text (named `path` in errors).
@@ -130,7 +105,7 @@ impl Suite {
             path: path.to_path_buf(),
             line: line_of(text, offset),
         };
-        let definition = |e: toml::de::Error| SuiteError::Definition {
+        let definition = |e: toml::de::Error| InputError::Definition {
             origin: at(e.span().map_or(0, |s| s.start)),
             message: e.message().to_string(),
         };
@@ -146,7 +121,7 @@ impl Suite {
             let l = l.trim_start();
             l.starts_with('[') && !l.starts_with("[[")
         }) {
-            return Err(SuiteError::Definition {
+            return Err(InputError::Definition {
                 origin: Origin::File {
                     path: path.to_path_buf(),
                     line: i + 1,
@@ -165,7 +140,7 @@ impl Suite {
             let origin = at(c.span().start);
             let line = line_of(text, c.span().start);
             let c = c.into_inner();
-            let bad = |message: String| SuiteError::Definition {
+            let bad = |message: String| InputError::Definition {
                 origin: origin.clone(),
                 message,
             };
@@ -200,7 +175,7 @@ impl Suite {
             });
         }
         if cases.is_empty() {
-            return Err(SuiteError::Definition {
+            return Err(InputError::Definition {
                 origin: at(0),
                 message: "no [[case]] in the suite".into(),
             });

@@ -11,6 +11,7 @@
 
 pub mod bench;
 pub mod check;
+pub mod converge;
 pub mod cpu;
 pub mod events;
 pub mod exact;

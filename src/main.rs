@@ -56,6 +56,26 @@ enum Command {
         #[arg(long, value_enum, default_value_t = BackendArg::Cpu)]
         backend: BackendArg,
     },
+    /// Run a scene at a ladder of resolutions and print the work-precision table: for each
+    /// rung the steps, wall time, and the error and observed order of t_lo (against the exact
+    /// value), t_star, t_kpeak and alpha (against a finer reference run).
+    Converge {
+        /// Converge file (TOML): a base scene and a [converge] table.
+        file: PathBuf,
+        /// Where to run the ladder: cpu, gpu, or both (one set of rows each). The reference run
+        /// is made on the CPU path.
+        #[arg(long, value_enum, default_value_t = ConvergeBackend::Cpu)]
+        backend: ConvergeBackend,
+        /// Write the table to this HDF5 file.
+        #[arg(long, value_name = "FILE.h5")]
+        out: Option<PathBuf>,
+        /// Overwrite an existing --out file.
+        #[arg(long)]
+        force: bool,
+        /// Worker threads on the CPU path (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+    },
     /// List the GPU adapters found, their type, and whether each has SHADER_F64.
     Info,
     /// Measure CPU node-steps per second for one run (single thread); with --gpu, runs per
@@ -82,6 +102,10 @@ enum Command {
         /// Instead: a 64-run sweep at 200 segments per L on 1 and on this many threads.
         #[arg(long, value_name = "THREADS")]
         sweep: Option<usize>,
+        /// Instead: the --runs runs asking only for the summary, then for every series at every
+        /// step (node-steps per second of each; on the GPU path with --gpu).
+        #[arg(long)]
+        economy: bool,
     },
 }
 
@@ -196,6 +220,13 @@ fn main() -> Result<()> {
             threads,
             backend,
         } => run_check_command(&suite, threads, backend)?,
+        Command::Converge {
+            file,
+            backend,
+            out,
+            force,
+            threads,
+        } => run_converge_command(&file, backend, out, force, threads)?,
         Command::Info => {
             let all = atwood::gpu::adapters();
             if all.is_empty() {
@@ -228,7 +259,14 @@ fn main() -> Result<()> {
             cpu,
             repeat,
             sweep,
+            economy,
         } => match (gpu, sweep) {
+            _ if economy => atwood::bench::economy(
+                runs,
+                segments_per_length.unwrap_or(200),
+                t_end.unwrap_or(1.5),
+                gpu,
+            )?,
             (true, _) => atwood::bench::gpu_throughput(
                 runs,
                 segments_per_length.unwrap_or(200),
@@ -280,6 +318,102 @@ struct SweepFlags {
     /// fails.
     #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
     backend: BackendArg,
+}
+
+/// `atwood converge --backend`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum ConvergeBackend {
+    Cpu,
+    Gpu,
+    Both,
+}
+
+fn run_converge_command(
+    path: &std::path::Path,
+    backend: ConvergeBackend,
+    out: Option<PathBuf>,
+    force: bool,
+    threads: Option<usize>,
+) -> Result<()> {
+    use atwood::converge::{Ladder, format_table, table};
+    use atwood::gpu::{BackendChoice, choose_backend};
+    use rayon::prelude::*;
+    let ladder = Ladder::load(path)?;
+    if let Some(o) = &out
+        && o.exists()
+        && !force
+    {
+        anyhow::bail!("{}: exists (use --force to overwrite)", o.display());
+    }
+    println!(
+        "atwood converge {}: {} rungs, reference at {} per L, cfl {} (CPU path)",
+        path.display(),
+        ladder.rungs.len(),
+        ladder.reference.segments_per_length,
+        ladder.reference.cfl
+    );
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.unwrap_or(0))
+        .build()
+        .context("thread pool")?;
+    let on_cpu = matches!(backend, ConvergeBackend::Cpu | ConvergeBackend::Both);
+    // The CPU rungs and the reference together; each run's wall time is its own.
+    let mut scenes: Vec<Scene> = Vec::new();
+    if on_cpu {
+        scenes.extend(ladder.rungs.iter().map(|r| r.scene));
+    }
+    scenes.push(ladder.reference);
+    let mut done: Vec<RunSummary> =
+        pool.install(|| scenes.par_iter().map(atwood::run::run_scene).collect());
+    let reference = done.pop().expect("the reference run");
+    let mut rows = Vec::new();
+    let mut prov = atwood::store::Provenance::default();
+    if on_cpu {
+        rows.extend(table(&ladder, "cpu", &done, &reference));
+    }
+    if matches!(backend, ConvergeBackend::Gpu | ConvergeBackend::Both) {
+        let (b, _) = choose_backend(BackendChoice::Gpu)?;
+        let atwood::gpu::Backend::Gpu(ctx) = b else {
+            unreachable!("gpu or an error")
+        };
+        println!(
+            "GPU path: {} ({}, {})",
+            ctx.adapter.name, ctx.adapter.device_type, ctx.adapter.backend
+        );
+        // One rung at a time: the wall time of a run is then its own.
+        let mut gpu = Vec::new();
+        for r in &ladder.rungs {
+            let mut s = None;
+            ctx.run_scenes(
+                &[r.scene],
+                atwood::gpu::step::DEFAULT_STEPS_PER_DISPATCH,
+                &mut |_, x, _| s = Some(x),
+                &|| false,
+            )?;
+            gpu.push(s.context("the GPU path returned no summary")?);
+        }
+        rows.extend(table(&ladder, "gpu", &gpu, &reference));
+        prov = atwood::gpu::Backend::Gpu(ctx).provenance();
+    }
+    let opt = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.9}"));
+    println!(
+        "reference ({} per L, cfl {}): status {}, t_lo {}, t_star {}, t_kpeak {}, alpha {}; t_lo's error is against the exact {:.9}",
+        reference.segments_per_length,
+        ladder.reference.cfl,
+        reference.status.as_str(),
+        opt(reference.t_lo),
+        opt(reference.t_star),
+        opt(reference.t_kpeak),
+        opt(reference.alpha),
+        reference.t_lo_theory
+    );
+    print!("{}", format_table(&rows));
+    if let Some(o) = out {
+        let bytes = atwood::store::converge_file(&ladder.text, &rows, &reference, &prov)?;
+        atwood::store::write_atomic(&o, &bytes)?;
+        println!("wrote {}", o.display());
+    }
+    Ok(())
 }
 
 fn backend_choice(b: BackendArg) -> atwood::gpu::BackendChoice {

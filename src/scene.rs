@@ -319,6 +319,39 @@ impl Source<'_> {
     }
 }
 
+/// What is wrong with an input file built on a base scene (a suite of `atwood check`, a
+/// ladder of `atwood converge`).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum InputError {
+    /// The file could not be read.
+    #[error("{path}: cannot read: {message}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The operating system's reason.
+        message: String,
+    },
+    /// Not TOML, a key of the wrong type, or a table that is wrong.
+    #[error("{origin}: {message}")]
+    Definition {
+        /// File and line.
+        origin: Origin,
+        /// What is wrong.
+        message: String,
+    },
+    /// The base scene, or a scene made from it, is invalid.
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+}
+
+/// The text of an input file.
+pub fn read_input(path: &Path) -> Result<String, InputError> {
+    std::fs::read_to_string(path).map_err(|e| InputError::Io {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })
+}
+
 /// The 1-based line of byte `offset` in `text` (for errors that name file and line).
 pub fn line_of(text: &str, offset: usize) -> usize {
     text[..offset.min(text.len())].matches('\n').count() + 1

@@ -545,6 +545,101 @@ pub fn axis_name(key: &str) -> &str {
     key.rsplit('.').next().unwrap_or(key)
 }
 
+/// The HDF5 file of a work-precision table (`atwood converge --out`): root attributes as for a
+/// sweep (with the converge file's text), `/converge/COLUMN` one dataset per column over the
+/// rows (`error_Q` and `order_Q` for each measured quantity), and `/converge/reference`
+/// attributes naming the reference run and its values.
+pub fn converge_file(
+    text: &str,
+    rows: &[crate::converge::Row],
+    reference: &RunSummary,
+    prov: &Provenance,
+) -> Result<Vec<u8>, StoreError> {
+    use crate::converge::QUANTITIES;
+    let mut fb = FileBuilder::new();
+    root_attrs(&mut fb, "converge", text, prov);
+    let mut g = fb.create_group("converge");
+    let col = |f: &dyn Fn(&crate::converge::Row) -> f64| rows.iter().map(f).collect::<Vec<f64>>();
+    let n = [rows.len() as u64];
+    let backends: Vec<&str> = rows.iter().map(|r| r.backend.as_str()).collect();
+    strings_dataset(
+        &mut g,
+        "backend",
+        &backends,
+        "",
+        "path that computed the row: cpu or gpu",
+    );
+    let statuses: Vec<&str> = rows.iter().map(|r| r.status.as_str()).collect();
+    strings_dataset(&mut g, "status", &statuses, "", "status of the run");
+    for (name, data, units, d) in [
+        (
+            "segments_per_length",
+            col(&|r| r.segments_per_length as f64),
+            "1/L",
+            "segments per L",
+        ),
+        ("cfl", col(&|r| r.cfl), "1", "CFL number c dt / ds"),
+        ("dt_min", col(&|r| r.dt_min), "sqrt(L/a)", "smallest step"),
+        ("dt_max", col(&|r| r.dt_max), "sqrt(L/a)", "largest step"),
+        ("steps", col(&|r| r.steps as f64), "1", "time steps"),
+        (
+            "wall_s",
+            col(&|r| r.wall_s),
+            "s",
+            "wall-clock time of the run",
+        ),
+    ] {
+        dataset(&mut g, name, &data, &n, units, d);
+    }
+    for (k, q) in QUANTITIES.iter().enumerate() {
+        let what = if *q == "t_lo" {
+            "the exact value"
+        } else {
+            "the reference run"
+        };
+        dataset(
+            &mut g,
+            &format!("error_{q}"),
+            &col(&|r| r.error[k]),
+            &n,
+            "1",
+            &format!("|{q} - {q}_ref| / |{q}_ref| against {what} (NaN: not measured)"),
+        );
+        dataset(
+            &mut g,
+            &format!("order_{q}"),
+            &col(&|r| r.order[k]),
+            &n,
+            "1",
+            &format!("observed order of {q} against the previous mesh of the same cfl (NaN: none)"),
+        );
+    }
+    let mut rg = g.create_group("reference");
+    rg.set_attr(
+        "segments_per_length",
+        AttrValue::VarLenString(reference.segments_per_length.to_string()),
+    );
+    rg.set_attr(
+        "status",
+        AttrValue::VarLenString(reference.status.as_str().into()),
+    );
+    for q in QUANTITIES {
+        let v = match q {
+            "t_lo" => reference.t_lo,
+            "t_star" => reference.t_star,
+            "t_kpeak" => reference.t_kpeak,
+            _ => reference.alpha,
+        };
+        rg.set_attr(
+            q,
+            AttrValue::VarLenString(v.map_or("none".into(), |v| format!("{v:?}"))),
+        );
+    }
+    g.add_group(rg.finish());
+    fb.add_group(g.finish());
+    fb.finish().map_err(|e| StoreError::Encode(e.to_string()))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,0 +1,168 @@
+//! `atwood converge`: the ladder is read with errors that name file and line, the lift-off
+//! error falls with the mesh, and h5py and h5dump read the table with its units.
+
+mod common;
+
+use atwood::converge::{Ladder, table};
+use atwood::run::run_scene;
+use std::path::Path;
+use std::process::Command;
+
+/// A ladder at pi2 = 0.5 to t = 1 (past lift-off, before the snap): cheap.
+const LADDER: &str = "[chain]\npi2 = 0.5\n[numerics]\nsegments_per_length = 50\nt_end = 1.0\n\n\
+                      [converge]\nsegments_per_length = [50, 100, 200]\nreference_segments_per_length = 400\n";
+
+#[test]
+fn the_lift_off_error_falls_with_the_mesh() {
+    let ladder = Ladder::from_text(Path::new("l.toml"), LADDER).unwrap();
+    assert_eq!(ladder.rungs.len(), 3);
+    assert_eq!(ladder.reference.segments_per_length, 400);
+    let runs: Vec<_> = ladder.rungs.iter().map(|r| run_scene(&r.scene)).collect();
+    let reference = run_scene(&ladder.reference);
+    let rows = table(&ladder, "cpu", &runs, &reference);
+    for (r, s) in rows.iter().zip(&runs) {
+        assert_eq!(r.steps, s.steps);
+        // t_lo against the exact value: the summary's own relative error.
+        assert!((r.error[0] - s.t_lo_rel_err.unwrap().abs()).abs() < 1e-15);
+        // Not measured before the snap: NaN, not a number that looks like an error.
+        assert!(r.error[1].is_nan());
+    }
+    // Each halving of ds lowers the t_lo error by a factor above 2^0.5 (the lift-off study of
+    // MODEL.md measured orders of 1 to 2): a property of a converging method.
+    for w in rows.windows(2) {
+        assert!(w[1].error[0] < w[0].error[0], "{rows:?}");
+        assert!(w[1].order[0] > 0.5, "{rows:?}");
+    }
+    assert!(rows[0].order[0].is_nan());
+}
+
+#[test]
+fn ladder_errors_name_file_and_line() {
+    let p = Path::new("l.toml");
+    let base = "[chain]\npi2 = 0.5\n[numerics]\nsegments_per_length = 50\n";
+    let e = Ladder::from_text(p, base).unwrap_err().to_string();
+    assert!(e.starts_with("l.toml:1: no [converge] table"), "{e}");
+    let e = Ladder::from_text(
+        p,
+        &format!("{base}[converge]\nsegments_per_length = [50]\n"),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.starts_with("l.toml:5") && e.contains("at least two"),
+        "{e}"
+    );
+    let e = Ladder::from_text(
+        p,
+        &format!("{base}[converge]\nsegments_per_length = [50, 100]\nreference_segments_per_length = 100\n"),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("must be finer than"), "{e}");
+    let e = Ladder::from_text(
+        p,
+        &format!("{base}[converge]\nsegments_per_length = [50, 100]\ncfl = [9]\n"),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("numerics.cfl = 9 is out of range: allowed (0, 4]"),
+        "{e}"
+    );
+    let e = Ladder::from_text(p, &format!("{base}[converge]\nsegments = [50, 100]\n"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.starts_with("l.toml:") && e.contains("segments"), "{e}");
+}
+
+#[test]
+fn h5py_and_h5dump_read_the_table() {
+    if !common::have_h5py() {
+        return;
+    }
+    let dir = std::env::temp_dir().join(format!("atwood-wp-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("l.toml"), LADDER).unwrap();
+    let run = Command::new(env!("CARGO_BIN_EXE_atwood"))
+        .args(["converge", "l.toml", "--out", "wp.h5"])
+        .current_dir(&dir)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        run.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    assert!(
+        text.contains("err t_lo order") && text.contains("reference (400 per L"),
+        "{text}"
+    );
+    common::python(
+        &dir,
+        r#"
+import h5py, numpy as np
+g = h5py.File("wp.h5", "r")["converge"]
+assert list(g["segments_per_length"][()]) == [50, 100, 200], g["segments_per_length"][()]
+assert list(g["backend"].asstr()) == ["cpu"] * 3
+for k in ["error_t_lo", "order_t_lo", "dt_min", "wall_s", "error_alpha"]:
+    assert "units" in g[k].attrs and "description" in g[k].attrs, k
+assert g["dt_min"].attrs["units"] == "sqrt(L/a)"
+e = g["error_t_lo"][()]
+assert (np.diff(e) < 0).all(), e
+assert np.isnan(g["error_t_star"][()]).all()
+assert g["reference"].attrs["segments_per_length"] == "400"
+print("ok")
+"#,
+    );
+    if let Some(h) = common::h5dump_header(&dir, "wp.h5") {
+        assert!(h.contains("DATASET \"error_t_lo\""), "{h}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// `--backend both`: the CPU and GPU rows of one table (lavapipe in CI) agree on the steps and
+/// the lift-off error (the whole-run tolerance of tests/gpu.rs, 1e-9 on t_lo, is 1e-6 of an
+/// error of 1e-3).
+#[test]
+fn both_backends_share_one_table() {
+    let dir = std::env::temp_dir().join(format!("atwood-wp2-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(
+        dir.join("l.toml"),
+        LADDER
+            .replace("[50, 100, 200]", "[50, 100]")
+            .replace("400", "200"),
+    )
+    .unwrap();
+    let run = Command::new(env!("CARGO_BIN_EXE_atwood"))
+        .args(["converge", "l.toml", "--backend", "both"])
+        .current_dir(&dir)
+        .env("RUST_BACKTRACE", "0")
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&run.stdout);
+    let err = String::from_utf8_lossy(&run.stderr);
+    std::fs::remove_dir_all(&dir).ok();
+    if !run.status.success()
+        && err.contains("adapter")
+        && std::env::var("ATWOOD_REQUIRE_GPU").as_deref() != Ok("1")
+    {
+        eprintln!("skipping: {err}");
+        return;
+    }
+    assert!(run.status.success(), "{text}{err}");
+    let rows: Vec<Vec<&str>> = text
+        .lines()
+        .filter(|l| l.starts_with("cpu ") || l.starts_with("gpu "))
+        .map(|l| l.split_whitespace().collect())
+        .collect();
+    assert_eq!(rows.len(), 4, "{text}");
+    for k in 0..2 {
+        let (c, g) = (&rows[k], &rows[k + 2]);
+        // n/L, cfl, steps.
+        assert_eq!((c[1], c[2], c[4]), (g[1], g[2], g[4]), "{text}");
+        // The printed t_lo error (3 digits) is the same.
+        assert_eq!(c[7], g[7], "{text}");
+    }
+}
