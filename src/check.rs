@@ -17,7 +17,7 @@
 //! general promises ([`promises`]): no NaN or infinite number in its summary, and a lift-off
 //! time within the measured error envelope wherever the run claims to be valid.
 
-use crate::run::{LIFT_OFF_ERROR_COEFF, RunSummary, Status};
+use crate::run::{LIFT_OFF_ERROR_COEFF, MIN_SEGMENTS_PER_RADIUS, RunSummary, Status};
 use crate::scene::{InputError, Origin, Override, Scene, SceneError, line_of, read_input};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
@@ -87,9 +87,9 @@ struct RawCase {
 #[serde(deny_unknown_fields)]
 #[allow(dead_code)]
 struct RawSections {
-    chain: Option<toml::Value>,
-    numerics: Option<toml::Value>,
-    output: Option<toml::Value>,
+    chain: Option<toml::Spanned<toml::Value>>,
+    numerics: Option<toml::Spanned<toml::Value>>,
+    output: Option<toml::Spanned<toml::Value>>,
     case: Option<toml::Value>,
 }
 
@@ -109,32 +109,34 @@ impl Suite {
             origin: at(e.span().map_or(0, |s| s.start)),
             message: e.message().to_string(),
         };
-        toml::from_str::<RawSections>(text).map_err(definition)?;
+        let sections = toml::from_str::<RawSections>(text).map_err(definition)?;
         let raw: RawSuite = toml::from_str(text).map_err(definition)?;
-        // The base scene alone: the lines before the first [[case]] (the only array of tables
-        // the file may have), so that its errors name its keys and lines.
-        let first_case = text
-            .lines()
-            .position(|l| l.trim_start().starts_with("[["))
-            .unwrap_or(usize::MAX);
-        if let Some((i, _)) = text.lines().enumerate().skip(first_case).find(|(_, l)| {
-            let l = l.trim_start();
-            l.starts_with('[') && !l.starts_with("[[")
-        }) {
-            return Err(InputError::Definition {
-                origin: Origin::File {
-                    path: path.to_path_buf(),
-                    line: i + 1,
-                },
-                message: "the base scene's tables must come before the first [[case]]".into(),
-            });
+        // The base scene alone: the text before the first [[case]] header (found from the
+        // parsed case, not by matching lines: a string may hold any text), so that its errors
+        // name its keys and lines.
+        let first_case = raw.case.first().map_or(text.len(), |c| {
+            // The span of an array-of-tables entry starts at its header (toml 0.9); allow one
+            // that starts after it.
+            let at = c.span().start;
+            if text[at..].trim_start().starts_with("[[") {
+                at
+            } else {
+                text[..at].rfind("[[").unwrap_or(at)
+            }
+        });
+        for table in [&sections.chain, &sections.numerics, &sections.output]
+            .into_iter()
+            .flatten()
+        {
+            if table.span().start > first_case {
+                return Err(InputError::Definition {
+                    origin: at(table.span().start),
+                    message: "the base scene's tables must come before the first [[case]]".into(),
+                });
+            }
         }
-        let base: String = text
-            .lines()
-            .take(first_case)
-            .map(|l| format!("{l}\n"))
-            .collect();
-        Scene::from_text(path, &base, &[])?;
+        let base = &text[..first_case];
+        Scene::from_text(path, base, &[])?;
         let mut cases = Vec::new();
         for c in raw.case {
             let origin = at(c.span().start);
@@ -167,7 +169,7 @@ impl Suite {
                 })
                 .collect();
             cases.push(Case {
-                scene: Scene::from_text_with(path, &base, &overrides),
+                scene: Scene::from_text_with(path, base, &overrides),
                 name: c.name,
                 why: c.why,
                 line,
@@ -190,9 +192,9 @@ impl Suite {
 /// The engine's promises for every run, whatever its case: the problems found (empty: kept).
 ///
 /// - No number of the summary is NaN or infinite (a value not measured is missing instead).
-/// - Where the run claims its lift-off (status `completed` or `snapped`, a `t_lo`), the lift-off
-///   time lies within the measured envelope `LIFT_OFF_ERROR_COEFF / (R / ds)`: a run below
-///   the resolution where that holds must say `under_resolved`.
+/// - Where the run keeps a `t_lo` (it holds it valid), is not `under_resolved` and has at least
+///   [`MIN_SEGMENTS_PER_RADIUS`] segments across the radius (where the envelope was measured),
+///   the lift-off time lies within the envelope `LIFT_OFF_ERROR_COEFF / (R / ds)`.
 pub fn promises(s: &RunSummary) -> Vec<String> {
     let mut out = Vec::new();
     let mut finite = |name: &str, v: f64| {
@@ -247,11 +249,17 @@ pub fn promises(s: &RunSummary) -> Vec<String> {
         }
     }
     // Local exponents: a pair whose exponent could not be measured is kept as NaN by the
-    // fit (`alpha_local`); its time must be finite.
-    for [tau, _] in &s.alpha_local {
+    // fit (`alpha_local`); its time must be finite, its exponent not infinite.
+    for [tau, a] in &s.alpha_local {
         finite("alpha_local", *tau);
+        if a.is_infinite() {
+            finite("alpha_local", *a);
+        }
     }
-    if matches!(s.status, Status::Completed | Status::Snapped)
+    // A run keeps a t_lo only where it holds it valid (before any slack or blow-up), and the
+    // envelope was measured from MIN_SEGMENTS_PER_RADIUS segments across the radius on.
+    if s.status != Status::UnderResolved
+        && s.segments_per_radius >= MIN_SEGMENTS_PER_RADIUS
         && let Some(e) = s.t_lo_rel_err
     {
         let bound = LIFT_OFF_ERROR_COEFF / s.segments_per_radius;

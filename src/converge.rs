@@ -72,13 +72,19 @@ impl Ladder {
             path: path.to_path_buf(),
             line: line_of(text, offset),
         };
-        // The base scene: the file without its [converge] table.
-        let base: String = strip_table(text, "converge");
-        let scene = Scene::from_text(path, &base, &[])?;
         let raw: RawFile = toml::from_str(text).map_err(|e| InputError::Definition {
             origin: at(e.span().map_or(0, |s| s.start)),
             message: e.message().to_string(),
         })?;
+        // The base scene: the file without its [converge] table.
+        let (base, found) = strip_table(text, "converge");
+        if let (Some(c), false) = (&raw.converge, found) {
+            return Err(InputError::Definition {
+                origin: at(c.span().start),
+                message: "write the ladder as a [converge] table (header on its own line)".into(),
+            });
+        }
+        let scene = Scene::from_text(path, &base, &[])?;
         let Some(c) = raw.converge else {
             return Err(InputError::Definition {
                 origin: at(0),
@@ -100,7 +106,9 @@ impl Ladder {
                 "converge.segments_per_length needs at least two different meshes".into(),
             ));
         }
-        let cfls = c.cfl.unwrap_or_else(|| vec![scene.cfl]);
+        let mut cfls = c.cfl.unwrap_or_else(|| vec![scene.cfl]);
+        cfls.sort_by(f64::total_cmp);
+        cfls.dedup();
         if cfls.is_empty() {
             return Err(bad("converge.cfl = []: give at least one".into()));
         }
@@ -145,21 +153,23 @@ impl Ladder {
     }
 }
 
-/// `text` without the table `[name]` (its header and its lines up to the next table).
-fn strip_table(text: &str, name: &str) -> String {
-    let header = format!("[{name}]");
+/// `text` without the table `[name]` (its header line, `[ name ]` spacing and a trailing
+/// comment allowed, and its lines up to the next table header), and whether it was found.
+fn strip_table(text: &str, name: &str) -> (String, bool) {
     let mut out = String::new();
-    let mut skipping = false;
+    let (mut skipping, mut found) = (false, false);
     for l in text.lines() {
         let t = l.trim_start();
-        if t.starts_with('[') {
-            skipping = t.starts_with(&header);
+        if let Some(rest) = t.strip_prefix('[') {
+            let head = rest.split(']').next().unwrap_or("");
+            skipping = !rest.starts_with('[') && head.trim() == name;
+            found |= skipping;
         }
         // Keep the line count: errors in the base scene name the file's lines.
         out.push_str(if skipping { "" } else { l });
         out.push('\n');
     }
-    out
+    (out, found)
 }
 
 /// The measured quantities of the table.
@@ -224,6 +234,7 @@ pub fn table(
         if let Some(prev) = rows.last()
             && prev.cfl == rung.cfl
             && prev.backend == backend
+            && prev.segments_per_length < rung.segments_per_length
         {
             let ratio = rung.segments_per_length as f64 / prev.segments_per_length as f64;
             for k in 0..4 {

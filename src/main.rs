@@ -339,12 +339,29 @@ fn run_converge_command(
     use atwood::gpu::{BackendChoice, choose_backend};
     use rayon::prelude::*;
     let ladder = Ladder::load(path)?;
-    if let Some(o) = &out
-        && o.exists()
-        && !force
-    {
-        anyhow::bail!("{}: exists (use --force to overwrite)", o.display());
+    if let Some(o) = &out {
+        if o.is_dir() {
+            anyhow::bail!("--out {}: is a directory", o.display());
+        }
+        if o.exists() && !force {
+            anyhow::bail!("{}: exists (use --force to overwrite)", o.display());
+        }
+        let parent = o.parent().filter(|p| !p.as_os_str().is_empty());
+        if let Some(p) = parent
+            && !p.is_dir()
+        {
+            anyhow::bail!("--out {}: no folder {}", o.display(), p.display());
+        }
     }
+    // The GPU first: without one, fail before any run.
+    let gpu = if matches!(backend, ConvergeBackend::Gpu | ConvergeBackend::Both) {
+        match choose_backend(BackendChoice::Gpu)? {
+            (atwood::gpu::Backend::Gpu(ctx), _) => Some(ctx),
+            _ => unreachable!("gpu or an error"),
+        }
+    } else {
+        None
+    };
     println!(
         "atwood converge {}: {} rungs, reference at {} per L, cfl {} (CPU path)",
         path.display(),
@@ -353,7 +370,7 @@ fn run_converge_command(
         ladder.reference.cfl
     );
     let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads.unwrap_or(0))
+        .num_threads(threads.map_or(0, |t| t.max(1)))
         .build()
         .context("thread pool")?;
     let on_cpu = matches!(backend, ConvergeBackend::Cpu | ConvergeBackend::Both);
@@ -371,11 +388,7 @@ fn run_converge_command(
     if on_cpu {
         rows.extend(table(&ladder, "cpu", &done, &reference));
     }
-    if matches!(backend, ConvergeBackend::Gpu | ConvergeBackend::Both) {
-        let (b, _) = choose_backend(BackendChoice::Gpu)?;
-        let atwood::gpu::Backend::Gpu(ctx) = b else {
-            unreachable!("gpu or an error")
-        };
+    if let Some(ctx) = gpu {
         println!(
             "GPU path: {} ({}, {})",
             ctx.adapter.name, ctx.adapter.device_type, ctx.adapter.backend
@@ -394,6 +407,9 @@ fn run_converge_command(
         }
         rows.extend(table(&ladder, "gpu", &gpu, &reference));
         prov = atwood::gpu::Backend::Gpu(ctx).provenance();
+        if on_cpu {
+            prov.backend = "cpu and gpu (see /converge/backend)".into();
+        }
     }
     let opt = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.9}"));
     println!(
@@ -407,9 +423,27 @@ fn run_converge_command(
         opt(reference.alpha),
         reference.t_lo_theory
     );
+    // A reference that failed, or measured less than the ladder, leaves errors undefined.
+    if !matches!(
+        reference.status,
+        atwood::run::Status::Snapped | atwood::run::Status::Completed
+    ) || (reference.t_star.is_none() && done.iter().any(|s| s.t_star.is_some()))
+    {
+        println!(
+            "warning: the reference run ended {} ({}): errors against it are not defined where it measured nothing",
+            reference.status.as_str(),
+            reference.status_reason
+        );
+    }
     print!("{}", format_table(&rows));
     if let Some(o) = out {
-        let bytes = atwood::store::converge_file(&ladder.text, &rows, &reference, &prov)?;
+        let bytes = atwood::store::converge_file(
+            &ladder.text,
+            &rows,
+            &reference,
+            ladder.reference.cfl,
+            &prov,
+        )?;
         atwood::store::write_atomic(&o, &bytes)?;
         println!("wrote {}", o.display());
     }
@@ -455,7 +489,7 @@ fn run_check_command(
     match &backend {
         Backend::Cpu => {
             let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads.unwrap_or(0))
+                .num_threads(threads.map_or(0, |t| t.max(1)))
                 .build()
                 .context("thread pool")?;
             let done: Vec<_> =

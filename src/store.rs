@@ -548,11 +548,12 @@ pub fn axis_name(key: &str) -> &str {
 /// The HDF5 file of a work-precision table (`atwood converge --out`): root attributes as for a
 /// sweep (with the converge file's text), `/converge/COLUMN` one dataset per column over the
 /// rows (`error_Q` and `order_Q` for each measured quantity), and `/converge/reference`
-/// attributes naming the reference run and its values.
+/// attributes naming the reference run (mesh, cfl, status) and its values.
 pub fn converge_file(
     text: &str,
     rows: &[crate::converge::Row],
     reference: &RunSummary,
+    reference_cfl: f64,
     prov: &Provenance,
 ) -> Result<Vec<u8>, StoreError> {
     use crate::converge::QUANTITIES;
@@ -623,6 +624,7 @@ pub fn converge_file(
         "status",
         AttrValue::VarLenString(reference.status.as_str().into()),
     );
+    rg.set_attr("cfl", AttrValue::VarLenString(format!("{reference_cfl:?}")));
     for q in QUANTITIES {
         let v = match q {
             "t_lo" => reference.t_lo,

@@ -144,6 +144,13 @@ fn suite_errors_name_file_line_and_key() {
     .unwrap_err()
     .to_string();
     assert!(e.starts_with("s.toml:6: the base scene's tables"), "{e}");
+    // A string may hold text that looks like a table header.
+    let s = Suite::from_text(
+        p,
+        &format!("{base}\n[[case]]\nname = \"x\"\nexpect = [\"completed\"]\nwhy = \"\"\"\n[1] see\n[[2]]\n\"\"\"\n"),
+    )
+    .unwrap();
+    assert!(s.cases[0].why.contains("[1] see") && s.cases[0].scene.is_ok());
     // A bad override is the case's error, with the case's line, the key and the range.
     let s = Suite::from_text(
         p,

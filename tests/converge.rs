@@ -69,6 +69,32 @@ fn ladder_errors_name_file_and_line() {
         e.contains("numerics.cfl = 9 is out of range: allowed (0, 4]"),
         "{e}"
     );
+    // Any spelling of the table header; an inline table is refused with how to write it.
+    let l = Ladder::from_text(
+        p,
+        &format!("{base}[ converge ] # the ladder\nsegments_per_length = [50, 100]\n"),
+    )
+    .unwrap();
+    assert_eq!(l.rungs.len(), 2);
+    let e = Ladder::from_text(
+        p,
+        &format!("converge = {{ segments_per_length = [50, 100] }}\n{base}"),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("write the ladder as a [converge] table"), "{e}");
+    // Repeated CFL numbers are one.
+    let l = Ladder::from_text(
+        p,
+        &format!("{base}[converge]\nsegments_per_length = [100, 50]\ncfl = [0.5, 0.25, 0.5]\n"),
+    )
+    .unwrap();
+    let ladder: Vec<(u32, f64)> = l
+        .rungs
+        .iter()
+        .map(|r| (r.segments_per_length, r.cfl))
+        .collect();
+    assert_eq!(ladder, [(50, 0.25), (100, 0.25), (50, 0.5), (100, 0.5)]);
     let e = Ladder::from_text(p, &format!("{base}[converge]\nsegments = [50, 100]\n"))
         .unwrap_err()
         .to_string();
