@@ -342,6 +342,18 @@ fn dlnk_dt(p: FitParams, i: u32, half_width: f64, which: u32) -> vec2<f64> {
     return out;
 }
 
+// Twin of `line_fit` from its sums over the points: s1 = (n, sum x, sum y, _) and s2 = (sum of
+// (x - xm)^2, sum of (x - xm)(y - ym), _, _) about the means. Returns (a, b, 1) of the line
+// y = a + b x, or zeros where the CPU's gives none (fewer than 2 points, a degenerate x).
+fn line_fit(s1: vec4<f64>, s2: vec4<f64>) -> vec3<f64> {
+    var out = vec3<f64>(0.0lf, 0.0lf, 0.0lf);
+    if s1.x >= 2.0lf && s2.x > 0.0lf && is_finite(s2.y) {
+        let b = s2.y / s2.x;
+        out = vec3<f64>(s1.z / s1.x - b * (s1.y / s1.x), b, 1.0lf);
+    }
+    return out;
+}
+
 // One pass of `fit_blow_up`: y = (d ln K / dt)^-1 over the window, smoothed over
 // DERIVATIVE_SPAN of the window's `width` (mode 0) or DERIVATIVE_SPAN_TO_TSTAR of t_first - t
 // (mode 1), and the line y = (t* - t) / alpha through them (twin of `line_fit`: centred
@@ -397,14 +409,10 @@ fn blow_up_pass(
             sxy += dx * (sc.y - ym);
         }
     }
-    let s2 = reduce_sum4(lid, vec4<f64>(sxx, sxy, 0.0lf, 0.0lf));
+    let line = line_fit(s1, reduce_sum4(lid, vec4<f64>(sxx, sxy, 0.0lf, 0.0lf)));
     var out = vec4<f64>(0.0lf, 0.0lf, 0.0lf, 0.0lf);
-    if s1.x >= 2.0lf && s2.x > 0.0lf && is_finite(s2.y) {
-        let b = s2.y / s2.x;
-        let a = ym - b * xm;
-        if b < 0.0lf {
-            out = vec4<f64>(-a / b, -1.0lf / b, 1.0lf, 0.0lf);
-        }
+    if line.z != 0.0lf && line.y < 0.0lf {
+        out = vec4<f64>(-line.x / line.y, -1.0lf / line.y, 1.0lf, 0.0lf);
     }
     return out;
 }
@@ -472,12 +480,8 @@ fn fit_power(lid: u32, p: FitParams, i_start: u32, i_end: u32, t_star: f64) -> v
             sxy += dx * (ln_f64(e.v4) - ym);
         }
     }
-    let s2 = reduce_sum4(lid, vec4<f64>(sxx, sxy, 0.0lf, 0.0lf));
-    var out = vec2<f64>(0.0lf, 0.0lf);
-    if s1.x >= 2.0lf && s2.x > 0.0lf && is_finite(s2.y) {
-        out = vec2<f64>(s2.y / s2.x, 1.0lf);
-    }
-    return out;
+    let line = line_fit(s1, reduce_sum4(lid, vec4<f64>(sxx, sxy, 0.0lf, 0.0lf)));
+    return line.yz;
 }
 
 // Twin of `local_exponents`: invocation k takes t* - t = tau_0 2^-k, tau_0 the power of two

@@ -1666,23 +1666,26 @@ fn step(
         // P_C(t) over the history; the lift-off entries are then dropped (this step's snapping
         // entry is kept), as are those of a watch that gave up. Not where the host has read
         // part of the history already: it then has every entry and fits them itself.
-        let drained = decide(lid, state[r].drained);
-        let lo_after = decide(lid, state[r].lo_state);
-        if lo_state == LO_WATCHING && lo_after != LO_WATCHING && drained == 0u {
-            let n_hist = decide(lid, state[r].hist_len);
-            if lo_after == LO_LIFTED {
-                lift_off_fit(lid, r, p, t0, n_hist);
-            }
-            if lid == 0u {
-                let last = hist[p.hist_offset + n_hist - 1u];
-                if last.kind == HIST_SNAP {
-                    hist[p.hist_offset] = last;
-                    state[r].hist_len = 1u;
-                } else {
-                    state[r].hist_len = 0u;
+        // (Only while the watch was on: after lift-off the step takes no barrier for it.)
+        if lo_state == LO_WATCHING {
+            let drained = decide(lid, state[r].drained);
+            let lo_after = decide(lid, state[r].lo_state);
+            if lo_after != LO_WATCHING && drained == 0u {
+                let n_hist = decide(lid, state[r].hist_len);
+                if lo_after == LO_LIFTED {
+                    lift_off_fit(lid, r, p, t0, n_hist);
                 }
+                if lid == 0u {
+                    let last = hist[p.hist_offset + n_hist - 1u];
+                    if last.kind == HIST_SNAP {
+                        hist[p.hist_offset] = last;
+                        state[r].hist_len = 1u;
+                    } else {
+                        state[r].hist_len = 0u;
+                    }
+                }
+                sync();
             }
-            sync();
         }
         for (var i = lid; i <= n; i += WG) {
             n_trips += 1u;

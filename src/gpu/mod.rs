@@ -292,32 +292,13 @@ impl GpuContext {
         });
         // Only the result is read back, through a mappable staging buffer.
         let staging = self.readback_buffer("x_tilde readback", size);
-        let layout = self.free_update.get_bind_group_layout(0);
-        let bind = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("free_update bindings"),
-            layout: &layout,
-            entries: &[
-                entry(0, &p_buf),
-                entry(1, &x_buf),
-                entry(2, &v_buf),
-                entry(3, &out),
-            ],
-        });
-        let mut enc = self
-            .device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                label: Some("free_update"),
-            });
-        {
-            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some("free_update"),
-                timestamp_writes: None,
-            });
-            pass.set_pipeline(&self.free_update);
-            pass.set_bind_group(0, &bind, &[]);
-            // One workgroup per run.
-            pass.dispatch_workgroups(params.len() as u32, 1, 1);
-        }
+        let bind = self.bind_group(
+            "free_update bindings",
+            &self.free_update,
+            &[&p_buf, &x_buf, &v_buf, &out],
+        );
+        // One workgroup per run.
+        let mut enc = self.one_pass("free_update", &self.free_update, &bind, params.len());
         enc.copy_buffer_to_buffer(&out, 0, &staging, 0, size);
         self.queue.submit([enc.finish()]);
         let pairs: Vec<[f64; 2]> = self.read(&staging)?;
@@ -371,10 +352,59 @@ impl GpuContext {
     }
 }
 
-/// Binds the whole of `buf` at `binding`.
-fn entry(binding: u32, buf: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
-    wgpu::BindGroupEntry {
-        binding,
-        resource: buf.as_entire_binding(),
+impl GpuContext {
+    /// A bind group for group 0 of `pipeline` with the whole of `buffers[i]` at binding `i`.
+    fn bind_group(
+        &self,
+        label: &str,
+        pipeline: &wgpu::ComputePipeline,
+        buffers: &[&wgpu::Buffer],
+    ) -> wgpu::BindGroup {
+        let entries: Vec<_> = buffers
+            .iter()
+            .enumerate()
+            .map(|(i, b)| wgpu::BindGroupEntry {
+                binding: i as u32,
+                resource: b.as_entire_binding(),
+            })
+            .collect();
+        self.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some(label),
+            layout: &pipeline.get_bind_group_layout(0),
+            entries: &entries,
+        })
+    }
+
+    /// An encoder holding one compute pass: `workgroups` workgroups of `pipeline` with `bind`.
+    /// The caller adds its copies and submits.
+    fn one_pass(
+        &self,
+        label: &str,
+        pipeline: &wgpu::ComputePipeline,
+        bind: &wgpu::BindGroup,
+        workgroups: usize,
+    ) -> wgpu::CommandEncoder {
+        let mut enc = self
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(label) });
+        {
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some(label),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(pipeline);
+            pass.set_bind_group(0, bind, &[]);
+            pass.dispatch_workgroups(workgroups as u32, 1, 1);
+        }
+        enc
+    }
+
+    /// The whole of `buf` as `T`s, copied out through a mappable buffer.
+    fn read_whole<T: Pod>(&self, buf: &wgpu::Buffer) -> Result<Vec<T>, GpuError> {
+        let rb = self.readback_buffer("readback", buf.size());
+        let mut enc = self.device.create_command_encoder(&Default::default());
+        enc.copy_buffer_to_buffer(buf, 0, &rb, 0, buf.size());
+        self.queue.submit([enc.finish()]);
+        self.read(&rb)
     }
 }

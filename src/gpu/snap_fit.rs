@@ -175,24 +175,12 @@ impl GpuContext {
             bytemuck::cast_slice(&vec![SnapFit::zeroed(); runs.len()]),
         );
         let rb = self.readback_buffer("snap fits readback", fits.size());
-        let layout = self.snap_fit.get_bind_group_layout(0);
-        let bind = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("snap fit bindings"),
-            layout: &layout,
-            entries: &[
-                super::entry(0, &params),
-                super::entry(1, hist),
-                super::entry(2, &scratch),
-                super::entry(3, &fits),
-            ],
-        });
-        let mut enc = self.device.create_command_encoder(&Default::default());
-        {
-            let mut pass = enc.begin_compute_pass(&Default::default());
-            pass.set_pipeline(&self.snap_fit);
-            pass.set_bind_group(0, &bind, &[]);
-            pass.dispatch_workgroups(runs.len() as u32, 1, 1);
-        }
+        let bind = self.bind_group(
+            "snap fit bindings",
+            &self.snap_fit,
+            &[&params, hist, &scratch, &fits],
+        );
+        let mut enc = self.one_pass("snap fit", &self.snap_fit, &bind, runs.len());
         enc.copy_buffer_to_buffer(&fits, 0, &rb, 0, fits.size());
         self.queue.submit([enc.finish()]);
         self.read(&rb)

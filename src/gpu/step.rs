@@ -909,11 +909,12 @@ impl GpuContext {
                 let rec = lv.series.as_mut().expect("a run with series records");
                 parse_series(&words, lv.n_nodes, lv.n_free, lv.ds, rec);
                 if st[r].status == code::RUNNING {
-                    let offset = (r * std::mem::size_of::<RunState>()
-                        + std::mem::offset_of!(RunState, series_len))
-                        as u64;
-                    self.queue
-                        .write_buffer(&bufs.state, offset, bytemuck::bytes_of(&0u32));
+                    bufs.write_state(
+                        self,
+                        r,
+                        std::mem::offset_of!(RunState, series_len),
+                        bytemuck::bytes_of(&0u32),
+                    );
                 }
             }
             for (&r, hist) in drain
@@ -923,11 +924,12 @@ impl GpuContext {
                 live[r].feed(&hist);
                 if st[r].status == code::RUNNING {
                     // Empty, and mark the history as no longer whole on the device.
-                    let offset = (r * std::mem::size_of::<RunState>()
-                        + std::mem::offset_of!(RunState, hist_len))
-                        as u64;
-                    self.queue
-                        .write_buffer(&bufs.state, offset, bytemuck::bytes_of(&[0u32, 1u32]));
+                    bufs.write_state(
+                        self,
+                        r,
+                        std::mem::offset_of!(RunState, hist_len),
+                        bytemuck::bytes_of(&[0u32, 1u32]),
+                    );
                 }
             }
             counts.host += (0..m)
@@ -968,17 +970,12 @@ impl GpuContext {
         loop {
             let (st, book) = bufs.dispatch(self, 1)?;
             let st = st[0];
-            let trace = bufs.trace(self)?;
+            let trace: Vec<StepSample> = self.read_whole(&bufs.samples)?;
             samples.extend_from_slice(&trace[..st.samples_written as usize]);
             let left = steps.saturating_sub(st.steps);
             if left == 0 || st.status != code::RUNNING || st.samples_written == 0 {
-                let n_size = std::mem::size_of_val(s.nodes.as_slice()) as u64;
-                let n_rb = self.readback_buffer("nodes readback", n_size);
-                let mut enc = self.device.create_command_encoder(&Default::default());
-                enc.copy_buffer_to_buffer(&bufs.nodes, 0, &n_rb, 0, n_size);
-                self.queue.submit([enc.finish()]);
                 return Ok(Stepped {
-                    nodes: self.read::<GpuNode>(&n_rb)?,
+                    nodes: self.read_whole::<GpuNode>(&bufs.nodes)?,
                     state: st,
                     book: book[0],
                     samples,
@@ -1062,17 +1059,7 @@ impl StepBuffers {
             ctx.storage_buffer("history", bytemuck::cast_slice(&hist)),
             ctx.storage_buffer("series", bytemuck::cast_slice(&vec![0f64; series_len])),
         ];
-        let layout = ctx.step.get_bind_group_layout(0);
-        let entries: Vec<_> = bufs
-            .iter()
-            .enumerate()
-            .map(|(i, b)| super::entry(i as u32, b))
-            .collect();
-        let bind = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("step bindings"),
-            layout: &layout,
-            entries: &entries,
-        });
+        let bind = ctx.bind_group("step bindings", &ctx.step, &bufs.each_ref());
         let [params, state, nodes, _rows, samples, books, hist, series] = bufs;
         StepBuffers {
             state_rb: ctx.readback_buffer("run state readback", state.size()),
@@ -1088,39 +1075,23 @@ impl StepBuffers {
         }
     }
 
+    /// Writes `bytes` into run `r`'s state at byte `field` (before the next dispatch).
+    fn write_state(&self, ctx: &GpuContext, r: usize, field: usize, bytes: &[u8]) {
+        let offset = r * std::mem::size_of::<RunState>() + field;
+        ctx.queue.write_buffer(&self.state, offset as u64, bytes);
+    }
+
     /// One dispatch of `runs` workgroups; returns every run's state and bookkeeping.
     fn dispatch(
         &self,
         ctx: &GpuContext,
         runs: usize,
     ) -> Result<(Vec<RunState>, Vec<Book>), GpuError> {
-        let mut enc = ctx
-            .device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                label: Some("steps"),
-            });
-        {
-            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some("step"),
-                timestamp_writes: None,
-            });
-            pass.set_pipeline(&ctx.step);
-            pass.set_bind_group(0, &self.bind, &[]);
-            pass.dispatch_workgroups(runs as u32, 1, 1);
-        }
+        let mut enc = ctx.one_pass("step", &ctx.step, &self.bind, runs);
         enc.copy_buffer_to_buffer(&self.state, 0, &self.state_rb, 0, self.state.size());
         enc.copy_buffer_to_buffer(&self.books, 0, &self.books_rb, 0, self.books.size());
         ctx.queue.submit([enc.finish()]);
         Ok((ctx.read(&self.state_rb)?, ctx.read(&self.books_rb)?))
-    }
-
-    /// The trace samples of the last dispatch.
-    fn trace(&self, ctx: &GpuContext) -> Result<Vec<StepSample>, GpuError> {
-        let rb = ctx.readback_buffer("trace readback", self.samples.size());
-        let mut enc = ctx.device.create_command_encoder(&Default::default());
-        enc.copy_buffer_to_buffer(&self.samples, 0, &rb, 0, self.samples.size());
-        ctx.queue.submit([enc.finish()]);
-        ctx.read(&rb)
     }
 
     /// The elements `[offset, offset + len)` of `buf` (of `T`s) for each `(offset, len)` piece.
