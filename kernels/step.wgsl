@@ -64,11 +64,32 @@ const ERR_LOOP_LIMIT: u32 = 6u;
 const STOPPED_COMPRESSED: u32 = 7u;
 // The energy grew beyond the work done (`Book.event_value`: the relative gain).
 const STOPPED_ENERGY_GAIN: u32 = 8u;
+// Stopped where the run's events may be over (`Book.event_time`: the observation); the host
+// decides whether the run ends or goes on (src/gpu/step.rs, `code::STOPPED_AT_EVENTS`).
+const STOPPED_AT_EVENTS: u32 = 9u;
+// `StepParams.events` bits (src/gpu/step.rs, `events`).
+const EV_LIFT_OFF: u32 = 1u;
+const EV_SNAP: u32 = 2u;
+const EV_STOP: u32 = 4u;
+// `Book.sw_flags` bits (src/gpu/step.rs, `watch`).
+const SW_END: u32 = 1u;
+const SW_EXCURSION_OVER: u32 = 2u;
+const SW_TIP: u32 = 4u;
+const SW_REVERSED: u32 = 8u;
+const SW_DECLINED: u32 = 16u;
+const DERIVATIVE_SPAN: f64 = 0.0625lf;
 
 // Lift-off watch (`RunState.lo_state`).
 const LO_WATCHING: u32 = 0u;
 const LO_LIFTED: u32 = 1u;
 const LO_GAVE_UP: u32 = 2u;
+
+// Pipeline constants (src/gpu/step.rs, `StepVariant`): a batch whose runs have no gravity, ask
+// for no series or do not ask for the snap runs a pipeline compiled without that code. The
+// run's own constants still choose within a pipeline that has it.
+override WITH_GRAVITY: bool = true;
+override WITH_SERIES: bool = true;
+override WITH_SNAP: bool = true;
 
 // Mirrors `StepParams` in src/gpu/step.rs (176 bytes).
 struct StepParams {
@@ -96,7 +117,7 @@ struct StepParams {
     hist_offset: u32,
     hist_cap: u32,
     trace: u32,
-    _pad: u32,
+    events: u32,
     interval: f64,
     shape_interval: f64,
     series: u32,
@@ -121,7 +142,7 @@ struct RunState {
     series_len: u32,
 }
 
-// Mirrors `Book` in src/gpu/step.rs (184 bytes): the run's bookkeeping, twin of the per-step
+// Mirrors `Book` in src/gpu/step.rs (240 bytes): the run's bookkeeping, twin of the per-step
 // part of `RunRecord` (src/run.rs), and the lift-off measured on the device (`lo_found`: 0 not
 // measured here, 1 P_C crossed zero at `lo_tx` but gave no root, 2 a root `lo_t`). Read back
 // after every dispatch.
@@ -153,6 +174,15 @@ struct Book {
     next_shape: f64,
     next_collapse: u32,
     _pad2: u32,
+    sw_t_first: f64,
+    sw_t_end: f64,
+    sw_sum6_end: f64,
+    sw_tip_sign: f64,
+    sw_not_before: f64,
+    sw_n: u32,
+    sw_i_end: u32,
+    sw_flags: u32,
+    _pad3: u32,
 }
 
 // Mirrors `HistRecord` in src/gpu/step.rs (64 bytes): one entry of the run's history, kept on
@@ -830,6 +860,30 @@ fn book_step(r: u32, p: StepParams, sm: StepSample, lo_watching: bool, t_end_rea
         e.kind = HIST_SNAP;
         hist[p.hist_offset + n_hist] = e;
         n_hist += 1u;
+        // The watch on the end of the snap event (twin of `SnapWatch::observe`).
+        let i = b.sw_n;
+        b.sw_n += 1u;
+        if i == 0u {
+            b.sw_t_first = sm.t;
+        }
+        if (b.sw_flags & SW_END) == 0u && sm.theta_max >= THETA_RESOLVED {
+            b.sw_flags |= SW_END;
+            b.sw_i_end = i;
+            b.sw_t_end = sm.t;
+            b.sw_sum6_end = sm.sum6;
+        }
+        if (b.sw_flags & SW_END) != 0u {
+            if sm.sum6 < b.sw_sum6_end {
+                b.sw_flags |= SW_EXCURSION_OVER;
+            }
+            if (b.sw_flags & SW_TIP) == 0u && sm.i_peak <= p.tip_nodes {
+                b.sw_flags |= SW_TIP;
+                b.sw_tip_sign = select(1.0lf, -1.0lf, sm.tip_turn < 0.0lf);
+            }
+            if (b.sw_flags & SW_TIP) != 0u && sm.tip_turn * b.sw_tip_sign < 0.0lf {
+                b.sw_flags |= SW_REVERSED;
+            }
+        }
     }
     state[r].hist_len = n_hist;
     // Tension range: the chain went slack, or the largest tension is booked.
@@ -849,7 +903,21 @@ fn book_step(r: u32, p: StepParams, sm: StepSample, lo_watching: bool, t_end_rea
         b.p_last = sm.power;
         b.have_power = 1u;
         let steps = state[r].steps + 1u;
-        if b.work_in > 0.0lf && (steps % ENERGY_CHECK_INTERVAL == 0u || t_end_reached) {
+        // Whether the run may end at its events here (twin of `RunRecord::events_candidate`):
+        // its energy is checked here too.
+        var candidate = false;
+        if (p.events & EV_STOP) != 0u && (b.sw_flags & SW_DECLINED) == 0u {
+            if (p.events & EV_SNAP) != 0u {
+                let f = b.sw_flags;
+                candidate = sm.t >= b.sw_not_before
+                    && (f & SW_END) != 0u && b.sw_i_end >= 3u && b.sw_n >= b.sw_i_end + 3u
+                    && (f & SW_EXCURSION_OVER) != 0u && (f & SW_REVERSED) != 0u
+                    && sm.t >= b.sw_t_end + DERIVATIVE_SPAN * (b.sw_t_end - b.sw_t_first);
+            } else {
+                candidate = (p.events & EV_LIFT_OFF) != 0u && state[r].lo_state != LO_WATCHING;
+            }
+        }
+        if b.work_in > 0.0lf && (steps % ENERGY_CHECK_INTERVAL == 0u || t_end_reached || candidate) {
             let gain = (sm.energy - p.e0 - b.work_in) / b.work_in;
             b.balance = gain;
             b.have_balance = 1u;
@@ -858,6 +926,10 @@ fn book_step(r: u32, p: StepParams, sm: StepSample, lo_watching: bool, t_end_rea
                 b.event_time = sm.t;
                 b.event_value = gain;
             }
+        }
+        if candidate && status == RUNNING {
+            status = STOPPED_AT_EVENTS;
+            b.event_time = sm.t;
         }
     }
     books[r] = b;
@@ -1044,7 +1116,10 @@ fn step(
         for (var i = lid; i < n; i += WG) {
             n_trips += 1u;
             let nd = nodes[o + i];
-            let xt = nd.x + h * nd.v + 0.5lf * h * h * gvec;
+            var xt = nd.x + h * nd.v;
+            if WITH_GRAVITY {
+                xt += 0.5lf * h * h * gvec;
+            }
             nodes[o + i].x_tilde = xt;
             x2_loc = max(x2_loc, dot(xt, xt));
             let f = nd.f_pos;
@@ -1176,7 +1251,11 @@ fn step(
                 n_trips += 1u;
                 let nd = nodes[o + i];
                 nodes[o + i].contact_new = nd.is_active;
-                nodes[o + i].x_tilde = (nd.x_new - nd.x) * (1.0lf / h) + 0.5lf * h * gvec;
+                var vt = (nd.x_new - nd.x) * (1.0lf / h);
+                if WITH_GRAVITY {
+                    vt += 0.5lf * h * gvec;
+                }
+                nodes[o + i].x_tilde = vt;
             }
             sync();
             for (var vpass = 0u; vpass < MAX_VELOCITY_PASSES; vpass++) {
@@ -1311,7 +1390,11 @@ fn step(
         for (var i = lid; i < n; i += WG) {
             n_trips += 1u;
             let nd = nodes[o + i];
-            energy += node_mass(i, ds) * (0.5lf * dot(nd.v, nd.v) + p.gravity * nd.x.y);
+            var e = 0.5lf * dot(nd.v, nd.v);
+            if WITH_GRAVITY {
+                e += p.gravity * nd.x.y;
+            }
+            energy += node_mass(i, ds) * e;
             if nd.x.y < 0.0lf && nodes[o + i + 1u].x.y >= 0.0lf {
                 atomicMin(&wg_index, i);
             }
@@ -1405,7 +1488,7 @@ fn step(
         }
         let lo_state = decide(lid, state[r].lo_state);
         let arc = workgroupUniformLoad(&wg_arc);
-        let basis = select(2u, 4u, p.with_gravity != 0u);
+        let basis = select(2u, 4u, WITH_GRAVITY && p.with_gravity != 0u);
         var p_c = 0.0lf;
         var pc_valid = false;
         var lo_next = lo_state;
@@ -1508,7 +1591,7 @@ fn step(
             // crosses y = 0 below the main arc's first node C*.
             let arc_raw = wg_arc_raw;
             let j0 = atomicLoad(&wg_index);
-            if (p.series & SERIES_SCALARS) != 0u && arc_raw.y > arc_raw.x && j0 < arc_raw.x {
+            if WITH_SERIES && (p.series & SERIES_SCALARS) != 0u && arc_raw.y > arc_raw.x && j0 < arc_raw.x {
                 let ya0 = nodes[o + j0].x.y;
                 let yb0 = nodes[o + j0 + 1u].x.y;
                 let s_c0 = (f64(j0) + (-ya0 / (yb0 - ya0))) * ds;
@@ -1545,7 +1628,8 @@ fn step(
         var i_peak = 1u;
         var l_straight = 0.0lf;
         // Also before lift-off where a series needs the curvature (as on the CPU).
-        if lifted || (p.series & SERIES_CURVATURE) != 0u {
+        let snap_watched = WITH_SNAP && lifted && (p.events & EV_SNAP) != 0u;
+        if snap_watched || (WITH_SERIES && (p.series & SERIES_CURVATURE) != 0u) {
             let ns = min(p.n_free, p.n_nodes - 2u);
             let len2 = ds * ds;
             var tm = 0.0lf;
@@ -1596,7 +1680,7 @@ fn step(
             }
             wbar();
             l_straight = f64(atomicLoad(&wg_index)) * ds;
-            if lid == 0u && lifted {
+            if lid == 0u && snap_watched {
                 flags |= SAMPLE_CURVATURE;
             }
         }
@@ -1625,7 +1709,7 @@ fn step(
             sync();
             break;
         }
-        if p.series != 0u {
+        if WITH_SERIES && p.series != 0u {
             record_series(lid, r, p, t0, vec3<f64>(sum6, sum_s, theta_max), l_straight, lifted, arch, t_range.y);
         }
         // --- The sample and its bookkeeping, and the shift: the new state becomes the current one.

@@ -176,15 +176,34 @@ pub fn gpu_throughput(
     Ok(())
 }
 
-/// The cost of asking for series: the runs of [`bench_scenes`] asking only for the summary
-/// (`t_lo` and the other diagnostics), and the same runs asking for every series at every step
-/// with shape snapshots every 0.05; node-steps per second of each, on the CPU path on all
-/// cores, or on the GPU path with `gpu`.
+/// What a scene pays for what it asks: the runs of [`bench_scenes`] asking only for `t_lo`
+/// (`output.events = ["lift_off"]`: they end at the lift-off), asking for the summary to `t_end`
+/// (both events, `numerics.stop = "t_end"`), and asking for every series at every step with
+/// shape snapshots every 0.05 to `t_end`; wall time, node-steps and node-steps per second of
+/// each, on the CPU path on all cores, or on the GPU path with `gpu`: there each on the
+/// pipelines specialised to what the runs ask for, then on the general pipeline.
 pub fn economy(runs: usize, segments_per_length: u32, t_end: f64, gpu: bool) -> anyhow::Result<()> {
-    use crate::scene::Series;
+    use crate::scene::{Events, Series, Stop};
     use rayon::prelude::*;
-    let plain = bench_scenes(runs, segments_per_length, t_end);
-    let mut all = plain.clone();
+    let summary: Vec<Scene> = bench_scenes(runs, segments_per_length, t_end)
+        .into_iter()
+        .map(|s| Scene {
+            stop: Stop::TEnd,
+            ..s
+        })
+        .collect();
+    let t_lo_only: Vec<Scene> = summary
+        .iter()
+        .map(|s| Scene {
+            events: Events {
+                lift_off: true,
+                snap: false,
+            },
+            stop: Stop::Events,
+            ..*s
+        })
+        .collect();
+    let mut all = summary.clone();
     for s in &mut all {
         for x in Series::ALL {
             s.output.request(x);
@@ -197,8 +216,43 @@ pub fn economy(runs: usize, segments_per_length: u32, t_end: f64, gpu: bool) -> 
     } else {
         None
     };
-    let mut rates = Vec::new();
-    for (what, scenes) in [("summary only", &plain), ("every series", &all)] {
+    let path = if gpu {
+        format!(
+            "GPU path, {}",
+            ctx.as_ref().map_or("", |c| c.adapter.name.as_str())
+        )
+    } else {
+        format!("CPU path, {} threads", rayon::current_num_threads())
+    };
+    println!(
+        "economy bench ({path}): {} runs at {segments_per_length} per L, t_end = {t_end}",
+        summary.len()
+    );
+    use crate::gpu::step::StepVariant;
+    let mut cases = vec![
+        (
+            "t_lo only (ends at lift-off)",
+            &t_lo_only,
+            StepVariant::default(),
+        ),
+        ("summary to t_end", &summary, StepVariant::default()),
+        ("every series to t_end", &all, StepVariant::default()),
+    ];
+    if gpu {
+        cases.push(("t_lo only, general pipeline", &t_lo_only, StepVariant::ALL));
+        cases.push(("summary, general pipeline", &summary, StepVariant::ALL));
+    }
+    let mut rows = Vec::new();
+    for (what, scenes, at_least) in cases {
+        if let Some(ctx) = &ctx {
+            // The pipelines are compiled before the clock starts.
+            let start = std::time::Instant::now();
+            let n = ctx.prepare(scenes, at_least);
+            let s = start.elapsed().as_secs_f64();
+            if s > 0.01 {
+                println!("  ({what}: {n} pipelines, compiled in {s:.2} s)");
+            }
+        }
         let start = std::time::Instant::now();
         let mut node_steps = 0.0;
         let mut words = 0usize;
@@ -214,9 +268,11 @@ pub fn economy(runs: usize, segments_per_length: u32, t_end: f64, gpu: bool) -> 
                 }
             }
             Some(ctx) => {
-                ctx.run_scenes(
+                ctx.run_scenes_with(
                     scenes,
                     crate::gpu::step::DEFAULT_STEPS_PER_DISPATCH,
+                    crate::gpu::step::default_hist_cap(scenes),
+                    at_least,
                     &mut |_, s, rec| {
                         node_steps += (s.segments + 1) as f64 * s.steps as f64;
                         words += rec.as_ref().map_or(0, recorded_words);
@@ -228,21 +284,23 @@ pub fn economy(runs: usize, segments_per_length: u32, t_end: f64, gpu: bool) -> 
         let wall = start.elapsed().as_secs_f64();
         let rate = node_steps / wall;
         println!(
-            "economy bench ({}): {what}: {} runs at {segments_per_length} per L to t = {t_end}: {wall:.2} s, {node_steps:.3e} node-steps, {rate:.3e} node-steps/s, {:.1} MiB recorded",
-            if gpu {
-                "GPU path"
-            } else {
-                "CPU path, all cores"
-            },
-            scenes.len(),
+            "  {what:<30} {wall:>8.2} s {node_steps:>11.3e} node-steps {rate:>11.3e} node-steps/s {:>8.1} MiB recorded",
             words as f64 * 8.0 / (1024.0 * 1024.0)
         );
-        rates.push(rate);
+        rows.push((wall, rate));
     }
     println!(
-        "every series / summary only: {:.2} of the node-steps per second",
-        rates[1] / rates[0]
+        "t_lo only: {:.2} of the wall time of every series; every series: {:.2} of the node-steps per second of the summary",
+        rows[0].0 / rows[2].0,
+        rows[2].1 / rows[1].1
     );
+    if gpu {
+        println!(
+            "specialised / general pipeline, node-steps per second: t_lo only {:.2}, summary {:.2}",
+            rows[0].1 / rows[3].1,
+            rows[1].1 / rows[4].1
+        );
+    }
     Ok(())
 }
 

@@ -102,8 +102,10 @@ enum Command {
         /// Instead: a 64-run sweep at 200 segments per L on 1 and on this many threads.
         #[arg(long, value_name = "THREADS")]
         sweep: Option<usize>,
-        /// Instead: the --runs runs asking only for the summary, then for every series at every
-        /// step (node-steps per second of each; on the GPU path with --gpu).
+        /// Instead: the --runs runs asking only for t_lo (they end at the lift-off), for the
+        /// summary to t_end, and for every series at every step to t_end (wall time and
+        /// node-steps per second of each; on the GPU path with --gpu, also on the general
+        /// pipeline).
         #[arg(long)]
         economy: bool,
     },

@@ -5,10 +5,10 @@ use crate::cpu::solve::Vec2;
 use crate::cpu::step::{StepError, Stepper, node_mass};
 use crate::events::liftoff::{LiftOffDetector, LiftOffRule};
 use crate::events::series::{Recorded, SeriesRecorder};
-use crate::events::snap::SnapDetector;
+use crate::events::snap::{SnapDetector, SnapEnd, SnapWatch};
 use crate::exact::Exact;
 use crate::geometry::{InitialChain, initial_chain};
-use crate::scene::Scene;
+use crate::scene::{Scene, Stop};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
@@ -52,7 +52,8 @@ pub fn min_segments_per_radius(t_lo_rtol: f64) -> f64 {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Status {
-    /// Reached `t_end`.
+    /// Reached `t_end`, or measured every event the scene asked for (`numerics.stop =
+    /// "events"`, the default; a snap measured ends `snapped`).
     #[default]
     Completed,
     /// The curvature blow-up was seen and fitted (snapping diagnostics).
@@ -242,9 +243,11 @@ pub fn run_scene_full(
         rec.lo
             .observe(t_obs, &st.x_obs, &st.contact_obs, &st.force_obs);
         let lifted = rec.lifted();
-        let need_curvature = lifted || recorder.as_ref().is_some_and(|r| r.needs_curvature());
+        // The snap's history only where the scene asks for the snap.
+        let watch_snap = lifted && scene.events.snap;
+        let need_curvature = watch_snap || recorder.as_ref().is_some_and(|r| r.needs_curvature());
         let curv = need_curvature.then(|| rec.snap.measure(&st.x_obs));
-        if let (true, Some(c)) = (lifted, curv) {
+        if let (true, Some(c)) = (watch_snap, curv) {
             rec.snap.record(t_obs, c);
         }
         if let Some(r) = recorder.as_mut() {
@@ -253,7 +256,13 @@ pub fn run_scene_full(
         if rec.tension(t_obs, st.tension_range_obs) {
             break;
         }
-        if rec.energy_due(t_obs, power_of(&st)) && rec.energy_check(t_obs, energy_of(&st)) {
+        // A run that may end at its events has its energy checked there too.
+        let candidate = rec.events_candidate(t_obs);
+        let due = rec.energy_due(t_obs, power_of(&st));
+        if (due || candidate) && rec.energy_check(t_obs, energy_of(&st)) {
+            break;
+        }
+        if candidate && rec.events_over(t_obs) {
             break;
         }
     }
@@ -331,6 +340,10 @@ pub struct RunRecord {
     chain_ds: f64,
     n_seg: usize,
     pulled_length: f64,
+    /// The run may not end at its events before this time (the fitted `t*`).
+    events_not_before: f64,
+    /// The run goes on to `t_end` (the snap was not fitted where the searches ended).
+    events_declined: bool,
 }
 
 impl RunRecord {
@@ -364,7 +377,55 @@ impl RunRecord {
             chain_ds: chain.ds,
             n_seg,
             pulled_length: chain.pulled_length,
+            events_not_before: f64::NEG_INFINITY,
+            events_declined: false,
         }
+    }
+
+    /// Whether the run may end at its events at the observation `t_obs`: it stops at its
+    /// events (`numerics.stop`), and the lift-off watch is over or, where the snap is asked
+    /// for, the snap's searches are ([`SnapWatch::searches_over`]). The GPU kernel's twin is
+    /// in `book_step`.
+    pub fn events_candidate(&self, t_obs: f64) -> bool {
+        let scene = &self.scene;
+        if scene.stop != Stop::Events || self.events_declined {
+            return false;
+        }
+        if scene.events.snap {
+            t_obs >= self.events_not_before && self.snap.watch().searches_over(t_obs)
+        } else {
+            scene.events.lift_off && self.lo.is_done()
+        }
+    }
+
+    /// At a candidate ([`RunRecord::events_candidate`]): whether the run ends here, with its
+    /// status reason set. Where the snap is asked for, its fit on the history so far decides
+    /// ([`SnapWatch::judge`]): the run goes on to the fitted `t*`, or to `t_end` without a fit.
+    pub fn events_over(&mut self, t_obs: f64) -> bool {
+        if self.scene.events.snap {
+            match SnapWatch::judge(t_obs, &self.snap.finish()) {
+                SnapEnd::Over => {}
+                SnapEnd::NotBefore(t) => {
+                    self.events_not_before = t;
+                    return false;
+                }
+                SnapEnd::Never => {
+                    self.events_declined = true;
+                    return false;
+                }
+            }
+        }
+        self.status_reason = format!(
+            "measured every requested event ({})",
+            self.scene.events.names().join(", ")
+        );
+        true
+    }
+
+    /// Where the run may next end at its events: `(not before, declined)` (the GPU path
+    /// writes them to the device when a run goes on).
+    pub fn events_gate(&self) -> (f64, bool) {
+        (self.events_not_before, self.events_declined)
     }
 
     /// Books a successful step of size `h`.
@@ -498,10 +559,16 @@ impl RunRecord {
         }
         let segments_per_radius = scene.pi2 / self.chain_ds;
         let min_spr = min_segments_per_radius(scene.t_lo_rtol);
-        if status == Status::Completed && segments_per_radius < min_spr {
+        // Also a snap: its numbers are not trusted on an unresolved pulley either.
+        if matches!(status, Status::Completed | Status::Snapped) && segments_per_radius < min_spr {
+            let then = if status == Status::Snapped {
+                format!(" ({status_reason})")
+            } else {
+                String::new()
+            };
             status = Status::UnderResolved;
             status_reason = format!(
-                "R/ds = {segments_per_radius:.2} < {min_spr:.1}: contact arc under-resolved for t_lo_rtol = {:e}",
+                "R/ds = {segments_per_radius:.2} < {min_spr:.1}: contact arc under-resolved for t_lo_rtol = {:e}{then}",
                 scene.t_lo_rtol
             );
         }

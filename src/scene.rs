@@ -11,6 +11,10 @@
 //! cfl = 0.5                   # c dt / ds with c = sqrt(max T / rho) (default DEFAULT_CFL)
 //! t_end = 1.2                 # in units of sqrt(L/a)
 //! t_lo_rtol = 1e-2            # requested relative accuracy of t_LO (default 1e-2)
+//! stop = "events"             # end once every requested event is measured, or "t_end"
+//!
+//! [output]
+//! events = ["lift_off", "snap"]   # the events measured (default both)
 //! ```
 //!
 //! Every error names where the value came from (file and line, or the `--set` flag), the
@@ -53,6 +57,51 @@ pub struct Scene {
     pub t_lo_rtol: f64,
     /// What the run records beyond its summary (`[output]`).
     pub output: Output,
+    /// The events the run measures (`output.events`).
+    pub events: Events,
+    /// When the run ends (`numerics.stop`).
+    pub stop: Stop,
+}
+
+/// The events a scene asks to measure (`output.events`). Lift-off is watched in every run
+/// (the snapping history starts there); the snap's curvature history is recorded only where
+/// the snap is asked for or a series needs it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub struct Events {
+    /// `"lift_off"`: `t_lo`, `s_c_lo` and their window.
+    pub lift_off: bool,
+    /// `"snap"`: `t_star`, `alpha`, `t_kpeak`, `t_reversal`, the local exponents, `beta`.
+    pub snap: bool,
+}
+
+impl Events {
+    /// Both events (the default).
+    pub const ALL: Events = Events {
+        lift_off: true,
+        snap: true,
+    };
+
+    /// The names of the requested events, as in scene files.
+    pub fn names(&self) -> Vec<&'static str> {
+        let mut v = Vec::new();
+        if self.lift_off {
+            v.push("lift_off");
+        }
+        if self.snap {
+            v.push("snap");
+        }
+        v
+    }
+}
+
+/// When a run ends (`numerics.stop`), unless it fails first.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Stop {
+    /// `"events"` (the default): once every requested event is measured, or at `t_end`.
+    Events,
+    /// `"t_end"`: at `t_end` whatever was measured.
+    TEnd,
 }
 
 /// A time series (or profile set) a scene may ask for in `[output] series = [...]`.
@@ -217,6 +266,18 @@ pub enum SceneError {
         /// The names allowed.
         allowed: String,
     },
+    /// A name a key does not allow (`output.events`, `numerics.stop`).
+    #[error("{origin}: {key} has no value {name:?}: allowed {allowed}")]
+    UnknownName {
+        /// File and line, or flag.
+        origin: Origin,
+        /// `section.key`.
+        key: &'static str,
+        /// The name given.
+        name: String,
+        /// The names allowed.
+        allowed: String,
+    },
     /// A value outside its allowed range.
     #[error("{origin}: {key} = {value} is out of range: allowed {allowed}")]
     OutOfRange {
@@ -246,6 +307,7 @@ struct RawScene {
 #[serde(deny_unknown_fields)]
 struct RawOutput {
     series: Option<Vec<Spanned<String>>>,
+    events: Option<Spanned<Vec<Spanned<String>>>>,
     interval: Option<Spanned<f64>>,
     shape_interval: Option<Spanned<f64>>,
 }
@@ -265,6 +327,7 @@ struct RawNumerics {
     cfl: Option<Spanned<f64>>,
     t_end: Option<Spanned<f64>>,
     t_lo_rtol: Option<Spanned<f64>>,
+    stop: Option<Spanned<String>>,
 }
 
 /// A value with its origin.
@@ -368,6 +431,8 @@ struct SceneKeys {
     t_end: Option<Sourced<f64>>,
     t_lo_rtol: Option<Sourced<f64>>,
     series: Option<Vec<Sourced<String>>>,
+    events: Option<Sourced<Vec<Sourced<String>>>>,
+    stop: Option<Sourced<String>>,
     interval: Option<Sourced<f64>>,
     shape_interval: Option<Sourced<f64>>,
 }
@@ -392,6 +457,7 @@ impl SceneKeys {
         put(&mut self.cfl, num.cfl, src);
         put(&mut self.t_end, num.t_end, src);
         put(&mut self.t_lo_rtol, num.t_lo_rtol, src);
+        put(&mut self.stop, num.stop, src);
         let out = raw.output.unwrap_or_default();
         if let Some(list) = out.series {
             self.series = Some(
@@ -402,6 +468,18 @@ impl SceneKeys {
                     })
                     .collect(),
             );
+        }
+        if let Some(list) = out.events {
+            let origin = src.origin(list.span().start);
+            let value = list
+                .into_inner()
+                .into_iter()
+                .map(|v| Sourced {
+                    origin: src.origin(v.span().start),
+                    value: v.into_inner(),
+                })
+                .collect();
+            self.events = Some(Sourced { value, origin });
         }
         put(&mut self.interval, out.interval, src);
         put(&mut self.shape_interval, out.shape_interval, src);
@@ -463,12 +541,17 @@ const PI3_RANGE: Range = Range::within(0.0, 100.0);
 const PULLED_RANGE: Range = Range::above(0.0, 100.0);
 /// Allowed range of `numerics.segments_per_length`.
 const SEGMENTS_RANGE: Range = Range::within(4.0, 100_000.0);
-/// Allowed range of `numerics.cfl`. Above the stability limit a run ends `unstable` or stalls
-/// (pi2 = 1/(2 pi) to t = 1.5: 0.7 holds and 0.8 diverges at 1000 per L; 0.8 stalls at the peak
-/// and 0.9 diverges at 200 per L), except on coarse meshes, where the instability may not grow
-/// before `t_end` (0.8 at 100 per L runs to the end: sweeps/extreme.toml); more than 4 is refused
-/// as meaningless.
-const CFL_RANGE: Range = Range::above(0.0, 4.0);
+/// Allowed range of `numerics.cfl`: up to [`CFL_STABLE_MAX`], the largest CFL number the engine
+/// knows to be stable.
+const CFL_RANGE: Range = Range::above(0.0, CFL_STABLE_MAX);
+/// Largest CFL number a scene may ask for. Measured on the reference scene (pi2 = 1/(2 pi),
+/// pi3 = 0, to t = 1.5; the issue-6 note): 0.6 snaps at every mesh from 100 to 8000 per L with
+/// t* within the mesh's error of its value at cfl 0.5; 0.7 diverges before the snap at 4000 per L
+/// and at 100 per L gives a snap 5 % early (t_kpeak 1.31 against 1.42), numbers that look valid
+/// but are not; 0.8 diverges at 400 per L and 1000 per L. Above the bound the run is refused
+/// rather than trusted to end `unstable`: on coarse meshes the instability may not grow before
+/// `t_end`.
+pub const CFL_STABLE_MAX: f64 = 0.6;
 /// Allowed range of `numerics.t_lo_rtol`.
 const T_LO_RTOL_RANGE: Range = Range::within(1e-6, 0.5);
 /// Default requested accuracy of `t_lo`.
@@ -523,6 +606,8 @@ impl Scene {
                 interval: 0.0,
                 shape_interval: DEFAULT_SHAPE_INTERVAL,
             },
+            events: Events::ALL,
+            stop: Stop::Events,
         }
     }
 
@@ -583,7 +668,24 @@ impl Scene {
             Some(DEFAULT_SEGMENTS_PER_LENGTH as f64),
         )?;
         let segments_per_length = segments as u32;
-        let (cfl, _) = checked(keys.cfl, "numerics.cfl", CFL_RANGE, Some(DEFAULT_CFL))?;
+        let (cfl, _) = checked(keys.cfl, "numerics.cfl", CFL_RANGE, Some(DEFAULT_CFL)).map_err(
+            |e| match e {
+                SceneError::OutOfRange {
+                    origin,
+                    key,
+                    value,
+                    allowed,
+                } => SceneError::OutOfRange {
+                    origin,
+                    key,
+                    value,
+                    allowed: format!(
+                        "{allowed}: {CFL_STABLE_MAX} is the stability limit measured on the reference scene (0.7 diverges at 4000 per L and gives a false early snap at 100 per L)"
+                    ),
+                },
+                e => e,
+            },
+        )?;
         let (t_end, _) = checked(
             keys.t_end,
             "numerics.t_end",
@@ -618,6 +720,55 @@ impl Scene {
                 })?;
             output.request(series);
         }
+        let stop = match keys.stop {
+            None => Stop::Events,
+            Some(s) => match s.value.as_str() {
+                "events" => Stop::Events,
+                "t_end" => Stop::TEnd,
+                _ => {
+                    return Err(SceneError::UnknownName {
+                        origin: s.origin,
+                        key: "numerics.stop",
+                        name: s.value,
+                        allowed:
+                            "\"events\" (end once every requested event is measured), \"t_end\""
+                                .into(),
+                    });
+                }
+            },
+        };
+        let events = match keys.events {
+            None => Events::ALL,
+            Some(list) => {
+                let mut ev = Events {
+                    lift_off: false,
+                    snap: false,
+                };
+                for name in &list.value {
+                    match name.value.as_str() {
+                        "lift_off" => ev.lift_off = true,
+                        "snap" => ev.snap = true,
+                        _ => {
+                            return Err(SceneError::UnknownName {
+                                origin: name.origin.clone(),
+                                key: "output.events",
+                                name: name.value.clone(),
+                                allowed: "lift_off, snap".into(),
+                            });
+                        }
+                    }
+                }
+                if ev.names().is_empty() && stop == Stop::Events {
+                    return Err(SceneError::OutOfRange {
+                        origin: list.origin,
+                        key: "output.events",
+                        value: "[]".into(),
+                        allowed: "at least one of lift_off, snap (a run that measures no event ends only at t_end: set numerics.stop = \"t_end\")".into(),
+                    });
+                }
+                ev
+            }
+        };
         // Resolution must put at least two segments on the pulled side and a chord on the
         // pulley, and keep the run within memory.
         let n = segments_per_length as f64;
@@ -664,6 +815,8 @@ impl Scene {
             t_end,
             t_lo_rtol,
             output,
+            events,
+            stop,
         })
     }
 }
@@ -704,9 +857,79 @@ mod tests {
         let e = parse("[chain]\npi2 = 0.5\n", &["numerics.cfl=0"])
             .unwrap_err()
             .to_string();
+        assert!(
+            e.starts_with(
+                "--set numerics.cfl=0: numerics.cfl = 0 is out of range: allowed (0, 0.6]: 0.6 is the stability limit"
+            ),
+            "{e}"
+        );
+        // Above the stability limit: refused with the bound and why.
+        let e = parse("[chain]\npi2 = 0.5\n[numerics]\ncfl = 0.7\n", &[])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("s.toml:4: numerics.cfl = 0.7 is out of range: allowed (0, 0.6]")
+                && e.contains("diverges at 4000 per L"),
+            "{e}"
+        );
+        assert_eq!(
+            parse("[chain]\npi2 = 0.5\n[numerics]\ncfl = 0.6\n", &[])
+                .unwrap()
+                .cfl,
+            0.6
+        );
+    }
+
+    #[test]
+    fn events_and_stop_are_read_and_checked() {
+        let s = parse("[chain]\npi2 = 0.5\n", &[]).unwrap();
+        assert_eq!((s.events, s.stop), (Events::ALL, Stop::Events));
+        let s = parse(
+            "[chain]\npi2 = 0.5\n[numerics]\nstop = \"t_end\"\n[output]\nevents = [\"lift_off\"]\n",
+            &[],
+        )
+        .unwrap();
+        assert_eq!(s.stop, Stop::TEnd);
+        assert_eq!(
+            s.events,
+            Events {
+                lift_off: true,
+                snap: false
+            }
+        );
+        let s = parse("[chain]\npi2 = 0.5\n", &["output.events = [\"snap\"]"]).unwrap();
+        assert_eq!(s.events.names(), ["snap"]);
+        // No event to stop at: only with stop = "t_end".
+        let e = parse("[chain]\npi2 = 0.5\n[output]\nevents = []\n", &[])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("s.toml:4: output.events = [] is out of range: allowed at least one of lift_off, snap")
+                && e.contains("numerics.stop = \"t_end\""),
+            "{e}"
+        );
+        let s = parse(
+            "[chain]\npi2 = 0.5\n[output]\nevents = []\n",
+            &["numerics.stop = \"t_end\""],
+        )
+        .unwrap();
+        assert!(s.events.names().is_empty());
+        let e = parse(
+            "[chain]\npi2 = 0.5\n\n[output]\nevents = [\"lift_off\", \"snapp\"]\n",
+            &[],
+        )
+        .unwrap_err()
+        .to_string();
         assert_eq!(
             e,
-            "--set numerics.cfl=0: numerics.cfl = 0 is out of range: allowed (0, 4]"
+            "s.toml:5: output.events has no value \"snapp\": allowed lift_off, snap"
+        );
+        let e = parse("[chain]\npi2 = 0.5\n", &["numerics.stop = \"snap\""])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("--set numerics.stop = \"snap\": numerics.stop has no value \"snap\": allowed \"events\""),
+            "{e}"
         );
     }
 

@@ -23,8 +23,10 @@ fn suite_path(name: &str) -> std::path::PathBuf {
 
 /// The small suite case by case, through the library: each case's expectation holds and
 /// every run keeps the promises. Both suites load, and the small one has every kind of case
-/// of the issue (tiny and huge pulleys, strong gravity, a coarse mesh, a cfl above the limit
-/// and one refused, short and long pulled sides, a run past the snap).
+/// of the issue (tiny and huge pulleys, strong gravity, a coarse mesh, a cfl at the limit
+/// and one above it, refused, short and long pulled sides, a run past the snap). `unstable`
+/// is left to scenes the files refuse (a cfl above the limit: tests/statuses.rs runs them
+/// through the library).
 #[test]
 fn every_case_of_the_small_suite_behaves_as_expected() {
     let full = Suite::load(&suite_path("extreme.toml")).unwrap();
@@ -42,7 +44,6 @@ fn every_case_of_the_small_suite_behaves_as_expected() {
     for s in [
         Status::Compressed,
         Status::UnderResolved,
-        Status::Unstable,
         Status::Snapped,
         Status::Completed,
     ] {

@@ -66,7 +66,7 @@ fn ladder_errors_name_file_and_line() {
     .unwrap_err()
     .to_string();
     assert!(
-        e.contains("numerics.cfl = 9 is out of range: allowed (0, 4]"),
+        e.contains("numerics.cfl = 9 is out of range: allowed (0, 0.6]"),
         "{e}"
     );
     // Any spelling of the table header; an inline table is refused with how to write it.

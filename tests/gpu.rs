@@ -10,11 +10,12 @@ use atwood::cpu::solve::Vec2;
 use atwood::cpu::step::{Stepper, free_update};
 use atwood::geometry::initial_chain;
 use atwood::gpu::step::{
-    Book, GpuNode, GpuRow, HistRecord, RunState, StepParams, StepSample, code, field, partition,
+    Book, GpuNode, GpuRow, HistRecord, RunState, StepParams, StepSample, StepVariant, code, field,
+    partition,
 };
 use atwood::gpu::{GpuContext, KERNELS, RunParams};
-use atwood::run::{RunSummary, next_dt, run_scene};
-use atwood::scene::Scene;
+use atwood::run::{RunSummary, Status, next_dt, run_scene};
+use atwood::scene::{Scene, Stop};
 use std::f64::consts::PI;
 
 /// A context on the first adapter with SHADER_F64, or `None` (skip) off CI.
@@ -185,7 +186,7 @@ fn step_structs_match_the_wgsl_structs() {
             offsets!(StepParams; x_end0, ds, radius, gravity, cfl, t_end, tension_bound, dtheta,
                 e0, offset, n_nodes, n_chunks, chunk_rows, n_free, tip_nodes, arc_skip,
                 with_gravity, sample_offset, steps_per_dispatch, trip_budget, worst_trips,
-                hist_offset, hist_cap, trace, _pad, interval, shape_interval, series,
+                hist_offset, hist_cap, trace, events, interval, shape_interval, series,
                 series_offset, series_cap, series_step_words),
             std::mem::size_of::<StepParams>(),
         ),
@@ -200,7 +201,8 @@ fn step_structs_match_the_wgsl_structs() {
             offsets!(Book; dt_min, dt_max, max_res, t_min, t_max, work_in, p_last_t, p_last,
                 balance, event_time, event_value, lo_tx, lo_t, lo_s_c, lo_window0, lo_window1,
                 lo_dp_dt, newton_total, newton_max, have_power, have_balance, lo_found, _pad,
-                next_sample, next_shape, next_collapse, _pad2),
+                next_sample, next_shape, next_collapse, _pad2, sw_t_first, sw_t_end,
+                sw_sum6_end, sw_tip_sign, sw_not_before, sw_n, sw_i_end, sw_flags, _pad3),
             std::mem::size_of::<Book>(),
         ),
         (
@@ -372,6 +374,19 @@ fn step_constants_match_the_cpu_path() {
         ("ERR_LOOP_LIMIT", code::LOOP_LIMIT as f64),
         ("STOPPED_COMPRESSED", code::STOPPED_COMPRESSED as f64),
         ("STOPPED_ENERGY_GAIN", code::STOPPED_ENERGY_GAIN as f64),
+        ("STOPPED_AT_EVENTS", code::STOPPED_AT_EVENTS as f64),
+        ("EV_LIFT_OFF", atwood::gpu::step::events::LIFT_OFF as f64),
+        ("EV_SNAP", atwood::gpu::step::events::SNAP as f64),
+        ("EV_STOP", atwood::gpu::step::events::STOP as f64),
+        ("SW_END", atwood::gpu::step::watch::END as f64),
+        (
+            "SW_EXCURSION_OVER",
+            atwood::gpu::step::watch::EXCURSION_OVER as f64,
+        ),
+        ("SW_TIP", atwood::gpu::step::watch::TIP as f64),
+        ("SW_REVERSED", atwood::gpu::step::watch::REVERSED as f64),
+        ("SW_DECLINED", atwood::gpu::step::watch::DECLINED as f64),
+        ("DERIVATIVE_SPAN", atwood::events::snap::DERIVATIVE_SPAN),
         ("HIST_LO", HIST_LO as f64),
         ("HIST_LO_NONE", HIST_LO_NONE as f64),
         ("HIST_SNAP", HIST_SNAP as f64),
@@ -640,7 +655,14 @@ fn the_fits_on_the_device_match_the_fits_on_the_host() {
     ] {
         let mut out = vec![None; scenes.len()];
         let counts = ctx
-            .run_scenes_with(&scenes, 16, cap, &mut |i, s, _| out[i] = Some(s), &|| false)
+            .run_scenes_with(
+                &scenes,
+                16,
+                cap,
+                StepVariant::default(),
+                &mut |i, s, _| out[i] = Some(s),
+                &|| false,
+            )
             .unwrap();
         // Every run lifts off: each is fitted on one side.
         let (device, host) = if on_device { (4, 0) } else { (0, 4) };
@@ -780,12 +802,25 @@ fn close(a: Option<f64>, b: Option<f64>, rtol: f64, what: &str) {
 #[test]
 fn gpu_runs_match_cpu_runs() {
     let Some(ctx) = context() else { return };
-    // To t = 2: past the snap, where the whip compresses the chain (the device stops then).
-    let scenes = scenes(60, 2.0);
+    // Each scene twice: ending at its events (after the snap: the host asks the fit, as the
+    // CPU loop does), and to t = 2, past the snap, where the whip compresses the chain (the
+    // device stops then).
+    let scenes: Vec<Scene> = scenes(60, 2.0)
+        .into_iter()
+        .flat_map(|s| {
+            [
+                s,
+                Scene {
+                    stop: Stop::TEnd,
+                    ..s
+                },
+            ]
+        })
+        .collect();
     let mut gpu: Vec<Option<RunSummary>> = vec![None; scenes.len()];
     ctx.run_scenes(&scenes, 64, &mut |i, s, _| gpu[i] = Some(s), &|| false)
         .unwrap();
-    let (mut snapped, mut compressed) = (0, 0);
+    let (mut snapped, mut compressed, mut at_events) = (0, 0, 0);
     for (scene, g) in scenes.iter().zip(gpu) {
         let g = g.expect("every run reported");
         let c = run_scene(scene);
@@ -803,7 +838,8 @@ fn gpu_runs_match_cpu_runs() {
         assert_eq!(c.status, g.status);
         assert_eq!(c.status_reason, g.status_reason);
         assert_eq!(c.steps, g.steps);
-        compressed += c.status_reason.contains("compressed") as usize;
+        compressed += c.status_reason.contains("slack") as usize;
+        at_events += (scene.stop == Stop::Events && c.t_final < scene.t_end) as usize;
         assert!(c.t_lo.is_some());
         close(c.t_lo, g.t_lo, RUN_T_LO_RTOL, "t_lo");
         close(c.s_c_lo, g.s_c_lo, RUN_T_LO_RTOL, "s_c_lo");
@@ -836,6 +872,7 @@ fn gpu_runs_match_cpu_runs() {
     // The comparison covers the snapping diagnostics and a compression stop, not only lift-off.
     assert!(snapped >= 1, "no run of the four snapped");
     assert!(compressed >= 1, "no run of the four went slack");
+    assert!(at_events >= 1, "no run of the four ended at its events");
 }
 
 #[test]
@@ -948,4 +985,117 @@ fn gpu_series_match_cpu_series() {
         "GPU / CPU series, largest differences relative to each series' largest value: {worst:?}"
     );
     assert!(profiles > 0, "no collapse profile to compare");
+}
+
+/// Runs that end at their events stop at the CPU path's step on the device: after the fit
+/// lets them end (pi2 0.25, pi3 0.5), after it sent them on to its t* (pi2 0.25, pi3 0), or
+/// at t_end where there was no fit (pi2 0.1 and 0.25 with gravity); a scene asking only for
+/// the lift-off ends there. With the history on the device and, forced by a 5-entry buffer,
+/// read by the host (whose fits then decide).
+#[test]
+fn gpu_runs_end_at_their_events_as_cpu_runs_do() {
+    use atwood::scene::Events;
+    let Some(ctx) = context() else { return };
+    let mut scenes: Vec<Scene> = [(0.1, 0.5), (0.25, 0.0), (0.25, 0.5), (0.25, 1.0)]
+        .into_iter()
+        .map(|(pi2, pi3)| Scene {
+            t_end: 2.0,
+            ..Scene::with_defaults(pi2, pi3, 60)
+        })
+        .collect();
+    scenes.push(Scene {
+        events: Events {
+            lift_off: true,
+            snap: false,
+        },
+        ..Scene::with_defaults(0.5 / PI, 0.0, 60)
+    });
+    let cpu: Vec<RunSummary> = scenes.iter().map(run_scene).collect();
+    // The runs without a fit go on until the whip after the snap compresses the chain.
+    let count = |st: Status| cpu.iter().filter(|c| c.status == st).count();
+    assert_eq!(
+        [
+            count(Status::Snapped),
+            count(Status::Compressed),
+            count(Status::Completed)
+        ],
+        [2, 2, 1],
+        "{cpu:?}"
+    );
+    for hist_cap in [atwood::gpu::step::default_hist_cap(&scenes), 5] {
+        let mut gpu: Vec<Option<RunSummary>> = vec![None; scenes.len()];
+        ctx.run_scenes_with(
+            &scenes,
+            64,
+            hist_cap,
+            StepVariant::default(),
+            &mut |i, s, _| gpu[i] = Some(s),
+            &|| false,
+        )
+        .unwrap();
+        for (c, g) in cpu.iter().zip(gpu) {
+            let g = g.expect("every run reported");
+            let what = format!("pi2 {} pi3 {} hist_cap {hist_cap}", c.pi2, c.pi3);
+            assert_eq!(c.status, g.status, "{what}");
+            assert_eq!(c.status_reason, g.status_reason, "{what}");
+            assert_eq!(c.steps, g.steps, "{what}");
+            close(Some(c.t_final), Some(g.t_final), RUN_T_STAR_RTOL, "t_final");
+            close(c.t_lo, g.t_lo, RUN_T_LO_RTOL, "t_lo");
+            close(c.t_star, g.t_star, RUN_T_STAR_RTOL, "t_star");
+            close(c.t_reversal, g.t_reversal, RUN_T_STAR_RTOL, "t_reversal");
+        }
+    }
+}
+
+/// The specialised pipelines (compiled without gravity, series or the snap's history where a
+/// batch needs none) compute what the general pipeline computes for the same runs, bit for
+/// bit: a run asking only for the lift-off, one watching the snap, one with gravity and
+/// series, run once batched by what they need and once all on the pipeline with everything.
+#[test]
+fn specialised_pipelines_compute_what_the_general_one_does() {
+    use atwood::scene::{Events, Series};
+    let Some(ctx) = context() else { return };
+    let mut with_series = Scene::with_defaults(0.5, 1.0, 40);
+    with_series.output.request(Series::Kbar);
+    with_series.output.request(Series::Shape);
+    let scenes = [
+        Scene {
+            events: Events {
+                lift_off: true,
+                snap: false,
+            },
+            ..Scene::with_defaults(0.5 / PI, 0.0, 40)
+        },
+        Scene::with_defaults(0.5, 0.0, 40),
+        with_series,
+    ];
+    let run = |at_least: StepVariant| {
+        let mut out = vec![None; scenes.len()];
+        ctx.run_scenes_with(
+            &scenes,
+            64,
+            atwood::gpu::step::default_hist_cap(&scenes),
+            at_least,
+            &mut |i, mut s, rec| {
+                s.wall_s = 0.0;
+                out[i] = Some((s, rec));
+            },
+            &|| false,
+        )
+        .unwrap();
+        out
+    };
+    let (special, general) = (run(StepVariant::default()), run(StepVariant::ALL));
+    for (a, b) in special.into_iter().zip(general) {
+        let (a, b) = (a.unwrap(), b.unwrap());
+        assert_eq!(format!("{a:?}"), format!("{b:?}"));
+    }
+    // The three need three different pipelines.
+    let v: std::collections::BTreeSet<_> = scenes
+        .iter()
+        .map(|sc| {
+            StepVariant::of(&atwood::gpu::step::setup(sc, Default::default(), 64, u32::MAX).params)
+        })
+        .collect();
+    assert_eq!(v.len(), 3, "{v:?}");
 }

@@ -134,6 +134,8 @@ pub struct SnapDetector {
     theta_abs: Vec<f64>,
     /// A report made elsewhere (the GPU kernel) and the last sample's largest turning angle.
     measured: Option<(SnapReport, f64)>,
+    /// The end of the event, watched sample by sample.
+    watch: SnapWatch,
 }
 
 /// Signed turning angle between the segments `a` and `b` (radians, counter-clockwise > 0).
@@ -174,6 +176,7 @@ impl SnapDetector {
             samples: Vec::new(),
             theta_abs: vec![0.0; segments_per_length],
             measured: None,
+            watch: SnapWatch::default(),
         }
     }
 
@@ -194,9 +197,20 @@ impl SnapDetector {
         self.measured = Some((report, last_theta_max));
     }
 
+    /// Forgets a report taken with [`SnapDetector::set_measured`] (the run goes on).
+    pub fn clear_measured(&mut self) {
+        self.measured = None;
+    }
+
+    /// The watch on the end of the event over the samples recorded here.
+    pub fn watch(&self) -> &SnapWatch {
+        &self.watch
+    }
+
     /// Records measures taken by [`SnapDetector::measure`] at time `t`.
     pub fn record(&mut self, t: f64, mut s: Sample) {
         s.t = t;
+        self.watch.observe(&s, self.tip_nodes);
         self.samples.push(s);
     }
 
@@ -309,6 +323,92 @@ impl SnapDetector {
         }
         out
     }
+}
+
+/// Watches the curvature history as it is recorded for the end of the snap event, twin of the
+/// searches of [`SnapDetector::finish`] (kernels/step.wgsl, `book_step`, keeps the same state in
+/// `Book`). The event may end once every sample the fits read is in: the window end (the first
+/// sample turning by [`THETA_RESOLVED`]) and two samples after it; the end of the `Kbar_6`
+/// excursion above its window-end value (`t_kpeak`); the tip's reversal (`t_reversal`); and the
+/// first pass's smoothing, [`DERIVATIVE_SPAN`] of the window past its end (bounded here by the
+/// span from the first sample, which is longer). The run then checks the fit itself: the second
+/// pass reads up to `0.8 t_end + 0.2 t*` of the window, so the run goes on at least to the
+/// fitted `t*` ([`SnapWatch::judge`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct SnapWatch {
+    /// Samples seen.
+    pub n: u64,
+    /// Time of the first.
+    pub t_first: f64,
+    /// Index, time and `Kbar_6` of the window-end sample.
+    pub end: Option<(u64, f64, f64)>,
+    /// The excursion above the window-end value has ended.
+    pub excursion_over: bool,
+    /// Sign of the tip's turning once the peak is in the tip region.
+    pub tip_sign: Option<f64>,
+    /// The tip's turning has changed sign since.
+    pub reversed: bool,
+}
+
+impl SnapWatch {
+    /// Reads the next recorded sample of a run whose tip region has `tip_nodes` nodes.
+    pub fn observe(&mut self, s: &Sample, tip_nodes: usize) {
+        let i = self.n;
+        self.n += 1;
+        if i == 0 {
+            self.t_first = s.t;
+        }
+        if self.end.is_none() && s.theta_max >= THETA_RESOLVED {
+            self.end = Some((i, s.t, s.k6));
+        }
+        let Some((_, _, k_end)) = self.end else {
+            return;
+        };
+        if s.k6 < k_end {
+            self.excursion_over = true;
+        }
+        if self.tip_sign.is_none() && s.i_peak <= tip_nodes {
+            self.tip_sign = Some(if s.tip_turn < 0.0 { -1.0 } else { 1.0 });
+        }
+        if let Some(sign) = self.tip_sign
+            && s.tip_turn * sign < 0.0
+        {
+            self.reversed = true;
+        }
+    }
+
+    /// Whether the fit-free searches are over at time `t`: the event may end here if the fit
+    /// agrees ([`SnapWatch::judge`]).
+    pub fn searches_over(&self, t: f64) -> bool {
+        let Some((i_end, t_end, _)) = self.end else {
+            return false;
+        };
+        i_end >= 3
+            && self.n >= i_end + 3
+            && self.excursion_over
+            && self.reversed
+            && t >= t_end + DERIVATIVE_SPAN * (t_end - self.t_first)
+    }
+
+    /// What the fit `report`, made on the history up to time `t`, says of the event's end.
+    pub fn judge(t: f64, report: &SnapReport) -> SnapEnd {
+        match report.fit_p6 {
+            None => SnapEnd::Never,
+            Some(f) if t >= f.t_star => SnapEnd::Over,
+            Some(f) => SnapEnd::NotBefore(f.t_star),
+        }
+    }
+}
+
+/// The end of the snap event, once the searches are over ([`SnapWatch::judge`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SnapEnd {
+    /// The event is measured: the run may stop.
+    Over,
+    /// Not before this time (the fitted `t*`): ask again then.
+    NotBefore(f64),
+    /// No blow-up fitted: the run goes on to `t_end`.
+    Never,
 }
 
 /// `d ln K / dt` at sample `i`: slope at `t_i` of the least-squares cubic through `ln K` over

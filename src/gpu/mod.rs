@@ -183,7 +183,11 @@ pub struct GpuContext {
     pub adapter: AdapterSummary,
     limits: wgpu::Limits,
     free_update: wgpu::ComputePipeline,
-    step: wgpu::ComputePipeline,
+    /// kernels/step.wgsl, compiled into one pipeline per [`step::StepVariant`] as batches
+    /// need them.
+    step_module: wgpu::ShaderModule,
+    step_pipelines:
+        std::sync::Mutex<std::collections::HashMap<step::StepVariant, wgpu::ComputePipeline>>,
     snap_fit: wgpu::ComputePipeline,
 }
 
@@ -243,11 +247,14 @@ impl GpuContext {
                 adapter.limits().max_compute_workgroup_storage_size,
             )?;
         }
-        let pipeline = |(file, src): (&str, &str), entry: &str| {
-            let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        let module = |(file, src): (&str, &str)| {
+            device.create_shader_module(wgpu::ShaderModuleDescriptor {
                 label: Some(file),
                 source: wgpu::ShaderSource::Wgsl(src.into()),
-            });
+            })
+        };
+        let pipeline = |kernel: (&str, &str), entry: &str| {
+            let module = module(kernel);
             device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
                 label: Some(entry),
                 layout: None,
@@ -258,7 +265,7 @@ impl GpuContext {
             })
         };
         let free_update = pipeline(KERNELS[0], "free_update");
-        let step = pipeline(KERNELS[1], "step");
+        let step_module = module(KERNELS[1]);
         let snap_fit = pipeline(KERNELS[2], "snap_fit");
         Ok(GpuContext {
             device,
@@ -266,9 +273,35 @@ impl GpuContext {
             adapter: summary(adapter),
             limits: adapter.limits(),
             free_update,
-            step,
+            step_module,
+            step_pipelines: Default::default(),
             snap_fit,
         })
+    }
+
+    /// The step kernel's pipeline for `variant` (compiled once, on first use).
+    pub(crate) fn step_pipeline(&self, variant: step::StepVariant) -> wgpu::ComputePipeline {
+        let mut cache = self
+            .step_pipelines
+            .lock()
+            .unwrap_or_else(|e| e.into_inner());
+        cache
+            .entry(variant)
+            .or_insert_with(|| {
+                self.device
+                    .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                        label: Some("step"),
+                        layout: None,
+                        module: &self.step_module,
+                        entry_point: Some("step"),
+                        compilation_options: wgpu::PipelineCompilationOptions {
+                            constants: &variant.constants(),
+                            ..Default::default()
+                        },
+                        cache: None,
+                    })
+            })
+            .clone()
     }
 
     /// Runs `free_update` over an ensemble: `x`, `v` hold every run's nodes back to back as

@@ -8,9 +8,12 @@
 //!   contact arc `P_C`, the hanging length `s_C`, the energy and the pull's power, the
 //!   tension range, the curvature sums over the free side: `sum w kappa^6`, `kappa^8`, the
 //!   peak, the straight tip, the tip's turning), the per-step bookkeeping of [`RunRecord`]
-//!   ([`Book`]: step statistics, tension range, the energy ledger) and the per-run stop
-//!   (`t_end`, a failed step, the chain going slack, an energy gain), at the step where the
-//!   CPU path stops;
+//!   ([`Book`]: step statistics, tension range, the energy ledger, the watch on the end of
+//!   the snap) and the per-run stop (`t_end`, a failed step, the chain going slack, an energy
+//!   gain, the run's events: there the host asks the fit, as the CPU loop does, and lets the
+//!   run end or sends it on), at the step where the CPU path stops;
+//! - one pipeline per [`StepVariant`]: runs are batched by what they ask for (gravity, series,
+//!   the snap), and a batch's pipeline is compiled without the code its runs need not;
 //! - the run's history ([`HistRecord`], 64 bytes per step: `P_C` and `s_C` while the
 //!   lift-off watch is on, then the curvature sums) stays on the device. At the step where
 //!   `P_C` first goes negative the device fits the lift-off (`lift_off_fit`, twin of
@@ -19,7 +22,7 @@
 //!   ([`super::snap_fit`], twin of [`crate::events::snap::SnapDetector::finish`]);
 //! - on the host: [`RunRecord`] (shared with the CPU path) turns the device's [`Book`] and
 //!   [`super::snap_fit::SnapFit`] into the status and the summary. After each dispatch it
-//!   reads each run's [`RunState`] and [`Book`] (248 bytes), and once per lifted run its
+//!   reads each run's [`RunState`] and [`Book`] (304 bytes), and once per lifted run its
 //!   `SnapFit` (1152 bytes); never node data, and no history while it fits the run's buffer.
 //!   A history that outgrows its buffer ([`default_hist_cap`] entries, when it cannot take
 //!   another dispatch) is read and emptied, and that run's fits are then made on the host
@@ -38,7 +41,7 @@ use crate::events::series::{CollapseProfile, Recorded, scalar_series};
 use crate::events::snap::{Sample, TIP_LENGTH};
 use crate::geometry::{InitialChain, initial_chain};
 use crate::run::{RunRecord, RunSummary, Totals, rest_energy};
-use crate::scene::{Output, Scene, Series};
+use crate::scene::{Output, Scene, Series, Stop};
 use bytemuck::{Pod, Zeroable};
 use std::time::Instant;
 
@@ -86,6 +89,98 @@ pub mod code {
     pub const STOPPED_COMPRESSED: u32 = 7;
     /// Stopped after an energy check found a gain ([`super::Book::event_value`]: the gain).
     pub const STOPPED_ENERGY_GAIN: u32 = 8;
+    /// Stopped where the run's events may be over ([`crate::run::RunRecord::events_candidate`];
+    /// [`super::Book::event_time`]: the observation): the host decides, and the run ends or
+    /// goes on.
+    pub const STOPPED_AT_EVENTS: u32 = 9;
+}
+
+/// `StepParams::events` bits: the events the scene asks for and whether it ends at them.
+pub mod events {
+    /// `output.events` holds `"lift_off"`.
+    pub const LIFT_OFF: u32 = 1;
+    /// `output.events` holds `"snap"`: the snap's history is recorded and watched.
+    pub const SNAP: u32 = 2;
+    /// `numerics.stop = "events"`.
+    pub const STOP: u32 = 4;
+}
+
+/// The specialisation of the step kernel a batch runs: its pipeline-overridable constants
+/// `WITH_GRAVITY`, `WITH_SERIES` and `WITH_SNAP` (kernels/step.wgsl). A pipeline without one
+/// leaves that code out (the gravity terms, the series' measurements and records, the
+/// curvature history after lift-off); the run's own constants ([`StepParams`]) still choose
+/// within it, so a pipeline with more than a run needs computes the same numbers, bit for bit
+/// (tests/gpu.rs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Default)]
+pub struct StepVariant {
+    /// Some run has gravity (`pi3 > 0`).
+    pub gravity: bool,
+    /// Some run asks for series.
+    pub series: bool,
+    /// Some run asks for the snap (its curvature history after lift-off).
+    pub snap: bool,
+}
+
+impl StepVariant {
+    /// The pipeline with every part compiled in.
+    pub const ALL: StepVariant = StepVariant {
+        gravity: true,
+        series: true,
+        snap: true,
+    };
+
+    /// What a run with constants `p` needs.
+    pub fn of(p: &StepParams) -> StepVariant {
+        StepVariant {
+            gravity: p.with_gravity != 0,
+            series: p.series != 0,
+            snap: p.events & events::SNAP != 0,
+        }
+    }
+
+    /// What a run of `scene` needs (as [`StepVariant::of`] its constants).
+    pub fn of_scene(scene: &Scene) -> StepVariant {
+        StepVariant {
+            gravity: scene.pi3 > 0.0,
+            series: scene.output.any(),
+            snap: scene.events.snap,
+        }
+    }
+
+    /// The parts of either.
+    pub fn union(self, o: StepVariant) -> StepVariant {
+        StepVariant {
+            gravity: self.gravity || o.gravity,
+            series: self.series || o.series,
+            snap: self.snap || o.snap,
+        }
+    }
+
+    /// The pipeline constants.
+    pub fn constants(&self) -> [(&'static str, f64); 3] {
+        let b = |x: bool| if x { 1.0 } else { 0.0 };
+        [
+            ("WITH_GRAVITY", b(self.gravity)),
+            ("WITH_SERIES", b(self.series)),
+            ("WITH_SNAP", b(self.snap)),
+        ]
+    }
+}
+
+/// `Book::sw_flags` bits: the watch on the end of the snap event ([`SnapWatch`]'s fields).
+///
+/// [`SnapWatch`]: crate::events::snap::SnapWatch
+pub mod watch {
+    /// The window end was seen (`sw_i_end`, `sw_t_end`, `sw_sum6_end`).
+    pub const END: u32 = 1;
+    /// The excursion above the window-end value has ended.
+    pub const EXCURSION_OVER: u32 = 2;
+    /// The peak reached the tip region (`sw_tip_sign`).
+    pub const TIP: u32 = 4;
+    /// The tip's turning changed sign since.
+    pub const REVERSED: u32 = 8;
+    /// The run goes on to `t_end` (no fit where the searches ended).
+    pub const DECLINED: u32 = 16;
 }
 
 /// llvmpipe/lavapipe ends every loop of an invocation once all its loops have taken 65535
@@ -165,8 +260,8 @@ pub struct StepParams {
     pub hist_cap: u32,
     /// 1: write a [`StepSample`] per step (the node-by-node tests); 0: none.
     pub trace: u32,
-    /// Padding.
-    pub _pad: u32,
+    /// The events asked for and the stop ([`events`] bits).
+    pub events: u32,
     /// Time between two scalar series samples.
     pub interval: f64,
     /// Time between two shape snapshots.
@@ -274,8 +369,26 @@ pub struct Book {
     pub next_collapse: u32,
     /// Padding.
     pub _pad2: u32,
+    /// Snap watch: time of the first curvature sample.
+    pub sw_t_first: f64,
+    /// Time of the window-end sample.
+    pub sw_t_end: f64,
+    /// `sum w kappa^6` there (`Kbar_6^5`: compared as `Kbar_6` is, monotone).
+    pub sw_sum6_end: f64,
+    /// Sign of the tip's turning once the peak is in the tip region.
+    pub sw_tip_sign: f64,
+    /// The run may not end at its events before this time (the host sets it).
+    pub sw_not_before: f64,
+    /// Curvature samples seen.
+    pub sw_n: u32,
+    /// Index of the window-end sample.
+    pub sw_i_end: u32,
+    /// [`watch`] bits.
+    pub sw_flags: u32,
+    /// Padding.
+    pub _pad3: u32,
 }
-const _: () = assert!(std::mem::size_of::<Book>() == 184);
+const _: () = assert!(std::mem::size_of::<Book>() == 240);
 
 impl Book {
     /// The lift-off the device measured: `Some((first negative time, result))`, or `None`
@@ -302,6 +415,7 @@ impl Book {
             dt_min: f64::INFINITY,
             t_min: f64::INFINITY,
             t_max: f64::NEG_INFINITY,
+            sw_not_before: f64::NEG_INFINITY,
             ..Book::zeroed()
         }
     }
@@ -521,7 +635,9 @@ pub fn setup(
         hist_offset: 0,
         hist_cap: MIN_HIST_CAP,
         trace: 0,
-        _pad: 0,
+        events: (scene.events.lift_off as u32 * events::LIFT_OFF)
+            | (scene.events.snap as u32 * events::SNAP)
+            | ((scene.stop == Stop::Events) as u32 * events::STOP),
         interval: scene.output.interval,
         shape_interval: scene.output.shape_interval,
         series: scene.output.mask() as u32,
@@ -674,7 +790,8 @@ impl Live {
             energy_balance: (b.have_balance != 0).then_some(b.balance),
         });
         match st.status {
-            code::REACHED_T_END => {}
+            // At its events: the reason was set when the host let it end.
+            code::REACHED_T_END | code::STOPPED_AT_EVENTS => {}
             code::STOPPED_COMPRESSED => rec.compressed(b.event_time, b.event_value),
             code::STOPPED_ENERGY_GAIN => rec.energy_gained(b.event_time, b.event_value),
             c => rec.step_failed(st.t, step_error(c, st.fail_residual)),
@@ -707,20 +824,83 @@ impl GpuContext {
             scenes,
             steps_per_dispatch,
             default_hist_cap(scenes),
+            StepVariant::default(),
             on_done,
             stop,
         )
     }
 
-    /// [`GpuContext::run_scenes`] with `hist_cap` history entries per run (at least 2).
+    /// [`GpuContext::run_scenes`] with `hist_cap` history entries per run (at least 2), on
+    /// pipelines with at least the parts of `at_least` (the tests and the economy benchmark
+    /// compare specialised pipelines with the general one). Runs are batched by the
+    /// [`StepVariant`] they need, so that a batch compiles in only what its runs ask for.
     pub fn run_scenes_with(
         &self,
         scenes: &[Scene],
         steps_per_dispatch: u32,
         hist_cap: u32,
+        at_least: StepVariant,
         on_done: &mut dyn FnMut(usize, RunSummary, Option<Recorded>),
         stop: &dyn Fn() -> bool,
     ) -> Result<FitCounts, GpuError> {
+        let variant_of = |sc: &Scene| at_least.union(StepVariant::of_scene(sc));
+        let mut order: Vec<usize> = (0..scenes.len()).collect();
+        order.sort_by_key(|&i| variant_of(&scenes[i]));
+        let mut counts = FitCounts::default();
+        let mut at = 0;
+        while at < order.len() {
+            let v = variant_of(&scenes[order[at]]);
+            let n = order[at..]
+                .iter()
+                .take_while(|&&i| variant_of(&scenes[i]) == v)
+                .count();
+            let group = &order[at..at + n];
+            let c = self.run_group(
+                scenes,
+                group,
+                steps_per_dispatch,
+                hist_cap,
+                v,
+                on_done,
+                stop,
+            )?;
+            counts.device += c.device;
+            counts.host += c.host;
+            at += n;
+            if stop() {
+                break;
+            }
+        }
+        Ok(counts)
+    }
+
+    /// Compiles the pipelines that runs of `scenes` need (with at least the parts of
+    /// `at_least`) now rather than at their first batch; returns how many were compiled
+    /// (benchmarks time the runs without the compilation).
+    pub fn prepare(&self, scenes: &[Scene], at_least: StepVariant) -> usize {
+        let variants: std::collections::BTreeSet<StepVariant> = scenes
+            .iter()
+            .map(|sc| at_least.union(StepVariant::of_scene(sc)))
+            .collect();
+        for &v in &variants {
+            self.step_pipeline(v);
+        }
+        variants.len()
+    }
+
+    /// Runs `scenes[i]` for each `i` of `group`, all needing `variant`, in batches.
+    #[allow(clippy::too_many_arguments)]
+    fn run_group(
+        &self,
+        all_scenes: &[Scene],
+        group: &[usize],
+        steps_per_dispatch: u32,
+        hist_cap: u32,
+        variant: StepVariant,
+        on_done: &mut dyn FnMut(usize, RunSummary, Option<Recorded>),
+        stop: &dyn Fn() -> bool,
+    ) -> Result<FitCounts, GpuError> {
+        let scenes: Vec<Scene> = group.iter().map(|&i| all_scenes[i]).collect();
         let hist_cap = hist_cap.max(2);
         let limits = &self.limits;
         let binding = limits
@@ -772,9 +952,10 @@ impl GpuContext {
             }
             let c = self.run_batch(
                 &scenes[start..end],
-                start,
+                &group[start..end],
                 steps_per_dispatch,
                 hist_cap,
+                variant,
                 on_done,
                 stop,
             )?;
@@ -785,12 +966,14 @@ impl GpuContext {
         Ok(counts)
     }
 
+    #[allow(clippy::too_many_arguments)]
     fn run_batch(
         &self,
         scenes: &[Scene],
-        first_index: usize,
+        indices: &[usize],
         k: u32,
         hist_cap: u32,
+        variant: StepVariant,
         on_done: &mut dyn FnMut(usize, RunSummary, Option<Recorded>),
         stop: &dyn Fn() -> bool,
     ) -> Result<FitCounts, GpuError> {
@@ -820,7 +1003,7 @@ impl GpuContext {
                 n_free: sc.segments_per_length as usize,
             });
         }
-        let bufs = StepBuffers::new(self, &params, &nodes, 1);
+        let bufs = StepBuffers::new(self, &params, &nodes, 1, variant);
         drop(nodes);
         let mut remaining = m;
         let mut counts = FitCounts::default();
@@ -855,13 +1038,14 @@ impl GpuContext {
                 })
                 .collect();
             let mut left_to_host = vec![false; m];
+            let mut fitted_on_device = vec![false; m];
             for (&r, fit) in on_device
                 .iter()
                 .zip(self.snap_fits(&bufs.hist, &fit_params)?)
             {
                 match fit.report() {
                     Some(report) => {
-                        counts.device += 1;
+                        fitted_on_device[r] = true;
                         live[r]
                             .rec
                             .as_mut()
@@ -932,12 +1116,63 @@ impl GpuContext {
                     );
                 }
             }
-            counts.host += (0..m)
-                .filter(|&r| ended[r] && (st[r].drained != 0 || left_to_host[r]))
-                .count();
-            for r in (0..m).filter(|&r| ended[r]) {
+            // Runs stopped where their events may be over: the fit on the history so far
+            // decides whether they end, as on the CPU path; the others go on.
+            let mut goes_on = vec![false; m];
+            for r in (0..m).filter(|&r| ended[r] && st[r].status == code::STOPPED_AT_EVENTS) {
+                let rec = live[r].rec.as_mut().expect("live run");
+                if rec.events_over(books[r].event_time) {
+                    continue;
+                }
+                goes_on[r] = true;
+                rec.snap.clear_measured();
+                let (not_before, declined) = rec.events_gate();
+                bufs.write_book(
+                    self,
+                    r,
+                    std::mem::offset_of!(Book, sw_not_before),
+                    bytemuck::bytes_of(&not_before),
+                );
+                if declined {
+                    bufs.write_book(
+                        self,
+                        r,
+                        std::mem::offset_of!(Book, sw_flags),
+                        bytemuck::bytes_of(&(books[r].sw_flags | watch::DECLINED)),
+                    );
+                }
+                if st[r].drained != 0 || left_to_host[r] {
+                    // The host has read the history: it keeps it from now on.
+                    bufs.write_state(
+                        self,
+                        r,
+                        std::mem::offset_of!(RunState, hist_len),
+                        bytemuck::bytes_of(&[0u32, 1u32]),
+                    );
+                }
+                if st[r].series_len > 0 {
+                    bufs.write_state(
+                        self,
+                        r,
+                        std::mem::offset_of!(RunState, series_len),
+                        bytemuck::bytes_of(&0u32),
+                    );
+                }
+                bufs.write_state(
+                    self,
+                    r,
+                    std::mem::offset_of!(RunState, status),
+                    bytemuck::bytes_of(&code::RUNNING),
+                );
+            }
+            for r in (0..m).filter(|&r| ended[r] && !goes_on[r]) {
+                if fitted_on_device[r] {
+                    counts.device += 1;
+                } else if st[r].drained != 0 || left_to_host[r] {
+                    counts.host += 1;
+                }
                 let summary = live[r].finish(&st[r], &books[r], began.elapsed().as_secs_f64());
-                on_done(first_index + r, summary, live[r].series.take());
+                on_done(indices[r], summary, live[r].series.take());
                 remaining -= 1;
             }
         }
@@ -965,7 +1200,8 @@ impl GpuContext {
         s.params.worst_trips = worst_step_trips(s.params.n_nodes as usize - 1, s.params.hist_cap)
             .min(s.params.trip_budget);
         s.params.series_cap = series_cap(s.params.series_step_words);
-        let bufs = StepBuffers::new(self, &[s.params], &s.nodes, steps as usize);
+        let variant = StepVariant::of(&s.params);
+        let bufs = StepBuffers::new(self, &[s.params], &s.nodes, steps as usize, variant);
         let mut samples = Vec::new();
         loop {
             let (st, book) = bufs.dispatch(self, 1)?;
@@ -1025,13 +1261,21 @@ struct StepBuffers {
     state_rb: wgpu::Buffer,
     books_rb: wgpu::Buffer,
     bind: wgpu::BindGroup,
+    pipeline: wgpu::ComputePipeline,
 }
 
 impl StepBuffers {
     /// Buffers for `params.len()` runs whose nodes lie back to back in `nodes`, with room for
     /// `trace` trace samples (1 where `StepParams::trace` is off) and the histories the
     /// params place.
-    fn new(ctx: &GpuContext, params: &[StepParams], nodes: &[GpuNode], trace: usize) -> Self {
+    fn new(
+        ctx: &GpuContext,
+        params: &[StepParams],
+        nodes: &[GpuNode],
+        trace: usize,
+        variant: StepVariant,
+    ) -> Self {
+        let pipeline = ctx.step_pipeline(variant);
         let m = params.len();
         let states = vec![RunState::zeroed(); m];
         let books = vec![Book::new(); m];
@@ -1059,7 +1303,7 @@ impl StepBuffers {
             ctx.storage_buffer("history", bytemuck::cast_slice(&hist)),
             ctx.storage_buffer("series", bytemuck::cast_slice(&vec![0f64; series_len])),
         ];
-        let bind = ctx.bind_group("step bindings", &ctx.step, &bufs.each_ref());
+        let bind = ctx.bind_group("step bindings", &pipeline, &bufs.each_ref());
         let [params, state, nodes, _rows, samples, books, hist, series] = bufs;
         StepBuffers {
             state_rb: ctx.readback_buffer("run state readback", state.size()),
@@ -1072,6 +1316,7 @@ impl StepBuffers {
             hist,
             series,
             bind,
+            pipeline,
         }
     }
 
@@ -1081,13 +1326,19 @@ impl StepBuffers {
         ctx.queue.write_buffer(&self.state, offset as u64, bytes);
     }
 
+    /// Writes `bytes` into run `r`'s bookkeeping at byte `field` (before the next dispatch).
+    fn write_book(&self, ctx: &GpuContext, r: usize, field: usize, bytes: &[u8]) {
+        let offset = r * std::mem::size_of::<Book>() + field;
+        ctx.queue.write_buffer(&self.books, offset as u64, bytes);
+    }
+
     /// One dispatch of `runs` workgroups; returns every run's state and bookkeeping.
     fn dispatch(
         &self,
         ctx: &GpuContext,
         runs: usize,
     ) -> Result<(Vec<RunState>, Vec<Book>), GpuError> {
-        let mut enc = ctx.one_pass("step", &ctx.step, &self.bind, runs);
+        let mut enc = ctx.one_pass("step", &self.pipeline, &self.bind, runs);
         enc.copy_buffer_to_buffer(&self.state, 0, &self.state_rb, 0, self.state.size());
         enc.copy_buffer_to_buffer(&self.books, 0, &self.books_rb, 0, self.books.size());
         ctx.queue.submit([enc.finish()]);
