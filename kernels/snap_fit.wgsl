@@ -84,7 +84,7 @@ struct FitScratch {
     lnk_ok: u32,
 }
 
-// Mirrors `SnapFit` in src/gpu/snap_fit.rs (1152 bytes).
+// Mirrors `SnapFit` in src/gpu/snap_fit.rs (1168 bytes).
 struct SnapFit {
     t_star6: f64,
     alpha6: f64,
@@ -105,6 +105,8 @@ struct SnapFit {
     local_ok_hi: u32,
     status: u32,
     _pad: u32,
+    t_first6: f64,
+    t_first8: f64,
     local: array<vec2<f64>, 64>,
 }
 
@@ -418,7 +420,8 @@ fn blow_up_pass(
 }
 
 // Twin of `fit_blow_up`: a first pass, and a second smoothed by the distance to the first's
-// t*; a zero before the window's end is no fit.
+// t*; a zero before the window's end is no fit. Returns (t*, alpha, 1, the first pass's t*),
+// or zeros.
 fn fit_blow_up(lid: u32, p: FitParams, i_start: u32, i_end: u32, which: u32) -> vec4<f64> {
     let t_end = hist[p.hist_offset + i_end].t;
     let width = t_end - hist[p.hist_offset + i_start].t;
@@ -427,7 +430,7 @@ fn fit_blow_up(lid: u32, p: FitParams, i_start: u32, i_end: u32, which: u32) -> 
     if first.z != 0.0lf && first.x > t_end {
         let second = blow_up_pass(lid, p, i_start, i_end, which, 1u, width, first.x);
         if second.z != 0.0lf && second.x > t_end {
-            out = second;
+            out = vec4<f64>(second.x, second.y, 1.0lf, first.x);
         }
     }
     return out;
@@ -640,11 +643,13 @@ fn snap_fit(
                 flags |= FIT_P6;
                 fits[r].t_star6 = f6.x;
                 fits[r].alpha6 = f6.y;
+                fits[r].t_first6 = f6.w;
             }
             if f8.z != 0.0lf {
                 flags |= FIT_P8;
                 fits[r].t_star8 = f8.x;
                 fits[r].alpha8 = f8.y;
+                fits[r].t_first8 = f8.w;
             }
             // First maximum of the excursion above the window-end value (twin of the
             // `t_kpeak` lines of `finish`).

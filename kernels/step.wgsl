@@ -826,8 +826,11 @@ fn lift_off_fit(lid: u32, r: u32, p: StepParams, tx: f64, n_hist: u32) {
 // Twin of the per-step calls of `RunRecord` in `run_scene_full` (src/run.rs), in their order:
 // `step_ok`, the lift-off watch's sample (`lo_watching`: the watch was on at this step's
 // observation), the snapping sample, `tension`, `energy_due` and `energy_check`, and the last
-// energy check once the step reaches `t_end`. Invocation 0 only. Returns the status the run
-// takes: RUNNING, or the event that ends it (its time and value in `Book`).
+// energy check once the step reaches `t_end`; the watch on the end of the snap (`SnapWatch`)
+// and whether the run may end at its events here (`RunRecord::events_candidate`: its energy is
+// checked there too, and it stops with STOPPED_AT_EVENTS for the host to decide). Invocation 0
+// only. Returns the status the run takes: RUNNING, or the event that stops it (its time and
+// value in `Book`).
 fn book_step(r: u32, p: StepParams, sm: StepSample, lo_watching: bool, t_end_reached: bool) -> u32 {
     var b = books[r];
     var status = RUNNING;

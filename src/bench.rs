@@ -247,7 +247,7 @@ pub fn economy(runs: usize, segments_per_length: u32, t_end: f64, gpu: bool) -> 
         if let Some(ctx) = &ctx {
             // The pipelines are compiled before the clock starts.
             let start = std::time::Instant::now();
-            let n = ctx.prepare(scenes, at_least);
+            let n = ctx.prepare(scenes, at_least)?;
             let s = start.elapsed().as_secs_f64();
             if s > 0.01 {
                 println!("  ({what}: {n} pipelines, compiled in {s:.2} s)");

@@ -415,10 +415,14 @@ impl RunRecord {
                 }
             }
         }
-        self.status_reason = format!(
-            "measured every requested event ({})",
-            self.scene.events.names().join(", ")
-        );
+        self.status_reason = if self.scene.events.lift_off && self.lo.result().is_none() {
+            "the lift-off watch ended without a lift-off (no contact arc left to fit)".to_string()
+        } else {
+            format!(
+                "measured every requested event ({})",
+                self.scene.events.names().join(", ")
+            )
+        };
         true
     }
 

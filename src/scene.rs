@@ -8,7 +8,9 @@
 //!
 //! [numerics]
 //! segments_per_length = 400   # segments per L
+//! scheme = "shake"            # "shake" (second order, default) or "fast_projection"
 //! cfl = 0.5                   # c dt / ds with c = sqrt(max T / rho) (default DEFAULT_CFL)
+//! # dt = 2e-4                 # or a fixed step (units of sqrt(L/a)): exactly one of cfl, dt
 //! t_end = 1.2                 # in units of sqrt(L/a)
 //! t_lo_rtol = 1e-2            # requested relative accuracy of t_LO (default 1e-2)
 //! stop = "events"             # end once every requested event is measured, or "t_end"
@@ -47,8 +49,13 @@ pub struct Scene {
     pub pulled_length: f64,
     /// Segments per `L`.
     pub segments_per_length: u32,
-    /// CFL number `c dt / ds`, `c = sqrt(max T / rho)`.
+    /// CFL number `c dt / ds`, `c = sqrt(max T / rho)` (the step follows the tension; unused
+    /// with a fixed `dt`).
     pub cfl: f64,
+    /// A fixed step (units of `sqrt(L/a)`), instead of the CFL rule (`numerics.dt`).
+    pub dt: Option<f64>,
+    /// The time-stepping scheme (`numerics.scheme`).
+    pub scheme: Scheme,
     /// End time (units of `sqrt(L/a)`).
     pub t_end: f64,
     /// Requested relative accuracy of the lift-off time; a run whose pulley has too few
@@ -71,6 +78,7 @@ pub struct Events {
     /// `"lift_off"`: `t_lo`, `s_c_lo` and their window.
     pub lift_off: bool,
     /// `"snap"`: `t_star`, `alpha`, `t_kpeak`, `t_reversal`, the local exponents, `beta`.
+    /// Without it no snap history is recorded (a series may still measure the curvature).
     pub snap: bool,
 }
 
@@ -91,6 +99,29 @@ impl Events {
             v.push("snap");
         }
         v
+    }
+}
+
+/// The time-stepping scheme (`numerics.scheme`). Both share the constraint solve, the contact
+/// active set and every diagnostic; only the step differs (src/cpu/step.rs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Scheme {
+    /// `"shake"` (the default): RATTLE, velocity Verlet with SHAKE positions, second order.
+    Shake,
+    /// `"fast_projection"`: a symplectic-Euler free step, then a Newton-like projection onto
+    /// the length and active contact constraints with the gradients at the current iterate,
+    /// velocity `(x_new - x_old) / dt`; first order (Goldenthal et al. 2007).
+    FastProjection,
+}
+
+impl Scheme {
+    /// The name in scene files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Scheme::Shake => "shake",
+            Scheme::FastProjection => "fast_projection",
+        }
     }
 }
 
@@ -278,6 +309,14 @@ pub enum SceneError {
         /// The names allowed.
         allowed: String,
     },
+    /// Keys that exclude each other.
+    #[error("{origin}: {message}")]
+    Conflict {
+        /// File and line, or flag, of the later key.
+        origin: Origin,
+        /// What conflicts, and what to do.
+        message: String,
+    },
     /// A value outside its allowed range.
     #[error("{origin}: {key} = {value} is out of range: allowed {allowed}")]
     OutOfRange {
@@ -328,6 +367,8 @@ struct RawNumerics {
     t_end: Option<Spanned<f64>>,
     t_lo_rtol: Option<Spanned<f64>>,
     stop: Option<Spanned<String>>,
+    dt: Option<Spanned<f64>>,
+    scheme: Option<Spanned<String>>,
 }
 
 /// A value with its origin.
@@ -433,6 +474,8 @@ struct SceneKeys {
     series: Option<Vec<Sourced<String>>>,
     events: Option<Sourced<Vec<Sourced<String>>>>,
     stop: Option<Sourced<String>>,
+    dt: Option<Sourced<f64>>,
+    scheme: Option<Sourced<String>>,
     interval: Option<Sourced<f64>>,
     shape_interval: Option<Sourced<f64>>,
 }
@@ -458,6 +501,8 @@ impl SceneKeys {
         put(&mut self.t_end, num.t_end, src);
         put(&mut self.t_lo_rtol, num.t_lo_rtol, src);
         put(&mut self.stop, num.stop, src);
+        put(&mut self.dt, num.dt, src);
+        put(&mut self.scheme, num.scheme, src);
         let out = raw.output.unwrap_or_default();
         if let Some(list) = out.series {
             self.series = Some(
@@ -552,6 +597,8 @@ const CFL_RANGE: Range = Range::above(0.0, CFL_STABLE_MAX);
 /// rather than trusted to end `unstable`: on coarse meshes the instability may not grow before
 /// `t_end`.
 pub const CFL_STABLE_MAX: f64 = 0.6;
+/// Allowed range of `numerics.dt` (units of `sqrt(L/a)`); [`dt_stable_max`] bounds it further.
+const DT_RANGE: Range = Range::above(0.0, 1.0);
 /// Allowed range of `numerics.t_lo_rtol`.
 const T_LO_RTOL_RANGE: Range = Range::within(1e-6, 0.5);
 /// Default requested accuracy of `t_lo`.
@@ -608,6 +655,8 @@ impl Scene {
             },
             events: Events::ALL,
             stop: Stop::Events,
+            dt: None,
+            scheme: Scheme::Shake,
         }
     }
 
@@ -668,6 +717,16 @@ impl Scene {
             Some(DEFAULT_SEGMENTS_PER_LENGTH as f64),
         )?;
         let segments_per_length = segments as u32;
+        let dt_given = keys.dt.clone();
+        if let (Some(c), Some(d)) = (&keys.cfl, &keys.dt) {
+            return Err(SceneError::Conflict {
+                origin: d.origin.clone(),
+                message: format!(
+                    "numerics.dt = {} and numerics.cfl = {} (at {}) are both given: give exactly one (a fixed step, or a step that follows the tension)",
+                    d.value, c.value, c.origin
+                ),
+            });
+        }
         let (cfl, _) = checked(keys.cfl, "numerics.cfl", CFL_RANGE, Some(DEFAULT_CFL)).map_err(
             |e| match e {
                 SceneError::OutOfRange {
@@ -675,17 +734,33 @@ impl Scene {
                     key,
                     value,
                     allowed,
-                } => SceneError::OutOfRange {
+                } if value.parse::<f64>().is_ok_and(|v| v > CFL_STABLE_MAX) => {
+                    SceneError::OutOfRange {
                     origin,
                     key,
                     value,
                     allowed: format!(
                         "{allowed}: {CFL_STABLE_MAX} is the stability limit measured on the reference scene (0.7 diverges at 4000 per L and gives a false early snap at 100 per L)"
                     ),
-                },
+                }}
                 e => e,
             },
         )?;
+        let scheme = match keys.scheme {
+            None => Scheme::Shake,
+            Some(s) => match s.value.as_str() {
+                "shake" => Scheme::Shake,
+                "fast_projection" => Scheme::FastProjection,
+                _ => {
+                    return Err(SceneError::UnknownName {
+                        origin: s.origin,
+                        key: "numerics.scheme",
+                        name: s.value,
+                        allowed: "\"shake\" (second order, the default), \"fast_projection\" (first order)".into(),
+                    });
+                }
+            },
+        };
         let (t_end, _) = checked(
             keys.t_end,
             "numerics.t_end",
@@ -806,6 +881,32 @@ impl Scene {
                 ),
             });
         }
+        let dt = match dt_given {
+            None => None,
+            Some(d) => {
+                let (v, origin) = checked(Some(d), "numerics.dt", DT_RANGE, None)?;
+                let t_max = tension_max_before_lift_off(pi2, pi3, pulled_length);
+                let bound = CFL_STABLE_MAX / n / t_max.sqrt();
+                if scheme == Scheme::Shake && v > bound {
+                    return Err(SceneError::OutOfRange {
+                        origin,
+                        key: "numerics.dt",
+                        value: v.to_string(),
+                        allowed: format!(
+                            "(0, {bound:.4e}] at {segments_per_length} segments per L: c dt/ds <= {CFL_STABLE_MAX} (the stability limit of scheme \"shake\") with c = sqrt(max T) = {:.4} before lift-off (exact solution)",
+                            t_max.sqrt()
+                        ),
+                    });
+                }
+                Some(v)
+            }
+        };
+        if dt.is_some() || scheme != Scheme::Shake {
+            return Err(SceneError::Conflict {
+                origin: Origin::Default,
+                message: "numerics.dt and numerics.scheme = \"fast_projection\" are not built yet (issue 7)".into(),
+            });
+        }
         Ok(Scene {
             pi2,
             pi3,
@@ -817,7 +918,54 @@ impl Scene {
             output,
             events,
             stop,
+            dt,
+            scheme,
         })
+    }
+}
+
+/// Largest tension (units of `rho a L`) before lift-off, from the exact solution
+/// ([`crate::exact::Exact::tension`]) over the chain of length `1 + pi pi2 + pulled_length`
+/// and `t` in `[0, t_LO]` (sampled at 64 x 64 points and the ends).
+pub fn tension_max_before_lift_off(pi2: f64, pi3: f64, pulled_length: f64) -> f64 {
+    let exact = crate::exact::Exact { pi2, pi3 };
+    let length = 1.0 + std::f64::consts::PI * pi2 + pulled_length;
+    let mut t_max = 0.0f64;
+    for i in 0..=64 {
+        let t = exact.t_lo() * i as f64 / 64.0;
+        for j in 0..=64 {
+            t_max = t_max.max(exact.tension(length * j as f64 / 64.0, t));
+        }
+    }
+    t_max
+}
+
+/// The largest fixed step the engine knows to be stable for a scene: `CFL_STABLE_MAX ds /
+/// sqrt(T)` with `T` the largest tension before lift-off ([`tension_max_before_lift_off`]).
+/// After lift-off the tension grows (about 10 times by the snap on the reference scene), so a
+/// step within this bound may still be too large there: that part of the bound is only
+/// empirical ([`Scene::warnings`]).
+pub fn dt_stable_max(scene: &Scene) -> f64 {
+    let ds = 1.0 / scene.segments_per_length as f64;
+    CFL_STABLE_MAX * ds
+        / tension_max_before_lift_off(scene.pi2, scene.pi3, scene.pulled_length).sqrt()
+}
+
+impl Scene {
+    /// What a user should know about an accepted scene before it runs (printed by the CLI).
+    pub fn warnings(&self) -> Vec<String> {
+        let mut w = Vec::new();
+        if let (Some(dt), Scheme::FastProjection) = (self.dt, self.scheme) {
+            w.push(format!(
+                "numerics.dt = {dt:e} with scheme \"fast_projection\": no stability bound is known for this scheme (the cfl limit {CFL_STABLE_MAX} was measured for \"shake\"); the energy ledger watches the run"
+            ));
+        } else if let Some(dt) = self.dt {
+            w.push(format!(
+                "numerics.dt = {dt:e} is a fixed step: within the bound known before lift-off (dt <= {:.3e}: c dt/ds <= {CFL_STABLE_MAX}), but past lift-off the tension grows and the bound there is only empirical; the summary's cfl_max says how far the run went",
+                dt_stable_max(self)
+            ));
+        }
+        w
     }
 }
 
@@ -857,11 +1005,9 @@ mod tests {
         let e = parse("[chain]\npi2 = 0.5\n", &["numerics.cfl=0"])
             .unwrap_err()
             .to_string();
-        assert!(
-            e.starts_with(
-                "--set numerics.cfl=0: numerics.cfl = 0 is out of range: allowed (0, 0.6]: 0.6 is the stability limit"
-            ),
-            "{e}"
+        assert_eq!(
+            e,
+            "--set numerics.cfl=0: numerics.cfl = 0 is out of range: allowed (0, 0.6]"
         );
         // Above the stability limit: refused with the bound and why.
         let e = parse("[chain]\npi2 = 0.5\n[numerics]\ncfl = 0.7\n", &[])

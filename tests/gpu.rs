@@ -319,7 +319,7 @@ fn snap_fit_kernel_matches_the_host() {
             "SnapFit",
             offsets!(SnapFit; t_star6, alpha6, t_star8, alpha8, window0, window1, kbar0, kbar1,
                 t_kpeak, kbar_peak, t_reversal, beta, last_theta, flags, n_local, local_ok_lo,
-                local_ok_hi, status, _pad, local),
+                local_ok_hi, status, _pad, t_first6, t_first8, local),
             std::mem::size_of::<SnapFit>(),
         ),
         (
@@ -1003,6 +1003,12 @@ fn gpu_runs_end_at_their_events_as_cpu_runs_do() {
             ..Scene::with_defaults(pi2, pi3, 60)
         })
         .collect();
+    // pi2 0.25, pi3 0 again, to t_end = 1.4694: its first candidate is the step from
+    // t = 1.46937, now its last, where the fit sends it on to t* = 1.509: it ends at t_end.
+    scenes.push(Scene {
+        t_end: 1.4694,
+        ..scenes[1]
+    });
     scenes.push(Scene {
         events: Events {
             lift_off: true,
@@ -1019,7 +1025,7 @@ fn gpu_runs_end_at_their_events_as_cpu_runs_do() {
             count(Status::Compressed),
             count(Status::Completed)
         ],
-        [2, 2, 1],
+        [3, 2, 1],
         "{cpu:?}"
     );
     for hist_cap in [atwood::gpu::step::default_hist_cap(&scenes), 5] {

@@ -1,6 +1,6 @@
 //! Runs end at their own events (`numerics.stop = "events"`, the default) and measure what a
-//! run continued to `t_end` measures; a scene asking only for the lift-off ends there; both
-//! paths stop at the same step.
+//! run continued to `t_end` measures; a scene asking only for the lift-off ends there (on the
+//! CPU path; tests/gpu.rs checks that the GPU path stops at the same step).
 
 use atwood::run::{RunSummary, Status, run_scene};
 use atwood::scene::{Events, Scene, Stop};

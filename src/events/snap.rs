@@ -98,6 +98,10 @@ pub struct BlowUpFit {
     pub t_star: f64,
     /// Exponent of `Kbar ~ (t* - t)^(-alpha)`.
     pub alpha: f64,
+    /// The first pass's zero: the second pass smooths over `DERIVATIVE_SPAN_TO_TSTAR` of the
+    /// distance to it, so it reads samples up to `0.8 t_to + 0.2 t_star_first` past the
+    /// window's end `t_to` ([`SnapWatch::judge`]).
+    pub t_star_first: f64,
 }
 
 /// What the snapping diagnostics measured (all `None` when no blow-up was resolved).
@@ -390,12 +394,30 @@ impl SnapWatch {
             && t >= t_end + DERIVATIVE_SPAN * (t_end - self.t_first)
     }
 
-    /// What the fit `report`, made on the history up to time `t`, says of the event's end.
+    /// What the fit `report`, made on the history up to time `t`, says of the event's end:
+    /// over once `t` is past the fitted `t*` (the local exponents read up to
+    /// `0.8 t_to + 0.2 t*`) and past what the second passes of both fits read
+    /// (`0.8 t_to + 0.2 t_star_first`, `t_to` the window's end); never without a `p = 6` fit,
+    /// a peak or a reversal (the searches' twins in [`SnapWatch`] found them, so the fit's
+    /// own searches missing one means a tie between the two: the run goes on to `t_end`).
     pub fn judge(t: f64, report: &SnapReport) -> SnapEnd {
-        match report.fit_p6 {
-            None => SnapEnd::Never,
-            Some(f) if t >= f.t_star => SnapEnd::Over,
-            Some(f) => SnapEnd::NotBefore(f.t_star),
+        let (Some(f6), Some([_, t_to]), Some(_), Some(_)) = (
+            report.fit_p6,
+            report.window,
+            report.t_kpeak,
+            report.t_reversal,
+        ) else {
+            return SnapEnd::Never;
+        };
+        let reads = |f: &BlowUpFit| {
+            f.t_star
+                .max(t_to + DERIVATIVE_SPAN_TO_TSTAR * (f.t_star_first - t_to))
+        };
+        let until = report.fit_p8.iter().map(reads).fold(reads(&f6), f64::max);
+        if t >= until {
+            SnapEnd::Over
+        } else {
+            SnapEnd::NotBefore(until)
         }
     }
 }
@@ -468,11 +490,17 @@ fn fit_blow_up(
         (b < 0.0).then(|| BlowUpFit {
             t_star: -a / b,
             alpha: -1.0 / b,
+            t_star_first: f64::NAN,
         })
     };
     // A zero before the window's end is no blow-up ahead of the data: no fit.
     let first = pass(&|_| DERIVATIVE_SPAN * width).filter(|f| f.t_star > s[i_end].t)?;
-    pass(&|t| DERIVATIVE_SPAN_TO_TSTAR * (first.t_star - t)).filter(|f| f.t_star > s[i_end].t)
+    pass(&|t| DERIVATIVE_SPAN_TO_TSTAR * (first.t_star - t))
+        .filter(|f| f.t_star > s[i_end].t)
+        .map(|f| BlowUpFit {
+            t_star_first: first.t_star,
+            ..f
+        })
 }
 
 /// Least-squares line `y = a + b x` through points (centred for conditioning).
@@ -604,6 +632,34 @@ mod tests {
             }
             assert!(!r.alpha_local.is_empty());
         }
+    }
+
+    /// The event ends past the fitted t* and past what both fits' second passes read
+    /// (`0.8 t_to + 0.2 t_star_first`), and never without a fit, a peak or a reversal.
+    #[test]
+    fn the_snap_ends_once_the_fits_have_their_samples() {
+        let fit = |t_star, t_star_first| BlowUpFit {
+            t_star,
+            alpha: 0.7,
+            t_star_first,
+        };
+        let mut r = SnapReport {
+            fit_p6: Some(fit(1.40, 1.41)),
+            fit_p8: Some(fit(1.40, 1.50)),
+            window: Some([1.2, 1.38]),
+            t_kpeak: Some(1.401),
+            t_reversal: Some(1.399),
+            ..SnapReport::default()
+        };
+        // p = 8's second pass reads up to 1.38 + 0.2 (1.50 - 1.38) = 1.404.
+        let until = 1.38 + DERIVATIVE_SPAN_TO_TSTAR * (1.50 - 1.38);
+        assert_eq!(SnapWatch::judge(1.402, &r), SnapEnd::NotBefore(until));
+        assert_eq!(SnapWatch::judge(1.405, &r), SnapEnd::Over);
+        r.fit_p8 = None;
+        assert_eq!(SnapWatch::judge(1.399, &r), SnapEnd::NotBefore(1.40));
+        assert_eq!(SnapWatch::judge(1.4, &r), SnapEnd::Over);
+        r.t_reversal = None;
+        assert_eq!(SnapWatch::judge(1.5, &r), SnapEnd::Never);
     }
 
     #[test]

@@ -279,29 +279,40 @@ impl GpuContext {
         })
     }
 
-    /// The step kernel's pipeline for `variant` (compiled once, on first use).
-    pub(crate) fn step_pipeline(&self, variant: step::StepVariant) -> wgpu::ComputePipeline {
+    /// The step kernel's pipeline for `variant` (compiled once, on first use; a pipeline that
+    /// fails to compile is an error, not a panic mid-sweep).
+    pub(crate) fn step_pipeline(
+        &self,
+        variant: step::StepVariant,
+    ) -> Result<wgpu::ComputePipeline, GpuError> {
         let mut cache = self
             .step_pipelines
             .lock()
             .unwrap_or_else(|e| e.into_inner());
-        cache
-            .entry(variant)
-            .or_insert_with(|| {
-                self.device
-                    .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                        label: Some("step"),
-                        layout: None,
-                        module: &self.step_module,
-                        entry_point: Some("step"),
-                        compilation_options: wgpu::PipelineCompilationOptions {
-                            constants: &variant.constants(),
-                            ..Default::default()
-                        },
-                        cache: None,
-                    })
-            })
-            .clone()
+        if let Some(p) = cache.get(&variant) {
+            return Ok(p.clone());
+        }
+        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let pipeline = self
+            .device
+            .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some("step"),
+                layout: None,
+                module: &self.step_module,
+                entry_point: Some("step"),
+                compilation_options: wgpu::PipelineCompilationOptions {
+                    constants: &variant.constants(),
+                    ..Default::default()
+                },
+                cache: None,
+            });
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(GpuError::Device(format!(
+                "the step kernel's pipeline {variant:?} did not compile: {e}"
+            )));
+        }
+        cache.insert(variant, pipeline.clone());
+        Ok(pipeline)
     }
 
     /// Runs `free_update` over an ensemble: `x`, `v` hold every run's nodes back to back as

@@ -1,6 +1,6 @@
 //! Host side of `kernels/snap_fit.wgsl`: the blow-up fits of the runs' curvature histories on
 //! the device, once each run has ended, twin of [`SnapDetector::finish`]. Only a [`SnapFit`]
-//! (1152 bytes) per run is read back.
+//! (1168 bytes) per run is read back.
 //!
 //! [`SnapDetector::finish`]: crate::events::snap::SnapDetector::finish
 
@@ -94,10 +94,14 @@ pub struct SnapFit {
     pub status: u32,
     /// Padding.
     pub _pad: u32,
+    /// The first pass's `t*` of the `p = 6` fit ([`BlowUpFit::t_star_first`]).
+    pub t_first6: f64,
+    /// That of the `p = 8` fit.
+    pub t_first8: f64,
     /// `[t* - t, -d ln Kbar_6 / d ln(t* - t)]`.
     pub local: [[f64; 2]; MAX_ALPHA_LOCAL],
 }
-const _: () = assert!(std::mem::size_of::<SnapFit>() == 1152);
+const _: () = assert!(std::mem::size_of::<SnapFit>() == 1168);
 
 /// [`SnapFit::flags`]: the window was found.
 pub const FIT_WINDOW: u32 = 1;
@@ -124,10 +128,16 @@ impl SnapFit {
             return None;
         }
         let has = |f: u32| self.flags & f != 0;
-        let fit = |f: u32, t_star: f64, alpha: f64| has(f).then_some(BlowUpFit { t_star, alpha });
+        let fit = |f: u32, t_star: f64, alpha: f64, t_star_first: f64| {
+            has(f).then_some(BlowUpFit {
+                t_star,
+                alpha,
+                t_star_first,
+            })
+        };
         Some(SnapReport {
-            fit_p6: fit(FIT_P6, self.t_star6, self.alpha6),
-            fit_p8: fit(FIT_P8, self.t_star8, self.alpha8),
+            fit_p6: fit(FIT_P6, self.t_star6, self.alpha6, self.t_first6),
+            fit_p8: fit(FIT_P8, self.t_star8, self.alpha8, self.t_first8),
             window: has(FIT_WINDOW).then_some([self.window0, self.window1]),
             window_kbar: has(FIT_WINDOW).then_some([self.kbar0, self.kbar1]),
             t_kpeak: has(FIT_KPEAK).then_some(self.t_kpeak),

@@ -23,7 +23,7 @@
 //! - on the host: [`RunRecord`] (shared with the CPU path) turns the device's [`Book`] and
 //!   [`super::snap_fit::SnapFit`] into the status and the summary. After each dispatch it
 //!   reads each run's [`RunState`] and [`Book`] (304 bytes), and once per lifted run its
-//!   `SnapFit` (1152 bytes); never node data, and no history while it fits the run's buffer.
+//!   `SnapFit` (1168 bytes); never node data, and no history while it fits the run's buffer.
 //!   A history that outgrows its buffer ([`default_hist_cap`] entries, when it cannot take
 //!   another dispatch) is read and emptied, and that run's fits are then made on the host
 //!   from the entries read, with the CPU path's code (as are those of a fit that would pass
@@ -877,15 +877,15 @@ impl GpuContext {
     /// Compiles the pipelines that runs of `scenes` need (with at least the parts of
     /// `at_least`) now rather than at their first batch; returns how many were compiled
     /// (benchmarks time the runs without the compilation).
-    pub fn prepare(&self, scenes: &[Scene], at_least: StepVariant) -> usize {
+    pub fn prepare(&self, scenes: &[Scene], at_least: StepVariant) -> Result<usize, GpuError> {
         let variants: std::collections::BTreeSet<StepVariant> = scenes
             .iter()
             .map(|sc| at_least.union(StepVariant::of_scene(sc)))
             .collect();
         for &v in &variants {
-            self.step_pipeline(v);
+            self.step_pipeline(v)?;
         }
-        variants.len()
+        Ok(variants.len())
     }
 
     /// Runs `scenes[i]` for each `i` of `group`, all needing `variant`, in batches.
@@ -1003,7 +1003,7 @@ impl GpuContext {
                 n_free: sc.segments_per_length as usize,
             });
         }
-        let bufs = StepBuffers::new(self, &params, &nodes, 1, variant);
+        let bufs = StepBuffers::new(self, &params, &nodes, 1, variant)?;
         drop(nodes);
         let mut remaining = m;
         let mut counts = FitCounts::default();
@@ -1121,7 +1121,12 @@ impl GpuContext {
             let mut goes_on = vec![false; m];
             for r in (0..m).filter(|&r| ended[r] && st[r].status == code::STOPPED_AT_EVENTS) {
                 let rec = live[r].rec.as_mut().expect("live run");
-                if rec.events_over(books[r].event_time) {
+                // The lift-off measured on the device, as `Live::finish` takes it.
+                if let Some((tx, result)) = books[r].lift_off() {
+                    rec.lo.set_measured(tx, result);
+                }
+                // At t_end the run ends whatever the fit says (as the CPU loop does).
+                if rec.events_over(books[r].event_time) || st[r].t >= params[r].t_end {
                     continue;
                 }
                 goes_on[r] = true;
@@ -1201,7 +1206,7 @@ impl GpuContext {
             .min(s.params.trip_budget);
         s.params.series_cap = series_cap(s.params.series_step_words);
         let variant = StepVariant::of(&s.params);
-        let bufs = StepBuffers::new(self, &[s.params], &s.nodes, steps as usize, variant);
+        let bufs = StepBuffers::new(self, &[s.params], &s.nodes, steps as usize, variant)?;
         let mut samples = Vec::new();
         loop {
             let (st, book) = bufs.dispatch(self, 1)?;
@@ -1274,8 +1279,8 @@ impl StepBuffers {
         nodes: &[GpuNode],
         trace: usize,
         variant: StepVariant,
-    ) -> Self {
-        let pipeline = ctx.step_pipeline(variant);
+    ) -> Result<Self, GpuError> {
+        let pipeline = ctx.step_pipeline(variant)?;
         let m = params.len();
         let states = vec![RunState::zeroed(); m];
         let books = vec![Book::new(); m];
@@ -1305,7 +1310,7 @@ impl StepBuffers {
         ];
         let bind = ctx.bind_group("step bindings", &pipeline, &bufs.each_ref());
         let [params, state, nodes, _rows, samples, books, hist, series] = bufs;
-        StepBuffers {
+        Ok(StepBuffers {
             state_rb: ctx.readback_buffer("run state readback", state.size()),
             books_rb: ctx.readback_buffer("books readback", books.size()),
             params,
@@ -1317,7 +1322,7 @@ impl StepBuffers {
             series,
             bind,
             pipeline,
-        }
+        })
     }
 
     /// Writes `bytes` into run `r`'s state at byte `field` (before the next dispatch).
