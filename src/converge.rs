@@ -6,8 +6,17 @@
 //! [converge]
 //! segments_per_length = [100, 200, 400, 800]   # the ladder over the mesh
 //! cfl = [0.5]                                  # and over the CFL number (default: the scene's)
-//! reference_segments_per_length = 3200         # default: twice the finest
+//! # dt = [1e-4, 5e-5]                          # or over a fixed step (exclusive with cfl)
+//! # scheme = ["shake", "fast_projection"]      # and over schemes (default: the scene's)
+//! reference_segments_per_length = 3200         # default: twice the finest (the finest with one mesh)
+//! # reference_dt = 2.5e-5                      # with a dt ladder (default: half the smallest)
+//! # reference_scheme = "shake"                 # (default)
 //! ```
+//!
+//! Rungs run scheme by scheme, step by step (coarse to fine), mesh by mesh. Besides the errors
+//! the table of values gives, per rung, `t_star`, `t_kpeak`, `alpha` with its window, the local
+//! exponent `-d ln Kbar / d ln(t* - t)` at `t* - t` = 0.01 and 0.002 and `Kbar` at `t* - t` =
+//! 0.01 and 0.001 (from the run's `Kbar(t)`, every step, [`study_values`]).
 //!
 //! Every ladder point is run; `t_lo` is compared with the exact value
 //! ([`crate::exact::Exact::t_lo`]), `t_star`, `t_kpeak` and `alpha` with a reference run at
@@ -15,8 +24,9 @@
 //! work-precision convention does with a reference solution. The observed order between two
 //! mesh rungs of the same CFL number is `ln(e_k / e_k+1) / ln(n_k+1 / n_k)`.
 
+use crate::events::series::Recorded;
 use crate::run::RunSummary;
-use crate::scene::{InputError, Origin, Override, Scene, line_of, read_input};
+use crate::scene::{InputError, Origin, Override, Scene, Scheme, Series, line_of, read_input};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -33,7 +43,43 @@ struct RawFile {
 struct RawConverge {
     segments_per_length: Vec<u32>,
     cfl: Option<Vec<f64>>,
+    dt: Option<Vec<f64>>,
+    scheme: Option<Vec<String>>,
     reference_segments_per_length: Option<u32>,
+    reference_dt: Option<f64>,
+    reference_scheme: Option<String>,
+}
+
+/// How a rung chooses its step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Step {
+    /// The CFL rule with this number.
+    Cfl(f64),
+    /// A fixed step (units of `sqrt(L/a)`).
+    Dt(f64),
+}
+
+impl Step {
+    /// The value, and whether it is a fixed step.
+    pub fn value(self) -> (f64, bool) {
+        match self {
+            Step::Cfl(c) => (c, false),
+            Step::Dt(d) => (d, true),
+        }
+    }
+
+    fn override_text(self) -> String {
+        match self {
+            Step::Cfl(c) => format!("numerics.cfl={c:?}"),
+            Step::Dt(d) => format!("numerics.dt={d:?}"),
+        }
+    }
+}
+
+fn scheme_named(name: &str) -> Option<Scheme> {
+    [Scheme::Shake, Scheme::FastProjection]
+        .into_iter()
+        .find(|s| s.name() == name)
 }
 
 /// One rung of the ladder.
@@ -41,8 +87,12 @@ struct RawConverge {
 pub struct Rung {
     /// Segments per L.
     pub segments_per_length: u32,
-    /// CFL number.
+    /// CFL number (`NaN` on a fixed step).
     pub cfl: f64,
+    /// How the step is chosen.
+    pub step: Step,
+    /// The scheme.
+    pub scheme: Scheme,
     /// Its scene.
     pub scene: Scene,
 }
@@ -54,7 +104,7 @@ pub struct Ladder {
     pub path: PathBuf,
     /// Its text (stored in the output).
     pub text: String,
-    /// Rungs, CFL numbers slowest, meshes coarse to fine.
+    /// Rungs: schemes slowest, then steps coarse to fine, meshes coarse to fine.
     pub rungs: Vec<Rung>,
     /// The reference run's scene.
     pub reference: Scene,
@@ -101,54 +151,150 @@ impl Ladder {
         let mut meshes = c.segments_per_length.clone();
         meshes.sort_unstable();
         meshes.dedup();
-        if meshes.len() < 2 {
+        if meshes.is_empty() {
             return Err(bad(
-                "converge.segments_per_length needs at least two different meshes".into(),
+                "converge.segments_per_length = []: give at least one mesh".into(),
             ));
         }
-        let mut cfls = c.cfl.unwrap_or_else(|| vec![scene.cfl]);
-        cfls.sort_by(f64::total_cmp);
-        cfls.dedup();
-        if cfls.is_empty() {
-            return Err(bad("converge.cfl = []: give at least one".into()));
+        let mut steps: Vec<Step> = match (c.cfl, c.dt) {
+            (Some(_), Some(_)) => {
+                return Err(bad(
+                    "converge.cfl and converge.dt are both given: a ladder is over one of them"
+                        .into(),
+                ));
+            }
+            (None, Some(mut dts)) => {
+                // Coarse to fine: largest step first.
+                dts.sort_by(|a, b| b.total_cmp(a));
+                dts.dedup();
+                dts.into_iter().map(Step::Dt).collect()
+            }
+            (Some(mut cfls), None) => {
+                cfls.sort_by(f64::total_cmp);
+                cfls.dedup();
+                cfls.into_iter().map(Step::Cfl).collect()
+            }
+            (None, None) => vec![match scene.dt {
+                Some(d) => Step::Dt(d),
+                None => Step::Cfl(scene.cfl),
+            }],
+        };
+        if steps.is_empty() {
+            return Err(bad("converge.cfl (or dt) = []: give at least one".into()));
         }
-        let finest = *meshes.last().expect("two meshes");
-        let reference_spl = c.reference_segments_per_length.unwrap_or(2 * finest);
-        if reference_spl <= finest {
+        // The CFL ladder runs its smallest number first (as before the dt ladders).
+        if matches!(steps[0], Step::Cfl(_)) {
+            steps.sort_by(|a, b| a.value().0.total_cmp(&b.value().0));
+        }
+        let named = |name: &str| {
+            scheme_named(name).ok_or_else(|| {
+                bad(format!(
+                    "converge: no scheme {name:?}: allowed \"shake\", \"fast_projection\""
+                ))
+            })
+        };
+        let mut schemes = match &c.scheme {
+            Some(list) => list
+                .iter()
+                .map(|n| named(n))
+                .collect::<Result<Vec<_>, _>>()?,
+            None => vec![scene.scheme],
+        };
+        schemes.sort();
+        schemes.dedup();
+        if schemes.is_empty() {
+            return Err(bad("converge.scheme = []: give at least one".into()));
+        }
+        if meshes.len() * steps.len() * schemes.len() < 2 {
+            return Err(bad(
+                "converge needs at least two rungs: give at least two meshes, steps or schemes"
+                    .into(),
+            ));
+        }
+        let finest = *meshes.last().expect("a mesh");
+        let reference_spl = c
+            .reference_segments_per_length
+            .unwrap_or(if meshes.len() > 1 { 2 * finest } else { finest });
+        // Over several meshes the reference is finer than all; on one mesh it may be that
+        // mesh at a finer step.
+        if reference_spl < finest || (meshes.len() > 1 && reference_spl == finest) {
             return Err(bad(format!(
                 "converge.reference_segments_per_length = {reference_spl} must be finer than the ladder's finest mesh ({finest})"
             )));
         }
-        let point = |spl: u32, cfl: f64| -> Result<Scene, ConvergeError> {
+        // The reference's step: the finest of the ladder, halved where the mesh is the same
+        // (it must be finer than every rung in something).
+        let smallest = steps
+            .iter()
+            .map(|s| s.value().0)
+            .fold(f64::INFINITY, f64::min);
+        let finer = if reference_spl == finest {
+            0.5 * smallest
+        } else {
+            smallest
+        };
+        let reference_step = match (steps[0], c.reference_dt) {
+            (Step::Dt(_), Some(d)) => Step::Dt(d),
+            (Step::Dt(_), None) => Step::Dt(finer),
+            (Step::Cfl(_), Some(_)) => {
+                return Err(bad("converge.reference_dt goes with a dt ladder".into()));
+            }
+            (Step::Cfl(_), None) => Step::Cfl(finer),
+        };
+        if reference_spl == finest
+            && steps
+                .iter()
+                .any(|s| s.value().0 <= reference_step.value().0)
+        {
+            return Err(bad(format!(
+                "converge.reference_segments_per_length = {reference_spl} is the finest mesh ({finest}): the reference step must be smaller than every rung's"
+            )));
+        }
+        let reference_scheme = match &c.reference_scheme {
+            Some(n) => named(n)?,
+            None => Scheme::Shake,
+        };
+        let point = |spl: u32, step: Step, scheme: Scheme| -> Result<Scene, ConvergeError> {
             let o = |t: String| Override {
                 text: t,
                 origin: origin.clone(),
             };
-            Ok(Scene::from_text_with(
+            let mut sc = Scene::from_text_with(
                 path,
                 &base,
                 &[
                     o(format!("numerics.segments_per_length={spl}")),
-                    o(format!("numerics.cfl={cfl:?}")),
+                    o(step.override_text()),
+                    o(format!("numerics.scheme={:?}", scheme.name())),
                 ],
-            )?)
+            )?;
+            // Kbar(t) at every step, for the table of values.
+            sc.output.request(Series::Kbar);
+            sc.output.interval = 0.0;
+            Ok(sc)
         };
         let mut rungs = Vec::new();
-        for &cfl in &cfls {
-            for &spl in &meshes {
-                rungs.push(Rung {
-                    segments_per_length: spl,
-                    cfl,
-                    scene: point(spl, cfl)?,
-                });
+        for &scheme in &schemes {
+            for &step in &steps {
+                for &spl in &meshes {
+                    rungs.push(Rung {
+                        segments_per_length: spl,
+                        cfl: match step {
+                            Step::Cfl(c) => c,
+                            Step::Dt(_) => f64::NAN,
+                        },
+                        step,
+                        scheme,
+                        scene: point(spl, step, scheme)?,
+                    });
+                }
             }
         }
-        let cfl_ref = cfls.iter().copied().fold(f64::INFINITY, f64::min);
         Ok(Ladder {
             path: path.to_path_buf(),
             text: text.to_string(),
             rungs,
-            reference: point(reference_spl, cfl_ref)?,
+            reference: point(reference_spl, reference_step, reference_scheme)?,
         })
     }
 }
@@ -182,8 +328,12 @@ pub struct Row {
     pub backend: String,
     /// Segments per L.
     pub segments_per_length: u32,
-    /// CFL number.
+    /// CFL number (`NaN` on a fixed step).
     pub cfl: f64,
+    /// The fixed step (`NaN` with the CFL rule).
+    pub dt: f64,
+    /// The scheme's name.
+    pub scheme: String,
     /// Smallest step.
     pub dt_min: f64,
     /// Largest step.
@@ -196,9 +346,97 @@ pub struct Row {
     pub status: String,
     /// `|q - q_ref| / |q_ref|` for each of [`QUANTITIES`] (`NaN` where not measured).
     pub error: [f64; 4],
-    /// Observed order against the previous mesh of the same CFL number and backend (`NaN` on
-    /// the first).
+    /// Observed order against the previous rung of the same scheme and backend: a coarser
+    /// mesh at the same step (order in `ds`), or a larger step on the same mesh (order in the
+    /// step); `NaN` on the first.
     pub order: [f64; 4],
+    /// The values of [`VALUES`] (`NaN` where not measured).
+    pub values: [f64; 9],
+}
+
+impl Row {
+    /// The step as printed: the fixed step, or the CFL number.
+    pub fn step_text(&self) -> String {
+        if self.dt.is_finite() {
+            format!("{:.2e}", self.dt)
+        } else {
+            format!("{:.2}", self.cfl)
+        }
+    }
+}
+
+/// The columns of the table of values: `t_star`, `t_kpeak`, `alpha` and its window, the local
+/// exponent at `t* - t` = 0.01 and 0.002, and `Kbar_6` at `t* - t` = 0.01 and 0.001.
+pub const VALUES: [&str; 9] = [
+    "t_star",
+    "t_kpeak",
+    "alpha",
+    "alpha_from",
+    "alpha_to",
+    "alpha_local_0.01",
+    "alpha_local_0.002",
+    "kbar_0.01",
+    "kbar_0.001",
+];
+
+/// The distances `t* - t` of the local exponents in [`VALUES`].
+pub const LOCAL_AT: [f64; 2] = [0.01, 0.002];
+/// The distances `t* - t` of `Kbar` in [`VALUES`].
+pub const KBAR_AT: [f64; 2] = [0.01, 0.001];
+
+/// The values of a run for the table ([`VALUES`]), from its summary and its `Kbar(t)`: the
+/// local exponent at `t* - t = tau` is `tau d ln Kbar / dt` there, the slope of the
+/// least-squares cubic through `ln Kbar` over the samples within
+/// [`crate::events::snap::DERIVATIVE_SPAN_TO_TSTAR`]` tau` (the smoothing of the engine's own
+/// local exponents); `Kbar` at `t* - t` is interpolated linearly in `ln Kbar`. `NaN` where the
+/// run has no `t*`, or its samples do not reach around `t* - tau`.
+pub fn study_values(s: &RunSummary, rec: Option<&Recorded>) -> [f64; 9] {
+    let o = |v: Option<f64>| v.unwrap_or(f64::NAN);
+    let w = s.alpha_window;
+    let mut out = [
+        o(s.t_star),
+        o(s.t_kpeak),
+        o(s.alpha),
+        o(w.map(|w| w[0])),
+        o(w.map(|w| w[1])),
+        f64::NAN,
+        f64::NAN,
+        f64::NAN,
+        f64::NAN,
+    ];
+    let (Some(t_star), Some(rec)) = (s.t_star, rec) else {
+        return out;
+    };
+    let Some((_, k)) = rec.scalars.iter().find(|(x, _)| *x == Series::Kbar) else {
+        return out;
+    };
+    let t = &rec.t;
+    for (j, tau) in LOCAL_AT.into_iter().enumerate() {
+        let t0 = t_star - tau;
+        let hw = crate::events::snap::DERIVATIVE_SPAN_TO_TSTAR * tau;
+        let pts: Vec<(f64, f64)> = t
+            .iter()
+            .zip(k)
+            .filter(|(ti, ki)| (**ti - t0).abs() <= hw && **ki > 0.0)
+            .map(|(ti, ki)| (ti - t0, ki.ln()))
+            .collect();
+        let (before, after) = (
+            pts.iter().filter(|p| p.0 < 0.0).count(),
+            pts.iter().filter(|p| p.0 > 0.0).count(),
+        );
+        if before >= 2 && after >= 2 {
+            out[5 + j] = tau * crate::events::snap::cubic_slope_at_zero(&pts);
+        }
+    }
+    for (j, tau) in KBAR_AT.into_iter().enumerate() {
+        let t0 = t_star - tau;
+        let i = t.partition_point(|&x| x < t0);
+        if i > 0 && i < t.len() && k[i - 1] > 0.0 && k[i] > 0.0 {
+            let f = (t0 - t[i - 1]) / (t[i] - t[i - 1]);
+            out[7 + j] = (k[i - 1].ln() + f * (k[i].ln() - k[i - 1].ln())).exp();
+        }
+    }
+    out
 }
 
 fn value(s: &RunSummary, q: &str) -> Option<f64> {
@@ -231,12 +469,20 @@ pub fn table(
             }
         }
         let mut order = [f64::NAN; 4];
+        let (step, fixed) = rung.step.value();
         if let Some(prev) = rows.last()
-            && prev.cfl == rung.cfl
             && prev.backend == backend
-            && prev.segments_per_length < rung.segments_per_length
+            && prev.scheme == rung.scheme.name()
         {
-            let ratio = rung.segments_per_length as f64 / prev.segments_per_length as f64;
+            let prev_step = if fixed { prev.dt } else { prev.cfl };
+            let ratio = if prev_step == step && prev.segments_per_length < rung.segments_per_length
+            {
+                rung.segments_per_length as f64 / prev.segments_per_length as f64
+            } else if prev.segments_per_length == rung.segments_per_length && prev_step > step {
+                prev_step / step
+            } else {
+                f64::NAN
+            };
             for k in 0..4 {
                 order[k] = (prev.error[k] / error[k]).ln() / ratio.ln();
             }
@@ -245,6 +491,8 @@ pub fn table(
             backend: backend.to_string(),
             segments_per_length: rung.segments_per_length,
             cfl: rung.cfl,
+            dt: if fixed { step } else { f64::NAN },
+            scheme: rung.scheme.name().to_string(),
             dt_min: s.dt_min,
             dt_max: s.dt_max,
             steps: s.steps,
@@ -252,6 +500,7 @@ pub fn table(
             status: s.status.as_str().to_string(),
             error,
             order,
+            values: study_values(s, None),
         });
     }
     rows
@@ -259,14 +508,21 @@ pub fn table(
 
 /// The table as text: a header, then one line per row.
 pub fn format_table(rows: &[Row]) -> String {
+    let fixed = rows.iter().any(|r| r.dt.is_finite());
     let mut out = format!(
-        "{:<7} {:>6} {:>5} {:>19} {:>7} {:>9} {:<15}",
-        "backend", "n/L", "cfl", "dt range", "steps", "wall s", "status"
+        "{:<7} {:>6} {:>8} {:>19} {:>7} {:>9} {:<15}",
+        "backend",
+        "n/L",
+        if fixed { "dt" } else { "cfl" },
+        "dt range",
+        "steps",
+        "wall s",
+        "status"
     );
     for q in QUANTITIES {
         out.push_str(&format!(" {:>9} {:>5}", format!("err {q}"), "order"));
     }
-    out.push('\n');
+    out.push_str(" scheme\n");
     let num = |v: f64, w: usize, p: usize, exp: bool| {
         if v.is_finite() {
             if exp {
@@ -279,16 +535,10 @@ pub fn format_table(rows: &[Row]) -> String {
         }
     };
     for r in rows {
+        let step = format!("{:>8}", r.step_text());
         out.push_str(&format!(
-            "{:<7} {:>6} {:>5.2} {:>9.2e}..{:<8.2e} {:>7} {:>9.2} {:<15}",
-            r.backend,
-            r.segments_per_length,
-            r.cfl,
-            r.dt_min,
-            r.dt_max,
-            r.steps,
-            r.wall_s,
-            r.status
+            "{:<7} {:>6} {step} {:>9.2e}..{:<8.2e} {:>7} {:>9.2} {:<15}",
+            r.backend, r.segments_per_length, r.dt_min, r.dt_max, r.steps, r.wall_s, r.status
         ));
         for k in 0..4 {
             out.push_str(&format!(
@@ -297,7 +547,53 @@ pub fn format_table(rows: &[Row]) -> String {
                 num(r.order[k], 5, 2, false)
             ));
         }
-        out.push('\n');
+        out.push_str(&format!(" {}\n", r.scheme));
+    }
+    out
+}
+
+/// The table of values as text ([`VALUES`]; `-` where not measured).
+pub fn format_values(rows: &[Row]) -> String {
+    let mut out = format!(
+        "{:<7} {:<15} {:>6} {:>8} {:>9} {:>9} {:>6} {:>17} {:>8} {:>8} {:>9} {:>9}\n",
+        "backend",
+        "scheme",
+        "n/L",
+        "dt|cfl",
+        "t_star",
+        "t_kpeak",
+        "alpha",
+        "window",
+        "a(0.01)",
+        "a(0.002)",
+        "K(0.01)",
+        "K(0.001)"
+    );
+    let f = |v: f64, p: usize| {
+        if v.is_finite() {
+            format!("{v:.p$}")
+        } else {
+            "-".into()
+        }
+    };
+    for r in rows {
+        let v = &r.values;
+        let step = r.step_text();
+        out.push_str(&format!(
+            "{:<7} {:<15} {:>6} {:>8} {:>9} {:>9} {:>6} {:>17} {:>8} {:>8} {:>9} {:>9}\n",
+            r.backend,
+            r.scheme,
+            r.segments_per_length,
+            step,
+            f(v[0], 5),
+            f(v[1], 5),
+            f(v[2], 3),
+            format!("{}..{}", f(v[3], 4), f(v[4], 4)),
+            f(v[5], 3),
+            f(v[6], 3),
+            f(v[7], 1),
+            f(v[8], 1)
+        ));
     }
     out
 }

@@ -190,6 +190,7 @@ fn main() -> Result<()> {
             force,
         } => {
             let scene = Scene::load(&path, &set)?;
+            warn(std::slice::from_ref(&scene));
             if let Some(out) = &out
                 && out.exists()
                 && !force
@@ -341,6 +342,8 @@ fn run_converge_command(
     use atwood::gpu::{BackendChoice, choose_backend};
     use rayon::prelude::*;
     let ladder = Ladder::load(path)?;
+    let scenes: Vec<Scene> = ladder.rungs.iter().map(|r| r.scene).collect();
+    warn(&scenes);
     if let Some(o) = &out {
         if o.is_dir() {
             anyhow::bail!("--out {}: is a directory", o.display());
@@ -365,11 +368,11 @@ fn run_converge_command(
         None
     };
     println!(
-        "atwood converge {}: {} rungs, reference at {} per L, cfl {} (CPU path)",
+        "atwood converge {}: {} rungs, reference at {} per L, {} (CPU path)",
         path.display(),
         ladder.rungs.len(),
         ladder.reference.segments_per_length,
-        ladder.reference.cfl
+        step_text(&ladder.reference)
     );
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads.map_or(0, |t| t.max(1)))
@@ -382,32 +385,48 @@ fn run_converge_command(
         scenes.extend(ladder.rungs.iter().map(|r| r.scene));
     }
     scenes.push(ladder.reference);
-    let mut done: Vec<RunSummary> =
-        pool.install(|| scenes.par_iter().map(atwood::run::run_scene).collect());
-    let reference = done.pop().expect("the reference run");
+    let mut done: Vec<(RunSummary, Option<atwood::events::series::Recorded>)> =
+        pool.install(|| {
+            scenes
+                .par_iter()
+                .map(atwood::run::run_scene_recorded)
+                .collect()
+        });
+    let reference = done.pop().expect("the reference run").0;
     let mut rows = Vec::new();
     let mut prov = atwood::store::Provenance::default();
     if on_cpu {
-        rows.extend(table(&ladder, "cpu", &done, &reference));
+        let runs: Vec<RunSummary> = done.iter().map(|d| d.0.clone()).collect();
+        rows.extend(table(&ladder, "cpu", &runs, &reference));
+        for (row, (s, rec)) in rows.iter_mut().zip(&done) {
+            row.values = atwood::converge::study_values(s, rec.as_ref());
+        }
     }
+    let done: Vec<RunSummary> = done.into_iter().map(|d| d.0).collect();
     if let Some(ctx) = gpu {
         println!(
             "GPU path: {} ({}, {})",
             ctx.adapter.name, ctx.adapter.device_type, ctx.adapter.backend
         );
         // One rung at a time: the wall time of a run is then its own.
-        let mut gpu = Vec::new();
+        let (mut gpu, mut recs) = (Vec::new(), Vec::new());
         for r in &ladder.rungs {
             let mut s = None;
             ctx.run_scenes(
                 &[r.scene],
                 atwood::gpu::step::DEFAULT_STEPS_PER_DISPATCH,
-                &mut |_, x, _| s = Some(x),
+                &mut |_, x, rec| s = Some((x, rec)),
                 &|| false,
             )?;
-            gpu.push(s.context("the GPU path returned no summary")?);
+            let (x, rec) = s.context("the GPU path returned no summary")?;
+            gpu.push(x);
+            recs.push(rec);
         }
+        let first = rows.len();
         rows.extend(table(&ladder, "gpu", &gpu, &reference));
+        for (row, (s, rec)) in rows[first..].iter_mut().zip(gpu.iter().zip(&recs)) {
+            row.values = atwood::converge::study_values(s, rec.as_ref());
+        }
         prov = atwood::gpu::Backend::Gpu(ctx).provenance();
         if on_cpu {
             prov.backend = "cpu and gpu (see /converge/backend)".into();
@@ -415,9 +434,9 @@ fn run_converge_command(
     }
     let opt = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.9}"));
     println!(
-        "reference ({} per L, cfl {}): status {}, t_lo {}, t_star {}, t_kpeak {}, alpha {}; t_lo's error is against the exact {:.9}",
+        "reference ({} per L, {}): status {}, t_lo {}, t_star {}, t_kpeak {}, alpha {}; t_lo's error is against the exact {:.9}",
         reference.segments_per_length,
-        ladder.reference.cfl,
+        step_text(&ladder.reference),
         reference.status.as_str(),
         opt(reference.t_lo),
         opt(reference.t_star),
@@ -438,18 +457,38 @@ fn run_converge_command(
         );
     }
     print!("{}", format_table(&rows));
+    println!("values (t* - t = 0.01, 0.002 for the local exponent a, 0.01, 0.001 for Kbar K):");
+    print!("{}", atwood::converge::format_values(&rows));
     if let Some(o) = out {
         let bytes = atwood::store::converge_file(
             &ladder.text,
             &rows,
             &reference,
-            ladder.reference.cfl,
+            &step_text(&ladder.reference),
             &prov,
         )?;
         atwood::store::write_atomic(&o, &bytes)?;
         println!("wrote {}", o.display());
     }
     Ok(())
+}
+
+/// How a scene steps: `cfl 0.5` or `dt 1e-4`, and its scheme.
+fn step_text(s: &Scene) -> String {
+    match s.dt {
+        Some(dt) => format!("dt {dt:e}, {}", s.scheme.name()),
+        None => format!("cfl {}, {}", s.cfl, s.scheme.name()),
+    }
+}
+
+/// Prints each distinct warning of `scenes` once, to stderr.
+fn warn(scenes: &[Scene]) {
+    let mut seen = std::collections::BTreeSet::new();
+    for w in scenes.iter().flat_map(Scene::warnings) {
+        if seen.insert(w.clone()) {
+            eprintln!("warning: {w}");
+        }
+    }
 }
 
 fn backend_choice(b: BackendArg) -> atwood::gpu::BackendChoice {
@@ -543,6 +582,7 @@ fn run_sweep_command(path: &std::path::Path, flags: SweepFlags) -> Result<()> {
     use std::sync::Arc;
     use std::sync::atomic::{AtomicBool, Ordering};
     let sweep = Sweep::load(path)?;
+    warn(&sweep.runs);
     let threads = threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
         .max(1);

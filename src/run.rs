@@ -8,7 +8,7 @@ use crate::events::series::{Recorded, SeriesRecorder};
 use crate::events::snap::{SnapDetector, SnapEnd, SnapWatch};
 use crate::exact::Exact;
 use crate::geometry::{InitialChain, initial_chain};
-use crate::scene::{Scene, Stop};
+use crate::scene::{CFL_STABLE_MAX, Scene, Stop};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
@@ -170,17 +170,24 @@ pub struct RunSummary {
     pub beta: Option<f64>,
 }
 
-/// Chooses the next step from the current tension and rotation rate.
+/// Chooses the next step from the current tension and rotation rate, or the scene's fixed
+/// `dt`; the last step ends at `t_end`.
 pub fn next_dt(st: &Stepper, scene: &Scene, tension_bound: f64, dt_prev: Option<f64>) -> f64 {
-    let t_max = st.tension_max_latest().unwrap_or(tension_bound).max(1e-300);
-    let mut h = scene.cfl * st.ds / t_max.sqrt();
-    let w = st.rotation_rate_max();
-    if w > 0.0 {
-        h = h.min(MAX_ROTATION_PER_STEP / w);
-    }
-    if let Some(p) = dt_prev {
-        h = h.min(MAX_DT_GROWTH * p);
-    }
+    let mut h = match scene.dt {
+        Some(dt) => dt,
+        None => {
+            let t_max = st.tension_max_latest().unwrap_or(tension_bound).max(1e-300);
+            let mut h = scene.cfl * st.ds / t_max.sqrt();
+            let w = st.rotation_rate_max();
+            if w > 0.0 {
+                h = h.min(MAX_ROTATION_PER_STEP / w);
+            }
+            if let Some(p) = dt_prev {
+                h = h.min(MAX_DT_GROWTH * p);
+            }
+            h
+        }
+    };
     let left = scene.t_end - st.t;
     // Avoid a sliver of a last step.
     if h >= left || left - h < 1e-3 * h {
@@ -225,11 +232,17 @@ pub fn run_scene_full(
     let chain = initial_chain(scene.pi2, scene.pulled_length, scene.segments_per_length)
         .expect("Scene::validate keeps ds below the pulley diameter");
     let mut st = Stepper::new(chain.x.clone(), chain.ds, scene.pi2, scene.pi3);
+    st.scheme = scene.scheme;
     let mut rec = RunRecord::new(scene, rule, &chain);
     let mut recorder = SeriesRecorder::new(scene.output);
 
     while st.t < scene.t_end {
         let h = next_dt(&st, scene, rec.tension_bound, rec.dt_prev);
+        if scene.dt.is_some() {
+            // A fixed step: how far past the CFL number the tension takes it.
+            let t_max = st.tension_max_latest().unwrap_or(rec.tension_bound);
+            rec.fixed_step_cfl(st.t, h * t_max.max(0.0).sqrt() / st.ds);
+        }
         match st.step(h) {
             Ok(r) => rec.step_ok(h, r.newton_iters, r.length_residual),
             Err(e) => {
@@ -344,6 +357,8 @@ pub struct RunRecord {
     events_not_before: f64,
     /// The run goes on to `t_end` (the snap was not fitted where the searches ended).
     events_declined: bool,
+    /// With a fixed step: the largest `c dt / ds` and when it was reached.
+    fixed_cfl_max: Option<(f64, f64)>,
 }
 
 impl RunRecord {
@@ -379,6 +394,15 @@ impl RunRecord {
             pulled_length: chain.pulled_length,
             events_not_before: f64::NEG_INFINITY,
             events_declined: false,
+            fixed_cfl_max: None,
+        }
+    }
+
+    /// Books the CFL number `c dt / ds` of a fixed step taken at `t` (the CPU path only: the
+    /// GPU path refuses a fixed step).
+    pub fn fixed_step_cfl(&mut self, t: f64, cfl: f64) {
+        if self.fixed_cfl_max.is_none_or(|(c, _)| cfl > c) {
+            self.fixed_cfl_max = Some((cfl, t));
         }
     }
 
@@ -560,6 +584,12 @@ impl RunRecord {
                 };
                 status = Status::Snapped;
             }
+        }
+        // A fixed step that the tension took past the stability limit: said, not hidden.
+        if let Some((c, t)) = self.fixed_cfl_max.filter(|(c, _)| *c > CFL_STABLE_MAX) {
+            status_reason = format!(
+                "{status_reason}; fixed dt: c dt/ds reached {c:.3} at t = {t:.4}, above {CFL_STABLE_MAX}, the stability limit measured for scheme \"shake\""
+            );
         }
         let segments_per_radius = scene.pi2 / self.chain_ds;
         let min_spr = min_segments_per_radius(scene.t_lo_rtol);

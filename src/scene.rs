@@ -901,12 +901,6 @@ impl Scene {
                 Some(v)
             }
         };
-        if dt.is_some() || scheme != Scheme::Shake {
-            return Err(SceneError::Conflict {
-                origin: Origin::Default,
-                message: "numerics.dt and numerics.scheme = \"fast_projection\" are not built yet (issue 7)".into(),
-            });
-        }
         Ok(Scene {
             pi2,
             pi3,
@@ -961,7 +955,7 @@ impl Scene {
             ));
         } else if let Some(dt) = self.dt {
             w.push(format!(
-                "numerics.dt = {dt:e} is a fixed step: within the bound known before lift-off (dt <= {:.3e}: c dt/ds <= {CFL_STABLE_MAX}), but past lift-off the tension grows and the bound there is only empirical; the summary's cfl_max says how far the run went",
+                "numerics.dt = {dt:e} is a fixed step: within the bound known before lift-off (dt <= {:.3e}: c dt/ds <= {CFL_STABLE_MAX}), but past lift-off the tension grows and the bound there is only empirical; the status reason says how far past the limit c dt/ds went, if it did",
                 dt_stable_max(self)
             ));
         }

@@ -553,7 +553,7 @@ pub fn converge_file(
     text: &str,
     rows: &[crate::converge::Row],
     reference: &RunSummary,
-    reference_cfl: f64,
+    reference_step: &str,
     prov: &Provenance,
 ) -> Result<Vec<u8>, StoreError> {
     use crate::converge::QUANTITIES;
@@ -572,6 +572,14 @@ pub fn converge_file(
     );
     let statuses: Vec<&str> = rows.iter().map(|r| r.status.as_str()).collect();
     strings_dataset(&mut g, "status", &statuses, "", "status of the run");
+    let schemes: Vec<&str> = rows.iter().map(|r| r.scheme.as_str()).collect();
+    strings_dataset(
+        &mut g,
+        "scheme",
+        &schemes,
+        "",
+        "time-stepping scheme: shake or fast_projection",
+    );
     for (name, data, units, d) in [
         (
             "segments_per_length",
@@ -579,7 +587,18 @@ pub fn converge_file(
             "1/L",
             "segments per L",
         ),
-        ("cfl", col(&|r| r.cfl), "1", "CFL number c dt / ds"),
+        (
+            "cfl",
+            col(&|r| r.cfl),
+            "1",
+            "CFL number c dt / ds (NaN: a fixed step)",
+        ),
+        (
+            "dt",
+            col(&|r| r.dt),
+            "sqrt(L/a)",
+            "fixed step (NaN: the CFL rule)",
+        ),
         ("dt_min", col(&|r| r.dt_min), "sqrt(L/a)", "smallest step"),
         ("dt_max", col(&|r| r.dt_max), "sqrt(L/a)", "largest step"),
         ("steps", col(&|r| r.steps as f64), "1", "time steps"),
@@ -612,7 +631,45 @@ pub fn converge_file(
             &col(&|r| r.order[k]),
             &n,
             "1",
-            &format!("observed order of {q} against the previous mesh of the same cfl (NaN: none)"),
+            &format!(
+                "observed order of {q} against the previous rung of the same scheme: a coarser mesh at the same step, or a larger step on the same mesh (NaN: none)"
+            ),
+        );
+    }
+    for (k, (name, units, d)) in [
+        ("t_star", "sqrt(L/a)", "snapping time (p = 6 fit)"),
+        (
+            "t_kpeak",
+            "sqrt(L/a)",
+            "time of the first maximum of Kbar_6",
+        ),
+        ("alpha", "1", "exponent of Kbar_6 ~ (t* - t)^-alpha"),
+        ("alpha_from", "sqrt(L/a)", "start of the fit window"),
+        ("alpha_to", "sqrt(L/a)", "end of the fit window"),
+        (
+            "alpha_local_0.01",
+            "1",
+            "local exponent -d ln Kbar_6 / d ln(t* - t) at t* - t = 0.01",
+        ),
+        (
+            "alpha_local_0.002",
+            "1",
+            "local exponent -d ln Kbar_6 / d ln(t* - t) at t* - t = 0.002",
+        ),
+        ("kbar_0.01", "1/L", "Kbar_6 at t* - t = 0.01"),
+        ("kbar_0.001", "1/L", "Kbar_6 at t* - t = 0.001"),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        debug_assert_eq!(name, crate::converge::VALUES[k]);
+        dataset(
+            &mut g,
+            &format!("value_{name}"),
+            &col(&|r| r.values[k]),
+            &n,
+            units,
+            &format!("{d} (NaN: not measured)"),
         );
     }
     let mut rg = g.create_group("reference");
@@ -624,7 +681,7 @@ pub fn converge_file(
         "status",
         AttrValue::VarLenString(reference.status.as_str().into()),
     );
-    rg.set_attr("cfl", AttrValue::VarLenString(format!("{reference_cfl:?}")));
+    rg.set_attr("step", AttrValue::VarLenString(reference_step.into()));
     for q in QUANTITIES {
         let v = match q {
             "t_lo" => reference.t_lo,

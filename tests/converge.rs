@@ -138,6 +138,11 @@ e = g["error_t_lo"][()]
 assert (np.diff(e) < 0).all(), e
 assert np.isnan(g["error_t_star"][()]).all()
 assert g["reference"].attrs["segments_per_length"] == "400"
+assert list(g["scheme"].asstr()) == ["shake"] * 3
+assert np.isnan(g["dt"][()]).all() and (g["cfl"][()] == 0.5).all()
+for k in ["value_t_star", "value_alpha_local_0.01", "value_kbar_0.001"]:
+    assert "units" in g[k].attrs and "description" in g[k].attrs, k
+assert g["reference"].attrs["step"] == "cfl 0.5, shake", g["reference"].attrs["step"]
 print("ok")
 "#,
     );
@@ -178,7 +183,9 @@ fn both_backends_share_one_table() {
         return;
     }
     assert!(run.status.success(), "{text}{err}");
-    let rows: Vec<Vec<&str>> = text
+    // The error table (the table of values follows it).
+    let errors = text.split("values (").next().unwrap_or_default();
+    let rows: Vec<Vec<&str>> = errors
         .lines()
         .filter(|l| l.starts_with("cpu ") || l.starts_with("gpu "))
         .map(|l| l.split_whitespace().collect())
@@ -191,4 +198,115 @@ fn both_backends_share_one_table() {
         // The printed t_lo error (3 digits) is the same.
         assert_eq!(c[7], g[7], "{text}");
     }
+}
+
+/// A ladder over a fixed step and over schemes at one mesh: rungs scheme by scheme, largest
+/// step first; the reference at half the smallest step with SHAKE; orders in the step within
+/// a scheme, none across schemes; errors name the file.
+#[test]
+fn a_ladder_over_the_step_and_the_schemes() {
+    use atwood::converge::Step;
+    use atwood::scene::Scheme;
+    let p = Path::new("l.toml");
+    let base = "[chain]\npi2 = 0.5\n[numerics]\nt_end = 1.0\n";
+    let l = Ladder::from_text(
+        p,
+        &format!(
+            "{base}[converge]\nsegments_per_length = [50]\ndt = [5e-4, 1e-3]\nscheme = [\"fast_projection\", \"shake\"]\n"
+        ),
+    )
+    .unwrap();
+    let rungs: Vec<(Scheme, Step)> = l.rungs.iter().map(|r| (r.scheme, r.step)).collect();
+    assert_eq!(
+        rungs,
+        [
+            (Scheme::Shake, Step::Dt(1e-3)),
+            (Scheme::Shake, Step::Dt(5e-4)),
+            (Scheme::FastProjection, Step::Dt(1e-3)),
+            (Scheme::FastProjection, Step::Dt(5e-4)),
+        ]
+    );
+    assert_eq!(l.rungs[2].scene.scheme, Scheme::FastProjection);
+    assert_eq!(l.rungs[1].scene.dt, Some(5e-4));
+    assert_eq!(
+        (
+            l.reference.segments_per_length,
+            l.reference.dt,
+            l.reference.scheme
+        ),
+        (50, Some(2.5e-4), Scheme::Shake)
+    );
+    let runs: Vec<_> = l.rungs.iter().map(|r| run_scene(&r.scene)).collect();
+    let reference = run_scene(&l.reference);
+    let rows = table(&l, "cpu", &runs, &reference);
+    assert_eq!(rows[1].dt, 5e-4);
+    assert!(rows[1].cfl.is_nan());
+    // Halving the step: an order (of the t_lo error, whatever its sign); the first rung of
+    // each scheme has none.
+    assert!(rows[1].order[0].is_finite(), "{rows:?}");
+    assert!(
+        rows[0].order[0].is_nan() && rows[2].order[0].is_nan(),
+        "{rows:?}"
+    );
+    assert_eq!(rows[2].scheme, "fast_projection");
+    for (e, needle) in [
+        (
+            "segments_per_length = [50]\ndt = [1e-3]\ncfl = [0.5]\n",
+            "converge.cfl and converge.dt are both given",
+        ),
+        (
+            "segments_per_length = [50]\ndt = [1e-3]\n",
+            "at least two rungs",
+        ),
+        (
+            "segments_per_length = [50]\ndt = [1e-3, 5e-4]\nscheme = [\"euler\"]\n",
+            "no scheme \"euler\"",
+        ),
+        (
+            "segments_per_length = [50]\ndt = [1e-3, 5e-4]\nreference_dt = 5e-4\n",
+            "the reference step must be smaller",
+        ),
+    ] {
+        let err = Ladder::from_text(p, &format!("{base}[converge]\n{e}"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.starts_with("l.toml:5") && err.contains(needle), "{err}");
+    }
+}
+
+/// The table of values reads a power law back: `Kbar = (t* - t)^-alpha` sampled every 1e-5
+/// gives the local exponent alpha (to the cubic smoothing's 1e-4) and Kbar at t* - t
+/// (log-linear interpolation between samples, 1e-6 relative here).
+#[test]
+fn the_table_of_values_reads_a_power_law() {
+    use atwood::converge::study_values;
+    use atwood::events::series::Recorded;
+    use atwood::run::RunSummary;
+    use atwood::scene::{Output, Series};
+    let (t_star, alpha) = (1.4, 0.75);
+    let mut out = Output::default();
+    out.request(Series::Kbar);
+    let mut rec = Recorded::empty(&out);
+    let mut t = 1.0;
+    while t < t_star - 2e-4 {
+        rec.t.push(t);
+        rec.scalars[0].1.push((t_star - t).powf(-alpha));
+        t += 1e-5;
+    }
+    let s = RunSummary {
+        t_star: Some(t_star),
+        alpha: Some(alpha),
+        ..RunSummary::default()
+    };
+    let v = study_values(&s, Some(&rec));
+    assert_eq!((v[0], v[2]), (t_star, alpha));
+    for a in [v[5], v[6]] {
+        assert!((a / alpha - 1.0).abs() < 1e-4, "{v:?}");
+    }
+    for (k, tau) in [(v[7], 0.01f64), (v[8], 0.001)] {
+        assert!((k / tau.powf(-alpha) - 1.0).abs() < 1e-6, "{v:?}");
+    }
+    // Without t* nothing but what the summary has.
+    let v = study_values(&RunSummary::default(), Some(&rec));
+    assert!(v.iter().all(|x| x.is_nan()));
 }

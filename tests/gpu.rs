@@ -1105,3 +1105,29 @@ fn specialised_pipelines_compute_what_the_general_one_does() {
         .collect();
     assert_eq!(v.len(), 3, "{v:?}");
 }
+
+/// The kernels run SHAKE with the cfl rule: the second scheme and a fixed step are refused
+/// with what to do, before anything runs.
+#[test]
+fn the_gpu_path_refuses_the_second_scheme_and_a_fixed_step() {
+    use atwood::scene::Scheme;
+    let Some(ctx) = context() else { return };
+    for s in [
+        Scene {
+            scheme: Scheme::FastProjection,
+            ..Scene::with_defaults(0.5, 0.0, 20)
+        },
+        Scene {
+            dt: Some(1e-3),
+            ..Scene::with_defaults(0.5, 0.0, 20)
+        },
+    ] {
+        let mut called = false;
+        let e = ctx
+            .run_scenes(&[s], 64, &mut |_, _, _| called = true, &|| false)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("--backend cpu") && e.contains("shake"), "{e}");
+        assert!(!called);
+    }
+}

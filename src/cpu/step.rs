@@ -26,8 +26,21 @@
 //! - Forces reported for time `t_n` are `(Lambda_v of step n-1 + Lambda_p of step n) / 2`:
 //!   `Lambda_p` approximates the force at `t_n + h/3` and `Lambda_v` that at `t_n - h/3`,
 //!   so their mean is second order, where either alone is first order.
+//!
+//! # The second scheme: fast projection (`numerics.scheme = "fast_projection"`)
+//!
+//! First order (Goldenthal et al. 2007, "Efficient simulation of inextensible cloth"): a
+//! symplectic-Euler free step `x* = x_n + h (v_n + h g)`, then a Newton-like projection onto
+//! the length and active contact constraints with the gradients taken at the current iterate
+//! `x_j` (rows and columns of the banded system, where SHAKE keeps the columns at `x_n`):
+//! `(G_j M^-1 G_j^T) dLambda = -C(x_j)`, `x_{j+1} = x_j + M^-1 G_j^T dLambda`, until the same
+//! round-off tolerance; `v_{n+1} = (x_{n+1} - x_n) / h`. Same solve, same primal-dual contact
+//! active set, same tolerance and iteration limits; the summed multipliers over `h^2` are the
+//! step's forces (first order, at `t_{n+1}`), and those reported for `t_n` are the previous
+//! step's.
 
 use super::solve::{BlockTridiagonal, Mat2, SingularBlock, Vec2};
+use crate::scene::Scheme;
 
 /// Newton on the position constraints stops once every relative length residual
 /// `| |x_{k+1} - x_k| - ds | / ds` and contact gap over `ds` is below
@@ -77,6 +90,8 @@ pub struct Stepper {
     pub radius: f64,
     /// Gravity `g = pi3` (units of `a`).
     pub gravity: f64,
+    /// The time-stepping scheme (SHAKE unless set).
+    pub scheme: Scheme,
     /// Lumped node masses (units of `rho L`); the prescribed end's entry is unused.
     pub mass: Vec<f64>,
     /// Inverse masses; 0 for the prescribed pulled end.
@@ -179,6 +194,7 @@ impl Stepper {
             ds,
             radius,
             gravity,
+            scheme: Scheme::Shake,
             mass,
             inv_mass,
             x_end0: x[n_nodes - 1],
@@ -254,11 +270,17 @@ impl Stepper {
     /// forces at the old time.
     pub fn step(&mut self, h: f64) -> Result<StepReport, StepError> {
         let t1 = self.t + h;
-        let (newton_iters, length_residual) = self.position_stage(h, t1)?;
-        // The position stage's active set is the geometric contact at t_{n+1}; the
-        // velocity stage works on its own copy.
-        self.contact_new.copy_from_slice(&self.active);
-        self.velocity_stage(h, t1)?;
+        let (newton_iters, length_residual) = match self.scheme {
+            Scheme::Shake => {
+                let r = self.position_stage(h, t1)?;
+                // The position stage's active set is the geometric contact at t_{n+1}; the
+                // velocity stage works on its own copy.
+                self.contact_new.copy_from_slice(&self.active);
+                self.velocity_stage(h, t1)?;
+                r
+            }
+            Scheme::FastProjection => self.fast_projection(h, t1)?,
+        };
         // Shift: the old state becomes the observation, the new one the current state; the
         // directions at x_{n+1} computed by the last Newton iterate serve the next step.
         std::mem::swap(&mut self.x_obs, &mut self.x);
@@ -428,6 +450,134 @@ impl Stepper {
         Err(StepError::NewtonStalled { residual })
     }
 
+    /// Assembles the constraint system with rows and columns at the new configuration
+    /// (`e_new`, `n_new`: the velocity stage, and the projection's iterate) and solves it.
+    fn solve_at_new(&mut self) -> Result<(), StepError> {
+        assemble(
+            &mut self.sys,
+            &self.e_new,
+            &self.n_new,
+            &self.e_new,
+            &self.n_new,
+            &self.inv_mass,
+            &self.active,
+        );
+        self.sys.solve(&self.active).map_err(StepError::Singular)
+    }
+
+    /// The fast-projection step (module docs): free step, projection, velocities and forces.
+    /// Returns the iterations and the largest relative length residual reached.
+    fn fast_projection(&mut self, h: f64, t1: f64) -> Result<(usize, f64), StepError> {
+        let n = self.n_segments();
+        let (r, r2) = (self.radius, self.radius * self.radius);
+        let g = Vec2::new(0.0, -self.gravity);
+        let x_end = self.x_end(t1);
+        let mut x2_max = x_end.norm_squared();
+        for i in 0..n {
+            // Symplectic Euler: the velocity first, then the position with it.
+            let xs = self.x[i] + h * (self.v[i] + h * g);
+            self.x_new[i] = xs;
+            x2_max = x2_max.max(xs.norm_squared());
+            self.mult[i] = Vec2::zeros();
+            self.active[i] = self.contact[i];
+        }
+        self.x_new[n] = x_end;
+        self.x_scale = x2_max.sqrt().max(r);
+        let tol = NEWTON_EPS_FACTOR * f64::EPSILON * self.x_scale / self.ds;
+        let (inv_ds, inv_r) = (1.0 / self.ds, 1.0 / r);
+        let mut done = None;
+        let mut residual = f64::INFINITY;
+        for iter in 0..MAX_NEWTON_ITERS {
+            // Residuals, the primal-dual active set (as in SHAKE: active while q_mu - m gap
+            // > 0, q_mu the summed contact multiplier) and the gradients at this iterate.
+            let freeze = iter >= FREEZE_ACTIVE_SET_AFTER;
+            let mut changed = false;
+            let (mut res_len, mut res_con, mut nan_probe) = (0.0f64, 0.0f64, 0.0f64);
+            for i in 0..n {
+                let xi = self.x_new[i];
+                let rho2 = xi.norm_squared();
+                let mut con_res = self.mult[i].x;
+                if self.active[i] || rho2 < r2 {
+                    let gap = rho2.sqrt() - r;
+                    let want = self.mult[i].x - self.mass[i] * gap > 0.0;
+                    if !freeze && want != self.active[i] {
+                        self.active[i] = want;
+                        changed = true;
+                    }
+                    if self.active[i] {
+                        self.n_new[i] = xi * inv_r;
+                        con_res = gap;
+                        res_con = res_con.max(gap.abs());
+                    }
+                }
+                let d = self.x_new[i + 1] - xi;
+                self.e_new[i] = d * inv_ds;
+                let len_res = d.norm() - self.ds;
+                res_len = res_len.max(len_res.abs());
+                nan_probe += len_res + con_res;
+                self.sys.rhs[i] = -Vec2::new(con_res, len_res);
+            }
+            residual = res_len.max(res_con) * inv_ds;
+            if !(residual.is_finite() && nan_probe.is_finite()) {
+                return Err(StepError::NonFinite);
+            }
+            if !changed && residual <= tol {
+                done = Some((iter, res_len * inv_ds));
+                break;
+            }
+            // Rows and columns at the current iterate.
+            self.solve_at_new()?;
+            // x_i += w_i (dlambda_i e_i - dlambda_{i-1} e_{i-1} + dmu_i n_i); an inactive
+            // contact has no column (its summed multiplier is set back to 0).
+            let mut f_prev = Vec2::zeros();
+            for i in 0..n {
+                let dl = self.sys.rhs[i];
+                let f_len = dl.y * self.e_new[i];
+                let mut dx = f_len - f_prev;
+                if self.active[i] {
+                    dx += dl.x * self.n_new[i];
+                }
+                self.x_new[i] += self.inv_mass[i] * dx;
+                f_prev = f_len;
+                self.mult[i] += dl;
+            }
+        }
+        let Some(report) = done else {
+            return Err(StepError::NewtonStalled { residual });
+        };
+        // Velocities from the positions; forces: the summed multipliers over h^2, at t_{n+1};
+        // those reported for t_n are the previous step's (this one's at the first step).
+        let (inv_h, inv_h2) = (1.0 / h, 1.0 / (h * h));
+        for i in 0..n {
+            self.v_new[i] = (self.x_new[i] - self.x[i]) * inv_h;
+        }
+        self.v_new[n] = self.v_end(t1);
+        self.contact_new.copy_from_slice(&self.active);
+        let (mut t_min, mut t_max, mut t_max_now) = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
+        let mut finite = true;
+        for i in 0..n {
+            let f = self.mult[i] * inv_h2;
+            finite &= f.x.is_finite() && f.y.is_finite();
+            let f_obs = if self.have_force_vel {
+                self.force_vel[i]
+            } else {
+                f
+            };
+            self.force_obs[i] = f_obs;
+            t_min = t_min.min(f_obs.y);
+            t_max = t_max.max(f_obs.y);
+            t_max_now = t_max_now.max(f.y);
+            self.force_vel[i] = f;
+        }
+        if !finite {
+            return Err(StepError::NonFinite);
+        }
+        self.tension_range_obs = (t_min, t_max);
+        self.tension_max_vel = t_max_now;
+        self.have_force_vel = true;
+        Ok(report)
+    }
+
     fn velocity_stage(&mut self, h: f64, t1: f64) -> Result<(), StepError> {
         let n = self.n_segments();
         let gvec = Vec2::new(0.0, -self.gravity);
@@ -456,16 +606,7 @@ impl Stepper {
                 };
                 rhs[i] = -Vec2::new(r_con, e[i].dot(&(v_next - v_tilde[i])));
             }
-            assemble(
-                &mut self.sys,
-                &self.e_new,
-                &self.n_new,
-                &self.e_new,
-                &self.n_new,
-                &self.inv_mass,
-                &self.active,
-            );
-            self.sys.solve(&self.active).map_err(StepError::Singular)?;
+            self.solve_at_new()?;
             std::mem::swap(&mut self.mult, &mut self.sys.rhs);
             self.velocities_from_multipliers(v_end);
             if pass + 1 == MAX_VELOCITY_PASSES {

@@ -453,7 +453,7 @@ fn dlnk_dt(s: &[Sample], i: usize, half_width: f64, k: impl Fn(&Sample) -> f64) 
 }
 
 /// Slope at `x = 0` of the least-squares cubic through `pts` (`NaN` if under-determined).
-fn cubic_slope_at_zero(pts: &[(f64, f64)]) -> f64 {
+pub fn cubic_slope_at_zero(pts: &[(f64, f64)]) -> f64 {
     if pts.len() < 4 {
         return f64::NAN;
     }

@@ -41,7 +41,7 @@ use crate::events::series::{CollapseProfile, Recorded, scalar_series};
 use crate::events::snap::{Sample, TIP_LENGTH};
 use crate::geometry::{InitialChain, initial_chain};
 use crate::run::{RunRecord, RunSummary, Totals, rest_energy};
-use crate::scene::{Output, Scene, Series, Stop};
+use crate::scene::{Output, Scene, Scheme, Series, Stop};
 use bytemuck::{Pod, Zeroable};
 use std::time::Instant;
 
@@ -843,6 +843,18 @@ impl GpuContext {
         on_done: &mut dyn FnMut(usize, RunSummary, Option<Recorded>),
         stop: &dyn Fn() -> bool,
     ) -> Result<FitCounts, GpuError> {
+        // The kernels step with SHAKE at the CFL rule only.
+        if let Some(sc) = scenes
+            .iter()
+            .find(|s| s.scheme != Scheme::Shake || s.dt.is_some())
+        {
+            return Err(GpuError::NotPorted(format!(
+                "the GPU path runs numerics.scheme = \"shake\" with the cfl rule only; this scene asks for scheme {:?}{}: run it with --backend cpu",
+                sc.scheme.name(),
+                sc.dt
+                    .map_or(String::new(), |dt| format!(" and a fixed dt = {dt:e}"))
+            )));
+        }
         let variant_of = |sc: &Scene| at_least.union(StepVariant::of_scene(sc));
         let mut order: Vec<usize> = (0..scenes.len()).collect();
         order.sort_by_key(|&i| variant_of(&scenes[i]));
