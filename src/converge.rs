@@ -9,11 +9,13 @@
 //! # dt = [1e-4, 5e-5]                          # or over a fixed step (exclusive with cfl)
 //! # scheme = ["shake", "fast_projection"]      # and over schemes (default: the scene's)
 //! reference_segments_per_length = 3200         # default: twice the finest (the finest with one mesh)
-//! # reference_dt = 2.5e-5                      # with a dt ladder (default: half the smallest)
+//! # reference_dt = 1.25e-5                     # with a dt ladder (default: the smallest, a quarter of it on one mesh)
 //! # reference_scheme = "shake"                 # (default)
 //! ```
 //!
-//! Rungs run scheme by scheme, step by step (coarse to fine), mesh by mesh. Besides the errors
+//! Rungs run scheme by scheme, step by step (dt largest first, cfl smallest first), mesh by
+//! mesh, coarse to fine. Orders are against the next coarser mesh at the same step, else the
+//! next larger step on the same mesh. Besides the errors
 //! the table of values gives, per rung, `t_star`, `t_kpeak`, `alpha` with its window, the local
 //! exponent `-d ln Kbar / d ln(t* - t)` at `t* - t` = 0.01 and 0.002 and `Kbar` at `t* - t` =
 //! 0.01 and 0.001 (from the run's `Kbar(t)`, every step, [`study_values`]).
@@ -104,7 +106,8 @@ pub struct Ladder {
     pub path: PathBuf,
     /// Its text (stored in the output).
     pub text: String,
-    /// Rungs: schemes slowest, then steps coarse to fine, meshes coarse to fine.
+    /// Rungs: schemes slowest, then steps (dt largest first, cfl smallest first), meshes
+    /// coarse to fine.
     pub rungs: Vec<Rung>,
     /// The reference run's scene.
     pub reference: Scene,
@@ -182,7 +185,8 @@ impl Ladder {
         if steps.is_empty() {
             return Err(bad("converge.cfl (or dt) = []: give at least one".into()));
         }
-        // The CFL ladder runs its smallest number first (as before the dt ladders).
+        // A CFL ladder runs its smallest number first (the table's order since the first
+        // ladders); a dt ladder its largest first.
         if matches!(steps[0], Step::Cfl(_)) {
             steps.sort_by(|a, b| a.value().0.total_cmp(&b.value().0));
         }
@@ -222,14 +226,16 @@ impl Ladder {
                 "converge.reference_segments_per_length = {reference_spl} must be finer than the ladder's finest mesh ({finest})"
             )));
         }
-        // The reference's step: the finest of the ladder, halved where the mesh is the same
-        // (it must be finer than every rung in something).
+        // The reference's step: the finest of the ladder, a quarter of it where the mesh is
+        // the same (it must be finer than every rung in something).
         let smallest = steps
             .iter()
             .map(|s| s.value().0)
             .fold(f64::INFINITY, f64::min);
+        // A quarter of the smallest step on the finest mesh: the error of an order-2 rung
+        // against it is then 15/16 of its own, not 3/4 (as at half).
         let finer = if reference_spl == finest {
-            0.5 * smallest
+            0.25 * smallest
         } else {
             smallest
         };
@@ -346,11 +352,12 @@ pub struct Row {
     pub status: String,
     /// `|q - q_ref| / |q_ref|` for each of [`QUANTITIES`] (`NaN` where not measured).
     pub error: [f64; 4],
-    /// Observed order against the previous rung of the same scheme and backend: a coarser
-    /// mesh at the same step (order in `ds`), or a larger step on the same mesh (order in the
-    /// step); `NaN` on the first.
+    /// Observed order against the next coarser mesh at the same step (order in `ds`), else the
+    /// next larger step on the same mesh (order in the step), of the same scheme and backend;
+    /// `NaN` where there is none.
     pub order: [f64; 4],
-    /// The values of [`VALUES`] (`NaN` where not measured).
+    /// The values of [`VALUES`] (`NaN` where not measured; [`table`] fills those of the
+    /// summary, [`study_values`] with the run's `Kbar(t)` the rest).
     pub values: [f64; 9],
 }
 
@@ -468,25 +475,7 @@ pub fn table(
                 error[k] = ((v - r) / r).abs();
             }
         }
-        let mut order = [f64::NAN; 4];
         let (step, fixed) = rung.step.value();
-        if let Some(prev) = rows.last()
-            && prev.backend == backend
-            && prev.scheme == rung.scheme.name()
-        {
-            let prev_step = if fixed { prev.dt } else { prev.cfl };
-            let ratio = if prev_step == step && prev.segments_per_length < rung.segments_per_length
-            {
-                rung.segments_per_length as f64 / prev.segments_per_length as f64
-            } else if prev.segments_per_length == rung.segments_per_length && prev_step > step {
-                prev_step / step
-            } else {
-                f64::NAN
-            };
-            for k in 0..4 {
-                order[k] = (prev.error[k] / error[k]).ln() / ratio.ln();
-            }
-        }
         rows.push(Row {
             backend: backend.to_string(),
             segments_per_length: rung.segments_per_length,
@@ -499,9 +488,42 @@ pub fn table(
             wall_s: s.wall_s,
             status: s.status.as_str().to_string(),
             error,
-            order,
+            order: [f64::NAN; 4],
             values: study_values(s, None),
         });
+    }
+    // Orders: against the next coarser mesh at the same step, else the next larger step on
+    // the same mesh (same scheme and backend).
+    let step = |r: &Row| if r.dt.is_finite() { r.dt } else { r.cfl };
+    for j in 0..rows.len() {
+        let same = |r: &Row| r.backend == rows[j].backend && r.scheme == rows[j].scheme;
+        let coarser_mesh = rows
+            .iter()
+            .filter(|r| {
+                same(r)
+                    && step(r) == step(&rows[j])
+                    && r.segments_per_length < rows[j].segments_per_length
+            })
+            .max_by_key(|r| r.segments_per_length);
+        let larger_step = rows
+            .iter()
+            .filter(|r| {
+                same(r)
+                    && r.segments_per_length == rows[j].segments_per_length
+                    && step(r) > step(&rows[j])
+            })
+            .min_by(|a, b| step(a).total_cmp(&step(b)));
+        let (prev, ratio) = match (coarser_mesh, larger_step) {
+            (Some(p), _) => (
+                p.error,
+                rows[j].segments_per_length as f64 / p.segments_per_length as f64,
+            ),
+            (None, Some(p)) => (p.error, step(p) / step(&rows[j])),
+            (None, None) => continue,
+        };
+        for k in 0..4 {
+            rows[j].order[k] = (prev[k] / rows[j].error[k]).ln() / ratio.ln();
+        }
     }
     rows
 }
@@ -555,11 +577,12 @@ pub fn format_table(rows: &[Row]) -> String {
 /// The table of values as text ([`VALUES`]; `-` where not measured).
 pub fn format_values(rows: &[Row]) -> String {
     let mut out = format!(
-        "{:<7} {:<15} {:>6} {:>8} {:>9} {:>9} {:>6} {:>17} {:>8} {:>8} {:>9} {:>9}\n",
+        "{:<7} {:<15} {:>6} {:>8} {:<15} {:>9} {:>9} {:>6} {:>17} {:>8} {:>8} {:>9} {:>9}\n",
         "backend",
         "scheme",
         "n/L",
         "dt|cfl",
+        "status",
         "t_star",
         "t_kpeak",
         "alpha",
@@ -580,11 +603,12 @@ pub fn format_values(rows: &[Row]) -> String {
         let v = &r.values;
         let step = r.step_text();
         out.push_str(&format!(
-            "{:<7} {:<15} {:>6} {:>8} {:>9} {:>9} {:>6} {:>17} {:>8} {:>8} {:>9} {:>9}\n",
+            "{:<7} {:<15} {:>6} {:>8} {:<15} {:>9} {:>9} {:>6} {:>17} {:>8} {:>8} {:>9} {:>9}\n",
             r.backend,
             r.scheme,
             r.segments_per_length,
             step,
+            r.status,
             f(v[0], 5),
             f(v[1], 5),
             f(v[2], 3),

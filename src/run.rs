@@ -359,6 +359,8 @@ pub struct RunRecord {
     events_declined: bool,
     /// With a fixed step: the largest `c dt / ds` and when it was reached.
     fixed_cfl_max: Option<(f64, f64)>,
+    /// With a fixed step: when `c dt / ds` first passed [`CFL_STABLE_MAX`].
+    fixed_cfl_over: Option<f64>,
 }
 
 impl RunRecord {
@@ -395,6 +397,7 @@ impl RunRecord {
             events_not_before: f64::NEG_INFINITY,
             events_declined: false,
             fixed_cfl_max: None,
+            fixed_cfl_over: None,
         }
     }
 
@@ -403,6 +406,9 @@ impl RunRecord {
     pub fn fixed_step_cfl(&mut self, t: f64, cfl: f64) {
         if self.fixed_cfl_max.is_none_or(|(c, _)| cfl > c) {
             self.fixed_cfl_max = Some((cfl, t));
+        }
+        if cfl > CFL_STABLE_MAX && self.fixed_cfl_over.is_none() {
+            self.fixed_cfl_over = Some(t);
         }
     }
 
@@ -585,10 +591,16 @@ impl RunRecord {
                 status = Status::Snapped;
             }
         }
-        // A fixed step that the tension took past the stability limit: said, not hidden.
-        if let Some((c, t)) = self.fixed_cfl_max.filter(|(c, _)| *c > CFL_STABLE_MAX) {
+        // A fixed step that the tension took past the stability limit: said, not hidden, with
+        // where that lies against the fit window (values fitted before it are not affected).
+        if let (Some(t_over), Some((c, t))) = (self.fixed_cfl_over, self.fixed_cfl_max) {
+            let against = match snap.window {
+                Some([_, w1]) if t_over > w1 => format!(" (after the fit window's end {w1:.4})"),
+                Some([_, w1]) => format!(" (before the fit window's end {w1:.4})"),
+                None => String::new(),
+            };
             status_reason = format!(
-                "{status_reason}; fixed dt: c dt/ds reached {c:.3} at t = {t:.4}, above {CFL_STABLE_MAX}, the stability limit measured for scheme \"shake\""
+                "{status_reason}; fixed dt: c dt/ds passed {CFL_STABLE_MAX} (the stability limit measured for scheme \"shake\") at t = {t_over:.4}{against} and reached {c:.3} at t = {t:.4}"
             );
         }
         let segments_per_radius = scene.pi2 / self.chain_ds;

@@ -497,6 +497,14 @@ impl SceneKeys {
         put(&mut self.pulled_length, chain.pulled_length, src);
         let num = raw.numerics.unwrap_or_default();
         put(&mut self.segments_per_length, num.segments_per_length, src);
+        // The CFL rule and a fixed step are one choice: a later source giving one of them
+        // replaces the other of an earlier source (the same source giving both is refused).
+        if num.dt.is_some() && num.cfl.is_none() {
+            self.cfl = None;
+        }
+        if num.cfl.is_some() && num.dt.is_none() {
+            self.dt = None;
+        }
         put(&mut self.cfl, num.cfl, src);
         put(&mut self.t_end, num.t_end, src);
         put(&mut self.t_lo_rtol, num.t_lo_rtol, src);
@@ -919,19 +927,21 @@ impl Scene {
 }
 
 /// Largest tension (units of `rho a L`) before lift-off, from the exact solution
-/// ([`crate::exact::Exact::tension`]) over the chain of length `1 + pi pi2 + pulled_length`
-/// and `t` in `[0, t_LO]` (sampled at 64 x 64 points and the ends).
+/// ([`crate::exact::Exact::tension`]) over the chain of length `1 + pi pi2 + pulled_length`:
+/// at `t = 0` (the tension does not grow before lift-off: `s_C` shrinks), the largest of the
+/// arc's ends, the pulled end, and, with `pi3 > 1`, the arc's interior maximum at
+/// `cos phi = -1 / pi3`.
 pub fn tension_max_before_lift_off(pi2: f64, pi3: f64, pulled_length: f64) -> f64 {
     let exact = crate::exact::Exact { pi2, pi3 };
-    let length = 1.0 + std::f64::consts::PI * pi2 + pulled_length;
-    let mut t_max = 0.0f64;
-    for i in 0..=64 {
-        let t = exact.t_lo() * i as f64 / 64.0;
-        for j in 0..=64 {
-            t_max = t_max.max(exact.tension(length * j as f64 / 64.0, t));
-        }
+    let pi = std::f64::consts::PI;
+    let s_c = exact.s_c(0.0);
+    let mut at = vec![s_c, s_c + pi * pi2, s_c + pi * pi2 + pulled_length];
+    if pi3 > 1.0 {
+        at.push(s_c + pi2 * (-1.0 / pi3).acos());
     }
-    t_max
+    at.into_iter()
+        .map(|s| exact.tension(s, 0.0))
+        .fold(0.0, f64::max)
 }
 
 /// The largest fixed step the engine knows to be stable for a scene: `CFL_STABLE_MAX ds /
@@ -951,11 +961,11 @@ impl Scene {
         let mut w = Vec::new();
         if let (Some(dt), Scheme::FastProjection) = (self.dt, self.scheme) {
             w.push(format!(
-                "numerics.dt = {dt:e} with scheme \"fast_projection\": no stability bound is known for this scheme (the cfl limit {CFL_STABLE_MAX} was measured for \"shake\"); the energy ledger watches the run"
+                "numerics.dt = {dt:e} with scheme \"fast_projection\": no stability bound is known for this scheme (the cfl limit {CFL_STABLE_MAX} was measured for \"shake\"); it dissipates about 2 % of the pull's work, which can hide a gain of that size from the energy check"
             ));
         } else if let Some(dt) = self.dt {
             w.push(format!(
-                "numerics.dt = {dt:e} is a fixed step: within the bound known before lift-off (dt <= {:.3e}: c dt/ds <= {CFL_STABLE_MAX}), but past lift-off the tension grows and the bound there is only empirical; the status reason says how far past the limit c dt/ds went, if it did",
+                "numerics.dt = {dt:e} is a fixed step: within the bound known before lift-off (dt <= {:.3e}: c dt/ds <= {CFL_STABLE_MAX}), but past lift-off the tension grows (about 10 times by the snap, so c dt/ds about 3 times): a step above about a third of the bound may pass the limit before t*, and a fixed step takes no rotation limit; the status reason says when c dt/ds passed the limit, if it did",
                 dt_stable_max(self)
             ));
         }

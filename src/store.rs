@@ -656,8 +656,8 @@ pub fn converge_file(
             "1",
             "local exponent -d ln Kbar_6 / d ln(t* - t) at t* - t = 0.002",
         ),
-        ("kbar_0.01", "1/L", "Kbar_6 at t* - t = 0.01"),
-        ("kbar_0.001", "1/L", "Kbar_6 at t* - t = 0.001"),
+        ("kbar_0.01", "1", "Kbar_6 at t* - t = 0.01"),
+        ("kbar_0.001", "1", "Kbar_6 at t* - t = 0.001"),
     ]
     .into_iter()
     .enumerate()

@@ -234,16 +234,19 @@ fn a_ladder_over_the_step_and_the_schemes() {
             l.reference.dt,
             l.reference.scheme
         ),
-        (50, Some(2.5e-4), Scheme::Shake)
+        (50, Some(1.25e-4), Scheme::Shake)
     );
     let runs: Vec<_> = l.rungs.iter().map(|r| run_scene(&r.scene)).collect();
     let reference = run_scene(&l.reference);
     let rows = table(&l, "cpu", &runs, &reference);
     assert_eq!(rows[1].dt, 5e-4);
     assert!(rows[1].cfl.is_nan());
-    // Halving the step: an order (of the t_lo error, whatever its sign); the first rung of
-    // each scheme has none.
-    assert!(rows[1].order[0].is_finite(), "{rows:?}");
+    // Halving the step on the one mesh: an order in the step, from the two rungs' errors; the
+    // largest step of each scheme has none.
+    for j in [1, 3] {
+        let expect = (rows[j - 1].error[0] / rows[j].error[0]).ln() / 2f64.ln();
+        assert_eq!(rows[j].order[0], expect, "{rows:?}");
+    }
     assert!(
         rows[0].order[0].is_nan() && rows[2].order[0].is_nan(),
         "{rows:?}"
@@ -276,7 +279,7 @@ fn a_ladder_over_the_step_and_the_schemes() {
 
 /// The table of values reads a power law back: `Kbar = (t* - t)^-alpha` sampled every 1e-5
 /// gives the local exponent alpha (to the cubic smoothing's 1e-4) and Kbar at t* - t
-/// (log-linear interpolation between samples, 1e-6 relative here).
+/// (log-linear interpolation between samples, within its error bound).
 #[test]
 fn the_table_of_values_reads_a_power_law() {
     use atwood::converge::study_values;
@@ -287,7 +290,8 @@ fn the_table_of_values_reads_a_power_law() {
     let mut out = Output::default();
     out.request(Series::Kbar);
     let mut rec = Recorded::empty(&out);
-    let mut t = 1.0;
+    // Off the grid of t* - tau: the interpolation is between samples.
+    let mut t = 1.0 + 0.37e-5;
     while t < t_star - 2e-4 {
         rec.t.push(t);
         rec.scalars[0].1.push((t_star - t).powf(-alpha));
@@ -303,8 +307,12 @@ fn the_table_of_values_reads_a_power_law() {
     for a in [v[5], v[6]] {
         assert!((a / alpha - 1.0).abs() < 1e-4, "{v:?}");
     }
+    // Linear interpolation of ln Kbar = -alpha ln(t* - t) between samples dt apart errs by at
+    // most dt^2 / 8 times its second derivative alpha / tau^2: 9.4e-6 at tau = 0.001.
+    let dt = 1e-5;
     for (k, tau) in [(v[7], 0.01f64), (v[8], 0.001)] {
-        assert!((k / tau.powf(-alpha) - 1.0).abs() < 1e-6, "{v:?}");
+        let bound = dt * dt / 8.0 * alpha / (tau * tau);
+        assert!((k / tau.powf(-alpha) - 1.0).abs() <= bound, "{v:?}");
     }
     // Without t* nothing but what the summary has.
     let v = study_values(&RunSummary::default(), Some(&rec));

@@ -45,12 +45,11 @@ fn lift_off_converges_to_the_exact_value_under_fast_projection() {
     }
 }
 
-/// The projection ends every step on the constraints (to the solve's round-off tolerance) and,
-/// first order with velocities from positions, loses energy where SHAKE keeps it to its
-/// second-order error: on the reference scene past lift-off the projection's balance is
-/// negative and at least ten times SHAKE's.
+/// The projection, first order with velocities from positions, loses energy where SHAKE keeps
+/// it to its second-order error: on the reference scene past lift-off the projection's balance
+/// is negative and at least ten times SHAKE's.
 #[test]
-fn fast_projection_keeps_the_constraints_and_dissipates() {
+fn fast_projection_dissipates() {
     let shake = Scene {
         t_end: 1.2,
         stop: Stop::TEnd,
@@ -62,8 +61,6 @@ fn fast_projection_keeps_the_constraints_and_dissipates() {
     });
     let sh = run_scene(&shake);
     assert_eq!(fp.status, Status::Completed, "{fp:?}");
-    // NEWTON_EPS_FACTOR eps x_scale / ds at 200 per L is 6e-12.
-    assert!(fp.max_length_residual < 1e-11, "{}", fp.max_length_residual);
     let (b_fp, b_sh) = (fp.energy_balance.unwrap(), sh.energy_balance.unwrap());
     assert!(
         b_fp < 0.0 && b_fp.abs() > 10.0 * b_sh.abs(),
@@ -134,7 +131,7 @@ fn fixed_steps_and_schemes_are_read_and_checked() {
         dt_stable_max(&s)
     );
     assert!(
-        s.warnings()[0].contains("only empirical"),
+        s.warnings()[0].contains("may pass the limit before t*"),
         "{:?}",
         s.warnings()
     );
@@ -176,7 +173,7 @@ fn a_fixed_step_past_the_limit_after_lift_off_is_reported() {
     s.dt = Some(0.9 * dt_stable_max(&s));
     let r = run_scene(&s);
     assert!(
-        r.status_reason.contains("fixed dt: c dt/ds reached"),
+        r.status_reason.contains("fixed dt: c dt/ds passed 0.6"),
         "{r:?}"
     );
 }

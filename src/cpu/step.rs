@@ -127,6 +127,9 @@ pub struct Stepper {
 
     force_pos: Vec<Vec2>,
     force_pos_prev: Vec<Vec2>,
+    /// Fast projection: each node's displacement by its contact multipliers in this step
+    /// (taken back when the contact is released).
+    push: Vec<Vec2>,
     h_prev: f64,
     force_vel: Vec<Vec2>,
     have_force_vel: bool,
@@ -211,6 +214,7 @@ impl Stepper {
             tension_max_vel: 0.0,
             force_pos: vec![Vec2::zeros(); n_dyn],
             force_pos_prev: vec![Vec2::zeros(); n_dyn],
+            push: vec![Vec2::zeros(); n_dyn],
             h_prev: 0.0,
             force_vel: vec![Vec2::zeros(); n_dyn],
             have_force_vel: false,
@@ -479,6 +483,7 @@ impl Stepper {
             self.x_new[i] = xs;
             x2_max = x2_max.max(xs.norm_squared());
             self.mult[i] = Vec2::zeros();
+            self.push[i] = Vec2::zeros();
             self.active[i] = self.contact[i];
         }
         self.x_new[n] = x_end;
@@ -527,17 +532,24 @@ impl Stepper {
             }
             // Rows and columns at the current iterate.
             self.solve_at_new()?;
-            // x_i += w_i (dlambda_i e_i - dlambda_{i-1} e_{i-1} + dmu_i n_i); an inactive
-            // contact has no column (its summed multiplier is set back to 0).
+            // x_i += w_i (dlambda_i e_i - dlambda_{i-1} e_{i-1} + dmu_i n_i). An inactive
+            // contact has no column: its summed multiplier is set back to 0, and the
+            // displacement its pushes made is taken back (as SHAKE, which rebuilds the
+            // positions from the summed multipliers, drops it).
             let mut f_prev = Vec2::zeros();
             for i in 0..n {
                 let dl = self.sys.rhs[i];
                 let f_len = dl.y * self.e_new[i];
-                let mut dx = f_len - f_prev;
+                let w = self.inv_mass[i];
+                self.x_new[i] += w * (f_len - f_prev);
                 if self.active[i] {
-                    dx += dl.x * self.n_new[i];
+                    let p = w * dl.x * self.n_new[i];
+                    self.x_new[i] += p;
+                    self.push[i] += p;
+                } else if self.push[i] != Vec2::zeros() {
+                    self.x_new[i] -= self.push[i];
+                    self.push[i] = Vec2::zeros();
                 }
-                self.x_new[i] += self.inv_mass[i] * dx;
                 f_prev = f_len;
                 self.mult[i] += dl;
             }
