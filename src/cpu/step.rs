@@ -505,7 +505,10 @@ impl Stepper {
                 if self.active[i] || rho2 < r2 {
                     let gap = rho2.sqrt() - r;
                     let want = self.mult[i].x - self.mass[i] * gap > 0.0;
-                    if !freeze && want != self.active[i] {
+                    // Once the set is frozen a contact may still be released (never taken
+                    // on): there is no velocity stage to release a pulling one, as in SHAKE,
+                    // and releases alone cannot cycle.
+                    if (!freeze || !want) && want != self.active[i] {
                         self.active[i] = want;
                         changed = true;
                     }
