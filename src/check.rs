@@ -101,10 +101,7 @@ impl Suite {
 
     /// Parses suite text (named `path` in errors).
     pub fn from_text(path: &Path, text: &str) -> Result<Suite, SuiteError> {
-        let at = |offset: usize| Origin::File {
-            path: path.to_path_buf(),
-            line: line_of(text, offset),
-        };
+        let at = |offset: usize| Origin::at(path, text, offset);
         let definition = |e: toml::de::Error| InputError::Definition {
             origin: at(e.span().map_or(0, |s| s.start)),
             message: e.message().to_string(),

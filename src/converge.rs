@@ -28,7 +28,7 @@
 
 use crate::events::series::Recorded;
 use crate::run::RunSummary;
-use crate::scene::{InputError, Origin, Override, Scene, Scheme, Series, line_of, read_input};
+use crate::scene::{InputError, Origin, Override, Scene, Scheme, Series, read_input};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -78,12 +78,6 @@ impl Step {
     }
 }
 
-fn scheme_named(name: &str) -> Option<Scheme> {
-    [Scheme::Shake, Scheme::FastProjection]
-        .into_iter()
-        .find(|s| s.name() == name)
-}
-
 /// One rung of the ladder.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Rung {
@@ -121,10 +115,7 @@ impl Ladder {
 
     /// Parses converge text (named `path` in errors).
     pub fn from_text(path: &Path, text: &str) -> Result<Ladder, ConvergeError> {
-        let at = |offset: usize| Origin::File {
-            path: path.to_path_buf(),
-            line: line_of(text, offset),
-        };
+        let at = |offset: usize| Origin::at(path, text, offset);
         let raw: RawFile = toml::from_str(text).map_err(|e| InputError::Definition {
             origin: at(e.span().map_or(0, |s| s.start)),
             message: e.message().to_string(),
@@ -191,7 +182,7 @@ impl Ladder {
             steps.sort_by(|a, b| a.value().0.total_cmp(&b.value().0));
         }
         let named = |name: &str| {
-            scheme_named(name).ok_or_else(|| {
+            Scheme::named(name).ok_or_else(|| {
                 bad(format!(
                     "converge: no scheme {name:?}: allowed \"shake\", \"fast_projection\""
                 ))
@@ -265,7 +256,7 @@ impl Ladder {
                 text: t,
                 origin: origin.clone(),
             };
-            let mut sc = Scene::from_text_with(
+            Ok(Scene::from_text_with(
                 path,
                 &base,
                 &[
@@ -273,16 +264,16 @@ impl Ladder {
                     o(step.override_text()),
                     o(format!("numerics.scheme={:?}", scheme.name())),
                 ],
-            )?;
-            // Kbar(t) at every step, for the table of values.
-            sc.output.request(Series::Kbar);
-            sc.output.interval = 0.0;
-            Ok(sc)
+            )?)
         };
         let mut rungs = Vec::new();
         for &scheme in &schemes {
             for &step in &steps {
                 for &spl in &meshes {
+                    // Kbar(t) at every step, for the table of values (not the reference's).
+                    let mut scene = point(spl, step, scheme)?;
+                    scene.output.request(Series::Kbar);
+                    scene.output.interval = 0.0;
                     rungs.push(Rung {
                         segments_per_length: spl,
                         cfl: match step {
@@ -291,7 +282,7 @@ impl Ladder {
                         },
                         step,
                         scheme,
-                        scene: point(spl, step, scheme)?,
+                        scene,
                     });
                 }
             }
@@ -356,8 +347,7 @@ pub struct Row {
     /// next larger step on the same mesh (order in the step), of the same scheme and backend;
     /// `NaN` where there is none.
     pub order: [f64; 4],
-    /// The values of [`VALUES`] (`NaN` where not measured; [`table`] fills those of the
-    /// summary, [`study_values`] with the run's `Kbar(t)` the rest).
+    /// The values of [`VALUES`] (`NaN` where not measured; [`study_values`]).
     pub values: [f64; 9],
 }
 
@@ -455,15 +445,18 @@ fn value(s: &RunSummary, q: &str) -> Option<f64> {
     }
 }
 
-/// The table from the runs of `ladder.rungs` (same order) on `backend`, and the reference run.
+/// The table from the runs of `ladder.rungs` (same order) on `backend`, with their recorded
+/// `Kbar(t)` where given (`recs`, same order; without it the table of values has only the
+/// summary's), and the reference run.
 pub fn table(
     ladder: &Ladder,
     backend: &str,
     runs: &[RunSummary],
+    recs: &[Option<Recorded>],
     reference: &RunSummary,
 ) -> Vec<Row> {
     let mut rows: Vec<Row> = Vec::new();
-    for (rung, s) in ladder.rungs.iter().zip(runs) {
+    for (i, (rung, s)) in ladder.rungs.iter().zip(runs).enumerate() {
         let mut error = [f64::NAN; 4];
         for (k, q) in QUANTITIES.iter().enumerate() {
             let exact = if *q == "t_lo" {
@@ -489,7 +482,7 @@ pub fn table(
             status: s.status.as_str().to_string(),
             error,
             order: [f64::NAN; 4],
-            values: study_values(s, None),
+            values: study_values(s, recs.get(i).and_then(Option::as_ref)),
         });
     }
     // Orders: against the next coarser mesh at the same step, else the next larger step on

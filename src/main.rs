@@ -385,24 +385,18 @@ fn run_converge_command(
         scenes.extend(ladder.rungs.iter().map(|r| r.scene));
     }
     scenes.push(ladder.reference);
-    let mut done: Vec<(RunSummary, Option<atwood::events::series::Recorded>)> =
-        pool.install(|| {
-            scenes
-                .par_iter()
-                .map(atwood::run::run_scene_recorded)
-                .collect()
-        });
-    let reference = done.pop().expect("the reference run").0;
+    let (mut done, recs): (Vec<RunSummary>, Vec<_>) = pool.install(|| {
+        scenes
+            .par_iter()
+            .map(atwood::run::run_scene_recorded)
+            .unzip()
+    });
+    let reference = done.pop().expect("the reference run");
     let mut rows = Vec::new();
     let mut prov = atwood::store::Provenance::default();
     if on_cpu {
-        let runs: Vec<RunSummary> = done.iter().map(|d| d.0.clone()).collect();
-        rows.extend(table(&ladder, "cpu", &runs, &reference));
-        for (row, (s, rec)) in rows.iter_mut().zip(&done) {
-            row.values = atwood::converge::study_values(s, rec.as_ref());
-        }
+        rows.extend(table(&ladder, "cpu", &done, &recs, &reference));
     }
-    let done: Vec<RunSummary> = done.into_iter().map(|d| d.0).collect();
     if let Some(ctx) = gpu {
         println!(
             "GPU path: {} ({}, {})",
@@ -422,11 +416,7 @@ fn run_converge_command(
             gpu.push(x);
             recs.push(rec);
         }
-        let first = rows.len();
-        rows.extend(table(&ladder, "gpu", &gpu, &reference));
-        for (row, (s, rec)) in rows[first..].iter_mut().zip(gpu.iter().zip(&recs)) {
-            row.values = atwood::converge::study_values(s, rec.as_ref());
-        }
+        rows.extend(table(&ladder, "gpu", &gpu, &recs, &reference));
         prov = atwood::gpu::Backend::Gpu(ctx).provenance();
         if on_cpu {
             prov.backend = "cpu and gpu (see /converge/backend)".into();

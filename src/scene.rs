@@ -116,12 +116,20 @@ pub enum Scheme {
 }
 
 impl Scheme {
+    /// Every scheme, the default first.
+    pub const ALL: [Scheme; 2] = [Scheme::Shake, Scheme::FastProjection];
+
     /// The name in scene files.
     pub fn name(self) -> &'static str {
         match self {
             Scheme::Shake => "shake",
             Scheme::FastProjection => "fast_projection",
         }
+    }
+
+    /// The scheme of that name.
+    pub fn named(name: &str) -> Option<Scheme> {
+        Scheme::ALL.into_iter().find(|s| s.name() == name)
     }
 }
 
@@ -250,6 +258,16 @@ pub enum Origin {
     Flag(String),
     /// The built-in default.
     Default,
+}
+
+impl Origin {
+    /// The line of byte `offset` of `text`, the contents of the file `path`.
+    pub fn at(path: &Path, text: &str, offset: usize) -> Origin {
+        Origin::File {
+            path: path.to_path_buf(),
+            line: line_of(text, offset),
+        }
+    }
 }
 
 impl fmt::Display for Origin {
@@ -407,10 +425,7 @@ impl Override {
 impl Source<'_> {
     fn origin(&self, offset: usize) -> Origin {
         match self {
-            Source::File { path, text } => Origin::File {
-                path: path.to_path_buf(),
-                line: line_of(text, offset),
-            },
+            Source::File { path, text } => Origin::at(path, text, offset),
             Source::Given(origin) => (*origin).clone(),
         }
     }
@@ -616,6 +631,26 @@ const INTERVAL_RANGE: Range = Range::within(0.0, 100.0);
 /// Allowed range of `numerics.t_end`.
 const T_END_RANGE: Range = Range::above(0.0, 100.0);
 
+/// The value a name key gives (`default` where it is not set), or the error naming what is
+/// allowed.
+fn one_of<T>(
+    v: Option<Sourced<String>>,
+    key: &'static str,
+    default: T,
+    named: impl Fn(&str) -> Option<T>,
+    allowed: &str,
+) -> Result<T, SceneError> {
+    let Some(v) = v else {
+        return Ok(default);
+    };
+    named(&v.value).ok_or_else(|| SceneError::UnknownName {
+        origin: v.origin,
+        key,
+        name: v.value,
+        allowed: allowed.into(),
+    })
+}
+
 fn checked(
     v: Option<Sourced<f64>>,
     key: &'static str,
@@ -754,21 +789,13 @@ impl Scene {
                 e => e,
             },
         )?;
-        let scheme = match keys.scheme {
-            None => Scheme::Shake,
-            Some(s) => match s.value.as_str() {
-                "shake" => Scheme::Shake,
-                "fast_projection" => Scheme::FastProjection,
-                _ => {
-                    return Err(SceneError::UnknownName {
-                        origin: s.origin,
-                        key: "numerics.scheme",
-                        name: s.value,
-                        allowed: "\"shake\" (second order, the default), \"fast_projection\" (first order)".into(),
-                    });
-                }
-            },
-        };
+        let scheme = one_of(
+            keys.scheme,
+            "numerics.scheme",
+            Scheme::Shake,
+            Scheme::named,
+            "\"shake\" (second order, the default), \"fast_projection\" (first order)",
+        )?;
         let (t_end, _) = checked(
             keys.t_end,
             "numerics.t_end",
@@ -803,23 +830,17 @@ impl Scene {
                 })?;
             output.request(series);
         }
-        let stop = match keys.stop {
-            None => Stop::Events,
-            Some(s) => match s.value.as_str() {
-                "events" => Stop::Events,
-                "t_end" => Stop::TEnd,
-                _ => {
-                    return Err(SceneError::UnknownName {
-                        origin: s.origin,
-                        key: "numerics.stop",
-                        name: s.value,
-                        allowed:
-                            "\"events\" (end once every requested event is measured), \"t_end\""
-                                .into(),
-                    });
-                }
+        let stop = one_of(
+            keys.stop,
+            "numerics.stop",
+            Stop::Events,
+            |name| match name {
+                "events" => Some(Stop::Events),
+                "t_end" => Some(Stop::TEnd),
+                _ => None,
             },
-        };
+            "\"events\" (end once every requested event is measured), \"t_end\"",
+        )?;
         let events = match keys.events {
             None => Events::ALL,
             Some(list) => {
@@ -893,16 +914,14 @@ impl Scene {
             None => None,
             Some(d) => {
                 let (v, origin) = checked(Some(d), "numerics.dt", DT_RANGE, None)?;
-                let t_max = tension_max_before_lift_off(pi2, pi3, pulled_length);
-                let bound = CFL_STABLE_MAX / n / t_max.sqrt();
+                let (bound, c) = dt_bound(pi2, pi3, pulled_length, segments_per_length);
                 if scheme == Scheme::Shake && v > bound {
                     return Err(SceneError::OutOfRange {
                         origin,
                         key: "numerics.dt",
                         value: v.to_string(),
                         allowed: format!(
-                            "(0, {bound:.4e}] at {segments_per_length} segments per L: c dt/ds <= {CFL_STABLE_MAX} (the stability limit of scheme \"shake\") with c = sqrt(max T) = {:.4} before lift-off (exact solution)",
-                            t_max.sqrt()
+                            "(0, {bound:.4e}] at {segments_per_length} segments per L: c dt/ds <= {CFL_STABLE_MAX} (the stability limit of scheme \"shake\") with c = sqrt(max T) = {c:.4} before lift-off (exact solution)"
                         ),
                     });
                 }
@@ -950,9 +969,19 @@ pub fn tension_max_before_lift_off(pi2: f64, pi3: f64, pulled_length: f64) -> f6
 /// step within this bound may still be too large there: that part of the bound is only
 /// empirical ([`Scene::warnings`]).
 pub fn dt_stable_max(scene: &Scene) -> f64 {
-    let ds = 1.0 / scene.segments_per_length as f64;
-    CFL_STABLE_MAX * ds
-        / tension_max_before_lift_off(scene.pi2, scene.pi3, scene.pulled_length).sqrt()
+    dt_bound(
+        scene.pi2,
+        scene.pi3,
+        scene.pulled_length,
+        scene.segments_per_length,
+    )
+    .0
+}
+
+/// [`dt_stable_max`] of a chain, and the wave speed `c = sqrt(max T)` it comes from.
+fn dt_bound(pi2: f64, pi3: f64, pulled_length: f64, segments_per_length: u32) -> (f64, f64) {
+    let c = tension_max_before_lift_off(pi2, pi3, pulled_length).sqrt();
+    (CFL_STABLE_MAX / segments_per_length as f64 / c, c)
 }
 
 impl Scene {

@@ -19,7 +19,7 @@ fn the_lift_off_error_falls_with_the_mesh() {
     assert_eq!(ladder.reference.segments_per_length, 400);
     let runs: Vec<_> = ladder.rungs.iter().map(|r| run_scene(&r.scene)).collect();
     let reference = run_scene(&ladder.reference);
-    let rows = table(&ladder, "cpu", &runs, &reference);
+    let rows = table(&ladder, "cpu", &runs, &[], &reference);
     for (r, s) in rows.iter().zip(&runs) {
         assert_eq!(r.steps, s.steps);
         // t_lo against the exact value: the summary's own relative error.
@@ -238,7 +238,7 @@ fn a_ladder_over_the_step_and_the_schemes() {
     );
     let runs: Vec<_> = l.rungs.iter().map(|r| run_scene(&r.scene)).collect();
     let reference = run_scene(&l.reference);
-    let rows = table(&l, "cpu", &runs, &reference);
+    let rows = table(&l, "cpu", &runs, &[], &reference);
     assert_eq!(rows[1].dt, 5e-4);
     assert!(rows[1].cfl.is_nan());
     // Halving the step on the one mesh: an order in the step, from the two rungs' errors; the

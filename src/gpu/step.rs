@@ -1104,29 +1104,12 @@ impl GpuContext {
                 let lv = &mut live[r];
                 let rec = lv.series.as_mut().expect("a run with series records");
                 parse_series(&words, lv.n_nodes, lv.n_free, lv.ds, rec);
-                if st[r].status == code::RUNNING {
-                    bufs.write_state(
-                        self,
-                        r,
-                        std::mem::offset_of!(RunState, series_len),
-                        bytemuck::bytes_of(&0u32),
-                    );
-                }
             }
             for (&r, hist) in drain
                 .iter()
                 .zip(bufs.read_pieces::<HistRecord>(self, &bufs.hist, &pieces)?)
             {
                 live[r].feed(&hist);
-                if st[r].status == code::RUNNING {
-                    // Empty, and mark the history as no longer whole on the device.
-                    bufs.write_state(
-                        self,
-                        r,
-                        std::mem::offset_of!(RunState, hist_len),
-                        bytemuck::bytes_of(&[0u32, 1u32]),
-                    );
-                }
             }
             // Runs stopped where their events may be over: the fit on the history so far
             // decides whether they end, as on the CPU path; the others go on.
@@ -1158,28 +1141,30 @@ impl GpuContext {
                         bytemuck::bytes_of(&(books[r].sw_flags | watch::DECLINED)),
                     );
                 }
-                if st[r].drained != 0 || left_to_host[r] {
-                    // The host has read the history: it keeps it from now on.
-                    bufs.write_state(
-                        self,
-                        r,
-                        std::mem::offset_of!(RunState, hist_len),
-                        bytemuck::bytes_of(&[0u32, 1u32]),
-                    );
-                }
-                if st[r].series_len > 0 {
-                    bufs.write_state(
-                        self,
-                        r,
-                        std::mem::offset_of!(RunState, series_len),
-                        bytemuck::bytes_of(&0u32),
-                    );
-                }
                 bufs.write_state(
                     self,
                     r,
                     std::mem::offset_of!(RunState, status),
                     bytemuck::bytes_of(&code::RUNNING),
+                );
+            }
+            // What was read of a run that goes on is emptied on the device: its series, and its
+            // history, which is then marked as no longer whole there (the host keeps it).
+            let goes_on_at = |r: usize| st[r].status == code::RUNNING || goes_on[r];
+            for &r in drain_series.iter().filter(|&&r| goes_on_at(r)) {
+                bufs.write_state(
+                    self,
+                    r,
+                    std::mem::offset_of!(RunState, series_len),
+                    bytemuck::bytes_of(&0u32),
+                );
+            }
+            for &r in drain.iter().filter(|&&r| goes_on_at(r)) {
+                bufs.write_state(
+                    self,
+                    r,
+                    std::mem::offset_of!(RunState, hist_len),
+                    bytemuck::bytes_of(&[0u32, 1u32]),
                 );
             }
             for r in (0..m).filter(|&r| ended[r] && !goes_on[r]) {

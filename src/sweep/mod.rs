@@ -24,7 +24,7 @@
 
 pub mod exec;
 
-use crate::scene::{Origin, Override, Scene, SceneError, line_of};
+use crate::scene::{Origin, Override, Scene, SceneError};
 use crate::store::summary_meta;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
@@ -143,10 +143,7 @@ impl Sweep {
     pub fn from_text(path: &Path, text: &str) -> Result<Sweep, SweepError> {
         // The base scene first: its errors name its keys.
         Scene::from_text(path, text, &[])?;
-        let at = |offset: usize| Origin::File {
-            path: path.to_path_buf(),
-            line: line_of(text, offset),
-        };
+        let at = |offset: usize| Origin::at(path, text, offset);
         let raw: RawFile = toml::from_str(text).map_err(|e| SweepError::Definition {
             origin: at(e.span().map_or(0, |s| s.start)),
             message: e.message().to_string(),
