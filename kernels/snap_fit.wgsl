@@ -16,7 +16,7 @@
 // - local exponents: at most MAX_ALPHA_LOCAL of them (a run that would have more is left to
 //   the host, as is one that hits the software adapter's loop limit: `SnapFit.status`).
 //
-// Units: times in sqrt(L/a), K in 1/L (curvature norms of MODEL.md).
+// Units: times in sqrt(L/a), K in 1/L (curvature norms of docs/model.md).
 
 const WG: u32 = 64u;
 const BIG: f64 = 1.0e300lf;

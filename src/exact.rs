@@ -1,4 +1,4 @@
-//! The exact solution before lift-off (../shared/MODEL.md, "Exact solution before lift-off").
+//! The exact solution before lift-off (docs/model.md, "Exact solution before lift-off").
 //!
 //! Dimensionless units: `L = a = rho = 1`, so `R = pi2`, `g = pi3`, times are `tbar` and
 //! arc lengths `sbar`, measured from the free end. Valid for `0 <= t <= t_lo()` only.

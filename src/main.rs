@@ -1,10 +1,11 @@
 //! The `atwood` command line: parse, call the library, print. No numerics here.
 
 use anyhow::{Context, Result};
-use atwood::run::{RunSummary, run_scene_recorded};
+use atwood::engine::{BackendChoice, Engine};
 use atwood::scene::Scene;
+use atwood::summary::RunSummary;
 use clap::{Parser, Subcommand};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 #[derive(Parser)]
 #[command(
@@ -188,72 +189,21 @@ fn main() -> Result<()> {
             json,
             out,
             force,
-        } => {
-            let scene = Scene::load(&path, &set)?;
-            warn(std::slice::from_ref(&scene));
-            if let Some(out) = &out
-                && out.exists()
-                && !force
-            {
-                anyhow::bail!("{}: exists; pass --force to overwrite it", out.display());
-            }
-            let (summary, recorded) = run_scene_recorded(&scene);
-            if let Some(out) = &out {
-                // The scene as run: the file, then the overrides.
-                let mut text = std::fs::read_to_string(&path)
-                    .with_context(|| format!("{}: cannot read", path.display()))?;
-                for o in &set {
-                    text.push_str(&format!("\n# --set {o}"));
-                }
-                let bytes = atwood::store::run_file(&summary, recorded.as_ref(), &text)?;
-                atwood::store::write_atomic(out, &bytes)?;
-            }
-            if json {
-                println!(
-                    "{}",
-                    serde_json::to_string(&summary).context("summary to JSON")?
-                );
-            } else {
-                print_summary(&summary);
-            }
-        }
-        Command::Sweep { sweep, flags } => run_sweep_command(&sweep, flags)?,
+        } => run_command(&path, &set, json, out.as_deref(), force)?,
+        Command::Sweep { sweep, flags } => sweep_command(&sweep, flags)?,
         Command::Check {
             suite,
             threads,
             backend,
-        } => run_check_command(&suite, threads, backend)?,
+        } => check_command(&suite, threads, backend)?,
         Command::Converge {
             file,
             backend,
             out,
             force,
             threads,
-        } => run_converge_command(&file, backend, out, force, threads)?,
-        Command::Info => {
-            let all = atwood::gpu::adapters();
-            if all.is_empty() {
-                println!("no GPU adapter found: the CPU path runs everything");
-            }
-            for a in all {
-                println!(
-                    "{} ({}, {}): SHADER_F64 {}, workgroup memory {} B, storage binding {} MiB",
-                    a.name,
-                    a.device_type,
-                    a.backend,
-                    if a.shader_f64 { "yes" } else { "no" },
-                    a.max_workgroup_storage,
-                    a.max_storage_binding >> 20
-                );
-            }
-            match atwood::gpu::GpuContext::with_options(false) {
-                Ok(ctx) => println!(
-                    "--backend auto runs on: {} ({}, {})",
-                    ctx.adapter.name, ctx.adapter.device_type, ctx.adapter.backend
-                ),
-                Err(e) => println!("--backend auto runs on: the CPU path ({e})"),
-            }
-        }
+        } => converge_command(&file, backend, out, force, threads)?,
+        Command::Info => info_command(),
         Command::Bench {
             segments_per_length,
             t_end,
@@ -263,28 +213,83 @@ fn main() -> Result<()> {
             repeat,
             sweep,
             economy,
-        } => match (gpu, sweep) {
-            _ if economy => atwood::bench::economy(
-                runs,
-                segments_per_length.unwrap_or(200),
-                t_end.unwrap_or(1.5),
-                gpu,
-            )?,
-            (true, _) => atwood::bench::gpu_throughput(
-                runs,
-                segments_per_length.unwrap_or(200),
-                t_end.unwrap_or(1.5),
-                cpu,
-            )?,
-            (false, Some(threads)) => atwood::bench::sweep_speedup(threads)?,
-            (false, None) => atwood::bench::node_steps(
-                segments_per_length.unwrap_or(1000),
-                t_end.unwrap_or(1.0),
-                repeat,
-            )?,
-        },
+        } => {
+            use atwood::report::bench;
+            match (gpu, sweep) {
+                _ if economy => bench::economy(
+                    runs,
+                    segments_per_length.unwrap_or(200),
+                    t_end.unwrap_or(1.5),
+                    gpu,
+                )?,
+                (true, _) => bench::gpu_throughput(
+                    runs,
+                    segments_per_length.unwrap_or(200),
+                    t_end.unwrap_or(1.5),
+                    cpu,
+                )?,
+                (false, Some(threads)) => bench::sweep_speedup(threads)?,
+                (false, None) => bench::node_steps(
+                    segments_per_length.unwrap_or(1000),
+                    t_end.unwrap_or(1.0),
+                    repeat,
+                )?,
+            }
+        }
     }
     Ok(())
+}
+
+fn run_command(
+    path: &Path,
+    set: &[String],
+    json: bool,
+    out: Option<&Path>,
+    force: bool,
+) -> Result<()> {
+    let scene = Scene::load(path, set)?;
+    warn(std::slice::from_ref(&scene));
+    if let Some(out) = out {
+        atwood::store::check_target(out, force)?;
+    }
+    let (summary, recorded) = atwood::cpu::run::run_scene_recorded(&scene);
+    if let Some(out) = out {
+        let text = Scene::source_text(path, set)?;
+        let bytes = atwood::store::run::run_file(&summary, recorded.as_ref(), &text)?;
+        atwood::store::write_atomic(out, &bytes)?;
+    }
+    if json {
+        println!("{}", summary.to_json());
+    } else {
+        print_summary(&summary);
+    }
+    Ok(())
+}
+
+fn info_command() {
+    let all = atwood::gpu::adapters();
+    if all.is_empty() {
+        println!("no GPU adapter found: the CPU path runs everything");
+    }
+    for a in all {
+        println!(
+            "{} ({}, {}): SHADER_F64 {}, workgroup memory {} B, storage binding {} MiB",
+            a.name,
+            a.device_type,
+            a.backend,
+            if a.shader_f64 { "yes" } else { "no" },
+            a.max_workgroup_storage,
+            a.max_storage_binding >> 20
+        );
+    }
+    // What `--backend auto` takes (Engine::choose with BackendChoice::Auto).
+    match atwood::gpu::GpuContext::with_options(false) {
+        Ok(ctx) => println!(
+            "--backend auto runs on: {} ({}, {})",
+            ctx.adapter.name, ctx.adapter.device_type, ctx.adapter.backend
+        ),
+        Err(e) => println!("--backend auto runs on: the CPU path ({e})"),
+    }
 }
 
 /// `--backend`.
@@ -293,6 +298,16 @@ enum BackendArg {
     Auto,
     Cpu,
     Gpu,
+}
+
+impl From<BackendArg> for BackendChoice {
+    fn from(b: BackendArg) -> Self {
+        match b {
+            BackendArg::Auto => BackendChoice::Auto,
+            BackendArg::Cpu => BackendChoice::Cpu,
+            BackendArg::Gpu => BackendChoice::Gpu,
+        }
+    }
 }
 
 /// The flags of `atwood sweep`.
@@ -331,222 +346,90 @@ enum ConvergeBackend {
     Both,
 }
 
-fn run_converge_command(
-    path: &std::path::Path,
+fn converge_command(
+    path: &Path,
     backend: ConvergeBackend,
     out: Option<PathBuf>,
     force: bool,
     threads: Option<usize>,
 ) -> Result<()> {
-    use atwood::converge::{Ladder, format_table, table};
-    use atwood::gpu::{BackendChoice, choose_backend};
-    use rayon::prelude::*;
+    use atwood::report::converge::{Ladder, converge_file, format_table, format_values, run};
     let ladder = Ladder::load(path)?;
     let scenes: Vec<Scene> = ladder.rungs.iter().map(|r| r.scene).collect();
     warn(&scenes);
     if let Some(o) = &out {
-        if o.is_dir() {
-            anyhow::bail!("--out {}: is a directory", o.display());
-        }
-        if o.exists() && !force {
-            anyhow::bail!("{}: exists (use --force to overwrite)", o.display());
-        }
-        let parent = o.parent().filter(|p| !p.as_os_str().is_empty());
-        if let Some(p) = parent
-            && !p.is_dir()
-        {
-            anyhow::bail!("--out {}: no folder {}", o.display(), p.display());
-        }
+        atwood::store::check_target(o, force)?;
     }
     // The GPU first: without one, fail before any run.
-    let gpu = if matches!(backend, ConvergeBackend::Gpu | ConvergeBackend::Both) {
-        match choose_backend(BackendChoice::Gpu)? {
-            (atwood::gpu::Backend::Gpu(ctx), _) => Some(ctx),
-            _ => unreachable!("gpu or an error"),
+    let gpu = match backend {
+        ConvergeBackend::Gpu | ConvergeBackend::Both => {
+            Some(Engine::choose(BackendChoice::Gpu, threads)?.0)
         }
-    } else {
-        None
+        ConvergeBackend::Cpu => None,
+    };
+    let cpu = match backend {
+        ConvergeBackend::Cpu | ConvergeBackend::Both => Some(Engine::cpu(threads)?),
+        ConvergeBackend::Gpu => None,
     };
     println!(
         "atwood converge {}: {} rungs, reference at {} per L, {} (CPU path)",
         path.display(),
         ladder.rungs.len(),
         ladder.reference.segments_per_length,
-        step_text(&ladder.reference)
+        atwood::report::converge::step_text(&ladder.reference)
     );
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads.map_or(0, |t| t.max(1)))
-        .build()
-        .context("thread pool")?;
-    let on_cpu = matches!(backend, ConvergeBackend::Cpu | ConvergeBackend::Both);
-    // The CPU rungs and the reference together; each run's wall time is its own.
-    let mut scenes: Vec<Scene> = Vec::new();
-    if on_cpu {
-        scenes.extend(ladder.rungs.iter().map(|r| r.scene));
+    if let Some(g) = &gpu {
+        println!("{}", g.describe());
     }
-    scenes.push(ladder.reference);
-    let (mut done, recs): (Vec<RunSummary>, Vec<_>) = pool.install(|| {
-        scenes
-            .par_iter()
-            .map(atwood::run::run_scene_recorded)
-            .unzip()
-    });
-    let reference = done.pop().expect("the reference run");
-    let mut rows = Vec::new();
-    let mut prov = atwood::store::Provenance::default();
-    if on_cpu {
-        rows.extend(table(&ladder, "cpu", &done, &recs, &reference));
+    let c = run(&ladder, cpu.as_ref(), gpu.as_ref(), threads)?;
+    println!("{}", c.reference_line());
+    if let Some(w) = c.reference_warning() {
+        println!("{w}");
     }
-    if let Some(ctx) = gpu {
-        println!(
-            "GPU path: {} ({}, {})",
-            ctx.adapter.name, ctx.adapter.device_type, ctx.adapter.backend
-        );
-        // One rung at a time: the wall time of a run is then its own.
-        let (mut gpu, mut recs) = (Vec::new(), Vec::new());
-        for r in &ladder.rungs {
-            let mut s = None;
-            ctx.run_scenes(
-                &[r.scene],
-                atwood::gpu::step::DEFAULT_STEPS_PER_DISPATCH,
-                &mut |_, x, rec| s = Some((x, rec)),
-                &|| false,
-            )?;
-            let (x, rec) = s.context("the GPU path returned no summary")?;
-            gpu.push(x);
-            recs.push(rec);
-        }
-        rows.extend(table(&ladder, "gpu", &gpu, &recs, &reference));
-        prov = atwood::gpu::Backend::Gpu(ctx).provenance();
-        if on_cpu {
-            prov.backend = "cpu and gpu (see /converge/backend)".into();
-        }
-    }
-    let opt = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.9}"));
-    println!(
-        "reference ({} per L, {}): status {}, t_lo {}, t_star {}, t_kpeak {}, alpha {}; t_lo's error is against the exact {:.9}",
-        reference.segments_per_length,
-        step_text(&ladder.reference),
-        reference.status.as_str(),
-        opt(reference.t_lo),
-        opt(reference.t_star),
-        opt(reference.t_kpeak),
-        opt(reference.alpha),
-        reference.t_lo_theory
-    );
-    // A reference that failed, or measured less than the ladder, leaves errors undefined.
-    if !matches!(
-        reference.status,
-        atwood::run::Status::Snapped | atwood::run::Status::Completed
-    ) || (reference.t_star.is_none() && done.iter().any(|s| s.t_star.is_some()))
-    {
-        println!(
-            "warning: the reference run ended {} ({}): errors against it are not defined where it measured nothing",
-            reference.status.as_str(),
-            reference.status_reason
-        );
-    }
-    print!("{}", format_table(&rows));
+    print!("{}", format_table(&c.rows));
     println!("values (t* - t = 0.01, 0.002 for the local exponent a, 0.01, 0.001 for Kbar K):");
-    print!("{}", atwood::converge::format_values(&rows));
+    print!("{}", format_values(&c.rows));
     if let Some(o) = out {
-        let bytes = atwood::store::converge_file(
-            &ladder.text,
-            &rows,
-            &reference,
-            &step_text(&ladder.reference),
-            &prov,
-        )?;
-        atwood::store::write_atomic(&o, &bytes)?;
+        atwood::store::write_atomic(&o, &converge_file(&ladder.text, &c)?)?;
         println!("wrote {}", o.display());
     }
     Ok(())
 }
 
-/// How a scene steps: `cfl 0.5` or `dt 1e-4`, and its scheme.
-fn step_text(s: &Scene) -> String {
-    match s.dt {
-        Some(dt) => format!("dt {dt:e}, {}", s.scheme.name()),
-        None => format!("cfl {}, {}", s.cfl, s.scheme.name()),
-    }
-}
-
 /// Prints each distinct warning of `scenes` once, to stderr.
 fn warn(scenes: &[Scene]) {
-    let mut seen = std::collections::BTreeSet::new();
-    for w in scenes.iter().flat_map(Scene::warnings) {
-        if seen.insert(w.clone()) {
-            eprintln!("warning: {w}");
-        }
+    for w in atwood::scene::distinct_warnings(scenes) {
+        eprintln!("warning: {w}");
     }
 }
 
-fn backend_choice(b: BackendArg) -> atwood::gpu::BackendChoice {
-    use atwood::gpu::BackendChoice;
-    match b {
-        BackendArg::Auto => BackendChoice::Auto,
-        BackendArg::Cpu => BackendChoice::Cpu,
-        BackendArg::Gpu => BackendChoice::Gpu,
-    }
-}
-
-fn run_check_command(
-    path: &std::path::Path,
-    threads: Option<usize>,
-    backend: BackendArg,
-) -> Result<()> {
-    use atwood::check::{Suite, report_line};
-    use atwood::gpu::{Backend, choose_backend};
-    use rayon::prelude::*;
-    let suite = Suite::load(path)?;
-    let (backend, notice) = choose_backend(backend_choice(backend))?;
+/// The engine `--backend` asks for, with its notice and where it runs printed.
+fn engine(backend: BackendArg, threads: Option<usize>) -> Result<Engine> {
+    let (engine, notice) = Engine::choose(backend.into(), threads)?;
     if let Some(n) = notice {
         println!("{n}");
     }
-    let runnable: Vec<usize> = (0..suite.cases.len())
-        .filter(|&i| suite.cases[i].scene.is_ok())
-        .collect();
+    if engine.gpu().is_some() {
+        println!("{}", engine.describe());
+    }
+    Ok(engine)
+}
+
+fn check_command(path: &Path, threads: Option<usize>, backend: BackendArg) -> Result<()> {
+    use atwood::report::check::{Suite, report_line, run};
+    let suite = Suite::load(path)?;
+    let engine = engine(backend, threads)?;
     println!(
         "atwood check {}: {} cases ({} to run)",
         path.display(),
         suite.cases.len(),
-        runnable.len()
+        suite.runnable()
     );
-    let scenes: Vec<Scene> = runnable
-        .iter()
-        .map(|&i| *suite.cases[i].scene.as_ref().expect("runnable"))
-        .collect();
-    let mut summaries: Vec<Option<atwood::run::RunSummary>> = vec![None; suite.cases.len()];
-    match &backend {
-        Backend::Cpu => {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads.map_or(0, |t| t.max(1)))
-                .build()
-                .context("thread pool")?;
-            let done: Vec<_> =
-                pool.install(|| scenes.par_iter().map(atwood::run::run_scene).collect());
-            for (&i, s) in runnable.iter().zip(done) {
-                summaries[i] = Some(s);
-            }
-        }
-        Backend::Gpu(ctx) => {
-            println!(
-                "GPU path: {} ({}, {})",
-                ctx.adapter.name, ctx.adapter.device_type, ctx.adapter.backend
-            );
-            ctx.run_scenes(
-                &scenes,
-                atwood::gpu::step::DEFAULT_STEPS_PER_DISPATCH,
-                &mut |j, s, _| summaries[runnable[j]] = Some(s),
-                &|| false,
-            )?;
-        }
-    }
+    let outcomes = run(&suite, &engine)?;
     let mut good = 0;
-    for (case, s) in suite.cases.iter().zip(summaries) {
-        let o = case.judge(s);
+    for (case, o) in suite.cases.iter().zip(&outcomes) {
         good += o.problems.is_empty() as usize;
-        println!("{}", report_line(case, &o));
+        println!("{}", report_line(case, o));
     }
     let n = suite.cases.len();
     println!("{good} of {n} cases behaved as expected");
@@ -556,8 +439,11 @@ fn run_check_command(
     Ok(())
 }
 
-fn run_sweep_command(path: &std::path::Path, flags: SweepFlags) -> Result<()> {
-    use atwood::gpu::{Backend, choose_backend};
+fn sweep_command(path: &Path, flags: SweepFlags) -> Result<()> {
+    use atwood::sweep::Sweep;
+    use atwood::sweep::exec::{SweepOptions, run_sweep};
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, Ordering};
     let SweepFlags {
         out,
         threads,
@@ -567,44 +453,24 @@ fn run_sweep_command(path: &std::path::Path, flags: SweepFlags) -> Result<()> {
         quiet,
         backend,
     } = flags;
-    use atwood::sweep::Sweep;
-    use atwood::sweep::exec::{SweepOptions, run_sweep};
-    use std::sync::Arc;
-    use std::sync::atomic::{AtomicBool, Ordering};
     let sweep = Sweep::load(path)?;
     warn(&sweep.runs);
-    let threads = threads
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
-        .max(1);
     let out = out.unwrap_or_else(|| {
         PathBuf::from(path.file_stem().unwrap_or_default()).with_extension("h5")
     });
-    let (cost, memory) = sweep.estimate(threads);
-    let axes: Vec<String> = sweep
-        .axes
-        .iter()
-        .map(|a| format!("{} ({})", a.key, a.values.len()))
-        .collect();
+    let n_threads = atwood::engine::thread_count(threads);
+    let (cost, memory) = sweep.estimate(n_threads);
     println!(
-        "atwood sweep {}: {} runs over [{}], about {cost:.2e} node-steps, about {:.1} MiB with {threads} threads",
+        "atwood sweep {}: {} runs over [{}], about {cost:.2e} node-steps, about {:.1} MiB with {n_threads} threads",
         path.display(),
         sweep.runs.len(),
-        axes.join(", "),
+        sweep.describe_axes(),
         memory / (1024.0 * 1024.0)
     );
     if dry_run {
         return Ok(());
     }
-    let (backend, notice) = choose_backend(backend_choice(backend))?;
-    if let Some(n) = notice {
-        println!("{n}");
-    }
-    if let Backend::Gpu(ctx) = &backend {
-        println!(
-            "GPU path: {} ({}, {})",
-            ctx.adapter.name, ctx.adapter.device_type, ctx.adapter.backend
-        );
-    }
+    let engine = engine(backend, threads)?;
     let stop = Arc::new(AtomicBool::new(false));
     let handler_stop = stop.clone();
     // First Ctrl-C: finish the runs in flight, keep everything, write the file.
@@ -616,84 +482,25 @@ fn run_sweep_command(path: &std::path::Path, flags: SweepFlags) -> Result<()> {
     })
     .context("Ctrl-C handler")?;
     let opts = SweepOptions {
-        backend,
+        engine,
         out: out.clone(),
-        threads,
         resume,
         force,
         progress: !quiet,
     };
     let outcome = run_sweep(&sweep, &opts, &stop)?;
-    let done = outcome.results.iter().filter(|r| r.is_some()).count();
-    let counts: Vec<String> = outcome
-        .counts
+    println!("{}", outcome.describe(&out, sweep.runs.len()));
+    let summaries: Vec<Option<&RunSummary>> = outcome
+        .results
         .iter()
-        .map(|(k, v)| format!("{k} {v}"))
+        .map(|r| r.as_ref().map(|(s, _)| s))
         .collect();
-    println!(
-        "{}: {done}/{} runs ({} from the journal) in {:.1} s: {}",
-        out.display(),
-        sweep.runs.len(),
-        outcome.resumed,
-        outcome.wall_s,
-        counts.join(", ")
-    );
-    print_t_lo_independence(&sweep, &outcome.results);
+    print!("{}", atwood::report::lift_off::independence(&summaries));
     if outcome.stopped {
         println!(
             "stopped: {} runs not run; continue with --resume",
-            sweep.runs.len() - done
+            outcome.results.iter().filter(|r| r.is_none()).count()
         );
     }
     Ok(())
-}
-
-/// The use case of tlo-independence.toml, for every sweep: the largest deviation of t_LO
-/// from theory over the runs whose lift-off is valid, and the runs left out.
-fn print_t_lo_independence(
-    sweep: &atwood::sweep::Sweep,
-    results: &[Option<(RunSummary, Option<atwood::events::series::Recorded>)>],
-) {
-    use atwood::run::Status;
-    let mut worst: Option<(f64, usize)> = None;
-    let mut excluded = Vec::new();
-    for (i, r) in results.iter().enumerate() {
-        let Some((s, _)) = r else { continue };
-        // A reported t_lo is valid (runs that went slack before lift-off report none).
-        match (s.status, s.t_lo_rel_err) {
-            (status, Some(e)) if status != Status::UnderResolved => {
-                if worst.is_none_or(|(w, _)| e.abs() > w) {
-                    worst = Some((e.abs(), i));
-                }
-            }
-            (status, e) => excluded.push(format!(
-                "run {i} (pi2 = {:.4}, pi3 = {:.4}): {}{}",
-                s.pi2,
-                s.pi3,
-                status.as_str(),
-                if e.is_none() {
-                    ", no lift-off measured".to_string()
-                } else {
-                    format!(" ({})", s.status_reason)
-                }
-            )),
-        }
-    }
-    let _ = sweep;
-    match worst {
-        Some((w, i)) => {
-            let s = &results[i].as_ref().expect("counted").0;
-            println!(
-                "t_LO vs theory: largest |t_lo/t_lo_theory - 1| = {w:.2e} (run {i}: pi2 = {:.4}, pi3 = {:.4}) over the resolved runs",
-                s.pi2, s.pi3
-            );
-        }
-        None => println!("t_LO vs theory: no resolved run measured a lift-off"),
-    }
-    if !excluded.is_empty() {
-        println!("excluded from the t_LO comparison ({}):", excluded.len());
-        for e in excluded {
-            println!("  {e}");
-        }
-    }
 }

@@ -1,4 +1,7 @@
-//! The CPU reference path: the same numerics as the WGSL kernels, in Rust.
+//! The CPU reference path: the same numerics as the WGSL kernels, in Rust. `step.rs` is the
+//! twin of kernels/step.wgsl's step, `solve.rs` of its banded solve, `run.rs` of its loop over
+//! steps.
 
+pub mod run;
 pub mod solve;
 pub mod step;

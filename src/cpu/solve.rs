@@ -16,12 +16,7 @@
 //!
 //! Rows whose contact is inactive (`coupled[i] = false`) are eliminated with scalar work.
 
-use nalgebra::{Matrix2, Vector2};
-
-/// A 2×2 block (f64).
-pub type Mat2 = Matrix2<f64>;
-/// A 2-vector (f64): a node position or velocity, or the multipliers of one block row.
-pub type Vec2 = Vector2<f64>;
+use crate::math::{Mat2, Vec2};
 
 /// The eliminated block had no inverse: the system is singular at `row`.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -39,13 +39,14 @@
 //! step's forces (first order, at `t_{n+1}`), and those reported for `t_n` are the previous
 //! step's.
 
-use super::solve::{BlockTridiagonal, Mat2, SingularBlock, Vec2};
+use super::solve::{BlockTridiagonal, SingularBlock};
+use crate::math::{Mat2, Vec2};
 use crate::scene::Scheme;
 
 /// Newton on the position constraints stops once every relative length residual
 /// `| |x_{k+1} - x_k| - ds | / ds` and contact gap over `ds` is below
 /// `NEWTON_EPS_FACTOR * eps * x_scale / ds`: the round-off floor of a length computed
-/// from coordinates of size `x_scale` (MODEL.md: a fixed absolute tolerance fails at fine
+/// from coordinates of size `x_scale` (docs/model.md: a fixed absolute tolerance fails at fine
 /// meshes). 64 leaves room for the summation over a few terms per entry.
 pub const NEWTON_EPS_FACTOR: f64 = 64.0;
 /// Newton iterations allowed per step before the step is declared stalled.

@@ -1,4 +1,4 @@
-//! Arch geometry after lift-off (MODEL.md): the contact points C (where the free side meets
+//! Arch geometry after lift-off (docs/model.md): the contact points C (where the free side meets
 //! the disk) and C* (where contact resumes), the chain length between them off the pulley
 //! `Delta s = s_C* - s_C`, the angle `theta*` they subtend at the centre, and the excess
 //! length `Delta L = Delta s - R theta*`.
@@ -11,8 +11,8 @@
 //! Before lift-off both are the same point up to the node spacing: `0 <= Delta s < ds` and
 //! `Delta L` is of order `ds^3 / R^2`.
 
-use crate::cpu::solve::Vec2;
 use crate::events::liftoff::main_arc;
+use crate::math::Vec2;
 use std::f64::consts::PI;
 
 /// The arch of one configuration (lengths in units of `L`, angles in radians).

@@ -1,6 +1,6 @@
 //! Lift-off detection: the root of the smooth contact pressure at C.
 //!
-//! MODEL.md explains why "first node released" and "first multiplier at zero" fire about a
+//! docs/model.md explains why "first node released" and "first multiplier at zero" fire about a
 //! third too early (every node arriving at C is a small inelastic impact and chatters) and
 //! why a gap threshold is late. The rule used here:
 //!
@@ -25,13 +25,12 @@
 //! `y = 0`, linearly interpolated between nodes (exact for the straight vertical free side);
 //! `s_c_lo` is its linear interpolation in time at `t_lo`.
 
-use crate::cpu::solve::Vec2;
-use nalgebra::{Matrix3, Matrix4, Vector3, Vector4};
+use crate::math::{NormalEquations, Vec2};
 use std::f64::consts::PI;
 
 /// Nodes left out of the pressure fit at each end of the main arc. The end nodes carry only
 /// half a segment of contact; their neighbours carry the arrival (or departure) impulse.
-/// In the resolution study (100 to 1600 segments per L, the four scenes of issue 2) leaving
+/// In the resolution study (100 to 1600 segments per L, the four verification scenes) leaving
 /// out 2 or 4 nodes gave the same `t_lo` to within the 800-to-1600 change, 1 did not.
 pub const ARC_END_SKIP: usize = 2;
 /// Length of the time window of the quadratic fit of `P_C(t)`, relative to the first
@@ -209,29 +208,18 @@ impl LiftOffDetector {
         // Angle travelled from C of the first fitted node; the others follow by dtheta.
         let p0 = x[lo];
         let psi0 = PI - p0.y.atan2(p0.x).rem_euclid(2.0 * PI);
-        if self.with_gravity {
-            let mut ata = Matrix4::<f64>::zeros();
-            let mut atb = Vector4::<f64>::zeros();
-            for i in lo..hi {
-                let psi = psi0 + (i - lo) as f64 * self.dtheta;
-                let row = Vector4::new(1.0, psi, psi.sin(), psi.cos());
-                ata += row * row.transpose();
-                atb += row * (force[i].x / self.ds);
+        let mut ne = NormalEquations::new(basis);
+        for i in lo..hi {
+            let psi = psi0 + (i - lo) as f64 * self.dtheta;
+            let p = force[i].x / self.ds;
+            if self.with_gravity {
+                ne.add(&[1.0, psi, psi.sin(), psi.cos()], p);
+            } else {
+                ne.add(&[1.0, psi], p);
             }
-            let c = ata.lu().solve(&atb)?;
-            Some(c[0] + c[3])
-        } else {
-            let mut ata = nalgebra::Matrix2::<f64>::zeros();
-            let mut atb = nalgebra::Vector2::<f64>::zeros();
-            for i in lo..hi {
-                let psi = psi0 + (i - lo) as f64 * self.dtheta;
-                let row = nalgebra::Vector2::new(1.0, psi);
-                ata += row * row.transpose();
-                atb += row * (force[i].x / self.ds);
-            }
-            let c = ata.lu().solve(&atb)?;
-            Some(c[0])
         }
+        let c = ne.solve()?;
+        Some(if self.with_gravity { c[0] + c[3] } else { c[0] })
     }
 
     /// Material coordinate where the free side crosses `y = 0` (the hanging length).
@@ -257,21 +245,18 @@ impl LiftOffDetector {
     /// Root of a quadratic fit of `P_C(t)` over the window around `tx`.
     fn root_near(&self, tx: f64) -> Option<LiftOff> {
         let (ta, tb) = (tx * (1.0 - self.rule.window), tx);
-        let mut ata = Matrix3::<f64>::zeros();
-        let mut atb = Vector3::<f64>::zeros();
+        let mut ne = NormalEquations::new(3);
         let mut n = 0;
         for s in self.samples.iter().filter(|s| s.t >= ta && s.t <= tb) {
             // Centred and scaled time keeps the normal equations well conditioned.
             let u = (s.t - tx) / tx;
-            let row = Vector3::new(1.0, u, u * u);
-            ata += row * row.transpose();
-            atb += row * s.p_c;
+            ne.add(&[1.0, u, u * u], s.p_c);
             n += 1;
         }
         if n < MIN_FIT_SAMPLES {
             return None;
         }
-        let c = ata.lu().solve(&atb)?;
+        let c = ne.solve()?;
         let u = quadratic_root_near_zero(c[0], c[1], c[2])?;
         let t_lo = tx + u * tx;
         let dp_dt = (c[1] + 2.0 * c[2] * u) / tx;

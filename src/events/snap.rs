@@ -1,4 +1,4 @@
-//! Snapping diagnostics after lift-off (MODEL.md, "After lift-off: what to measure").
+//! Snapping diagnostics after lift-off (docs/model.md, "After lift-off: what to measure").
 //!
 //! Every observation after lift-off records, over the material free side `sbar in [0, 1]`:
 //! the curvature norms `Kbar_p = (int kappabar^p dsbar)^(1/(p-1))` for `p = 6` and `p = 8`,
@@ -23,13 +23,13 @@
 //!   `t* - t = tau_0 2^-k`, from the lift-off to the window end (`alpha_local` pairs).
 //! - **`beta`**: `l ~ (t* - t)^beta` fitted on `ln l` against `ln(t* - t)` over the window.
 //!   `l` is found walking back from the curvature peak towards the free end to the first node
-//!   whose turning angle is below [`STRAIGHT_FRACTION`] of the peak's (MODEL.md: a walk from
+//!   whose turning angle is below [`STRAIGHT_FRACTION`] of the peak's (docs/model.md: a walk from
 //!   the free end is fooled by the zig-zag of the straight part).
 //! - **`t_reversal`**: the first time after the window end when the signed turning over the
 //!   free end's [`TIP_LENGTH`] has the opposite sign to the one it had while the peak entered
 //!   that tip region (the snap itself).
 
-use crate::cpu::solve::Vec2;
+use crate::math::{NormalEquations, Vec2, line_fit};
 use serde::Serialize;
 
 /// Largest turning angle between two segments (radians) at which the curvature peak still
@@ -459,15 +459,12 @@ pub fn cubic_slope_at_zero(pts: &[(f64, f64)]) -> f64 {
     }
     // Scale x for conditioning.
     let scale = pts.iter().fold(0.0f64, |m, p| m.max(p.0.abs()));
-    let mut ata = nalgebra::Matrix4::<f64>::zeros();
-    let mut atb = nalgebra::Vector4::<f64>::zeros();
+    let mut ne = NormalEquations::new(4);
     for &(x, y) in pts {
         let u = x / scale;
-        let row = nalgebra::Vector4::new(1.0, u, u * u, u * u * u);
-        ata += row * row.transpose();
-        atb += row * y;
+        ne.add(&[1.0, u, u * u, u * u * u], y);
     }
-    ata.lu().solve(&atb).map_or(f64::NAN, |c| c[1] / scale)
+    ne.solve().map_or(f64::NAN, |c| c[1] / scale)
 }
 
 /// Least-squares fit of `(d ln K/dt)^-1 = a + b t` over samples `i_start..=i_end`. A first
@@ -501,26 +498,6 @@ fn fit_blow_up(
             t_star_first: first.t_star,
             ..f
         })
-}
-
-/// Least-squares line `y = a + b x` through points (centred for conditioning).
-pub fn line_fit(pts: &[(f64, f64)]) -> Option<(f64, f64)> {
-    if pts.len() < 2 {
-        return None;
-    }
-    let n = pts.len() as f64;
-    let xm = pts.iter().map(|p| p.0).sum::<f64>() / n;
-    let ym = pts.iter().map(|p| p.1).sum::<f64>() / n;
-    let (mut sxx, mut sxy) = (0.0, 0.0);
-    for &(x, y) in pts {
-        sxx += (x - xm) * (x - xm);
-        sxy += (x - xm) * (y - ym);
-    }
-    if sxx.is_nan() || sxx <= 0.0 || !sxy.is_finite() {
-        return None;
-    }
-    let b = sxy / sxx;
-    Some((ym - b * xm, b))
 }
 
 /// Vertex of the parabola through three points.
@@ -688,12 +665,5 @@ mod tests {
                 "theta {th}: {fast} vs {exact}"
             );
         }
-    }
-
-    #[test]
-    fn line_fit_is_exact_on_a_line() {
-        let pts: Vec<(f64, f64)> = (0..10).map(|i| (i as f64, 2.0 - 0.5 * i as f64)).collect();
-        let (a, b) = line_fit(&pts).unwrap();
-        assert!((a - 2.0).abs() < 1e-14 && (b + 0.5).abs() < 1e-15);
     }
 }

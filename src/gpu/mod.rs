@@ -3,7 +3,7 @@
 //! f64 kernels need `Features::SHADER_F64` (lavapipe, Mesa's software Vulkan, has it; the GL
 //! llvmpipe adapter does not). Without such an adapter the engine uses the CPU path.
 
-use crate::cpu::solve::Vec2;
+use crate::math::Vec2;
 use bytemuck::{Pod, Zeroable};
 
 pub mod snap_fit;
@@ -50,44 +50,6 @@ pub enum GpuError {
     /// A scene asks for what the kernels do not do (yet).
     #[error("{0}")]
     NotPorted(String),
-}
-
-/// Where the runs are computed.
-#[derive(Debug, Clone)]
-pub enum Backend {
-    /// The CPU reference path, one run per thread.
-    Cpu,
-    /// The WGSL kernels on this device, batches of runs at once.
-    Gpu(std::sync::Arc<GpuContext>),
-}
-
-/// What the user asked for with `--backend`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum BackendChoice {
-    /// The CPU path.
-    Cpu,
-    /// The GPU path, or an error.
-    Gpu,
-    /// A hardware adapter with `SHADER_F64` if there is one, else the CPU path with a notice.
-    /// Software adapters (lavapipe) are slower than the CPU path on the same cores, so `auto`
-    /// passes them over; `gpu` takes them.
-    Auto,
-}
-
-/// Resolves `choice`. Returns the backend and, where `auto` fell back to the CPU, the
-/// one-line notice.
-pub fn choose_backend(choice: BackendChoice) -> Result<(Backend, Option<String>), GpuError> {
-    match choice {
-        BackendChoice::Cpu => Ok((Backend::Cpu, None)),
-        BackendChoice::Gpu => Ok((
-            Backend::Gpu(std::sync::Arc::new(GpuContext::with_options(true)?)),
-            None,
-        )),
-        BackendChoice::Auto => match GpuContext::with_options(false) {
-            Ok(ctx) => Ok((Backend::Gpu(std::sync::Arc::new(ctx)), None)),
-            Err(e) => Ok((Backend::Cpu, Some(format!("CPU path: {e}")))),
-        },
-    }
 }
 
 fn instance() -> wgpu::Instance {

@@ -34,14 +34,16 @@
 
 use super::snap_fit::FitParams;
 use super::{GpuContext, GpuError};
-use crate::cpu::solve::{SingularBlock, Vec2};
+use crate::cpu::solve::SingularBlock;
 use crate::cpu::step::{StepError, starts_on_disk};
 use crate::events::liftoff::{LiftOff, LiftOffRule};
 use crate::events::series::{CollapseProfile, Recorded, scalar_series};
 use crate::events::snap::{Sample, TIP_LENGTH};
-use crate::geometry::{InitialChain, initial_chain};
-use crate::run::{RunRecord, RunSummary, Totals, rest_energy};
+use crate::math::Vec2;
+use crate::scene::chain::{InitialChain, initial_chain};
 use crate::scene::{Output, Scene, Scheme, Series, Stop};
+use crate::summary::RunSummary;
+use crate::summary::record::{RunRecord, Totals, rest_energy};
 use bytemuck::{Pod, Zeroable};
 use std::time::Instant;
 

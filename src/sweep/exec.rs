@@ -11,17 +11,16 @@
 //! written to a temporary file and renamed.
 
 use super::Sweep;
+use super::file::{RunResult, sweep_file};
+use crate::engine::{Engine, EngineError};
 use crate::events::series::Recorded;
-use crate::gpu::step::DEFAULT_STEPS_PER_DISPATCH;
-use crate::run::{RunSummary, Status, run_scene_recorded};
-use crate::store::{Provenance, StoreError, sweep_file, write_atomic};
-use rayon::prelude::*;
+use crate::store::{Provenance, StoreError, write_atomic};
+use crate::summary::RunSummary;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 /// Seconds between two checkpoints of the HDF5 file.
@@ -34,8 +33,6 @@ pub const PLAIN_PROGRESS_SECONDS: f64 = 10.0;
 pub struct SweepOptions {
     /// Output file.
     pub out: PathBuf,
-    /// Worker threads (at least 1).
-    pub threads: usize,
     /// Continue from the journal of an interrupted sweep.
     pub resume: bool,
     /// Overwrite an existing output.
@@ -43,25 +40,7 @@ pub struct SweepOptions {
     /// Show progress on stderr.
     pub progress: bool,
     /// Where the runs are computed.
-    pub backend: Backend,
-}
-
-pub use crate::gpu::Backend;
-
-impl Backend {
-    /// What the HDF5 root attributes record.
-    pub fn provenance(&self) -> Provenance {
-        match self {
-            Backend::Cpu => Provenance::default(),
-            Backend::Gpu(ctx) => Provenance {
-                backend: "gpu".into(),
-                adapter: format!(
-                    "{} ({}, {})",
-                    ctx.adapter.name, ctx.adapter.device_type, ctx.adapter.backend
-                ),
-            },
-        }
-    }
+    pub engine: Engine,
 }
 
 /// Why a sweep could not run.
@@ -94,12 +73,9 @@ pub enum SweepRunError {
         /// Why.
         source: std::io::Error,
     },
-    /// The thread pool could not be built.
-    #[error("thread pool: {0}")]
-    Pool(String),
-    /// The GPU path failed (the runs finished before are kept).
-    #[error("GPU: {0}")]
-    Gpu(#[from] crate::gpu::GpuError),
+    /// The engine failed (the runs finished before are kept).
+    #[error(transparent)]
+    Engine(#[from] EngineError),
 }
 
 /// One journal line.
@@ -115,7 +91,7 @@ struct Entry {
 #[derive(Debug)]
 pub struct SweepOutcome {
     /// Per run: its summary and series, or `None` if it did not run (stopped).
-    pub results: Vec<Option<(RunSummary, Option<Recorded>)>>,
+    pub results: Vec<Option<RunResult>>,
     /// Whether the sweep was stopped before all runs finished.
     pub stopped: bool,
     /// Runs by status.
@@ -124,6 +100,26 @@ pub struct SweepOutcome {
     pub resumed: usize,
     /// Wall-clock time of this invocation (s).
     pub wall_s: f64,
+}
+
+impl SweepOutcome {
+    /// One line: the output, the runs done (and from the journal), the wall time, the counts
+    /// by status.
+    pub fn describe(&self, out: &Path, runs: usize) -> String {
+        let done = self.results.iter().filter(|r| r.is_some()).count();
+        let counts: Vec<String> = self
+            .counts
+            .iter()
+            .map(|(k, v)| format!("{k} {v}"))
+            .collect();
+        format!(
+            "{}: {done}/{runs} runs ({} from the journal) in {:.1} s: {}",
+            out.display(),
+            self.resumed,
+            self.wall_s,
+            counts.join(", ")
+        )
+    }
 }
 
 /// The journal path beside an output.
@@ -135,7 +131,7 @@ pub fn journal_path(out: &Path) -> PathBuf {
 }
 
 fn failed(s: &RunSummary) -> bool {
-    !matches!(s.status, Status::Completed | Status::Snapped)
+    !s.status.is_good()
 }
 
 /// Runs `sweep`; stops starting new runs once `stop` is set.
@@ -151,7 +147,7 @@ pub fn run_sweep(
         let path = path.to_path_buf();
         move |source| SweepRunError::Io { path, source }
     };
-    let mut results: Vec<Option<(RunSummary, Option<Recorded>)>> = vec![None; n];
+    let mut results: Vec<Option<RunResult>> = vec![None; n];
     if opts.resume {
         let file = std::fs::File::open(&journal)
             .map_err(|_| SweepRunError::NothingToResume(journal.clone()))?;
@@ -183,51 +179,20 @@ pub fn run_sweep(
         .open(&journal)
         .map_err(io(&journal))?;
 
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(opts.threads.max(1))
-        .build()
-        .map_err(|e| SweepRunError::Pool(e.to_string()))?;
     let progress = Progress::new(
         opts.progress,
         n,
         resumed,
         results.iter().flatten().filter(|r| failed(&r.0)).count(),
     );
-    let (tx, rx) = mpsc::channel::<(usize, RunSummary, Option<Recorded>)>();
     let mut last_checkpoint = Instant::now();
     let mut outcome_err = None;
-    let prov = opts.backend.provenance();
-    std::thread::scope(|scope| {
-        let runs = &sweep.runs;
-        let backend = &opts.backend;
-        let worker = scope.spawn(move || -> Result<(), crate::gpu::GpuError> {
-            match backend {
-                Backend::Cpu => pool.install(|| {
-                    todo.par_iter().for_each_with(tx, |tx, &i| {
-                        if stop.load(Ordering::Relaxed) {
-                            return;
-                        }
-                        let (s, rec) = run_scene_recorded(&runs[i]);
-                        let _ = tx.send((i, s, rec));
-                    });
-                }),
-                Backend::Gpu(ctx) => {
-                    // Runs of a batch share the device; a stop abandons the batch in flight
-                    // at its next dispatch (--resume runs those again).
-                    let scenes: Vec<_> = todo.iter().map(|&i| runs[i]).collect();
-                    ctx.run_scenes(
-                        &scenes,
-                        DEFAULT_STEPS_PER_DISPATCH,
-                        &mut |j, s, rec| {
-                            let _ = tx.send((todo[j], s, rec));
-                        },
-                        &|| stop.load(Ordering::Relaxed),
-                    )?;
-                }
-            }
-            Ok(())
-        });
-        for (i, s, rec) in rx {
+    let prov = opts.engine.provenance();
+    let scenes: Vec<_> = todo.iter().map(|&i| sweep.runs[i]).collect();
+    let ran = opts.engine.run_scenes(
+        &scenes,
+        &mut |j, s, rec| {
+            let i = todo[j];
             let entry = Entry {
                 index: i,
                 runs: n,
@@ -255,14 +220,15 @@ pub fn run_sweep(
                     stop.store(true, Ordering::Relaxed);
                 }
             }
-        }
-        if let Ok(Err(e)) = worker.join() {
-            outcome_err.get_or_insert(e.into());
-        }
-    });
+        },
+        stop,
+    );
+    if let Err(e) = ran {
+        outcome_err.get_or_insert(e.into());
+    }
     progress.done();
     if let Some(e) = outcome_err {
-        if matches!(e, SweepRunError::Gpu(_)) {
+        if matches!(e, SweepRunError::Engine(_)) {
             // The device failed: the runs finished before it are kept in the file.
             let _ = journal_file.sync_data();
             let _ = checkpoint(sweep, &results, &opts.out, &prov);
@@ -291,7 +257,7 @@ pub fn run_sweep(
 
 fn checkpoint(
     sweep: &Sweep,
-    results: &[Option<(RunSummary, Option<Recorded>)>],
+    results: &[Option<RunResult>],
     out: &Path,
     prov: &Provenance,
 ) -> Result<(), SweepRunError> {

@@ -23,9 +23,10 @@
 //! file, the line of the axis, the key and the allowed range.
 
 pub mod exec;
+pub mod file;
 
 use crate::scene::{Origin, Override, Scene, SceneError};
-use crate::store::summary_meta;
+use crate::summary::field;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 use toml::Spanned;
@@ -222,7 +223,7 @@ impl Sweep {
                 for f in list {
                     let origin = at(f.span().start);
                     let name = f.into_inner();
-                    if summary_meta(&name).is_none() {
+                    if field(&name).is_none() {
                         return Err(SweepError::Definition {
                             origin,
                             message: format!("sweep.fields has no summary field {name:?}"),
@@ -264,6 +265,16 @@ impl Sweep {
         })
     }
 
+    /// The axes as `key (points)`, comma-separated.
+    pub fn describe_axes(&self) -> String {
+        let axes: Vec<String> = self
+            .axes
+            .iter()
+            .map(|a| format!("{} ({})", a.key, a.values.len()))
+            .collect();
+        axes.join(", ")
+    }
+
     /// Shape of the grid (the axes' lengths; `[1]` without axes).
     pub fn shape(&self) -> Vec<usize> {
         if self.axes.is_empty() {
@@ -292,6 +303,11 @@ impl Sweep {
         let memory = threads as f64 * largest * 450.0 + self.runs.len() as f64 * 2048.0;
         (node_steps, memory)
     }
+}
+
+/// The short name of an axis key, as in HDF5: `chain.pi2` -> `pi2`.
+pub fn axis_name(key: &str) -> &str {
+    key.rsplit('.').next().unwrap_or(key)
 }
 
 /// Values of the axes at run `index` (row-major, first axis slowest).

@@ -1,0 +1,157 @@
+//! One run on the CPU: a scene becomes a chain, the chain is stepped
+//! ([`crate::cpu::step`]), the events read every step's state, and the run's record
+//! ([`crate::summary::record`]) ends it with a [`RunSummary`]. The loop is the twin of the step
+//! kernel's loop over steps (kernels/step.wgsl, `step`): the step size, the step, the
+//! observation, the bookkeeping, in that order.
+
+use crate::cpu::step::Stepper;
+use crate::events::liftoff::LiftOffRule;
+use crate::events::series::{Recorded, SeriesRecorder};
+use crate::math::Vec2;
+use crate::scene::Scene;
+use crate::scene::chain::initial_chain;
+use crate::summary::record::{RunRecord, node_energy};
+use crate::summary::{RunSummary, Status};
+use std::time::Instant;
+
+/// Largest angle (radians) any segment may turn in one step. The CFL bound alone lets the
+/// free tip, which turns fast near the snap, rotate too far per step (docs/model.md).
+pub const MAX_ROTATION_PER_STEP: f64 = 0.05;
+/// The step may grow by at most this factor from one step to the next.
+pub const MAX_DT_GROWTH: f64 = 1.25;
+
+/// Chooses the next step from the current tension and rotation rate, or the scene's fixed
+/// `dt`; the last step ends at `t_end`.
+pub fn next_dt(st: &Stepper, scene: &Scene, tension_bound: f64, dt_prev: Option<f64>) -> f64 {
+    let mut h = match scene.dt {
+        Some(dt) => dt,
+        None => {
+            let t_max = st.tension_max_latest().unwrap_or(tension_bound).max(1e-300);
+            let mut h = scene.cfl * st.ds / t_max.sqrt();
+            let w = st.rotation_rate_max();
+            if w > 0.0 {
+                h = h.min(MAX_ROTATION_PER_STEP / w);
+            }
+            if let Some(p) = dt_prev {
+                h = h.min(MAX_DT_GROWTH * p);
+            }
+            h
+        }
+    };
+    let left = scene.t_end - st.t;
+    // Avoid a sliver of a last step.
+    if h >= left || left - h < 1e-3 * h {
+        h = left;
+    }
+    h
+}
+
+/// Runs one scene on the CPU.
+pub fn run_scene(scene: &Scene) -> RunSummary {
+    run_scene_with(scene, LiftOffRule::default())
+}
+
+/// Runs one scene on the CPU with a non-default lift-off rule.
+pub fn run_scene_with(scene: &Scene, rule: LiftOffRule) -> RunSummary {
+    run_scene_observed(scene, rule, &mut |_| {})
+}
+
+/// Runs one scene on the CPU; `observer` reads the stepper after every step (its
+/// observation fields hold the state and forces at `t_obs`).
+pub fn run_scene_observed(
+    scene: &Scene,
+    rule: LiftOffRule,
+    observer: &mut dyn FnMut(&Stepper),
+) -> RunSummary {
+    run_scene_full(scene, rule, observer).0
+}
+
+/// Runs one scene on the CPU, with the series its `[output]` asks for (`None` when it asks
+/// for none).
+pub fn run_scene_recorded(scene: &Scene) -> (RunSummary, Option<Recorded>) {
+    run_scene_full(scene, LiftOffRule::default(), &mut |_| {})
+}
+
+/// [`run_scene_observed`] that also returns the recorded series.
+pub fn run_scene_full(
+    scene: &Scene,
+    rule: LiftOffRule,
+    observer: &mut dyn FnMut(&Stepper),
+) -> (RunSummary, Option<Recorded>) {
+    let start = Instant::now();
+    let chain = initial_chain(scene.pi2, scene.pulled_length, scene.segments_per_length)
+        .expect("Scene::validate keeps ds below the pulley diameter");
+    let mut st = Stepper::new(chain.x.clone(), chain.ds, scene.pi2, scene.pi3);
+    st.scheme = scene.scheme;
+    let mut rec = RunRecord::new(scene, rule, &chain);
+    let mut recorder = SeriesRecorder::new(scene.output);
+
+    while st.t < scene.t_end {
+        let h = next_dt(&st, scene, rec.tension_bound, rec.dt_prev);
+        if scene.dt.is_some() {
+            // A fixed step: how far past the CFL number the tension takes it.
+            let t_max = st.tension_max_latest().unwrap_or(rec.tension_bound);
+            rec.fixed_step_cfl(st.t, h * t_max.max(0.0).sqrt() / st.ds);
+        }
+        match st.step(h) {
+            Ok(r) => rec.step_ok(h, r.newton_iters, r.length_residual),
+            Err(e) => {
+                rec.step_failed(st.t, e);
+                break;
+            }
+        }
+        // Events read the observation (the state at the start of the step).
+        observer(&st);
+        let t_obs = st.t_obs;
+        rec.lo
+            .observe(t_obs, &st.x_obs, &st.contact_obs, &st.force_obs);
+        let lifted = rec.lifted();
+        // The snap's history only where the scene asks for the snap.
+        let watch_snap = lifted && scene.events.snap;
+        let need_curvature = watch_snap || recorder.as_ref().is_some_and(|r| r.needs_curvature());
+        let curv = need_curvature.then(|| rec.snap.measure(&st.x_obs));
+        if let (true, Some(c)) = (watch_snap, curv) {
+            rec.snap.record(t_obs, c);
+        }
+        if let Some(r) = recorder.as_mut() {
+            r.observe(&st, curv.as_ref(), &rec.snap, lifted);
+        }
+        if rec.tension(t_obs, st.tension_range_obs) {
+            break;
+        }
+        // A run that may end at its events has its energy checked there too.
+        let candidate = rec.events_candidate(t_obs);
+        let due = rec.energy_due(t_obs, power_of(&st));
+        if (due || candidate) && rec.energy_check(t_obs, energy_of(&st)) {
+            break;
+        }
+        if candidate && rec.events_over(t_obs) {
+            break;
+        }
+    }
+    // The last steps since the previous check are checked too.
+    if rec.status == Status::Completed {
+        rec.energy_check(st.t_obs, energy_of(&st));
+    }
+    let wall_s = start.elapsed().as_secs_f64();
+    (
+        rec.finish(st.t, wall_s),
+        recorder.map(SeriesRecorder::finish),
+    )
+}
+/// Kinetic plus gravitational energy of the dynamic nodes at the observation.
+fn energy_of(st: &Stepper) -> f64 {
+    let n = st.n_segments();
+    let mut e = 0.0;
+    for i in 0..n {
+        e += node_energy(st.mass[i], st.v_obs[i], st.x_obs[i].y, st.gravity);
+    }
+    e
+}
+/// Power of the pulled end at the observation: the last segment's tension times the end's
+/// speed along it.
+fn power_of(st: &Stepper) -> f64 {
+    let n = st.n_segments();
+    let e: Vec2 = (st.x_obs[n] - st.x_obs[n - 1]) / st.ds;
+    st.force_obs[n - 1].y * e.dot(&st.v_end(st.t_obs))
+}

@@ -1,0 +1,266 @@
+//! The one way every command runs scenes: an [`Engine`] holds the backend (the CPU path on a
+//! rayon pool, or the WGSL kernels on one device), says where it runs ([`Engine::describe`],
+//! [`Engine::provenance`]) and runs a list of scenes, handing each run's summary and series to
+//! the caller as it finishes ([`Engine::run_scenes`]). `sweep`, `check`, `converge` and `bench`
+//! all call it; none of them dispatches on the backend itself.
+//!
+//! On the CPU path each run is stepped on one thread, so results do not depend on the number
+//! of threads or on the order in which runs finish (only `wall_s` does). On the GPU path runs
+//! are batched on the device and `wall_s` is the wall time of a run's batch up to its end.
+
+use crate::cpu::run::run_scene_recorded;
+use crate::events::series::Recorded;
+use crate::gpu::step::{DEFAULT_STEPS_PER_DISPATCH, StepVariant, default_hist_cap};
+use crate::gpu::{GpuContext, GpuError};
+use crate::scene::Scene;
+use crate::store::Provenance;
+use crate::summary::RunSummary;
+use rayon::prelude::*;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc;
+
+/// What the user asked for with `--backend`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BackendChoice {
+    /// The CPU path.
+    Cpu,
+    /// The GPU path, or an error.
+    Gpu,
+    /// A hardware adapter with `SHADER_F64` if there is one, else the CPU path with a notice.
+    /// Software adapters (lavapipe) are slower than the CPU path on the same cores, so `auto`
+    /// passes them over; `gpu` takes them.
+    Auto,
+}
+
+/// Where the runs are computed.
+#[derive(Debug, Clone)]
+pub enum Backend {
+    /// The CPU reference path, one run per thread.
+    Cpu,
+    /// The WGSL kernels on this device, batches of runs at once.
+    Gpu(Arc<GpuContext>),
+}
+
+/// How the GPU path batches and specialises its runs (the defaults serve every command; the
+/// tests and benchmarks set them to compare pipelines or to force host fits).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GpuOptions {
+    /// Steps each run takes per dispatch.
+    pub steps_per_dispatch: u32,
+    /// History entries per run (`None`: [`default_hist_cap`] of the scenes).
+    pub hist_cap: Option<u32>,
+    /// The pipelines carry at least these parts ([`StepVariant::ALL`]: the general pipeline).
+    pub at_least: StepVariant,
+}
+
+impl Default for GpuOptions {
+    fn default() -> Self {
+        GpuOptions {
+            steps_per_dispatch: DEFAULT_STEPS_PER_DISPATCH,
+            hist_cap: None,
+            at_least: StepVariant::default(),
+        }
+    }
+}
+
+/// Why scenes could not be run.
+#[derive(Debug, thiserror::Error)]
+pub enum EngineError {
+    /// The GPU path failed (the runs reported before are kept by the caller).
+    #[error("GPU: {0}")]
+    Gpu(#[from] GpuError),
+    /// The thread pool could not be built.
+    #[error("thread pool: {0}")]
+    Pool(String),
+}
+
+/// Runs scenes on one backend.
+#[derive(Debug, Clone)]
+pub struct Engine {
+    backend: Backend,
+    threads: usize,
+    pool: Arc<rayon::ThreadPool>,
+    gpu: GpuOptions,
+}
+
+/// Worker threads for `--threads`: all cores by default, and at least one (`0` means one).
+pub fn thread_count(threads: Option<usize>) -> usize {
+    threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1)
+}
+
+impl Engine {
+    /// An engine on `backend` with `threads` CPU workers ([`thread_count`]).
+    pub fn on(backend: Backend, threads: Option<usize>) -> Result<Engine, EngineError> {
+        let threads = thread_count(threads);
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .map_err(|e| EngineError::Pool(e.to_string()))?;
+        Ok(Engine {
+            backend,
+            threads,
+            pool: Arc::new(pool),
+            gpu: GpuOptions::default(),
+        })
+    }
+
+    /// The CPU path on `threads` workers.
+    pub fn cpu(threads: Option<usize>) -> Result<Engine, EngineError> {
+        Self::on(Backend::Cpu, threads)
+    }
+
+    /// Resolves `choice`: the engine and, where `auto` fell back to the CPU, the one-line
+    /// notice that says why.
+    pub fn choose(
+        choice: BackendChoice,
+        threads: Option<usize>,
+    ) -> Result<(Engine, Option<String>), EngineError> {
+        let (backend, notice) = match choice {
+            BackendChoice::Cpu => (Backend::Cpu, None),
+            BackendChoice::Gpu => (
+                Backend::Gpu(Arc::new(GpuContext::with_options(true)?)),
+                None,
+            ),
+            BackendChoice::Auto => match GpuContext::with_options(false) {
+                Ok(ctx) => (Backend::Gpu(Arc::new(ctx)), None),
+                Err(e) => (Backend::Cpu, Some(format!("CPU path: {e}"))),
+            },
+        };
+        Ok((Self::on(backend, threads)?, notice))
+    }
+
+    /// The same engine with other GPU options.
+    pub fn with_gpu_options(mut self, gpu: GpuOptions) -> Engine {
+        self.gpu = gpu;
+        self
+    }
+
+    /// The backend.
+    pub fn backend(&self) -> &Backend {
+        &self.backend
+    }
+
+    /// The GPU context, on the GPU path.
+    pub fn gpu(&self) -> Option<&GpuContext> {
+        match &self.backend {
+            Backend::Gpu(ctx) => Some(ctx),
+            Backend::Cpu => None,
+        }
+    }
+
+    /// Worker threads of the CPU path.
+    pub fn threads(&self) -> usize {
+        self.threads
+    }
+
+    /// `cpu` or `gpu`, as the tables print it.
+    pub fn name(&self) -> &'static str {
+        match self.backend {
+            Backend::Cpu => "cpu",
+            Backend::Gpu(_) => "gpu",
+        }
+    }
+
+    /// Where the runs are computed, in one line: `CPU path, N threads` or `GPU path: adapter`.
+    pub fn describe(&self) -> String {
+        match &self.backend {
+            Backend::Cpu => format!("CPU path, {} threads", self.threads),
+            Backend::Gpu(ctx) => format!(
+                "GPU path: {} ({}, {})",
+                ctx.adapter.name, ctx.adapter.device_type, ctx.adapter.backend
+            ),
+        }
+    }
+
+    /// What the HDF5 root attributes record.
+    pub fn provenance(&self) -> Provenance {
+        match &self.backend {
+            Backend::Cpu => Provenance::default(),
+            Backend::Gpu(ctx) => Provenance {
+                backend: "gpu".into(),
+                adapter: format!(
+                    "{} ({}, {})",
+                    ctx.adapter.name, ctx.adapter.device_type, ctx.adapter.backend
+                ),
+            },
+        }
+    }
+
+    /// Runs `scenes`; `on_done` gets each run's index in `scenes`, summary and series as it
+    /// finishes, on the calling thread. Once `stop` is set no new run starts (on the GPU path
+    /// the batch in flight is abandoned at its next dispatch): the runs not reported did not
+    /// run.
+    pub fn run_scenes(
+        &self,
+        scenes: &[Scene],
+        on_done: &mut dyn FnMut(usize, RunSummary, Option<Recorded>),
+        stop: &AtomicBool,
+    ) -> Result<(), EngineError> {
+        match &self.backend {
+            Backend::Cpu => {
+                let (tx, rx) = mpsc::channel::<(usize, RunSummary, Option<Recorded>)>();
+                std::thread::scope(|scope| {
+                    scope.spawn(move || {
+                        self.pool.install(|| {
+                            scenes
+                                .par_iter()
+                                .enumerate()
+                                .for_each_with(tx, |tx, (i, sc)| {
+                                    if stop.load(Ordering::Relaxed) {
+                                        return;
+                                    }
+                                    let (s, rec) = run_scene_recorded(sc);
+                                    let _ = tx.send((i, s, rec));
+                                });
+                        });
+                    });
+                    for (i, s, rec) in rx {
+                        on_done(i, s, rec);
+                    }
+                });
+            }
+            Backend::Gpu(ctx) => {
+                ctx.run_scenes_with(
+                    scenes,
+                    self.gpu.steps_per_dispatch,
+                    self.gpu
+                        .hist_cap
+                        .unwrap_or_else(|| default_hist_cap(scenes)),
+                    self.gpu.at_least,
+                    on_done,
+                    &|| stop.load(Ordering::Relaxed),
+                )?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Runs `scenes` to the end and returns their summaries and series in order.
+    pub fn run_all(
+        &self,
+        scenes: &[Scene],
+    ) -> Result<Vec<(RunSummary, Option<Recorded>)>, EngineError> {
+        let mut out: Vec<Option<(RunSummary, Option<Recorded>)>> = vec![None; scenes.len()];
+        self.run_scenes(
+            scenes,
+            &mut |i, s, rec| out[i] = Some((s, rec)),
+            &AtomicBool::new(false),
+        )?;
+        Ok(out
+            .into_iter()
+            .map(|r| r.expect("every run reports once"))
+            .collect())
+    }
+
+    /// Compiles, now, the GPU pipelines that `scenes` need (benchmarks time the runs without
+    /// the compilation); returns how many (none on the CPU path).
+    pub fn prepare(&self, scenes: &[Scene]) -> Result<usize, EngineError> {
+        match &self.backend {
+            Backend::Cpu => Ok(0),
+            Backend::Gpu(ctx) => Ok(ctx.prepare(scenes, self.gpu.at_least)?),
+        }
+    }
+}

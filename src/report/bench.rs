@@ -1,0 +1,278 @@
+//! `atwood bench`: CPU node-steps per second for one run on one thread, the speed-up of a
+//! sweep on several threads, the throughput of the GPU path, and what a scene pays for what it
+//! asks (docs/benchmarks.md).
+
+use crate::cpu::run::run_scene;
+use crate::engine::{Backend, Engine, GpuOptions};
+use crate::scene::Scene;
+use crate::summary::RunSummary;
+use std::sync::Arc;
+
+/// Runs the reference scene (`pi2 = 1/(2 pi)`, `pi3 = 0`) at `segments_per_length` to
+/// `t_end`, `repeat` times on this thread, and prints the best node-steps per second.
+pub fn node_steps(segments_per_length: u32, t_end: f64, repeat: u32) -> anyhow::Result<()> {
+    let scene = Scene {
+        t_end,
+        ..Scene::with_defaults(0.5 / std::f64::consts::PI, 0.0, segments_per_length)
+    };
+    let mut best = 0.0f64;
+    for k in 0..repeat.max(1) {
+        let s = run_scene(&scene);
+        let rate = s.node_steps() / s.wall_s;
+        println!(
+            "bench run {k}: {} nodes x {} steps in {:.3} s = {:.3e} node-steps/s (status {})",
+            s.segments + 1,
+            s.steps,
+            s.wall_s,
+            rate,
+            s.status.as_str()
+        );
+        best = best.max(rate);
+    }
+    println!(
+        "best: {best:.3e} node-steps/s (single thread, segments_per_length = {segments_per_length}, t_end = {t_end})"
+    );
+    Ok(())
+}
+
+/// The sweep of the parallel benchmark: 64 runs at 200 segments per L (pi2 log-spaced over
+/// [0.1, 1], pi3 over [0, 1], to tbar = 1.5, past lift-off and into the snap).
+pub const SWEEP_BENCH: &str = r#"
+[chain]
+pi2 = 0.15915494309189535
+[numerics]
+segments_per_length = 200
+t_end = 1.5
+[[sweep.axis]]
+key = "chain.pi2"
+log = [0.1, 1.0]
+n = 8
+[[sweep.axis]]
+key = "chain.pi3"
+lin = [0.0, 1.0]
+n = 8
+"#;
+
+/// Runs [`SWEEP_BENCH`] on 1 and on `threads` threads and prints node-steps per second and
+/// the speed-up.
+pub fn sweep_speedup(threads: usize) -> anyhow::Result<()> {
+    use crate::sweep::Sweep;
+    use crate::sweep::exec::{SweepOptions, run_sweep};
+    let sweep = Sweep::from_text(std::path::Path::new("bench-sweep.toml"), SWEEP_BENCH)?;
+    let dir = std::env::temp_dir().join(format!("atwood-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let mut rates = Vec::new();
+    for t in [1, threads] {
+        let opts = SweepOptions {
+            engine: Engine::cpu(Some(t))?,
+            out: dir.join(format!("t{t}.h5")),
+            resume: false,
+            force: true,
+            progress: false,
+        };
+        let out = run_sweep(&sweep, &opts, &std::sync::atomic::AtomicBool::new(false))?;
+        let node_steps: f64 = out
+            .results
+            .iter()
+            .flatten()
+            .map(|(s, _)| s.node_steps())
+            .sum();
+        let rate = node_steps / out.wall_s;
+        println!(
+            "sweep bench: {} runs, {t} thread(s): {:.2} s, {node_steps:.3e} node-steps, {rate:.3e} node-steps/s",
+            sweep.runs.len(),
+            out.wall_s
+        );
+        rates.push(rate);
+    }
+    println!(
+        "speed-up {threads} threads / 1 thread: {:.2}x",
+        rates[1] / rates[0]
+    );
+    std::fs::remove_dir_all(&dir).ok();
+    Ok(())
+}
+
+/// `runs` scenes on a near-square grid: `pi2` log-spaced over [0.1, 1], `pi3` over [0, 1], at
+/// `segments_per_length`, to `t_end`.
+pub fn bench_scenes(runs: usize, segments_per_length: u32, t_end: f64) -> Vec<Scene> {
+    let n2 = (runs as f64).sqrt().ceil().max(1.0) as usize;
+    let n3 = runs.div_ceil(n2);
+    let mut out = Vec::with_capacity(runs);
+    'grid: for i in 0..n2 {
+        for j in 0..n3 {
+            if out.len() == runs {
+                break 'grid;
+            }
+            let f2 = if n2 > 1 {
+                i as f64 / (n2 - 1) as f64
+            } else {
+                0.0
+            };
+            let f3 = if n3 > 1 {
+                j as f64 / (n3 - 1) as f64
+            } else {
+                0.0
+            };
+            let pi2 = 0.1 * 10f64.powf(f2);
+            out.push(Scene {
+                t_end,
+                ..Scene::with_defaults(pi2, f3, segments_per_length)
+            });
+        }
+    }
+    out
+}
+
+/// Runs [`bench_scenes`] on the first adapter with `SHADER_F64` (software ones included) and,
+/// with `cpu`, the same runs on the CPU path on all cores; prints runs per second and
+/// node-steps per second for each.
+pub fn gpu_throughput(
+    runs: usize,
+    segments_per_length: u32,
+    t_end: f64,
+    cpu: bool,
+) -> anyhow::Result<()> {
+    let scenes = bench_scenes(runs, segments_per_length, t_end);
+    let gpu = Engine::on(Backend::Gpu(Arc::new(crate::gpu::GpuContext::new()?)), None)?;
+    println!(
+        "gpu bench: {} runs at {segments_per_length} segments per L to t = {t_end}, {}",
+        scenes.len(),
+        gpu.describe()
+    );
+    let report = |label: &str, engine: &Engine| -> anyhow::Result<()> {
+        let start = std::time::Instant::now();
+        let done = engine.run_all(&scenes)?;
+        let wall = start.elapsed().as_secs_f64();
+        let node_steps: f64 = done.iter().map(|(s, _)| s.node_steps()).sum();
+        println!(
+            "{label}: {:.2} s, {:.3} runs/s, {node_steps:.3e} node-steps, {:.3e} node-steps/s",
+            wall,
+            done.len() as f64 / wall,
+            node_steps / wall
+        );
+        Ok(())
+    };
+    report("gpu", &gpu)?;
+    if cpu {
+        let engine = Engine::cpu(None)?;
+        report(&format!("cpu ({} threads)", engine.threads()), &engine)?;
+    }
+    Ok(())
+}
+
+/// What a scene pays for what it asks: the runs of [`bench_scenes`] asking only for `t_lo`
+/// (`output.events = ["lift_off"]`: they end at the lift-off), asking for the summary to `t_end`
+/// (both events, `numerics.stop = "t_end"`), and asking for every series at every step with
+/// shape snapshots every 0.05 to `t_end`; wall time, node-steps and node-steps per second of
+/// each, on the CPU path on all cores, or on the GPU path with `gpu`: there each on the
+/// pipelines specialised to what the runs ask for, then on the general pipeline.
+pub fn economy(runs: usize, segments_per_length: u32, t_end: f64, gpu: bool) -> anyhow::Result<()> {
+    use crate::scene::{Events, Series, Stop};
+    let summary: Vec<Scene> = bench_scenes(runs, segments_per_length, t_end)
+        .into_iter()
+        .map(|s| Scene {
+            stop: Stop::TEnd,
+            ..s
+        })
+        .collect();
+    let t_lo_only: Vec<Scene> = summary
+        .iter()
+        .map(|s| Scene {
+            events: Events {
+                lift_off: true,
+                snap: false,
+            },
+            stop: Stop::Events,
+            ..*s
+        })
+        .collect();
+    let mut all = summary.clone();
+    for s in &mut all {
+        for x in Series::ALL {
+            s.output.request(x);
+        }
+        s.output.interval = 0.0;
+        s.output.shape_interval = 0.05;
+    }
+    let engine = if gpu {
+        Engine::on(Backend::Gpu(Arc::new(crate::gpu::GpuContext::new()?)), None)?
+    } else {
+        Engine::cpu(None)?
+    };
+    println!(
+        "economy bench ({}): {} runs at {segments_per_length} per L, t_end = {t_end}",
+        engine.describe(),
+        summary.len()
+    );
+    use crate::gpu::step::StepVariant;
+    let mut cases = vec![
+        (
+            "t_lo only (ends at lift-off)",
+            &t_lo_only,
+            StepVariant::default(),
+        ),
+        ("summary to t_end", &summary, StepVariant::default()),
+        ("every series to t_end", &all, StepVariant::default()),
+    ];
+    if gpu {
+        cases.push(("t_lo only, general pipeline", &t_lo_only, StepVariant::ALL));
+        cases.push(("summary, general pipeline", &summary, StepVariant::ALL));
+    }
+    let mut rows = Vec::new();
+    for (what, scenes, at_least) in cases {
+        let engine = engine.clone().with_gpu_options(GpuOptions {
+            at_least,
+            ..GpuOptions::default()
+        });
+        // The pipelines are compiled before the clock starts.
+        let start = std::time::Instant::now();
+        let n = engine.prepare(scenes)?;
+        let s = start.elapsed().as_secs_f64();
+        if s > 0.01 {
+            println!("  ({what}: {n} pipelines, compiled in {s:.2} s)");
+        }
+        let start = std::time::Instant::now();
+        let (mut node_steps, mut words) = (0.0, 0usize);
+        engine.run_scenes(
+            scenes,
+            &mut |_, s: RunSummary, rec| {
+                node_steps += s.node_steps();
+                words += rec.as_ref().map_or(0, recorded_words);
+            },
+            &std::sync::atomic::AtomicBool::new(false),
+        )?;
+        let wall = start.elapsed().as_secs_f64();
+        let rate = node_steps / wall;
+        println!(
+            "  {what:<30} {wall:>8.2} s {node_steps:>11.3e} node-steps {rate:>11.3e} node-steps/s {:>8.1} MiB recorded",
+            words as f64 * 8.0 / (1024.0 * 1024.0)
+        );
+        rows.push((wall, rate));
+    }
+    println!(
+        "t_lo only: {:.2} of the wall time of every series; every series: {:.2} of the node-steps per second of the summary",
+        rows[0].0 / rows[2].0,
+        rows[2].1 / rows[1].1
+    );
+    if gpu {
+        println!(
+            "specialised / general pipeline, node-steps per second: t_lo only {:.2}, summary {:.2}",
+            rows[0].1 / rows[3].1,
+            rows[1].1 / rows[4].1
+        );
+    }
+    Ok(())
+}
+
+/// f64 values a recording holds.
+fn recorded_words(r: &crate::events::series::Recorded) -> usize {
+    r.t.len()
+        + r.scalars.iter().map(|(_, v)| v.len()).sum::<usize>()
+        + r.shape_t.len()
+        + r.shape_x.iter().map(Vec::len).sum::<usize>()
+        + r.collapse
+            .iter()
+            .map(|c| 3 + c.stilde.len() + c.kappa_over_kbar.len())
+            .sum::<usize>()
+}

@@ -1,0 +1,102 @@
+//! The first use of a sweep across pulley sizes: does the lift-off time depend on `R/L`? The
+//! exact solution says it does not (`t_lo = sqrt(2 (1 + pi3) / (3 + pi3))` whatever `pi2`):
+//! [`independence`] gives the largest deviation of the measured `t_lo` from it over the runs
+//! whose lift-off is valid, and names the runs it leaves out and why.
+
+use crate::summary::{RunSummary, Status};
+use std::fmt;
+
+/// The largest `|t_lo / t_lo_theory - 1|` of a set of runs and the runs left out.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Independence {
+    /// The largest deviation, the index of its run, and that run's `pi2` and `pi3`; `None`
+    /// where no run kept a valid lift-off.
+    pub worst: Option<(f64, usize, f64, f64)>,
+    /// The runs left out: index, `pi2`, `pi3`, and why.
+    pub excluded: Vec<(usize, f64, f64, String)>,
+}
+
+/// Compares the lift-off of every run that kept one (runs that went slack before lift-off
+/// report none) and is not `under_resolved` with the exact value. `summaries[i]` is run `i`,
+/// `None` where it did not run (not counted).
+pub fn independence(summaries: &[Option<&RunSummary>]) -> Independence {
+    let mut worst: Option<(f64, usize, f64, f64)> = None;
+    let mut excluded = Vec::new();
+    for (i, s) in summaries.iter().enumerate() {
+        let Some(s) = s else { continue };
+        match (s.status, s.t_lo_rel_err) {
+            (status, Some(e)) if status != Status::UnderResolved => {
+                if worst.is_none_or(|(w, ..)| e.abs() > w) {
+                    worst = Some((e.abs(), i, s.pi2, s.pi3));
+                }
+            }
+            (status, e) => {
+                let why = if e.is_none() {
+                    format!("{}, no lift-off measured", status.as_str())
+                } else {
+                    format!("{} ({})", status.as_str(), s.status_reason)
+                };
+                excluded.push((i, s.pi2, s.pi3, why));
+            }
+        }
+    }
+    Independence { worst, excluded }
+}
+
+impl fmt::Display for Independence {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.worst {
+            Some((w, i, pi2, pi3)) => writeln!(
+                f,
+                "t_LO vs theory: largest |t_lo/t_lo_theory - 1| = {w:.2e} (run {i}: pi2 = {pi2:.4}, pi3 = {pi3:.4}) over the resolved runs"
+            )?,
+            None => writeln!(f, "t_LO vs theory: no resolved run measured a lift-off")?,
+        }
+        if !self.excluded.is_empty() {
+            writeln!(
+                f,
+                "excluded from the t_LO comparison ({}):",
+                self.excluded.len()
+            )?;
+            for (i, pi2, pi3, why) in &self.excluded {
+                writeln!(f, "  run {i} (pi2 = {pi2:.4}, pi3 = {pi3:.4}): {why}")?;
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run(pi2: f64, status: Status, err: Option<f64>) -> RunSummary {
+        RunSummary {
+            pi2,
+            status,
+            t_lo_rel_err: err,
+            ..RunSummary::default()
+        }
+    }
+
+    #[test]
+    fn the_largest_valid_deviation_and_the_runs_left_out() {
+        let runs = [
+            run(0.1, Status::Snapped, Some(-2e-4)),
+            run(0.2, Status::UnderResolved, Some(5e-2)),
+            run(0.3, Status::Compressed, None),
+            run(0.4, Status::Completed, Some(3e-4)),
+        ];
+        let refs: Vec<Option<&RunSummary>> = runs.iter().map(Some).chain([None]).collect();
+        let r = independence(&refs);
+        assert_eq!(r.worst, Some((3e-4, 3, 0.4, 0.0)));
+        let left: Vec<usize> = r.excluded.iter().map(|e| e.0).collect();
+        assert_eq!(left, [1, 2]);
+        let text = r.to_string();
+        assert!(text.contains("3.00e-4 (run 3"), "{text}");
+        assert!(
+            text.contains("run 2 (pi2 = 0.3000, pi3 = 0.0000): compressed, no lift-off measured"),
+            "{text}"
+        );
+    }
+}

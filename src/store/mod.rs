@@ -1,0 +1,294 @@
+//! HDF5 output (through the pure-Rust `hdf5-pure`): a file is a tree of [`Group`]s holding
+//! datasets of plain columns (numbers with a shape, or texts), each with `units` and
+//! `description` attributes, and the root attributes every file carries ([`root`]). The
+//! store knows neither sweeps nor work-precision tables: each file kind builds its tree
+//! ([`run`] here for a run file, `crate::sweep::file` for a sweep, `crate::report::converge`
+//! for a converge table) and [`encode`]s it; [`write_atomic`] puts the bytes in place so that
+//! a reader never sees half a file. The layouts are described in docs/output.md.
+
+pub mod run;
+
+use hdf5_pure::{AttrValue, FileBuilder, GroupBuilder};
+use std::io::Write;
+use std::path::Path;
+
+/// Why a file could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    /// The HDF5 encoder refused the content.
+    #[error("HDF5 encoding: {0}")]
+    Encode(String),
+    /// The file system refused.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The reason.
+        source: std::io::Error,
+    },
+}
+
+/// An attribute value.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Attr {
+    /// A text (stored as a variable-length string, which h5py reads as `str`).
+    Text(String),
+    /// A list of texts.
+    Texts(Vec<String>),
+    /// An unsigned integer.
+    U64(u64),
+    /// A list of unsigned integers.
+    U64s(Vec<u64>),
+}
+
+/// What a dataset holds.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Data {
+    /// Numbers in row-major order with their shape (NaN where missing).
+    F64 {
+        /// The values.
+        values: Vec<f64>,
+        /// The shape (its product is the number of values).
+        shape: Vec<u64>,
+    },
+    /// Texts (a 1-D dataset of variable-length strings).
+    Text(Vec<String>),
+}
+
+/// One dataset with its `units` and `description`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Dataset {
+    /// Its name in the group.
+    pub name: String,
+    /// Its content.
+    pub data: Data,
+    /// Units (`1`: dimensionless; empty for texts).
+    pub units: String,
+    /// What it holds.
+    pub description: String,
+}
+
+/// A group: attributes, datasets and subgroups, in the order they were added.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Group {
+    /// Its name in the parent (ignored for the root).
+    pub name: String,
+    /// Its attributes.
+    pub attrs: Vec<(String, Attr)>,
+    /// Its datasets.
+    pub datasets: Vec<Dataset>,
+    /// Its subgroups.
+    pub groups: Vec<Group>,
+}
+
+impl Group {
+    /// An empty group named `name`.
+    pub fn new(name: impl Into<String>) -> Group {
+        Group {
+            name: name.into(),
+            ..Group::default()
+        }
+    }
+
+    /// Sets the attribute `name`.
+    pub fn attr(&mut self, name: &str, value: Attr) {
+        self.attrs.push((name.to_string(), value));
+    }
+
+    /// Adds a dataset of numbers of `shape`.
+    pub fn numbers(
+        &mut self,
+        name: &str,
+        values: Vec<f64>,
+        shape: &[u64],
+        units: &str,
+        description: &str,
+    ) {
+        debug_assert_eq!(values.len() as u64, shape.iter().product::<u64>(), "{name}");
+        self.datasets.push(Dataset {
+            name: name.to_string(),
+            data: Data::F64 {
+                values,
+                shape: shape.to_vec(),
+            },
+            units: units.to_string(),
+            description: description.to_string(),
+        });
+    }
+
+    /// Adds a 1-D dataset of numbers.
+    pub fn column(&mut self, name: &str, values: Vec<f64>, units: &str, description: &str) {
+        let n = values.len() as u64;
+        self.numbers(name, values, &[n], units, description);
+    }
+
+    /// Adds a 1-D dataset of texts.
+    pub fn texts(&mut self, name: &str, values: Vec<String>, units: &str, description: &str) {
+        self.datasets.push(Dataset {
+            name: name.to_string(),
+            data: Data::Text(values),
+            units: units.to_string(),
+            description: description.to_string(),
+        });
+    }
+
+    /// Adds a subgroup.
+    pub fn add(&mut self, group: Group) {
+        self.groups.push(group);
+    }
+}
+
+/// Which path computed a file's runs: `backend` is `cpu` or `gpu`, `adapter` names the
+/// GPU adapter (`none` on the CPU path).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Provenance {
+    /// `cpu` or `gpu`.
+    pub backend: String,
+    /// The adapter: name, device type and graphics backend.
+    pub adapter: String,
+}
+
+impl Default for Provenance {
+    fn default() -> Self {
+        Provenance {
+            backend: "cpu".into(),
+            adapter: "none".into(),
+        }
+    }
+}
+
+/// The root of a file: engine, version, commit, backend, adapter, precision, creation time,
+/// and the input's text as the attribute `input_name` (`scene`, `sweep`, `converge`).
+pub fn root(input_name: &str, input_text: &str, prov: &Provenance) -> Group {
+    let mut g = Group::new("/");
+    for (k, v) in [
+        ("engine", "atwood"),
+        ("engine_version", env!("CARGO_PKG_VERSION")),
+        (
+            "git_commit",
+            option_env!("ATWOOD_GIT_COMMIT").unwrap_or("unknown"),
+        ),
+        ("backend", prov.backend.as_str()),
+        ("adapter", prov.adapter.as_str()),
+        ("precision", "f64"),
+        (input_name, input_text),
+    ] {
+        g.attr(k, Attr::Text(v.to_string()));
+    }
+    let created = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    g.attr("created_unix_s", Attr::U64(created));
+    g
+}
+
+fn attr_value(a: &Attr) -> AttrValue {
+    match a {
+        Attr::Text(t) => AttrValue::VarLenString(t.clone()),
+        Attr::Texts(t) => AttrValue::VarLenStringArray(t.clone()),
+        Attr::U64(v) => AttrValue::U64(*v),
+        Attr::U64s(v) => AttrValue::U64Array(v.clone()),
+    }
+}
+
+/// Writes the datasets and subgroups of `g` into `gb`.
+fn build(gb: &mut GroupBuilder, g: &Group) {
+    for (k, v) in &g.attrs {
+        gb.set_attr(k, attr_value(v));
+    }
+    for d in &g.datasets {
+        let ds = gb.create_dataset(&d.name);
+        match &d.data {
+            Data::F64 { values, shape } => {
+                ds.with_f64_data(values).with_shape(shape);
+            }
+            Data::Text(texts) => {
+                let refs: Vec<&str> = texts.iter().map(String::as_str).collect();
+                ds.with_vlen_strings(&refs);
+            }
+        }
+        ds.set_attr("units", AttrValue::VarLenString(d.units.clone()));
+        ds.set_attr(
+            "description",
+            AttrValue::VarLenString(d.description.clone()),
+        );
+    }
+    for sub in &g.groups {
+        let mut sb = gb.create_group(&sub.name);
+        build(&mut sb, sub);
+        gb.add_group(sb.finish());
+    }
+}
+
+/// The bytes of the HDF5 file whose root group is `root` (root datasets are not used).
+pub fn encode(root: &Group) -> Result<Vec<u8>, StoreError> {
+    let mut fb = FileBuilder::new();
+    for (k, v) in &root.attrs {
+        fb.set_attr(k, attr_value(v));
+    }
+    for sub in &root.groups {
+        let mut gb = fb.create_group(&sub.name);
+        build(&mut gb, sub);
+        fb.add_group(gb.finish());
+    }
+    fb.finish().map_err(|e| StoreError::Encode(e.to_string()))
+}
+
+/// Writes `bytes` to `path` atomically: a temporary file beside it, flushed to disk, then
+/// renamed over the target.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
+    let io = |source| StoreError::Io {
+        path: path.display().to_string(),
+        source,
+    };
+    let file_name = path
+        .file_name()
+        .map_or("out.h5".into(), |f| f.to_string_lossy().to_string());
+    let tmp = path.with_file_name(format!(".{file_name}.tmp-{}", std::process::id()));
+    let mut f = std::fs::File::create(&tmp).map_err(io)?;
+    f.write_all(bytes).map_err(io)?;
+    f.sync_all().map_err(io)?;
+    drop(f);
+    std::fs::rename(&tmp, path).map_err(io)
+}
+
+/// Why an output may not be written.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TargetError {
+    /// The path is a directory.
+    #[error("--out {0}: is a directory")]
+    Directory(String),
+    /// The file exists and `--force` was not given.
+    #[error("{0}: exists; pass --force to overwrite it")]
+    Exists(String),
+    /// The folder does not exist.
+    #[error("--out {path}: no folder {folder}")]
+    NoFolder {
+        /// The output.
+        path: String,
+        /// Its folder.
+        folder: String,
+    },
+}
+
+/// Checks, before anything runs, that an output may be written at `path`: not a directory,
+/// in an existing folder, and not an existing file unless `force`.
+pub fn check_target(path: &Path, force: bool) -> Result<(), TargetError> {
+    let show = || path.display().to_string();
+    if path.is_dir() {
+        return Err(TargetError::Directory(show()));
+    }
+    if path.exists() && !force {
+        return Err(TargetError::Exists(show()));
+    }
+    let parent = path.parent().filter(|p| !p.as_os_str().is_empty());
+    if let Some(p) = parent
+        && !p.is_dir()
+    {
+        return Err(TargetError::NoFolder {
+            path: show(),
+            folder: p.display().to_string(),
+        });
+    }
+    Ok(())
+}

@@ -1,0 +1,486 @@
+//! The bookkeeping of one run that the CPU loop ([`crate::cpu::run`]) and the GPU host
+//! ([`crate::gpu::step`]) share: step statistics, the lift-off and snapping detectors, the
+//! tension and energy checks, the status and the summary. Both feed it in the same order, once
+//! per step; the kernel's twin of the per-step part is `book_step` (kernels/step.wgsl).
+
+use super::{RunSummary, Status};
+use crate::cpu::step::{StepError, node_mass};
+use crate::events::liftoff::{LiftOffDetector, LiftOffRule};
+use crate::events::snap::{SnapDetector, SnapEnd, SnapWatch};
+use crate::exact::Exact;
+use crate::math::Vec2;
+use crate::scene::chain::InitialChain;
+use crate::scene::{CFL_STABLE_MAX, Scene, Stop};
+
+/// The chain is `compressed` once its minimum tension is below `-COMPRESSION_RTOL * max T`.
+/// The multipliers' round-off is about `eps * cond ~ 1e-16 * n^2`, far below this; a
+/// chain that really goes slack reaches `O(1)` negative tensions within a few steps.
+pub const COMPRESSION_RTOL: f64 = 1e-6;
+/// The run is `unstable` once `E(t) - E(0) - W_in(t)` (energy gained beyond the work of the
+/// pulled end) exceeds this fraction of `W_in`. Contact impacts only dissipate, so a
+/// healthy run stays at or below zero up to the O(dt^2) error of the work integral.
+pub const ENERGY_GAIN_RTOL: f64 = 0.02;
+/// Steps between two energy checks (an energy is a pass over all nodes; a blow-up grows over
+/// many steps).
+pub const ENERGY_CHECK_INTERVAL: u64 = 8;
+/// A Newton stall whose relative length residual is above this is a blow-up (`unstable`), not
+/// the stall at a curvature peak, which stops short of round-off (measured 2.5e-10 at 800
+/// per L; an unstable step at cfl 1 reached 4e96).
+pub const STALL_BLOW_UP: f64 = 1e-3;
+/// Measured envelope of the lift-off error against the segments across the pulley radius:
+/// `|t_lo / t_lo_theory - 1| <= LIFT_OFF_ERROR_COEFF / (R / ds)`. In the lift-off resolution
+/// study (docs/results.md: pi2 = 0.02 and 0.05, pi3 = 0, R/ds = 4 to 32; the four verification
+/// scenes up to R/ds = 800) every run with `R/ds >= 8` lay inside it (at R/ds = 8: 7.0e-3 and
+/// 6.2e-3 against 1e-2; at 32: 9.1e-4 and 6.2e-4 against 2.5e-3); R/ds = 4 did not (2.3e-2).
+pub const LIFT_OFF_ERROR_COEFF: f64 = 0.08;
+/// Below this many segments across the radius the envelope was not measured to hold: such a
+/// run is `under_resolved` whatever accuracy is requested.
+pub const MIN_SEGMENTS_PER_RADIUS: f64 = 8.0;
+
+/// Fewest segments across the pulley radius for a requested lift-off accuracy: the larger of
+/// [`MIN_SEGMENTS_PER_RADIUS`] and `LIFT_OFF_ERROR_COEFF / t_lo_rtol`.
+pub fn min_segments_per_radius(t_lo_rtol: f64) -> f64 {
+    MIN_SEGMENTS_PER_RADIUS.max(LIFT_OFF_ERROR_COEFF / t_lo_rtol)
+}
+
+/// The energy of `chain` at rest under gravity `pi3`, as `energy_of` reads it from a stepper
+/// at rest.
+pub fn rest_energy(chain: &InitialChain, pi3: f64) -> f64 {
+    (0..chain.x.len() - 1)
+        .map(|i| node_energy(node_mass(i, chain.ds), Vec2::zeros(), chain.x[i].y, pi3))
+        .fold(0.0, |e, x| e + x)
+}
+
+/// Kinetic plus gravitational energy of one node of mass `m`, velocity `v`, height `y`.
+#[inline]
+pub fn node_energy(m: f64, v: Vec2, y: f64, gravity: f64) -> f64 {
+    m * (0.5 * v.norm_squared() + gravity * y)
+}
+
+/// The bookkeeping of one run that the CPU loop and the GPU host loop share: step statistics,
+/// the lift-off and snapping detectors, the tension and energy checks, the status, and the
+/// summary. Both feed it in the same order, once per step.
+pub struct RunRecord {
+    /// Lift-off detector.
+    pub lo: LiftOffDetector,
+    /// Snapping detector.
+    pub snap: SnapDetector,
+    /// Energy ledger.
+    pub energy: EnergyLedger,
+    /// Status so far.
+    pub status: Status,
+    status_reason: String,
+    status_time: Option<f64>,
+    /// Tension bound used before the first step (docs/model.md: at most about `(a + g) L_end`).
+    pub tension_bound: f64,
+    /// Last step, `None` before the first.
+    pub dt_prev: Option<f64>,
+    /// Steps taken.
+    pub steps: u64,
+    dt_min: f64,
+    dt_max: f64,
+    newton_iters_max: usize,
+    newton_iters_total: u64,
+    max_res: f64,
+    t_min: f64,
+    t_max: f64,
+    scene: Scene,
+    chain_ds: f64,
+    n_seg: usize,
+    pulled_length: f64,
+    /// The run may not end at its events before this time (the fitted `t*`).
+    events_not_before: f64,
+    /// The run goes on to `t_end` (the snap was not fitted where the searches ended).
+    events_declined: bool,
+    /// With a fixed step: the largest `c dt / ds` and when it was reached.
+    fixed_cfl_max: Option<(f64, f64)>,
+    /// With a fixed step: when `c dt / ds` first passed [`CFL_STABLE_MAX`].
+    fixed_cfl_over: Option<f64>,
+}
+
+impl RunRecord {
+    /// A record for a run of `scene` on `chain`.
+    pub fn new(scene: &Scene, rule: LiftOffRule, chain: &InitialChain) -> Self {
+        let n_seg = chain.x.len() - 1;
+        Self {
+            lo: LiftOffDetector::with_rule(
+                rule,
+                scene.pi2,
+                chain.ds,
+                scene.pi3 > 0.0,
+                chain.i_contact,
+            ),
+            snap: SnapDetector::new(chain.ds, scene.segments_per_length as usize),
+            energy: EnergyLedger::new(rest_energy(chain, scene.pi3)),
+            status: Status::Completed,
+            status_reason: String::from("reached t_end"),
+            status_time: None,
+            tension_bound: (1.0 + scene.pi3) * n_seg as f64 * chain.ds,
+            dt_prev: None,
+            steps: 0,
+            dt_min: f64::INFINITY,
+            dt_max: 0.0,
+            newton_iters_max: 0,
+            newton_iters_total: 0,
+            max_res: 0.0,
+            t_min: f64::INFINITY,
+            t_max: f64::NEG_INFINITY,
+            scene: *scene,
+            chain_ds: chain.ds,
+            n_seg,
+            pulled_length: chain.pulled_length,
+            events_not_before: f64::NEG_INFINITY,
+            events_declined: false,
+            fixed_cfl_max: None,
+            fixed_cfl_over: None,
+        }
+    }
+
+    /// Books the CFL number `c dt / ds` of a fixed step taken at `t` (the CPU path only: the
+    /// GPU path refuses a fixed step).
+    pub fn fixed_step_cfl(&mut self, t: f64, cfl: f64) {
+        if self.fixed_cfl_max.is_none_or(|(c, _)| cfl > c) {
+            self.fixed_cfl_max = Some((cfl, t));
+        }
+        if cfl > CFL_STABLE_MAX && self.fixed_cfl_over.is_none() {
+            self.fixed_cfl_over = Some(t);
+        }
+    }
+
+    /// Whether the run may end at its events at the observation `t_obs`: it stops at its
+    /// events (`numerics.stop`), and the lift-off watch is over or, where the snap is asked
+    /// for, the snap's searches are ([`SnapWatch::searches_over`]). The GPU kernel's twin is
+    /// in `book_step`.
+    pub fn events_candidate(&self, t_obs: f64) -> bool {
+        let scene = &self.scene;
+        if scene.stop != Stop::Events || self.events_declined {
+            return false;
+        }
+        if scene.events.snap {
+            t_obs >= self.events_not_before && self.snap.watch().searches_over(t_obs)
+        } else {
+            scene.events.lift_off && self.lo.is_done()
+        }
+    }
+
+    /// At a candidate ([`RunRecord::events_candidate`]): whether the run ends here, with its
+    /// status reason set. Where the snap is asked for, its fit on the history so far decides
+    /// ([`SnapWatch::judge`]): the run goes on to the fitted `t*`, or to `t_end` without a fit.
+    pub fn events_over(&mut self, t_obs: f64) -> bool {
+        if self.scene.events.snap {
+            match SnapWatch::judge(t_obs, &self.snap.finish()) {
+                SnapEnd::Over => {}
+                SnapEnd::NotBefore(t) => {
+                    self.events_not_before = t;
+                    return false;
+                }
+                SnapEnd::Never => {
+                    self.events_declined = true;
+                    return false;
+                }
+            }
+        }
+        self.status_reason = if self.scene.events.lift_off && self.lo.result().is_none() {
+            "the lift-off watch ended without a lift-off (no contact arc left to fit)".to_string()
+        } else {
+            format!(
+                "measured every requested event ({})",
+                self.scene.events.names().join(", ")
+            )
+        };
+        true
+    }
+
+    /// Where the run may next end at its events: `(not before, declined)` (the GPU path
+    /// writes them to the device when a run goes on).
+    pub fn events_gate(&self) -> (f64, bool) {
+        (self.events_not_before, self.events_declined)
+    }
+
+    /// Books a successful step of size `h`.
+    pub fn step_ok(&mut self, h: f64, newton_iters: usize, length_residual: f64) {
+        self.newton_iters_max = self.newton_iters_max.max(newton_iters);
+        self.newton_iters_total += newton_iters as u64;
+        self.max_res = self.max_res.max(length_residual);
+        self.steps += 1;
+        self.dt_prev = Some(h);
+        self.dt_min = self.dt_min.min(h);
+        self.dt_max = self.dt_max.max(h);
+    }
+
+    /// Books a failed step started at `t`.
+    pub fn step_failed(&mut self, t: f64, e: StepError) {
+        let lifted = self.lifted();
+        self.status_time = Some(t);
+        (self.status, self.status_reason) = match e {
+            StepError::NewtonStalled { residual }
+                if lifted && self.snap.peak_forming() && residual < STALL_BLOW_UP =>
+            {
+                (
+                    Status::SolverStalledAtPeak,
+                    format!(
+                        "constraint solve stalled at the curvature peak (residual {residual:.1e})"
+                    ),
+                )
+            }
+            StepError::NewtonStalled { residual } => (
+                Status::Unstable,
+                format!("constraint solve stalled (residual {residual:.1e})"),
+            ),
+            StepError::Singular(s) => (
+                Status::Unstable,
+                format!("singular constraint system at block row {}", s.row),
+            ),
+            StepError::NonFinite => (Status::Unstable, "non-finite state".to_string()),
+            StepError::DeviceLimit => (
+                Status::Unstable,
+                "the software adapter's loop limit (65535 trips per dispatch) was reached inside one step: the mesh is too large for it".to_string(),
+            ),
+        };
+    }
+
+    /// Whether the pressure at C has gone negative.
+    pub fn lifted(&self) -> bool {
+        self.lo.first_negative().is_some()
+    }
+
+    /// Books the tension range at `t_obs`; true when the chain is compressed (stop).
+    pub fn tension(&mut self, t_obs: f64, (tmin, tmax): (f64, f64)) -> bool {
+        self.t_min = self.t_min.min(tmin);
+        if tmin < -COMPRESSION_RTOL * tmax.abs() {
+            self.compressed(t_obs, tmin);
+            return true;
+        }
+        self.t_max = self.t_max.max(tmax);
+        false
+    }
+
+    /// Ends the run `compressed` at `t_obs`, the minimum tension being `tmin`.
+    pub fn compressed(&mut self, t_obs: f64, tmin: f64) {
+        self.status = Status::Compressed;
+        self.status_reason = format!("minimum tension {tmin:.3e} < 0: the chain would go slack");
+        self.status_time = Some(t_obs);
+    }
+
+    /// Ends the run `unstable` at `t_obs` for an energy gain of `gain` (relative to the work).
+    pub fn energy_gained(&mut self, t_obs: f64, gain: f64) {
+        self.status = Status::Unstable;
+        self.status_reason = format!("energy grew by {gain:.2e} of the work done on the chain");
+        self.status_time = Some(t_obs);
+    }
+
+    /// Takes the step statistics, the tension range and the energy balance that the device
+    /// booked (the GPU path's twin of the calls to [`RunRecord::step_ok`],
+    /// [`RunRecord::tension`] and [`RunRecord::energy_check`]).
+    pub fn set_totals(&mut self, t: &Totals) {
+        self.steps = t.steps;
+        self.dt_min = t.dt_min;
+        self.dt_max = t.dt_max;
+        self.newton_iters_max = t.newton_iters_max;
+        self.newton_iters_total = t.newton_iters_total;
+        self.max_res = t.max_length_residual;
+        self.t_min = t.min_tension;
+        self.t_max = t.max_tension;
+        self.energy.balance = t.energy_balance;
+    }
+
+    /// Books the pull's power at `t_obs`; true when the energy is due for a check.
+    pub fn energy_due(&mut self, t_obs: f64, power: f64) -> bool {
+        self.energy.book_power(t_obs, power);
+        self.energy.work_in > 0.0 && self.steps.is_multiple_of(ENERGY_CHECK_INTERVAL)
+    }
+
+    /// Checks the energy `energy` at `t_obs`; true when it grew too much (`unstable`, stop).
+    pub fn energy_check(&mut self, t_obs: f64, energy: f64) -> bool {
+        if let Some(gain) = self.energy.check(energy) {
+            self.energy_gained(t_obs, gain);
+            return true;
+        }
+        false
+    }
+
+    /// The summary of the run, ended at `t_final` after `wall_s` seconds.
+    pub fn finish(mut self, t_final: f64, wall_s: f64) -> RunSummary {
+        let scene = &self.scene;
+        let exact = Exact {
+            pi2: scene.pi2,
+            pi3: scene.pi3,
+        };
+        self.lo.finish();
+        let snap = self.snap.finish();
+        let (mut status, mut status_reason) = (self.status, self.status_reason);
+        let status_time = self.status_time;
+        if let (Some(fit), Some(window)) = (snap.fit_p6, snap.window) {
+            // The blow-up was seen and fitted. A run that failed afterwards (the whip after the
+            // snap compresses the chain, or the solve stalls at the peak) keeps that time.
+            let after = status_time.is_none_or(|t| t > window[1]);
+            if after && status != Status::UnderResolved {
+                status_reason = match status {
+                    Status::Completed => format!("blow-up fitted, t* = {:.6}", fit.t_star),
+                    _ => format!(
+                        "blow-up fitted, t* = {:.6}; then {} ({status_reason})",
+                        fit.t_star,
+                        status.as_str()
+                    ),
+                };
+                status = Status::Snapped;
+            }
+        }
+        // A fixed step that the tension took past the stability limit: said, not hidden, with
+        // where that lies against the fit window (values fitted before it are not affected).
+        if let (Some(t_over), Some((c, t))) = (self.fixed_cfl_over, self.fixed_cfl_max) {
+            let against = match snap.window {
+                Some([_, w1]) if t_over > w1 => format!(" (after the fit window's end {w1:.4})"),
+                Some([_, w1]) => format!(" (before the fit window's end {w1:.4})"),
+                None => String::new(),
+            };
+            status_reason = format!(
+                "{status_reason}; fixed dt: c dt/ds passed {CFL_STABLE_MAX} (the stability limit measured for scheme \"shake\") at t = {t_over:.4}{against} and reached {c:.3} at t = {t:.4}"
+            );
+        }
+        let segments_per_radius = scene.pi2 / self.chain_ds;
+        let min_spr = min_segments_per_radius(scene.t_lo_rtol);
+        // Also a snap: its numbers are not trusted on an unresolved pulley either.
+        if matches!(status, Status::Completed | Status::Snapped) && segments_per_radius < min_spr {
+            let then = if status == Status::Snapped {
+                format!(" ({status_reason})")
+            } else {
+                String::new()
+            };
+            status = Status::UnderResolved;
+            status_reason = format!(
+                "R/ds = {segments_per_radius:.2} < {min_spr:.1}: contact arc under-resolved for t_lo_rtol = {:e}{then}",
+                scene.t_lo_rtol
+            );
+        }
+        // A lift-off after the chain went slack is not valid.
+        let valid_until = match status {
+            Status::Compressed | Status::Unstable => status_time.unwrap_or(f64::INFINITY),
+            _ => f64::INFINITY,
+        };
+        let liftoff = self.lo.result().filter(|l| l.t_lo <= valid_until);
+        let t_lo_theory = exact.t_lo();
+        let s_c_lo_theory = exact.s_c_lo();
+        let steps = self.steps;
+        RunSummary {
+            pi2: scene.pi2,
+            pi3: scene.pi3,
+            pulled_length: self.pulled_length,
+            segments_per_length: scene.segments_per_length,
+            segments: self.n_seg,
+            segments_per_radius,
+            status,
+            status_reason,
+            status_time,
+            t_end: scene.t_end,
+            t_final,
+            steps,
+            wall_s,
+            dt_min: if steps > 0 { self.dt_min } else { 0.0 },
+            dt_max: self.dt_max,
+            newton_iters_max: self.newton_iters_max,
+            newton_iters_mean: self.newton_iters_total as f64 / steps.max(1) as f64,
+            t_lo: liftoff.map(|l| l.t_lo),
+            t_lo_theory,
+            t_lo_rel_err: liftoff.map(|l| l.t_lo / t_lo_theory - 1.0),
+            s_c_lo: liftoff.map(|l| l.s_c_lo),
+            s_c_lo_theory,
+            s_c_lo_rel_err: liftoff.map(|l| l.s_c_lo / s_c_lo_theory - 1.0),
+            t_lo_window: liftoff.map(|l| [l.window.0, l.window.1]),
+            max_length_residual: self.max_res,
+            min_tension: if self.t_min.is_finite() {
+                self.t_min
+            } else {
+                0.0
+            },
+            max_tension: if self.t_max.is_finite() {
+                self.t_max
+            } else {
+                0.0
+            },
+            energy_balance: self.energy.balance,
+            t_star: snap.fit_p6.map(|f| f.t_star),
+            alpha: snap.fit_p6.map(|f| f.alpha),
+            alpha_window: snap.window,
+            alpha_window_kbar: snap.window_kbar,
+            t_star_p8: snap.fit_p8.map(|f| f.t_star),
+            alpha_p8: snap.fit_p8.map(|f| f.alpha),
+            t_kpeak: snap.t_kpeak,
+            kbar_peak: snap.kbar_peak,
+            t_reversal: snap.t_reversal,
+            alpha_local: snap.alpha_local,
+            beta: snap.beta,
+        }
+    }
+}
+
+/// The step statistics, tension range and energy balance of a run, as the GPU path's device
+/// books them ([`RunRecord::set_totals`]). Infinite extremes where nothing was booked.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Totals {
+    /// Steps taken.
+    pub steps: u64,
+    /// Smallest step.
+    pub dt_min: f64,
+    /// Largest step.
+    pub dt_max: f64,
+    /// Largest Newton iteration count of one step.
+    pub newton_iters_max: usize,
+    /// Newton iterations of all steps.
+    pub newton_iters_total: u64,
+    /// Largest relative segment-length residual.
+    pub max_length_residual: f64,
+    /// Smallest tension.
+    pub min_tension: f64,
+    /// Largest tension (up to a compression).
+    pub max_tension: f64,
+    /// Last energy balance checked.
+    pub energy_balance: Option<f64>,
+}
+
+/// Energy of the dynamic nodes against the work done by the pulled end.
+#[derive(Debug, Clone, Default)]
+pub struct EnergyLedger {
+    e0: f64,
+    work_in: f64,
+    last: Option<(f64, f64)>,
+    balance: Option<f64>,
+}
+
+impl EnergyLedger {
+    /// A ledger for a chain whose energy at rest is `e0`.
+    pub fn new(e0: f64) -> Self {
+        Self {
+            e0,
+            ..Self::default()
+        }
+    }
+
+    /// Work done by the pull so far.
+    pub fn work_in(&self) -> f64 {
+        self.work_in
+    }
+
+    /// The last balance checked.
+    pub fn balance(&self) -> Option<f64> {
+        self.balance
+    }
+
+    /// Books the pull's power at `t` (trapezoidal work integral).
+    pub fn book_power(&mut self, t: f64, power: f64) {
+        if let Some((t_prev, p_prev)) = self.last {
+            self.work_in += 0.5 * (power + p_prev) * (t - t_prev);
+        }
+        self.last = Some((t, power));
+    }
+
+    /// The relative energy gain for the energy `e` now, if it is too large.
+    pub fn check(&mut self, e: f64) -> Option<f64> {
+        if self.work_in <= 0.0 {
+            return None;
+        }
+        let gain = (e - self.e0 - self.work_in) / self.work_in;
+        self.balance = Some(gain);
+        (gain > ENERGY_GAIN_RTOL).then_some(gain)
+    }
+}

@@ -1,0 +1,1166 @@
+//! The WGSL kernels: validated by naga (no GPU needed), mirrored structs checked against
+//! naga's layout, and each kernel run on an adapter against its CPU twin: `free_update` value
+//! by value, `step` node by node after hundreds of steps, and whole runs and a sweep summary
+//! by summary.
+//!
+//! Without an adapter with SHADER_F64 the GPU tests print why and pass, unless
+//! `ATWOOD_REQUIRE_GPU=1` (CI, on lavapipe), where they fail.
+
+use atwood::cpu::run::{next_dt, run_scene};
+use atwood::cpu::step::{Stepper, free_update};
+use atwood::gpu::step::{
+    Book, GpuNode, GpuRow, HistRecord, RunState, StepParams, StepSample, StepVariant, code, field,
+    partition,
+};
+use atwood::gpu::{KERNELS, RunParams};
+use atwood::math::Vec2;
+use atwood::scene::chain::initial_chain;
+use atwood::scene::{Scene, Stop};
+use atwood::summary::{RunSummary, Status};
+use std::f64::consts::PI;
+
+use crate::common::gpu_context as context;
+
+fn module(src: &str) -> naga::Module {
+    naga::front::wgsl::parse_str(src).expect("WGSL parses")
+}
+
+#[test]
+fn every_kernel_validates_with_f64() {
+    for (name, src) in KERNELS {
+        let m = module(src);
+        naga::valid::Validator::new(
+            naga::valid::ValidationFlags::all(),
+            naga::valid::Capabilities::FLOAT64,
+        )
+        .validate(&m)
+        .unwrap_or_else(|e| panic!("{name}: {e:?}"));
+    }
+}
+
+#[test]
+fn workgroup_memory_is_counted_and_bounded() {
+    use atwood::gpu::{WORKGROUP_MEMORY_BUDGET, check_workgroup_memory, workgroup_bytes};
+    for (name, src) in KERNELS {
+        let bytes = check_workgroup_memory(name, src, 32768).unwrap();
+        assert!(bytes <= WORKGROUP_MEMORY_BUDGET);
+    }
+    let kernel = |n: u32| {
+        format!(
+            "var<workgroup> a: array<f64, {n}>;\nvar<workgroup> b: array<vec2<f64>, 2>;\n\
+             @compute @workgroup_size(1) fn main() {{ a[0] = b[1].x; }}\n"
+        )
+    };
+    // 8 n + 32 bytes.
+    assert_eq!(workgroup_bytes(&kernel(10)).unwrap(), 112);
+    assert!(check_workgroup_memory("fits", &kernel(4092), 32768).is_ok());
+    let e = check_workgroup_memory("too big", &kernel(4093), 32768).unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("32776 bytes of workgroup memory, allowed 32768"),
+        "{e}"
+    );
+    assert!(check_workgroup_memory("small adapter", &kernel(2100), 16384).is_err());
+}
+
+#[test]
+fn run_params_matches_the_wgsl_struct() {
+    let m = module(KERNELS[0].1);
+    let mut layouter = naga::proc::Layouter::default();
+    layouter.update(m.to_ctx()).unwrap();
+    let (handle, _) = m
+        .types
+        .iter()
+        .find(|(_, t)| t.name.as_deref() == Some("RunParams"))
+        .expect("struct RunParams in the kernel");
+    assert_eq!(
+        layouter[handle].size as usize,
+        std::mem::size_of::<RunParams>(),
+        "RunParams size differs between Rust and WGSL"
+    );
+    let naga::TypeInner::Struct { members, .. } = &m.types[handle].inner else {
+        panic!("RunParams is a struct");
+    };
+    let offsets: Vec<u32> = members.iter().map(|x| x.offset).collect();
+    assert_eq!(offsets, [0, 4, 8, 12, 16, 24]);
+}
+
+/// The kernel does the same f64 arithmetic as the twin; fused multiply-add is allowed on the
+/// device, so the results may differ in the last bits: a few ulps of |x| + h |v|.
+const FREE_UPDATE_RTOL: f64 = 4.0 * f64::EPSILON;
+
+#[test]
+fn free_update_kernel_matches_its_cpu_twin() {
+    let Some(ctx) = context() else { return };
+    // Three runs of different sizes back to back, deterministic pseudo-random states.
+    let sizes = [5usize, 130, 1001];
+    let mut seed = 7u64;
+    let mut rnd = || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+    };
+    let (mut x, mut v, mut params) = (Vec::new(), Vec::new(), Vec::new());
+    for (r, &n) in sizes.iter().enumerate() {
+        params.push(RunParams {
+            offset: x.len() as u32,
+            n_nodes: n as u32,
+            _pad0: 0,
+            _pad1: 0,
+            h: 1e-3 * (r + 1) as f64,
+            gravity: r as f64,
+        });
+        for _ in 0..n {
+            x.push(Vec2::new(rnd(), rnd()));
+            v.push(Vec2::new(rnd(), rnd()));
+        }
+    }
+    let gpu = ctx.free_update(&params, &x, &v).unwrap();
+    for p in &params {
+        let (a, b) = (p.offset as usize, (p.offset + p.n_nodes) as usize);
+        let mut cpu = vec![Vec2::zeros(); b - a];
+        free_update(&x[a..b], &v[a..b], p.h, p.gravity, &mut cpu);
+        for (i, (c, g)) in cpu.iter().zip(&gpu[a..b]).enumerate() {
+            let scale = x[a + i].norm() + p.h * v[a + i].norm() + p.h * p.h * p.gravity;
+            let d = (c - g).norm();
+            assert!(
+                d <= FREE_UPDATE_RTOL * scale.max(1e-300) && d.is_finite(),
+                "run at {}, node {i}: cpu {c:?} gpu {g:?} diff {d:e}",
+                p.offset
+            );
+        }
+    }
+}
+
+/// Offsets of a WGSL struct's members by name, from naga's layout, and its size.
+fn wgsl_layout(src: &str, name: &str) -> (Vec<(String, u32)>, u32) {
+    let m = module(src);
+    let mut layouter = naga::proc::Layouter::default();
+    layouter.update(m.to_ctx()).unwrap();
+    let (handle, ty) = m
+        .types
+        .iter()
+        .find(|(_, t)| t.name.as_deref() == Some(name))
+        .unwrap_or_else(|| panic!("struct {name} in the kernel"));
+    let naga::TypeInner::Struct { members, .. } = &ty.inner else {
+        panic!("{name} is a struct");
+    };
+    (
+        members
+            .iter()
+            .map(|x| (x.name.clone().unwrap(), x.offset))
+            .collect(),
+        layouter[handle].size,
+    )
+}
+
+macro_rules! offsets {
+    ($t:ty; $($f:ident),*) => {
+        vec![$((stringify!($f).to_string(), std::mem::offset_of!($t, $f) as u32)),*]
+    };
+}
+
+#[test]
+fn step_structs_match_the_wgsl_structs() {
+    let src = KERNELS[1].1;
+    // Same names, same offsets, same size.
+    let cases = [
+        (
+            "StepParams",
+            offsets!(StepParams; x_end0, ds, radius, gravity, cfl, t_end, tension_bound, dtheta,
+                e0, offset, n_nodes, n_chunks, chunk_rows, n_free, tip_nodes, arc_skip,
+                with_gravity, sample_offset, steps_per_dispatch, trip_budget, worst_trips,
+                hist_offset, hist_cap, trace, events, interval, shape_interval, series,
+                series_offset, series_cap, series_step_words),
+            std::mem::size_of::<StepParams>(),
+        ),
+        (
+            "RunState",
+            offsets!(RunState; t, h_prev, tension_max_vel, fail_residual, status,
+                have_force_vel, steps, lo_state, samples_written, hist_len, drained, series_len),
+            std::mem::size_of::<RunState>(),
+        ),
+        (
+            "Book",
+            offsets!(Book; dt_min, dt_max, max_res, t_min, t_max, work_in, p_last_t, p_last,
+                balance, event_time, event_value, lo_tx, lo_t, lo_s_c, lo_window0, lo_window1,
+                lo_dp_dt, newton_total, newton_max, have_power, have_balance, lo_found, _pad,
+                next_sample, next_shape, next_collapse, _pad2, sw_t_first, sw_t_end,
+                sw_sum6_end, sw_tip_sign, sw_not_before, sw_n, sw_i_end, sw_flags, _pad3),
+            std::mem::size_of::<Book>(),
+        ),
+        (
+            "HistRecord",
+            offsets!(HistRecord; t, v0, v1, v2, v3, v4, v5, i_peak, kind),
+            std::mem::size_of::<HistRecord>(),
+        ),
+        (
+            "StepSample",
+            offsets!(StepSample; t, h, p_c, s_c, t_min, t_max, energy, power, length_residual,
+                sum6, sum8, sum_s, theta_max, l_straight, tip_turn, fail_residual, newton_iters,
+                i_peak, flags, error),
+            std::mem::size_of::<StepSample>(),
+        ),
+    ];
+    for (name, rust, size) in cases {
+        let (wgsl, wsize) = wgsl_layout(src, name);
+        assert_eq!(wgsl, rust, "{name}: members or offsets differ");
+        assert_eq!(wsize as usize, size, "{name}: size differs");
+    }
+    // The node and the row are arrays on the Rust side: 15 vec2, 2 f64, 4 u32; 5 mat2, 2 vec2.
+    let (node, size) = wgsl_layout(src, "Node");
+    assert_eq!(size as usize, std::mem::size_of::<GpuNode>());
+    let at = |name: &str| node.iter().find(|(n, _)| n == name).unwrap().1 as usize;
+    for (name, k) in [
+        ("x", field::X),
+        ("v", field::V),
+        ("e_old", field::E_OLD),
+        ("f_obs", field::F_OBS),
+        ("rot", field::ROT),
+    ] {
+        assert_eq!(at(name), 16 * k, "Node.{name}");
+    }
+    assert_eq!(at("theta_abs"), 240);
+    assert_eq!(at("contact"), 256);
+    // The host's partition and trip bound assume the kernel's workgroup size.
+    let m = module(src);
+    let ep = m.entry_points.iter().find(|e| e.name == "step").unwrap();
+    assert_eq!(
+        ep.workgroup_size,
+        [atwood::gpu::step::WORKGROUP_SIZE as u32, 1, 1]
+    );
+    let (row, size) = wgsl_layout(src, "Row");
+    assert_eq!(size as usize, std::mem::size_of::<GpuRow>());
+    assert_eq!(row.last().unwrap(), &("d".to_string(), 176));
+}
+
+/// The named constants the kernel repeats from the CPU path have the CPU path's values.
+/// The value of a WGSL `const` (f64 or u32 literal).
+fn wgsl_const(src: &str, name: &str) -> f64 {
+    let m = module(src);
+    let (_, c) = m
+        .constants
+        .iter()
+        .find(|(_, c)| c.name.as_deref() == Some(name))
+        .unwrap_or_else(|| panic!("const {name} in the kernel"));
+    match m.global_expressions[c.init] {
+        naga::Expression::Literal(naga::Literal::F64(v)) => v,
+        naga::Expression::Literal(naga::Literal::U32(v)) => v as f64,
+        ref e => panic!("{name}: {e:?}"),
+    }
+}
+
+/// The snapping fit's kernel: constants, flags and structs as the CPU path and the host have.
+#[test]
+fn snap_fit_kernel_matches_the_host() {
+    use atwood::events::snap::{
+        DERIVATIVE_SPAN, DERIVATIVE_SPAN_TO_TSTAR, THETA_RESOLVED, WINDOW_K_RATIO,
+    };
+    use atwood::gpu::snap_fit::*;
+    use atwood::gpu::step::HIST_SNAP;
+    let src = KERNELS[2].1;
+    for (name, host) in [
+        ("THETA_RESOLVED", THETA_RESOLVED),
+        ("WINDOW_K_RATIO", WINDOW_K_RATIO),
+        ("DERIVATIVE_SPAN", DERIVATIVE_SPAN),
+        ("DERIVATIVE_SPAN_TO_TSTAR", DERIVATIVE_SPAN_TO_TSTAR),
+        ("MAX_ALPHA_LOCAL", MAX_ALPHA_LOCAL as f64),
+        ("FIT_WINDOW", FIT_WINDOW as f64),
+        ("FIT_P6", FIT_P6 as f64),
+        ("FIT_P8", FIT_P8 as f64),
+        ("FIT_KPEAK", FIT_KPEAK as f64),
+        ("FIT_REVERSAL", FIT_REVERSAL as f64),
+        ("FIT_BETA", FIT_BETA as f64),
+        ("FIT_DONE", FIT_DONE as f64),
+        ("FIT_LEFT_TO_HOST", FIT_LEFT_TO_HOST as f64),
+        ("HIST_SNAP", HIST_SNAP as f64),
+        ("LN2", std::f64::consts::LN_2),
+        ("SQRT2", std::f64::consts::SQRT_2),
+        ("TWO128", 2f64.powi(128)),
+        ("TWO_M128", 2f64.powi(-128)),
+    ] {
+        assert_eq!(wgsl_const(src, name), host, "{name}");
+    }
+    assert_eq!(
+        wgsl_const(src, "LN2_HI") + wgsl_const(src, "LN2_LO"),
+        std::f64::consts::LN_2
+    );
+    // k LN2_HI is exact for the |k| <= 1075 of exp_f64: 20 trailing zero bits.
+    assert_eq!(wgsl_const(src, "LN2_HI").to_bits() & ((1 << 20) - 1), 0);
+    let cases = [
+        (
+            "FitParams",
+            offsets!(FitParams; hist_offset, n, tip_nodes, scratch_offset, trip_budget, _pad0,
+                _pad1, _pad2),
+            std::mem::size_of::<FitParams>(),
+        ),
+        (
+            "FitScratch",
+            offsets!(FitScratch; lnk6, lnk8, y, y_ok, lnk_ok),
+            std::mem::size_of::<FitScratch>(),
+        ),
+        (
+            "SnapFit",
+            offsets!(SnapFit; t_star6, alpha6, t_star8, alpha8, window0, window1, kbar0, kbar1,
+                t_kpeak, kbar_peak, t_reversal, beta, last_theta, flags, n_local, local_ok_lo,
+                local_ok_hi, status, _pad, t_first6, t_first8, local),
+            std::mem::size_of::<SnapFit>(),
+        ),
+        (
+            "HistRecord",
+            offsets!(HistRecord; t, v0, v1, v2, v3, v4, v5, i_peak, kind),
+            std::mem::size_of::<HistRecord>(),
+        ),
+    ];
+    for (name, rust, size) in cases {
+        let (wgsl, wsize) = wgsl_layout(src, name);
+        assert_eq!(wgsl, rust, "{name}: members or offsets differ");
+        assert_eq!(wsize as usize, size, "{name}: size differs");
+    }
+}
+
+#[test]
+fn step_constants_match_the_cpu_path() {
+    use atwood::cpu::run::{MAX_DT_GROWTH, MAX_ROTATION_PER_STEP};
+    use atwood::cpu::step::{
+        FREEZE_ACTIVE_SET_AFTER, MAX_NEWTON_ITERS, MAX_VELOCITY_PASSES, NEWTON_EPS_FACTOR,
+    };
+    use atwood::events::snap::STRAIGHT_FRACTION;
+    use atwood::gpu::step::{HIST_LO, HIST_LO_NONE, HIST_SNAP};
+    use atwood::summary::record::{COMPRESSION_RTOL, ENERGY_CHECK_INTERVAL, ENERGY_GAIN_RTOL};
+    let value = |name: &str| wgsl_const(KERNELS[1].1, name);
+    for (name, cpu) in [
+        ("NEWTON_EPS_FACTOR", NEWTON_EPS_FACTOR),
+        ("EPS", f64::EPSILON),
+        ("MAX_NEWTON_ITERS", MAX_NEWTON_ITERS as f64),
+        ("FREEZE_ACTIVE_SET_AFTER", FREEZE_ACTIVE_SET_AFTER as f64),
+        ("MAX_VELOCITY_PASSES", MAX_VELOCITY_PASSES as f64),
+        ("MAX_ROTATION_PER_STEP", MAX_ROTATION_PER_STEP),
+        ("MAX_DT_GROWTH", MAX_DT_GROWTH),
+        ("COMPRESSION_RTOL", COMPRESSION_RTOL),
+        ("ENERGY_GAIN_RTOL", ENERGY_GAIN_RTOL),
+        ("ENERGY_CHECK_INTERVAL", ENERGY_CHECK_INTERVAL as f64),
+        ("LO_WINDOW", atwood::events::liftoff::LO_WINDOW),
+        (
+            "MIN_LO_FIT_SAMPLES",
+            atwood::events::liftoff::MIN_FIT_SAMPLES as f64,
+        ),
+        ("STRAIGHT_FRACTION", STRAIGHT_FRACTION),
+        ("PI", std::f64::consts::PI),
+        // Codes the host decodes.
+        ("RUNNING", code::RUNNING as f64),
+        ("REACHED_T_END", code::REACHED_T_END as f64),
+        ("ERR_NEWTON_STALLED", code::NEWTON_STALLED as f64),
+        ("ERR_SINGULAR", code::SINGULAR as f64),
+        ("ERR_NON_FINITE", code::NON_FINITE as f64),
+        ("ERR_LOOP_LIMIT", code::LOOP_LIMIT as f64),
+        ("STOPPED_COMPRESSED", code::STOPPED_COMPRESSED as f64),
+        ("STOPPED_ENERGY_GAIN", code::STOPPED_ENERGY_GAIN as f64),
+        ("STOPPED_AT_EVENTS", code::STOPPED_AT_EVENTS as f64),
+        ("EV_LIFT_OFF", atwood::gpu::step::events::LIFT_OFF as f64),
+        ("EV_SNAP", atwood::gpu::step::events::SNAP as f64),
+        ("EV_STOP", atwood::gpu::step::events::STOP as f64),
+        ("SW_END", atwood::gpu::step::watch::END as f64),
+        (
+            "SW_EXCURSION_OVER",
+            atwood::gpu::step::watch::EXCURSION_OVER as f64,
+        ),
+        ("SW_TIP", atwood::gpu::step::watch::TIP as f64),
+        ("SW_REVERSED", atwood::gpu::step::watch::REVERSED as f64),
+        ("SW_DECLINED", atwood::gpu::step::watch::DECLINED as f64),
+        ("DERIVATIVE_SPAN", atwood::events::snap::DERIVATIVE_SPAN),
+        ("HIST_LO", HIST_LO as f64),
+        ("HIST_LO_NONE", HIST_LO_NONE as f64),
+        ("HIST_SNAP", HIST_SNAP as f64),
+        ("STEP_TAIL_TRIPS", atwood::gpu::step::STEP_TAIL_TRIPS as f64),
+    ] {
+        assert_eq!(value(name), cpu, "{name}");
+    }
+}
+
+#[test]
+fn partition_leaves_every_chunk_interior_rows() {
+    for n in 2..=6000usize {
+        let (nc, b) = partition(n);
+        let (nc, b) = (nc as usize, b as usize);
+        assert!((1..=64).contains(&nc), "n = {n}: {nc} chunks");
+        for c in 0..nc {
+            let end = if c + 1 == nc { n } else { (c + 1) * b - 1 };
+            assert!(
+                end > c * b,
+                "n = {n}: chunk {c} of {nc} (rows {b}) is empty"
+            );
+        }
+    }
+    // About sqrt(n) chunks, all 64 for the meshes of the sweeps.
+    assert_eq!(partition(5000).0, 64);
+}
+
+/// The four scenes of the verification: pi2 in {1/(2 pi), 0.5}, pi3 in {0, 1}.
+fn scenes(segments_per_length: u32, t_end: f64) -> Vec<Scene> {
+    let mut out = Vec::new();
+    for pi2 in [1.0 / (2.0 * PI), 0.5] {
+        for pi3 in [0.0, 1.0] {
+            let mut s = Scene::with_defaults(pi2, pi3, segments_per_length);
+            s.t_end = t_end;
+            out.push(s);
+        }
+    }
+    out
+}
+
+/// Node-by-node agreement after [`NODE_STEPS`] steps. Both paths take the same steps with the
+/// same formulas; they differ in round-off only: the partitioned solve eliminates in another
+/// order than the CPU's two fronts, and the kernel's Newton refactorises where the CPU takes
+/// chord steps (both stop at the 64 eps round-off tolerance). The arrivals' impacts amplify
+/// such differences from step to step: measured after 200 steps at 40 segments per L (the
+/// CPU taking the kernel's step sizes), at most 1.1e-12 (positions, units of L) and 1.4e-10
+/// (velocities, units of sqrt(a L)). The tolerances leave a factor of about 100.
+const NODE_POSITION_ATOL: f64 = 1e-10;
+const NODE_VELOCITY_ATOL: f64 = 1e-8;
+/// Forces (units of rho a L) relative to the largest tension. The multipliers are fixed by
+/// the Newton stop on the lengths (round-off floor 64 eps |x| / ds) times the inverse of the
+/// constraint Jacobian, whose norm grows like n^2: Newton and chord iterates stopping at the
+/// same length residual leave the forces further apart than the positions. Measured 3e-10 to
+/// 9e-10 (pi3 = 0) and 4e-9 to 1.1e-8 (pi3 = 1) after 200 steps at 40 per L.
+const NODE_FORCE_RTOL: f64 = 1e-6;
+/// Steps: past lift-off for every scene (about 0.8 at 40 per L), across several dispatches.
+const NODE_STEPS: u32 = 200;
+
+/// Worse of two differences: the larger, or NaN if either is (`f64::max` drops a NaN, which
+/// would let a comparison pass on a NaN state).
+fn worse(a: f64, b: f64) -> f64 {
+    if a.is_nan() || b.is_nan() {
+        f64::NAN
+    } else {
+        a.max(b)
+    }
+}
+
+/// Largest differences between the device's nodes and the CPU stepper's: positions,
+/// velocities, and observed forces over the largest tension (NaN if any value is NaN on
+/// either side); the contact flags must agree.
+fn node_differences(nodes: &[GpuNode], cpu: &Stepper) -> [f64; 3] {
+    let t_max = cpu.tension_range_obs.1;
+    let mut d = [0.0f64; 3];
+    for (i, nd) in nodes.iter().enumerate() {
+        let g = |f: usize| Vec2::new(nd.vec[f][0], nd.vec[f][1]);
+        d[0] = worse(d[0], (g(field::X) - cpu.x[i]).norm());
+        d[1] = worse(d[1], (g(field::V) - cpu.v[i]).norm());
+        if i + 1 < nodes.len() {
+            d[2] = worse(d[2], (g(field::F_OBS) - cpu.force_obs[i]).norm() / t_max);
+            assert_eq!(nd.flags[0] != 0, cpu.contact[i], "contact of node {i}");
+        }
+    }
+    d
+}
+
+/// The node comparison fails on a NaN anywhere, not only on a large difference.
+#[test]
+fn the_node_comparison_fails_on_a_nan() {
+    let scene = Scene::with_defaults(0.5, 0.0, 20);
+    let chain = initial_chain(scene.pi2, scene.pulled_length, scene.segments_per_length).unwrap();
+    let mut cpu = Stepper::new(chain.x.clone(), chain.ds, scene.pi2, scene.pi3);
+    // One step, so that the forces (compared over the largest tension) are not zero.
+    cpu.step(1e-3).unwrap();
+    let mut nodes: Vec<GpuNode> = (0..cpu.n_nodes())
+        .map(|i| {
+            let mut nd: GpuNode = bytemuck::Zeroable::zeroed();
+            nd.vec[field::X] = [cpu.x[i].x, cpu.x[i].y];
+            nd.vec[field::V] = [cpu.v[i].x, cpu.v[i].y];
+            if i + 1 < cpu.n_nodes() {
+                nd.vec[field::F_OBS] = [cpu.force_obs[i].x, cpu.force_obs[i].y];
+                nd.flags[0] = cpu.contact[i] as u32;
+            }
+            nd
+        })
+        .collect();
+    assert_eq!(node_differences(&nodes, &cpu), [0.0; 3]);
+    nodes[7].vec[field::V][1] = f64::NAN;
+    let [dx, dv, df] = node_differences(&nodes, &cpu);
+    assert_eq!((dx, df), (0.0, 0.0));
+    assert!(dv.is_nan() && dv.partial_cmp(&NODE_VELOCITY_ATOL).is_none());
+    assert!(worse(f64::NAN, 0.0).is_nan() && worse(0.0, f64::NAN).is_nan());
+}
+
+#[test]
+fn step_kernel_matches_the_cpu_stepper_node_by_node() {
+    let Some(ctx) = context() else { return };
+    for scene in scenes(40, 2.0) {
+        let run = ctx.step_run(&scene, NODE_STEPS).unwrap();
+        let (nodes, st, samples) = (run.nodes, run.state, run.samples);
+        assert_eq!(st.steps, NODE_STEPS, "{scene:?}: {st:?}");
+        assert_eq!(samples.len(), NODE_STEPS as usize);
+        let chain =
+            initial_chain(scene.pi2, scene.pulled_length, scene.segments_per_length).unwrap();
+        let mut cpu = Stepper::new(chain.x.clone(), chain.ds, scene.pi2, scene.pi3);
+        let bound = (1.0 + scene.pi3) * (chain.x.len() - 1) as f64 * chain.ds;
+        let mut prev = None;
+        for (k, s) in samples.iter().enumerate() {
+            // The step-size rule reads the forces, which agree to NODE_FORCE_RTOL; the CPU then
+            // takes the kernel's step, so that the states compare the steps themselves.
+            let h = next_dt(&cpu, &scene, bound, prev);
+            assert!(
+                (s.h - h).abs() <= NODE_FORCE_RTOL * h,
+                "step {k}: h {} vs {h}",
+                s.h
+            );
+            cpu.step(s.h).unwrap();
+            prev = Some(s.h);
+        }
+        let [dx, dv, df] = node_differences(&nodes, &cpu);
+        eprintln!(
+            "pi2 {:.4} pi3 {}: t = {:.4}, max |dx| {dx:.1e}, |dv| {dv:.1e}, |dF|/T_max {df:.1e}",
+            scene.pi2, scene.pi3, cpu.t
+        );
+        assert_eq!(st.t, cpu.t, "the same steps give the same time");
+        assert!(dx <= NODE_POSITION_ATOL, "positions differ by {dx:e}");
+        assert!(dv <= NODE_VELOCITY_ATOL, "velocities differ by {dv:e}");
+        assert!(df <= NODE_FORCE_RTOL, "forces differ by {df:e} of T_max");
+    }
+}
+
+/// The device's bookkeeping (`book_step`) is the twin of `RunRecord`'s per-step calls: fed
+/// the same per-step values (the trace), the host's ledger gives the same totals. Same
+/// numbers added in the same order, so equal up to fused multiply-adds on the device.
+const BOOK_RTOL: f64 = 1e-13;
+/// The lift-off fit's sums are taken in another order on the device (strided, then a tree):
+/// the normal equations differ in the last bits, the root by their condition number
+/// (measured up to 2.2e-15 on t_lo, 2e-15 on dP_C/dt at 40 per L).
+const LO_FIT_TWIN_RTOL: f64 = 1e-13;
+
+fn rel_lo(a: f64, b: f64) -> bool {
+    (a - b).abs() <= LO_FIT_TWIN_RTOL * a.abs()
+}
+
+#[test]
+fn the_device_books_each_step_as_the_cpu_record_does() {
+    use atwood::events::liftoff::LiftOffDetector;
+    use atwood::gpu::step::SAMPLE_PC_VALID;
+    use atwood::summary::record::{ENERGY_CHECK_INTERVAL, EnergyLedger, rest_energy};
+    let Some(ctx) = context() else { return };
+    let scene = &scenes(40, 2.0)[3];
+    let chain = initial_chain(scene.pi2, scene.pulled_length, scene.segments_per_length).unwrap();
+    let e0 = rest_energy(&chain, scene.pi3);
+    // The energy at rest lowered by `shift`: a shift of 1 makes the first check a large gain.
+    for shift in [0.0, 1.0] {
+        let run = ctx
+            .step_run_with(scene, NODE_STEPS, &|p| p.e0 = e0 - shift)
+            .unwrap();
+        let (b, st) = (run.book, run.state);
+        let mut ledger = EnergyLedger::new(e0 - shift);
+        let (mut t_min, mut t_max) = (f64::INFINITY, f64::NEG_INFINITY);
+        let (mut dt_min, mut dt_max, mut iters) = (f64::INFINITY, 0.0f64, 0u32);
+        let mut gain_at = None;
+        let mut lo = LiftOffDetector::new(scene.pi2, chain.ds, scene.pi3 > 0.0, chain.i_contact);
+        for (k, s) in run.samples.iter().enumerate() {
+            let p_c = (s.flags & SAMPLE_PC_VALID != 0).then_some(s.p_c);
+            lo.observe_sample(s.t, p_c, s.s_c);
+            (dt_min, dt_max) = (dt_min.min(s.h), dt_max.max(s.h));
+            iters += s.newton_iters;
+            t_min = t_min.min(s.t_min);
+            t_max = t_max.max(s.t_max);
+            ledger.book_power(s.t, s.power);
+            let steps = k as u64 + 1;
+            if ledger.work_in() > 0.0
+                && steps.is_multiple_of(ENERGY_CHECK_INTERVAL)
+                && let Some(g) = ledger.check(s.energy)
+            {
+                gain_at = Some((steps, s.t, g));
+                break;
+            }
+        }
+        let rel = |a: f64, b: f64| (a - b).abs() <= BOOK_RTOL * a.abs();
+        assert!(
+            rel(b.work_in, ledger.work_in()),
+            "{} {}",
+            b.work_in,
+            ledger.work_in()
+        );
+        assert!(rel(b.balance, ledger.balance().unwrap()));
+        assert_eq!(
+            (b.dt_min, b.dt_max, b.newton_total),
+            (dt_min, dt_max, iters)
+        );
+        assert_eq!((b.t_min, b.t_max), (t_min, t_max));
+        // The lift-off fit on the device, against the CPU's on the same samples (sums in
+        // another order: LO_FIT_TWIN_RTOL).
+        lo.finish();
+        match (b.lift_off(), lo.first_negative()) {
+            (None, None) => assert_eq!(shift, 1.0, "lifted within {NODE_STEPS} steps"),
+            (Some((tx, dev)), Some(host_tx)) => {
+                assert_eq!(tx, host_tx);
+                let (d, h) = (dev.unwrap(), lo.result().unwrap());
+                eprintln!(
+                    "lift-off device/host: t_lo {:.1e}, s_c {:.1e}, dp/dt {:.1e}",
+                    d.t_lo / h.t_lo - 1.0,
+                    d.s_c_lo / h.s_c_lo - 1.0,
+                    d.dp_dt / h.dp_dt - 1.0
+                );
+                assert!(
+                    rel_lo(d.t_lo, h.t_lo) && rel_lo(d.s_c_lo, h.s_c_lo),
+                    "{d:?} {h:?}"
+                );
+                assert!(rel_lo(d.dp_dt, h.dp_dt), "{d:?} {h:?}");
+                assert_eq!(d.window, h.window);
+            }
+            (d, h) => panic!("device {d:?}, host {h:?}"),
+        }
+        match gain_at {
+            None => {
+                assert_eq!(shift, 0.0);
+                assert_eq!(st.steps, NODE_STEPS);
+                assert_eq!(st.status, code::RUNNING);
+            }
+            Some((steps, t, g)) => {
+                // The device stops at the step of the check, as the CPU loop does.
+                assert_eq!(shift, 1.0);
+                assert_eq!(st.status, code::STOPPED_ENERGY_GAIN);
+                assert_eq!(st.steps as u64, steps);
+                assert_eq!(b.event_time, t);
+                assert!(rel(b.event_value, g), "{} {g}", b.event_value);
+            }
+        }
+    }
+}
+
+/// The blow-up fits on the device (`snap_fit`) against the CPU path's (`SnapDetector::finish`)
+/// on the same history: ln and exp from arithmetic, Cholesky for LU, sums in another order.
+/// Measured at 40 per L on the four scenes to t = 1.6: up to 2.2e-16 on the Kbar values,
+/// t_kpeak and t_reversal equal, 5e-14 on t*, 4e-13 on alpha, beta and the local exponents.
+/// The tolerance leaves a factor of about 25 over alpha's.
+const SNAP_FIT_TWIN_RTOL: f64 = 1e-11;
+
+/// Every number of two summaries, key by key (`alpha_local` entry by entry), as
+/// `(key, a, b)`.
+fn numbers(a: &RunSummary, b: &RunSummary) -> Vec<(String, f64, f64)> {
+    fn walk(
+        key: &str,
+        a: &serde_json::Value,
+        b: &serde_json::Value,
+        out: &mut Vec<(String, f64, f64)>,
+    ) {
+        use serde_json::Value::*;
+        match (a, b) {
+            (Number(x), Number(y)) => {
+                out.push((key.to_string(), x.as_f64().unwrap(), y.as_f64().unwrap()))
+            }
+            (Array(x), Array(y)) => {
+                assert_eq!(x.len(), y.len(), "{key}: lengths");
+                for (u, v) in x.iter().zip(y) {
+                    walk(key, u, v, out);
+                }
+            }
+            (Object(x), Object(y)) => {
+                for (k, u) in x {
+                    walk(k, u, &y[k], out);
+                }
+            }
+            _ => assert_eq!(a, b, "{key}"),
+        }
+    }
+    let mut out = Vec::new();
+    walk(
+        "",
+        &serde_json::to_value(a).unwrap(),
+        &serde_json::to_value(b).unwrap(),
+        &mut out,
+    );
+    out
+}
+
+/// A history buffer too small for a dispatch: the device waits for the host to empty it and
+/// the host then makes the fits (lift-off and blow-up) from the history it read; with the
+/// default buffer the device makes them. Everything else is the same computation: equal.
+#[test]
+fn the_fits_on_the_device_match_the_fits_on_the_host() {
+    let Some(ctx) = context() else { return };
+    let scenes = scenes(40, 1.6);
+    let mut runs: Vec<Vec<Option<RunSummary>>> = Vec::new();
+    for (cap, on_device) in [
+        (atwood::gpu::step::default_hist_cap(&scenes), true),
+        (5, false),
+    ] {
+        let mut out = vec![None; scenes.len()];
+        let counts = ctx
+            .run_scenes_with(
+                &scenes,
+                16,
+                cap,
+                StepVariant::default(),
+                &mut |i, s, _| out[i] = Some(s),
+                &|| false,
+            )
+            .unwrap();
+        // Every run lifts off: each is fitted on one side.
+        let (device, host) = if on_device { (4, 0) } else { (0, 4) };
+        assert_eq!((counts.device, counts.host), (device, host), "cap {cap}");
+        runs.push(out);
+    }
+    let lift_off = ["t_lo", "t_lo_rel_err", "s_c_lo", "s_c_lo_rel_err"];
+    let snap = [
+        "t_star",
+        "alpha",
+        "alpha_window_kbar",
+        "t_star_p8",
+        "alpha_p8",
+        "t_kpeak",
+        "kbar_peak",
+        "alpha_local",
+        "beta",
+    ];
+    let mut worst = std::collections::BTreeMap::<String, f64>::new();
+    for (dev, host) in runs[0].iter().zip(&runs[1]) {
+        let (dev, host) = (dev.as_ref().unwrap(), host.as_ref().unwrap());
+        for (key, d, h) in numbers(dev, host) {
+            let diff = (d - h).abs() / h.abs().max(f64::MIN_POSITIVE);
+            let tol = if key == "wall_s" {
+                continue;
+            } else if lift_off.contains(&key.as_str()) {
+                // The error fields are differences of order 1e-3: relative to t_lo.
+                LO_FIT_TWIN_RTOL * if key.ends_with("rel_err") { 1e3 } else { 1.0 }
+            } else if snap.contains(&key.as_str()) {
+                SNAP_FIT_TWIN_RTOL
+            } else {
+                0.0
+            };
+            assert!(
+                diff <= tol || d == h,
+                "{key}: device {d} host {h} ({diff:.1e})"
+            );
+            let w = worst.entry(key).or_insert(0.0);
+            *w = w.max(diff);
+        }
+    }
+    eprintln!("device fits / host fits, largest relative differences: {worst:?}");
+    // The comparison covers every part of the fits.
+    let all = || runs[0].iter().map(|s| s.as_ref().unwrap());
+    assert!(all().any(|s| s.t_star.is_some() && s.t_star_p8.is_some() && s.beta.is_some()));
+    assert!(all().any(|s| !s.alpha_local.is_empty()));
+    assert!(all().any(|s| s.t_kpeak.is_some()));
+    assert!(all().any(|s| s.t_reversal.is_some()));
+}
+
+/// A mesh whose steps take many loop trips: on lavapipe (65535 trips per invocation per
+/// dispatch, see `SOFTWARE_TRIP_BUDGET`) 300 steps need several dispatches, each ended before
+/// the limit. Before dispatches were cut by trips this run went wrong at the 55th step.
+#[test]
+fn long_runs_stay_within_the_software_loop_limit() {
+    use atwood::gpu::step::{SOFTWARE_TRIP_BUDGET, worst_step_trips};
+    let Some(ctx) = context() else { return };
+    let scene = Scene::with_defaults(1.0, 1.0 / 7.0, 200);
+    let chain = initial_chain(scene.pi2, scene.pulled_length, scene.segments_per_length).unwrap();
+    let n = chain.x.len() - 1;
+    // A worst-case step fits one dispatch of the software adapter at this mesh.
+    assert!(
+        worst_step_trips(n, 602) < SOFTWARE_TRIP_BUDGET,
+        "{}",
+        worst_step_trips(n, 602)
+    );
+    let steps = 300;
+    let run = ctx.step_run(&scene, steps).unwrap();
+    let (nodes, st, samples) = (run.nodes, run.state, run.samples);
+    assert_eq!(st.steps, steps, "{st:?}");
+    let mut cpu = Stepper::new(chain.x.clone(), chain.ds, scene.pi2, scene.pi3);
+    for s in &samples {
+        cpu.step(s.h).unwrap();
+    }
+    let dx = nodes
+        .iter()
+        .zip(&cpu.x)
+        .map(|(nd, c)| (Vec2::new(nd.vec[field::X][0], nd.vec[field::X][1]) - c).norm())
+        .fold(0.0f64, worse);
+    eprintln!("{} nodes, {steps} steps: max |dx| {dx:.1e}", nodes.len());
+    assert!(dx <= NODE_POSITION_ATOL, "positions differ by {dx:e}");
+}
+
+/// One workgroup handles any mesh whose nodes fit one storage binding (workgroup memory does
+/// not grow with the mesh); a larger run is refused before anything runs, with both numbers.
+#[test]
+fn a_run_beyond_the_binding_limit_is_refused() {
+    use atwood::gpu::step::node_count;
+    let Some(ctx) = context() else { return };
+    let limit = ctx.adapter.max_storage_binding;
+    let node_bytes = std::mem::size_of::<GpuNode>() as u64;
+    // About 540 000 nodes (250 000 segments per L): above lavapipe's 128 MiB, within the
+    // scene's 2 000 000-node limit. Adapters with larger bindings would run it: skip there.
+    let scene = Scene::with_defaults(0.05, 0.0, 250_000);
+    let nodes = node_count(&scene) as u64;
+    if nodes * node_bytes <= limit {
+        eprintln!("skipping: {nodes} nodes fit this adapter's {limit}-byte binding");
+        return;
+    }
+    let started = std::time::Instant::now();
+    let e = ctx
+        .run_scenes(
+            &[scene],
+            64,
+            &mut |_, _, _| panic!("no run may finish"),
+            &|| false,
+        )
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("binding limit") && e.contains(&nodes.to_string()),
+        "{e}"
+    );
+    assert!(started.elapsed().as_secs() < 30, "refused before running");
+}
+
+/// Whole runs, GPU against CPU. The fits read step-by-step samples whose values agree to the
+/// node-level differences above (1e-11..1e-9); the least-squares fits and root finding
+/// amplify them by at most 1e2..1e3 (measured on the four scenes at 60 per L: t_lo up to
+/// 6.7e-11, t* up to 5.9e-9 relative; at 50 per L alpha 3e-9).
+const RUN_T_LO_RTOL: f64 = 1e-9;
+const RUN_T_STAR_RTOL: f64 = 1e-7;
+const RUN_ALPHA_RTOL: f64 = 1e-6;
+
+fn close(a: Option<f64>, b: Option<f64>, rtol: f64, what: &str) {
+    match (a, b) {
+        (Some(a), Some(b)) => assert!(
+            (a - b).abs() <= rtol * a.abs(),
+            "{what}: cpu {a} gpu {b} ({:.1e})",
+            (a - b).abs() / a.abs()
+        ),
+        (None, None) => {}
+        _ => panic!("{what}: cpu {a:?} gpu {b:?}"),
+    }
+}
+
+#[test]
+fn gpu_runs_match_cpu_runs() {
+    let Some(ctx) = context() else { return };
+    // Each scene twice: ending at its events (after the snap: the host asks the fit, as the
+    // CPU loop does), and to t = 2, past the snap, where the whip compresses the chain (the
+    // device stops then).
+    let scenes: Vec<Scene> = scenes(60, 2.0)
+        .into_iter()
+        .flat_map(|s| {
+            [
+                s,
+                Scene {
+                    stop: Stop::TEnd,
+                    ..s
+                },
+            ]
+        })
+        .collect();
+    let mut gpu: Vec<Option<RunSummary>> = vec![None; scenes.len()];
+    ctx.run_scenes(&scenes, 64, &mut |i, s, _| gpu[i] = Some(s), &|| false)
+        .unwrap();
+    let (mut snapped, mut compressed, mut at_events) = (0, 0, 0);
+    for (scene, g) in scenes.iter().zip(gpu) {
+        let g = g.expect("every run reported");
+        let c = run_scene(scene);
+        eprintln!(
+            "pi2 {:.4} pi3 {}: {} / {}, t_lo {:?} / {:?}, t* {:?} / {:?}",
+            scene.pi2,
+            scene.pi3,
+            c.status.as_str(),
+            g.status.as_str(),
+            c.t_lo,
+            g.t_lo,
+            c.t_star,
+            g.t_star
+        );
+        assert_eq!(c.status, g.status);
+        assert_eq!(c.status_reason, g.status_reason);
+        assert_eq!(c.steps, g.steps);
+        compressed += c.status_reason.contains("slack") as usize;
+        at_events += (scene.stop == Stop::Events && c.t_final < scene.t_end) as usize;
+        assert!(c.t_lo.is_some());
+        close(c.t_lo, g.t_lo, RUN_T_LO_RTOL, "t_lo");
+        close(c.s_c_lo, g.s_c_lo, RUN_T_LO_RTOL, "s_c_lo");
+        close(c.t_star, g.t_star, RUN_T_STAR_RTOL, "t_star");
+        close(c.t_kpeak, g.t_kpeak, RUN_T_STAR_RTOL, "t_kpeak");
+        close(c.alpha, g.alpha, RUN_ALPHA_RTOL, "alpha");
+        close(c.status_time, g.status_time, RUN_T_STAR_RTOL, "status_time");
+        // Booked on the device: the step sizes and tension extremes follow the forces
+        // (NODE_FORCE_RTOL); the energy balance (E - E0 - W) / W, with E and W of order 1,
+        // moves by about |v| |dv| where the velocities differ by dv (NODE_VELOCITY_ATOL; 1.9e-11
+        // measured at 60 per L).
+        close(Some(c.dt_min), Some(g.dt_min), NODE_FORCE_RTOL, "dt_min");
+        close(Some(c.dt_max), Some(g.dt_max), NODE_FORCE_RTOL, "dt_max");
+        close(
+            Some(c.max_tension),
+            Some(g.max_tension),
+            NODE_FORCE_RTOL,
+            "max_tension",
+        );
+        assert!(
+            (c.min_tension - g.min_tension).abs() <= NODE_FORCE_RTOL * c.max_tension,
+            "min_tension: {} / {}",
+            c.min_tension,
+            g.min_tension
+        );
+        let (ce, ge) = (c.energy_balance.unwrap(), g.energy_balance.unwrap());
+        assert!((ce - ge).abs() <= NODE_VELOCITY_ATOL, "balance {ce} / {ge}");
+        snapped += c.t_star.is_some() as usize;
+    }
+    // The comparison covers the snapping diagnostics and a compression stop, not only lift-off.
+    assert!(snapped >= 1, "no run of the four snapped");
+    assert!(compressed >= 1, "no run of the four went slack");
+    assert!(at_events >= 1, "no run of the four ended at its events");
+}
+
+#[test]
+fn backend_choice_follows_the_flag() {
+    use atwood::engine::{Backend, BackendChoice, Engine};
+    let choose = |c| {
+        let (e, notice) = Engine::choose(c, Some(1)).unwrap();
+        (e.backend().clone(), notice)
+    };
+    let (b, notice) = choose(BackendChoice::Cpu);
+    assert!(matches!(b, Backend::Cpu) && notice.is_none());
+    // gpu takes any adapter with f64 (software ones too); auto never takes a software adapter.
+    if context().is_some() {
+        let (b, notice) = choose(BackendChoice::Gpu);
+        assert!(matches!(b, Backend::Gpu(_)) && notice.is_none());
+    }
+    match choose(BackendChoice::Auto) {
+        (Backend::Gpu(ctx), None) => assert_ne!(ctx.adapter.device_type, "Cpu"),
+        (Backend::Cpu, Some(notice)) => assert!(notice.starts_with("CPU path: "), "{notice}"),
+        (b, n) => panic!("{b:?} {n:?}"),
+    }
+}
+
+/// Largest difference of two series, relative to the largest magnitude of the first
+/// (`NaN` where one has a value and the other none).
+fn series_diff(a: &[f64], b: &[f64]) -> f64 {
+    assert_eq!(a.len(), b.len());
+    let scale = a
+        .iter()
+        .filter(|x| x.is_finite())
+        .fold(0.0f64, |m, x| m.max(x.abs()))
+        .max(f64::MIN_POSITIVE);
+    a.iter()
+        .zip(b)
+        .fold(0.0f64, |m, (x, y)| match (x.is_finite(), y.is_finite()) {
+            (true, true) => worse(m, (x - y).abs() / scale),
+            (false, false) => m,
+            _ => f64::NAN,
+        })
+}
+
+/// Series recorded on the GPU path against the CPU path's, every series at once. The same
+/// steps give the same sample times; the values carry the node-level differences
+/// (NODE_POSITION_ATOL, NODE_VELOCITY_ATOL after 200 steps) grown over the whole run and, for
+/// the curvature near t*, amplified by the blow-up. Measured at 40 per L to t = 1.6 on the four
+/// scenes, relative to each series' largest value: tension_max 1.8e-8 (the forces'
+/// NODE_FORCE_RTOL argument), kbar 5e-10, collapse profiles 2.4e-10, shapes 7e-12, sample times
+/// 1.6e-11. SERIES_RTOL leaves a factor of 50 over the largest.
+const SERIES_RTOL: f64 = 1e-6;
+
+#[test]
+fn gpu_series_match_cpu_series() {
+    use atwood::cpu::run::run_scene_recorded;
+    use atwood::events::series::scalar_series;
+    use atwood::scene::Series;
+    let Some(ctx) = context() else { return };
+    let mut scenes = scenes(40, 1.6);
+    for s in &mut scenes {
+        for x in Series::ALL {
+            s.output.request(x);
+        }
+        s.output.interval = 0.01;
+        s.output.shape_interval = 0.2;
+    }
+    let mut gpu = vec![None; scenes.len()];
+    ctx.run_scenes(
+        &scenes,
+        16,
+        &mut |i, s, rec| gpu[i] = Some((s, rec)),
+        &|| false,
+    )
+    .unwrap();
+    let mut worst = std::collections::BTreeMap::<&str, f64>::new();
+    let mut note = |k: &'static str, d: f64| {
+        assert!(d <= SERIES_RTOL, "{k}: {d:e}");
+        let w = worst.entry(k).or_insert(0.0);
+        *w = w.max(d);
+    };
+    let mut profiles = 0;
+    for (scene, g) in scenes.iter().zip(gpu) {
+        let (gs, grec) = g.expect("every run reported");
+        let grec = grec.expect("the GPU path recorded the series");
+        let (cs, crec) = run_scene_recorded(scene);
+        let crec = crec.unwrap();
+        assert_eq!(cs.steps, gs.steps);
+        note("t", series_diff(&crec.t, &grec.t));
+        for s in scalar_series() {
+            let find = |r: &atwood::events::series::Recorded| {
+                r.scalars.iter().find(|x| x.0 == s).unwrap().1.clone()
+            };
+            note(s.name(), series_diff(&find(&crec), &find(&grec)));
+        }
+        assert_eq!(crec.shape_t.len(), grec.shape_t.len());
+        note("shape_t", series_diff(&crec.shape_t, &grec.shape_t));
+        for (a, b) in crec.shape_x.iter().zip(&grec.shape_x) {
+            note("shape", series_diff(a, b));
+        }
+        assert_eq!(crec.collapse.len(), grec.collapse.len());
+        for (a, b) in crec.collapse.iter().zip(&grec.collapse) {
+            note("collapse t", series_diff(&[a.t], &[b.t]));
+            note(
+                "collapse kbar",
+                series_diff(&[a.kbar, a.s_mean], &[b.kbar, b.s_mean]),
+            );
+            note("collapse stilde", series_diff(&a.stilde, &b.stilde));
+            note(
+                "collapse kappa",
+                series_diff(&a.kappa_over_kbar, &b.kappa_over_kbar),
+            );
+            profiles += 1;
+        }
+    }
+    eprintln!(
+        "GPU / CPU series, largest differences relative to each series' largest value: {worst:?}"
+    );
+    assert!(profiles > 0, "no collapse profile to compare");
+}
+
+/// Runs that end at their events stop at the CPU path's step on the device: after the fit
+/// lets them end (pi2 0.25, pi3 0.5), after it sent them on to its t* (pi2 0.25, pi3 0), or
+/// at t_end where there was no fit (pi2 0.1 and 0.25 with gravity); a scene asking only for
+/// the lift-off ends there. With the history on the device and, forced by a 5-entry buffer,
+/// read by the host (whose fits then decide).
+#[test]
+fn gpu_runs_end_at_their_events_as_cpu_runs_do() {
+    use atwood::scene::Events;
+    let Some(ctx) = context() else { return };
+    let mut scenes: Vec<Scene> = [(0.1, 0.5), (0.25, 0.0), (0.25, 0.5), (0.25, 1.0)]
+        .into_iter()
+        .map(|(pi2, pi3)| Scene {
+            t_end: 2.0,
+            ..Scene::with_defaults(pi2, pi3, 60)
+        })
+        .collect();
+    // pi2 0.25, pi3 0 again, to t_end = 1.4694: its first candidate is the step from
+    // t = 1.46937, now its last, where the fit sends it on to t* = 1.509: it ends at t_end.
+    scenes.push(Scene {
+        t_end: 1.4694,
+        ..scenes[1]
+    });
+    scenes.push(Scene {
+        events: Events {
+            lift_off: true,
+            snap: false,
+        },
+        ..Scene::with_defaults(0.5 / PI, 0.0, 60)
+    });
+    let cpu: Vec<RunSummary> = scenes.iter().map(run_scene).collect();
+    // The runs without a fit go on until the whip after the snap compresses the chain.
+    let count = |st: Status| cpu.iter().filter(|c| c.status == st).count();
+    assert_eq!(
+        [
+            count(Status::Snapped),
+            count(Status::Compressed),
+            count(Status::Completed)
+        ],
+        [3, 2, 1],
+        "{cpu:?}"
+    );
+    for hist_cap in [atwood::gpu::step::default_hist_cap(&scenes), 5] {
+        let mut gpu: Vec<Option<RunSummary>> = vec![None; scenes.len()];
+        ctx.run_scenes_with(
+            &scenes,
+            64,
+            hist_cap,
+            StepVariant::default(),
+            &mut |i, s, _| gpu[i] = Some(s),
+            &|| false,
+        )
+        .unwrap();
+        for (c, g) in cpu.iter().zip(gpu) {
+            let g = g.expect("every run reported");
+            let what = format!("pi2 {} pi3 {} hist_cap {hist_cap}", c.pi2, c.pi3);
+            assert_eq!(c.status, g.status, "{what}");
+            assert_eq!(c.status_reason, g.status_reason, "{what}");
+            assert_eq!(c.steps, g.steps, "{what}");
+            close(Some(c.t_final), Some(g.t_final), RUN_T_STAR_RTOL, "t_final");
+            close(c.t_lo, g.t_lo, RUN_T_LO_RTOL, "t_lo");
+            close(c.t_star, g.t_star, RUN_T_STAR_RTOL, "t_star");
+            close(c.t_reversal, g.t_reversal, RUN_T_STAR_RTOL, "t_reversal");
+        }
+    }
+}
+
+/// The specialised pipelines (compiled without gravity, series or the snap's history where a
+/// batch needs none) compute what the general pipeline computes for the same runs, bit for
+/// bit: a run asking only for the lift-off, one watching the snap, one with gravity and
+/// series, run once batched by what they need and once all on the pipeline with everything.
+#[test]
+fn specialised_pipelines_compute_what_the_general_one_does() {
+    use atwood::scene::{Events, Series};
+    let Some(ctx) = context() else { return };
+    let mut with_series = Scene::with_defaults(0.5, 1.0, 40);
+    with_series.output.request(Series::Kbar);
+    with_series.output.request(Series::Shape);
+    let scenes = [
+        Scene {
+            events: Events {
+                lift_off: true,
+                snap: false,
+            },
+            ..Scene::with_defaults(0.5 / PI, 0.0, 40)
+        },
+        Scene::with_defaults(0.5, 0.0, 40),
+        with_series,
+    ];
+    let run = |at_least: StepVariant| {
+        let mut out = vec![None; scenes.len()];
+        ctx.run_scenes_with(
+            &scenes,
+            64,
+            atwood::gpu::step::default_hist_cap(&scenes),
+            at_least,
+            &mut |i, mut s, rec| {
+                s.wall_s = 0.0;
+                out[i] = Some((s, rec));
+            },
+            &|| false,
+        )
+        .unwrap();
+        out
+    };
+    let (special, general) = (run(StepVariant::default()), run(StepVariant::ALL));
+    for (a, b) in special.into_iter().zip(general) {
+        let (a, b) = (a.unwrap(), b.unwrap());
+        assert_eq!(format!("{a:?}"), format!("{b:?}"));
+    }
+    // The three need three different pipelines.
+    let v: std::collections::BTreeSet<_> = scenes
+        .iter()
+        .map(|sc| {
+            StepVariant::of(&atwood::gpu::step::setup(sc, Default::default(), 64, u32::MAX).params)
+        })
+        .collect();
+    assert_eq!(v.len(), 3, "{v:?}");
+}
+
+/// The kernels run SHAKE with the cfl rule: the second scheme and a fixed step are refused
+/// with what to do, before anything runs.
+#[test]
+fn the_gpu_path_refuses_the_second_scheme_and_a_fixed_step() {
+    use atwood::scene::Scheme;
+    let Some(ctx) = context() else { return };
+    for s in [
+        Scene {
+            scheme: Scheme::FastProjection,
+            ..Scene::with_defaults(0.5, 0.0, 20)
+        },
+        Scene {
+            dt: Some(1e-3),
+            ..Scene::with_defaults(0.5, 0.0, 20)
+        },
+    ] {
+        let mut called = false;
+        let e = ctx
+            .run_scenes(&[s], 64, &mut |_, _, _| called = true, &|| false)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("--backend cpu") && e.contains("shake"), "{e}");
+        assert!(!called);
+    }
+}

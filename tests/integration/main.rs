@@ -1,0 +1,16 @@
+//! The integration tests, one binary (one link of the engine instead of one per file): each
+//! module tests one part of the engine as a user or a caller of the library meets it.
+
+mod check;
+mod cli;
+mod common;
+mod converge;
+mod exact_solution;
+mod gpu;
+mod hdf5;
+mod lift_off;
+mod schemes;
+mod snap;
+mod statuses;
+mod stop;
+mod sweep;
