@@ -5,6 +5,7 @@ mod check;
 mod cli;
 mod common;
 mod converge;
+mod docs;
 mod exact_solution;
 mod gpu;
 mod hdf5;
