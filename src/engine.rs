@@ -189,6 +189,21 @@ impl Engine {
         }
     }
 
+    /// Whether this backend runs every one of `scenes` (the GPU path refuses what its kernels do
+    /// not do, and runs larger than one storage binding): checked before anything runs or is
+    /// written.
+    pub fn check(&self, scenes: &[Scene]) -> Result<(), EngineError> {
+        if let Backend::Gpu(ctx) = &self.backend {
+            ctx.check_scenes(
+                scenes,
+                self.gpu
+                    .hist_cap
+                    .unwrap_or_else(|| default_hist_cap(scenes)),
+            )?;
+        }
+        Ok(())
+    }
+
     /// Runs `scenes`; `on_done` gets each run's index in `scenes`, summary and series as it
     /// finishes, on the calling thread. Once `stop` is set no new run starts (on the GPU path
     /// the batch in flight is abandoned at its next dispatch): the runs not reported did not

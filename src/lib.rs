@@ -16,6 +16,7 @@ pub mod engine;
 pub mod events;
 pub mod exact;
 pub mod gpu;
+pub mod json;
 pub mod math;
 pub mod report;
 pub mod scene;

@@ -180,7 +180,34 @@ fn print_summary(s: &RunSummary) {
     );
 }
 
+/// What a command-line program owes the shell before it starts: a closed pipe ends it quietly
+/// (`atwood run ... | head`), as it does any Unix filter, instead of a panic on the next print;
+/// and the Vulkan loader finds a runtime folder, so that it does not print that
+/// `XDG_RUNTIME_DIR` is invalid while adapters are listed.
+fn prepare_process() {
+    #[cfg(unix)]
+    // SAFETY: called first thing in `main`, before any other thread exists; restores the
+    // default action of SIGPIPE, which the Rust runtime sets to ignore.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::DirBuilderExt;
+        let valid = std::env::var_os("XDG_RUNTIME_DIR").is_some_and(|d| Path::new(&d).is_dir());
+        // SAFETY: getuid cannot fail.
+        let uid = unsafe { libc::getuid() };
+        let dir = std::env::temp_dir().join(format!("atwood-runtime-{uid}"));
+        let made = dir.is_dir() || std::fs::DirBuilder::new().mode(0o700).create(&dir).is_ok();
+        if !valid && made {
+            // SAFETY: as above, no other thread exists yet to read the environment.
+            unsafe { std::env::set_var("XDG_RUNTIME_DIR", &dir) };
+        }
+    }
+}
+
 fn main() -> Result<()> {
+    prepare_process();
     let cli = Cli::parse();
     match cli.command {
         Command::Run {
@@ -250,7 +277,7 @@ fn run_command(
     let scene = Scene::load(path, set)?;
     warn(std::slice::from_ref(&scene));
     if let Some(out) = out {
-        atwood::store::check_target(out, force)?;
+        atwood::store::check_target(out, force, &[path])?;
     }
     let (summary, recorded) = atwood::cpu::run::run_scene_recorded(&scene);
     if let Some(out) = out {
@@ -319,9 +346,13 @@ struct SweepFlags {
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
-    /// Continue an interrupted sweep, skipping its finished runs.
+    /// Continue an interrupted sweep, skipping its finished runs (its journal must be of this
+    /// sweep and this engine build).
     #[arg(long)]
     resume: bool,
+    /// With --resume: take the results of a journal written by another engine build.
+    #[arg(long, requires = "resume")]
+    allow_other_build: bool,
     /// Overwrite an existing output.
     #[arg(long)]
     force: bool,
@@ -331,6 +362,10 @@ struct SweepFlags {
     /// No progress output.
     #[arg(long)]
     quiet: bool,
+    /// Start a sweep whose estimate is beyond the sizes that need confirming (node-steps,
+    /// memory, output size).
+    #[arg(long)]
+    yes: bool,
     /// Where to compute: `auto` takes a hardware GPU adapter with SHADER_F64 and falls
     /// back to the CPU with a notice; `gpu` takes any such adapter (software ones too) or
     /// fails.
@@ -358,7 +393,7 @@ fn converge_command(
     let scenes: Vec<Scene> = ladder.rungs.iter().map(|r| r.scene).collect();
     warn(&scenes);
     if let Some(o) = &out {
-        atwood::store::check_target(o, force)?;
+        atwood::store::check_target(o, force, &[path])?;
     }
     // The GPU first: without one, fail before any run.
     let gpu = match backend {
@@ -448,9 +483,11 @@ fn sweep_command(path: &Path, flags: SweepFlags) -> Result<()> {
         out,
         threads,
         resume,
+        allow_other_build,
         force,
         dry_run,
         quiet,
+        yes,
         backend,
     } = flags;
     let sweep = Sweep::load(path)?;
@@ -459,16 +496,35 @@ fn sweep_command(path: &Path, flags: SweepFlags) -> Result<()> {
         PathBuf::from(path.file_stem().unwrap_or_default()).with_extension("h5")
     });
     let n_threads = atwood::engine::thread_count(threads);
-    let (cost, memory) = sweep.estimate(n_threads);
+    let e = sweep.estimate(n_threads);
+    let mib = |b: f64| b / (1024.0 * 1024.0);
     println!(
-        "atwood sweep {}: {} runs over [{}], about {cost:.2e} node-steps, about {:.1} MiB with {n_threads} threads",
+        "atwood sweep {}: {} runs over [{}], about {:.2e} node-steps, about {:.1} MiB with {n_threads} threads, an output of about {:.1} MiB",
         path.display(),
         sweep.runs.len(),
         sweep.describe_axes(),
-        memory / (1024.0 * 1024.0)
+        e.node_steps,
+        mib(e.memory),
+        mib(e.output_bytes)
     );
+    // The time of a big sweep, from a rate measured now (small ones are not worth the measure).
+    if e.node_steps > atwood::sweep::CONFIRM_NODE_STEPS / 100.0 {
+        let rate = atwood::sweep::measured_rate();
+        println!(
+            "  about {:.0} s on the CPU path with {n_threads} threads (measured {rate:.2e} node-steps/s on one)",
+            e.node_steps / (rate * n_threads as f64)
+        );
+    }
     if dry_run {
         return Ok(());
+    }
+    if let Some(why) = e.needs_confirming()
+        && !yes
+    {
+        anyhow::bail!(
+            "{}: a big sweep ({why}); pass --yes to start it (--dry-run shows the estimate)",
+            path.display()
+        );
     }
     let engine = engine(backend, threads)?;
     let stop = Arc::new(AtomicBool::new(false));
@@ -486,9 +542,13 @@ fn sweep_command(path: &Path, flags: SweepFlags) -> Result<()> {
         out: out.clone(),
         resume,
         force,
+        allow_other_build,
         progress: !quiet,
     };
     let outcome = run_sweep(&sweep, &opts, &stop)?;
+    if let Some(w) = &outcome.journal_warning {
+        eprintln!("warning: {w}");
+    }
     println!("{}", outcome.describe(&out, sweep.runs.len()));
     let summaries: Vec<Option<&RunSummary>> = outcome
         .results
@@ -497,10 +557,18 @@ fn sweep_command(path: &Path, flags: SweepFlags) -> Result<()> {
         .collect();
     print!("{}", atwood::report::lift_off::independence(&summaries));
     if outcome.stopped {
-        println!(
-            "stopped: {} runs not run; continue with --resume",
-            outcome.results.iter().filter(|r| r.is_none()).count()
+        // A script must tell a stopped sweep from a finished one: the status of an interrupt.
+        eprintln!(
+            "stopped: {} runs not run; {} holds the runs so far; continue with: atwood sweep {} --out {} --resume",
+            outcome.results.iter().filter(|r| r.is_none()).count(),
+            out.display(),
+            path.display(),
+            out.display()
         );
+        std::process::exit(EXIT_INTERRUPTED);
     }
     Ok(())
 }
+
+/// Exit status of a sweep stopped by Ctrl-C, as shells report a command ended by SIGINT.
+const EXIT_INTERRUPTED: i32 = 130;

@@ -5,6 +5,7 @@
 use crate::cpu::step::Stepper;
 use crate::events::arch::arch;
 use crate::events::snap::{Sample, SnapDetector, THETA_RESOLVED};
+use crate::json::nan_null;
 use crate::scene::{Output, Series};
 
 /// The scalar time series (every series but the shape snapshots and collapse profiles), in
@@ -25,12 +26,16 @@ pub struct CollapseProfile {
     /// Time of the profile.
     pub t: f64,
     /// `Kbar_6` then.
+    #[serde(deserialize_with = "nan_null")]
     pub kbar: f64,
     /// `<sbar>` then.
+    #[serde(deserialize_with = "nan_null")]
     pub s_mean: f64,
     /// `stilde = (sbar - <sbar>) Kbar` per node.
+    #[serde(deserialize_with = "nan_null")]
     pub stilde: Vec<f64>,
     /// `kappabar / Kbar` per node.
+    #[serde(deserialize_with = "nan_null")]
     pub kappa_over_kbar: Vec<f64>,
 }
 
@@ -39,11 +44,14 @@ pub struct CollapseProfile {
 pub struct Recorded {
     /// Sample times of the scalar series.
     pub t: Vec<f64>,
-    /// `(series, values)` for each requested scalar series.
+    /// `(series, values)` for each requested scalar series (NaN where a value does not exist:
+    /// the arch's before it forms).
+    #[serde(deserialize_with = "nan_null")]
     pub scalars: Vec<(Series, Vec<f64>)>,
     /// Snapshot times.
     pub shape_t: Vec<f64>,
     /// Node positions per snapshot, `[x0, y0, x1, y1, ...]`.
+    #[serde(deserialize_with = "nan_null")]
     pub shape_x: Vec<Vec<f64>>,
     /// Collapse profiles near `t*`.
     pub collapse: Vec<CollapseProfile>,

@@ -845,18 +845,7 @@ impl GpuContext {
         on_done: &mut dyn FnMut(usize, RunSummary, Option<Recorded>),
         stop: &dyn Fn() -> bool,
     ) -> Result<FitCounts, GpuError> {
-        // The kernels step with SHAKE at the CFL rule only.
-        if let Some(sc) = scenes
-            .iter()
-            .find(|s| s.scheme != Scheme::Shake || s.dt.is_some())
-        {
-            return Err(GpuError::NotPorted(format!(
-                "the GPU path runs numerics.scheme = \"shake\" with the cfl rule only; this scene asks for scheme {:?}{}: run it with --backend cpu",
-                sc.scheme.name(),
-                sc.dt
-                    .map_or(String::new(), |dt| format!(" and a fixed dt = {dt:e}"))
-            )));
-        }
+        self.check_scenes(scenes, hist_cap)?;
         let variant_of = |sc: &Scene| at_least.union(StepVariant::of_scene(sc));
         let mut order: Vec<usize> = (0..scenes.len()).collect();
         order.sort_by_key(|&i| variant_of(&scenes[i]));
@@ -888,6 +877,48 @@ impl GpuContext {
         Ok(counts)
     }
 
+    /// Whether the device runs every one of `scenes` with `hist_cap` history entries: the
+    /// kernels step with SHAKE at the CFL rule only, and one run's nodes, history and series
+    /// must each fit one storage binding. Checked before anything runs (and before a sweep
+    /// creates its outputs).
+    pub fn check_scenes(&self, scenes: &[Scene], hist_cap: u32) -> Result<(), GpuError> {
+        if let Some(sc) = scenes
+            .iter()
+            .find(|s| s.scheme != Scheme::Shake || s.dt.is_some())
+        {
+            return Err(GpuError::NotPorted(format!(
+                "the GPU path runs numerics.scheme = \"shake\" with the cfl rule only; this scene asks for scheme {:?}{}: run it with --backend cpu",
+                sc.scheme.name(),
+                sc.dt
+                    .map_or(String::new(), |dt| format!(" and a fixed dt = {dt:e}"))
+            )));
+        }
+        let binding = self.binding_limit();
+        let hist_bytes = hist_cap.max(2) as u64 * std::mem::size_of::<HistRecord>() as u64;
+        for sc in scenes {
+            let n_nodes = node_count(sc);
+            let node_bytes = n_nodes as u64 * std::mem::size_of::<GpuNode>() as u64;
+            let run_series = 8 * series_cap(series_step_words(
+                &sc.output,
+                n_nodes,
+                sc.segments_per_length,
+            )) as u64;
+            if node_bytes > binding || hist_bytes > binding || run_series > binding {
+                return Err(GpuError::TooLarge(format!(
+                    "a run of {n_nodes} nodes needs {node_bytes} bytes of node storage, {hist_bytes} of history and {run_series} of series, above the adapter's {binding}-byte binding limit (one workgroup per run keeps a run's nodes in one binding); use --backend cpu"
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    /// The largest storage binding (bytes) one buffer of a batch may take.
+    fn binding_limit(&self) -> u64 {
+        self.limits
+            .max_storage_buffer_binding_size
+            .min(self.limits.max_buffer_size)
+    }
+
     /// Compiles the pipelines that runs of `scenes` need (with at least the parts of
     /// `at_least`) now rather than at their first batch; returns how many were compiled
     /// (benchmarks time the runs without the compilation).
@@ -917,9 +948,8 @@ impl GpuContext {
         let scenes: Vec<Scene> = group.iter().map(|&i| all_scenes[i]).collect();
         let hist_cap = hist_cap.max(2);
         let limits = &self.limits;
-        let binding = limits
-            .max_storage_buffer_binding_size
-            .min(limits.max_buffer_size);
+        // Every run fits one binding alone (check_scenes): a batch holds at least one.
+        let binding = self.binding_limit();
         let hist_bytes = hist_cap as u64 * std::mem::size_of::<HistRecord>() as u64;
         let mut start = 0;
         let mut counts = FitCounts::default();
@@ -951,13 +981,6 @@ impl GpuContext {
                         || b > MAX_BATCH_BYTES)
                 {
                     break;
-                }
-                if end == start
-                    && (node_bytes > binding || hist_bytes > binding || run_series > binding)
-                {
-                    return Err(GpuError::TooLarge(format!(
-                        "a run of {n_nodes} nodes needs {node_bytes} bytes of node storage, {hist_bytes} of history and {run_series} of series, above the adapter's {binding}-byte binding limit (one workgroup per run keeps a run's nodes in one binding); use --backend cpu"
-                    )));
                 }
                 nodes += n_nodes as u64;
                 series = series_bytes;

@@ -67,6 +67,7 @@ pub fn sweep_speedup(threads: usize) -> anyhow::Result<()> {
             engine: Engine::cpu(Some(t))?,
             out: dir.join(format!("t{t}.h5")),
             resume: false,
+            allow_other_build: false,
             force: true,
             progress: false,
         };

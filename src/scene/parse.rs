@@ -69,6 +69,14 @@ pub enum SceneError {
         /// The argument.
         text: String,
     },
+    /// A `--set` argument with nothing after `=`.
+    #[error("--set {text}: no value for {key} after '=' (e.g. --set chain.pi2=0.5)")]
+    NoValue {
+        /// The argument.
+        text: String,
+        /// The key.
+        key: String,
+    },
     /// A series name that does not exist.
     #[error("{origin}: output.series has no series {name:?}: allowed {allowed}")]
     UnknownSeries {
@@ -408,6 +416,22 @@ fn one_of<T>(
     })
 }
 
+/// Whether `text` is one bare word (letters, digits, `_`, `-`), which TOML does not take as a
+/// value unquoted.
+fn is_bare_word(text: &str) -> bool {
+    text.chars()
+        .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+}
+
+/// A number as errors print it: short (`1e308`, not its 309 digits), exact to the last digit.
+pub fn number(v: f64) -> String {
+    if v == 0.0 || (v.is_finite() && (1e-4..1e15).contains(&v.abs())) {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
+}
+
 fn checked(
     v: Option<Sourced<f64>>,
     key: &'static str,
@@ -431,7 +455,7 @@ fn checked(
         Err(SceneError::OutOfRange {
             origin: v.origin,
             key,
-            value: v.value.to_string(),
+            value: number(v.value),
             allowed: range.describe(),
         })
     }
@@ -481,9 +505,24 @@ impl Scene {
             };
             let (key, value) = o.text.split_once('=').ok_or_else(bad)?;
             let (section, name) = key.trim().split_once('.').ok_or_else(bad)?;
-            let snippet = format!("[{section}]\n{name} = {value}\n");
+            let value = value.trim();
+            if value.is_empty() {
+                return Err(SceneError::NoValue {
+                    text: o.text.clone(),
+                    key: key.trim().to_string(),
+                });
+            }
             let src = Source::Given(&o.origin);
-            keys.overlay(src.parse(&snippet)?, &src);
+            let parsed = src.parse(&format!("[{section}]\n{name} = {value}\n"));
+            // A bare word is a string (`--set numerics.scheme=fast_projection`): the shell
+            // has taken the quotes TOML would need. The key's own type then decides.
+            let parsed = match parsed {
+                Err(_) if is_bare_word(value) => {
+                    src.parse(&format!("[{section}]\n{name} = {value:?}\n"))
+                }
+                other => other,
+            };
+            keys.overlay(parsed?, &src);
         }
         Self::validate(keys)
     }
@@ -691,7 +730,7 @@ fn check_resolution(
         return Err(SceneError::OutOfRange {
             origin: pulled_origin,
             key: "chain.pulled_length",
-            value: pulled_length.to_string(),
+            value: number(pulled_length),
             allowed: format!(
                 "at least 2 segments: >= {} at {segments_per_length} segments per L",
                 2.0 / n
@@ -743,7 +782,7 @@ fn dt_of(
                 return Err(SceneError::OutOfRange {
                     origin,
                     key: "numerics.dt",
-                    value: v.to_string(),
+                    value: number(v),
                     allowed: format!(
                         "(0, {bound:.4e}] at {segments_per_length} segments per L: c dt/ds <= {CFL_STABLE_MAX} (the stability limit of scheme \"shake\") with c = sqrt(max T) = {c:.4} before lift-off (exact solution)"
                     ),

@@ -235,7 +235,7 @@ pub fn encode(root: &Group) -> Result<Vec<u8>, StoreError> {
 }
 
 /// Writes `bytes` to `path` atomically: a temporary file beside it, flushed to disk, then
-/// renamed over the target.
+/// renamed over the target. On any error the temporary file is removed.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
     let io = |source| StoreError::Io {
         path: path.display().to_string(),
@@ -245,50 +245,137 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
         .file_name()
         .map_or("out.h5".into(), |f| f.to_string_lossy().to_string());
     let tmp = path.with_file_name(format!(".{file_name}.tmp-{}", std::process::id()));
-    let mut f = std::fs::File::create(&tmp).map_err(io)?;
-    f.write_all(bytes).map_err(io)?;
-    f.sync_all().map_err(io)?;
-    drop(f);
-    std::fs::rename(&tmp, path).map_err(io)
+    let written = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        drop(f);
+        std::fs::rename(&tmp, path)
+    })();
+    if written.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    written.map_err(io)
 }
 
 /// Why an output may not be written.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[derive(Debug, thiserror::Error)]
 pub enum TargetError {
     /// The path is a directory.
-    #[error("--out {0}: is a directory")]
+    #[error("{0}: is a directory; give a file name")]
     Directory(String),
+    /// The path is a device, a FIFO or a socket: never replaced, with or without `--force`.
+    #[error("{path}: is {kind}, not a regular file; an output replaces only a regular file")]
+    NotRegular {
+        /// The path.
+        path: String,
+        /// What it is.
+        kind: &'static str,
+    },
+    /// The path is a symbolic link: the output would replace the link, not write its target.
+    #[error(
+        "{path}: is a symbolic link (to {target}); the output would replace the link by a file: give the target's path instead"
+    )]
+    Symlink {
+        /// The path.
+        path: String,
+        /// Where it points.
+        target: String,
+    },
+    /// The path is one of the command's inputs.
+    #[error("{0}: is the input file of this command; give another output")]
+    IsInput(String),
     /// The file exists and `--force` was not given.
     #[error("{0}: exists; pass --force to overwrite it")]
     Exists(String),
     /// The folder does not exist.
-    #[error("--out {path}: no folder {folder}")]
+    #[error("{path}: no folder {folder}")]
     NoFolder {
         /// The output.
         path: String,
         /// Its folder.
         folder: String,
     },
+    /// The file system refused to say what the path is.
+    #[error("{path}: {source}")]
+    Io {
+        /// The output.
+        path: String,
+        /// Why.
+        source: std::io::Error,
+    },
 }
 
-/// Checks, before anything runs, that an output may be written at `path`: not a directory,
-/// in an existing folder, and not an existing file unless `force`.
-pub fn check_target(path: &Path, force: bool) -> Result<(), TargetError> {
-    let show = || path.display().to_string();
-    if path.is_dir() {
-        return Err(TargetError::Directory(show()));
-    }
-    if path.exists() && !force {
-        return Err(TargetError::Exists(show()));
-    }
-    let parent = path.parent().filter(|p| !p.as_os_str().is_empty());
-    if let Some(p) = parent
-        && !p.is_dir()
+/// Whether `a` and `b` are the same file (the same inode; both must exist).
+fn same_file(a: &std::fs::Metadata, b: &Path) -> bool {
+    let Ok(mb) = std::fs::metadata(b) else {
+        return false;
+    };
+    #[cfg(unix)]
     {
-        return Err(TargetError::NoFolder {
-            path: show(),
-            folder: p.display().to_string(),
-        });
+        use std::os::unix::fs::MetadataExt;
+        a.dev() == mb.dev() && a.ino() == mb.ino()
     }
-    Ok(())
+    #[cfg(not(unix))]
+    {
+        let _ = (a, mb);
+        false
+    }
+}
+
+/// What a file type that is neither a file, a folder nor a link is, in words.
+fn kind_of(t: std::fs::FileType) -> &'static str {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::FileTypeExt;
+        if t.is_fifo() {
+            return "a FIFO";
+        }
+        if t.is_socket() {
+            return "a socket";
+        }
+        if t.is_block_device() || t.is_char_device() {
+            return "a device";
+        }
+    }
+    let _ = t;
+    "not a regular file"
+}
+
+/// Checks, before anything runs, that an output may be written at `path`: only ever a
+/// regular file the user meant. Refused with or without `force`: a directory, a device, a
+/// FIFO or a socket, a symbolic link (the output would replace the link), one of `inputs`, a
+/// path in a folder that does not exist. An existing regular file needs `force`.
+pub fn check_target(path: &Path, force: bool, inputs: &[&Path]) -> Result<(), TargetError> {
+    let show = || path.display().to_string();
+    match std::fs::symlink_metadata(path) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            let parent = path.parent().filter(|p| !p.as_os_str().is_empty());
+            if let Some(p) = parent
+                && !p.is_dir()
+            {
+                return Err(TargetError::NoFolder {
+                    path: show(),
+                    folder: p.display().to_string(),
+                });
+            }
+            Ok(())
+        }
+        Err(source) => Err(TargetError::Io {
+            path: show(),
+            source,
+        }),
+        Ok(m) if m.file_type().is_symlink() => Err(TargetError::Symlink {
+            path: show(),
+            target: std::fs::read_link(path).map_or("?".into(), |t| t.display().to_string()),
+        }),
+        Ok(m) if m.is_dir() => Err(TargetError::Directory(show())),
+        Ok(m) if !m.is_file() => Err(TargetError::NotRegular {
+            path: show(),
+            kind: kind_of(m.file_type()),
+        }),
+        Ok(m) if inputs.iter().any(|i| same_file(&m, i)) => Err(TargetError::IsInput(show())),
+        Ok(_) if !force => Err(TargetError::Exists(show())),
+        Ok(_) => Ok(()),
+    }
 }

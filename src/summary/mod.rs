@@ -65,6 +65,12 @@ impl Status {
     }
 }
 
+impl crate::json::NanNull for Status {
+    fn read<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        Status::deserialize(d)
+    }
+}
+
 /// How a summary field is stored in HDF5 (and checked).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Store {
@@ -197,6 +203,7 @@ macro_rules! summary_fields {
         pub struct RunSummary {
             $(
                 #[doc = concat!($desc, ".")]
+                #[serde(deserialize_with = "crate::json::nan_null")]
                 pub $name: $ty,
             )+
         }

@@ -1,24 +1,22 @@
-//! Running a sweep: all runs in parallel on the CPU (rayon), a journal of finished runs for
-//! `--resume`, atomic checkpoints of the HDF5 file, progress, and a clean stop on request.
+//! Running a sweep: all runs through the [`Engine`], a journal of finished runs for
+//! `--resume` ([`super::journal`]), atomic checkpoints of the HDF5 file, progress, and a clean
+//! stop on request.
 //!
-//! Runs are independent and each is single-threaded, so results do not depend on the number
-//! of threads or the order in which runs finish (only `wall_s` does).
-//!
-//! The journal `OUT.journal` beside the output holds one JSON line per finished run (its index,
-//! summary and recorded series), flushed as each run ends; `--resume` reads it back and skips
-//! those runs. A line cut short by a kill is ignored (that run is simply run again). The HDF5
-//! file is rebuilt from all finished runs every [`CHECKPOINT_SECONDS`] and at the end,
-//! written to a temporary file and renamed.
+//! Before anything is created the outputs are checked (only a regular file the user meant is
+//! ever replaced: [`crate::store::check_target`]) and the backend is asked whether it runs every
+//! scene. The journal beside the output holds one checksummed line per finished run, flushed as
+//! each run ends, and the process's lock for the whole sweep. The HDF5 file is rebuilt from all
+//! finished runs every [`CHECKPOINT_SECONDS`] and at the end, written to a temporary file and
+//! renamed; once complete the journal is removed.
 
 use super::Sweep;
 use super::file::{RunResult, sweep_file};
+pub use super::journal::journal_path;
+use super::journal::{Identity, Journal, JournalError, Resumed};
 use crate::engine::{Engine, EngineError};
-use crate::events::series::Recorded;
-use crate::store::{Provenance, StoreError, write_atomic};
+use crate::store::{Provenance, StoreError, TargetError, check_target, write_atomic};
 use crate::summary::RunSummary;
-use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -35,8 +33,10 @@ pub struct SweepOptions {
     pub out: PathBuf,
     /// Continue from the journal of an interrupted sweep.
     pub resume: bool,
-    /// Overwrite an existing output.
+    /// Overwrite an existing output (a regular file) and start over.
     pub force: bool,
+    /// Resume a journal written by another engine build.
+    pub allow_other_build: bool,
     /// Show progress on stderr.
     pub progress: bool,
     /// Where the runs are computed.
@@ -49,42 +49,18 @@ pub enum SweepRunError {
     /// The output exists and neither `--force` nor `--resume` was given.
     #[error("{0}: exists; pass --force to overwrite it or --resume to continue it")]
     Exists(PathBuf),
-    /// `--resume` without a journal to resume from.
-    #[error("{0}: no journal of an interrupted sweep to resume")]
-    NothingToResume(PathBuf),
-    /// The journal belongs to another sweep.
-    #[error("{path}: the journal is of another sweep ({runs} runs, not {expected})")]
-    OtherSweep {
-        /// The journal.
-        path: PathBuf,
-        /// Runs it names.
-        runs: usize,
-        /// Runs of this sweep.
-        expected: usize,
-    },
+    /// The output or the journal may not be written there.
+    #[error(transparent)]
+    Target(#[from] TargetError),
+    /// The journal refused.
+    #[error(transparent)]
+    Journal(#[from] JournalError),
     /// Writing failed.
     #[error(transparent)]
     Store(#[from] StoreError),
-    /// The journal could not be written.
-    #[error("{path}: {source}")]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// Why.
-        source: std::io::Error,
-    },
     /// The engine failed (the runs finished before are kept).
     #[error(transparent)]
     Engine(#[from] EngineError),
-}
-
-/// One journal line.
-#[derive(Debug, Serialize, Deserialize)]
-struct Entry {
-    index: usize,
-    runs: usize,
-    summary: RunSummary,
-    recorded: Option<Recorded>,
 }
 
 /// What a sweep produced.
@@ -98,6 +74,8 @@ pub struct SweepOutcome {
     pub counts: BTreeMap<&'static str, usize>,
     /// Runs taken from the journal rather than run.
     pub resumed: usize,
+    /// What the journal held that was not trusted (its runs ran again).
+    pub journal_warning: Option<String>,
     /// Wall-clock time of this invocation (s).
     pub wall_s: f64,
 }
@@ -122,16 +100,37 @@ impl SweepOutcome {
     }
 }
 
-/// The journal path beside an output.
-pub fn journal_path(out: &Path) -> PathBuf {
-    let name = out
-        .file_name()
-        .map_or("out".into(), |f| f.to_string_lossy().to_string());
-    out.with_file_name(format!("{name}.journal"))
-}
-
 fn failed(s: &RunSummary) -> bool {
     !s.status.is_good()
+}
+
+/// Takes the outputs of `sweep` for this process: checks them, then starts or resumes the
+/// journal (which holds the lock from here on).
+fn take_outputs(
+    sweep: &Sweep,
+    opts: &SweepOptions,
+) -> Result<(Journal, Resumed, Identity), SweepRunError> {
+    let journal = journal_path(&opts.out);
+    let inputs = [sweep.path.as_path()];
+    // Only a regular file the user meant is replaced: never the input, a folder, a device, a
+    // link; the journal's path likewise.
+    check_target(&opts.out, true, &inputs)?;
+    check_target(&journal, true, &inputs)?;
+    if !opts.resume && !opts.force && opts.out.exists() {
+        return Err(SweepRunError::Exists(opts.out.clone()));
+    }
+    let id = Identity::of(sweep);
+    Ok(if opts.resume {
+        let (j, r) = Journal::resume(&journal, &id, opts.allow_other_build)?;
+        (j, r, id)
+    } else {
+        let j = Journal::start(&journal, &id, opts.force)?;
+        let r = Resumed {
+            results: vec![None; sweep.runs.len()],
+            ..Resumed::default()
+        };
+        (j, r, id)
+    })
 }
 
 /// Runs `sweep`; stops starting new runs once `stop` is set.
@@ -142,43 +141,13 @@ pub fn run_sweep(
 ) -> Result<SweepOutcome, SweepRunError> {
     let start = Instant::now();
     let n = sweep.runs.len();
-    let journal = journal_path(&opts.out);
-    let io = |path: &Path| {
-        let path = path.to_path_buf();
-        move |source| SweepRunError::Io { path, source }
-    };
-    let mut results: Vec<Option<RunResult>> = vec![None; n];
-    if opts.resume {
-        let file = std::fs::File::open(&journal)
-            .map_err(|_| SweepRunError::NothingToResume(journal.clone()))?;
-        for line in std::io::BufReader::new(file).lines() {
-            let Ok(line) = line else { break };
-            // A line cut short by a kill does not parse: that run runs again.
-            let Ok(e) = serde_json::from_str::<Entry>(&line) else {
-                continue;
-            };
-            if e.runs != n || e.index >= n {
-                return Err(SweepRunError::OtherSweep {
-                    path: journal,
-                    runs: e.runs,
-                    expected: n,
-                });
-            }
-            results[e.index] = Some((e.summary, e.recorded));
-        }
-    } else if (opts.out.exists() || journal.exists()) && !opts.force {
-        return Err(SweepRunError::Exists(opts.out.clone()));
-    } else if journal.exists() {
-        std::fs::remove_file(&journal).map_err(io(&journal))?;
-    }
+    // The backend's refusal comes before any output is created.
+    opts.engine.check(&sweep.runs)?;
+    let (mut journal, taken, id) = take_outputs(sweep, opts)?;
+    let journal_warning = taken.warning();
+    let mut results = taken.results;
     let resumed = results.iter().filter(|r| r.is_some()).count();
     let todo: Vec<usize> = (0..n).filter(|&i| results[i].is_none()).collect();
-    let mut journal_file = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(&journal)
-        .map_err(io(&journal))?;
-
     let progress = Progress::new(
         opts.progress,
         n,
@@ -186,36 +155,29 @@ pub fn run_sweep(
         results.iter().flatten().filter(|r| failed(&r.0)).count(),
     );
     let mut last_checkpoint = Instant::now();
-    let mut outcome_err = None;
+    let mut outcome_err: Option<SweepRunError> = None;
     let prov = opts.engine.provenance();
     let scenes: Vec<_> = todo.iter().map(|&i| sweep.runs[i]).collect();
     let ran = opts.engine.run_scenes(
         &scenes,
         &mut |j, s, rec| {
             let i = todo[j];
-            let entry = Entry {
-                index: i,
-                runs: n,
-                summary: s,
-                recorded: rec,
-            };
-            let line = serde_json::to_string(&entry).expect("summaries serialise");
-            if let Err(e) = writeln!(journal_file, "{line}").and_then(|_| journal_file.flush()) {
-                outcome_err.get_or_insert(SweepRunError::Io {
-                    path: journal.clone(),
-                    source: e,
-                });
-                stop.store(true, Ordering::Relaxed);
+            let failure = failed(&s);
+            match journal.append(i, &id.scenes[i], s, rec) {
+                Ok(r) => results[i] = Some(r),
+                Err(e) => {
+                    outcome_err.get_or_insert(e.into());
+                    stop.store(true, Ordering::Relaxed);
+                }
             }
-            progress.finished(failed(&entry.summary));
-            results[i] = Some((entry.summary, entry.recorded));
+            progress.finished(failure);
             if last_checkpoint.elapsed().as_secs_f64() >= CHECKPOINT_SECONDS {
                 last_checkpoint = Instant::now();
-                if let Err(e) = journal_file
-                    .sync_data()
-                    .map_err(io(&journal))
-                    .and_then(|_| checkpoint(sweep, &results, &opts.out, &prov))
-                {
+                let saved = journal
+                    .sync()
+                    .map_err(SweepRunError::from)
+                    .and_then(|_| checkpoint(sweep, &results, &opts.out, &prov));
+                if let Err(e) = saved {
                     outcome_err.get_or_insert(e);
                     stop.store(true, Ordering::Relaxed);
                 }
@@ -230,17 +192,17 @@ pub fn run_sweep(
     if let Some(e) = outcome_err {
         if matches!(e, SweepRunError::Engine(_)) {
             // The device failed: the runs finished before it are kept in the file.
-            let _ = journal_file.sync_data();
+            let _ = journal.sync();
             let _ = checkpoint(sweep, &results, &opts.out, &prov);
         }
         return Err(e);
     }
-    journal_file.sync_data().map_err(io(&journal))?;
+    journal.sync()?;
     checkpoint(sweep, &results, &opts.out, &prov)?;
     let stopped = results.iter().any(|r| r.is_none());
     if !stopped {
         // Finished: the file is complete, the journal is no longer needed.
-        std::fs::remove_file(&journal).map_err(io(&journal))?;
+        journal.finish()?;
     }
     let mut counts = BTreeMap::new();
     for (s, _) in results.iter().flatten() {
@@ -251,6 +213,7 @@ pub fn run_sweep(
         stopped,
         counts,
         resumed,
+        journal_warning,
         wall_s: start.elapsed().as_secs_f64(),
     })
 }

@@ -24,6 +24,7 @@
 
 pub mod exec;
 pub mod file;
+pub mod journal;
 
 use crate::scene::{Origin, Override, Scene, SceneError};
 use crate::summary::field;
@@ -179,6 +180,12 @@ impl Sweep {
                         )));
                     }
                     let log = a.log.is_some();
+                    let which = if log { "log" } else { "lin" };
+                    if !(lo.is_finite() && hi.is_finite()) {
+                        return Err(bad(format!(
+                            "sweep.axis {which} = [{lo}, {hi}] for {key}: both ends must be finite numbers"
+                        )));
+                    }
                     if log && !(lo > 0.0 && hi > 0.0) {
                         return Err(bad(format!(
                             "sweep.axis log = [{lo}, {hi}]: both ends must be > 0"
@@ -201,7 +208,14 @@ impl Sweep {
                         })
                         .collect()
                 }
-                (None, None, Some(v), None) if !v.is_empty() => v,
+                (None, None, Some(v), None) if !v.is_empty() => {
+                    if let Some(x) = v.iter().find(|x| !x.is_finite()) {
+                        return Err(bad(format!(
+                            "sweep.axis values for {key} holds {x}: every value must be a finite number"
+                        )));
+                    }
+                    v
+                }
                 _ => {
                     return Err(bad(
                         "sweep.axis needs exactly one of lin = [from, to] with n, \
@@ -284,25 +298,110 @@ impl Sweep {
         }
     }
 
-    /// Estimated cost of the sweep: `(node-steps, peak memory in bytes with `threads` runs in
-    /// flight)`. Steps are estimated as `t_end sqrt(T) / (cfl ds)` with the tension
-    /// `T = 1.6 (1 + pi3) L_end` (the reference scene's mean over a run to past the snap).
-    pub fn estimate(&self, threads: usize) -> (f64, f64) {
-        let mut node_steps = 0.0;
+    /// Estimated cost of the sweep with `threads` runs in flight ([`Estimate`]). Steps are
+    /// estimated as `t_end sqrt(T) / (cfl ds)` with the tension `T = 1.6 (1 + pi3) L_end` (the
+    /// reference scene's mean over a run to past the snap), or `t_end / dt` for a fixed step.
+    pub fn estimate(&self, threads: usize) -> Estimate {
+        let mut e = Estimate::default();
         let mut largest = 0.0f64;
+        let fields = crate::summary::FIELDS.len() as f64;
         for s in &self.runs {
             let n = s.segments_per_length as f64;
             let l_end = 1.0 + std::f64::consts::PI * s.pi2 + s.pulled_length;
             let nodes = n * l_end + 2.0;
             let tension = 1.6 * (1.0 + s.pi3) * l_end;
-            let steps = s.t_end * tension.sqrt() / (s.cfl / n);
-            node_steps += nodes * steps;
+            let steps = match s.dt {
+                Some(dt) => s.t_end / dt,
+                None => s.t_end * tension.sqrt() / (s.cfl / n),
+            };
+            e.node_steps += nodes * steps;
             largest = largest.max(nodes);
+            // The summary (a column and a grid copy of each field), then the series asked for.
+            e.output_bytes += 16.0 * fields + 64.0;
+            let out = &s.output;
+            let scalars = crate::events::series::scalar_series()
+                .filter(|&x| out.wants(x))
+                .count() as f64;
+            if scalars > 0.0 {
+                let samples = if out.interval > 0.0 {
+                    s.t_end / out.interval
+                } else {
+                    steps
+                };
+                e.output_bytes += 8.0 * (scalars + 1.0) * samples;
+            }
+            if out.wants(crate::scene::Series::Shape) && out.shape_interval > 0.0 {
+                e.output_bytes += 16.0 * nodes * (s.t_end / out.shape_interval + 1.0);
+            }
+            if out.wants(crate::scene::Series::Collapse) {
+                e.output_bytes += 16.0 * 3.0 * n;
+            }
         }
         // About 450 bytes per node of step buffers, plus the stored summaries.
-        let memory = threads as f64 * largest * 450.0 + self.runs.len() as f64 * 2048.0;
-        (node_steps, memory)
+        e.memory = threads as f64 * largest * 450.0 + self.runs.len() as f64 * 2048.0;
+        e
     }
+}
+
+/// What a sweep will cost, before it runs ([`Sweep::estimate`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Estimate {
+    /// Node-steps (nodes times steps, summed over the runs).
+    pub node_steps: f64,
+    /// Peak memory (bytes).
+    pub memory: f64,
+    /// Size of the output file (bytes).
+    pub output_bytes: f64,
+}
+
+/// Beyond these a sweep starts only when confirmed (`--yes`): about an hour and more at the
+/// CPU path's 1e7 node-steps per second and thread on a few cores.
+pub const CONFIRM_NODE_STEPS: f64 = 1e11;
+/// Memory (bytes) beyond which a sweep needs confirming.
+pub const CONFIRM_MEMORY: f64 = 4.0 * 1024.0 * 1024.0 * 1024.0;
+/// Output size (bytes) beyond which a sweep needs confirming (the file is rewritten at every
+/// checkpoint).
+pub const CONFIRM_OUTPUT: f64 = 1024.0 * 1024.0 * 1024.0;
+
+impl Estimate {
+    /// What makes the sweep big enough to need confirming, in words (`None`: nothing).
+    pub fn needs_confirming(&self) -> Option<String> {
+        let mut why = Vec::new();
+        if self.node_steps > CONFIRM_NODE_STEPS {
+            why.push(format!(
+                "{:.1e} node-steps (above {CONFIRM_NODE_STEPS:.0e})",
+                self.node_steps
+            ));
+        }
+        if self.memory > CONFIRM_MEMORY {
+            why.push(format!(
+                "{:.0} MiB of memory (above {:.0})",
+                self.memory / MIB,
+                CONFIRM_MEMORY / MIB
+            ));
+        }
+        if self.output_bytes > CONFIRM_OUTPUT {
+            why.push(format!(
+                "an output of {:.0} MiB rewritten at every checkpoint (above {:.0})",
+                self.output_bytes / MIB,
+                CONFIRM_OUTPUT / MIB
+            ));
+        }
+        (!why.is_empty()).then(|| why.join(", "))
+    }
+}
+
+const MIB: f64 = 1024.0 * 1024.0;
+
+/// The CPU path's node-steps per second on one thread, measured now on a short run of the
+/// reference scene (about a tenth of a second), for the time a sweep will take.
+pub fn measured_rate() -> f64 {
+    let scene = Scene {
+        t_end: 0.3,
+        ..Scene::with_defaults(0.5 / std::f64::consts::PI, 0.0, 200)
+    };
+    let s = crate::cpu::run::run_scene(&scene);
+    s.node_steps() / s.wall_s.max(1e-9)
 }
 
 /// The short name of an axis key, as in HDF5: `chain.pi2` -> `pi2`.
@@ -392,8 +491,8 @@ mod tests {
     fn the_estimate_grows_with_the_resolution() {
         let a = sweep(BASE).unwrap();
         let b = sweep(&BASE.replace("40", "80")).unwrap();
-        let (ca, ma) = a.estimate(2);
-        let (cb, mb) = b.estimate(2);
+        let (ea, eb) = (a.estimate(2), b.estimate(2));
+        let (ca, ma, cb, mb) = (ea.node_steps, ea.memory, eb.node_steps, eb.memory);
         assert!(cb > 3.9 * ca && cb < 4.1 * ca, "{ca} {cb}");
         assert!(mb > ma);
     }

@@ -35,6 +35,13 @@ pub fn tmp() -> tempfile::TempDir {
         .expect("a temporary folder")
 }
 
+/// Finished runs in a sweep journal (its entry lines; 0 where there is none).
+pub fn journal_entries(journal: &Path) -> usize {
+    std::fs::read_to_string(journal).map_or(0, |t| {
+        t.lines().filter(|l| l.contains(" {\"entry\":")).count()
+    })
+}
+
 /// Whether the GPU tests must run (CI sets `ATWOOD_REQUIRE_GPU=1`, on lavapipe).
 pub fn gpu_required() -> bool {
     std::env::var("ATWOOD_REQUIRE_GPU").as_deref() == Ok("1")

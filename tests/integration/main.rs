@@ -10,6 +10,7 @@ mod exact_solution;
 mod gpu;
 mod hdf5;
 mod lift_off;
+mod outputs;
 mod schemes;
 mod snap;
 mod statuses;

@@ -24,12 +24,10 @@ fn twelve_runs(dir: &Path) {
     std::fs::write(dir.join("s.toml"), &text).unwrap();
 }
 
-/// Waits (at most a minute) until the journal holds `lines` finished runs.
-fn wait_for_journal(journal: &Path, lines: usize) {
+/// Waits (at most a minute) until the journal holds `runs` finished runs.
+fn wait_for_journal(journal: &Path, runs: usize) {
     let start = std::time::Instant::now();
-    while std::fs::read_to_string(journal).map_or(0, |t| t.lines().count()) < lines
-        && start.elapsed().as_secs() < 60
-    {
+    while common::journal_entries(journal) < runs && start.elapsed().as_secs() < 60 {
         std::thread::sleep(std::time::Duration::from_millis(5));
     }
 }
@@ -45,6 +43,7 @@ fn results_do_not_depend_on_the_thread_count() {
             engine: Engine::cpu(Some(threads)).unwrap(),
             out: dir.join(format!("t{threads}.h5")),
             resume: false,
+            allow_other_build: false,
             force: true,
             progress: false,
         };
@@ -214,7 +213,7 @@ fn a_killed_sweep_resumes_to_the_file_of_an_uninterrupted_one() {
     wait_for_journal(&journal, 3);
     child.kill().unwrap(); // SIGKILL
     child.wait().unwrap();
-    let done_before = std::fs::read_to_string(&journal).unwrap().lines().count();
+    let done_before = common::journal_entries(&journal);
     assert!(
         (3..12).contains(&done_before),
         "killed after {done_before} runs"
@@ -278,6 +277,7 @@ fn ctrl_c_stops_cleanly_and_keeps_the_finished_runs() {
         ])
         .current_dir(dir)
         .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
     let journal = journal_path(&dir.join("i.h5"));
@@ -288,10 +288,11 @@ fn ctrl_c_stops_cleanly_and_keeps_the_finished_runs() {
         .unwrap();
     assert!(kill.success());
     let out = child.wait_with_output().unwrap();
-    assert!(out.status.success(), "exit {:?}", out.status);
-    let text = String::from_utf8_lossy(&out.stdout);
+    // Stopped, not finished: the status a shell gives a command ended by Ctrl-C.
+    assert_eq!(out.status.code(), Some(130), "exit {:?}", out.status);
+    let text = String::from_utf8_lossy(&out.stderr);
     assert!(
-        text.contains("stopped:") && text.contains("--resume"),
+        text.contains("stopped:") && text.contains("atwood sweep s.toml --out i.h5 --resume"),
         "{text}"
     );
     assert!(dir.join("i.h5").exists() && journal.exists());
