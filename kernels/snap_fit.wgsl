@@ -1,3 +1,7 @@
+// Joined after kernels/common.wgsl (src/gpu/mod.rs, `KERNELS`): WG, BIG, THETA_RESOLVED,
+// DERIVATIVE_SPAN, the history record and HIST_SNAP, `n_trips`, `is_finite`, `ln_f64` and
+// `exp_f64` are declared there.
+//
 // The blow-up fits of one run's curvature history, one workgroup per run, once the run has
 // ended. CPU twin: `SnapDetector::finish` (src/events/snap.rs), function by function
 // (`dlnk_dt`, `cubic_slope_at_zero`, `fit_blow_up`, `line_fit`, `parabola_vertex`,
@@ -5,10 +9,10 @@
 // device (its HIST_SNAP entries, in time order). The differences from the twin:
 //
 // - `ln K` is `ln(sum w kappa^p) / (p - 1)` from `ln_f64`, and `K` itself (window and peak
-//   values) `exp_f64` of it: both built from arithmetic, f64 `log`/`exp`/`pow` being wrong on
-//   the software adapter. A zero sum (a straight free side) has `ln K = -BIG`, which compares
-//   as the CPU's `K = 0` does and is left out of the derivative fits (the CPU's `ln 0` makes
-//   the fit's value non-finite there: left out too);
+//   values) `exp_f64` of it: both built from arithmetic (kernels/common.wgsl: no f64
+//   transcendentals in SPIR-V). A zero sum (a straight free side) has `ln K = -BIG`, which
+//   compares as the CPU's `K = 0` does and is left out of the derivative fits (the CPU's
+//   `ln 0` makes the fit's value non-finite there: left out too);
 // - the window and the peak compare `ln K` where the CPU compares `K` (the same order);
 // - the least-squares cubic of `dlnk_dt` is solved by Cholesky on its (symmetric positive
 //   definite) normal equations, where the CPU takes an LU with partial pivoting;
@@ -18,21 +22,10 @@
 //
 // Units: times in sqrt(L/a), K in 1/L (curvature norms of MODEL.md).
 
-const WG: u32 = 64u;
-const BIG: f64 = 1.0e300lf;
 const NONE: u32 = 0xffffffffu;
-const LN2: f64 = 0.6931471805599453lf;
-// fdlibm's split of ln 2: LN2_HI has trailing zeros, so k LN2_HI is exact for |k| < 2^20.
-const LN2_HI: f64 = 6.93147180369123816490e-01lf;
-const LN2_LO: f64 = 1.90821492927058770002e-10lf;
-const SQRT2: f64 = 1.4142135623730951lf;
-const TWO128: f64 = 3.402823669209385e38lf;
-const TWO_M128: f64 = 2.938735877055719e-39lf;
 
 // Named constants of the CPU path (src/events/snap.rs).
-const THETA_RESOLVED: f64 = 0.2lf;
 const WINDOW_K_RATIO: f64 = 4.0lf;
-const DERIVATIVE_SPAN: f64 = 0.0625lf;
 const DERIVATIVE_SPAN_TO_TSTAR: f64 = 0.2lf;
 const MAX_ALPHA_LOCAL: u32 = 64u;
 
@@ -47,8 +40,6 @@ const FIT_BETA: u32 = 32u;
 const FIT_DONE: u32 = 1u;
 const FIT_LEFT_TO_HOST: u32 = 2u;
 
-const HIST_SNAP: u32 = 3u;
-
 // Mirrors `FitParams` in src/gpu/snap_fit.rs (32 bytes).
 struct FitParams {
     hist_offset: u32,
@@ -59,19 +50,6 @@ struct FitParams {
     _pad0: u32,
     _pad1: u32,
     _pad2: u32,
-}
-
-// Mirrors `HistRecord` in src/gpu/step.rs and kernels/step.wgsl (64 bytes).
-struct HistRecord {
-    t: f64,
-    v0: f64,
-    v1: f64,
-    v2: f64,
-    v3: f64,
-    v4: f64,
-    v5: f64,
-    i_peak: u32,
-    kind: u32,
 }
 
 // Per sample: ln Kbar_6, ln Kbar_8 (-BIG for a zero sum, `lnk_ok` bits 0 and 1 clear), and the
@@ -123,13 +101,6 @@ var<workgroup> wg_ok_hi: atomic<u32>;
 var<workgroup> wg_trips: atomic<u32>;
 var<workgroup> wg_not_snap: atomic<u32>;
 
-// Loop trips of this invocation (the software adapter's loop limit: see kernels/step.wgsl).
-var<private> n_trips: u32;
-
-fn is_finite(v: f64) -> bool {
-    return abs(v) <= BIG;
-}
-
 // `v` of invocation 0, for every invocation, as a uniform value.
 fn bcast(lid: u32, v: vec4<f64>) -> vec4<f64> {
     workgroupBarrier();
@@ -152,110 +123,6 @@ fn reduce_sum4(lid: u32, v: vec4<f64>) -> vec4<f64> {
         workgroupBarrier();
     }
     return bcast(lid, red[0]);
-}
-
-// Natural logarithm of a positive finite x: x = 2^e m with m in [sqrt(1/2), sqrt(2)], then
-// ln m = 2 atanh(z), z = (m - 1) / (m + 1), |z| <= 0.1716, by its series through z^25
-// (truncation below 1e-21).
-fn ln_f64(x: f64) -> f64 {
-    var m = x;
-    var e = 0.0lf;
-    for (var k = 0u; k < 9u && m >= TWO128; k++) {
-        n_trips += 1u;
-        m *= TWO_M128;
-        e += 128.0lf;
-    }
-    for (var k = 0u; k < 9u && m < 1.0lf; k++) {
-        n_trips += 1u;
-        m *= TWO128;
-        e -= 128.0lf;
-    }
-    if m >= 18446744073709551616.0lf {
-        m *= 5.421010862427522e-20lf;
-        e += 64.0lf;
-    }
-    if m >= 4294967296.0lf {
-        m *= 2.3283064365386963e-10lf;
-        e += 32.0lf;
-    }
-    if m >= 65536.0lf {
-        m *= 1.52587890625e-05lf;
-        e += 16.0lf;
-    }
-    if m >= 256.0lf {
-        m *= 0.00390625lf;
-        e += 8.0lf;
-    }
-    if m >= 16.0lf {
-        m *= 0.0625lf;
-        e += 4.0lf;
-    }
-    if m >= 4.0lf {
-        m *= 0.25lf;
-        e += 2.0lf;
-    }
-    if m >= 2.0lf {
-        m *= 0.5lf;
-        e += 1.0lf;
-    }
-    if m > SQRT2 {
-        m *= 0.5lf;
-        e += 1.0lf;
-    }
-    let z = (m - 1.0lf) / (m + 1.0lf);
-    let z2 = z * z;
-    var s = 1.0lf / 25.0lf;
-    s = 1.0lf / 23.0lf + z2 * s;
-    s = 1.0lf / 21.0lf + z2 * s;
-    s = 1.0lf / 19.0lf + z2 * s;
-    s = 1.0lf / 17.0lf + z2 * s;
-    s = 1.0lf / 15.0lf + z2 * s;
-    s = 1.0lf / 13.0lf + z2 * s;
-    s = 1.0lf / 11.0lf + z2 * s;
-    s = 1.0lf / 9.0lf + z2 * s;
-    s = 1.0lf / 7.0lf + z2 * s;
-    s = 1.0lf / 5.0lf + z2 * s;
-    s = 1.0lf / 3.0lf + z2 * s;
-    s = 1.0lf + z2 * s;
-    return e * LN2_HI + (e * LN2_LO + 2.0lf * z * s);
-}
-
-// e^y for |y| < 700: y = k ln 2 + r, |r| <= ln(2) / 2, e^r by its Taylor series through r^17
-// (truncation below 1e-24), times 2^k by squaring.
-fn exp_f64(y: f64) -> f64 {
-    // Below -745 the CPU's value is 0; this gives the smallest subnormal or 0.
-    let q = clamp(y, -745.0lf, 709.0lf) / LN2;
-    let k = i32(q + select(-0.5lf, 0.5lf, q >= 0.0lf));
-    let kf = f64(k);
-    let r = (clamp(y, -745.0lf, 709.0lf) - kf * LN2_HI) - kf * LN2_LO;
-    var s = 1.0lf + r / 17.0lf;
-    s = 1.0lf + r / 16.0lf * s;
-    s = 1.0lf + r / 15.0lf * s;
-    s = 1.0lf + r / 14.0lf * s;
-    s = 1.0lf + r / 13.0lf * s;
-    s = 1.0lf + r / 12.0lf * s;
-    s = 1.0lf + r / 11.0lf * s;
-    s = 1.0lf + r / 10.0lf * s;
-    s = 1.0lf + r / 9.0lf * s;
-    s = 1.0lf + r / 8.0lf * s;
-    s = 1.0lf + r / 7.0lf * s;
-    s = 1.0lf + r / 6.0lf * s;
-    s = 1.0lf + r / 5.0lf * s;
-    s = 1.0lf + r / 4.0lf * s;
-    s = 1.0lf + r / 3.0lf * s;
-    s = 1.0lf + r / 2.0lf * s;
-    s = 1.0lf + r * s;
-    var kk = u32(abs(k));
-    var pw = select(0.5lf, 2.0lf, k > 0);
-    for (var b = 0u; b < 11u; b++) {
-        n_trips += 1u;
-        if (kk & 1u) != 0u {
-            s *= pw;
-        }
-        kk >>= 1u;
-        pw *= pw;
-    }
-    return s;
 }
 
 // Twin of `dlnk_dt` and `cubic_slope_at_zero`: the slope at t_i of the least-squares cubic

@@ -1,10 +1,14 @@
+// Joined after kernels/common.wgsl (src/gpu/mod.rs, `KERNELS`): WG, PI, BIG, the history
+// record and its kinds, `n_trips`, `is_finite` and `atan2_f64` are declared there.
+//
 // One RATTLE step per loop trip, up to `steps_per_dispatch` trips per dispatch, one workgroup
 // per run. CPU twin: `Stepper::step` (src/cpu/step.rs) for the step, `run_scene_full`
 // (src/run.rs) for the step size and the per-run stop, `LiftOffDetector::pressure_at_c`,
 // `hanging_length` (src/events/liftoff.rs) and `SnapDetector::measure` (src/events/snap.rs)
 // for the per-step observation, and `RunRecord` (src/run.rs) for the per-step bookkeeping
-// (`book_step`: step statistics, tension range, energy ledger, the run's history). The phases below keep the CPU's order and its formulas; the
-// differences are where the work is split across the workgroup:
+// (`book_step`: step statistics, tension range, energy ledger, the run's history). The phases
+// below keep the CPU's order and its formulas; the differences are where the work is split
+// across the workgroup:
 //
 // - node loops are strided over the invocations, each reduction a tree in workgroup memory;
 // - the banded solve is partitioned (`solve_partitioned`): chunk c (invocation c) eliminates
@@ -13,15 +17,12 @@
 //   back-substitutes. The CPU eliminates from both ends of the chain (its two-chunk case);
 // - Newton refactorises at every iterate (the CPU reuses its factorisation for chord steps
 //   while the active set holds): both stop at the same round-off tolerance.
-// - angles (psi0 of the contact arc, large turning angles) come from `atan2_f64`, built from
-//   sqrt and arithmetic: f64 transcendentals are wrong on the software adapter;
+// - angles (psi0 of the contact arc, large turning angles) come from `atan2_f64`
+//   (kernels/common.wgsl: no f64 transcendentals in SPIR-V);
 // - every loop trip is counted (`n_trips`) so that a dispatch ends before lavapipe's loop
 //   limit (LAVAPIPE_LOOP_LIMIT); functions have a single exit and loops no `continue`.
 //
 // Units: lengths in L, times in sqrt(L/a), forces in rho a L. f64 throughout (SHADER_F64).
-
-const WG: u32 = 64u;
-const PI: f64 = 3.141592653589793lf;
 
 // Named constants of the CPU path (src/cpu/step.rs, src/run.rs, src/events/snap.rs).
 const NEWTON_EPS_FACTOR: f64 = 64.0lf;
@@ -39,7 +40,6 @@ const MIN_LO_FIT_SAMPLES: u32 = 8u;
 const SERIES_BELOW: f64 = 0.05lf;
 const STRAIGHT_FRACTION: f64 = 0.1lf;
 const MIN_EXTRA_FIT_NODES: u32 = 2u;
-const BIG: f64 = 1.0e300lf;
 // llvmpipe/lavapipe (Mesa's software Vulkan) stops every loop of an invocation once all its
 // loops together have taken 65535 trips in one dispatch (its loop limiter, a guard against
 // infinite loops): the rest of the dispatch then runs each loop once, silently (measured: a
@@ -77,7 +77,6 @@ const SW_EXCURSION_OVER: u32 = 2u;
 const SW_TIP: u32 = 4u;
 const SW_REVERSED: u32 = 8u;
 const SW_DECLINED: u32 = 16u;
-const DERIVATIVE_SPAN: f64 = 0.0625lf;
 
 // Lift-off watch (`RunState.lo_state`).
 const LO_WATCHING: u32 = 0u;
@@ -185,23 +184,6 @@ struct Book {
     _pad3: u32,
 }
 
-// Mirrors `HistRecord` in src/gpu/step.rs (64 bytes): one entry of the run's history, kept on
-// the device and read back once the run ends (or its buffer is full). `HIST_LO`: the lift-off
-// watch's sample (`v0` = P_C, `v1` = s_C); `HIST_LO_NONE`: no arc to fit (the watch ends);
-// `HIST_SNAP`: the curvature sums (`v0..v5` = sum6, sum8, sum_s, theta_max, l_straight,
-// tip_turn; `i_peak`).
-struct HistRecord {
-    t: f64,
-    v0: f64,
-    v1: f64,
-    v2: f64,
-    v3: f64,
-    v4: f64,
-    v5: f64,
-    i_peak: u32,
-    kind: u32,
-}
-
 // The series a scene asks for (`StepParams.series`: bit k for `Series::ALL[k]`, src/scene.rs)
 // and the records of the series buffer (f64 words, read back as they fill; twin of
 // `SeriesRecorder::observe`, src/events/series.rs). A record starts with its tag:
@@ -226,11 +208,6 @@ const SER_SCALAR: u32 = 1u;
 const SER_SHAPE: u32 = 2u;
 const SER_COLLAPSE: u32 = 3u;
 const SER_SCALAR_WORDS: u32 = 10u;
-const THETA_RESOLVED: f64 = 0.2lf;
-
-const HIST_LO: u32 = 1u;
-const HIST_LO_NONE: u32 = 2u;
-const HIST_SNAP: u32 = 3u;
 
 // Mirrors `GpuNode` in src/gpu/step.rs (272 bytes).
 struct Node {
@@ -333,9 +310,6 @@ const FLAG_CHANGED: u32 = 1u;
 const FLAG_NON_FINITE: u32 = 2u;
 const FLAG_SINGULAR: u32 = 4u;
 
-// Loop trips this invocation has taken in this dispatch (see LAVAPIPE_LOOP_LIMIT).
-var<private> n_trips: u32;
-
 fn wbar() {
     workgroupBarrier();
 }
@@ -366,54 +340,12 @@ fn inv2(a: mat2x2<f64>) -> mat2x2<f64> {
     return m2(a[1][1] * r, -a[1][0] * r, -a[0][1] * r, a[0][0] * r);
 }
 
-fn is_finite(v: f64) -> bool {
-    return abs(v) <= BIG;
-}
-
 fn cross2(a: vec2<f64>, b: vec2<f64>) -> f64 {
     return a.x * b.y - a.y * b.x;
 }
 
 fn unit(d: vec2<f64>) -> vec2<f64> {
     return d / length(d);
-}
-
-// atan(q) for |q| <= 1 from sqrt and arithmetic: three half-angle reductions
-// (atan q = 2 atan(q / (1 + sqrt(1 + q^2)))) bring |q| below tan(pi/32) = 0.0985, where the
-// series through q^19 is exact to 1e-21 relative.
-fn atan_unit(q0: f64) -> f64 {
-    var q = q0;
-    for (var k = 0u; k < 3u; k++) {
-        n_trips += 1u;
-        q = q / (1.0lf + sqrt(1.0lf + q * q));
-    }
-    let q2 = q * q;
-    var s = 1.0lf / 19.0lf;
-    s = 1.0lf / 17.0lf - q2 * s;
-    s = 1.0lf / 15.0lf - q2 * s;
-    s = 1.0lf / 13.0lf - q2 * s;
-    s = 1.0lf / 11.0lf - q2 * s;
-    s = 1.0lf / 9.0lf - q2 * s;
-    s = 1.0lf / 7.0lf - q2 * s;
-    s = 1.0lf / 5.0lf - q2 * s;
-    s = 1.0lf / 3.0lf - q2 * s;
-    s = 1.0lf - q2 * s;
-    return 8.0lf * q * s;
-}
-
-// atan2(y, x) in (-pi, pi] from the half-angle forms, without cancellation on either side.
-fn atan2_f64(y: f64, x: f64) -> f64 {
-    let r = sqrt(x * x + y * y);
-    var out = 0.0lf;
-    if r == 0.0lf {
-        out = 0.0lf;
-    } else if x >= 0.0lf {
-        out = 2.0lf * atan_unit(y / (r + x));
-    } else {
-        let a = PI - 2.0lf * atan_unit(abs(y) / (r - x));
-        out = select(a, -a, y < 0.0lf);
-    }
-    return out;
 }
 
 // Twin of `turning_angle_chain` (src/events/snap.rs).

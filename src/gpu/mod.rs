@@ -136,14 +136,27 @@ pub struct RunParams {
 }
 const _: () = assert!(std::mem::size_of::<RunParams>() == 32);
 
-/// The WGSL sources, for validation.
+/// The WGSL sources, for validation. The step and snap-fit kernels are each joined after
+/// kernels/common.wgsl (what both need, written once): these are the joined sources.
 pub const KERNELS: [(&str, &str); 3] = [
     (
         "free_update.wgsl",
         include_str!("../../kernels/free_update.wgsl"),
     ),
-    ("step.wgsl", include_str!("../../kernels/step.wgsl")),
-    ("snap_fit.wgsl", include_str!("../../kernels/snap_fit.wgsl")),
+    (
+        "step.wgsl",
+        concat!(
+            include_str!("../../kernels/common.wgsl"),
+            include_str!("../../kernels/step.wgsl")
+        ),
+    ),
+    (
+        "snap_fit.wgsl",
+        concat!(
+            include_str!("../../kernels/common.wgsl"),
+            include_str!("../../kernels/snap_fit.wgsl")
+        ),
+    ),
 ];
 
 /// Workgroup memory a kernel may use (bytes): the 32 KiB that lavapipe and most GPUs offer.
