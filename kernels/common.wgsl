@@ -199,3 +199,79 @@ fn exp_f64(y: f64) -> f64 {
     }
     return s;
 }
+
+// The solution of least-squares normal equations (`x[m..4]` are 0), and whether they were
+// singular (a zero pivot: `x` is then not to be used).
+struct LsqSolution {
+    x: vec4<f64>,
+    singular: bool,
+}
+
+// Solves the normal equations of a least-squares fit of m <= 4 unknowns by Gaussian
+// elimination with partial pivoting on the augmented m x 5 matrix, then back substitution
+// (nalgebra's LU and its solve). `ne` holds the upper triangle of the symmetric matrix packed
+// row by row ((0, 0), (0, 1), .., (0, m - 1), (1, 1), .., (m - 1, m - 1): m (m + 1) / 2
+// entries from 0) and the right-hand side at 10..10 + m. The pivot of column c is the first
+// row r >= c of largest |a[r][c]|; a pivot that is exactly 0 is set to 1 and the solution
+// marked singular. Used by kernels/step.wgsl (the arc pressure fit, m = 2 or 4; the lift-off
+// time fit, m = 3) and kernels/snap_fit.wgsl (the cubic of `dlnk_dt`, m = 4). Twin of
+// `math::lsq_solve` (src/math.rs: the same packing, the same operations in the same order).
+// Function-local arrays only: any invocation may call it, in any control flow.
+fn lsq_solve(ne: array<f64, 14>, m: u32) -> LsqSolution {
+    let packed = ne;
+    var a: array<array<f64, 5>, 4>;
+    var x: array<f64, 4>;
+    var k = 0u;
+    for (var r = 0u; r < m; r++) {
+        n_trips += 1u;
+        for (var c = r; c < m; c++) {
+            n_trips += 1u;
+            a[r][c] = packed[k];
+            a[c][r] = packed[k];
+            k++;
+        }
+    }
+    for (var r = 0u; r < m; r++) {
+        n_trips += 1u;
+        a[r][4] = packed[10u + r];
+    }
+    var singular = false;
+    for (var c = 0u; c < m; c++) {
+        n_trips += 1u;
+        var p = c;
+        for (var r = c + 1u; r < m; r++) {
+            n_trips += 1u;
+            if abs(a[r][c]) > abs(a[p][c]) {
+                p = r;
+            }
+        }
+        if a[p][c] == 0.0lf {
+            singular = true;
+            a[p][c] = 1.0lf;
+        }
+        if p != c {
+            let tmp = a[p];
+            a[p] = a[c];
+            a[c] = tmp;
+        }
+        for (var r = c + 1u; r < m; r++) {
+            n_trips += 1u;
+            let f = a[r][c] / a[c][c];
+            for (var j = c; j < 5u; j++) {
+                n_trips += 1u;
+                a[r][j] -= f * a[c][j];
+            }
+        }
+    }
+    for (var kk = m; kk > 0u; kk--) {
+        n_trips += 1u;
+        let r = kk - 1u;
+        var s = a[r][4];
+        for (var j = r + 1u; j < m; j++) {
+            n_trips += 1u;
+            s -= a[r][j] * x[j];
+        }
+        x[r] = s / a[r][r];
+    }
+    return LsqSolution(vec4<f64>(x[0], x[1], x[2], x[3]), singular);
+}

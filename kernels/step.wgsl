@@ -300,11 +300,6 @@ var<workgroup> red_lower: array<mat2x2<f64>, WG>;
 var<workgroup> red_diag: array<mat2x2<f64>, WG>;
 var<workgroup> red_upper: array<mat2x2<f64>, WG>;
 var<workgroup> red_rhs: array<vec2<f64>, WG>;
-// Scratch of the arc pressure fit (invocation 0 only). Kept in workgroup memory rather than
-// in function-local arrays: lavapipe corrupted dynamically indexed local arrays in this
-// barrier-heavy kernel while chasing LAVAPIPE_LOOP_LIMIT; kept out of the loops since.
-var<workgroup> fit_a: array<array<f64, 5>, 4>;
-var<workgroup> fit_x: array<f64, 4>;
 
 const FLAG_CHANGED: u32 = 1u;
 const FLAG_NON_FINITE: u32 = 2u;
@@ -571,71 +566,20 @@ fn decide(lid: u32, value: u32) -> u32 {
     return v;
 }
 
-// Solves normal equations of m <= 4 unknowns (upper triangle packed row by row in red_sum[0],
-// the right-hand side at 10) into fit_x by Gaussian elimination with partial pivoting
-// (nalgebra's LU); true where singular.
-fn lsq_solve(m: u32) -> bool {
-    var k = 0u;
-    for (var r = 0u; r < m; r++) {
-        n_trips += 1u;
-        for (var c = r; c < m; c++) {
-            n_trips += 1u;
-            fit_a[r][c] = red_sum[0][k];
-            fit_a[c][r] = red_sum[0][k];
-            k++;
-        }
-    }
-    for (var r = 0u; r < m; r++) {
-        n_trips += 1u;
-        fit_a[r][4] = red_sum[0][10u + r];
-    }
-    var singular = false;
-    for (var c = 0u; c < m; c++) {
-        n_trips += 1u;
-        var p = c;
-        for (var r = c + 1u; r < m; r++) {
-            n_trips += 1u;
-            if abs(fit_a[r][c]) > abs(fit_a[p][c]) {
-                p = r;
-            }
-        }
-        if fit_a[p][c] == 0.0lf {
-            singular = true;
-            fit_a[p][c] = 1.0lf;
-        }
-        if p != c {
-            let tmp = fit_a[p];
-            fit_a[p] = fit_a[c];
-            fit_a[c] = tmp;
-        }
-        for (var r = c + 1u; r < m; r++) {
-            n_trips += 1u;
-            let f = fit_a[r][c] / fit_a[c][c];
-            for (var j = c; j < 5u; j++) {
-                n_trips += 1u;
-                fit_a[r][j] -= f * fit_a[c][j];
-            }
-        }
-    }
-    for (var kk = m; kk > 0u; kk--) {
-        n_trips += 1u;
-        let r = kk - 1u;
-        var s = fit_a[r][4];
-        for (var j = r + 1u; j < m; j++) {
-            n_trips += 1u;
-            s -= fit_a[r][j] * fit_x[j];
-        }
-        fit_x[r] = s / fit_a[r][r];
-    }
-    return singular;
+// The packed normal equations that `reduce_sums` left in red_sum[0] (`lsq_solve`'s layout).
+fn reduced_normal_equations() -> array<f64, 14> {
+    let e = red_sum[0];
+    return array<f64, 14>(
+        e[0], e[1], e[2], e[3], e[4], e[5], e[6], e[7], e[8], e[9], e[10], e[11], e[12], e[13],
+    );
 }
 
 // The arc pressure fit (m = 2 or 4 unknowns): p_C, or a value `is_finite` rejects where
 // singular.
 fn arc_fit_solve(m: u32) -> f64 {
-    let singular = lsq_solve(m);
-    var p_c = select(fit_x[0], fit_x[0] + fit_x[3], m == 4u);
-    if singular {
+    let c = lsq_solve(reduced_normal_equations(), m);
+    var p_c = select(c.x[0], c.x[0] + c.x[3], m == 4u);
+    if c.singular {
         p_c = 2.0lf * BIG;
     }
     return p_c;
@@ -713,15 +657,18 @@ fn lift_off_fit(lid: u32, r: u32, p: StepParams, tx: f64, n_hist: u32) {
         var found = vec2<f64>(0.0lf, 0.0lf);
         books[r].lo_found = 1u;
         books[r].lo_tx = tx;
-        if u32(red_sum[0][0]) >= MIN_LO_FIT_SAMPLES && !lsq_solve(3u) {
-            let root = quadratic_root_near_zero(fit_x[0], fit_x[1], fit_x[2]);
-            if root.y != 0.0lf {
-                let u = root.x;
-                found = vec2<f64>(tx + u * tx, 1.0lf);
-                books[r].lo_t = found.x;
-                books[r].lo_dp_dt = (fit_x[1] + 2.0lf * fit_x[2] * u) / tx;
-                books[r].lo_window0 = ta;
-                books[r].lo_window1 = tx;
+        if u32(red_sum[0][0]) >= MIN_LO_FIT_SAMPLES {
+            let c = lsq_solve(reduced_normal_equations(), 3u);
+            if !c.singular {
+                let root = quadratic_root_near_zero(c.x[0], c.x[1], c.x[2]);
+                if root.y != 0.0lf {
+                    let u = root.x;
+                    found = vec2<f64>(tx + u * tx, 1.0lf);
+                    books[r].lo_t = found.x;
+                    books[r].lo_dp_dt = (c.x[1] + 2.0lf * c.x[2] * u) / tx;
+                    books[r].lo_window0 = ta;
+                    books[r].lo_window1 = tx;
+                }
             }
         }
         // s_C needs two entries around the root.
