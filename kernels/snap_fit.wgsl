@@ -14,8 +14,8 @@
 //   compares as the CPU's `K = 0` does and is left out of the derivative fits (the CPU's
 //   `ln 0` makes the fit's value non-finite there: left out too);
 // - the window and the peak compare `ln K` where the CPU compares `K` (the same order);
-// - the least-squares cubic of `dlnk_dt` is solved by Cholesky on its (symmetric positive
-//   definite) normal equations, where the CPU takes an LU with partial pivoting;
+// - the least-squares cubic of `dlnk_dt` is the CPU's: the same normal equations summed in the
+//   same order, solved by `lsq_solve` (kernels/common.wgsl, twin of `math::lsq_solve`);
 // - sums over the samples are strided over the invocations and then a tree;
 // - local exponents: at most MAX_ALPHA_LOCAL of them (a run that would have more is left to
 //   the host, as is one that hits the software adapter's loop limit: `SnapFit.status`).
@@ -152,13 +152,17 @@ fn dlnk_dt(p: FitParams, i: u32, half_width: f64, which: u32) -> vec2<f64> {
     if hi - lo + 1u >= 4u {
         // Times increase: the largest |t_j - t_i| is at an end. Scaled for conditioning.
         let scale = max(t - hist[base + lo].t, hist[base + hi].t - t);
-        var m0 = 0.0lf;
-        var m1 = 0.0lf;
-        var m2 = 0.0lf;
-        var m3 = 0.0lf;
-        var m4 = 0.0lf;
-        var m5 = 0.0lf;
-        var m6 = 0.0lf;
+        // Normal equations of the basis row = (1, u, u u, u u u): entry (r, c) sums
+        // row[r] row[c], the right-hand side row[r] y, in the CPU's order (j upwards).
+        // (0, 2) and (1, 1) are the same sum of u u, (0, 3) and (1, 2) of u u u.
+        var s00 = 0.0lf;
+        var s01 = 0.0lf;
+        var s02 = 0.0lf;
+        var s03 = 0.0lf;
+        var s13 = 0.0lf;
+        var s22 = 0.0lf;
+        var s23 = 0.0lf;
+        var s33 = 0.0lf;
         var b0 = 0.0lf;
         var b1 = 0.0lf;
         var b2 = 0.0lf;
@@ -173,38 +177,23 @@ fn dlnk_dt(p: FitParams, i: u32, half_width: f64, which: u32) -> vec2<f64> {
             let u = (hist[base + j].t - t) / scale;
             let u2 = u * u;
             let u3 = u2 * u;
-            m0 += 1.0lf;
-            m1 += u;
-            m2 += u2;
-            m3 += u3;
-            m4 += u2 * u2;
-            m5 += u2 * u3;
-            m6 += u3 * u3;
+            s00 += 1.0lf;
+            s01 += u;
+            s02 += u2;
+            s03 += u3;
+            s13 += u * u3;
+            s22 += u2 * u2;
+            s23 += u2 * u3;
+            s33 += u3 * u3;
             b0 += y;
-            b1 += y * u;
-            b2 += y * u2;
-            b3 += y * u3;
+            b1 += u * y;
+            b2 += u2 * y;
+            b3 += u3 * y;
         }
-        // Cholesky of the normal equations [m_(r+c)] c = b; only c1 is needed.
-        let l00 = sqrt(m0);
-        let l10 = m1 / l00;
-        let l20 = m2 / l00;
-        let l30 = m3 / l00;
-        let l11 = sqrt(m2 - l10 * l10);
-        let l21 = (m3 - l20 * l10) / l11;
-        let l31 = (m4 - l30 * l10) / l11;
-        let l22 = sqrt(m4 - l20 * l20 - l21 * l21);
-        let l32 = (m5 - l30 * l20 - l31 * l21) / l22;
-        let l33 = sqrt(m6 - l30 * l30 - l31 * l31 - l32 * l32);
-        let z0 = b0 / l00;
-        let z1 = (b1 - l10 * z0) / l11;
-        let z2 = (b2 - l20 * z0 - l21 * z1) / l22;
-        let z3 = (b3 - l30 * z0 - l31 * z1 - l32 * z2) / l33;
-        let c3 = z3 / l33;
-        let c2 = (z2 - l32 * c3) / l22;
-        let c1 = (z1 - l21 * c2 - l31 * c3) / l11;
-        let slope = c1 / scale;
-        if ok && is_finite(slope) {
+        let ne = array<f64, 14>(s00, s01, s02, s03, s02, s03, s13, s22, s23, s33, b0, b1, b2, b3);
+        let c = lsq_solve(ne, 4u);
+        let slope = c.x[1] / scale;
+        if ok && !c.singular && is_finite(slope) {
             out = vec2<f64>(slope, 1.0lf);
         }
     }

@@ -597,9 +597,11 @@ fn the_device_books_each_step_as_the_cpu_record_does() {
 }
 
 /// The blow-up fits on the device (`snap_fit`) against the CPU path's (`SnapDetector::finish`)
-/// on the same history: ln and exp from arithmetic, Cholesky for LU, sums in another order.
-/// Measured at 40 per L on the four scenes to t = 1.6: up to 2.2e-16 on the Kbar values,
-/// t_kpeak and t_reversal equal, 5e-14 on t*, 4e-13 on alpha, beta and the local exponents.
+/// on the same history: ln and exp from arithmetic, the cubic's normal equations summed in the
+/// CPU's order and solved by Gaussian elimination with partial pivoting as on the CPU
+/// (`lsq_solve`, kernels/common.wgsl), the line fits' sums in another order. Measured at 40
+/// per L on the four scenes to t = 1.6: up to 2.2e-16 on the Kbar values, t_kpeak and
+/// t_reversal equal, 4.4e-14 on t*, 3.7e-13 on alpha (8e-14 on beta and the local exponents).
 /// The tolerance leaves a factor of about 25 over alpha's.
 const SNAP_FIT_TWIN_RTOL: f64 = 1e-11;
 
