@@ -6,8 +6,16 @@
 // (src/run.rs) for the step size and the per-run stop, `LiftOffDetector::pressure_at_c`,
 // `hanging_length` (src/events/liftoff.rs) and `SnapDetector::measure` (src/events/snap.rs)
 // for the per-step observation, and `RunRecord` (src/run.rs) for the per-step bookkeeping
-// (`book_step`: step statistics, tension range, energy ledger, the run's history). The phases
-// below keep the CPU's order and its formulas; the differences are where the work is split
+// (`book_step`: step statistics, tension range, energy ledger, the run's history).
+//
+// The entry point `step` (at the end) reads as that loop: `may_step`, then the step
+// (`next_dt`, `position_stage` with `warm_start`, `free_update`, `shake_map` and
+// `newton_pass`, `velocity_stage` with `velocities_from_multipliers`, `forces_at_t_n`), the
+// observation of the old state (`energy_of`, `main_arc`, `pressure_at_c`, `hanging_length`,
+// `arch`, `observe_sample`, `measure`, `record_series`), its bookkeeping (`step_sample`,
+// `book_step` with `snap_watch` and `events_candidate`, `lift_off_finish`) and the `shift`;
+// the functions follow in that order, each named after its CPU twin and saying which it is.
+// They keep the CPU's order and its formulas; the differences are where the work is split
 // across the workgroup:
 //
 // - node loops are strided over the invocations, each reduction a tree in workgroup memory;
@@ -305,6 +313,8 @@ const FLAG_CHANGED: u32 = 1u;
 const FLAG_NON_FINITE: u32 = 2u;
 const FLAG_SINGULAR: u32 = 4u;
 
+// Workgroup helpers (no CPU twin): a control barrier, and one that also makes this
+// invocation's storage writes visible to the others.
 fn wbar() {
     workgroupBarrier();
 }
@@ -319,11 +329,13 @@ fn m2(a00: f64, a01: f64, a10: f64, a11: f64) -> mat2x2<f64> {
     return mat2x2<f64>(vec2<f64>(a00, a10), vec2<f64>(a01, a11));
 }
 
+// The zero block.
 fn zero2() -> mat2x2<f64> {
     return m2(0.0lf, 0.0lf, 0.0lf, 0.0lf);
 }
 
-// Inverse of a 2x2 block; sets FLAG_SINGULAR for a zero determinant.
+// Inverse of a 2x2 block (the CPU's `try_inverse` of a pivot block, src/cpu/solve.rs); sets
+// FLAG_SINGULAR for a zero determinant.
 fn inv2(a: mat2x2<f64>) -> mat2x2<f64> {
     let det = a[0][0] * a[1][1] - a[1][0] * a[0][1];
     var r = 0.0lf;
@@ -335,10 +347,12 @@ fn inv2(a: mat2x2<f64>) -> mat2x2<f64> {
     return m2(a[1][1] * r, -a[1][0] * r, -a[0][1] * r, a[0][0] * r);
 }
 
+// The z component of a x b (`d.x * dv.y - d.y * dv.x` in `Stepper::rotation_rate_max`).
 fn cross2(a: vec2<f64>, b: vec2<f64>) -> f64 {
     return a.x * b.y - a.y * b.x;
 }
 
+// Twin of `unit` (src/cpu/step.rs).
 fn unit(d: vec2<f64>) -> vec2<f64> {
     return d / length(d);
 }
@@ -357,6 +371,7 @@ fn turning_angle_chain(a: vec2<f64>, b: vec2<f64>, len2: f64) -> f64 {
     return th;
 }
 
+// The componentwise maximum of `v` over the workgroup, for every invocation (a tree in red_a).
 fn reduce_max2(lid: u32, v: vec2<f64>) -> vec2<f64> {
     red_a[lid] = v;
     wbar();
@@ -392,11 +407,13 @@ fn reduce_sums(lid: u32, m: u32) {
     }
 }
 
+// Twin of `Stepper::inv_mass` (src/cpu/step.rs): 1 / node_mass, 0 at the pulled end (node n).
 fn inv_mass(i: u32, n: u32, ds: f64) -> f64 {
     let w = select(1.0lf / ds, 1.0lf / (0.5lf * ds), i == 0u);
     return select(w, 0.0lf, i == n);
 }
 
+// Twin of `node_mass` (src/cpu/step.rs): ds, half of it at the free end (node 0).
 fn node_mass(i: u32, ds: f64) -> f64 {
     return select(ds, 0.5lf * ds, i == 0u);
 }
@@ -453,8 +470,8 @@ fn chunk_end(c: u32, nc: u32, b: u32, n: u32) -> u32 {
     return select((c + 1u) * b - 1u, n, c + 1u == nc);
 }
 
-// Solves the block-tridiagonal system in `rows` (rhs in, solution out). Partitioned: see the
-// header. Invocations `lid < nc` own a chunk each.
+// Twin of `BlockTridiagonal::solve` (src/cpu/solve.rs): solves the block-tridiagonal system
+// in `rows` (rhs in, solution out). Partitioned: see the header. Invocations `lid < nc` own a chunk each.
 fn solve_partitioned(lid: u32, o: u32, n: u32, nc: u32, b: u32) {
     // Phase A: forward elimination of each chunk's interior, carrying the left separator's
     // column (g), then backward to u_i = d_i + g_i u_left + f_i u_right (stored in d, g, f).
@@ -566,6 +583,666 @@ fn decide(lid: u32, value: u32) -> u32 {
     return v;
 }
 
+// ---------------------------------------------------------------------------------------------
+// The phases of one step, in the CPU's order. Every function below that takes `lid` is called
+// by all invocations of the workgroup from uniform control flow (most hold barriers); those
+// without `lid` hold none: `x_end_at`, `v_end_at` and `free_update` run on every invocation,
+// the others on invocation 0.
+
+// What `position_stage` returns: the step's outcome so far, and for its sample the Newton
+// iterations, the largest relative length residual reached and the last residual (the failure's
+// residual).
+struct PositionStage {
+    outcome: u32,
+    iters: u32,
+    length_residual: f64,
+    residual: f64,
+}
+
+// What `forces_at_t_n` returns: the tension range at t_n (min, max), the largest tension of this
+// velocity stage (the next step size follows it), and ERR_NON_FINITE where a force is not finite.
+struct Forces {
+    t_range: vec2<f64>,
+    t_max_vel: f64,
+    outcome: u32,
+}
+
+// What `pressure_at_c` returns: P_C (on invocation 0) and whether the arc had enough nodes to fit.
+struct PressureAtC {
+    p_c: f64,
+    valid: bool,
+}
+
+// What `measure` returns (twin of the `Sample` it makes, src/events/snap.rs): the curvature sums
+// sum w kappa^6, sum w kappa^8, sum w kappa^6 sbar, the largest turning angle and its node, the
+// straight part's length and the tip's turning.
+struct Curvature {
+    sum6: f64,
+    sum8: f64,
+    sum_s: f64,
+    theta_max: f64,
+    l_straight: f64,
+    tip_turn: f64,
+    i_peak: u32,
+}
+
+// Twin of `Stepper::x_end` (src/cpu/step.rs): the pulled end at time t.
+fn x_end_at(p: StepParams, t: f64) -> vec2<f64> {
+    return p.x_end0 - vec2<f64>(0.0lf, 0.5lf * t * t);
+}
+
+// Twin of `Stepper::v_end`: the pulled end's velocity at time t.
+fn v_end_at(t: f64) -> vec2<f64> {
+    return vec2<f64>(0.0lf, -t);
+}
+
+// Whether the run takes another step in this dispatch: twin of the `while` of `run_scene_full`
+// (src/run.rs; the run has not ended: its status is still RUNNING), with the dispatch's own
+// limits: its share of steps, room in the history for this step's two entries and in the series
+// buffer for its records (the host reads them back and empties them), and the loop-trip budget.
+// The first step of a dispatch always runs; later ones only if a worst-case step still fits the
+// budget (the host clamps worst_trips to the budget; a step that ends above it fails in
+// `loop_limit_reached`). The count of the busiest invocation decides. Uniform.
+fn may_step(lid: u32, r: u32, p: StepParams, written: u32) -> bool {
+    var go = 1u;
+    if lid == 0u {
+        let st = state[r];
+        if st.status != RUNNING || written >= p.steps_per_dispatch || st.hist_len + 2u > p.hist_cap {
+            go = 0u;
+        }
+        if st.series_len + p.series_step_words > p.series_cap {
+            go = 0u;
+        }
+    }
+    let trips = u32(reduce_max2(lid, vec2<f64>(f64(n_trips), 0.0lf)).x);
+    if written > 0u && trips > p.trip_budget - p.worst_trips {
+        go = 0u;
+    }
+    return decide(lid, go) != 0u;
+}
+
+// Twin of `next_dt` (src/run.rs), with `Stepper::rotation_rate_max` (src/cpu/step.rs): the
+// tension-following CFL step, the rotation limit, the growth limit, and no sliver of a last step
+// before t_end. `st0`: the run's state at the step's start. The same value on every invocation.
+fn next_dt(lid: u32, p: StepParams, st0: RunState) -> f64 {
+    let o = p.offset;
+    let n = p.n_nodes - 1u;
+    let ds = p.ds;
+    var w_loc = 0.0lf;
+    for (var k = lid; k < n; k += WG) {
+        n_trips += 1u;
+        let a = nodes[o + k];
+        let b = nodes[o + k + 1u];
+        w_loc = max(w_loc, abs(cross2(b.x - a.x, b.v - a.v)));
+    }
+    let w_max = reduce_max2(lid, vec2<f64>(w_loc, 0.0lf)).x / (ds * ds);
+    var t_max = p.tension_bound;
+    if st0.have_force_vel != 0u {
+        t_max = st0.tension_max_vel;
+    }
+    t_max = max(t_max, 1e-300lf);
+    var h = p.cfl * ds / sqrt(t_max);
+    if w_max > 0.0lf {
+        h = min(h, MAX_ROTATION_PER_STEP / w_max);
+    }
+    if st0.steps > 0u {
+        h = min(h, MAX_DT_GROWTH * st0.h_prev);
+    }
+    let left = p.t_end - st0.t;
+    if h >= left || left - h < 1e-3lf * h {
+        h = left;
+    }
+    return h;
+}
+
+// Twin of `free_update_node` (src/cpu/step.rs): the free (unconstrained) part of the SHAKE
+// position stage for one node, x + h v + h^2/2 g with g = (0, -gravity) (`gvec`).
+fn free_update(x: vec2<f64>, v: vec2<f64>, h: f64, gvec: vec2<f64>) -> vec2<f64> {
+    var xt = x + h * v;
+    if WITH_GRAVITY {
+        xt += 0.5lf * h * h * gvec;
+    }
+    return xt;
+}
+
+// The start of `Stepper::position_stage`: the free update of every node (into x_tilde), the warm
+// start from the previous steps' forces extrapolated linearly in time and the previous active
+// set (contact forces only where contact is active), and the pulled end at t1. Returns the
+// largest |x_tilde| (at least the radius), the scale of the Newton tolerance.
+fn warm_start(lid: u32, p: StepParams, st0: RunState, h: f64, t1: f64) -> f64 {
+    let o = p.offset;
+    let n = p.n_nodes - 1u;
+    let gvec = vec2<f64>(0.0lf, -p.gravity);
+    let x_end = x_end_at(p, t1);
+    let scale = 0.5lf * h * h;
+    var ratio = 0.0lf;
+    if st0.h_prev > 0.0lf {
+        ratio = h / st0.h_prev;
+    }
+    var x2_loc = dot(x_end, x_end);
+    for (var i = lid; i < n; i += WG) {
+        n_trips += 1u;
+        let nd = nodes[o + i];
+        let xt = free_update(nd.x, nd.v, h, gvec);
+        nodes[o + i].x_tilde = xt;
+        x2_loc = max(x2_loc, dot(xt, xt));
+        let f = nd.f_pos;
+        var m = scale * (f + ratio * (f - nd.f_pos_prev));
+        nodes[o + i].f_pos_prev = f;
+        nodes[o + i].is_active = nd.contact;
+        if nd.contact != 0u {
+            nodes[o + i].n_old = unit(nd.x);
+        } else {
+            m.x = 0.0lf;
+        }
+        nodes[o + i].mult = m;
+    }
+    let x_scale = max(sqrt(reduce_max2(lid, vec2<f64>(x2_loc, 0.0lf)).x), p.radius);
+    if lid == 0u {
+        nodes[o + n].x_new = x_end;
+    }
+    sync();
+    return x_scale;
+}
+
+// The SHAKE map at the top of each Newton iteration of `Stepper::position_stage`: positions from
+// the multipliers, x_i = x_tilde_i + w_i (lambda_i e_i - lambda_{i-1} e_{i-1} + mu_i n_i) (scaled),
+// the columns at x_n (e_old, n_old).
+fn shake_map(lid: u32, p: StepParams) {
+    let o = p.offset;
+    let n = p.n_nodes - 1u;
+    for (var i = lid; i < n; i += WG) {
+        n_trips += 1u;
+        let nd = nodes[o + i];
+        let f_len = nd.mult.y * nd.e_old;
+        var f_prev = vec2<f64>(0.0lf, 0.0lf);
+        if i > 0u {
+            // Field loads: the neighbour's owner writes its x_new meanwhile.
+            f_prev = nodes[o + i - 1u].mult.y * nodes[o + i - 1u].e_old;
+        }
+        nodes[o + i].x_new = nd.x_tilde + inv_mass(i, n, p.ds) * (f_len + nd.mult.x * nd.n_old - f_prev);
+    }
+}
+
+// The rest of a Newton iteration's pass in `Stepper::position_stage`: the primal-dual active set
+// (active while q_mu - m gap > 0; frozen with `freeze`), the residuals of the lengths and the
+// active contacts as the right-hand side, and the row directions of the Jacobian at this iterate
+// (e_new, n_new). Sets FLAG_CHANGED and FLAG_NON_FINITE in wg_flags; returns the largest
+// |length residual| and |gap| of the workgroup.
+fn newton_pass(lid: u32, p: StepParams, freeze: bool) -> vec2<f64> {
+    let o = p.offset;
+    let n = p.n_nodes - 1u;
+    let ds = p.ds;
+    let rad = p.radius;
+    let r2 = rad * rad;
+    let inv_ds = 1.0lf / ds;
+    let inv_r = 1.0lf / rad;
+    var res_len = 0.0lf;
+    var res_con = 0.0lf;
+    var finite = true;
+    for (var i = lid; i < n; i += WG) {
+        n_trips += 1u;
+        let nd = nodes[o + i];
+        let xi = nd.x_new;
+        let x_next = nodes[o + i + 1u].x_new;
+        let rho2 = dot(xi, xi);
+        var con_res = nd.mult.x;
+        var act = nd.is_active;
+        if act != 0u || rho2 < r2 {
+            let rho = sqrt(rho2);
+            let gap = rho - rad;
+            let want = nd.mult.x - node_mass(i, ds) * gap > 0.0lf;
+            if !freeze && want != (act != 0u) {
+                if want {
+                    nodes[o + i].n_old = unit(nd.x);
+                }
+                act = select(0u, 1u, want);
+                nodes[o + i].is_active = act;
+                atomicOr(&wg_flags, FLAG_CHANGED);
+            }
+            if act != 0u {
+                nodes[o + i].n_new = xi * inv_r;
+                con_res = gap;
+                res_con = max(res_con, abs(gap));
+            }
+        }
+        let d = x_next - xi;
+        let len = length(d);
+        nodes[o + i].e_new = d * inv_ds;
+        let len_res = len - ds;
+        res_len = max(res_len, abs(len_res));
+        finite = finite && is_finite(len_res) && is_finite(con_res);
+        rows[o + i].rhs = -vec2<f64>(con_res, len_res);
+    }
+    if !finite {
+        atomicOr(&wg_flags, FLAG_NON_FINITE);
+    }
+    return reduce_max2(lid, vec2<f64>(res_len, res_con));
+}
+
+// Twin of `Stepper::position_stage` (src/cpu/step.rs): SHAKE, Newton on the length and contact
+// constraints from the free update and the warm start, up to MAX_NEWTON_ITERS iterations, to the
+// round-off tolerance; converged, the position stage's forces f_pos. Newton refactorises at
+// every iterate (the CPU reuses its factorisation for chord steps while the active set holds).
+fn position_stage(lid: u32, p: StepParams, st0: RunState, h: f64, t1: f64) -> PositionStage {
+    let o = p.offset;
+    let n = p.n_nodes - 1u;
+    let inv_ds = 1.0lf / p.ds;
+    let scale = 0.5lf * h * h;
+    let x_scale = warm_start(lid, p, st0, h, t1);
+    let tol = NEWTON_EPS_FACTOR * EPS * x_scale / p.ds;
+    var out = PositionStage(RUNNING, 0u, 0.0lf, BIG);
+    for (var iter = 0u; iter < MAX_NEWTON_ITERS; iter++) {
+        n_trips += 1u;
+        if lid == 0u {
+            atomicStore(&wg_flags, 0u);
+        }
+        shake_map(lid, p);
+        sync();
+        let res = newton_pass(lid, p, iter >= FREEZE_ACTIVE_SET_AFTER);
+        out.residual = max(res.x, res.y) * inv_ds;
+        let flags = atomicLoad(&wg_flags);
+        var what = 0u;
+        if (flags & FLAG_NON_FINITE) != 0u || !is_finite(out.residual) {
+            what = 1u;
+        } else if (flags & FLAG_CHANGED) == 0u && out.residual <= tol {
+            what = 2u;
+        }
+        let dec = decide(lid, what);
+        if dec == 1u {
+            out.outcome = ERR_NON_FINITE;
+            break;
+        }
+        if dec == 2u {
+            out.iters = iter;
+            out.length_residual = res.x * inv_ds;
+            for (var i = lid; i < n; i += WG) {
+                n_trips += 1u;
+                nodes[o + i].f_pos = nodes[o + i].mult / scale;
+            }
+            break;
+        }
+        sync();
+        assemble(lid, o, n, p.ds, true);
+        sync();
+        solve_partitioned(lid, o, n, p.n_chunks, p.chunk_rows);
+        if decide(lid, atomicLoad(&wg_flags) & FLAG_SINGULAR) != 0u {
+            out.outcome = ERR_SINGULAR;
+            break;
+        }
+        for (var i = lid; i < n; i += WG) {
+            n_trips += 1u;
+            nodes[o + i].mult += rows[o + i].rhs;
+        }
+        sync();
+        if iter + 1u == MAX_NEWTON_ITERS {
+            out.outcome = ERR_NEWTON_STALLED;
+        }
+    }
+    return out;
+}
+
+// Twin of `Stepper::velocities_from_multipliers` (src/cpu/step.rs): velocities v_new from
+// mult = h/2 Lambda, starting from v_tilde (held in x_tilde); the pulled end's is `v_end`.
+fn velocities_from_multipliers(lid: u32, p: StepParams, v_end: vec2<f64>) {
+    let o = p.offset;
+    let n = p.n_nodes - 1u;
+    for (var i = lid; i < n; i += WG) {
+        n_trips += 1u;
+        let nd = nodes[o + i];
+        let f_len = nd.mult.y * nd.e_new;
+        var f_prev = vec2<f64>(0.0lf, 0.0lf);
+        if i > 0u {
+            // Field loads: the neighbour's owner writes its v_new meanwhile.
+            f_prev = nodes[o + i - 1u].mult.y * nodes[o + i - 1u].e_new;
+        }
+        nodes[o + i].v_new = nd.x_tilde + inv_mass(i, n, p.ds) * (f_len + nd.mult.x * nd.n_new - f_prev);
+    }
+    if lid == 0u {
+        nodes[o + n].v_new = v_end;
+    }
+}
+
+// Twin of `Stepper::velocity_stage` (src/cpu/step.rs) up to its forces (`forces_at_t_n`):
+// RATTLE's velocity stage, v_tilde = (x_new - x) / h + h/2 g (held in x_tilde), then up to
+// MAX_VELOCITY_PASSES solves with rows and columns at x_{n+1}, a contact that pulls released
+// between passes. It starts from the position stage's active set, which `contact_new` keeps as
+// the contact at t_{n+1} (the CPU's copy in `Stepper::step`). Returns RUNNING or ERR_SINGULAR.
+fn velocity_stage(lid: u32, p: StepParams, h: f64, t1: f64) -> u32 {
+    let o = p.offset;
+    let n = p.n_nodes - 1u;
+    let gvec = vec2<f64>(0.0lf, -p.gravity);
+    let v_end = v_end_at(t1);
+    var outcome = RUNNING;
+    for (var i = lid; i < n; i += WG) {
+        n_trips += 1u;
+        let nd = nodes[o + i];
+        nodes[o + i].contact_new = nd.is_active;
+        var vt = (nd.x_new - nd.x) * (1.0lf / h);
+        if WITH_GRAVITY {
+            vt += 0.5lf * h * gvec;
+        }
+        nodes[o + i].x_tilde = vt;
+    }
+    sync();
+    for (var vpass = 0u; vpass < MAX_VELOCITY_PASSES; vpass++) {
+        n_trips += 1u;
+        for (var i = lid; i < n; i += WG) {
+            n_trips += 1u;
+            let nd = nodes[o + i];
+            var v_next = v_end;
+            if i + 1u < n {
+                v_next = nodes[o + i + 1u].x_tilde;
+            }
+            var r_con = 0.0lf;
+            if nd.is_active != 0u {
+                r_con = dot(nd.n_new, nd.x_tilde);
+            }
+            rows[o + i].rhs = -vec2<f64>(r_con, dot(nd.e_new, v_next - nd.x_tilde));
+        }
+        sync();
+        if lid == 0u {
+            atomicStore(&wg_flags, 0u);
+        }
+        assemble(lid, o, n, p.ds, false);
+        sync();
+        solve_partitioned(lid, o, n, p.n_chunks, p.chunk_rows);
+        if decide(lid, atomicLoad(&wg_flags) & FLAG_SINGULAR) != 0u {
+            outcome = ERR_SINGULAR;
+            break;
+        }
+        for (var i = lid; i < n; i += WG) {
+            n_trips += 1u;
+            nodes[o + i].mult = rows[o + i].rhs;
+        }
+        sync();
+        velocities_from_multipliers(lid, p, v_end);
+        if vpass + 1u == MAX_VELOCITY_PASSES {
+            break;
+        }
+        sync();
+        // A contact may only push: release pulling ones.
+        for (var i = lid; i < n; i += WG) {
+            n_trips += 1u;
+            let nd = nodes[o + i];
+            if nd.is_active != 0u && nd.mult.x < 0.0lf {
+                nodes[o + i].is_active = 0u;
+                atomicOr(&wg_flags, FLAG_CHANGED);
+            }
+        }
+        sync();
+        if decide(lid, atomicLoad(&wg_flags) & FLAG_CHANGED) == 0u {
+            break;
+        }
+    }
+    sync();
+    return outcome;
+}
+
+// The end of `Stepper::velocity_stage` (src/cpu/step.rs): the forces at t_n (f_obs, the mean of
+// the last velocity stage's and this position stage's; the position stage's alone at the first
+// step), their tension range, and this velocity stage's forces f_vel = mult / (h/2).
+fn forces_at_t_n(lid: u32, p: StepParams, st0: RunState, h: f64) -> Forces {
+    let o = p.offset;
+    let n = p.n_nodes - 1u;
+    let inv_scale = 1.0lf / (0.5lf * h);
+    var finite = true;
+    var tmin = BIG;
+    var tmax = -BIG;
+    var t_max_vel = 0.0lf;
+    for (var i = lid; i < n; i += WG) {
+        n_trips += 1u;
+        let nd = nodes[o + i];
+        var f_obs = nd.f_pos;
+        if st0.have_force_vel != 0u {
+            f_obs = 0.5lf * (nd.f_vel + nd.f_pos);
+        }
+        nodes[o + i].f_obs = f_obs;
+        tmin = min(tmin, f_obs.y);
+        tmax = max(tmax, f_obs.y);
+        let f = nd.mult * inv_scale;
+        finite = finite && is_finite(f.x) && is_finite(f.y);
+        t_max_vel = max(t_max_vel, f.y);
+        nodes[o + i].f_vel = f;
+    }
+    let mn = reduce_min2(lid, vec2<f64>(tmin, select(-1.0lf, 1.0lf, finite)));
+    let mx = reduce_max2(lid, vec2<f64>(tmax, t_max_vel));
+    var out = Forces(vec2<f64>(mn.x, mx.x), mx.y, RUNNING);
+    if decide(lid, select(0u, 1u, mn.y < 0.0lf)) != 0u {
+        out.outcome = ERR_NON_FINITE;
+    }
+    sync();
+    return out;
+}
+
+// Twin of `RunRecord::step_failed` (src/run.rs) for a failed stage: the CPU breaks before
+// observing, so the run ends at t0 with the failure `outcome` and its residual (the trace's
+// sample, `written` of this dispatch, carries only the failure). Invocation 0.
+fn step_failed(r: u32, p: StepParams, written: u32, t0: f64, h: f64, outcome: u32, residual: f64) {
+    if p.trace != 0u {
+        let k = p.sample_offset + written;
+        samples[k].t = t0;
+        samples[k].h = h;
+        samples[k].error = outcome;
+        samples[k].fail_residual = residual;
+        samples[k].flags = 0u;
+    }
+    state[r].status = outcome;
+    state[r].fail_residual = residual;
+}
+
+// Twin of `energy_of` (src/run.rs): the kinetic and gravitational energy of the dynamic nodes at
+// the observation. The same loop marks in wg_index the first segment j (from the free end) with
+// y_j < 0 <= y_{j+1}, the crossing `hanging_length` and `arch` start from (0xffffffff: none).
+fn energy_of(lid: u32, p: StepParams) -> f64 {
+    let o = p.offset;
+    let n = p.n_nodes - 1u;
+    if lid == 0u {
+        atomicStore(&wg_index, 0xffffffffu);
+    }
+    wbar();
+    var energy = 0.0lf;
+    for (var i = lid; i < n; i += WG) {
+        n_trips += 1u;
+        let nd = nodes[o + i];
+        var e = 0.5lf * dot(nd.v, nd.v);
+        if WITH_GRAVITY {
+            e += p.gravity * nd.x.y;
+        }
+        energy += node_mass(i, p.ds) * e;
+        if nd.x.y < 0.0lf && nodes[o + i + 1u].x.y >= 0.0lf {
+            atomicMin(&wg_index, i);
+        }
+    }
+    red_sum[lid][0] = energy;
+    reduce_sums(lid, 1u);
+    return red_sum[0][0];
+}
+
+// Twin of `main_arc` and `main_arc_interior` (src/events/liftoff.rs): the longest run of nodes in
+// contact (the first on a tie). Each invocation summarises its chunk of cs nodes (prefix run,
+// suffix run, longest run inside: arc_chunks), invocation 0 combines the summaries in order of
+// their start. Leaves the arc [start, end) in wg_arc_raw and returns its interior without
+// `arc_skip` nodes at each end (wg_arc; empty: start >= end).
+fn main_arc(lid: u32, p: StepParams) -> vec2<u32> {
+    let o = p.offset;
+    let n = p.n_nodes - 1u;
+    let cs = (n + WG - 1u) / WG;
+    let a0 = min(lid * cs, n);
+    let a1 = min(a0 + cs, n);
+    var pre = 0u;
+    var in_pre = true;
+    var run_start = 0u;
+    var run_on = false;
+    var best_s = 0u;
+    var best_l = 0u;
+    // No `continue` here: lavapipe mishandled divergent `continue` in this kernel (lanes lost
+    // for the rest of the dispatch).
+    for (var i = a0; i < a1; i++) {
+        n_trips += 1u;
+        let on = nodes[o + i].contact != 0u;
+        if in_pre {
+            if on {
+                pre += 1u;
+            } else {
+                in_pre = false;
+            }
+        } else if on && !run_on {
+            run_on = true;
+            run_start = i;
+        } else if !on && run_on {
+            run_on = false;
+            if i - run_start > best_l {
+                best_l = i - run_start;
+                best_s = run_start;
+            }
+        }
+    }
+    var suf = 0u;
+    if run_on {
+        suf = a1 - run_start;
+    }
+    // pre == a1 - a0 (and a1 > a0) marks a chunk in contact throughout.
+    arc_chunks[lid] = vec4<u32>(pre, suf, best_s, best_l);
+    wbar();
+    if lid == 0u {
+        // Runs in order of their start, the first longest kept.
+        var open = false;
+        var open_s = 0u;
+        var bs = 0u;
+        var bl = 0u;
+        for (var c = 0u; c < WG; c++) {
+            n_trips += 1u;
+            let c0 = min(c * cs, n);
+            let c1 = min(c0 + cs, n);
+            let s = arc_chunks[c];
+            if c1 == c0 {
+                // An empty chunk (past the last node): nothing to combine.
+            } else if s.x == c1 - c0 {
+                // In contact throughout: the open run goes on (or starts here).
+                if !open {
+                    open = true;
+                    open_s = c0;
+                }
+            } else {
+                if open || s.x > 0u {
+                    let st = select(c0, open_s, open);
+                    if c0 + s.x - st > bl {
+                        bl = c0 + s.x - st;
+                        bs = st;
+                    }
+                    open = false;
+                }
+                if s.w > bl {
+                    bl = s.w;
+                    bs = s.z;
+                }
+                if s.y > 0u {
+                    open = true;
+                    open_s = c1 - s.y;
+                }
+            }
+        }
+        if open && n - open_s > bl {
+            bl = n - open_s;
+            bs = open_s;
+        }
+        wg_arc = vec2<u32>(bs + p.arc_skip, select(0u, bs + bl - p.arc_skip, bs + bl >= p.arc_skip));
+        wg_arc_raw = vec2<u32>(bs, bs + bl);
+    }
+    return workgroupUniformLoad(&wg_arc);
+}
+
+// Twin of `LiftOffDetector::pressure_at_c` (src/events/liftoff.rs): the pressure of the main
+// arc's interior `arc` extrapolated to psi = 0, from the least-squares fit of mu / ds against
+// the basis (1, psi, sin psi, cos psi) with gravity, (1, psi) without; not valid where the arc
+// has too few nodes. The normal equations are summed strided and then a tree (red_sum), and
+// solved by invocation 0 (the only one that has p_C).
+fn pressure_at_c(lid: u32, p: StepParams, arc: vec2<u32>) -> PressureAtC {
+    let o = p.offset;
+    let ds = p.ds;
+    let basis = select(2u, 4u, WITH_GRAVITY && p.with_gravity != 0u);
+    var out = PressureAtC(0.0lf, false);
+    if arc.y > arc.x && arc.y - arc.x >= basis + MIN_EXTRA_FIT_NODES {
+        // Angle travelled from C of the first fitted node; the others follow by dtheta.
+        let p0 = nodes[o + arc.x].x;
+        var phi = atan2_f64(p0.y, p0.x);
+        if phi < 0.0lf {
+            phi += 2.0lf * PI;
+        }
+        let psi0 = PI - phi;
+        let rp = length(p0);
+        let s0 = p0.y / rp;
+        let c0 = -p0.x / rp;
+        // Normal equations of the basis (1, psi, sin psi, cos psi), in scalars (no
+        // function-local arrays live in this loop).
+        var s11 = 0.0lf;
+        var s1p = 0.0lf;
+        var s1s = 0.0lf;
+        var s1c = 0.0lf;
+        var spp = 0.0lf;
+        var sps = 0.0lf;
+        var spc = 0.0lf;
+        var sss = 0.0lf;
+        var ssc = 0.0lf;
+        var scc = 0.0lf;
+        var b1 = 0.0lf;
+        var bp = 0.0lf;
+        var bs = 0.0lf;
+        var bc = 0.0lf;
+        for (var i = arc.x + lid; i < arc.y; i += WG) {
+            n_trips += 1u;
+            let k = i - arc.x;
+            let rot = nodes[o + k].rot;
+            let psi = psi0 + f64(k) * p.dtheta;
+            let sn = s0 * rot.x + c0 * rot.y;
+            let cn = c0 * rot.x - s0 * rot.y;
+            let b = nodes[o + i].f_obs.x / ds;
+            s11 += 1.0lf;
+            s1p += psi;
+            s1s += sn;
+            s1c += cn;
+            spp += psi * psi;
+            sps += psi * sn;
+            spc += psi * cn;
+            sss += sn * sn;
+            ssc += sn * cn;
+            scc += cn * cn;
+            b1 += b;
+            bp += psi * b;
+            bs += sn * b;
+            bc += cn * b;
+        }
+        // Packed upper triangle, row by row, then the right-hand side at 10 (`lsq_solve`).
+        if basis == 4u {
+            red_sum[lid][0] = s11;
+            red_sum[lid][1] = s1p;
+            red_sum[lid][2] = s1s;
+            red_sum[lid][3] = s1c;
+            red_sum[lid][4] = spp;
+            red_sum[lid][5] = sps;
+            red_sum[lid][6] = spc;
+            red_sum[lid][7] = sss;
+            red_sum[lid][8] = ssc;
+            red_sum[lid][9] = scc;
+        } else {
+            red_sum[lid][0] = s11;
+            red_sum[lid][1] = s1p;
+            red_sum[lid][2] = spp;
+        }
+        red_sum[lid][10] = b1;
+        red_sum[lid][11] = bp;
+        red_sum[lid][12] = bs;
+        red_sum[lid][13] = bc;
+        reduce_sums(lid, 14u);
+        if lid == 0u {
+            out.p_c = arc_fit_solve(basis);
+        }
+        out.valid = true;
+    }
+    return out;
+}
+
 // The packed normal equations that `reduce_sums` left in red_sum[0] (`lsq_solve`'s layout).
 fn reduced_normal_equations() -> array<f64, 14> {
     let e = red_sum[0];
@@ -583,6 +1260,428 @@ fn arc_fit_solve(m: u32) -> f64 {
         p_c = 2.0lf * BIG;
     }
     return p_c;
+}
+
+// Twin of `LiftOffDetector::hanging_length` (src/events/liftoff.rs): the material coordinate
+// where the free side crosses y = 0, from the crossing `energy_of` found (the first segment
+// where there is none). Invocation 0.
+fn hanging_length(p: StepParams) -> f64 {
+    let o = p.offset;
+    var j = atomicLoad(&wg_index);
+    if j == 0xffffffffu {
+        j = 0u;
+    }
+    let ya = nodes[o + j].x.y;
+    let yb = nodes[o + j + 1u].x.y;
+    var frac = 0.0lf;
+    if yb > ya {
+        frac = clamp(-ya / (yb - ya), 0.0lf, 1.0lf);
+    }
+    return (f64(j) + frac) * p.ds;
+}
+
+// Twin of `arch` (src/events/arch.rs): C where the free side first crosses y = 0 below the main
+// arc's first node C* (the arc `main_arc` left in wg_arc_raw), as (Delta s, theta*, Delta L, 1),
+// or zeros without an arc or without such a crossing. Invocation 0.
+fn arch(p: StepParams) -> vec4<f64> {
+    let o = p.offset;
+    let arc_raw = wg_arc_raw;
+    let j0 = atomicLoad(&wg_index);
+    var out = vec4<f64>(0.0lf, 0.0lf, 0.0lf, 0.0lf);
+    if arc_raw.y > arc_raw.x && j0 < arc_raw.x {
+        let ya0 = nodes[o + j0].x.y;
+        let yb0 = nodes[o + j0 + 1u].x.y;
+        let s_c0 = (f64(j0) + (-ya0 / (yb0 - ya0))) * p.ds;
+        let pc = nodes[o + arc_raw.x].x;
+        var phi = atan2_f64(pc.y, pc.x);
+        if phi < 0.0lf {
+            phi += 2.0lf * PI;
+        }
+        let theta_star = PI - phi;
+        let delta_s = f64(arc_raw.x) * p.ds - s_c0;
+        out = vec4<f64>(delta_s, theta_star, delta_s - p.radius * theta_star, 1.0lf);
+    }
+    return out;
+}
+
+// Twin of `LiftOffDetector::observe_sample` (src/events/liftoff.rs) for the watch's state: while
+// it watches (`lo_state`), a sample without an arc to fit (or with a P_C that is not finite)
+// ends the watch (LO_GAVE_UP), one whose P_C went negative lifts off (LO_LIFTED). Returns whether
+// the sample's P_C is valid. Invocation 0.
+fn observe_sample(r: u32, lo_state: u32, pc: PressureAtC) -> bool {
+    var valid = pc.valid;
+    if lo_state == LO_WATCHING {
+        var lo_next = lo_state;
+        if !valid || !is_finite(pc.p_c) {
+            lo_next = LO_GAVE_UP;
+            valid = false;
+        } else if pc.p_c < 0.0lf {
+            lo_next = LO_LIFTED;
+        }
+        state[r].lo_state = lo_next;
+    }
+    return valid;
+}
+
+// Twin of `SnapDetector::measure` (src/events/snap.rs): the curvature of the free side (nodes
+// 1..=n_free; kappa_i = theta_i / ds, trapezoid weights), its largest turning angle (the first
+// node on a tie), the tip's turning, and the straight part: the peak's node, walking back, to
+// the first node turning less than STRAIGHT_FRACTION of the peak's angle (here the largest node
+// below the peak turning less, in wg_index). Leaves |theta_i| in the nodes (theta_abs).
+fn measure(lid: u32, p: StepParams) -> Curvature {
+    let o = p.offset;
+    let ds = p.ds;
+    let ns = min(p.n_free, p.n_nodes - 2u);
+    let len2 = ds * ds;
+    var sum6 = 0.0lf;
+    var sum8 = 0.0lf;
+    var sum_s = 0.0lf;
+    var tip_turn = 0.0lf;
+    var tm = 0.0lf;
+    var ip = 1u;
+    for (var i = 1u + lid; i <= ns; i += WG) {
+        n_trips += 1u;
+        let prev = nodes[o + i].x - nodes[o + i - 1u].x;
+        let next = nodes[o + i + 1u].x - nodes[o + i].x;
+        let th = turning_angle_chain(prev, next, len2);
+        let w = select(ds, 0.5lf * ds, i == ns);
+        let k2 = (th / ds) * (th / ds);
+        let k6 = k2 * k2 * k2;
+        sum6 += w * k6;
+        sum8 += w * k6 * k2;
+        sum_s += w * k6 * (f64(i) * ds);
+        if i <= p.tip_nodes {
+            tip_turn += th;
+        }
+        if abs(th) > tm {
+            tm = abs(th);
+            ip = i;
+        }
+        nodes[o + i].theta_abs = abs(th);
+    }
+    red_sum[lid][0] = sum6;
+    red_sum[lid][1] = sum8;
+    red_sum[lid][2] = sum_s;
+    red_sum[lid][3] = tip_turn;
+    reduce_sums(lid, 4u);
+    var c: Curvature;
+    c.sum6 = red_sum[0][0];
+    c.sum8 = red_sum[0][1];
+    c.sum_s = red_sum[0][2];
+    c.tip_turn = red_sum[0][3];
+    // Largest angle, the first node on a tie (each invocation keeps its first).
+    c.theta_max = reduce_max2(lid, vec2<f64>(tm, 0.0lf)).x;
+    let ipk = reduce_min2(lid, vec2<f64>(select(BIG, f64(ip), tm == c.theta_max), 0.0lf)).x;
+    c.i_peak = u32(ipk);
+    if lid == 0u {
+        atomicStore(&wg_index, 1u);
+    }
+    sync();
+    let thr = STRAIGHT_FRACTION * c.theta_max;
+    for (var i = 2u + lid; i <= c.i_peak; i += WG) {
+        n_trips += 1u;
+        if nodes[o + i].theta_abs < thr {
+            atomicMax(&wg_index, i);
+        }
+    }
+    wbar();
+    c.l_straight = f64(atomicLoad(&wg_index)) * ds;
+    return c;
+}
+
+// A step that ran into the software adapter's loop limit (or would, in what is left of it) is
+// not to be trusted: it is reported as failed (ERR_LOOP_LIMIT), like any failed step, and not
+// taken. What is left of the step after this check: the series (at most 3 cs + 3 strided trips
+// and a 12-trip reduction), the lift-off fit (two strided loops over the history, two reductions
+// of 90 and 12 trips, the 41-trip solve) and the shift (cs + 1), with 32 to spare:
+// STEP_TAIL_TRIPS + 4 cs + 2 hist_cap / WG in all (`worst_step_trips`, host). Uniform.
+fn loop_limit_reached(lid: u32, r: u32, p: StepParams, written: u32, t0: f64, h: f64) -> bool {
+    let cs = (p.n_nodes - 1u + WG - 1u) / WG;
+    let trips_now = u32(reduce_max2(lid, vec2<f64>(f64(n_trips), 0.0lf)).x);
+    let trips_left = STEP_TAIL_TRIPS + 4u * cs + 2u * (p.hist_cap / WG);
+    let reached = decide(lid, select(0u, 1u, trips_now + trips_left >= p.trip_budget)) != 0u;
+    if reached && lid == 0u {
+        if p.trace != 0u {
+            let k = p.sample_offset + written;
+            samples[k].t = t0;
+            samples[k].h = h;
+            samples[k].error = ERR_LOOP_LIMIT;
+            samples[k].fail_residual = 0.0lf;
+            samples[k].flags = 0u;
+        }
+        state[r].status = ERR_LOOP_LIMIT;
+    }
+    return reached;
+}
+
+// Twin of `SeriesRecorder::observe` (src/events/series.rs): the shape snapshot, the collapse
+// profile and the scalar sample this observation (at t0) is due for, appended to the run's
+// series buffer. `curv`: the curvature (`measure`, where a series needs it); `arch`: Delta s,
+// theta*, Delta L, 1 where found (invocation 0).
+fn record_series(
+    lid: u32,
+    r: u32,
+    p: StepParams,
+    t0: f64,
+    curv: Curvature,
+    lifted: bool,
+    arch: vec4<f64>,
+    tension_max: f64,
+) {
+    let o = p.offset;
+    let n = p.n_nodes - 1u;
+    sync();
+    let shape = decide(lid, select(0u, 1u, (p.series & SERIES_SHAPE) != 0u && t0 >= books[r].next_shape));
+    if shape != 0u {
+        let base = p.series_offset + decide(lid, state[r].series_len);
+        for (var i = lid; i <= n; i += WG) {
+            n_trips += 1u;
+            let x = nodes[o + i].x;
+            series[base + 2u + 2u * i] = x.x;
+            series[base + 3u + 2u * i] = x.y;
+        }
+        if lid == 0u {
+            series[base] = f64(SER_SHAPE);
+            series[base + 1u] = t0;
+            state[r].series_len += 2u + 2u * (n + 1u);
+            books[r].next_shape = t0 + p.shape_interval;
+        }
+        sync();
+    }
+    // Collapse profiles at COLLAPSE_AT = 0.25, 0.5, 1 of THETA_RESOLVED, one per observation.
+    var c_due = 0u;
+    if lid == 0u {
+        let k = books[r].next_collapse;
+        let at = select(select(1.0lf, 0.5lf, k == 1u), 0.25lf, k == 0u);
+        if (p.series & SERIES_COLLAPSE) != 0u && lifted && k < 3u && curv.theta_max >= at * THETA_RESOLVED {
+            c_due = 1u;
+        }
+    }
+    if decide(lid, c_due) != 0u {
+        let base = p.series_offset + decide(lid, state[r].series_len);
+        let ns = min(p.n_free, p.n_nodes - 2u);
+        for (var i = 1u + lid; i <= ns; i += WG) {
+            n_trips += 1u;
+            series[base + 3u + i] = nodes[o + i].theta_abs;
+        }
+        if lid == 0u {
+            series[base] = f64(SER_COLLAPSE);
+            series[base + 1u] = t0;
+            series[base + 2u] = curv.sum6;
+            series[base + 3u] = curv.sum_s;
+            state[r].series_len += 4u + ns;
+            books[r].next_collapse += 1u;
+        }
+        sync();
+    }
+    let scalar = decide(lid, select(0u, 1u, (p.series & SERIES_SCALARS) != 0u && t0 >= books[r].next_sample));
+    if scalar != 0u {
+        // Mean speed of the nodes of the straight free-end part.
+        var v_hang = 0.0lf;
+        if (p.series & SERIES_V_HANG) != 0u {
+            let j = clamp(u32(curv.l_straight / p.ds + 0.5lf), 1u, n);
+            var sum = 0.0lf;
+            for (var i = lid; i < j; i += WG) {
+                n_trips += 1u;
+                sum += length(nodes[o + i].v);
+            }
+            red_sum[lid][0] = sum;
+            reduce_sums(lid, 1u);
+            v_hang = red_sum[0][0] / f64(j);
+        }
+        if lid == 0u {
+            let base = p.series_offset + state[r].series_len;
+            series[base] = f64(SER_SCALAR + 16u * u32(arch.w));
+            series[base + 1u] = t0;
+            series[base + 2u] = curv.sum6;
+            series[base + 3u] = curv.sum_s;
+            series[base + 4u] = v_hang;
+            series[base + 5u] = length(nodes[o].v);
+            series[base + 6u] = arch.x;
+            series[base + 7u] = arch.y;
+            series[base + 8u] = arch.z;
+            series[base + 9u] = tension_max;
+            state[r].series_len += SER_SCALAR_WORDS;
+            books[r].next_sample = t0 + p.interval;
+        }
+        sync();
+    }
+}
+
+// What one step observed at t0, for `book_step` and the trace: the step (h, the position
+// stage's Newton iterations and residual), the forces' tension range, the energy and the pull's
+// power (twin of `power_of`, src/run.rs: the last segment's tension times the pulled end's
+// velocity along it), P_C and s_C, the curvature, and the SAMPLE_* `flags`. Invocation 0.
+fn step_sample(
+    p: StepParams,
+    t0: f64,
+    h: f64,
+    pos: PositionStage,
+    forces: Forces,
+    energy: f64,
+    p_c: f64,
+    s_c: f64,
+    curv: Curvature,
+    flags: u32,
+) -> StepSample {
+    let o = p.offset;
+    let n = p.n_nodes - 1u;
+    let nd1 = nodes[o + n - 1u];
+    let e = (nodes[o + n].x - nd1.x) / p.ds;
+    var sm: StepSample;
+    sm.t = t0;
+    sm.h = h;
+    sm.p_c = p_c;
+    sm.s_c = s_c;
+    sm.t_min = forces.t_range.x;
+    sm.t_max = forces.t_range.y;
+    sm.energy = energy;
+    sm.power = nd1.f_obs.y * dot(e, v_end_at(t0));
+    sm.length_residual = pos.length_residual;
+    sm.sum6 = curv.sum6;
+    sm.sum8 = curv.sum8;
+    sm.sum_s = curv.sum_s;
+    sm.theta_max = curv.theta_max;
+    sm.l_straight = curv.l_straight;
+    sm.tip_turn = curv.tip_turn;
+    sm.fail_residual = 0.0lf;
+    sm.newton_iters = pos.iters;
+    sm.i_peak = curv.i_peak;
+    sm.flags = flags;
+    sm.error = 0u;
+    return sm;
+}
+
+// Twin of `SnapWatch::observe` (src/events/snap.rs): the watch on the end of the snap event,
+// the `sw_*` fields of the run's book `b0` after the snapping sample `sm` (its index `sw_n`).
+// Invocation 0.
+fn snap_watch(b0: Book, p: StepParams, sm: StepSample) -> Book {
+    var b = b0;
+    let i = b.sw_n;
+    b.sw_n += 1u;
+    if i == 0u {
+        b.sw_t_first = sm.t;
+    }
+    if (b.sw_flags & SW_END) == 0u && sm.theta_max >= THETA_RESOLVED {
+        b.sw_flags |= SW_END;
+        b.sw_i_end = i;
+        b.sw_t_end = sm.t;
+        b.sw_sum6_end = sm.sum6;
+    }
+    if (b.sw_flags & SW_END) != 0u {
+        if sm.sum6 < b.sw_sum6_end {
+            b.sw_flags |= SW_EXCURSION_OVER;
+        }
+        if (b.sw_flags & SW_TIP) == 0u && sm.i_peak <= p.tip_nodes {
+            b.sw_flags |= SW_TIP;
+            b.sw_tip_sign = select(1.0lf, -1.0lf, sm.tip_turn < 0.0lf);
+        }
+        if (b.sw_flags & SW_TIP) != 0u && sm.tip_turn * b.sw_tip_sign < 0.0lf {
+            b.sw_flags |= SW_REVERSED;
+        }
+    }
+    return b;
+}
+
+// Twin of `RunRecord::events_candidate` (src/run.rs): whether the run may end at its events at
+// `t` (the scene asks to stop there and the host has not sent it on to t_end): with the snap,
+// once the watch has seen the snap's end and the samples its fits need; with the lift-off
+// alone, once the lift-off watch is over. Invocation 0.
+fn events_candidate(r: u32, p: StepParams, b: Book, t: f64) -> bool {
+    var candidate = false;
+    if (p.events & EV_STOP) != 0u && (b.sw_flags & SW_DECLINED) == 0u {
+        if (p.events & EV_SNAP) != 0u {
+            let f = b.sw_flags;
+            candidate = t >= b.sw_not_before
+                && (f & SW_END) != 0u && b.sw_i_end >= 3u && b.sw_n >= b.sw_i_end + 3u
+                && (f & SW_EXCURSION_OVER) != 0u && (f & SW_REVERSED) != 0u
+                && t >= b.sw_t_end + DERIVATIVE_SPAN * (b.sw_t_end - b.sw_t_first);
+        } else {
+            candidate = (p.events & EV_LIFT_OFF) != 0u && state[r].lo_state != LO_WATCHING;
+        }
+    }
+    return candidate;
+}
+
+// Twin of the per-step calls of `RunRecord` in `run_scene_full` (src/run.rs), in their order:
+// `step_ok`, the lift-off watch's sample (`lo_watching`: the watch was on at this step's
+// observation), the snapping sample, `tension`, `energy_due` and `energy_check`, and the last
+// energy check once the step reaches `t_end`; the watch on the end of the snap (`SnapWatch`)
+// and whether the run may end at its events here (`RunRecord::events_candidate`: its energy is
+// checked there too, and it stops with STOPPED_AT_EVENTS for the host to decide). Invocation 0
+// only. Returns the status the run takes: RUNNING, or the event that stops it (its time and
+// value in `Book`).
+fn book_step(r: u32, p: StepParams, sm: StepSample, lo_watching: bool, t_end_reached: bool) -> u32 {
+    var b = books[r];
+    var status = RUNNING;
+    b.dt_min = min(b.dt_min, sm.h);
+    b.dt_max = max(b.dt_max, sm.h);
+    b.max_res = max(b.max_res, sm.length_residual);
+    b.newton_max = max(b.newton_max, sm.newton_iters);
+    b.newton_total += sm.newton_iters;
+    // The history (the loop's top keeps room for two entries).
+    var n_hist = state[r].hist_len;
+    if lo_watching {
+        var e: HistRecord;
+        e.t = sm.t;
+        e.v0 = sm.p_c;
+        e.v1 = sm.s_c;
+        e.kind = select(HIST_LO_NONE, HIST_LO, (sm.flags & SAMPLE_PC_VALID) != 0u);
+        hist[p.hist_offset + n_hist] = e;
+        n_hist += 1u;
+    }
+    if (sm.flags & SAMPLE_CURVATURE) != 0u {
+        var e: HistRecord;
+        e.t = sm.t;
+        e.v0 = sm.sum6;
+        e.v1 = sm.sum8;
+        e.v2 = sm.sum_s;
+        e.v3 = sm.theta_max;
+        e.v4 = sm.l_straight;
+        e.v5 = sm.tip_turn;
+        e.i_peak = sm.i_peak;
+        e.kind = HIST_SNAP;
+        hist[p.hist_offset + n_hist] = e;
+        n_hist += 1u;
+        b = snap_watch(b, p, sm);
+    }
+    state[r].hist_len = n_hist;
+    // Tension range: the chain went slack, or the largest tension is booked.
+    b.t_min = min(b.t_min, sm.t_min);
+    if sm.t_min < -COMPRESSION_RTOL * abs(sm.t_max) {
+        status = STOPPED_COMPRESSED;
+        b.event_time = sm.t;
+        b.event_value = sm.t_min;
+    } else {
+        b.t_max = max(b.t_max, sm.t_max);
+        // Energy ledger: the trapezoidal work of the pull, the gain every
+        // ENERGY_CHECK_INTERVAL steps (counted with this one) and at t_end.
+        if b.have_power != 0u {
+            b.work_in += 0.5lf * (sm.power + b.p_last) * (sm.t - b.p_last_t);
+        }
+        b.p_last_t = sm.t;
+        b.p_last = sm.power;
+        b.have_power = 1u;
+        let steps = state[r].steps + 1u;
+        // Whether the run may end at its events here: its energy is checked here too.
+        let candidate = events_candidate(r, p, b, sm.t);
+        if b.work_in > 0.0lf && (steps % ENERGY_CHECK_INTERVAL == 0u || t_end_reached || candidate) {
+            let gain = (sm.energy - p.e0 - b.work_in) / b.work_in;
+            b.balance = gain;
+            b.have_balance = 1u;
+            if gain > ENERGY_GAIN_RTOL {
+                status = STOPPED_ENERGY_GAIN;
+                b.event_time = sm.t;
+                b.event_value = gain;
+            }
+        }
+        if candidate && status == RUNNING {
+            status = STOPPED_AT_EVENTS;
+            b.event_time = sm.t;
+        }
+    }
+    books[r] = b;
+    return status;
 }
 
 // Twin of `quadratic_root_near_zero` (src/events/liftoff.rs): the root of c0 + c1 u + c2 u^2
@@ -702,979 +1801,159 @@ fn lift_off_fit(lid: u32, r: u32, p: StepParams, tx: f64, n_hist: u32) {
     sync();
 }
 
-// Twin of the per-step calls of `RunRecord` in `run_scene_full` (src/run.rs), in their order:
-// `step_ok`, the lift-off watch's sample (`lo_watching`: the watch was on at this step's
-// observation), the snapping sample, `tension`, `energy_due` and `energy_check`, and the last
-// energy check once the step reaches `t_end`; the watch on the end of the snap (`SnapWatch`)
-// and whether the run may end at its events here (`RunRecord::events_candidate`: its energy is
-// checked there too, and it stops with STOPPED_AT_EVENTS for the host to decide). Invocation 0
-// only. Returns the status the run takes: RUNNING, or the event that stops it (its time and
-// value in `Book`).
-fn book_step(r: u32, p: StepParams, sm: StepSample, lo_watching: bool, t_end_reached: bool) -> u32 {
-    var b = books[r];
-    var status = RUNNING;
-    b.dt_min = min(b.dt_min, sm.h);
-    b.dt_max = max(b.dt_max, sm.h);
-    b.max_res = max(b.max_res, sm.length_residual);
-    b.newton_max = max(b.newton_max, sm.newton_iters);
-    b.newton_total += sm.newton_iters;
-    // The history (the loop's top keeps room for two entries).
-    var n_hist = state[r].hist_len;
-    if lo_watching {
-        var e: HistRecord;
-        e.t = sm.t;
-        e.v0 = sm.p_c;
-        e.v1 = sm.s_c;
-        e.kind = select(HIST_LO_NONE, HIST_LO, (sm.flags & SAMPLE_PC_VALID) != 0u);
-        hist[p.hist_offset + n_hist] = e;
-        n_hist += 1u;
-    }
-    if (sm.flags & SAMPLE_CURVATURE) != 0u {
-        var e: HistRecord;
-        e.t = sm.t;
-        e.v0 = sm.sum6;
-        e.v1 = sm.sum8;
-        e.v2 = sm.sum_s;
-        e.v3 = sm.theta_max;
-        e.v4 = sm.l_straight;
-        e.v5 = sm.tip_turn;
-        e.i_peak = sm.i_peak;
-        e.kind = HIST_SNAP;
-        hist[p.hist_offset + n_hist] = e;
-        n_hist += 1u;
-        // The watch on the end of the snap event (twin of `SnapWatch::observe`).
-        let i = b.sw_n;
-        b.sw_n += 1u;
-        if i == 0u {
-            b.sw_t_first = sm.t;
+// Twin of `LiftOffDetector::finish` (src/events/liftoff.rs) where the watch ended at this step
+// (called only while it was on at this step's observation): at the step whose P_C first went
+// negative, the fit of P_C(t) over the history (`lift_off_fit`); then the lift-off entries are
+// dropped (this step's snapping entry is kept), as are those of a watch that gave up. Not where
+// the host has read part of the history already: it then has every entry and fits them itself.
+fn lift_off_finish(lid: u32, r: u32, p: StepParams, t0: f64) {
+    let drained = decide(lid, state[r].drained);
+    let lo_after = decide(lid, state[r].lo_state);
+    if lo_after != LO_WATCHING && drained == 0u {
+        let n_hist = decide(lid, state[r].hist_len);
+        if lo_after == LO_LIFTED {
+            lift_off_fit(lid, r, p, t0, n_hist);
         }
-        if (b.sw_flags & SW_END) == 0u && sm.theta_max >= THETA_RESOLVED {
-            b.sw_flags |= SW_END;
-            b.sw_i_end = i;
-            b.sw_t_end = sm.t;
-            b.sw_sum6_end = sm.sum6;
-        }
-        if (b.sw_flags & SW_END) != 0u {
-            if sm.sum6 < b.sw_sum6_end {
-                b.sw_flags |= SW_EXCURSION_OVER;
-            }
-            if (b.sw_flags & SW_TIP) == 0u && sm.i_peak <= p.tip_nodes {
-                b.sw_flags |= SW_TIP;
-                b.sw_tip_sign = select(1.0lf, -1.0lf, sm.tip_turn < 0.0lf);
-            }
-            if (b.sw_flags & SW_TIP) != 0u && sm.tip_turn * b.sw_tip_sign < 0.0lf {
-                b.sw_flags |= SW_REVERSED;
-            }
-        }
-    }
-    state[r].hist_len = n_hist;
-    // Tension range: the chain went slack, or the largest tension is booked.
-    b.t_min = min(b.t_min, sm.t_min);
-    if sm.t_min < -COMPRESSION_RTOL * abs(sm.t_max) {
-        status = STOPPED_COMPRESSED;
-        b.event_time = sm.t;
-        b.event_value = sm.t_min;
-    } else {
-        b.t_max = max(b.t_max, sm.t_max);
-        // Energy ledger: the trapezoidal work of the pull, the gain every
-        // ENERGY_CHECK_INTERVAL steps (counted with this one) and at t_end.
-        if b.have_power != 0u {
-            b.work_in += 0.5lf * (sm.power + b.p_last) * (sm.t - b.p_last_t);
-        }
-        b.p_last_t = sm.t;
-        b.p_last = sm.power;
-        b.have_power = 1u;
-        let steps = state[r].steps + 1u;
-        // Whether the run may end at its events here (twin of `RunRecord::events_candidate`):
-        // its energy is checked here too.
-        var candidate = false;
-        if (p.events & EV_STOP) != 0u && (b.sw_flags & SW_DECLINED) == 0u {
-            if (p.events & EV_SNAP) != 0u {
-                let f = b.sw_flags;
-                candidate = sm.t >= b.sw_not_before
-                    && (f & SW_END) != 0u && b.sw_i_end >= 3u && b.sw_n >= b.sw_i_end + 3u
-                    && (f & SW_EXCURSION_OVER) != 0u && (f & SW_REVERSED) != 0u
-                    && sm.t >= b.sw_t_end + DERIVATIVE_SPAN * (b.sw_t_end - b.sw_t_first);
+        if lid == 0u {
+            let last = hist[p.hist_offset + n_hist - 1u];
+            if last.kind == HIST_SNAP {
+                hist[p.hist_offset] = last;
+                state[r].hist_len = 1u;
             } else {
-                candidate = (p.events & EV_LIFT_OFF) != 0u && state[r].lo_state != LO_WATCHING;
+                state[r].hist_len = 0u;
             }
         }
-        if b.work_in > 0.0lf && (steps % ENERGY_CHECK_INTERVAL == 0u || t_end_reached || candidate) {
-            let gain = (sm.energy - p.e0 - b.work_in) / b.work_in;
-            b.balance = gain;
-            b.have_balance = 1u;
-            if gain > ENERGY_GAIN_RTOL {
-                status = STOPPED_ENERGY_GAIN;
-                b.event_time = sm.t;
-                b.event_value = gain;
-            }
-        }
-        if candidate && status == RUNNING {
-            status = STOPPED_AT_EVENTS;
-            b.event_time = sm.t;
-        }
+        sync();
     }
-    books[r] = b;
-    return status;
 }
 
-// Twin of `SeriesRecorder::observe` (src/events/series.rs): the shape snapshot, the collapse
-// profile and the scalar sample this observation (at t0) is due for, appended to the run's
-// series buffer. `curv`: sum w kappa^6, sum w kappa^6 sbar, the largest turning angle (measured
-// where a series needs them); `arch`: Delta s, theta*, Delta L, 1 where found (invocation 0).
-// All invocations.
-fn record_series(
-    lid: u32,
-    r: u32,
-    p: StepParams,
-    t0: f64,
-    curv: vec3<f64>,
-    l_straight: f64,
-    lifted: bool,
-    arch: vec4<f64>,
-    tension_max: f64,
-) {
+// Twin of the shift at the end of `Stepper::step` (src/cpu/step.rs): the new state becomes the
+// current one (positions, velocities, contact, the segment directions at x_{n+1}), and the run's
+// time, step and the latest velocity stage's largest tension; the run ends with the status
+// `ended` that `book_step` gave, or at t_end.
+fn shift(lid: u32, r: u32, p: StepParams, t1: f64, h: f64, t_max_vel: f64, ended: u32) {
     let o = p.offset;
     let n = p.n_nodes - 1u;
-    sync();
-    let shape = decide(lid, select(0u, 1u, (p.series & SERIES_SHAPE) != 0u && t0 >= books[r].next_shape));
-    if shape != 0u {
-        let base = p.series_offset + decide(lid, state[r].series_len);
-        for (var i = lid; i <= n; i += WG) {
-            n_trips += 1u;
-            let x = nodes[o + i].x;
-            series[base + 2u + 2u * i] = x.x;
-            series[base + 3u + 2u * i] = x.y;
+    for (var i = lid; i <= n; i += WG) {
+        n_trips += 1u;
+        let nd = nodes[o + i];
+        nodes[o + i].x = nd.x_new;
+        nodes[o + i].v = nd.v_new;
+        if i < n {
+            nodes[o + i].contact = nd.contact_new;
+            nodes[o + i].e_old = nd.e_new;
         }
-        if lid == 0u {
-            series[base] = f64(SER_SHAPE);
-            series[base + 1u] = t0;
-            state[r].series_len += 2u + 2u * (n + 1u);
-            books[r].next_shape = t0 + p.shape_interval;
-        }
-        sync();
     }
-    // Collapse profiles at COLLAPSE_AT = 0.25, 0.5, 1 of THETA_RESOLVED, one per observation.
-    var c_due = 0u;
     if lid == 0u {
-        let k = books[r].next_collapse;
-        let at = select(select(1.0lf, 0.5lf, k == 1u), 0.25lf, k == 0u);
-        if (p.series & SERIES_COLLAPSE) != 0u && lifted && k < 3u && curv.z >= at * THETA_RESOLVED {
-            c_due = 1u;
+        state[r].t = t1;
+        state[r].h_prev = h;
+        state[r].tension_max_vel = t_max_vel;
+        state[r].have_force_vel = 1u;
+        state[r].steps += 1u;
+        if ended != RUNNING {
+            state[r].status = ended;
+        } else if t1 >= p.t_end {
+            state[r].status = REACHED_T_END;
         }
-    }
-    if decide(lid, c_due) != 0u {
-        let base = p.series_offset + decide(lid, state[r].series_len);
-        let ns = min(p.n_free, p.n_nodes - 2u);
-        for (var i = 1u + lid; i <= ns; i += WG) {
-            n_trips += 1u;
-            series[base + 3u + i] = nodes[o + i].theta_abs;
-        }
-        if lid == 0u {
-            series[base] = f64(SER_COLLAPSE);
-            series[base + 1u] = t0;
-            series[base + 2u] = curv.x;
-            series[base + 3u] = curv.y;
-            state[r].series_len += 4u + ns;
-            books[r].next_collapse += 1u;
-        }
-        sync();
-    }
-    let scalar = decide(lid, select(0u, 1u, (p.series & SERIES_SCALARS) != 0u && t0 >= books[r].next_sample));
-    if scalar != 0u {
-        // Mean speed of the nodes of the straight free-end part.
-        var v_hang = 0.0lf;
-        if (p.series & SERIES_V_HANG) != 0u {
-            let j = clamp(u32(l_straight / p.ds + 0.5lf), 1u, n);
-            var sum = 0.0lf;
-            for (var i = lid; i < j; i += WG) {
-                n_trips += 1u;
-                sum += length(nodes[o + i].v);
-            }
-            red_sum[lid][0] = sum;
-            reduce_sums(lid, 1u);
-            v_hang = red_sum[0][0] / f64(j);
-        }
-        if lid == 0u {
-            let base = p.series_offset + state[r].series_len;
-            series[base] = f64(SER_SCALAR + 16u * u32(arch.w));
-            series[base + 1u] = t0;
-            series[base + 2u] = curv.x;
-            series[base + 3u] = curv.y;
-            series[base + 4u] = v_hang;
-            series[base + 5u] = length(nodes[o].v);
-            series[base + 6u] = arch.x;
-            series[base + 7u] = arch.y;
-            series[base + 8u] = arch.z;
-            series[base + 9u] = tension_max;
-            state[r].series_len += SER_SCALAR_WORDS;
-            books[r].next_sample = t0 + p.interval;
-        }
-        sync();
     }
 }
 
+// The loop of `run_scene_full` (src/run.rs) for one run per workgroup, up to `steps_per_dispatch`
+// steps (`may_step`): the step (`Stepper::step`: its step size, position and velocity stages
+// and forces), then what the loop observes of the old state (x, v, contact, f_obs at t0: the
+// lift-off watch, the curvature, the series) and books (`RunRecord`), and the shift.
 @compute @workgroup_size(64)
 fn step(
     @builtin(workgroup_id) wid: vec3<u32>,
     @builtin(local_invocation_index) lid: u32,
 ) {
-    let p = params[wid.x];
     let r = wid.x;
-    let o = p.offset;
-    let n = p.n_nodes - 1u;
-    let ds = p.ds;
-    let inv_ds = 1.0lf / ds;
-    let rad = p.radius;
-    let r2 = rad * rad;
-    let inv_r = 1.0lf / rad;
-    let gvec = vec2<f64>(0.0lf, -p.gravity);
-    let nc = p.n_chunks;
-    let bsz = p.chunk_rows;
-
+    let p = params[r];
     var written = 0u;
     loop {
         n_trips += 1u;
-        // --- Per-run stop: the run has ended, the dispatch's share is done, or the history
-        // has no room for this step's two entries (the host reads it back and empties it).
-        var go = 1u;
-        if lid == 0u {
-            let st = state[r];
-            if st.status != RUNNING || written >= p.steps_per_dispatch || st.hist_len + 2u > p.hist_cap {
-                go = 0u;
-            }
-            if st.series_len + p.series_step_words > p.series_cap {
-                go = 0u;
-            }
-        }
-        // The first step of a dispatch always runs; later ones only if a worst-case step still
-        // fits the budget (the host clamps worst_trips to the budget; a step that ends above
-        // it fails below). The count of the busiest invocation decides.
-        let trips = u32(reduce_max2(lid, vec2<f64>(f64(n_trips), 0.0lf)).x);
-        if written > 0u && trips > p.trip_budget - p.worst_trips {
-            go = 0u;
-        }
-        if decide(lid, go) == 0u {
+        if !may_step(lid, r, p, written) {
             break;
         }
-        let t0 = state[r].t;
-        // --- Step size (twin of `next_dt`): tension-following CFL, rotation limit, growth.
-        var w_loc = 0.0lf;
-        for (var k = lid; k < n; k += WG) {
-            n_trips += 1u;
-            let a = nodes[o + k];
-            let b = nodes[o + k + 1u];
-            w_loc = max(w_loc, abs(cross2(b.x - a.x, b.v - a.v)));
-        }
-        let w_max = reduce_max2(lid, vec2<f64>(w_loc, 0.0lf)).x / (ds * ds);
+        // --- The step.
         let st0 = state[r];
-        var t_max = p.tension_bound;
-        if st0.have_force_vel != 0u {
-            t_max = st0.tension_max_vel;
-        }
-        t_max = max(t_max, 1e-300lf);
-        var h = p.cfl * ds / sqrt(t_max);
-        if w_max > 0.0lf {
-            h = min(h, MAX_ROTATION_PER_STEP / w_max);
-        }
-        if st0.steps > 0u {
-            h = min(h, MAX_DT_GROWTH * st0.h_prev);
-        }
-        let left = p.t_end - t0;
-        if h >= left || left - h < 1e-3lf * h {
-            h = left;
-        }
+        let t0 = st0.t;
+        let h = next_dt(lid, p, st0);
         let t1 = t0 + h;
-        let x_end = p.x_end0 - vec2<f64>(0.0lf, 0.5lf * t1 * t1);
-        let v_end = vec2<f64>(0.0lf, -t1);
-
-        // --- Position stage (SHAKE). Free update and warm start.
-        let scale = 0.5lf * h * h;
-        var ratio = 0.0lf;
-        if st0.h_prev > 0.0lf {
-            ratio = h / st0.h_prev;
-        }
-        var x2_loc = dot(x_end, x_end);
-        for (var i = lid; i < n; i += WG) {
-            n_trips += 1u;
-            let nd = nodes[o + i];
-            var xt = nd.x + h * nd.v;
-            if WITH_GRAVITY {
-                xt += 0.5lf * h * h * gvec;
-            }
-            nodes[o + i].x_tilde = xt;
-            x2_loc = max(x2_loc, dot(xt, xt));
-            let f = nd.f_pos;
-            var m = scale * (f + ratio * (f - nd.f_pos_prev));
-            nodes[o + i].f_pos_prev = f;
-            nodes[o + i].is_active = nd.contact;
-            if nd.contact != 0u {
-                nodes[o + i].n_old = unit(nd.x);
-            } else {
-                m.x = 0.0lf;
-            }
-            nodes[o + i].mult = m;
-        }
-        let x_scale = max(sqrt(reduce_max2(lid, vec2<f64>(x2_loc, 0.0lf)).x), rad);
-        let tol = NEWTON_EPS_FACTOR * EPS * x_scale / ds;
-        if lid == 0u {
-            nodes[o + n].x_new = x_end;
-        }
-        sync();
-
-        var outcome = RUNNING;
-        var iters = 0u;
-        var res_len_out = 0.0lf;
-        var residual = BIG;
-        for (var iter = 0u; iter < MAX_NEWTON_ITERS; iter++) {
-            n_trips += 1u;
-            if lid == 0u {
-                atomicStore(&wg_flags, 0u);
-            }
-            // The SHAKE map: positions from the multipliers.
-            for (var i = lid; i < n; i += WG) {
-                n_trips += 1u;
-                let nd = nodes[o + i];
-                let f_len = nd.mult.y * nd.e_old;
-                var f_prev = vec2<f64>(0.0lf, 0.0lf);
-                if i > 0u {
-                    // Field loads: the neighbour's owner writes its x_new meanwhile.
-                    f_prev = nodes[o + i - 1u].mult.y * nodes[o + i - 1u].e_old;
-                }
-                nodes[o + i].x_new = nd.x_tilde + inv_mass(i, n, ds) * (f_len + nd.mult.x * nd.n_old - f_prev);
-            }
-            sync();
-            // Active set, residuals, row directions at this iterate.
-            let freeze = iter >= FREEZE_ACTIVE_SET_AFTER;
-            var res_len = 0.0lf;
-            var res_con = 0.0lf;
-            var finite = true;
-            for (var i = lid; i < n; i += WG) {
-                n_trips += 1u;
-                let nd = nodes[o + i];
-                let xi = nd.x_new;
-                let x_next = nodes[o + i + 1u].x_new;
-                let rho2 = dot(xi, xi);
-                var con_res = nd.mult.x;
-                var act = nd.is_active;
-                if act != 0u || rho2 < r2 {
-                    let rho = sqrt(rho2);
-                    let gap = rho - rad;
-                    let want = nd.mult.x - node_mass(i, ds) * gap > 0.0lf;
-                    if !freeze && want != (act != 0u) {
-                        if want {
-                            nodes[o + i].n_old = unit(nd.x);
-                        }
-                        act = select(0u, 1u, want);
-                        nodes[o + i].is_active = act;
-                        atomicOr(&wg_flags, FLAG_CHANGED);
-                    }
-                    if act != 0u {
-                        nodes[o + i].n_new = xi * inv_r;
-                        con_res = gap;
-                        res_con = max(res_con, abs(gap));
-                    }
-                }
-                let d = x_next - xi;
-                let len = length(d);
-                nodes[o + i].e_new = d * inv_ds;
-                let len_res = len - ds;
-                res_len = max(res_len, abs(len_res));
-                finite = finite && is_finite(len_res) && is_finite(con_res);
-                rows[o + i].rhs = -vec2<f64>(con_res, len_res);
-            }
-            if !finite {
-                atomicOr(&wg_flags, FLAG_NON_FINITE);
-            }
-            let res = reduce_max2(lid, vec2<f64>(res_len, res_con));
-            residual = max(res.x, res.y) * inv_ds;
-            let flags = atomicLoad(&wg_flags);
-            var what = 0u;
-            if (flags & FLAG_NON_FINITE) != 0u || !is_finite(residual) {
-                what = 1u;
-            } else if (flags & FLAG_CHANGED) == 0u && residual <= tol {
-                what = 2u;
-            }
-            let dec = decide(lid, what);
-            if dec == 1u {
-                outcome = ERR_NON_FINITE;
-                break;
-            }
-            if dec == 2u {
-                iters = iter;
-                res_len_out = res.x * inv_ds;
-                for (var i = lid; i < n; i += WG) {
-                    n_trips += 1u;
-                    nodes[o + i].f_pos = nodes[o + i].mult / scale;
-                }
-                break;
-            }
-            sync();
-            assemble(lid, o, n, ds, true);
-            sync();
-            solve_partitioned(lid, o, n, nc, bsz);
-            if decide(lid, atomicLoad(&wg_flags) & FLAG_SINGULAR) != 0u {
-                outcome = ERR_SINGULAR;
-                break;
-            }
-            for (var i = lid; i < n; i += WG) {
-                n_trips += 1u;
-                nodes[o + i].mult += rows[o + i].rhs;
-            }
-            sync();
-            if iter + 1u == MAX_NEWTON_ITERS {
-                outcome = ERR_NEWTON_STALLED;
-            }
-        }
-
-        // --- Velocity stage (RATTLE).
+        let pos = position_stage(lid, p, st0, h, t1);
+        var outcome = pos.outcome;
         if outcome == RUNNING {
-            for (var i = lid; i < n; i += WG) {
-                n_trips += 1u;
-                let nd = nodes[o + i];
-                nodes[o + i].contact_new = nd.is_active;
-                var vt = (nd.x_new - nd.x) * (1.0lf / h);
-                if WITH_GRAVITY {
-                    vt += 0.5lf * h * gvec;
-                }
-                nodes[o + i].x_tilde = vt;
-            }
-            sync();
-            for (var vpass = 0u; vpass < MAX_VELOCITY_PASSES; vpass++) {
-                n_trips += 1u;
-
-                for (var i = lid; i < n; i += WG) {
-                    n_trips += 1u;
-                    let nd = nodes[o + i];
-                    var v_next = v_end;
-                    if i + 1u < n {
-                        v_next = nodes[o + i + 1u].x_tilde;
-                    }
-                    var r_con = 0.0lf;
-                    if nd.is_active != 0u {
-                        r_con = dot(nd.n_new, nd.x_tilde);
-                    }
-                    rows[o + i].rhs = -vec2<f64>(r_con, dot(nd.e_new, v_next - nd.x_tilde));
-                }
-                sync();
-                if lid == 0u {
-                    atomicStore(&wg_flags, 0u);
-                }
-                assemble(lid, o, n, ds, false);
-                sync();
-                solve_partitioned(lid, o, n, nc, bsz);
-                if decide(lid, atomicLoad(&wg_flags) & FLAG_SINGULAR) != 0u {
-                    outcome = ERR_SINGULAR;
-                    break;
-                }
-                for (var i = lid; i < n; i += WG) {
-                    n_trips += 1u;
-                    nodes[o + i].mult = rows[o + i].rhs;
-                }
-                sync();
-                // Velocities from the multipliers (twin of `velocities_from_multipliers`).
-                for (var i = lid; i < n; i += WG) {
-                    n_trips += 1u;
-                    let nd = nodes[o + i];
-                    let f_len = nd.mult.y * nd.e_new;
-                    var f_prev = vec2<f64>(0.0lf, 0.0lf);
-                    if i > 0u {
-                        // Field loads: the neighbour's owner writes its v_new meanwhile.
-                        f_prev = nodes[o + i - 1u].mult.y * nodes[o + i - 1u].e_new;
-                    }
-                    nodes[o + i].v_new = nd.x_tilde + inv_mass(i, n, ds) * (f_len + nd.mult.x * nd.n_new - f_prev);
-                }
-                if lid == 0u {
-                    nodes[o + n].v_new = v_end;
-                }
-                if vpass + 1u == MAX_VELOCITY_PASSES {
-                    break;
-                }
-                sync();
-                // A contact may only push: release pulling ones.
-                for (var i = lid; i < n; i += WG) {
-                    n_trips += 1u;
-                    let nd = nodes[o + i];
-                    if nd.is_active != 0u && nd.mult.x < 0.0lf {
-                        nodes[o + i].is_active = 0u;
-                        atomicOr(&wg_flags, FLAG_CHANGED);
-                    }
-                }
-                sync();
-                if decide(lid, atomicLoad(&wg_flags) & FLAG_CHANGED) == 0u {
-                    break;
-                }
-            }
-            sync();
+            outcome = velocity_stage(lid, p, h, t1);
         }
-
-        // --- Forces at t_n (mean of the last velocity stage's and this position stage's).
-        var t_range = vec2<f64>(BIG, -BIG);
-        var t_max_vel = 0.0lf;
+        var forces = Forces(vec2<f64>(BIG, -BIG), 0.0lf, outcome);
         if outcome == RUNNING {
-            let inv_scale = 1.0lf / (0.5lf * h);
-            var finite = true;
-            var tmin = BIG;
-            var tmax = -BIG;
-            for (var i = lid; i < n; i += WG) {
-                n_trips += 1u;
-                let nd = nodes[o + i];
-                var f_obs = nd.f_pos;
-                if st0.have_force_vel != 0u {
-                    f_obs = 0.5lf * (nd.f_vel + nd.f_pos);
-                }
-                nodes[o + i].f_obs = f_obs;
-                tmin = min(tmin, f_obs.y);
-                tmax = max(tmax, f_obs.y);
-                let f = nd.mult * inv_scale;
-                finite = finite && is_finite(f.x) && is_finite(f.y);
-                t_max_vel = max(t_max_vel, f.y);
-                nodes[o + i].f_vel = f;
-            }
-            let mn = reduce_min2(lid, vec2<f64>(tmin, select(-1.0lf, 1.0lf, finite)));
-            let mx = reduce_max2(lid, vec2<f64>(tmax, t_max_vel));
-            t_range = vec2<f64>(mn.x, mx.x);
-            t_max_vel = mx.y;
-            if decide(lid, select(0u, 1u, mn.y < 0.0lf)) != 0u {
-                outcome = ERR_NON_FINITE;
-            }
-            sync();
+            forces = forces_at_t_n(lid, p, st0, h);
+            outcome = forces.outcome;
         }
-
         if outcome != RUNNING {
-            // The CPU breaks before observing: the run ends at t0 with the failure (and the
-            // trace's sample carries only the failure).
             if lid == 0u {
-                if p.trace != 0u {
-                    let k = p.sample_offset + written;
-                    samples[k].t = t0;
-                    samples[k].h = h;
-                    samples[k].error = outcome;
-                    samples[k].fail_residual = residual;
-                    samples[k].flags = 0u;
-                }
-                state[r].status = outcome;
-                state[r].fail_residual = residual;
+                step_failed(r, p, written, t0, h, outcome, pos.residual);
             }
             written += 1u;
             sync();
             break;
         }
-
-        // --- Observation of the old state (x, v, contact, f_obs at t0).
-        // Energy, hanging length and the main contact arc's chunk summaries.
-        let cs = (n + WG - 1u) / WG;
-        if lid == 0u {
-            atomicStore(&wg_index, 0xffffffffu);
-        }
-        wbar();
-        var energy = 0.0lf;
-        for (var i = lid; i < n; i += WG) {
-            n_trips += 1u;
-            let nd = nodes[o + i];
-            var e = 0.5lf * dot(nd.v, nd.v);
-            if WITH_GRAVITY {
-                e += p.gravity * nd.x.y;
-            }
-            energy += node_mass(i, ds) * e;
-            if nd.x.y < 0.0lf && nodes[o + i + 1u].x.y >= 0.0lf {
-                atomicMin(&wg_index, i);
-            }
-        }
-        {
-            let a0 = min(lid * cs, n);
-            let a1 = min(a0 + cs, n);
-            var pre = 0u;
-            var in_pre = true;
-            var run_start = 0u;
-            var run_on = false;
-            var best_s = 0u;
-            var best_l = 0u;
-            // No `continue` here: lavapipe mishandled divergent `continue` in this kernel
-            // (lanes lost for the rest of the dispatch).
-            for (var i = a0; i < a1; i++) {
-                n_trips += 1u;
-                let on = nodes[o + i].contact != 0u;
-                if in_pre {
-                    if on {
-                        pre += 1u;
-                    } else {
-                        in_pre = false;
-                    }
-                } else if on && !run_on {
-                    run_on = true;
-                    run_start = i;
-                } else if !on && run_on {
-                    run_on = false;
-                    if i - run_start > best_l {
-                        best_l = i - run_start;
-                        best_s = run_start;
-                    }
-                }
-            }
-            var suf = 0u;
-            if run_on {
-                suf = a1 - run_start;
-            }
-            // pre == a1 - a0 (and a1 > a0) marks a chunk in contact throughout.
-            arc_chunks[lid] = vec4<u32>(pre, suf, best_s, best_l);
-        }
-        red_sum[lid][0] = energy;
-        reduce_sums(lid, 1u);
-        energy = red_sum[0][0];
-        wbar();
-        if lid == 0u {
-            // Twin of `main_arc`: runs in order of their start, the first longest kept.
-            var open = false;
-            var open_s = 0u;
-            var bs = 0u;
-            var bl = 0u;
-            for (var c = 0u; c < WG; c++) {
-                n_trips += 1u;
-                let a0 = min(c * cs, n);
-                let a1 = min(a0 + cs, n);
-                let s = arc_chunks[c];
-                if a1 == a0 {
-                    // An empty chunk (past the last node): nothing to combine.
-                } else if s.x == a1 - a0 {
-                    // In contact throughout: the open run goes on (or starts here).
-                    if !open {
-                        open = true;
-                        open_s = a0;
-                    }
-                } else {
-                    if open || s.x > 0u {
-                        let st = select(a0, open_s, open);
-                        if a0 + s.x - st > bl {
-                            bl = a0 + s.x - st;
-                            bs = st;
-                        }
-                        open = false;
-                    }
-                    if s.w > bl {
-                        bl = s.w;
-                        bs = s.z;
-                    }
-                    if s.y > 0u {
-                        open = true;
-                        open_s = a1 - s.y;
-                    }
-                }
-            }
-            if open && n - open_s > bl {
-                bl = n - open_s;
-                bs = open_s;
-            }
-            wg_arc = vec2<u32>(bs + p.arc_skip, select(0u, bs + bl - p.arc_skip, bs + bl >= p.arc_skip));
-            wg_arc_raw = vec2<u32>(bs, bs + bl);
-        }
+        // --- The observation of the old state: energy, the main contact arc, the lift-off
+        // watch (P_C on the arc, s_C), the arch.
+        let energy = energy_of(lid, p);
+        let arc = main_arc(lid, p);
         let lo_state = decide(lid, state[r].lo_state);
-        let arc = workgroupUniformLoad(&wg_arc);
-        let basis = select(2u, 4u, WITH_GRAVITY && p.with_gravity != 0u);
-        var p_c = 0.0lf;
-        var pc_valid = false;
-        var lo_next = lo_state;
+        var pc = PressureAtC(0.0lf, false);
         if lo_state == LO_WATCHING {
-            let fit_ok = arc.y > arc.x && arc.y - arc.x >= basis + MIN_EXTRA_FIT_NODES;
-            if fit_ok {
-                // Pressure fit on the arc (twin of `pressure_at_c`).
-                let p0 = nodes[o + arc.x].x;
-                var phi = atan2_f64(p0.y, p0.x);
-                if phi < 0.0lf {
-                    phi += 2.0lf * PI;
-                }
-                let psi0 = PI - phi;
-                let rp = length(p0);
-                let s0 = p0.y / rp;
-                let c0 = -p0.x / rp;
-                // Normal equations of the basis (1, psi, sin psi, cos psi), in scalars (no
-                // function-local arrays live in this loop).
-                var s11 = 0.0lf;
-                var s1p = 0.0lf;
-                var s1s = 0.0lf;
-                var s1c = 0.0lf;
-                var spp = 0.0lf;
-                var sps = 0.0lf;
-                var spc = 0.0lf;
-                var sss = 0.0lf;
-                var ssc = 0.0lf;
-                var scc = 0.0lf;
-                var b1 = 0.0lf;
-                var bp = 0.0lf;
-                var bs = 0.0lf;
-                var bc = 0.0lf;
-                for (var i = arc.x + lid; i < arc.y; i += WG) {
-                    n_trips += 1u;
-                    let k = i - arc.x;
-                    let rot = nodes[o + k].rot;
-                    let psi = psi0 + f64(k) * p.dtheta;
-                    let sn = s0 * rot.x + c0 * rot.y;
-                    let cn = c0 * rot.x - s0 * rot.y;
-                    let b = nodes[o + i].f_obs.x / ds;
-                    s11 += 1.0lf;
-                    s1p += psi;
-                    s1s += sn;
-                    s1c += cn;
-                    spp += psi * psi;
-                    sps += psi * sn;
-                    spc += psi * cn;
-                    sss += sn * sn;
-                    ssc += sn * cn;
-                    scc += cn * cn;
-                    b1 += b;
-                    bp += psi * b;
-                    bs += sn * b;
-                    bc += cn * b;
-                }
-                // Packed upper triangle, row by row, then the right-hand side at 10.
-                if basis == 4u {
-                    red_sum[lid][0] = s11;
-                    red_sum[lid][1] = s1p;
-                    red_sum[lid][2] = s1s;
-                    red_sum[lid][3] = s1c;
-                    red_sum[lid][4] = spp;
-                    red_sum[lid][5] = sps;
-                    red_sum[lid][6] = spc;
-                    red_sum[lid][7] = sss;
-                    red_sum[lid][8] = ssc;
-                    red_sum[lid][9] = scc;
-                } else {
-                    red_sum[lid][0] = s11;
-                    red_sum[lid][1] = s1p;
-                    red_sum[lid][2] = spp;
-                }
-                red_sum[lid][10] = b1;
-                red_sum[lid][11] = bp;
-                red_sum[lid][12] = bs;
-                red_sum[lid][13] = bc;
-                reduce_sums(lid, 14u);
-                if lid == 0u {
-                    p_c = arc_fit_solve(basis);
-                }
-                pc_valid = true;
-            }
+            pc = pressure_at_c(lid, p, arc);
         }
         var s_c = 0.0lf;
         var flags = 0u;
-        var arch = vec4<f64>(0.0lf, 0.0lf, 0.0lf, 0.0lf);
+        var arch_now = vec4<f64>(0.0lf, 0.0lf, 0.0lf, 0.0lf);
         if lid == 0u {
-            var j = atomicLoad(&wg_index);
-            if j == 0xffffffffu {
-                j = 0u;
+            s_c = hanging_length(p);
+            if WITH_SERIES && (p.series & SERIES_SCALARS) != 0u {
+                arch_now = arch(p);
             }
-            let ya = nodes[o + j].x.y;
-            let yb = nodes[o + j + 1u].x.y;
-            var frac = 0.0lf;
-            if yb > ya {
-                frac = clamp(-ya / (yb - ya), 0.0lf, 1.0lf);
-            }
-            s_c = (f64(j) + frac) * ds;
-            // The arch (twin of `arch`, src/events/arch.rs): C where the free side first
-            // crosses y = 0 below the main arc's first node C*.
-            let arc_raw = wg_arc_raw;
-            let j0 = atomicLoad(&wg_index);
-            if WITH_SERIES && (p.series & SERIES_SCALARS) != 0u && arc_raw.y > arc_raw.x && j0 < arc_raw.x {
-                let ya0 = nodes[o + j0].x.y;
-                let yb0 = nodes[o + j0 + 1u].x.y;
-                let s_c0 = (f64(j0) + (-ya0 / (yb0 - ya0))) * ds;
-                let pc = nodes[o + arc_raw.x].x;
-                var phi = atan2_f64(pc.y, pc.x);
-                if phi < 0.0lf {
-                    phi += 2.0lf * PI;
-                }
-                let theta_star = PI - phi;
-                let delta_s = f64(arc_raw.x) * ds - s_c0;
-                arch = vec4<f64>(delta_s, theta_star, delta_s - rad * theta_star, 1.0lf);
-            }
-            if lo_state == LO_WATCHING {
-                if !pc_valid || !is_finite(p_c) {
-                    lo_next = LO_GAVE_UP;
-                    pc_valid = false;
-                } else if p_c < 0.0lf {
-                    lo_next = LO_LIFTED;
-                }
-                state[r].lo_state = lo_next;
-            }
-            if pc_valid {
+            if observe_sample(r, lo_state, pc) {
                 flags |= SAMPLE_PC_VALID;
             }
         }
         sync();
-        // Curvature over the free side once lifted (twin of `SnapDetector::measure`).
+        // The curvature of the free side once lifted, where the snap is watched, and before
+        // lift-off too where a series needs it (as on the CPU).
         let lifted = decide(lid, state[r].lo_state) == LO_LIFTED;
-        var sum6 = 0.0lf;
-        var sum8 = 0.0lf;
-        var sum_s = 0.0lf;
-        var tip_turn = 0.0lf;
-        var theta_max = 0.0lf;
-        var i_peak = 1u;
-        var l_straight = 0.0lf;
-        // Also before lift-off where a series needs the curvature (as on the CPU).
         let snap_watched = WITH_SNAP && lifted && (p.events & EV_SNAP) != 0u;
+        var curv = Curvature(0.0lf, 0.0lf, 0.0lf, 0.0lf, 0.0lf, 0.0lf, 1u);
         if snap_watched || (WITH_SERIES && (p.series & SERIES_CURVATURE) != 0u) {
-            let ns = min(p.n_free, p.n_nodes - 2u);
-            let len2 = ds * ds;
-            var tm = 0.0lf;
-            var ip = 1u;
-            for (var i = 1u + lid; i <= ns; i += WG) {
-                n_trips += 1u;
-                let prev = nodes[o + i].x - nodes[o + i - 1u].x;
-                let next = nodes[o + i + 1u].x - nodes[o + i].x;
-                let th = turning_angle_chain(prev, next, len2);
-                let w = select(ds, 0.5lf * ds, i == ns);
-                let k2 = (th / ds) * (th / ds);
-                let k6 = k2 * k2 * k2;
-                sum6 += w * k6;
-                sum8 += w * k6 * k2;
-                sum_s += w * k6 * (f64(i) * ds);
-                if i <= p.tip_nodes {
-                    tip_turn += th;
-                }
-                if abs(th) > tm {
-                    tm = abs(th);
-                    ip = i;
-                }
-                nodes[o + i].theta_abs = abs(th);
-            }
-            red_sum[lid][0] = sum6;
-            red_sum[lid][1] = sum8;
-            red_sum[lid][2] = sum_s;
-            red_sum[lid][3] = tip_turn;
-            reduce_sums(lid, 4u);
-            sum6 = red_sum[0][0];
-            sum8 = red_sum[0][1];
-            sum_s = red_sum[0][2];
-            tip_turn = red_sum[0][3];
-            // Largest angle, the first node on a tie (each invocation keeps its first).
-            theta_max = reduce_max2(lid, vec2<f64>(tm, 0.0lf)).x;
-            let ipk = reduce_min2(lid, vec2<f64>(select(BIG, f64(ip), tm == theta_max), 0.0lf)).x;
-            i_peak = u32(ipk);
-            if lid == 0u {
-                atomicStore(&wg_index, 1u);
-            }
-            sync();
-            let thr = STRAIGHT_FRACTION * theta_max;
-            for (var i = 2u + lid; i <= i_peak; i += WG) {
-                n_trips += 1u;
-                if nodes[o + i].theta_abs < thr {
-                    atomicMax(&wg_index, i);
-                }
-            }
-            wbar();
-            l_straight = f64(atomicLoad(&wg_index)) * ds;
+            curv = measure(lid, p);
             if lid == 0u && snap_watched {
                 flags |= SAMPLE_CURVATURE;
             }
         }
-
-        // A step that ran into the software adapter's loop limit (or would, in the shift below)
-        // is not to be trusted: it is reported as failed, like any failed step, and not taken.
-        let trips_now = u32(reduce_max2(lid, vec2<f64>(f64(n_trips), 0.0lf)).x);
-        // What is left of the step after this check: the series (at most 3 cs + 3 strided trips
-        // and a 12-trip reduction), the lift-off fit (two strided loops over the history, two
-        // reductions of 90 and 12 trips, the 41-trip solve) and the shift (cs + 1), with 32 to
-        // spare: STEP_TAIL_TRIPS + 4 cs + 2 hist_cap / WG in all (`worst_step_trips`, host).
-        let trips_left = STEP_TAIL_TRIPS + 4u * cs + 2u * (p.hist_cap / WG);
-        if decide(lid, select(0u, 1u, trips_now + trips_left >= p.trip_budget)) != 0u {
-            if lid == 0u {
-                if p.trace != 0u {
-                    let k = p.sample_offset + written;
-                    samples[k].t = t0;
-                    samples[k].h = h;
-                    samples[k].error = ERR_LOOP_LIMIT;
-                    samples[k].fail_residual = 0.0lf;
-                    samples[k].flags = 0u;
-                }
-                state[r].status = ERR_LOOP_LIMIT;
-            }
+        if loop_limit_reached(lid, r, p, written, t0, h) {
             written += 1u;
             sync();
             break;
         }
         if WITH_SERIES && p.series != 0u {
-            record_series(lid, r, p, t0, vec3<f64>(sum6, sum_s, theta_max), l_straight, lifted, arch, t_range.y);
+            record_series(lid, r, p, t0, curv, lifted, arch_now, forces.t_range.y);
         }
-        // --- The sample and its bookkeeping, and the shift: the new state becomes the current one.
+        // --- The sample and its bookkeeping, the lift-off fit, and the shift.
         var ended = RUNNING;
         if lid == 0u {
-            let k = p.sample_offset + written;
-            let nd1 = nodes[o + n - 1u];
-            let e = (nodes[o + n].x - nd1.x) / ds;
-            let v_end0 = vec2<f64>(0.0lf, -t0);
-            var sm: StepSample;
-            sm.t = t0;
-            sm.h = h;
-            sm.p_c = p_c;
-            sm.s_c = s_c;
-            sm.t_min = t_range.x;
-            sm.t_max = t_range.y;
-            sm.energy = energy;
-            sm.power = nd1.f_obs.y * dot(e, v_end0);
-            sm.length_residual = res_len_out;
-            sm.sum6 = sum6;
-            sm.sum8 = sum8;
-            sm.sum_s = sum_s;
-            sm.theta_max = theta_max;
-            sm.l_straight = l_straight;
-            sm.tip_turn = tip_turn;
-            sm.fail_residual = 0.0lf;
-            sm.newton_iters = iters;
-            sm.i_peak = i_peak;
-            sm.flags = flags;
-            sm.error = 0u;
+            let sm = step_sample(p, t0, h, pos, forces, energy, pc.p_c, s_c, curv, flags);
             if p.trace != 0u {
-                samples[k] = sm;
+                samples[p.sample_offset + written] = sm;
             }
             ended = book_step(r, p, sm, lo_state == LO_WATCHING, t1 >= p.t_end);
         }
         sync();
-        // --- Lift-off on the device: at the step whose P_C first went negative, the fit of
-        // P_C(t) over the history; the lift-off entries are then dropped (this step's snapping
-        // entry is kept), as are those of a watch that gave up. Not where the host has read
-        // part of the history already: it then has every entry and fits them itself.
         // (Only while the watch was on: after lift-off the step takes no barrier for it.)
         if lo_state == LO_WATCHING {
-            let drained = decide(lid, state[r].drained);
-            let lo_after = decide(lid, state[r].lo_state);
-            if lo_after != LO_WATCHING && drained == 0u {
-                let n_hist = decide(lid, state[r].hist_len);
-                if lo_after == LO_LIFTED {
-                    lift_off_fit(lid, r, p, t0, n_hist);
-                }
-                if lid == 0u {
-                    let last = hist[p.hist_offset + n_hist - 1u];
-                    if last.kind == HIST_SNAP {
-                        hist[p.hist_offset] = last;
-                        state[r].hist_len = 1u;
-                    } else {
-                        state[r].hist_len = 0u;
-                    }
-                }
-                sync();
-            }
+            lift_off_finish(lid, r, p, t0);
         }
-        for (var i = lid; i <= n; i += WG) {
-            n_trips += 1u;
-            let nd = nodes[o + i];
-            nodes[o + i].x = nd.x_new;
-            nodes[o + i].v = nd.v_new;
-            if i < n {
-                nodes[o + i].contact = nd.contact_new;
-                nodes[o + i].e_old = nd.e_new;
-            }
-        }
-        if lid == 0u {
-            state[r].t = t1;
-            state[r].h_prev = h;
-            state[r].tension_max_vel = t_max_vel;
-            state[r].have_force_vel = 1u;
-            state[r].steps += 1u;
-            if ended != RUNNING {
-                state[r].status = ended;
-            } else if t1 >= p.t_end {
-                state[r].status = REACHED_T_END;
-            }
-        }
+        shift(lid, r, p, t1, h, forces.t_max_vel, ended);
         written += 1u;
         sync();
     }
