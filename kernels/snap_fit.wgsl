@@ -5,7 +5,8 @@
 // The blow-up fits of one run's curvature history, one workgroup per run, once the run has
 // ended. CPU twin: `SnapDetector::finish` (src/events/snap.rs), function by function
 // (`dlnk_dt`, `cubic_slope_at_zero`, `fit_blow_up`, `line_fit`, `parabola_vertex`,
-// `local_exponents`, `fit_power`), reading the history that kernels/step.wgsl left on the
+// `local_exponents`, `fit_power`; the window, the peak and the reversal of `finish` itself in
+// `blow_up_window`, `kbar_peak` and `reversal`), reading the history that kernels/step.wgsl left on the
 // device (its HIST_SNAP entries, in time order). The differences from the twin:
 //
 // - `ln K` is `ln(sum w kappa^p) / (p - 1)` from `ln_f64`, and `K` itself (window and peak
@@ -401,23 +402,13 @@ fn local_exponents(lid: u32, r: u32, p: FitParams, i_end: u32, t_star: f64) {
     workgroupBarrier();
 }
 
-@compute @workgroup_size(64)
-fn snap_fit(
-    @builtin(workgroup_id) wid: vec3<u32>,
-    @builtin(local_invocation_index) lid: u32,
-) {
-    let r = wid.x;
-    let p = fit_params[r];
+// ln Kbar_6 and ln Kbar_8 of every sample into the scratch (the CPU's `ln` of the samples'
+// `k6`, `k8` in `dlnk_dt`, and the order of `finish`'s comparisons of them); wg_not_snap marks
+// an entry that is not a snapping one.
+fn ln_kbar(lid: u32, p: FitParams) {
     let base = p.hist_offset;
     let so = p.scratch_offset;
-    let n = p.n;
-    if lid == 0u {
-        atomicStore(&wg_trips, 0u);
-        atomicStore(&wg_not_snap, 0u);
-    }
-    workgroupBarrier();
-    // ln Kbar_6 and ln Kbar_8 of every sample.
-    for (var i = lid; i < n; i += WG) {
+    for (var i = lid; i < p.n; i += WG) {
         n_trips += 1u;
         let e = hist[base + i];
         if e.kind != HIST_SNAP {
@@ -438,42 +429,187 @@ fn snap_fit(
     }
     storageBarrier();
     workgroupBarrier();
-    // The window (twin of the start of `finish`): it ends at the first sample turning by
-    // THETA_RESOLVED and starts where Kbar_6 was WINDOW_K_RATIO smaller, walking back.
+}
+
+// Twin of the start of `SnapDetector::finish`: the window ends at the first sample turning by
+// THETA_RESOLVED and starts where Kbar_6 was WINDOW_K_RATIO smaller, walking back. Returns
+// (i_start, i_end, 0, 0), or (-1, 0, 0, 0) without a window. Invocation 0.
+fn blow_up_window(p: FitParams) -> vec4<f64> {
+    let base = p.hist_offset;
+    let so = p.scratch_offset;
     var win = vec4<f64>(-1.0lf, 0.0lf, 0.0lf, 0.0lf);
-    if lid == 0u {
-        var i_end = NONE;
-        for (var i = 0u; i < n; i++) {
+    var i_end = NONE;
+    for (var i = 0u; i < p.n; i++) {
+        n_trips += 1u;
+        if hist[base + i].v3 >= THETA_RESOLVED {
+            i_end = i;
+            break;
+        }
+    }
+    if i_end != NONE && i_end >= 3u {
+        let thr = scratch[so + i_end].lnk6 - ln_f64(WINDOW_K_RATIO);
+        var i_start = i_end;
+        loop {
             n_trips += 1u;
-            if hist[base + i].v3 >= THETA_RESOLVED {
-                i_end = i;
+            if i_start <= 1u || scratch[so + i_start - 1u].lnk6 < thr {
+                break;
+            }
+            i_start -= 1u;
+        }
+        if i_end - i_start >= 4u {
+            win = vec4<f64>(f64(i_start), f64(i_end), 0.0lf, 0.0lf);
+        }
+    }
+    return win;
+}
+
+// Twin of the `t_kpeak` lines of `SnapDetector::finish`: the first maximum of the excursion of
+// Kbar_6 above its window-end value, the vertex of the parabola through the largest sample and
+// its neighbours, as (t_kpeak, Kbar_peak, 1), or zeros where the excursion has not ended.
+// Invocation 0.
+fn kbar_peak(p: FitParams, i_end: u32) -> vec3<f64> {
+    let base = p.hist_offset;
+    let so = p.scratch_offset;
+    let n = p.n;
+    let lnk_end = scratch[so + i_end].lnk6;
+    var i_max = i_end;
+    var i = i_end;
+    loop {
+        n_trips += 1u;
+        if i >= n || scratch[so + i].lnk6 < lnk_end {
+            break;
+        }
+        if scratch[so + i].lnk6 > scratch[so + i_max].lnk6 {
+            i_max = i;
+        }
+        i += 1u;
+    }
+    var out = vec3<f64>(0.0lf, 0.0lf, 0.0lf);
+    if i_max > 0u && i_max + 1u < n && i < n {
+        let v = parabola_vertex(
+            hist[base + i_max - 1u].t,
+            hist[base + i_max].t,
+            hist[base + i_max + 1u].t,
+            exp_f64(scratch[so + i_max - 1u].lnk6),
+            exp_f64(scratch[so + i_max].lnk6),
+            exp_f64(scratch[so + i_max + 1u].lnk6),
+        );
+        out = vec3<f64>(v, 1.0lf);
+    }
+    return out;
+}
+
+// Twin of the reversal lines of `SnapDetector::finish`: the tip's turning changes sign once the
+// peak is in the tip region (from the window's end on), as (t_reversal, 1), or (0, 0).
+// Invocation 0.
+fn reversal(p: FitParams, i_end: u32) -> vec2<f64> {
+    let base = p.hist_offset;
+    let n = p.n;
+    var out = vec2<f64>(0.0lf, 0.0lf);
+    var i_tip = NONE;
+    for (var j = i_end; j < n; j++) {
+        n_trips += 1u;
+        if hist[base + j].i_peak <= p.tip_nodes {
+            i_tip = j;
+            break;
+        }
+    }
+    if i_tip != NONE {
+        let sign = select(-1.0lf, 1.0lf, hist[base + i_tip].v5 >= 0.0lf);
+        for (var j = i_tip; j < n; j++) {
+            n_trips += 1u;
+            if hist[base + j].v5 * sign < 0.0lf {
+                out = vec2<f64>(hist[base + j].t, 1.0lf);
                 break;
             }
         }
-        if i_end != NONE && i_end >= 3u {
-            let thr = scratch[so + i_end].lnk6 - ln_f64(WINDOW_K_RATIO);
-            var i_start = i_end;
-            loop {
-                n_trips += 1u;
-                if i_start <= 1u || scratch[so + i_start - 1u].lnk6 < thr {
-                    break;
-                }
-                i_start -= 1u;
-            }
-            if i_end - i_start >= 4u {
-                win = vec4<f64>(f64(i_start), f64(i_end), 0.0lf, 0.0lf);
-            }
+    }
+    return out;
+}
+
+// The window, the blow-up fits `f6`, `f8` (`fit_blow_up`), the peak and the reversal into
+// `fits[r]` (the rest of `SnapDetector::finish`'s report); returns their FIT_* flags.
+// Invocation 0.
+fn record_fits(r: u32, p: FitParams, i_start: u32, i_end: u32, f6: vec4<f64>, f8: vec4<f64>) -> u32 {
+    let base = p.hist_offset;
+    let so = p.scratch_offset;
+    var flags = FIT_WINDOW;
+    fits[r].window0 = hist[base + i_start].t;
+    fits[r].window1 = hist[base + i_end].t;
+    fits[r].kbar0 = exp_f64(scratch[so + i_start].lnk6);
+    fits[r].kbar1 = exp_f64(scratch[so + i_end].lnk6);
+    if f6.z != 0.0lf {
+        flags |= FIT_P6;
+        fits[r].t_star6 = f6.x;
+        fits[r].alpha6 = f6.y;
+        fits[r].t_first6 = f6.w;
+    }
+    if f8.z != 0.0lf {
+        flags |= FIT_P8;
+        fits[r].t_star8 = f8.x;
+        fits[r].alpha8 = f8.y;
+        fits[r].t_first8 = f8.w;
+    }
+    let peak = kbar_peak(p, i_end);
+    if peak.z != 0.0lf {
+        flags |= FIT_KPEAK;
+        fits[r].t_kpeak = peak.x;
+        fits[r].kbar_peak = peak.y;
+    }
+    let rev = reversal(p, i_end);
+    if rev.y != 0.0lf {
+        flags |= FIT_REVERSAL;
+        fits[r].t_reversal = rev.x;
+    }
+    return flags;
+}
+
+// The fit's `status` and its `flags`: a run near the software adapter's loop limit (a margin of
+// 256 trips for any loop counted short), with more local exponents than there is room for, or
+// whose history holds anything but snapping entries (the host's choice of runs rules it out),
+// is left to the host (FIT_LEFT_TO_HOST). The busiest invocation's trips decide.
+fn fit_status(lid: u32, r: u32, p: FitParams, flags: u32) {
+    atomicMax(&wg_trips, n_trips);
+    workgroupBarrier();
+    if lid == 0u {
+        var status = FIT_DONE;
+        let limit = p.trip_budget - min(p.trip_budget, 256u);
+        if atomicLoad(&wg_trips) >= limit || fits[r].n_local > MAX_ALPHA_LOCAL || atomicLoad(&wg_not_snap) != 0u {
+            status = FIT_LEFT_TO_HOST;
         }
+        fits[r].flags = flags;
+        fits[r].status = status;
+    }
+}
+
+// Twin of `SnapDetector::finish` (src/events/snap.rs) for run `wid.x`: the window, the blow-up
+// fits of Kbar_6 and Kbar_8, the local exponents and beta from the Kbar_6 fit, the peak and
+// the reversal.
+@compute @workgroup_size(64)
+fn snap_fit(
+    @builtin(workgroup_id) wid: vec3<u32>,
+    @builtin(local_invocation_index) lid: u32,
+) {
+    let r = wid.x;
+    let p = fit_params[r];
+    if lid == 0u {
+        atomicStore(&wg_trips, 0u);
+        atomicStore(&wg_not_snap, 0u);
+    }
+    workgroupBarrier();
+    ln_kbar(lid, p);
+    var win = vec4<f64>(-1.0lf, 0.0lf, 0.0lf, 0.0lf);
+    if lid == 0u {
+        win = blow_up_window(p);
         fits[r].flags = 0u;
         fits[r].n_local = 0u;
-        fits[r].last_theta = select(0.0lf, hist[base + n - 1u].v3, n > 0u);
+        fits[r].last_theta = select(0.0lf, hist[p.hist_offset + p.n - 1u].v3, p.n > 0u);
     }
     win = bcast(lid, win);
     var flags = 0u;
     if win.x >= 0.0lf {
         let i_start = u32(win.x);
         let i_end = u32(win.y);
-        let lnk_end = scratch[so + i_end].lnk6;
         let f6 = fit_blow_up(lid, p, i_start, i_end, 0u);
         let f8 = fit_blow_up(lid, p, i_start, i_end, 1u);
         if f6.z != 0.0lf {
@@ -490,85 +626,8 @@ fn snap_fit(
             }
         }
         if lid == 0u {
-            flags |= FIT_WINDOW;
-            fits[r].window0 = hist[base + i_start].t;
-            fits[r].window1 = hist[base + i_end].t;
-            fits[r].kbar0 = exp_f64(scratch[so + i_start].lnk6);
-            fits[r].kbar1 = exp_f64(lnk_end);
-            if f6.z != 0.0lf {
-                flags |= FIT_P6;
-                fits[r].t_star6 = f6.x;
-                fits[r].alpha6 = f6.y;
-                fits[r].t_first6 = f6.w;
-            }
-            if f8.z != 0.0lf {
-                flags |= FIT_P8;
-                fits[r].t_star8 = f8.x;
-                fits[r].alpha8 = f8.y;
-                fits[r].t_first8 = f8.w;
-            }
-            // First maximum of the excursion above the window-end value (twin of the
-            // `t_kpeak` lines of `finish`).
-            var i_max = i_end;
-            var i = i_end;
-            loop {
-                n_trips += 1u;
-                if i >= n || scratch[so + i].lnk6 < lnk_end {
-                    break;
-                }
-                if scratch[so + i].lnk6 > scratch[so + i_max].lnk6 {
-                    i_max = i;
-                }
-                i += 1u;
-            }
-            if i_max > 0u && i_max + 1u < n && i < n {
-                let v = parabola_vertex(
-                    hist[base + i_max - 1u].t,
-                    hist[base + i_max].t,
-                    hist[base + i_max + 1u].t,
-                    exp_f64(scratch[so + i_max - 1u].lnk6),
-                    exp_f64(scratch[so + i_max].lnk6),
-                    exp_f64(scratch[so + i_max + 1u].lnk6),
-                );
-                flags |= FIT_KPEAK;
-                fits[r].t_kpeak = v.x;
-                fits[r].kbar_peak = v.y;
-            }
-            // Reversal: the tip's turning changes sign once the peak is in the tip region.
-            var i_tip = NONE;
-            for (var j = i_end; j < n; j++) {
-                n_trips += 1u;
-                if hist[base + j].i_peak <= p.tip_nodes {
-                    i_tip = j;
-                    break;
-                }
-            }
-            if i_tip != NONE {
-                let sign = select(-1.0lf, 1.0lf, hist[base + i_tip].v5 >= 0.0lf);
-                for (var j = i_tip; j < n; j++) {
-                    n_trips += 1u;
-                    if hist[base + j].v5 * sign < 0.0lf {
-                        flags |= FIT_REVERSAL;
-                        fits[r].t_reversal = hist[base + j].t;
-                        break;
-                    }
-                }
-            }
+            flags |= record_fits(r, p, i_start, i_end, f6, f8);
         }
     }
-    // A run near the software adapter's loop limit (a margin of 256 trips for any loop
-    // counted short), with more local exponents than there is room for, or whose history holds
-    // anything but snapping entries (the host's choice of runs rules it out), is left to the
-    // host.
-    atomicMax(&wg_trips, n_trips);
-    workgroupBarrier();
-    if lid == 0u {
-        var status = FIT_DONE;
-        let limit = p.trip_budget - min(p.trip_budget, 256u);
-        if atomicLoad(&wg_trips) >= limit || fits[r].n_local > MAX_ALPHA_LOCAL || atomicLoad(&wg_not_snap) != 0u {
-            status = FIT_LEFT_TO_HOST;
-        }
-        fits[r].flags = flags;
-        fits[r].status = status;
-    }
+    fit_status(lid, r, p, flags);
 }
