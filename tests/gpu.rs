@@ -1,19 +1,18 @@
 //! The WGSL kernels: validated by naga (no GPU needed), mirrored structs checked against
-//! naga's layout, and each kernel run on an adapter against its CPU twin: `free_update` value
-//! by value, `step` node by node after hundreds of steps, and whole runs and a sweep summary
-//! by summary.
+//! naga's layout, and each kernel run on an adapter against its CPU twin: `step` node by node
+//! after hundreds of steps, and whole runs and a sweep summary by summary.
 //!
 //! Without an adapter with SHADER_F64 the GPU tests print why and pass, unless
 //! `ATWOOD_REQUIRE_GPU=1` (CI, on lavapipe), where they fail.
 
 use atwood::cpu::solve::Vec2;
-use atwood::cpu::step::{Stepper, free_update};
+use atwood::cpu::step::Stepper;
 use atwood::geometry::initial_chain;
 use atwood::gpu::step::{
     Book, GpuNode, GpuRow, HistRecord, RunState, StepParams, StepSample, StepVariant, code, field,
     partition,
 };
-use atwood::gpu::{GpuContext, KERNELS, RunParams};
+use atwood::gpu::{GpuContext, KERNELS};
 use atwood::run::{RunSummary, Status, next_dt, run_scene};
 use atwood::scene::{Scene, Stop};
 use std::f64::consts::PI;
@@ -78,76 +77,6 @@ fn workgroup_memory_is_counted_and_bounded() {
     assert!(check_workgroup_memory("small adapter", &kernel(2100), 16384).is_err());
 }
 
-#[test]
-fn run_params_matches_the_wgsl_struct() {
-    let m = module(KERNELS[0].1);
-    let mut layouter = naga::proc::Layouter::default();
-    layouter.update(m.to_ctx()).unwrap();
-    let (handle, _) = m
-        .types
-        .iter()
-        .find(|(_, t)| t.name.as_deref() == Some("RunParams"))
-        .expect("struct RunParams in the kernel");
-    assert_eq!(
-        layouter[handle].size as usize,
-        std::mem::size_of::<RunParams>(),
-        "RunParams size differs between Rust and WGSL"
-    );
-    let naga::TypeInner::Struct { members, .. } = &m.types[handle].inner else {
-        panic!("RunParams is a struct");
-    };
-    let offsets: Vec<u32> = members.iter().map(|x| x.offset).collect();
-    assert_eq!(offsets, [0, 4, 8, 12, 16, 24]);
-}
-
-/// The kernel does the same f64 arithmetic as the twin; fused multiply-add is allowed on the
-/// device, so the results may differ in the last bits: a few ulps of |x| + h |v|.
-const FREE_UPDATE_RTOL: f64 = 4.0 * f64::EPSILON;
-
-#[test]
-fn free_update_kernel_matches_its_cpu_twin() {
-    let Some(ctx) = context() else { return };
-    // Three runs of different sizes back to back, deterministic pseudo-random states.
-    let sizes = [5usize, 130, 1001];
-    let mut seed = 7u64;
-    let mut rnd = || {
-        seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-    };
-    let (mut x, mut v, mut params) = (Vec::new(), Vec::new(), Vec::new());
-    for (r, &n) in sizes.iter().enumerate() {
-        params.push(RunParams {
-            offset: x.len() as u32,
-            n_nodes: n as u32,
-            _pad0: 0,
-            _pad1: 0,
-            h: 1e-3 * (r + 1) as f64,
-            gravity: r as f64,
-        });
-        for _ in 0..n {
-            x.push(Vec2::new(rnd(), rnd()));
-            v.push(Vec2::new(rnd(), rnd()));
-        }
-    }
-    let gpu = ctx.free_update(&params, &x, &v).unwrap();
-    for p in &params {
-        let (a, b) = (p.offset as usize, (p.offset + p.n_nodes) as usize);
-        let mut cpu = vec![Vec2::zeros(); b - a];
-        free_update(&x[a..b], &v[a..b], p.h, p.gravity, &mut cpu);
-        for (i, (c, g)) in cpu.iter().zip(&gpu[a..b]).enumerate() {
-            let scale = x[a + i].norm() + p.h * v[a + i].norm() + p.h * p.h * p.gravity;
-            let d = (c - g).norm();
-            assert!(
-                d <= FREE_UPDATE_RTOL * scale.max(1e-300) && d.is_finite(),
-                "run at {}, node {i}: cpu {c:?} gpu {g:?} diff {d:e}",
-                p.offset
-            );
-        }
-    }
-}
-
 /// Offsets of a WGSL struct's members by name, from naga's layout, and its size.
 fn wgsl_layout(src: &str, name: &str) -> (Vec<(String, u32)>, u32) {
     let m = module(src);
@@ -178,7 +107,7 @@ macro_rules! offsets {
 
 #[test]
 fn step_structs_match_the_wgsl_structs() {
-    let src = KERNELS[1].1;
+    let src = KERNELS[0].1;
     // Same names, same offsets, same size.
     let cases = [
         (
@@ -274,7 +203,7 @@ fn snap_fit_kernel_matches_the_host() {
     };
     use atwood::gpu::snap_fit::*;
     use atwood::gpu::step::HIST_SNAP;
-    let src = KERNELS[2].1;
+    let src = KERNELS[1].1;
     for (name, host) in [
         ("THETA_RESOLVED", THETA_RESOLVED),
         ("WINDOW_K_RATIO", WINDOW_K_RATIO),
@@ -346,7 +275,7 @@ fn step_constants_match_the_cpu_path() {
         COMPRESSION_RTOL, ENERGY_CHECK_INTERVAL, ENERGY_GAIN_RTOL, MAX_DT_GROWTH,
         MAX_ROTATION_PER_STEP,
     };
-    let value = |name: &str| wgsl_const(KERNELS[1].1, name);
+    let value = |name: &str| wgsl_const(KERNELS[0].1, name);
     for (name, cpu) in [
         ("NEWTON_EPS_FACTOR", NEWTON_EPS_FACTOR),
         ("EPS", f64::EPSILON),

@@ -3,8 +3,7 @@
 //! f64 kernels need `Features::SHADER_F64` (lavapipe, Mesa's software Vulkan, has it; the GL
 //! llvmpipe adapter does not). Without such an adapter the engine uses the CPU path.
 
-use crate::cpu::solve::Vec2;
-use bytemuck::{Pod, Zeroable};
+use bytemuck::Pod;
 
 pub mod snap_fit;
 pub mod step;
@@ -116,33 +115,9 @@ pub fn adapters() -> Vec<AdapterSummary> {
         .collect()
 }
 
-/// Parameters of one run, as the kernels read them.
-/// Must match `struct RunParams` in kernels/free_update.wgsl.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
-pub struct RunParams {
-    /// First node of the run in the ensemble buffers.
-    pub offset: u32,
-    /// Nodes of the run.
-    pub n_nodes: u32,
-    /// Padding to the 8-byte alignment of the f64 fields.
-    pub _pad0: u32,
-    /// Padding.
-    pub _pad1: u32,
-    /// Time step (units of `sqrt(L/a)`).
-    pub h: f64,
-    /// `g / a`.
-    pub gravity: f64,
-}
-const _: () = assert!(std::mem::size_of::<RunParams>() == 32);
-
 /// The WGSL sources, for validation. The step and snap-fit kernels are each joined after
 /// kernels/common.wgsl (what both need, written once): these are the joined sources.
-pub const KERNELS: [(&str, &str); 3] = [
-    (
-        "free_update.wgsl",
-        include_str!("../../kernels/free_update.wgsl"),
-    ),
+pub const KERNELS: [(&str, &str); 2] = [
     (
         "step.wgsl",
         concat!(
@@ -198,7 +173,6 @@ pub struct GpuContext {
     /// The adapter in use.
     pub adapter: AdapterSummary,
     limits: wgpu::Limits,
-    free_update: wgpu::ComputePipeline,
     /// kernels/step.wgsl, compiled into one pipeline per [`step::StepVariant`] as batches
     /// need them.
     step_module: wgpu::ShaderModule,
@@ -280,15 +254,13 @@ impl GpuContext {
                 cache: None,
             })
         };
-        let free_update = pipeline(KERNELS[0], "free_update");
-        let step_module = module(KERNELS[1]);
-        let snap_fit = pipeline(KERNELS[2], "snap_fit");
+        let step_module = module(KERNELS[0]);
+        let snap_fit = pipeline(KERNELS[1], "snap_fit");
         Ok(GpuContext {
             device,
             queue,
             adapter: summary(adapter),
             limits: adapter.limits(),
-            free_update,
             step_module,
             step_pipelines: Default::default(),
             snap_fit,
@@ -329,40 +301,6 @@ impl GpuContext {
         }
         cache.insert(variant, pipeline.clone());
         Ok(pipeline)
-    }
-
-    /// Runs `free_update` over an ensemble: `x`, `v` hold every run's nodes back to back as
-    /// `params` says; returns `x_tilde` for all of them.
-    pub fn free_update(
-        &self,
-        params: &[RunParams],
-        x: &[Vec2],
-        v: &[Vec2],
-    ) -> Result<Vec<Vec2>, GpuError> {
-        let flat = |a: &[Vec2]| -> Vec<[f64; 2]> { a.iter().map(|p| [p.x, p.y]).collect() };
-        let p_buf = self.storage_buffer("params", bytemuck::cast_slice(params));
-        let x_buf = self.storage_buffer("x", bytemuck::cast_slice(&flat(x)));
-        let v_buf = self.storage_buffer("v", bytemuck::cast_slice(&flat(v)));
-        let size = std::mem::size_of_val(x) as u64;
-        let out = self.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("x_tilde"),
-            size,
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
-            mapped_at_creation: false,
-        });
-        // Only the result is read back, through a mappable staging buffer.
-        let staging = self.readback_buffer("x_tilde readback", size);
-        let bind = self.bind_group(
-            "free_update bindings",
-            &self.free_update,
-            &[&p_buf, &x_buf, &v_buf, &out],
-        );
-        // One workgroup per run.
-        let mut enc = self.one_pass("free_update", &self.free_update, &bind, params.len());
-        enc.copy_buffer_to_buffer(&out, 0, &staging, 0, size);
-        self.queue.submit([enc.finish()]);
-        let pairs: Vec<[f64; 2]> = self.read(&staging)?;
-        Ok(pairs.iter().map(|p| Vec2::new(p[0], p[1])).collect())
     }
 
     /// A storage buffer holding `bytes` (also copied from and to).
