@@ -1,38 +1,32 @@
+// Joined after kernels/common.wgsl (src/gpu/mod.rs, `KERNELS`): WG, BIG, THETA_RESOLVED,
+// DERIVATIVE_SPAN, the history record and HIST_SNAP, `n_trips`, `is_finite`, `ln_f64` and
+// `exp_f64` are declared there.
+//
 // The blow-up fits of one run's curvature history, one workgroup per run, once the run has
 // ended. CPU twin: `SnapDetector::finish` (src/events/snap.rs), function by function
 // (`dlnk_dt`, `cubic_slope_at_zero`, `fit_blow_up`, `line_fit`, `parabola_vertex`,
-// `local_exponents`, `fit_power`), reading the history that kernels/step.wgsl left on the
+// `local_exponents`, `fit_power`; the window, the peak and the reversal of `finish` itself in
+// `blow_up_window`, `kbar_peak` and `reversal`), reading the history that kernels/step.wgsl left on the
 // device (its HIST_SNAP entries, in time order). The differences from the twin:
 //
 // - `ln K` is `ln(sum w kappa^p) / (p - 1)` from `ln_f64`, and `K` itself (window and peak
-//   values) `exp_f64` of it: both built from arithmetic, f64 `log`/`exp`/`pow` being wrong on
-//   the software adapter. A zero sum (a straight free side) has `ln K = -BIG`, which compares
-//   as the CPU's `K = 0` does and is left out of the derivative fits (the CPU's `ln 0` makes
-//   the fit's value non-finite there: left out too);
+//   values) `exp_f64` of it: both built from arithmetic (kernels/common.wgsl: no f64
+//   transcendentals in SPIR-V). A zero sum (a straight free side) has `ln K = -BIG`, which
+//   compares as the CPU's `K = 0` does and is left out of the derivative fits (the CPU's
+//   `ln 0` makes the fit's value non-finite there: left out too);
 // - the window and the peak compare `ln K` where the CPU compares `K` (the same order);
-// - the least-squares cubic of `dlnk_dt` is solved by Cholesky on its (symmetric positive
-//   definite) normal equations, where the CPU takes an LU with partial pivoting;
+// - the least-squares cubic of `dlnk_dt` is the CPU's: the same normal equations summed in the
+//   same order, solved by `lsq_solve` (kernels/common.wgsl, twin of `math::lsq_solve`);
 // - sums over the samples are strided over the invocations and then a tree;
 // - local exponents: at most MAX_ALPHA_LOCAL of them (a run that would have more is left to
 //   the host, as is one that hits the software adapter's loop limit: `SnapFit.status`).
 //
 // Units: times in sqrt(L/a), K in 1/L (curvature norms of docs/model.md).
 
-const WG: u32 = 64u;
-const BIG: f64 = 1.0e300lf;
 const NONE: u32 = 0xffffffffu;
-const LN2: f64 = 0.6931471805599453lf;
-// fdlibm's split of ln 2: LN2_HI has trailing zeros, so k LN2_HI is exact for |k| < 2^20.
-const LN2_HI: f64 = 6.93147180369123816490e-01lf;
-const LN2_LO: f64 = 1.90821492927058770002e-10lf;
-const SQRT2: f64 = 1.4142135623730951lf;
-const TWO128: f64 = 3.402823669209385e38lf;
-const TWO_M128: f64 = 2.938735877055719e-39lf;
 
 // Named constants of the CPU path (src/events/snap.rs).
-const THETA_RESOLVED: f64 = 0.2lf;
 const WINDOW_K_RATIO: f64 = 4.0lf;
-const DERIVATIVE_SPAN: f64 = 0.0625lf;
 const DERIVATIVE_SPAN_TO_TSTAR: f64 = 0.2lf;
 const MAX_ALPHA_LOCAL: u32 = 64u;
 
@@ -47,8 +41,6 @@ const FIT_BETA: u32 = 32u;
 const FIT_DONE: u32 = 1u;
 const FIT_LEFT_TO_HOST: u32 = 2u;
 
-const HIST_SNAP: u32 = 3u;
-
 // Mirrors `FitParams` in src/gpu/snap_fit.rs (32 bytes).
 struct FitParams {
     hist_offset: u32,
@@ -59,19 +51,6 @@ struct FitParams {
     _pad0: u32,
     _pad1: u32,
     _pad2: u32,
-}
-
-// Mirrors `HistRecord` in src/gpu/step.rs and kernels/step.wgsl (64 bytes).
-struct HistRecord {
-    t: f64,
-    v0: f64,
-    v1: f64,
-    v2: f64,
-    v3: f64,
-    v4: f64,
-    v5: f64,
-    i_peak: u32,
-    kind: u32,
 }
 
 // Per sample: ln Kbar_6, ln Kbar_8 (-BIG for a zero sum, `lnk_ok` bits 0 and 1 clear), and the
@@ -123,13 +102,6 @@ var<workgroup> wg_ok_hi: atomic<u32>;
 var<workgroup> wg_trips: atomic<u32>;
 var<workgroup> wg_not_snap: atomic<u32>;
 
-// Loop trips of this invocation (the software adapter's loop limit: see kernels/step.wgsl).
-var<private> n_trips: u32;
-
-fn is_finite(v: f64) -> bool {
-    return abs(v) <= BIG;
-}
-
 // `v` of invocation 0, for every invocation, as a uniform value.
 fn bcast(lid: u32, v: vec4<f64>) -> vec4<f64> {
     workgroupBarrier();
@@ -152,110 +124,6 @@ fn reduce_sum4(lid: u32, v: vec4<f64>) -> vec4<f64> {
         workgroupBarrier();
     }
     return bcast(lid, red[0]);
-}
-
-// Natural logarithm of a positive finite x: x = 2^e m with m in [sqrt(1/2), sqrt(2)], then
-// ln m = 2 atanh(z), z = (m - 1) / (m + 1), |z| <= 0.1716, by its series through z^25
-// (truncation below 1e-21).
-fn ln_f64(x: f64) -> f64 {
-    var m = x;
-    var e = 0.0lf;
-    for (var k = 0u; k < 9u && m >= TWO128; k++) {
-        n_trips += 1u;
-        m *= TWO_M128;
-        e += 128.0lf;
-    }
-    for (var k = 0u; k < 9u && m < 1.0lf; k++) {
-        n_trips += 1u;
-        m *= TWO128;
-        e -= 128.0lf;
-    }
-    if m >= 18446744073709551616.0lf {
-        m *= 5.421010862427522e-20lf;
-        e += 64.0lf;
-    }
-    if m >= 4294967296.0lf {
-        m *= 2.3283064365386963e-10lf;
-        e += 32.0lf;
-    }
-    if m >= 65536.0lf {
-        m *= 1.52587890625e-05lf;
-        e += 16.0lf;
-    }
-    if m >= 256.0lf {
-        m *= 0.00390625lf;
-        e += 8.0lf;
-    }
-    if m >= 16.0lf {
-        m *= 0.0625lf;
-        e += 4.0lf;
-    }
-    if m >= 4.0lf {
-        m *= 0.25lf;
-        e += 2.0lf;
-    }
-    if m >= 2.0lf {
-        m *= 0.5lf;
-        e += 1.0lf;
-    }
-    if m > SQRT2 {
-        m *= 0.5lf;
-        e += 1.0lf;
-    }
-    let z = (m - 1.0lf) / (m + 1.0lf);
-    let z2 = z * z;
-    var s = 1.0lf / 25.0lf;
-    s = 1.0lf / 23.0lf + z2 * s;
-    s = 1.0lf / 21.0lf + z2 * s;
-    s = 1.0lf / 19.0lf + z2 * s;
-    s = 1.0lf / 17.0lf + z2 * s;
-    s = 1.0lf / 15.0lf + z2 * s;
-    s = 1.0lf / 13.0lf + z2 * s;
-    s = 1.0lf / 11.0lf + z2 * s;
-    s = 1.0lf / 9.0lf + z2 * s;
-    s = 1.0lf / 7.0lf + z2 * s;
-    s = 1.0lf / 5.0lf + z2 * s;
-    s = 1.0lf / 3.0lf + z2 * s;
-    s = 1.0lf + z2 * s;
-    return e * LN2_HI + (e * LN2_LO + 2.0lf * z * s);
-}
-
-// e^y for |y| < 700: y = k ln 2 + r, |r| <= ln(2) / 2, e^r by its Taylor series through r^17
-// (truncation below 1e-24), times 2^k by squaring.
-fn exp_f64(y: f64) -> f64 {
-    // Below -745 the CPU's value is 0; this gives the smallest subnormal or 0.
-    let q = clamp(y, -745.0lf, 709.0lf) / LN2;
-    let k = i32(q + select(-0.5lf, 0.5lf, q >= 0.0lf));
-    let kf = f64(k);
-    let r = (clamp(y, -745.0lf, 709.0lf) - kf * LN2_HI) - kf * LN2_LO;
-    var s = 1.0lf + r / 17.0lf;
-    s = 1.0lf + r / 16.0lf * s;
-    s = 1.0lf + r / 15.0lf * s;
-    s = 1.0lf + r / 14.0lf * s;
-    s = 1.0lf + r / 13.0lf * s;
-    s = 1.0lf + r / 12.0lf * s;
-    s = 1.0lf + r / 11.0lf * s;
-    s = 1.0lf + r / 10.0lf * s;
-    s = 1.0lf + r / 9.0lf * s;
-    s = 1.0lf + r / 8.0lf * s;
-    s = 1.0lf + r / 7.0lf * s;
-    s = 1.0lf + r / 6.0lf * s;
-    s = 1.0lf + r / 5.0lf * s;
-    s = 1.0lf + r / 4.0lf * s;
-    s = 1.0lf + r / 3.0lf * s;
-    s = 1.0lf + r / 2.0lf * s;
-    s = 1.0lf + r * s;
-    var kk = u32(abs(k));
-    var pw = select(0.5lf, 2.0lf, k > 0);
-    for (var b = 0u; b < 11u; b++) {
-        n_trips += 1u;
-        if (kk & 1u) != 0u {
-            s *= pw;
-        }
-        kk >>= 1u;
-        pw *= pw;
-    }
-    return s;
 }
 
 // Twin of `dlnk_dt` and `cubic_slope_at_zero`: the slope at t_i of the least-squares cubic
@@ -285,13 +153,17 @@ fn dlnk_dt(p: FitParams, i: u32, half_width: f64, which: u32) -> vec2<f64> {
     if hi - lo + 1u >= 4u {
         // Times increase: the largest |t_j - t_i| is at an end. Scaled for conditioning.
         let scale = max(t - hist[base + lo].t, hist[base + hi].t - t);
-        var m0 = 0.0lf;
-        var m1 = 0.0lf;
-        var m2 = 0.0lf;
-        var m3 = 0.0lf;
-        var m4 = 0.0lf;
-        var m5 = 0.0lf;
-        var m6 = 0.0lf;
+        // Normal equations of the basis row = (1, u, u u, u u u): entry (r, c) sums
+        // row[r] row[c], the right-hand side row[r] y, in the CPU's order (j upwards).
+        // (0, 2) and (1, 1) are the same sum of u u, (0, 3) and (1, 2) of u u u.
+        var s00 = 0.0lf;
+        var s01 = 0.0lf;
+        var s02 = 0.0lf;
+        var s03 = 0.0lf;
+        var s13 = 0.0lf;
+        var s22 = 0.0lf;
+        var s23 = 0.0lf;
+        var s33 = 0.0lf;
         var b0 = 0.0lf;
         var b1 = 0.0lf;
         var b2 = 0.0lf;
@@ -306,38 +178,23 @@ fn dlnk_dt(p: FitParams, i: u32, half_width: f64, which: u32) -> vec2<f64> {
             let u = (hist[base + j].t - t) / scale;
             let u2 = u * u;
             let u3 = u2 * u;
-            m0 += 1.0lf;
-            m1 += u;
-            m2 += u2;
-            m3 += u3;
-            m4 += u2 * u2;
-            m5 += u2 * u3;
-            m6 += u3 * u3;
+            s00 += 1.0lf;
+            s01 += u;
+            s02 += u2;
+            s03 += u3;
+            s13 += u * u3;
+            s22 += u2 * u2;
+            s23 += u2 * u3;
+            s33 += u3 * u3;
             b0 += y;
-            b1 += y * u;
-            b2 += y * u2;
-            b3 += y * u3;
+            b1 += u * y;
+            b2 += u2 * y;
+            b3 += u3 * y;
         }
-        // Cholesky of the normal equations [m_(r+c)] c = b; only c1 is needed.
-        let l00 = sqrt(m0);
-        let l10 = m1 / l00;
-        let l20 = m2 / l00;
-        let l30 = m3 / l00;
-        let l11 = sqrt(m2 - l10 * l10);
-        let l21 = (m3 - l20 * l10) / l11;
-        let l31 = (m4 - l30 * l10) / l11;
-        let l22 = sqrt(m4 - l20 * l20 - l21 * l21);
-        let l32 = (m5 - l30 * l20 - l31 * l21) / l22;
-        let l33 = sqrt(m6 - l30 * l30 - l31 * l31 - l32 * l32);
-        let z0 = b0 / l00;
-        let z1 = (b1 - l10 * z0) / l11;
-        let z2 = (b2 - l20 * z0 - l21 * z1) / l22;
-        let z3 = (b3 - l30 * z0 - l31 * z1 - l32 * z2) / l33;
-        let c3 = z3 / l33;
-        let c2 = (z2 - l32 * c3) / l22;
-        let c1 = (z1 - l21 * c2 - l31 * c3) / l11;
-        let slope = c1 / scale;
-        if ok && is_finite(slope) {
+        let ne = array<f64, 14>(s00, s01, s02, s03, s02, s03, s13, s22, s23, s33, b0, b1, b2, b3);
+        let c = lsq_solve(ne, 4u);
+        let slope = c.x[1] / scale;
+        if ok && !c.singular && is_finite(slope) {
             out = vec2<f64>(slope, 1.0lf);
         }
     }
@@ -545,23 +402,13 @@ fn local_exponents(lid: u32, r: u32, p: FitParams, i_end: u32, t_star: f64) {
     workgroupBarrier();
 }
 
-@compute @workgroup_size(64)
-fn snap_fit(
-    @builtin(workgroup_id) wid: vec3<u32>,
-    @builtin(local_invocation_index) lid: u32,
-) {
-    let r = wid.x;
-    let p = fit_params[r];
+// ln Kbar_6 and ln Kbar_8 of every sample into the scratch (the CPU's `ln` of the samples'
+// `k6`, `k8` in `dlnk_dt`, and the order of `finish`'s comparisons of them); wg_not_snap marks
+// an entry that is not a snapping one.
+fn ln_kbar(lid: u32, p: FitParams) {
     let base = p.hist_offset;
     let so = p.scratch_offset;
-    let n = p.n;
-    if lid == 0u {
-        atomicStore(&wg_trips, 0u);
-        atomicStore(&wg_not_snap, 0u);
-    }
-    workgroupBarrier();
-    // ln Kbar_6 and ln Kbar_8 of every sample.
-    for (var i = lid; i < n; i += WG) {
+    for (var i = lid; i < p.n; i += WG) {
         n_trips += 1u;
         let e = hist[base + i];
         if e.kind != HIST_SNAP {
@@ -582,42 +429,187 @@ fn snap_fit(
     }
     storageBarrier();
     workgroupBarrier();
-    // The window (twin of the start of `finish`): it ends at the first sample turning by
-    // THETA_RESOLVED and starts where Kbar_6 was WINDOW_K_RATIO smaller, walking back.
+}
+
+// Twin of the start of `SnapDetector::finish`: the window ends at the first sample turning by
+// THETA_RESOLVED and starts where Kbar_6 was WINDOW_K_RATIO smaller, walking back. Returns
+// (i_start, i_end, 0, 0), or (-1, 0, 0, 0) without a window. Invocation 0.
+fn blow_up_window(p: FitParams) -> vec4<f64> {
+    let base = p.hist_offset;
+    let so = p.scratch_offset;
     var win = vec4<f64>(-1.0lf, 0.0lf, 0.0lf, 0.0lf);
-    if lid == 0u {
-        var i_end = NONE;
-        for (var i = 0u; i < n; i++) {
+    var i_end = NONE;
+    for (var i = 0u; i < p.n; i++) {
+        n_trips += 1u;
+        if hist[base + i].v3 >= THETA_RESOLVED {
+            i_end = i;
+            break;
+        }
+    }
+    if i_end != NONE && i_end >= 3u {
+        let thr = scratch[so + i_end].lnk6 - ln_f64(WINDOW_K_RATIO);
+        var i_start = i_end;
+        loop {
             n_trips += 1u;
-            if hist[base + i].v3 >= THETA_RESOLVED {
-                i_end = i;
+            if i_start <= 1u || scratch[so + i_start - 1u].lnk6 < thr {
+                break;
+            }
+            i_start -= 1u;
+        }
+        if i_end - i_start >= 4u {
+            win = vec4<f64>(f64(i_start), f64(i_end), 0.0lf, 0.0lf);
+        }
+    }
+    return win;
+}
+
+// Twin of the `t_kpeak` lines of `SnapDetector::finish`: the first maximum of the excursion of
+// Kbar_6 above its window-end value, the vertex of the parabola through the largest sample and
+// its neighbours, as (t_kpeak, Kbar_peak, 1), or zeros where the excursion has not ended.
+// Invocation 0.
+fn kbar_peak(p: FitParams, i_end: u32) -> vec3<f64> {
+    let base = p.hist_offset;
+    let so = p.scratch_offset;
+    let n = p.n;
+    let lnk_end = scratch[so + i_end].lnk6;
+    var i_max = i_end;
+    var i = i_end;
+    loop {
+        n_trips += 1u;
+        if i >= n || scratch[so + i].lnk6 < lnk_end {
+            break;
+        }
+        if scratch[so + i].lnk6 > scratch[so + i_max].lnk6 {
+            i_max = i;
+        }
+        i += 1u;
+    }
+    var out = vec3<f64>(0.0lf, 0.0lf, 0.0lf);
+    if i_max > 0u && i_max + 1u < n && i < n {
+        let v = parabola_vertex(
+            hist[base + i_max - 1u].t,
+            hist[base + i_max].t,
+            hist[base + i_max + 1u].t,
+            exp_f64(scratch[so + i_max - 1u].lnk6),
+            exp_f64(scratch[so + i_max].lnk6),
+            exp_f64(scratch[so + i_max + 1u].lnk6),
+        );
+        out = vec3<f64>(v, 1.0lf);
+    }
+    return out;
+}
+
+// Twin of the reversal lines of `SnapDetector::finish`: the tip's turning changes sign once the
+// peak is in the tip region (from the window's end on), as (t_reversal, 1), or (0, 0).
+// Invocation 0.
+fn reversal(p: FitParams, i_end: u32) -> vec2<f64> {
+    let base = p.hist_offset;
+    let n = p.n;
+    var out = vec2<f64>(0.0lf, 0.0lf);
+    var i_tip = NONE;
+    for (var j = i_end; j < n; j++) {
+        n_trips += 1u;
+        if hist[base + j].i_peak <= p.tip_nodes {
+            i_tip = j;
+            break;
+        }
+    }
+    if i_tip != NONE {
+        let sign = select(-1.0lf, 1.0lf, hist[base + i_tip].v5 >= 0.0lf);
+        for (var j = i_tip; j < n; j++) {
+            n_trips += 1u;
+            if hist[base + j].v5 * sign < 0.0lf {
+                out = vec2<f64>(hist[base + j].t, 1.0lf);
                 break;
             }
         }
-        if i_end != NONE && i_end >= 3u {
-            let thr = scratch[so + i_end].lnk6 - ln_f64(WINDOW_K_RATIO);
-            var i_start = i_end;
-            loop {
-                n_trips += 1u;
-                if i_start <= 1u || scratch[so + i_start - 1u].lnk6 < thr {
-                    break;
-                }
-                i_start -= 1u;
-            }
-            if i_end - i_start >= 4u {
-                win = vec4<f64>(f64(i_start), f64(i_end), 0.0lf, 0.0lf);
-            }
+    }
+    return out;
+}
+
+// The window, the blow-up fits `f6`, `f8` (`fit_blow_up`), the peak and the reversal into
+// `fits[r]` (the rest of `SnapDetector::finish`'s report); returns their FIT_* flags.
+// Invocation 0.
+fn record_fits(r: u32, p: FitParams, i_start: u32, i_end: u32, f6: vec4<f64>, f8: vec4<f64>) -> u32 {
+    let base = p.hist_offset;
+    let so = p.scratch_offset;
+    var flags = FIT_WINDOW;
+    fits[r].window0 = hist[base + i_start].t;
+    fits[r].window1 = hist[base + i_end].t;
+    fits[r].kbar0 = exp_f64(scratch[so + i_start].lnk6);
+    fits[r].kbar1 = exp_f64(scratch[so + i_end].lnk6);
+    if f6.z != 0.0lf {
+        flags |= FIT_P6;
+        fits[r].t_star6 = f6.x;
+        fits[r].alpha6 = f6.y;
+        fits[r].t_first6 = f6.w;
+    }
+    if f8.z != 0.0lf {
+        flags |= FIT_P8;
+        fits[r].t_star8 = f8.x;
+        fits[r].alpha8 = f8.y;
+        fits[r].t_first8 = f8.w;
+    }
+    let peak = kbar_peak(p, i_end);
+    if peak.z != 0.0lf {
+        flags |= FIT_KPEAK;
+        fits[r].t_kpeak = peak.x;
+        fits[r].kbar_peak = peak.y;
+    }
+    let rev = reversal(p, i_end);
+    if rev.y != 0.0lf {
+        flags |= FIT_REVERSAL;
+        fits[r].t_reversal = rev.x;
+    }
+    return flags;
+}
+
+// The fit's `status` and its `flags`: a run near the software adapter's loop limit (a margin of
+// 256 trips for any loop counted short), with more local exponents than there is room for, or
+// whose history holds anything but snapping entries (the host's choice of runs rules it out),
+// is left to the host (FIT_LEFT_TO_HOST). The busiest invocation's trips decide.
+fn fit_status(lid: u32, r: u32, p: FitParams, flags: u32) {
+    atomicMax(&wg_trips, n_trips);
+    workgroupBarrier();
+    if lid == 0u {
+        var status = FIT_DONE;
+        let limit = p.trip_budget - min(p.trip_budget, 256u);
+        if atomicLoad(&wg_trips) >= limit || fits[r].n_local > MAX_ALPHA_LOCAL || atomicLoad(&wg_not_snap) != 0u {
+            status = FIT_LEFT_TO_HOST;
         }
+        fits[r].flags = flags;
+        fits[r].status = status;
+    }
+}
+
+// Twin of `SnapDetector::finish` (src/events/snap.rs) for run `wid.x`: the window, the blow-up
+// fits of Kbar_6 and Kbar_8, the local exponents and beta from the Kbar_6 fit, the peak and
+// the reversal.
+@compute @workgroup_size(64)
+fn snap_fit(
+    @builtin(workgroup_id) wid: vec3<u32>,
+    @builtin(local_invocation_index) lid: u32,
+) {
+    let r = wid.x;
+    let p = fit_params[r];
+    if lid == 0u {
+        atomicStore(&wg_trips, 0u);
+        atomicStore(&wg_not_snap, 0u);
+    }
+    workgroupBarrier();
+    ln_kbar(lid, p);
+    var win = vec4<f64>(-1.0lf, 0.0lf, 0.0lf, 0.0lf);
+    if lid == 0u {
+        win = blow_up_window(p);
         fits[r].flags = 0u;
         fits[r].n_local = 0u;
-        fits[r].last_theta = select(0.0lf, hist[base + n - 1u].v3, n > 0u);
+        fits[r].last_theta = select(0.0lf, hist[p.hist_offset + p.n - 1u].v3, p.n > 0u);
     }
     win = bcast(lid, win);
     var flags = 0u;
     if win.x >= 0.0lf {
         let i_start = u32(win.x);
         let i_end = u32(win.y);
-        let lnk_end = scratch[so + i_end].lnk6;
         let f6 = fit_blow_up(lid, p, i_start, i_end, 0u);
         let f8 = fit_blow_up(lid, p, i_start, i_end, 1u);
         if f6.z != 0.0lf {
@@ -634,85 +626,8 @@ fn snap_fit(
             }
         }
         if lid == 0u {
-            flags |= FIT_WINDOW;
-            fits[r].window0 = hist[base + i_start].t;
-            fits[r].window1 = hist[base + i_end].t;
-            fits[r].kbar0 = exp_f64(scratch[so + i_start].lnk6);
-            fits[r].kbar1 = exp_f64(lnk_end);
-            if f6.z != 0.0lf {
-                flags |= FIT_P6;
-                fits[r].t_star6 = f6.x;
-                fits[r].alpha6 = f6.y;
-                fits[r].t_first6 = f6.w;
-            }
-            if f8.z != 0.0lf {
-                flags |= FIT_P8;
-                fits[r].t_star8 = f8.x;
-                fits[r].alpha8 = f8.y;
-                fits[r].t_first8 = f8.w;
-            }
-            // First maximum of the excursion above the window-end value (twin of the
-            // `t_kpeak` lines of `finish`).
-            var i_max = i_end;
-            var i = i_end;
-            loop {
-                n_trips += 1u;
-                if i >= n || scratch[so + i].lnk6 < lnk_end {
-                    break;
-                }
-                if scratch[so + i].lnk6 > scratch[so + i_max].lnk6 {
-                    i_max = i;
-                }
-                i += 1u;
-            }
-            if i_max > 0u && i_max + 1u < n && i < n {
-                let v = parabola_vertex(
-                    hist[base + i_max - 1u].t,
-                    hist[base + i_max].t,
-                    hist[base + i_max + 1u].t,
-                    exp_f64(scratch[so + i_max - 1u].lnk6),
-                    exp_f64(scratch[so + i_max].lnk6),
-                    exp_f64(scratch[so + i_max + 1u].lnk6),
-                );
-                flags |= FIT_KPEAK;
-                fits[r].t_kpeak = v.x;
-                fits[r].kbar_peak = v.y;
-            }
-            // Reversal: the tip's turning changes sign once the peak is in the tip region.
-            var i_tip = NONE;
-            for (var j = i_end; j < n; j++) {
-                n_trips += 1u;
-                if hist[base + j].i_peak <= p.tip_nodes {
-                    i_tip = j;
-                    break;
-                }
-            }
-            if i_tip != NONE {
-                let sign = select(-1.0lf, 1.0lf, hist[base + i_tip].v5 >= 0.0lf);
-                for (var j = i_tip; j < n; j++) {
-                    n_trips += 1u;
-                    if hist[base + j].v5 * sign < 0.0lf {
-                        flags |= FIT_REVERSAL;
-                        fits[r].t_reversal = hist[base + j].t;
-                        break;
-                    }
-                }
-            }
+            flags |= record_fits(r, p, i_start, i_end, f6, f8);
         }
     }
-    // A run near the software adapter's loop limit (a margin of 256 trips for any loop
-    // counted short), with more local exponents than there is room for, or whose history holds
-    // anything but snapping entries (the host's choice of runs rules it out), is left to the
-    // host.
-    atomicMax(&wg_trips, n_trips);
-    workgroupBarrier();
-    if lid == 0u {
-        var status = FIT_DONE;
-        let limit = p.trip_budget - min(p.trip_budget, 256u);
-        if atomicLoad(&wg_trips) >= limit || fits[r].n_local > MAX_ALPHA_LOCAL || atomicLoad(&wg_not_snap) != 0u {
-            status = FIT_LEFT_TO_HOST;
-        }
-        fits[r].flags = flags;
-        fits[r].status = status;
-    }
+    fit_status(lid, r, p, flags);
 }

@@ -148,17 +148,10 @@ pub struct Stepper {
 }
 
 /// The free (unconstrained) part of the SHAKE position stage for one node:
-/// `x + h v + h^2/2 g` with `g = (0, -gravity)`.
+/// `x + h v + h^2/2 g` with `g = (0, -gravity)`. Twin of `free_update` in kernels/step.wgsl.
 #[inline]
 pub fn free_update_node(x: Vec2, v: Vec2, h: f64, gravity: f64) -> Vec2 {
     x + h * v + 0.5 * h * h * Vec2::new(0.0, -gravity)
-}
-
-/// Twin of the kernel `free_update` (kernels/free_update.wgsl) over one run's nodes.
-pub fn free_update(x: &[Vec2], v: &[Vec2], h: f64, gravity: f64, x_tilde: &mut [Vec2]) {
-    for i in 0..x.len() {
-        x_tilde[i] = free_update_node(x[i], v[i], h, gravity);
-    }
 }
 
 /// Lumped mass of node `i` (units of `rho L`): `ds`, half of it at the free end (node 0).

@@ -91,7 +91,7 @@ pub mod code {
     pub const STOPPED_COMPRESSED: u32 = 7;
     /// Stopped after an energy check found a gain ([`super::Book::event_value`]: the gain).
     pub const STOPPED_ENERGY_GAIN: u32 = 8;
-    /// Stopped where the run's events may be over ([`crate::run::RunRecord::events_candidate`];
+    /// Stopped where the run's events may be over ([`crate::summary::record::RunRecord::events_candidate`];
     /// [`super::Book::event_time`]: the observation): the host decides, and the run ends or
     /// goes on.
     pub const STOPPED_AT_EVENTS: u32 = 9;
@@ -112,7 +112,7 @@ pub mod events {
 /// leaves that code out (the gravity terms, the series' measurements and records, the
 /// curvature history after lift-off); the run's own constants ([`StepParams`]) still choose
 /// within it, so a pipeline with more than a run needs computes the same numbers, bit for bit
-/// (tests/gpu.rs).
+/// (tests/integration/gpu.rs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Default)]
 pub struct StepVariant {
     /// Some run has gravity (`pi3 > 0`).
@@ -229,7 +229,7 @@ pub struct StepParams {
     pub tension_bound: f64,
     /// Angle between two arc nodes, `2 asin(ds / 2R)`.
     pub dtheta: f64,
-    /// Energy at rest ([`crate::run::rest_energy`]).
+    /// Energy at rest ([`crate::summary::record::rest_energy`]).
     pub e0: f64,
     /// First node of the run in the ensemble buffers.
     pub offset: u32,

@@ -147,7 +147,7 @@ print("ok")
 }
 
 /// `--backend both`: the CPU and GPU rows of one table (lavapipe in CI) agree on the steps and
-/// the lift-off error (the whole-run tolerance of tests/gpu.rs, 1e-9 on t_lo, is 1e-6 of an
+/// the lift-off error (the whole-run tolerance of tests/integration/gpu.rs, 1e-9 on t_lo, is 1e-6 of an
 /// error of 1e-3).
 #[test]
 fn both_backends_share_one_table() {

@@ -307,7 +307,7 @@ fn ctrl_c_stops_cleanly_and_keeps_the_finished_runs() {
 
 /// Summary fields of one sweep on both backends agree to this (relative, with an absolute
 /// floor of `BACKEND_ATOL` for values near zero such as `energy_balance`): the fits amplify
-/// the node-level round-off differences (tests/gpu.rs) to at most 6e-8 (measured on quick.toml:
+/// the node-level round-off differences (tests/integration/gpu.rs) to at most 6e-8 (measured on quick.toml:
 /// dt_min 6.1e-8, Kbar at the window ends 2.3e-9, t_lo 6e-11, t* 3e-11).
 const BACKEND_RTOL: f64 = 1e-6;
 const BACKEND_ATOL: f64 = 1e-8;
