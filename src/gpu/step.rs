@@ -858,15 +858,12 @@ impl GpuContext {
                 .take_while(|&&i| variant_of(&scenes[i]) == v)
                 .count();
             let group = &order[at..at + n];
-            let c = self.run_group(
-                scenes,
-                group,
+            let batching = Batching {
                 steps_per_dispatch,
-                hist_cap,
-                v,
-                on_done,
-                stop,
-            )?;
+                hist_cap: hist_cap.max(2),
+                variant: v,
+            };
+            let c = self.run_group(scenes, group, batching, on_done, stop)?;
             counts.device += c.device;
             counts.host += c.host;
             at += n;
@@ -933,20 +930,18 @@ impl GpuContext {
         Ok(variants.len())
     }
 
-    /// Runs `scenes[i]` for each `i` of `group`, all needing `variant`, in batches.
-    #[allow(clippy::too_many_arguments)]
+    /// Runs `scenes[i]` for each `i` of `group`, all needing `batching.variant`, in batches
+    /// sized from the adapter's limits.
     fn run_group(
         &self,
         all_scenes: &[Scene],
         group: &[usize],
-        steps_per_dispatch: u32,
-        hist_cap: u32,
-        variant: StepVariant,
+        batching: Batching,
         on_done: &mut dyn FnMut(usize, RunSummary, Option<Recorded>),
         stop: &dyn Fn() -> bool,
     ) -> Result<FitCounts, GpuError> {
         let scenes: Vec<Scene> = group.iter().map(|&i| all_scenes[i]).collect();
-        let hist_cap = hist_cap.max(2);
+        let hist_cap = batching.hist_cap;
         let limits = &self.limits;
         // Every run fits one binding alone (check_scenes): a batch holds at least one.
         let binding = self.binding_limit();
@@ -990,9 +985,7 @@ impl GpuContext {
             let c = self.run_batch(
                 &scenes[start..end],
                 &group[start..end],
-                steps_per_dispatch,
-                hist_cap,
-                variant,
+                batching,
                 on_done,
                 stop,
             )?;
@@ -1003,203 +996,43 @@ impl GpuContext {
         Ok(counts)
     }
 
-    #[allow(clippy::too_many_arguments)]
+    /// Runs one batch of `scenes` (their indices in the caller's list: `indices`) to their ends:
+    /// dispatch after dispatch, the host reads each run's state and bookkeeping, fits the runs
+    /// that ended, reads what must be read, lets the runs at their events end or go on, and
+    /// reports the ended ones.
     fn run_batch(
         &self,
         scenes: &[Scene],
         indices: &[usize],
-        k: u32,
-        hist_cap: u32,
-        variant: StepVariant,
+        batching: Batching,
         on_done: &mut dyn FnMut(usize, RunSummary, Option<Recorded>),
         stop: &dyn Fn() -> bool,
     ) -> Result<FitCounts, GpuError> {
-        let rule = LiftOffRule::default();
         let began = Instant::now();
-        let m = scenes.len();
-        let (mut params, mut nodes) = (Vec::with_capacity(m), Vec::new());
-        let mut live = Vec::with_capacity(m);
-        let mut series_words = 0u32;
-        for (r, sc) in scenes.iter().enumerate() {
-            let s = setup(sc, rule, k, self.trip_budget());
-            let mut p = s.params;
-            p.offset = nodes.len() as u32;
-            p.hist_offset = r as u32 * hist_cap;
-            p.hist_cap = hist_cap;
-            p.worst_trips = worst_step_trips(p.n_nodes as usize - 1, hist_cap).min(p.trip_budget);
-            p.series_offset = series_words;
-            p.series_cap = series_cap(p.series_step_words);
-            series_words += p.series_cap;
-            params.push(p);
-            nodes.extend_from_slice(&s.nodes);
-            live.push(Live {
-                rec: Some(RunRecord::new(sc, rule, &s.chain)),
-                series: sc.output.any().then(|| Recorded::empty(&sc.output)),
-                ds: s.chain.ds,
-                n_nodes: s.nodes.len(),
-                n_free: sc.segments_per_length as usize,
-            });
-        }
-        let bufs = StepBuffers::new(self, &params, &nodes, 1, variant)?;
-        drop(nodes);
-        let mut remaining = m;
+        let mut batch = Batch::new(self, scenes, batching)?;
+        let mut remaining = scenes.len();
         let mut counts = FitCounts::default();
         while remaining > 0 {
             if stop() {
                 return Ok(counts);
             }
-            let (st, books) = bufs.dispatch(self, m)?;
-            let ended: Vec<bool> = (0..m)
-                .map(|r| live[r].rec.is_some() && st[r].status != code::RUNNING)
+            let (st, books) = batch.bufs.dispatch(self, scenes.len())?;
+            let ended: Vec<bool> = (0..scenes.len())
+                .map(|r| batch.live[r].rec.is_some() && st[r].status != code::RUNNING)
                 .collect();
-            // Runs that ended with their whole history on the device: lifted ones get the
-            // blow-up fits there; the others need nothing more (no lift-off, no samples).
-            let on_device: Vec<usize> = (0..m)
-                .filter(|&r| ended[r] && st[r].drained == 0 && books[r].lo_found != 0)
-                .collect();
-            let fit_params: Vec<FitParams> = on_device
-                .iter()
-                .scan(0u32, |at, &r| {
-                    let p = FitParams {
-                        hist_offset: params[r].hist_offset,
-                        n: st[r].hist_len,
-                        tip_nodes: params[r].tip_nodes,
-                        scratch_offset: *at,
-                        trip_budget: self.trip_budget(),
-                        _pad0: 0,
-                        _pad1: 0,
-                        _pad2: 0,
-                    };
-                    *at += st[r].hist_len;
-                    Some(p)
-                })
-                .collect();
-            let mut left_to_host = vec![false; m];
-            let mut fitted_on_device = vec![false; m];
-            for (&r, fit) in on_device
-                .iter()
-                .zip(self.snap_fits(&bufs.hist, &fit_params)?)
-            {
-                match fit.report() {
-                    Some(report) => {
-                        fitted_on_device[r] = true;
-                        live[r]
-                            .rec
-                            .as_mut()
-                            .expect("live run")
-                            .snap
-                            .set_measured(report, fit.last_theta)
-                    }
-                    None => left_to_host[r] = true,
-                }
-            }
-            // Read the history of the runs that ended and whose fits are the host's, and of
-            // those whose buffer cannot take another dispatch (two entries per step at most),
-            // then empty the latter.
-            let drain: Vec<usize> = (0..m)
-                .filter(|&r| {
-                    (ended[r] && (st[r].drained != 0 || left_to_host[r]))
-                        || (live[r].rec.is_some()
-                            && st[r].status == code::RUNNING
-                            && st[r].hist_len + 2 * k > hist_cap)
-                })
-                .collect();
-            let pieces: Vec<(u32, u32)> = drain
-                .iter()
-                .map(|&r| (params[r].hist_offset, st[r].hist_len))
-                .collect();
-            // Series: read those of the runs that ended, and of those whose buffer is half full,
-            // then empty the latter.
-            let drain_series: Vec<usize> = (0..m)
-                .filter(|&r| {
-                    live[r].rec.is_some()
-                        && st[r].series_len > 0
-                        && (ended[r] || 2 * st[r].series_len > params[r].series_cap)
-                })
-                .collect();
-            let pieces_series: Vec<(u32, u32)> = drain_series
-                .iter()
-                .map(|&r| (params[r].series_offset, st[r].series_len))
-                .collect();
-            for (&r, words) in drain_series.iter().zip(bufs.read_pieces::<f64>(
-                self,
-                &bufs.series,
-                &pieces_series,
-            )?) {
-                let lv = &mut live[r];
-                let rec = lv.series.as_mut().expect("a run with series records");
-                parse_series(&words, lv.n_nodes, lv.n_free, lv.ds, rec);
-            }
-            for (&r, hist) in drain
-                .iter()
-                .zip(bufs.read_pieces::<HistRecord>(self, &bufs.hist, &pieces)?)
-            {
-                live[r].feed(&hist);
-            }
-            // Runs stopped where their events may be over: the fit on the history so far
-            // decides whether they end, as on the CPU path; the others go on.
-            let mut goes_on = vec![false; m];
-            for r in (0..m).filter(|&r| ended[r] && st[r].status == code::STOPPED_AT_EVENTS) {
-                let rec = live[r].rec.as_mut().expect("live run");
-                // The lift-off measured on the device, as `Live::finish` takes it.
-                if let Some((tx, result)) = books[r].lift_off() {
-                    rec.lo.set_measured(tx, result);
-                }
-                // At t_end the run ends whatever the fit says (as the CPU loop does).
-                if rec.events_over(books[r].event_time) || st[r].t >= params[r].t_end {
-                    continue;
-                }
-                goes_on[r] = true;
-                rec.snap.clear_measured();
-                let (not_before, declined) = rec.events_gate();
-                bufs.write_book(
-                    self,
-                    r,
-                    std::mem::offset_of!(Book, sw_not_before),
-                    bytemuck::bytes_of(&not_before),
-                );
-                if declined {
-                    bufs.write_book(
-                        self,
-                        r,
-                        std::mem::offset_of!(Book, sw_flags),
-                        bytemuck::bytes_of(&(books[r].sw_flags | watch::DECLINED)),
-                    );
-                }
-                bufs.write_state(
-                    self,
-                    r,
-                    std::mem::offset_of!(RunState, status),
-                    bytemuck::bytes_of(&code::RUNNING),
-                );
-            }
-            // What was read of a run that goes on is emptied on the device: its series, and its
-            // history, which is then marked as no longer whole there (the host keeps it).
-            let goes_on_at = |r: usize| st[r].status == code::RUNNING || goes_on[r];
-            for &r in drain_series.iter().filter(|&&r| goes_on_at(r)) {
-                bufs.write_state(
-                    self,
-                    r,
-                    std::mem::offset_of!(RunState, series_len),
-                    bytemuck::bytes_of(&0u32),
-                );
-            }
-            for &r in drain.iter().filter(|&&r| goes_on_at(r)) {
-                bufs.write_state(
-                    self,
-                    r,
-                    std::mem::offset_of!(RunState, hist_len),
-                    bytemuck::bytes_of(&[0u32, 1u32]),
-                );
-            }
-            for r in (0..m).filter(|&r| ended[r] && !goes_on[r]) {
-                if fitted_on_device[r] {
+            let fits = batch.fit_on_device(self, &st, &books, &ended)?;
+            let read = batch.read_back(self, &st, &ended, &fits.left_to_host)?;
+            let goes_on = batch.decide_events(self, &st, &books, &ended);
+            batch.empty_what_was_read(self, &st, &goes_on, &read);
+            for r in (0..scenes.len()).filter(|&r| ended[r] && !goes_on[r]) {
+                if fits.fitted[r] {
                     counts.device += 1;
-                } else if st[r].drained != 0 || left_to_host[r] {
+                } else if st[r].drained != 0 || fits.left_to_host[r] {
                     counts.host += 1;
                 }
-                let summary = live[r].finish(&st[r], &books[r], began.elapsed().as_secs_f64());
-                on_done(indices[r], summary, live[r].series.take());
+                let lv = &mut batch.live[r];
+                let summary = lv.finish(&st[r], &books[r], began.elapsed().as_secs_f64());
+                on_done(indices[r], summary, lv.series.take());
                 remaining -= 1;
             }
         }
@@ -1261,6 +1094,259 @@ pub struct FitCounts {
     pub device: usize,
     /// Fitted on the host.
     pub host: usize,
+}
+
+/// How the runs of one batch are stepped: steps per dispatch, history entries per run (at
+/// least 2: a step writes at most two), and the pipeline.
+#[derive(Debug, Clone, Copy)]
+struct Batching {
+    steps_per_dispatch: u32,
+    hist_cap: u32,
+    variant: StepVariant,
+}
+
+/// The runs of one batch on the device: their constants, their host-side records and the
+/// device buffers.
+struct Batch {
+    params: Vec<StepParams>,
+    live: Vec<Live>,
+    bufs: StepBuffers,
+    batching: Batching,
+}
+
+/// Which runs of a dispatch were fitted on the device, and which are left to the host.
+struct DeviceFits {
+    fitted: Vec<bool>,
+    left_to_host: Vec<bool>,
+}
+
+/// The runs whose history and whose series were read back after a dispatch.
+struct ReadBack {
+    history: Vec<usize>,
+    series: Vec<usize>,
+}
+
+impl Batch {
+    /// Sets every run of `scenes` up at rest and uploads the batch.
+    fn new(ctx: &GpuContext, scenes: &[Scene], batching: Batching) -> Result<Batch, GpuError> {
+        let rule = LiftOffRule::default();
+        let Batching {
+            steps_per_dispatch,
+            hist_cap,
+            variant,
+        } = batching;
+        let m = scenes.len();
+        let (mut params, mut nodes) = (Vec::with_capacity(m), Vec::new());
+        let mut live = Vec::with_capacity(m);
+        let mut series_words = 0u32;
+        for (r, sc) in scenes.iter().enumerate() {
+            let s = setup(sc, rule, steps_per_dispatch, ctx.trip_budget());
+            let mut p = s.params;
+            p.offset = nodes.len() as u32;
+            p.hist_offset = r as u32 * hist_cap;
+            p.hist_cap = hist_cap;
+            p.worst_trips = worst_step_trips(p.n_nodes as usize - 1, hist_cap).min(p.trip_budget);
+            p.series_offset = series_words;
+            p.series_cap = series_cap(p.series_step_words);
+            series_words += p.series_cap;
+            params.push(p);
+            nodes.extend_from_slice(&s.nodes);
+            live.push(Live {
+                rec: Some(RunRecord::new(sc, rule, &s.chain)),
+                series: sc.output.any().then(|| Recorded::empty(&sc.output)),
+                ds: s.chain.ds,
+                n_nodes: s.nodes.len(),
+                n_free: sc.segments_per_length as usize,
+            });
+        }
+        let bufs = StepBuffers::new(ctx, &params, &nodes, 1, variant)?;
+        Ok(Batch {
+            params,
+            live,
+            bufs,
+            batching,
+        })
+    }
+
+    /// Fits the blow-up of the runs that ended with their whole history on the device (the
+    /// lifted ones; the others need nothing more: no lift-off, no samples) with
+    /// kernels/snap_fit.wgsl; a fit the device leaves to the host is made there from the
+    /// history, read next.
+    fn fit_on_device(
+        &mut self,
+        ctx: &GpuContext,
+        st: &[RunState],
+        books: &[Book],
+        ended: &[bool],
+    ) -> Result<DeviceFits, GpuError> {
+        let m = st.len();
+        let on_device: Vec<usize> = (0..m)
+            .filter(|&r| ended[r] && st[r].drained == 0 && books[r].lo_found != 0)
+            .collect();
+        let fit_params: Vec<FitParams> = on_device
+            .iter()
+            .scan(0u32, |at, &r| {
+                let p = FitParams {
+                    hist_offset: self.params[r].hist_offset,
+                    n: st[r].hist_len,
+                    tip_nodes: self.params[r].tip_nodes,
+                    scratch_offset: *at,
+                    trip_budget: ctx.trip_budget(),
+                    _pad0: 0,
+                    _pad1: 0,
+                    _pad2: 0,
+                };
+                *at += st[r].hist_len;
+                Some(p)
+            })
+            .collect();
+        let mut out = DeviceFits {
+            fitted: vec![false; m],
+            left_to_host: vec![false; m],
+        };
+        for (&r, fit) in on_device
+            .iter()
+            .zip(ctx.snap_fits(&self.bufs.hist, &fit_params)?)
+        {
+            match fit.report() {
+                Some(report) => {
+                    out.fitted[r] = true;
+                    let rec = self.live[r].rec.as_mut().expect("live run");
+                    rec.snap.set_measured(report, fit.last_theta);
+                }
+                None => out.left_to_host[r] = true,
+            }
+        }
+        Ok(out)
+    }
+
+    /// Reads the history of the runs that ended and whose fits are the host's, and of those
+    /// whose buffer cannot take another dispatch (two entries per step at most); and the series
+    /// of the runs that ended or whose buffer is half full. Feeds them to the runs' records.
+    fn read_back(
+        &mut self,
+        ctx: &GpuContext,
+        st: &[RunState],
+        ended: &[bool],
+        left_to_host: &[bool],
+    ) -> Result<ReadBack, GpuError> {
+        let (k, hist_cap) = (self.batching.steps_per_dispatch, self.batching.hist_cap);
+        let live = &self.live;
+        let history: Vec<usize> = (0..st.len())
+            .filter(|&r| {
+                (ended[r] && (st[r].drained != 0 || left_to_host[r]))
+                    || (live[r].rec.is_some()
+                        && st[r].status == code::RUNNING
+                        && st[r].hist_len + 2 * k > hist_cap)
+            })
+            .collect();
+        let series: Vec<usize> = (0..st.len())
+            .filter(|&r| {
+                live[r].rec.is_some()
+                    && st[r].series_len > 0
+                    && (ended[r] || 2 * st[r].series_len > self.params[r].series_cap)
+            })
+            .collect();
+        let pieces = |runs: &[usize], offset: fn(&StepParams) -> u32, len: fn(&RunState) -> u32| {
+            runs.iter()
+                .map(|&r| (offset(&self.params[r]), len(&st[r])))
+                .collect::<Vec<(u32, u32)>>()
+        };
+        let series_pieces = pieces(&series, |p| p.series_offset, |s| s.series_len);
+        let words = self
+            .bufs
+            .read_pieces::<f64>(ctx, &self.bufs.series, &series_pieces)?;
+        let history_pieces = pieces(&history, |p| p.hist_offset, |s| s.hist_len);
+        let entries = self
+            .bufs
+            .read_pieces::<HistRecord>(ctx, &self.bufs.hist, &history_pieces)?;
+        for (&r, words) in series.iter().zip(words) {
+            let lv = &mut self.live[r];
+            let rec = lv.series.as_mut().expect("a run with series records");
+            parse_series(&words, lv.n_nodes, lv.n_free, lv.ds, rec);
+        }
+        for (&r, hist) in history.iter().zip(entries) {
+            self.live[r].feed(&hist);
+        }
+        Ok(ReadBack { history, series })
+    }
+
+    /// The runs stopped where their events may be over: the fit on the history so far decides
+    /// whether they end, as on the CPU path ([`RunRecord::events_over`]); those that go on get
+    /// the record's gate written back and run again. Returns which runs go on.
+    fn decide_events(
+        &mut self,
+        ctx: &GpuContext,
+        st: &[RunState],
+        books: &[Book],
+        ended: &[bool],
+    ) -> Vec<bool> {
+        let mut goes_on = vec![false; st.len()];
+        for r in (0..st.len()).filter(|&r| ended[r] && st[r].status == code::STOPPED_AT_EVENTS) {
+            let rec = self.live[r].rec.as_mut().expect("live run");
+            // The lift-off measured on the device, as `Live::finish` takes it.
+            if let Some((tx, result)) = books[r].lift_off() {
+                rec.lo.set_measured(tx, result);
+            }
+            // At t_end the run ends whatever the fit says (as the CPU loop does).
+            if rec.events_over(books[r].event_time) || st[r].t >= self.params[r].t_end {
+                continue;
+            }
+            goes_on[r] = true;
+            rec.snap.clear_measured();
+            let (not_before, declined) = rec.events_gate();
+            let bufs = &self.bufs;
+            bufs.write_book(
+                ctx,
+                r,
+                std::mem::offset_of!(Book, sw_not_before),
+                bytemuck::bytes_of(&not_before),
+            );
+            if declined {
+                bufs.write_book(
+                    ctx,
+                    r,
+                    std::mem::offset_of!(Book, sw_flags),
+                    bytemuck::bytes_of(&(books[r].sw_flags | watch::DECLINED)),
+                );
+            }
+            bufs.write_state(
+                ctx,
+                r,
+                std::mem::offset_of!(RunState, status),
+                bytemuck::bytes_of(&code::RUNNING),
+            );
+        }
+        goes_on
+    }
+
+    /// Empties on the device what was read of a run that goes on: its series, and its history,
+    /// which is then marked as no longer whole there (the host keeps it).
+    fn empty_what_was_read(
+        &self,
+        ctx: &GpuContext,
+        st: &[RunState],
+        goes_on: &[bool],
+        read: &ReadBack,
+    ) {
+        let goes_on_at = |r: usize| st[r].status == code::RUNNING || goes_on[r];
+        for &r in read.series.iter().filter(|&&r| goes_on_at(r)) {
+            self.bufs.write_state(
+                ctx,
+                r,
+                std::mem::offset_of!(RunState, series_len),
+                bytemuck::bytes_of(&0u32),
+            );
+        }
+        for &r in read.history.iter().filter(|&&r| goes_on_at(r)) {
+            self.bufs.write_state(
+                ctx,
+                r,
+                std::mem::offset_of!(RunState, hist_len),
+                bytemuck::bytes_of(&[0u32, 1u32]),
+            );
+        }
+    }
 }
 
 /// What [`GpuContext::step_run`] returns.
