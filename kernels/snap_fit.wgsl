@@ -213,6 +213,56 @@ fn line_fit(s1: vec4<f64>, s2: vec4<f64>) -> vec3<f64> {
     return out;
 }
 
+// The points of the two line fits of the snap, as (x, y, 1) or zeros where a sample gives none:
+// LINE_BLOW_UP, (t_i, (d ln K / dt)^-1) from the scratch a blow-up pass wrote (the invocation
+// that reads an entry wrote it); LINE_POWER, (ln(t* - t_i), ln l_i) of the straight tip length
+// before t* (twin of the points of `fit_power`).
+const LINE_BLOW_UP: u32 = 0u;
+const LINE_POWER: u32 = 1u;
+
+fn line_point(p: FitParams, i: u32, kind: u32, t_star: f64) -> vec3<f64> {
+    let e = hist[p.hist_offset + i];
+    var out = vec3<f64>(0.0lf, 0.0lf, 0.0lf);
+    if kind == LINE_BLOW_UP {
+        let sc = scratch[p.scratch_offset + i];
+        if sc.y_ok != 0u {
+            out = vec3<f64>(e.t, sc.y, 1.0lf);
+        }
+    } else if e.t < t_star && e.v4 > 0.0lf {
+        out = vec3<f64>(ln_f64(t_star - e.t), ln_f64(e.v4), 1.0lf);
+    }
+    return out;
+}
+
+// Twin of `line_fit` over the points `line_point` gives for samples i_start..=i_end: the sums
+// (count, x, y), then the centred sums about the means, across the workgroup. Returns
+// `line_fit`'s (a, b, 1), or zeros.
+fn centred_line(lid: u32, p: FitParams, i_start: u32, i_end: u32, kind: u32, t_star: f64) -> vec3<f64> {
+    var sums = vec4<f64>(0.0lf, 0.0lf, 0.0lf, 0.0lf);
+    for (var i = i_start + lid; i <= i_end; i += WG) {
+        n_trips += 1u;
+        let q = line_point(p, i, kind, t_star);
+        if q.z != 0.0lf {
+            sums += vec4<f64>(1.0lf, q.x, q.y, 0.0lf);
+        }
+    }
+    let s1 = reduce_sum4(lid, sums);
+    let xm = s1.y / s1.x;
+    let ym = s1.z / s1.x;
+    var sxx = 0.0lf;
+    var sxy = 0.0lf;
+    for (var i = i_start + lid; i <= i_end; i += WG) {
+        n_trips += 1u;
+        let q = line_point(p, i, kind, t_star);
+        if q.z != 0.0lf {
+            let dx = q.x - xm;
+            sxx += dx * dx;
+            sxy += dx * (q.y - ym);
+        }
+    }
+    return line_fit(s1, reduce_sum4(lid, vec4<f64>(sxx, sxy, 0.0lf, 0.0lf)));
+}
+
 // One pass of `fit_blow_up`: y = (d ln K / dt)^-1 over the window, smoothed over
 // DERIVATIVE_SPAN of the window's `width` (mode 0) or DERIVATIVE_SPAN_TO_TSTAR of t_first - t
 // (mode 1), and the line y = (t* - t) / alpha through them (twin of `line_fit`: centred
@@ -229,9 +279,6 @@ fn blow_up_pass(
 ) -> vec4<f64> {
     let base = p.hist_offset;
     let so = p.scratch_offset;
-    var cnt = 0.0lf;
-    var sx = 0.0lf;
-    var sy = 0.0lf;
     for (var i = i_start + lid; i <= i_end; i += WG) {
         n_trips += 1u;
         let t = hist[base + i].t;
@@ -247,28 +294,8 @@ fn blow_up_pass(
         }
         scratch[so + i].y = y;
         scratch[so + i].y_ok = ok;
-        if ok != 0u {
-            cnt += 1.0lf;
-            sx += t;
-            sy += y;
-        }
     }
-    let s1 = reduce_sum4(lid, vec4<f64>(cnt, sx, sy, 0.0lf));
-    let xm = s1.y / s1.x;
-    let ym = s1.z / s1.x;
-    var sxx = 0.0lf;
-    var sxy = 0.0lf;
-    // Each invocation reads back the entries it wrote.
-    for (var i = i_start + lid; i <= i_end; i += WG) {
-        n_trips += 1u;
-        let sc = scratch[so + i];
-        if sc.y_ok != 0u {
-            let dx = hist[base + i].t - xm;
-            sxx += dx * dx;
-            sxy += dx * (sc.y - ym);
-        }
-    }
-    let line = line_fit(s1, reduce_sum4(lid, vec4<f64>(sxx, sxy, 0.0lf, 0.0lf)));
+    let line = centred_line(lid, p, i_start, i_end, LINE_BLOW_UP, 0.0lf);
     var out = vec4<f64>(0.0lf, 0.0lf, 0.0lf, 0.0lf);
     if line.z != 0.0lf && line.y < 0.0lf {
         out = vec4<f64>(-line.x / line.y, -1.0lf / line.y, 1.0lf, 0.0lf);
@@ -313,35 +340,7 @@ fn parabola_vertex(t0: f64, t1: f64, t2: f64, k0: f64, k1: f64, k2: f64) -> vec2
 // Twin of `fit_power` for the straight tip: the exponent of l ~ (t* - t)^beta over the window
 // (centred sums), as (beta, 1), or (0, 0).
 fn fit_power(lid: u32, p: FitParams, i_start: u32, i_end: u32, t_star: f64) -> vec2<f64> {
-    let base = p.hist_offset;
-    var cnt = 0.0lf;
-    var sx = 0.0lf;
-    var sy = 0.0lf;
-    for (var i = i_start + lid; i <= i_end; i += WG) {
-        n_trips += 1u;
-        let e = hist[base + i];
-        if e.t < t_star && e.v4 > 0.0lf {
-            cnt += 1.0lf;
-            sx += ln_f64(t_star - e.t);
-            sy += ln_f64(e.v4);
-        }
-    }
-    let s1 = reduce_sum4(lid, vec4<f64>(cnt, sx, sy, 0.0lf));
-    let xm = s1.y / s1.x;
-    let ym = s1.z / s1.x;
-    var sxx = 0.0lf;
-    var sxy = 0.0lf;
-    for (var i = i_start + lid; i <= i_end; i += WG) {
-        n_trips += 1u;
-        let e = hist[base + i];
-        if e.t < t_star && e.v4 > 0.0lf {
-            let dx = ln_f64(t_star - e.t) - xm;
-            sxx += dx * dx;
-            sxy += dx * (ln_f64(e.v4) - ym);
-        }
-    }
-    let line = line_fit(s1, reduce_sum4(lid, vec4<f64>(sxx, sxy, 0.0lf, 0.0lf)));
-    return line.yz;
+    return centred_line(lid, p, i_start, i_end, LINE_POWER, t_star).yz;
 }
 
 // Twin of `local_exponents`: invocation k takes t* - t = tau_0 2^-k, tau_0 the power of two
