@@ -217,7 +217,10 @@ const SER_SHAPE: u32 = 2u;
 const SER_COLLAPSE: u32 = 3u;
 const SER_SCALAR_WORDS: u32 = 10u;
 
-// Mirrors `GpuNode` in src/gpu/step.rs (272 bytes).
+// Mirrors `GpuNode` in src/gpu/step.rs (304 bytes). `f_work`: the forces the steps applied at
+// t_n (the pull's power, the pressure fit); `f_obs`: the constraint forces of the state at t_n
+// from its constraint accelerations (the tension range); `f_next`: those of the state the step
+// reached, f_obs after the shift.
 struct Node {
     x: vec2<f64>,
     v: vec2<f64>,
@@ -231,9 +234,11 @@ struct Node {
     f_pos: vec2<f64>,
     f_pos_prev: vec2<f64>,
     f_vel: vec2<f64>,
-    f_obs: vec2<f64>,
+    f_work: vec2<f64>,
     v_new: vec2<f64>,
     rot: vec2<f64>,
+    f_obs: vec2<f64>,
+    f_next: vec2<f64>,
     theta_abs: f64,
     _padf: f64,
     contact: u32,
@@ -979,9 +984,10 @@ fn velocity_stage(lid: u32, p: StepParams, h: f64, t1: f64) -> u32 {
     return outcome;
 }
 
-// The end of `Stepper::velocity_stage` (src/cpu/step.rs): the forces at t_n (f_obs, the mean of
-// the last velocity stage's and this position stage's; the position stage's alone at the first
-// step), their tension range, and this velocity stage's forces f_vel = mult / (h/2).
+// The end of `Stepper::velocity_stage` (src/cpu/step.rs): the forces the steps applied at t_n
+// (f_work, the mean of the last velocity stage's and this position stage's; the position stage's
+// alone at the first step), this velocity stage's forces f_vel = mult / (h/2), and the tension
+// range at t_n of the state's constraint forces f_obs.
 fn forces_at_t_n(lid: u32, p: StepParams, st0: RunState, h: f64) -> Forces {
     let o = p.offset;
     let n = p.n_nodes - 1u;
@@ -993,13 +999,13 @@ fn forces_at_t_n(lid: u32, p: StepParams, st0: RunState, h: f64) -> Forces {
     for (var i = lid; i < n; i += WG) {
         n_trips += 1u;
         let nd = nodes[o + i];
-        var f_obs = nd.f_pos;
+        var f_work = nd.f_pos;
         if st0.have_force_vel != 0u {
-            f_obs = 0.5lf * (nd.f_vel + nd.f_pos);
+            f_work = 0.5lf * (nd.f_vel + nd.f_pos);
         }
-        nodes[o + i].f_obs = f_obs;
-        tmin = min(tmin, f_obs.y);
-        tmax = max(tmax, f_obs.y);
+        nodes[o + i].f_work = f_work;
+        tmin = min(tmin, nd.f_obs.y);
+        tmax = max(tmax, nd.f_obs.y);
         let f = nd.mult * inv_scale;
         finite = finite && is_finite(f.x) && is_finite(f.y);
         t_max_vel = max(t_max_vel, f.y);
@@ -1013,6 +1019,87 @@ fn forces_at_t_n(lid: u32, p: StepParams, st0: RunState, h: f64) -> Forces {
     }
     sync();
     return out;
+}
+
+// Twin of `Stepper::acceleration_forces` (src/cpu/step.rs) at the state the step reached: the
+// multipliers for which its constraint accelerations vanish (the length constraints
+// e . (a_{k+1} - a_k) = -(|dv|^2 - (e . dv)^2) / ds, the active contacts
+// n . a = -(|v|^2 - (n . v)^2) / R, gravity on the dynamic nodes and the pulled end's prescribed
+// acceleration) into f_next, rows and columns at x_new. The contacts are the velocity stage's
+// last active set; a contact that would pull is released and the system solved again, pass by
+// pass as in the velocity stage (the CPU reuses the velocity stage's factorisation for the first
+// pass; the kernel assembles and solves each).
+fn acceleration_forces(lid: u32, p: StepParams) -> u32 {
+    let o = p.offset;
+    let n = p.n_nodes - 1u;
+    let inv_ds = 1.0lf / p.ds;
+    let inv_r = 1.0lf / p.radius;
+    var g = vec2<f64>(0.0lf, 0.0lf);
+    if WITH_GRAVITY {
+        g = vec2<f64>(0.0lf, -p.gravity);
+    }
+    let a_end = vec2<f64>(0.0lf, -1.0lf);
+    var outcome = RUNNING;
+    for (var apass = 0u; apass < MAX_VELOCITY_PASSES; apass++) {
+        n_trips += 1u;
+        for (var i = lid; i < n; i += WG) {
+            n_trips += 1u;
+            let nd = nodes[o + i];
+            let dv = nodes[o + i + 1u].v_new - nd.v_new;
+            let e_dv = dot(nd.e_new, dv);
+            let a_next = select(g, a_end, i + 1u == n);
+            let r_len = (dot(dv, dv) - e_dv * e_dv) * inv_ds + dot(nd.e_new, a_next - g);
+            var r_con = 0.0lf;
+            if nd.is_active != 0u {
+                let nrm = nd.x_new * inv_r;
+                nodes[o + i].n_new = nrm;
+                let n_v = dot(nrm, nd.v_new);
+                r_con = (dot(nd.v_new, nd.v_new) - n_v * n_v) * inv_r + dot(nrm, g);
+            }
+            rows[o + i].rhs = -vec2<f64>(r_con, r_len);
+        }
+        sync();
+        if lid == 0u {
+            atomicStore(&wg_flags, 0u);
+        }
+        assemble(lid, o, n, p.ds, false);
+        sync();
+        solve_partitioned(lid, o, n, p.n_chunks, p.chunk_rows);
+        if decide(lid, atomicLoad(&wg_flags) & FLAG_SINGULAR) != 0u {
+            outcome = ERR_SINGULAR;
+            break;
+        }
+        if apass + 1u == MAX_VELOCITY_PASSES {
+            break;
+        }
+        // A contact may only push: release pulling ones.
+        for (var i = lid; i < n; i += WG) {
+            n_trips += 1u;
+            if nodes[o + i].is_active != 0u && rows[o + i].rhs.x < 0.0lf {
+                nodes[o + i].is_active = 0u;
+                atomicOr(&wg_flags, FLAG_CHANGED);
+            }
+        }
+        sync();
+        if decide(lid, atomicLoad(&wg_flags) & FLAG_CHANGED) == 0u {
+            break;
+        }
+    }
+    if outcome == RUNNING {
+        var finite = true;
+        for (var i = lid; i < n; i += WG) {
+            n_trips += 1u;
+            let f = rows[o + i].rhs;
+            finite = finite && is_finite(f.x) && is_finite(f.y);
+            nodes[o + i].f_next = f;
+        }
+        let fin = reduce_min2(lid, vec2<f64>(select(-1.0lf, 1.0lf, finite), 0.0lf));
+        if decide(lid, select(0u, 1u, fin.x < 0.0lf)) != 0u {
+            outcome = ERR_NON_FINITE;
+        }
+    }
+    sync();
+    return outcome;
 }
 
 // Twin of `RunRecord::step_failed` (src/summary/record.rs) for a failed stage: the CPU breaks before
@@ -1197,7 +1284,7 @@ fn pressure_at_c(lid: u32, p: StepParams, arc: vec2<u32>) -> PressureAtC {
             let psi = psi0 + f64(k) * p.dtheta;
             let sn = s0 * rot.x + c0 * rot.y;
             let cn = c0 * rot.x - s0 * rot.y;
-            let b = nodes[o + i].f_obs.x / ds;
+            let b = nodes[o + i].f_work.x / ds;
             s11 += 1.0lf;
             s1p += psi;
             s1s += sn;
@@ -1536,7 +1623,7 @@ fn step_sample(
     sm.t_min = forces.t_range.x;
     sm.t_max = forces.t_range.y;
     sm.energy = energy;
-    sm.power = nd1.f_obs.y * dot(e, v_end_at(t0));
+    sm.power = nd1.f_work.y * dot(e, v_end_at(t0));
     sm.length_residual = pos.length_residual;
     sm.sum6 = curv.sum6;
     sm.sum8 = curv.sum8;
@@ -1842,6 +1929,7 @@ fn shift(lid: u32, r: u32, p: StepParams, t1: f64, h: f64, t_max_vel: f64, ended
         if i < n {
             nodes[o + i].contact = nd.contact_new;
             nodes[o + i].e_old = nd.e_new;
+            nodes[o + i].f_obs = nd.f_next;
         }
     }
     if lid == 0u {
@@ -1889,6 +1977,9 @@ fn step(
         if outcome == RUNNING {
             forces = forces_at_t_n(lid, p, st0, h);
             outcome = forces.outcome;
+        }
+        if outcome == RUNNING {
+            outcome = acceleration_forces(lid, p);
         }
         if outcome != RUNNING {
             if lid == 0u {

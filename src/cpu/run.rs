@@ -104,7 +104,7 @@ pub fn run_scene_full(
         observer(&st);
         let t_obs = st.t_obs;
         rec.lo
-            .observe(t_obs, &st.x_obs, &st.contact_obs, &st.force_obs);
+            .observe(t_obs, &st.x_obs, &st.contact_obs, &st.force_work);
         let lifted = rec.lifted();
         // The snap's history only where the scene asks for the snap.
         let watch_snap = lifted && scene.events.snap;
@@ -153,5 +153,5 @@ fn energy_of(st: &Stepper) -> f64 {
 fn power_of(st: &Stepper) -> f64 {
     let n = st.n_segments();
     let e: Vec2 = (st.x_obs[n] - st.x_obs[n - 1]) / st.ds;
-    st.force_obs[n - 1].y * e.dot(&st.v_end(st.t_obs))
+    st.force_work[n - 1].y * e.dot(&st.v_end(st.t_obs))
 }

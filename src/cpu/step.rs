@@ -23,9 +23,20 @@
 //!   unit up to the residual, which is round-off at convergence.
 //! - Velocity stage (RATTLE): `v_{n+1} = (x_{n+1} - x_n)/h + h/2 (g + M^-1 F(Lambda_v))`
 //!   with `G(x_{n+1}) v_{n+1}` matching the pulled end, contact again an active set.
-//! - Forces reported for time `t_n` are `(Lambda_v of step n-1 + Lambda_p of step n) / 2`:
-//!   `Lambda_p` approximates the force at `t_n + h/3` and `Lambda_v` that at `t_n - h/3`,
-//!   so their mean is second order, where either alone is first order.
+//! - Forces (tensions, contact forces) reported for time `t_n` are the constraint forces of
+//!   the state `(x_n, v_n)` at the acceleration level ([`Stepper::acceleration_forces`]: one
+//!   linear solve with the velocity stage's matrix, its factorisation reused). Multipliers of
+//!   the position or velocity stage over `h^2` or `h` carry the Newton tolerance amplified by
+//!   `1/h^2`, so that their error grew as the step shrank (a maximum tension of 111 where it
+//!   is 2.5, at a fixed step of 1e-6 on 50 segments per L; a false compression at cfl 0.005);
+//!   these do not, and the run starts with them at rest. The stages' multipliers are kept
+//!   where they are the right ones: `(Lambda_v of step n-1 + Lambda_p of step n) / 2`
+//!   (second order: `Lambda_p` approximates the force at `t_n + h/3`, `Lambda_v` at
+//!   `t_n - h/3`) is what the steps applied, impacts of arriving nodes included, so the pull's
+//!   work is booked with it (`force_work`), and the lift-off rule fits the contact pressure
+//!   near C with it: the arrivals' impulses are part of the pressure the arc carries (without
+//!   them the root of `P_C` came 3 % early at 200 per L); the step size follows `Lambda_v`'s largest
+//!   tension, as the stability limit was measured; `Lambda_p` warm-starts the next step.
 //!
 //! # The second scheme: fast projection (`numerics.scheme = "fast_projection"`)
 //!
@@ -35,9 +46,9 @@
 //! `x_j` (rows and columns of the banded system, where SHAKE keeps the columns at `x_n`):
 //! `(G_j M^-1 G_j^T) dLambda = -C(x_j)`, `x_{j+1} = x_j + M^-1 G_j^T dLambda`, until the same
 //! round-off tolerance; `v_{n+1} = (x_{n+1} - x_n) / h`. Same solve, same primal-dual contact
-//! active set, same tolerance and iteration limits; the summed multipliers over `h^2` are the
-//! step's forces (first order, at `t_{n+1}`), and those reported for `t_n` are the previous
-//! step's.
+//! active set, same tolerance and iteration limits, and the same forces at the acceleration
+//! level; the summed multipliers over `h^2` are the forces the step applied (first order, at
+//! `t_{n+1}`: the pull's work is booked with the previous step's at `t_n`).
 
 use super::solve::{BlockTridiagonal, SingularBlock};
 use crate::math::{Mat2, Vec2};
@@ -120,10 +131,22 @@ pub struct Stepper {
     pub v_obs: Vec<Vec2>,
     /// Contact set at `t_obs`.
     pub contact_obs: Vec<bool>,
-    /// `(contact force mu_i, tension lambda_i)` at `t_obs`, second order (module docs).
+    /// `(contact force mu_i, tension lambda_i)` at `t_obs`: the constraint forces of the state
+    /// then, from its constraint accelerations ([`Stepper::acceleration_forces`], module docs).
     pub force_obs: Vec<Vec2>,
     /// Smallest and largest tension at `t_obs`.
     pub tension_range_obs: (f64, f64),
+    /// The forces the steps applied at `t_obs`, impacts included (module docs): the pull's
+    /// power (the energy ledger) and the contact pressures of the lift-off rule read these.
+    pub force_work: Vec<Vec2>,
+    /// The constraint forces of the current state (at `t`), the next observation's.
+    force_now: Vec<Vec2>,
+    /// Smallest and largest tension at `t`.
+    tension_range_now: (f64, f64),
+    /// The constraint forces of the state a step has reached, before the shift.
+    force_next: Vec<Vec2>,
+    /// Smallest and largest tension there.
+    tension_range_next: (f64, f64),
     tension_max_vel: f64,
 
     force_pos: Vec<Vec2>,
@@ -187,7 +210,7 @@ impl Stepper {
         let x_scale = x.iter().map(|p| p.norm()).fold(radius, f64::max);
         let e_old: Vec<Vec2> = (0..n_dyn).map(|k| unit(x[k + 1] - x[k])).collect();
         let zeros = vec![Vec2::zeros(); n_nodes];
-        Self {
+        let mut st = Self {
             ds,
             radius,
             gravity,
@@ -205,6 +228,11 @@ impl Stepper {
             contact_obs: contact.clone(),
             force_obs: vec![Vec2::zeros(); n_dyn],
             tension_range_obs: (0.0, 0.0),
+            force_work: vec![Vec2::zeros(); n_dyn],
+            force_now: vec![Vec2::zeros(); n_dyn],
+            tension_range_now: (0.0, 0.0),
+            force_next: vec![Vec2::zeros(); n_dyn],
+            tension_range_next: (0.0, 0.0),
             tension_max_vel: 0.0,
             force_pos: vec![Vec2::zeros(); n_dyn],
             force_pos_prev: vec![Vec2::zeros(); n_dyn],
@@ -215,7 +243,7 @@ impl Stepper {
             e_old,
             n_old: vec![Vec2::zeros(); n_dyn],
             e_new: vec![Vec2::zeros(); n_dyn],
-            n_new: vec![Vec2::zeros(); n_dyn],
+            n_new: (0..n_dyn).map(|i| x[i] / radius).collect(),
             x_tilde: zeros.clone(),
             x_new: zeros.clone(),
             v_new: zeros,
@@ -224,7 +252,16 @@ impl Stepper {
             active: contact,
             sys: BlockTridiagonal::new(n_dyn),
             x,
+        };
+        // The run starts consistently: the forces of the chain at rest, at the acceleration
+        // level (a singular system at rest leaves them zero; the first step then fails).
+        if st.acceleration_forces(false, false).is_ok() {
+            st.force_now.copy_from_slice(&st.force_next);
+            st.force_obs.copy_from_slice(&st.force_next);
+            st.tension_range_now = st.tension_range_next;
+            st.tension_range_obs = st.tension_range_next;
         }
+        st
     }
 
     /// Number of nodes, `n_segments + 1`.
@@ -279,6 +316,9 @@ impl Stepper {
             }
             Scheme::FastProjection => self.fast_projection(h, t1)?,
         };
+        // The forces of the new state. SHAKE's last velocity pass has factorised their matrix,
+        // with its active set.
+        self.acceleration_forces(true, self.scheme == Scheme::Shake)?;
         // Shift: the old state becomes the observation, the new one the current state; the
         // directions at x_{n+1} computed by the last Newton iterate serve the next step.
         std::mem::swap(&mut self.x_obs, &mut self.x);
@@ -291,10 +331,108 @@ impl Stepper {
         self.t_obs = self.t;
         self.t = t1;
         self.h_prev = h;
+        // The forces at t_n become the observation's, the new state's the current ones.
+        std::mem::swap(&mut self.force_obs, &mut self.force_now);
+        std::mem::swap(&mut self.force_now, &mut self.force_next);
+        self.tension_range_obs = self.tension_range_now;
+        self.tension_range_now = self.tension_range_next;
         Ok(StepReport {
             newton_iters,
             length_residual,
         })
+    }
+
+    /// The constraint forces of the state a step has reached (`new`: `x_new`, `v_new`,
+    /// `contact_new`, `e_new`; else the current state `x`, `v`, `contact`, `e_old`): the multipliers
+    /// `Lambda = (mu_i, lambda_i)` for which the constraint accelerations vanish,
+    /// `G M^-1 G^T Lambda = -(G a0 + (dG/dt) v)`: for the length constraints
+    /// `e_k . (a_{k+1} - a_k) = -(|dv_k|^2 - (e_k . dv_k)^2) / ds`, for the active contacts
+    /// `n_i . a_i = -(|v_i|^2 - (n_i . v_i)^2) / R`, with `a0` gravity on the dynamic nodes
+    /// and the prescribed acceleration of the pulled end. Their error is the round-off of one
+    /// linear solve whatever the step, where multipliers recovered from positions carry the
+    /// Newton tolerance amplified by `1 / h^2` (module docs). The matrix is the velocity
+    /// stage's (rows and columns at that state), whose factorisation is reused with `reuse`;
+    /// the contacts are those of `active` (the velocity stage's last set; the contact set at
+    /// rest and after a projection), and a contact that would pull is released and the
+    /// system solved again, as in the velocity stage. Sets `force_next` and
+    /// `tension_range_next`. Twin of `acceleration_forces` in kernels/step.wgsl.
+    fn acceleration_forces(&mut self, new: bool, reuse: bool) -> Result<(), StepError> {
+        let n = self.n_segments();
+        let (inv_ds, inv_r) = (1.0 / self.ds, 1.0 / self.radius);
+        let g = Vec2::new(0.0, -self.gravity);
+        let a_end = Vec2::new(0.0, -1.0);
+        let (x, v, e) = if new {
+            (&self.x_new, &self.v_new, &self.e_new)
+        } else {
+            (&self.x, &self.v, &self.e_old)
+        };
+        let (x, v, e) = (&x[..n + 1], &v[..n + 1], &e[..n]);
+        for pass in 0..MAX_VELOCITY_PASSES {
+            let (active, nrm) = (&self.active[..n], &mut self.n_new[..n]);
+            let rhs = &mut self.sys.rhs[..n];
+            for i in 0..n {
+                let dv = v[i + 1] - v[i];
+                let e_dv = e[i].dot(&dv);
+                let a_next = if i + 1 < n { g } else { a_end };
+                let r_len = (dv.norm_squared() - e_dv * e_dv) * inv_ds + e[i].dot(&(a_next - g));
+                let r_con = if active[i] {
+                    nrm[i] = x[i] * inv_r;
+                    let n_v = nrm[i].dot(&v[i]);
+                    (v[i].norm_squared() - n_v * n_v) * inv_r + nrm[i].dot(&g)
+                } else {
+                    0.0
+                };
+                rhs[i] = -Vec2::new(r_con, r_len);
+            }
+            if pass == 0 && reuse {
+                self.sys.solve_again(&self.active);
+            } else {
+                assemble(
+                    &mut self.sys,
+                    e,
+                    &self.n_new,
+                    e,
+                    &self.n_new,
+                    &self.inv_mass,
+                    &self.active,
+                );
+                self.sys.solve(&self.active).map_err(StepError::Singular)?;
+            }
+            if pass + 1 == MAX_VELOCITY_PASSES {
+                break;
+            }
+            // A contact may only push, here as in the velocity stage: release pulling ones.
+            let mut changed = false;
+            for i in 0..n {
+                if self.active[i] && self.sys.rhs[i].x < 0.0 {
+                    self.active[i] = false;
+                    changed = true;
+                }
+            }
+            if !changed {
+                break;
+            }
+        }
+        let (mut t_min, mut t_max) = (f64::INFINITY, f64::NEG_INFINITY);
+        let mut finite = true;
+        for i in 0..n {
+            let f = self.sys.rhs[i];
+            finite &= f.x.is_finite() && f.y.is_finite();
+            t_min = t_min.min(f.y);
+            t_max = t_max.max(f.y);
+            self.force_next[i] = f;
+        }
+        if !finite {
+            return Err(StepError::NonFinite);
+        }
+        self.tension_range_next = (t_min, t_max);
+        Ok(())
+    }
+
+    /// The constraint forces of the current state `(x, v)` at `t` (the next observation's),
+    /// from its constraint accelerations.
+    pub fn forces_now(&self) -> &[Vec2] {
+        &self.force_now
     }
 
     /// Velocities `v_new` from `mult = h/2 Lambda`, starting from `v_tilde` (held in `x_tilde`).
@@ -562,26 +700,22 @@ impl Stepper {
         }
         self.v_new[n] = self.v_end(t1);
         self.contact_new.copy_from_slice(&self.active);
-        let (mut t_min, mut t_max, mut t_max_now) = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
+        let mut t_max_now = 0.0f64;
         let mut finite = true;
         for i in 0..n {
             let f = self.mult[i] * inv_h2;
             finite &= f.x.is_finite() && f.y.is_finite();
-            let f_obs = if self.have_force_vel {
+            self.force_work[i] = if self.have_force_vel {
                 self.force_vel[i]
             } else {
                 f
             };
-            self.force_obs[i] = f_obs;
-            t_min = t_min.min(f_obs.y);
-            t_max = t_max.max(f_obs.y);
             t_max_now = t_max_now.max(f.y);
             self.force_vel[i] = f;
         }
         if !finite {
             return Err(StepError::NonFinite);
         }
-        self.tension_range_obs = (t_min, t_max);
         self.tension_max_vel = t_max_now;
         self.have_force_vel = true;
         Ok(report)
@@ -634,22 +768,20 @@ impl Stepper {
                 break;
             }
         }
-        // Forces at t_n (second order, module docs) before this stage's replace the last.
+        // The forces the steps applied at t_n (second order, module docs) before this stage's
+        // replace the last.
         let scale = 0.5 * h;
-        let (mut t_min, mut t_max, mut t_max_vel) = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
+        let mut t_max_vel = 0.0f64;
         let inv_scale = 1.0 / scale;
         let (mult, force_pos) = (&self.mult[..n], &self.force_pos[..n]);
-        let (force_vel, force_obs) = (&mut self.force_vel[..n], &mut self.force_obs[..n]);
+        let (force_vel, force_work) = (&mut self.force_vel[..n], &mut self.force_work[..n]);
         let mut finite = true;
         for i in 0..n {
-            let f_obs = if self.have_force_vel {
+            force_work[i] = if self.have_force_vel {
                 0.5 * (force_vel[i] + force_pos[i])
             } else {
                 force_pos[i]
             };
-            force_obs[i] = f_obs;
-            t_min = t_min.min(f_obs.y);
-            t_max = t_max.max(f_obs.y);
             let f = mult[i] * inv_scale;
             finite &= f.x.is_finite() && f.y.is_finite();
             t_max_vel = t_max_vel.max(f.y);
@@ -658,7 +790,6 @@ impl Stepper {
         if !finite {
             return Err(StepError::NonFinite);
         }
-        self.tension_range_obs = (t_min, t_max);
         self.tension_max_vel = t_max_vel;
         self.have_force_vel = true;
         Ok(())

@@ -190,7 +190,8 @@ pub mod watch {
 pub const SOFTWARE_TRIP_BUDGET: u32 = 65535;
 
 /// An upper bound on the loop trips one invocation takes in one step of a run with `n_rows`
-/// block rows: 40 Newton iterations and 6 velocity passes, each at most 5 strided node loops,
+/// block rows: 40 Newton iterations, 6 velocity passes and 6 passes of the solve for the new
+/// state's constraint forces (`acceleration_forces`), each at most 5 strided node loops,
 /// the three sweeps of its chunk and the serial reduced solve (2 trips per separator) plus the
 /// reductions (6 trips each); the step's other loops are 14 strided loops and about 300 fixed
 /// trips (reductions, the arc combine over the 64 chunks, the fit), counted from the kernel's
@@ -201,7 +202,7 @@ pub fn worst_step_trips(n_rows: usize, hist_cap: u32) -> u32 {
     let l = n_rows.div_ceil(WORKGROUP_SIZE) as u64;
     let (nc, b) = partition(n_rows);
     let per_pass = 5 * l + 3 * b as u64 + 2 * nc as u64 + 20;
-    let bound = (40 + 6) * per_pass + 14 * l + 300;
+    let bound = (40 + 6 + 6) * per_pass + 14 * l + 300;
     let tail = STEP_TAIL_TRIPS as u64 + 4 * l + 2 * (hist_cap as u64 / WORKGROUP_SIZE as u64);
     (bound + bound / 4 + tail).min(u32::MAX as u64) as u32
 }
@@ -476,14 +477,15 @@ pub const HIST_SNAP: u32 = 3;
 pub struct GpuNode {
     /// Position, velocity, new position, free update, old and new tangent, old and new
     /// normal, multipliers, position-stage force and the one before, velocity-stage force,
-    /// observed force, new velocity, and `(cos, sin)(j dtheta)` for the arc fit.
-    pub vec: [[f64; 2]; 15],
+    /// the forces the steps applied at t_n, new velocity, `(cos, sin)(j dtheta)` for the arc
+    /// fit, the constraint forces of the state at t_n and of the state the step reached.
+    pub vec: [[f64; 2]; 17],
     /// Turning angle (scratch), padding.
     pub scal: [f64; 2],
     /// Contact, active, new contact, padding.
     pub flags: [u32; 4],
 }
-const _: () = assert!(std::mem::size_of::<GpuNode>() == 272);
+const _: () = assert!(std::mem::size_of::<GpuNode>() == 304);
 /// Indices into [`GpuNode::vec`].
 pub mod field {
     /// Position.
@@ -492,10 +494,12 @@ pub mod field {
     pub const V: usize = 1;
     /// Old tangent.
     pub const E_OLD: usize = 4;
-    /// Observed `(mu, lambda)`.
-    pub const F_OBS: usize = 12;
+    /// The forces the steps applied at t_n, `(mu, lambda)` ([`crate::cpu::step::Stepper::force_work`]).
+    pub const F_WORK: usize = 12;
     /// `(cos, sin)(j dtheta)`.
     pub const ROT: usize = 14;
+    /// The constraint forces of the current state ([`crate::cpu::step::Stepper::forces_now`]).
+    pub const F_OBS: usize = 15;
 }
 
 /// One block row and its factorisation. Mirrors `struct Row` (192 bytes).
@@ -599,9 +603,15 @@ pub fn setup(
     let n_nodes = x.len();
     let n = n_nodes - 1;
     let dtheta = 2.0 * (ds / (2.0 * radius)).asin();
+    // The constraint forces at rest, as the CPU path starts with them.
+    let at_rest = crate::cpu::step::Stepper::new(x.clone(), ds, radius, scene.pi3);
     let mut nodes = vec![GpuNode::zeroed(); n_nodes];
     for (j, nd) in nodes.iter_mut().enumerate() {
         nd.vec[field::X] = [x[j].x, x[j].y];
+        if j < n {
+            let f = at_rest.force_obs[j];
+            nd.vec[field::F_OBS] = [f.x, f.y];
+        }
         let a = j as f64 * dtheta;
         nd.vec[field::ROT] = [a.cos(), a.sin()];
         if j < n {

@@ -125,11 +125,11 @@ fn accumulate(w: &mut Window, st: &Stepper, exact: &Exact) {
     w.samples += 1;
     w.d_speed += st.v_obs[0].norm() / exact.speed(t) - 1.0;
     for i in 0..n {
-        w.d_tension[i] += st.force_obs[i].y - exact.tension((i as f64 + 0.5) * ds, t);
+        w.d_tension[i] += st.force_work[i].y - exact.tension((i as f64 + 0.5) * ds, t);
     }
     let (lo, hi) = main_arc_interior(&st.contact_obs, ARC_END_SKIP);
     for i in lo..hi.max(lo) {
-        w.d_pressure[i] += st.force_obs[i].x / ds - exact.pressure(i as f64 * ds, t);
+        w.d_pressure[i] += st.force_work[i].x / ds - exact.pressure(i as f64 * ds, t);
         w.n_pressure[i] += 1;
     }
 }
@@ -150,12 +150,12 @@ fn snapshot(st: &Stepper, exact: &Exact, t_requested: f64) -> SnapshotErrors {
     let n = st.n_segments();
     let tension_rel_l2 = rel_l2((0..n).map(|i| {
         let ex = exact.tension((i as f64 + 0.5) * ds, t);
-        (st.force_obs[i].y - ex, ex)
+        (st.force_work[i].y - ex, ex)
     }));
     let (lo, hi) = main_arc_interior(&st.contact_obs, ARC_END_SKIP);
     let pressure_rel_l2 = rel_l2((lo..hi.max(lo)).map(|i| {
         let ex = exact.pressure(i as f64 * ds, t);
-        (st.force_obs[i].x / ds - ex, ex)
+        (st.force_work[i].x / ds - ex, ex)
     }));
     let j = (0..n).find(|&j| st.x_obs[j + 1].y >= 0.0).unwrap_or(0);
     let (ya, yb) = (st.x_obs[j].y, st.x_obs[j + 1].y);

@@ -137,7 +137,7 @@ fn step_structs_match_the_wgsl_structs() {
         assert_eq!(wgsl, rust, "{name}: members or offsets differ");
         assert_eq!(wsize as usize, size, "{name}: size differs");
     }
-    // The node and the row are arrays on the Rust side: 15 vec2, 2 f64, 4 u32; 5 mat2, 2 vec2.
+    // The node and the row are arrays on the Rust side: 17 vec2, 2 f64, 4 u32; 5 mat2, 2 vec2.
     let (node, size) = wgsl_layout(src, "Node");
     assert_eq!(size as usize, std::mem::size_of::<GpuNode>());
     let at = |name: &str| node.iter().find(|(n, _)| n == name).unwrap().1 as usize;
@@ -145,13 +145,14 @@ fn step_structs_match_the_wgsl_structs() {
         ("x", field::X),
         ("v", field::V),
         ("e_old", field::E_OLD),
-        ("f_obs", field::F_OBS),
+        ("f_work", field::F_WORK),
         ("rot", field::ROT),
+        ("f_obs", field::F_OBS),
     ] {
         assert_eq!(at(name), 16 * k, "Node.{name}");
     }
-    assert_eq!(at("theta_abs"), 240);
-    assert_eq!(at("contact"), 256);
+    assert_eq!(at("theta_abs"), 272);
+    assert_eq!(at("contact"), 288);
     // The host's partition and trip bound assume the kernel's workgroup size.
     let m = module(src);
     let ep = m.entry_points.iter().find(|e| e.name == "step").unwrap();
@@ -353,7 +354,7 @@ const NODE_VELOCITY_ATOL: f64 = 1e-8;
 /// constraint Jacobian, whose norm grows like n^2: Newton and chord iterates stopping at the
 /// same length residual leave the forces further apart than the positions. Measured 3e-10 to
 /// 9e-10 (pi3 = 0) and 4e-9 to 1.1e-8 (pi3 = 1) after 200 steps at 40 per L.
-const NODE_FORCE_RTOL: f64 = 1e-6;
+pub(crate) const NODE_FORCE_RTOL: f64 = 1e-6;
 /// Steps: past lift-off for every scene (about 0.8 at 40 per L), across several dispatches.
 const NODE_STEPS: u32 = 200;
 
@@ -368,8 +369,9 @@ fn worse(a: f64, b: f64) -> f64 {
 }
 
 /// Largest differences between the device's nodes and the CPU stepper's: positions,
-/// velocities, and observed forces over the largest tension (NaN if any value is NaN on
-/// either side); the contact flags must agree.
+/// velocities, and forces over the largest tension (the state's constraint forces and those
+/// the last step applied; NaN if any value is NaN on either side); the contact flags must
+/// agree.
 fn node_differences(nodes: &[GpuNode], cpu: &Stepper) -> [f64; 3] {
     let t_max = cpu.tension_range_obs.1;
     let mut d = [0.0f64; 3];
@@ -378,7 +380,8 @@ fn node_differences(nodes: &[GpuNode], cpu: &Stepper) -> [f64; 3] {
         d[0] = worse(d[0], (g(field::X) - cpu.x[i]).norm());
         d[1] = worse(d[1], (g(field::V) - cpu.v[i]).norm());
         if i + 1 < nodes.len() {
-            d[2] = worse(d[2], (g(field::F_OBS) - cpu.force_obs[i]).norm() / t_max);
+            d[2] = worse(d[2], (g(field::F_OBS) - cpu.forces_now()[i]).norm() / t_max);
+            d[2] = worse(d[2], (g(field::F_WORK) - cpu.force_work[i]).norm() / t_max);
             assert_eq!(nd.flags[0] != 0, cpu.contact[i], "contact of node {i}");
         }
     }
@@ -399,7 +402,9 @@ fn the_node_comparison_fails_on_a_nan() {
             nd.vec[field::X] = [cpu.x[i].x, cpu.x[i].y];
             nd.vec[field::V] = [cpu.v[i].x, cpu.v[i].y];
             if i + 1 < cpu.n_nodes() {
-                nd.vec[field::F_OBS] = [cpu.force_obs[i].x, cpu.force_obs[i].y];
+                let (f, w) = (cpu.forces_now()[i], cpu.force_work[i]);
+                nd.vec[field::F_OBS] = [f.x, f.y];
+                nd.vec[field::F_WORK] = [w.x, w.y];
                 nd.flags[0] = cpu.contact[i] as u32;
             }
             nd

@@ -7,6 +7,7 @@ mod common;
 mod converge;
 mod docs;
 mod exact_solution;
+mod forces;
 mod gpu;
 mod hdf5;
 mod lift_off;
