@@ -750,23 +750,38 @@ fn warm_start(lid: u32, p: StepParams, st0: RunState, h: f64, t1: f64) -> f64 {
     return x_scale;
 }
 
-// The SHAKE map at the top of each Newton iteration of `Stepper::position_stage`: positions from
-// the multipliers, x_i = x_tilde_i + w_i (lambda_i e_i - lambda_{i-1} e_{i-1} + mu_i n_i) (scaled),
-// the columns at x_n (e_old, n_old).
-fn shake_map(lid: u32, p: StepParams) {
+// `x_tilde + M^-1 G^T mult` for every dynamic node, x_i = x_tilde_i + w_i (lambda_i e_i -
+// lambda_{i-1} e_{i-1} + mu_i n_i): the SHAKE map at the top of each Newton iteration of
+// `Stepper::position_stage` (`at_old`: the columns at x_n, e_old and n_old, into x_new), and the
+// velocities of `Stepper::velocities_from_multipliers` (the columns at x_{n+1}, e_new and n_new,
+// into v_new).
+fn from_multipliers(lid: u32, p: StepParams, at_old: bool) {
     let o = p.offset;
     let n = p.n_nodes - 1u;
     for (var i = lid; i < n; i += WG) {
         n_trips += 1u;
         let nd = nodes[o + i];
-        let f_len = nd.mult.y * nd.e_old;
+        let e = select(nd.e_new, nd.e_old, at_old);
+        let nrm = select(nd.n_new, nd.n_old, at_old);
+        let f_len = nd.mult.y * e;
         var f_prev = vec2<f64>(0.0lf, 0.0lf);
         if i > 0u {
-            // Field loads: the neighbour's owner writes its x_new meanwhile.
-            f_prev = nodes[o + i - 1u].mult.y * nodes[o + i - 1u].e_old;
+            // Field loads: the neighbour's owner writes its x_new or v_new meanwhile.
+            let e_prev = select(nodes[o + i - 1u].e_new, nodes[o + i - 1u].e_old, at_old);
+            f_prev = nodes[o + i - 1u].mult.y * e_prev;
         }
-        nodes[o + i].x_new = nd.x_tilde + inv_mass(i, n, p.ds) * (f_len + nd.mult.x * nd.n_old - f_prev);
+        let moved = nd.x_tilde + inv_mass(i, n, p.ds) * (f_len + nd.mult.x * nrm - f_prev);
+        if at_old {
+            nodes[o + i].x_new = moved;
+        } else {
+            nodes[o + i].v_new = moved;
+        }
     }
+}
+
+// The SHAKE map of `Stepper::position_stage`: positions from the multipliers.
+fn shake_map(lid: u32, p: StepParams) {
+    from_multipliers(lid, p, true);
 }
 
 // The rest of a Newton iteration's pass in `Stepper::position_stage`: the primal-dual active set
@@ -890,21 +905,9 @@ fn position_stage(lid: u32, p: StepParams, st0: RunState, h: f64, t1: f64) -> Po
 // Twin of `Stepper::velocities_from_multipliers` (src/cpu/step.rs): velocities v_new from
 // mult = h/2 Lambda, starting from v_tilde (held in x_tilde); the pulled end's is `v_end`.
 fn velocities_from_multipliers(lid: u32, p: StepParams, v_end: vec2<f64>) {
-    let o = p.offset;
-    let n = p.n_nodes - 1u;
-    for (var i = lid; i < n; i += WG) {
-        n_trips += 1u;
-        let nd = nodes[o + i];
-        let f_len = nd.mult.y * nd.e_new;
-        var f_prev = vec2<f64>(0.0lf, 0.0lf);
-        if i > 0u {
-            // Field loads: the neighbour's owner writes its v_new meanwhile.
-            f_prev = nodes[o + i - 1u].mult.y * nodes[o + i - 1u].e_new;
-        }
-        nodes[o + i].v_new = nd.x_tilde + inv_mass(i, n, p.ds) * (f_len + nd.mult.x * nd.n_new - f_prev);
-    }
+    from_multipliers(lid, p, false);
     if lid == 0u {
-        nodes[o + n].v_new = v_end;
+        nodes[p.offset + p.n_nodes - 1u].v_new = v_end;
     }
 }
 
