@@ -41,6 +41,7 @@ const MAX_VELOCITY_PASSES: u32 = 6u;
 const MAX_ROTATION_PER_STEP: f64 = 0.05lf;
 const MAX_DT_GROWTH: f64 = 1.25lf;
 const COMPRESSION_RTOL: f64 = 1e-6lf;
+const TENSION_WINDOW: f64 = 0.5lf;
 const ENERGY_GAIN_RTOL: f64 = 0.02lf;
 const ENERGY_CHECK_INTERVAL: u32 = 8u;
 const LO_WINDOW: f64 = 0.5lf;
@@ -190,6 +191,9 @@ struct Book {
     sw_i_end: u32,
     sw_flags: u32,
     _pad3: u32,
+    cmp_t: f64,
+    cmp_min: f64,
+    w_dur: f64,
 }
 
 // The series a scene asks for (`StepParams.series`: bit k for `Series::ALL[k]`, src/scene/mod.rs)
@@ -218,9 +222,10 @@ const SER_COLLAPSE: u32 = 3u;
 const SER_SCALAR_WORDS: u32 = 10u;
 
 // Mirrors `GpuNode` in src/gpu/step.rs (304 bytes). `f_work`: the forces the steps applied at
-// t_n (the pull's power, the pressure fit); `f_obs`: the constraint forces of the state at t_n
-// from its constraint accelerations (the tension range); `f_next`: those of the state the step
-// reached, f_obs after the shift.
+// t_n (the pull's power, the pressure fit, the tension window); `f_obs`: the constraint forces
+// of the state at t_n from its constraint accelerations (the series' largest tension); `f_next`:
+// those of the state the step reached, f_obs after the shift; `w_acc`: h f_work.y summed over the
+// open tension window.
 struct Node {
     x: vec2<f64>,
     v: vec2<f64>,
@@ -240,7 +245,7 @@ struct Node {
     f_obs: vec2<f64>,
     f_next: vec2<f64>,
     theta_abs: f64,
-    _padf: f64,
+    w_acc: f64,
     contact: u32,
     is_active: u32,
     contact_new: u32,
@@ -284,6 +289,7 @@ struct StepSample {
 
 const SAMPLE_PC_VALID: u32 = 1u;
 const SAMPLE_CURVATURE: u32 = 2u;
+const SAMPLE_WINDOW: u32 = 4u;
 
 @group(0) @binding(0) var<storage, read> params: array<StepParams>;
 @group(0) @binding(1) var<storage, read_write> state: array<RunState>;
@@ -1024,6 +1030,36 @@ fn forces_at_t_n(lid: u32, p: StepParams, st0: RunState, h: f64) -> Forces {
     return out;
 }
 
+// Twin of `Stepper::tension_window` (src/cpu/step.rs): books the forces the steps applied at t_n
+// over the step h into the tension window, and closes it once it is TENSION_WINDOW ds long.
+// Returns (smallest, largest mean tension of the window, 1) where it closed, (BIG, -BIG, 0)
+// where it stays open.
+fn tension_window(lid: u32, r: u32, p: StepParams, h: f64) -> vec3<f64> {
+    let o = p.offset;
+    let n = p.n_nodes - 1u;
+    let dur = books[r].w_dur + h;
+    let close = dur >= TENSION_WINDOW * p.ds;
+    let inv_dur = 1.0lf / dur;
+    var tmin = BIG;
+    var tmax = -BIG;
+    for (var i = lid; i < n; i += WG) {
+        n_trips += 1u;
+        let a = nodes[o + i].w_acc + h * nodes[o + i].f_work.y;
+        if close {
+            tmin = min(tmin, a * inv_dur);
+            tmax = max(tmax, a * inv_dur);
+            nodes[o + i].w_acc = 0.0lf;
+        } else {
+            nodes[o + i].w_acc = a;
+        }
+    }
+    let mx = reduce_max2(lid, vec2<f64>(-tmin, tmax));
+    if lid == 0u {
+        books[r].w_dur = select(dur, 0.0lf, close);
+    }
+    return vec3<f64>(-mx.x, mx.y, select(0.0lf, 1.0lf, close));
+}
+
 // Twin of `Stepper::acceleration_forces` (src/cpu/step.rs) at the state the step reached: the
 // multipliers for which its constraint accelerations vanish (the length constraints
 // e . (a_{k+1} - a_k) = -(|dv|^2 - (e . dv)^2) / ds, the active contacts
@@ -1599,7 +1635,8 @@ fn record_series(
 }
 
 // What one step observed at t0, for `book_step` and the trace: the step (h, the position
-// stage's Newton iterations and residual), the forces' tension range, the energy and the pull's
+// stage's Newton iterations and residual), the tension window's range (with SAMPLE_WINDOW where
+// it closed), the energy and the pull's
 // power (twin of `power_of`, src/cpu/run.rs: the last segment's tension times the pulled end's
 // velocity along it), P_C and s_C, the curvature, and the SAMPLE_* `flags`. Invocation 0.
 fn step_sample(
@@ -1612,6 +1649,7 @@ fn step_sample(
     p_c: f64,
     s_c: f64,
     curv: Curvature,
+    window: vec3<f64>,
     flags: u32,
 ) -> StepSample {
     let o = p.offset;
@@ -1623,8 +1661,8 @@ fn step_sample(
     sm.h = h;
     sm.p_c = p_c;
     sm.s_c = s_c;
-    sm.t_min = forces.t_range.x;
-    sm.t_max = forces.t_range.y;
+    sm.t_min = window.x;
+    sm.t_max = window.y;
     sm.energy = energy;
     sm.power = nd1.f_work.y * dot(e, v_end_at(t0));
     sm.length_residual = pos.length_residual;
@@ -1736,14 +1774,25 @@ fn book_step(r: u32, p: StepParams, sm: StepSample, lo_watching: bool, t_end_rea
         b = snap_watch(b, p, sm);
     }
     state[r].hist_len = n_hist;
-    // Tension range: the chain went slack, or the largest tension is booked.
+    // Tension range where a tension window closed (twin of `RunRecord::tension`): the chain
+    // went slack (in a blow-up the compression is booked and the run goes on), or the largest
+    // tension is booked.
+    let closed = (sm.flags & SAMPLE_WINDOW) != 0u;
     b.t_min = min(b.t_min, sm.t_min);
-    if sm.t_min < -COMPRESSION_RTOL * abs(sm.t_max) {
+    let in_blow_up = (sm.flags & SAMPLE_CURVATURE) != 0u && sm.theta_max >= PEAK_FORMING_THETA;
+    let slack = closed && sm.t_min < -COMPRESSION_RTOL * abs(sm.t_max);
+    if slack && b.cmp_t < 0.0lf && !in_blow_up {
         status = STOPPED_COMPRESSED;
         b.event_time = sm.t;
         b.event_value = sm.t_min;
     } else {
-        b.t_max = max(b.t_max, sm.t_max);
+        if slack && b.cmp_t < 0.0lf {
+            b.cmp_t = sm.t;
+            b.cmp_min = sm.t_min;
+        }
+        if closed && b.cmp_t < 0.0lf {
+            b.t_max = max(b.t_max, sm.t_max);
+        }
         // Energy ledger: the trapezoidal work of the pull, the gain every
         // ENERGY_CHECK_INTERVAL steps (counted with this one) and at t_end.
         if b.have_power != 0u {
@@ -1981,7 +2030,9 @@ fn step(
             forces = forces_at_t_n(lid, p, st0, h);
             outcome = forces.outcome;
         }
+        var window = vec3<f64>(BIG, -BIG, 0.0lf);
         if outcome == RUNNING {
+            window = tension_window(lid, r, p, h);
             outcome = acceleration_forces(lid, p);
         }
         if outcome != RUNNING {
@@ -2036,7 +2087,10 @@ fn step(
         // --- The sample and its bookkeeping, the lift-off fit, and the shift.
         var ended = RUNNING;
         if lid == 0u {
-            let sm = step_sample(p, t0, h, pos, forces, energy, pc.p_c, s_c, curv, flags);
+            if window.z > 0.0lf {
+                flags |= SAMPLE_WINDOW;
+            }
+            let sm = step_sample(p, t0, h, pos, forces, energy, pc.p_c, s_c, curv, window, flags);
             if p.trace != 0u {
                 samples[p.sample_offset + written] = sm;
             }

@@ -14,7 +14,7 @@ use crate::gpu::step::{DEFAULT_STEPS_PER_DISPATCH, StepVariant, default_hist_cap
 use crate::gpu::{GpuContext, GpuError};
 use crate::scene::Scene;
 use crate::store::Provenance;
-use crate::summary::RunSummary;
+use crate::summary::{RunSummary, error};
 use rayon::prelude::*;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -207,8 +207,56 @@ impl Engine {
     /// Runs `scenes`; `on_done` gets each run's index in `scenes`, summary and series as it
     /// finishes, on the calling thread. Once `stop` is set no new run starts (on the GPU path
     /// the batch in flight is abandoned at its next dispatch): the runs not reported did not
-    /// run.
+    /// run. A scene with `error_estimate` is also run at half its resolution, right after it
+    /// in the list, and reported once both are done, with its error bars
+    /// ([`crate::summary::error`]).
     pub fn run_scenes(
+        &self,
+        scenes: &[Scene],
+        on_done: &mut dyn FnMut(usize, RunSummary, Option<Recorded>),
+        stop: &AtomicBool,
+    ) -> Result<(), EngineError> {
+        if !scenes.iter().any(|s| s.error_estimate) {
+            return self.run_levels(scenes, on_done, stop);
+        }
+        // The list as run: each scene, then its run at half the resolution where it asks for
+        // error bars; `owner[k]` is the scene run `k` belongs to, `true` for the coarse one.
+        let mut all = Vec::with_capacity(2 * scenes.len());
+        let mut owner = Vec::with_capacity(2 * scenes.len());
+        for (i, s) in scenes.iter().enumerate() {
+            all.push(*s);
+            owner.push((i, false));
+            if s.error_estimate {
+                all.push(error::coarse_scene(s));
+                owner.push((i, true));
+            }
+        }
+        let mut fine: Vec<Option<(RunSummary, Option<Recorded>)>> = vec![None; scenes.len()];
+        let mut coarse: Vec<Option<RunSummary>> = vec![None; scenes.len()];
+        self.run_levels(
+            &all,
+            &mut |k, s, rec| {
+                let (i, is_coarse) = owner[k];
+                if !scenes[i].error_estimate {
+                    return on_done(i, s, rec);
+                }
+                if is_coarse {
+                    coarse[i] = Some(s);
+                } else {
+                    fine[i] = Some((s, rec));
+                }
+                if fine[i].is_some() && coarse[i].is_some() {
+                    let (f, rec) = fine[i].take().expect("checked");
+                    let c = coarse[i].take().expect("checked");
+                    on_done(i, error::with_error_bars(f, &c), rec);
+                }
+            },
+            stop,
+        )
+    }
+
+    /// [`Engine::run_scenes`] without the error bars' second level.
+    fn run_levels(
         &self,
         scenes: &[Scene],
         on_done: &mut dyn FnMut(usize, RunSummary, Option<Recorded>),

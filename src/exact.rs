@@ -25,6 +25,26 @@ impl Exact {
         2.0 / (3.0 + self.pi3)
     }
 
+    /// Time the pulled end's tension `T_end(t) = (2 + pi R) - g t^2` vanishes (the default
+    /// pulled length `L`): `sqrt((2 + pi R) / g)`, infinite without gravity. The pulled side
+    /// compresses there if that comes before [`Exact::t_lo`].
+    pub fn t_compress(&self) -> f64 {
+        ((2.0 + PI * self.pi2) / self.pi3).sqrt()
+    }
+
+    /// Whether the pulled side compresses before lift-off ([`Exact::t_compress`] before
+    /// [`Exact::t_lo`]).
+    pub fn compresses_before_lift_off(&self) -> bool {
+        self.t_compress() < self.t_lo()
+    }
+
+    /// The `pi3` above which a pulley of radius `pi2` compresses before lift-off: the positive
+    /// root of `2 g^2 - pi R g - 3 (2 + pi R) = 0` (`t_compress = t_lo`).
+    pub fn compression_boundary(pi2: f64) -> f64 {
+        let b = PI * pi2;
+        (b + (b * b + 24.0 * (2.0 + b)).sqrt()) / 4.0
+    }
+
     /// Arc length of the first contact point C, `1 - t^2 / 2`.
     pub fn s_c(&self, t: f64) -> f64 {
         1.0 - 0.5 * t * t
@@ -67,6 +87,26 @@ impl Exact {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_pulled_end_goes_slack_at_t_compress() {
+        for (pi2, pi3) in [(0.0928, 2.5), (0.5, 4.0), (2.0, 6.0)] {
+            let e = Exact { pi2, pi3 };
+            let t = e.t_compress();
+            let l_end = 2.0 + PI * pi2;
+            assert!(e.tension(l_end, t).abs() < 1e-12);
+            assert!(e.tension(l_end, 0.99 * t) > 0.0);
+        }
+        // On the boundary both times agree; either side compresses first or does not.
+        for pi2 in [0.02, 0.0928, 0.5, 2.0] {
+            let g = Exact::compression_boundary(pi2);
+            let on = Exact { pi2, pi3: g };
+            assert!((on.t_compress() - on.t_lo()).abs() < 1e-12, "{pi2}");
+            assert!(Exact { pi2, pi3: 1.01 * g }.compresses_before_lift_off());
+            assert!(!Exact { pi2, pi3: 0.99 * g }.compresses_before_lift_off());
+        }
+        assert!((Exact::compression_boundary(0.0928) - 1.9285).abs() < 1e-3);
+    }
 
     #[test]
     fn pressure_at_c_vanishes_at_lift_off() {

@@ -114,6 +114,11 @@ enum Command {
 
 fn print_summary(s: &RunSummary) {
     let opt = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.6}"));
+    // A value with its error bar where the scene asked for one.
+    let bar = |v: Option<f64>, e: Option<f64>| match e {
+        Some(e) if v.is_some() => format!("{} +- {e:.1e}", opt(v)),
+        _ => opt(v),
+    };
     let rel = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:+.2e}"));
     println!(
         "atwood run: pi2 = {:.6}, pi3 = {:.6}, pulled side {:.4} L, {} segments ({} per L, R/ds = {:.1})",
@@ -128,18 +133,26 @@ fn print_summary(s: &RunSummary) {
         println!("  status at     tbar = {t:.6}");
     }
     println!(
+        "  regime        {} ({}){}",
+        s.regime.as_str(),
+        s.health.as_str(),
+        s.t_compress.map_or(String::new(), |t| format!(
+            ", tension negative at tbar = {t:.6}"
+        ))
+    );
+    println!(
         "  time          tbar = {:.6} of {:.6}, {} steps (dt {:.2e} .. {:.2e}), {:.3} s wall",
         s.t_final, s.t_end, s.steps, s.dt_min, s.dt_max, s.wall_s
     );
     println!(
         "  lift-off      tbar_LO = {} (theory {:.6}, rel. err {})",
-        opt(s.t_lo),
+        bar(s.t_lo, s.t_lo_err),
         s.t_lo_theory,
         rel(s.t_lo_rel_err)
     );
     println!(
         "  hanging len.  s_C(t_LO) = {} L (theory {:.6}, rel. err {})",
-        opt(s.s_c_lo),
+        bar(s.s_c_lo, s.s_c_lo_err),
         s.s_c_lo_theory,
         rel(s.s_c_lo_rel_err)
     );
@@ -147,17 +160,17 @@ fn print_summary(s: &RunSummary) {
         |w: Option<[f64; 2]>| w.map_or("-".to_string(), |w| format!("[{:.6}, {:.6}]", w[0], w[1]));
     println!(
         "  snap          t* = {}, alpha = {} over {} (p = 8: t* = {}, alpha = {})",
-        opt(s.t_star),
-        opt(s.alpha),
+        bar(s.t_star, s.t_star_err),
+        bar(s.alpha, s.alpha_err),
         window(s.alpha_window),
         opt(s.t_star_p8),
         opt(s.alpha_p8)
     );
     println!(
         "                t_kpeak = {}, t_reversal = {}, beta = {}",
-        opt(s.t_kpeak),
+        bar(s.t_kpeak, s.t_kpeak_err),
         opt(s.t_reversal),
-        opt(s.beta)
+        bar(s.beta, s.beta_err)
     );
     if !s.alpha_local.is_empty() {
         let pairs: Vec<String> = s
@@ -279,7 +292,11 @@ fn run_command(
     if let Some(out) = out {
         atwood::store::check_target(out, force, &[path])?;
     }
-    let (summary, recorded) = atwood::cpu::run::run_scene_recorded(&scene);
+    let (mut summary, recorded) = atwood::cpu::run::run_scene_recorded(&scene);
+    if scene.error_estimate {
+        let coarse = atwood::cpu::run::run_scene(&atwood::summary::error::coarse_scene(&scene));
+        summary = atwood::summary::error::with_error_bars(summary, &coarse);
+    }
     if let Some(out) = out {
         let text = Scene::source_text(path, set)?;
         let bytes = atwood::store::run::run_file(&summary, recorded.as_ref(), &text)?;

@@ -116,8 +116,12 @@ pub fn run_scene_full(
         if let Some(r) = recorder.as_mut() {
             r.observe(&st, curv.as_ref(), &rec.snap, lifted);
         }
-        if rec.tension(t_obs, st.tension_range_obs) {
-            break;
+        // The tension range where a tension window closed (its mean: `TENSION_WINDOW`).
+        if let Some(range) = st.tension_window_obs {
+            let in_blow_up = rec.in_blow_up(watch_snap);
+            if rec.tension(t_obs, range, in_blow_up) {
+                break;
+            }
         }
         // A run that may end at its events has its energy checked there too.
         let candidate = rec.events_candidate(t_obs);

@@ -67,6 +67,18 @@ pub const MAX_NEWTON_ITERS: usize = 40;
 pub const FREEZE_ACTIVE_SET_AFTER: usize = 16;
 /// Passes of the velocity-stage active set (each pass is one linear solve).
 pub const MAX_VELOCITY_PASSES: usize = 6;
+/// Length of the tension window in units of `ds / sqrt(a L)` (docs/model.md, "Tension and
+/// compression"): the tension range, the compression check and the extreme tensions read
+/// the mean of [`Stepper::force_work`] over windows at least this long. The forces the steps
+/// applied carry each impact within one step (spikes of `1/h` as the step shrinks); the
+/// constraint-acceleration forces miss the impacts' mean and the velocity noise biases them
+/// low (by 25 % at the pulled end at `t = 0.8`, `pi3 = 2.5`, at every mesh). Over a window
+/// the impacts average out: measured at 100 per L, the largest tension to `t = 1.5` is 29.2,
+/// 29.4 and 30.7 at cfl 0.5, 0.05 and 0.005 (per step 33.1 to 33.9, and a false compression
+/// at 0.005), and at `pi2 = 0.0928, pi3 = 2.5`, 400 per L, the compression comes at
+/// `t = 0.9589` at cfl 0.5 and 0.05 (exact 0.9574; the window delays it by at most its
+/// length, `0.5 ds`).
+pub const TENSION_WINDOW: f64 = 0.5;
 
 /// Why a step failed.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -134,8 +146,15 @@ pub struct Stepper {
     /// `(contact force mu_i, tension lambda_i)` at `t_obs`: the constraint forces of the state
     /// then, from its constraint accelerations ([`Stepper::acceleration_forces`], module docs).
     pub force_obs: Vec<Vec2>,
-    /// Smallest and largest tension at `t_obs`.
+    /// Smallest and largest tension at `t_obs` of its constraint-acceleration forces (the
+    /// series' largest tension; instantaneous, see [`TENSION_WINDOW`]).
     pub tension_range_obs: (f64, f64),
+    /// Smallest and largest mean tension of the tension window that closed at `t_obs`
+    /// (`None` while the window is open; [`TENSION_WINDOW`]).
+    pub tension_window_obs: Option<(f64, f64)>,
+    /// The open window: `h f_work.y` summed per segment, and its length.
+    w_acc: Vec<f64>,
+    w_dur: f64,
     /// The forces the steps applied at `t_obs`, impacts included (module docs): the pull's
     /// power (the energy ledger) and the contact pressures of the lift-off rule read these.
     pub force_work: Vec<Vec2>,
@@ -228,6 +247,9 @@ impl Stepper {
             contact_obs: contact.clone(),
             force_obs: vec![Vec2::zeros(); n_dyn],
             tension_range_obs: (0.0, 0.0),
+            tension_window_obs: None,
+            w_acc: vec![0.0; n_dyn],
+            w_dur: 0.0,
             force_work: vec![Vec2::zeros(); n_dyn],
             force_now: vec![Vec2::zeros(); n_dyn],
             tension_range_now: (0.0, 0.0),
@@ -316,6 +338,7 @@ impl Stepper {
             }
             Scheme::FastProjection => self.fast_projection(h, t1)?,
         };
+        self.tension_window(h);
         // The forces of the new state. SHAKE's last velocity pass has factorised their matrix,
         // with its active set.
         self.acceleration_forces(true, self.scheme == Scheme::Shake)?;
@@ -340,6 +363,30 @@ impl Stepper {
             newton_iters,
             length_residual,
         })
+    }
+
+    /// Books the forces the steps applied at `t_n` over the step `h` into the tension window,
+    /// and closes it once it is [`TENSION_WINDOW`] `ds` long: `tension_window_obs` is then
+    /// the range of its mean tensions. Twin of `tension_window` in kernels/step.wgsl.
+    fn tension_window(&mut self, h: f64) {
+        let n = self.n_segments();
+        let dur = self.w_dur + h;
+        let close = dur >= TENSION_WINDOW * self.ds;
+        let (acc, work) = (&mut self.w_acc[..n], &self.force_work[..n]);
+        let (mut t_min, mut t_max) = (f64::INFINITY, f64::NEG_INFINITY);
+        let inv_dur = 1.0 / dur;
+        for i in 0..n {
+            let a = acc[i] + h * work[i].y;
+            if close {
+                t_min = t_min.min(a * inv_dur);
+                t_max = t_max.max(a * inv_dur);
+                acc[i] = 0.0;
+            } else {
+                acc[i] = a;
+            }
+        }
+        self.tension_window_obs = close.then_some((t_min, t_max));
+        self.w_dur = if close { 0.0 } else { dur };
     }
 
     /// The constraint forces of the state a step has reached (`new`: `x_new`, `v_new`,

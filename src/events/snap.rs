@@ -35,6 +35,10 @@ use serde::Serialize;
 /// Largest turning angle between two segments (radians) at which the curvature peak still
 /// counts as resolved: the fit window ends where the peak first turns this much per segment.
 pub const THETA_RESOLVED: f64 = 0.2;
+/// Largest turning angle between two segments (radians) from which a curvature peak counts as
+/// forming: a quarter of [`THETA_RESOLVED`]. A compression or a solver stall from there on is
+/// the blow-up's own (docs/model.md, "Regimes").
+pub const PEAK_FORMING_THETA: f64 = 0.25 * THETA_RESOLVED;
 /// The fit window spans this factor in `Kbar` below its end.
 pub const WINDOW_K_RATIO: f64 = 4.0;
 /// Turning angle, relative to the peak's, below which a segment counts as straight.
@@ -184,14 +188,14 @@ impl SnapDetector {
         }
     }
 
-    /// Whether the last recorded configuration turned by at least a quarter of
-    /// [`THETA_RESOLVED`] between two segments: a curvature peak is forming.
+    /// Whether the last recorded configuration turned by at least [`PEAK_FORMING_THETA`]
+    /// between two segments: a curvature peak is forming.
     pub fn peak_forming(&self) -> bool {
         let last = match &self.measured {
             Some((_, theta)) => Some(*theta),
             None => self.samples.last().map(|s| s.theta_max),
         };
-        last.is_some_and(|theta| theta >= 0.25 * THETA_RESOLVED)
+        last.is_some_and(|theta| theta >= PEAK_FORMING_THETA)
     }
 
     /// Takes the report of a history fitted elsewhere (the GPU kernel `snap_fit`, twin of

@@ -22,7 +22,7 @@
 //!   ([`super::snap_fit`], twin of [`crate::events::snap::SnapDetector::finish`]);
 //! - on the host: [`RunRecord`] (shared with the CPU path) turns the device's [`Book`] and
 //!   [`super::snap_fit::SnapFit`] into the status and the summary. After each dispatch it
-//!   reads each run's [`RunState`] and [`Book`] (304 bytes), and once per lifted run its
+//!   reads each run's [`RunState`] and [`Book`] (328 bytes), and once per lifted run its
 //!   `SnapFit` (1168 bytes); never node data, and no history while it fits the run's buffer.
 //!   A history that outgrows its buffer ([`default_hist_cap`] entries, when it cannot take
 //!   another dispatch) is read and emptied, and that run's fits are then made on the host
@@ -390,8 +390,14 @@ pub struct Book {
     pub sw_flags: u32,
     /// Padding.
     pub _pad3: u32,
+    /// Time of the first compression in a blow-up (the run went on; negative: none).
+    pub cmp_t: f64,
+    /// The minimum tension then.
+    pub cmp_min: f64,
+    /// Length of the open tension window ([`crate::cpu::step::TENSION_WINDOW`]).
+    pub w_dur: f64,
 }
-const _: () = assert!(std::mem::size_of::<Book>() == 240);
+const _: () = assert!(std::mem::size_of::<Book>() == 264);
 
 impl Book {
     /// The lift-off the device measured: `Some((first negative time, result))`, or `None`
@@ -419,6 +425,7 @@ impl Book {
             t_min: f64::INFINITY,
             t_max: f64::NEG_INFINITY,
             sw_not_before: f64::NEG_INFINITY,
+            cmp_t: -1.0,
             ..Book::zeroed()
         }
     }
@@ -480,7 +487,7 @@ pub struct GpuNode {
     /// the forces the steps applied at t_n, new velocity, `(cos, sin)(j dtheta)` for the arc
     /// fit, the constraint forces of the state at t_n and of the state the step reached.
     pub vec: [[f64; 2]; 17],
-    /// Turning angle (scratch), padding.
+    /// Turning angle (scratch), `h f_work.y` summed over the open tension window.
     pub scal: [f64; 2],
     /// Contact, active, new contact, padding.
     pub flags: [u32; 4],
@@ -525,9 +532,9 @@ pub struct StepSample {
     pub p_c: f64,
     /// Hanging length.
     pub s_c: f64,
-    /// Smallest tension.
+    /// Smallest mean tension of the tension window that closed here ([`SAMPLE_WINDOW`]).
     pub t_min: f64,
-    /// Largest tension.
+    /// Largest mean tension of that window.
     pub t_max: f64,
     /// Kinetic plus gravitational energy of the dynamic nodes.
     pub energy: f64,
@@ -563,6 +570,8 @@ const _: () = assert!(std::mem::size_of::<StepSample>() == 144);
 pub const SAMPLE_PC_VALID: u32 = 1;
 /// The curvature fields were measured.
 pub const SAMPLE_CURVATURE: u32 = 2;
+/// `StepSample::flags`: a tension window closed (`t_min`, `t_max` are its range).
+pub const SAMPLE_WINDOW: u32 = 4;
 
 /// Chunks and rows per chunk of the partitioned solve of `n_rows` rows: about `sqrt(n)`
 /// chunks (the serial reduced solve and each chunk's elimination then take about as long),
@@ -800,6 +809,7 @@ impl Live {
             min_tension: b.t_min,
             max_tension: b.t_max,
             energy_balance: (b.have_balance != 0).then_some(b.balance),
+            blow_up_compression: (b.cmp_t >= 0.0).then_some((b.cmp_t, b.cmp_min)),
         });
         match st.status {
             // At its events: the reason was set when the host let it end.

@@ -78,6 +78,35 @@ pub struct Scene {
     pub events: Events,
     /// When the run ends (`numerics.stop`).
     pub stop: Stop,
+    /// How `segments_per_length` was chosen (`numerics.resolution`).
+    pub resolution: Resolution,
+    /// Whether the run is repeated at half the resolution for error bars
+    /// (`numerics.error_estimate`; [`crate::summary::error`]).
+    pub error_estimate: bool,
+}
+
+/// How a scene's resolution is chosen (`numerics.resolution`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Resolution {
+    /// `"fixed"` (the default): `numerics.segments_per_length` as given.
+    Fixed,
+    /// `"auto"`: the segments per `L` the pulley needs for `t_lo_rtol`
+    /// ([`auto_segments_per_length`]), at least `numerics.segments_per_length`.
+    Auto,
+}
+
+/// The segments per `L` that `numerics.resolution = "auto"` gives a pulley of radius `pi2`:
+/// enough segments across the radius for `t_lo_rtol`
+/// ([`crate::summary::record::min_segments_per_radius`]), twice that with
+/// `error_estimate` (so that the run at half the resolution is resolved too), at least
+/// `floor`, rounded up to an even count (the half-resolution run has exactly half).
+pub fn auto_segments_per_length(pi2: f64, t_lo_rtol: f64, error_estimate: bool, floor: u32) -> u32 {
+    let spr = crate::summary::record::min_segments_per_radius(t_lo_rtol);
+    let levels = if error_estimate { 2.0 } else { 1.0 };
+    let need = (levels * spr / pi2).ceil().max(floor as f64);
+    let n = need.min(u32::MAX as f64 - 1.0) as u32;
+    n + n % 2
 }
 
 /// The events a scene asks to measure (`output.events`). Lift-off is watched in every run
@@ -274,6 +303,8 @@ impl Scene {
             stop: Stop::Events,
             dt: None,
             scheme: Scheme::Shake,
+            resolution: Resolution::Fixed,
+            error_estimate: false,
         }
     }
 }

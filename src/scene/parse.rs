@@ -162,6 +162,8 @@ struct RawNumerics {
     stop: Option<Spanned<String>>,
     dt: Option<Spanned<f64>>,
     scheme: Option<Spanned<String>>,
+    resolution: Option<Spanned<String>>,
+    error_estimate: Option<Spanned<bool>>,
 }
 
 /// A value with its origin.
@@ -266,6 +268,8 @@ struct SceneKeys {
     stop: Option<Sourced<String>>,
     dt: Option<Sourced<f64>>,
     scheme: Option<Sourced<String>>,
+    resolution: Option<Sourced<String>>,
+    error_estimate: Option<Sourced<bool>>,
     interval: Option<Sourced<f64>>,
     shape_interval: Option<Sourced<f64>>,
 }
@@ -301,6 +305,8 @@ impl SceneKeys {
         put(&mut self.stop, num.stop, src);
         put(&mut self.dt, num.dt, src);
         put(&mut self.scheme, num.scheme, src);
+        put(&mut self.resolution, num.resolution, src);
+        put(&mut self.error_estimate, num.error_estimate, src);
         let out = raw.output.unwrap_or_default();
         if let Some(list) = out.series {
             self.series = Some(
@@ -546,7 +552,30 @@ impl Scene {
             SEGMENTS_RANGE,
             Some(DEFAULT_SEGMENTS_PER_LENGTH as f64),
         )?;
-        let segments_per_length = segments as u32;
+        let (t_lo_rtol, _) = checked(
+            keys.t_lo_rtol,
+            "numerics.t_lo_rtol",
+            T_LO_RTOL_RANGE,
+            Some(DEFAULT_T_LO_RTOL),
+        )?;
+        let resolution = one_of(
+            keys.resolution,
+            "numerics.resolution",
+            Resolution::Fixed,
+            |name| match name {
+                "fixed" => Some(Resolution::Fixed),
+                "auto" => Some(Resolution::Auto),
+                _ => None,
+            },
+            "\"fixed\" (numerics.segments_per_length as given, the default), \"auto\" (what the pulley needs for t_lo_rtol, at least segments_per_length)",
+        )?;
+        let error_estimate = keys.error_estimate.is_some_and(|v| v.value);
+        let segments_per_length = match resolution {
+            Resolution::Fixed => segments as u32,
+            Resolution::Auto => {
+                auto_segments_per_length(pi2, t_lo_rtol, error_estimate, segments as u32)
+            }
+        };
         let dt_given = keys.dt.clone();
         if let (Some(c), Some(d)) = (&keys.cfl, &keys.dt) {
             return Err(SceneError::Conflict {
@@ -571,12 +600,6 @@ impl Scene {
             T_END_RANGE,
             Some(DEFAULT_T_END),
         )?;
-        let (t_lo_rtol, _) = checked(
-            keys.t_lo_rtol,
-            "numerics.t_lo_rtol",
-            T_LO_RTOL_RANGE,
-            Some(DEFAULT_T_LO_RTOL),
-        )?;
         let output = output_of(keys.interval, keys.shape_interval, keys.series)?;
         let stop = one_of(
             keys.stop,
@@ -590,13 +613,13 @@ impl Scene {
             "\"events\" (end once every requested event is measured), \"t_end\"",
         )?;
         let events = events_of(keys.events, stop)?;
-        check_resolution(
-            pi2,
-            pulled_length,
-            segments_per_length,
-            pulled_origin,
-            seg_origin,
-        )?;
+        // With error bars the run at half the resolution must be a valid chain too.
+        let coarsest = if error_estimate {
+            segments_per_length / 2
+        } else {
+            segments_per_length
+        };
+        check_resolution(pi2, pulled_length, coarsest, pulled_origin, seg_origin)?;
         let dt = dt_of(
             dt_given,
             scheme,
@@ -618,6 +641,8 @@ impl Scene {
             stop,
             dt,
             scheme,
+            resolution,
+            error_estimate,
         })
     }
 }

@@ -7,6 +7,7 @@
 //! Adding a diagnostic is one entry in the `summary_fields!` list below (and the code that
 //! measures it).
 
+pub mod error;
 pub mod record;
 
 use serde::{Deserialize, Serialize};
@@ -68,6 +69,96 @@ impl Status {
 impl crate::json::NanNull for Status {
     fn read<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         Status::deserialize(d)
+    }
+}
+
+/// The physical regime a run showed, decided from what it measured (docs/model.md,
+/// "Regimes"), whatever check ended it. Kept apart from the run's [`Health`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Regime {
+    /// No lift-off by the end of the run.
+    #[default]
+    NoLiftOff,
+    /// The tension went negative before lift-off: the pulled side goes slack.
+    CompressedBeforeLiftOff,
+    /// The tension went negative after lift-off and before any curvature blow-up.
+    CompressedAfterLiftOff,
+    /// A curvature peak and the tip's reversal (or a fitted blow-up), with or without a
+    /// fitted exponent. A compression in the blow-up does not change it.
+    Snapped,
+    /// Lift-off, and no snap by the end of the run.
+    LiftedOff,
+}
+
+impl Regime {
+    /// Every regime, in the order of the docs.
+    pub const ALL: [Regime; 5] = [
+        Regime::CompressedBeforeLiftOff,
+        Regime::CompressedAfterLiftOff,
+        Regime::Snapped,
+        Regime::LiftedOff,
+        Regime::NoLiftOff,
+    ];
+
+    /// The name used in JSON and summaries.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Regime::NoLiftOff => "no_lift_off",
+            Regime::CompressedBeforeLiftOff => "compressed_before_lift_off",
+            Regime::CompressedAfterLiftOff => "compressed_after_lift_off",
+            Regime::Snapped => "snapped",
+            Regime::LiftedOff => "lifted_off",
+        }
+    }
+}
+
+/// How far a run's numbers can be trusted (docs/model.md, "Regimes"), apart from its
+/// [`Regime`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Health {
+    /// Resolved as the requested accuracy asks, and stable.
+    #[default]
+    Resolved,
+    /// Too few segments across the pulley for the requested accuracy.
+    UnderResolved,
+    /// With `numerics.error_estimate`: the run at half the resolution showed another regime.
+    Unconverged,
+    /// The integration failed (a blow-up of the residual or the energy, or a solver stall
+    /// away from a snap).
+    Unstable,
+}
+
+impl Health {
+    /// Every health, in the order of the docs.
+    pub const ALL: [Health; 4] = [
+        Health::Resolved,
+        Health::UnderResolved,
+        Health::Unconverged,
+        Health::Unstable,
+    ];
+
+    /// The name used in JSON and summaries.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Health::Resolved => "resolved",
+            Health::UnderResolved => "under_resolved",
+            Health::Unconverged => "unconverged",
+            Health::Unstable => "unstable",
+        }
+    }
+}
+
+impl crate::json::NanNull for Regime {
+    fn read<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        Regime::deserialize(d)
+    }
+}
+
+impl crate::json::NanNull for Health {
+    fn read<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        Health::deserialize(d)
     }
 }
 
@@ -152,6 +243,16 @@ impl FieldValue for Status {
         Value::Text(self.as_str())
     }
 }
+impl FieldValue for Regime {
+    fn value(&self) -> Value<'_> {
+        Value::Text(self.as_str())
+    }
+}
+impl FieldValue for Health {
+    fn value(&self) -> Value<'_> {
+        Value::Text(self.as_str())
+    }
+}
 impl FieldValue for Option<[f64; 2]> {
     fn value(&self) -> Value<'_> {
         Value::Pair(*self)
@@ -230,6 +331,10 @@ summary_fields! {
     status_reason: String = ("", "why the run ended so", Text),
     status_time: Option<f64> = (
         TIME, "time of the event that set the status (NaN: completed)", Column),
+    regime: Regime = ("", "the physical regime the run showed (docs/model.md, Regimes)", Text),
+    health: Health = ("", "how far the run's numbers can be trusted", Text),
+    t_compress: Option<f64> = (
+        TIME, "first time the tension went negative (NaN: never)", Grid),
     t_end: f64 = (TIME, "requested end time", Column),
     t_final: f64 = (TIME, "time reached", Column),
     steps: u64 = ("1", "time steps taken", Column),
@@ -241,29 +346,39 @@ summary_fields! {
     t_lo: Option<f64> = (TIME, "measured lift-off time", Grid),
     t_lo_theory: f64 = (TIME, "exact lift-off time sqrt(2 (1 + pi3) / (3 + pi3))", Column),
     t_lo_rel_err: Option<f64> = ("1", "t_lo / t_lo_theory - 1", Grid),
+    t_lo_err: Option<f64> = (
+        TIME, "error bar of t_lo from the run at half the resolution (error_estimate)", Grid),
     s_c_lo: Option<f64> = ("L", "hanging length at lift-off", Grid),
+    s_c_lo_err: Option<f64> = ("L", "error bar of s_c_lo (error_estimate)", Column),
     s_c_lo_theory: f64 = ("L", "exact hanging length at lift-off 2 / (3 + pi3)", Column),
     s_c_lo_rel_err: Option<f64> = ("1", "s_c_lo / s_c_lo_theory - 1", Column),
     t_lo_window: Option<[f64; 2]> = (TIME, "time window of the P_C(t) fit giving t_lo", Pair),
     max_length_residual: f64 = ("1", "largest | |dx| - ds | / ds of the run", Column),
-    min_tension: f64 = ("rho a L", "smallest tension over the valid part of the run", Grid),
+    min_tension: f64 = (
+        "rho a L", "smallest tension of the run, a compression's included", Grid),
     max_tension: f64 = ("rho a L", "largest tension over the valid part of the run", Grid),
     energy_balance: Option<f64> = ("1", "(E - E0 - W_in) / W_in at the end", Column),
     t_star: Option<f64> = (TIME, "snapping time from the fit of (d ln Kbar_6/dt)^-1", Grid),
     alpha: Option<f64> = (
         "1", "exponent of Kbar_6 ~ (t* - t)^-alpha from the same fit", Grid),
+    t_star_err: Option<f64> = (TIME, "error bar of t_star (error_estimate)", Grid),
+    alpha_err: Option<f64> = ("1", "error bar of alpha (error_estimate)", Grid),
     alpha_window: Option<[f64; 2]> = (TIME, "fit window [t_from, t_to]", Pair),
     alpha_window_kbar: Option<[f64; 2]> = ("1", "Kbar_6 at both ends of the fit window", Pair),
     t_star_p8: Option<f64> = (TIME, "snapping time from Kbar_8", Column),
     alpha_p8: Option<f64> = ("1", "exponent from Kbar_8", Column),
     t_kpeak: Option<f64> = (TIME, "time of the first maximum of Kbar_6 in the blow-up", Grid),
     kbar_peak: Option<f64> = ("1", "Kbar_6 at that maximum", Column),
+    t_kpeak_err: Option<f64> = (TIME, "error bar of t_kpeak (error_estimate)", Column),
     t_reversal: Option<f64> = (
         TIME, "time the curvature near the free end changed sign", Grid),
     alpha_local: Vec<[f64; 2]> = (
         "sqrt(L/a), 1", "rows [t* - t, -d ln Kbar_6 / d ln(t* - t)]", Rows),
+    alpha_local_err: Vec<[f64; 2]> = (
+        "sqrt(L/a), 1", "rows [t* - t, error bar of the local exponent] (error_estimate)", Rows),
     beta: Option<f64> = (
         "1", "exponent of l ~ (t* - t)^beta, l the straight free-end length", Grid),
+    beta_err: Option<f64> = ("1", "error bar of beta (error_estimate)", Column),
 }
 
 /// The field named `name`.

@@ -3,7 +3,7 @@
 //! tension and energy checks, the status and the summary. Both feed it in the same order, once
 //! per step; the kernel's twin of the per-step part is `book_step` (kernels/step.wgsl).
 
-use super::{RunSummary, Status};
+use super::{Health, Regime, RunSummary, Status};
 use crate::cpu::step::{StepError, node_mass};
 use crate::events::liftoff::{LiftOffDetector, LiftOffRule};
 use crate::events::snap::{SnapDetector, SnapEnd, SnapWatch};
@@ -92,6 +92,9 @@ pub struct RunRecord {
     events_not_before: f64,
     /// The run goes on to `t_end` (the snap was not fitted where the searches ended).
     events_declined: bool,
+    /// The first compression in a blow-up, `(time, minimum tension)`: booked, and the run
+    /// went on ([`RunRecord::tension`]).
+    blow_up_compression: Option<(f64, f64)>,
     /// With a fixed step: the largest `c dt / ds` and when it was reached.
     fixed_cfl_max: Option<(f64, f64)>,
     /// With a fixed step: when `c dt / ds` first passed [`CFL_STABLE_MAX`].
@@ -131,6 +134,7 @@ impl RunRecord {
             pulled_length: chain.pulled_length,
             events_not_before: f64::NEG_INFINITY,
             events_declined: false,
+            blow_up_compression: None,
             fixed_cfl_max: None,
             fixed_cfl_over: None,
         }
@@ -244,14 +248,30 @@ impl RunRecord {
         self.lo.first_negative().is_some()
     }
 
-    /// Books the tension range at `t_obs`; true when the chain is compressed (stop).
-    pub fn tension(&mut self, t_obs: f64, (tmin, tmax): (f64, f64)) -> bool {
+    /// Whether the observation just booked is in a curvature blow-up: the run watches the
+    /// snap (`watch_snap`) and the peak is forming ([`SnapDetector::peak_forming`]). The
+    /// kernel's twin is `in_blow_up` in `book_step`.
+    pub fn in_blow_up(&self, watch_snap: bool) -> bool {
+        watch_snap && self.snap.peak_forming()
+    }
+
+    /// Books the tension range at `t_obs`; true when the chain is compressed (stop). A
+    /// compression in a curvature blow-up (`in_blow_up`) is the snap's own (docs/model.md,
+    /// "Regimes"): the first one is booked, the run goes on, and the largest tension is no
+    /// longer booked.
+    pub fn tension(&mut self, t_obs: f64, (tmin, tmax): (f64, f64), in_blow_up: bool) -> bool {
         self.t_min = self.t_min.min(tmin);
-        if tmin < -COMPRESSION_RTOL * tmax.abs() {
-            self.compressed(t_obs, tmin);
-            return true;
+        let slack = tmin < -COMPRESSION_RTOL * tmax.abs();
+        if slack && self.blow_up_compression.is_none() {
+            if !in_blow_up {
+                self.compressed(t_obs, tmin);
+                return true;
+            }
+            self.blow_up_compression = Some((t_obs, tmin));
         }
-        self.t_max = self.t_max.max(tmax);
+        if self.blow_up_compression.is_none() {
+            self.t_max = self.t_max.max(tmax);
+        }
         false
     }
 
@@ -282,6 +302,7 @@ impl RunRecord {
         self.t_min = t.min_tension;
         self.t_max = t.max_tension;
         self.energy.balance = t.energy_balance;
+        self.blow_up_compression = t.blow_up_compression;
     }
 
     /// Books the pull's power at `t_obs`; true when the energy is due for a check.
@@ -310,21 +331,44 @@ impl RunRecord {
         let snap = self.snap.finish();
         let (mut status, mut status_reason) = (self.status, self.status_reason);
         let status_time = self.status_time;
-        if let (Some(fit), Some(window)) = (snap.fit_p6, snap.window) {
-            // The blow-up was seen and fitted. A run that failed afterwards (the whip after the
-            // snap compresses the chain, or the solve stalls at the peak) keeps that time.
-            let after = status_time.is_none_or(|t| t > window[1]);
-            if after && status != Status::UnderResolved {
+        // The snap: the blow-up fitted, or a curvature peak and the tip's reversal after it
+        // (the exponent fit failed: `alpha` is missing, the run has snapped). A run that
+        // failed afterwards (the whip after the snap compresses the chain, or the solve stalls
+        // at the peak) keeps that time.
+        let seen = match (snap.fit_p6, snap.t_kpeak, snap.t_reversal) {
+            (Some(fit), _, _) => Some(format!("blow-up fitted, t* = {:.6}", fit.t_star)),
+            (None, Some(tk), Some(tr)) => Some(format!(
+                "curvature peak at t = {tk:.6} and tip reversal at t = {tr:.6}; no exponent fit"
+            )),
+            _ => None,
+        };
+        let snapped = match (seen, snap.window) {
+            (Some(what), Some(window)) if status_time.is_none_or(|t| t > window[1]) => {
                 status_reason = match status {
-                    Status::Completed => format!("blow-up fitted, t* = {:.6}", fit.t_star),
-                    _ => format!(
-                        "blow-up fitted, t* = {:.6}; then {} ({status_reason})",
-                        fit.t_star,
-                        status.as_str()
-                    ),
+                    Status::Completed => what,
+                    _ => format!("{what}; then {} ({status_reason})", status.as_str()),
                 };
                 status = Status::Snapped;
+                true
             }
+            _ => false,
+        };
+        let mut status_time = status_time;
+        match (snapped, self.blow_up_compression) {
+            (true, Some((t, tmin))) => {
+                status_reason = format!(
+                    "{status_reason}; compression in the blow-up at t = {t:.6} (minimum tension {tmin:.3e})"
+                );
+            }
+            // The peak that was forming did not snap: the compression ends the valid run.
+            (false, Some((t, tmin))) if status == Status::Completed => {
+                status = Status::Compressed;
+                status_time = Some(t);
+                status_reason = format!(
+                    "minimum tension {tmin:.3e} < 0 at a forming curvature peak that did not snap: the chain would go slack"
+                );
+            }
+            _ => {}
         }
         // A fixed step that the tension took past the stability limit: said, not hidden, with
         // where that lies against the fit window (values fitted before it are not affected).
@@ -340,8 +384,9 @@ impl RunRecord {
         }
         let segments_per_radius = scene.pi2 / self.chain_ds;
         let min_spr = min_segments_per_radius(scene.t_lo_rtol);
+        let resolved = segments_per_radius >= min_spr;
         // Also a snap: its numbers are not trusted on an unresolved pulley either.
-        if matches!(status, Status::Completed | Status::Snapped) && segments_per_radius < min_spr {
+        if matches!(status, Status::Completed | Status::Snapped) && !resolved {
             let then = if status == Status::Snapped {
                 format!(" ({status_reason})")
             } else {
@@ -359,6 +404,30 @@ impl RunRecord {
             _ => f64::INFINITY,
         };
         let liftoff = self.lo.result().filter(|l| l.t_lo <= valid_until);
+        let lifted_at = liftoff.map(|l| l.t_lo).or(self.lo.first_negative());
+        let compressed_at = match (self.status, self.blow_up_compression) {
+            (Status::Compressed, _) => status_time,
+            (_, Some((t, _))) => Some(t),
+            _ => None,
+        };
+        let regime = if snapped {
+            Regime::Snapped
+        } else if let Some(tc) = compressed_at {
+            match lifted_at {
+                Some(tl) if tl <= tc => Regime::CompressedAfterLiftOff,
+                _ => Regime::CompressedBeforeLiftOff,
+            }
+        } else if lifted_at.is_some_and(|t| t <= valid_until) {
+            Regime::LiftedOff
+        } else {
+            Regime::NoLiftOff
+        };
+        let health = match status {
+            Status::Unstable => Health::Unstable,
+            Status::SolverStalledAtPeak if !snapped => Health::Unstable,
+            _ if !resolved => Health::UnderResolved,
+            _ => Health::Resolved,
+        };
         let t_lo_theory = exact.t_lo();
         let s_c_lo_theory = exact.s_c_lo();
         let steps = self.steps;
@@ -372,6 +441,9 @@ impl RunRecord {
             status,
             status_reason,
             status_time,
+            regime,
+            health,
+            t_compress: compressed_at,
             t_end: scene.t_end,
             t_final,
             steps,
@@ -410,6 +482,8 @@ impl RunRecord {
             t_reversal: snap.t_reversal,
             alpha_local: snap.alpha_local,
             beta: snap.beta,
+            // Set by `error::with_error_bars` where the scene asks for them.
+            ..RunSummary::default()
         }
     }
 }
@@ -436,6 +510,8 @@ pub struct Totals {
     pub max_tension: f64,
     /// Last energy balance checked.
     pub energy_balance: Option<f64>,
+    /// The first compression in a blow-up: `(time, minimum tension)`.
+    pub blow_up_compression: Option<(f64, f64)>,
 }
 
 /// Energy of the dynamic nodes against the work done by the pulled end.

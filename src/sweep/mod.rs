@@ -314,7 +314,9 @@ impl Sweep {
                 Some(dt) => s.t_end / dt,
                 None => s.t_end * tension.sqrt() / (s.cfl / n),
             };
-            e.node_steps += nodes * steps;
+            // The run at half the resolution for error bars: half the nodes, half the steps.
+            let levels = if s.error_estimate { 1.25 } else { 1.0 };
+            e.node_steps += levels * nodes * steps;
             largest = largest.max(nodes);
             // The summary (a column and a grid copy of each field), then the series asked for.
             e.output_bytes += 16.0 * fields + 64.0;

@@ -1,5 +1,5 @@
 //! Forces that do not degrade as the step shrinks: a ladder of CFL numbers down to 0.002, and of
-//! fixed steps down to 1e-6, gives the same status, the same largest tension (to 1e-3 relative)
+//! fixed steps down to 1e-6, gives the same status, the same largest tension (to 5e-3 relative)
 //! and, into the snap, the same `t_kpeak` to within the mesh's error; on the CPU path for both
 //! schemes (`t_kpeak` for SHAKE: see `KPEAK_SCHEMES`), and on the GPU path for SHAKE (the only
 //! scheme it runs) on a shorter ladder.
@@ -8,8 +8,8 @@
 //! leave the disk and the discrete chain turns a corner: by 0.22, 0.11, 0.051, 0.027 at 50, 100,
 //! 200, 400 per L (cfl 0.02, to t = 0.7), first order in the mesh. A step of cfl 0.5 samples
 //! those events coarsely (2.548 where 0.1 to 0.002 give 2.609 at 100 per L); from cfl 0.1 down
-//! the value holds to 1e-3. Over a short run before the first such event every rung, cfl 0.5
-//! included, holds to 1e-3 (the fixed-step ladder).
+//! the value holds to 2.2e-3. Over a short run before the first such event every rung, cfl 0.5
+//! included, holds to 1e-6 (the fixed-step ladder).
 
 use crate::common;
 use atwood::cpu::run::run_scene;
@@ -19,10 +19,14 @@ use atwood::summary::{RunSummary, Status};
 use std::f64::consts::PI;
 use std::sync::Arc;
 
-/// The largest tension of every rung agrees with the cfl-0.5 rung's to this (relative). The
-/// tension is the constraint force of each state, whose error is one solve's round-off
-/// whatever the step; before the fix a fixed step of 1e-6 gave 111 where 2.5 was right.
-const TENSION_LADDER_RTOL: f64 = 1e-3;
+/// The largest tension of every rung agrees with the reference rung's to this (relative). The
+/// tension is the mean over a window of `TENSION_WINDOW ds` of the forces the steps applied
+/// (docs/model.md, "Tension and compression"): its largest value samples the corners the
+/// chain turns as nodes leave the disk at the window's phase, not at the step's. Measured at
+/// 100 per L to t = 0.7: 2.5826, 2.5861, 2.5824, 2.5881 at cfl 0.1, 0.02, 0.005, 0.002
+/// (spread 2.2e-3, no trend with the step); on a fixed-step ladder to 1e-6 at 50 per L, 6e-7.
+/// Before the window, per-step forces gave 111 at a fixed step of 1e-6 where 2.49 was right.
+const TENSION_LADDER_RTOL: f64 = 5e-3;
 
 /// The schemes whose `t_kpeak` the ladder checks. The fast projection's `t_kpeak` moves with the
 /// step by more than the mesh's error (measured at 100 per L: 1.4166 at cfl 0.5, 1.4135 at
@@ -95,13 +99,15 @@ fn the_tension_does_not_degrade_as_the_step_shrinks_before_lift_off() {
             same_tension(scheme.name(), &runs[..4], 3);
         } else {
             // The fast projection is first order in the step: its state, and so its tension,
-            // moves with the step (2.662, 2.657, 2.617, 2.613 at cfl 0.1 to 0.002); a smaller
-            // step is never further from SHAKE's finest.
+            // moves with the step (2.645, 2.624, 2.586, 2.591 at cfl 0.1 to 0.002) towards
+            // SHAKE's: its finest rungs lie within the ladder's tolerance of SHAKE's finest,
+            // nearer than its coarsest.
             let off: Vec<f64> = runs[..4]
                 .iter()
                 .map(|s| (s.max_tension - shake[3].max_tension).abs())
                 .collect();
-            assert!(off.windows(2).all(|w| w[1] <= w[0]), "{off:?}");
+            let tol = TENSION_LADDER_RTOL * shake[3].max_tension;
+            assert!(off[2] <= tol && off[3] <= tol && off[3] < off[0], "{off:?}");
         }
         // SHAKE's excess over the exact maximum is the mesh's error: it halves with the mesh
         // (the fast projection's step error, above, is larger than that at cfl 0.02).
@@ -115,11 +121,15 @@ fn the_tension_does_not_degrade_as_the_step_shrinks_before_lift_off() {
         for dt in [1e-4, 1e-5, 1e-6] {
             runs.push(run_scene(&reference(50, 0.05, scheme, (Some(dt), 0.5))));
         }
-        same_tension(&format!("{} fixed dt", scheme.name()), &runs, 0);
+        // The fast projection's cfl-0.5 rung starts with a transient of its first-order step
+        // (2.538 against 2.490: its first window holds one or two steps' impulses); the fixed
+        // rungs are compared with each other. SHAKE's every rung agrees (to 1e-6 measured).
+        let from = if scheme == Scheme::Shake { 0 } else { 1 };
+        same_tension(&format!("{} fixed dt", scheme.name()), &runs[from..], 0);
         assert!(
-            (runs[0].max_tension - exact).abs() <= 1.0 / 50.0,
+            (runs[from].max_tension - exact).abs() <= 1.0 / 50.0,
             "{} vs exact {exact}: the chain at 50 per L is shorter by ds / 2",
-            runs[0].max_tension
+            runs[from].max_tension
         );
     }
 }

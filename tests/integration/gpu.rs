@@ -15,7 +15,7 @@ use atwood::gpu::step::{
 use atwood::math::Vec2;
 use atwood::scene::chain::initial_chain;
 use atwood::scene::{Scene, Stop};
-use atwood::summary::{RunSummary, Status};
+use atwood::summary::{Regime, RunSummary, Status};
 use std::f64::consts::PI;
 
 use crate::common::gpu_context as context;
@@ -116,7 +116,8 @@ fn step_structs_match_the_wgsl_structs() {
                 balance, event_time, event_value, lo_tx, lo_t, lo_s_c, lo_window0, lo_window1,
                 lo_dp_dt, newton_total, newton_max, have_power, have_balance, lo_found, _pad,
                 next_sample, next_shape, next_collapse, _pad2, sw_t_first, sw_t_end,
-                sw_sum6_end, sw_tip_sign, sw_not_before, sw_n, sw_i_end, sw_flags, _pad3),
+                sw_sum6_end, sw_tip_sign, sw_not_before, sw_n, sw_i_end, sw_flags, _pad3, cmp_t,
+                cmp_min, w_dur),
             std::mem::size_of::<Book>(),
         ),
         (
@@ -185,13 +186,15 @@ fn wgsl_const(src: &str, name: &str) -> f64 {
 #[test]
 fn snap_fit_kernel_matches_the_host() {
     use atwood::events::snap::{
-        DERIVATIVE_SPAN, DERIVATIVE_SPAN_TO_TSTAR, THETA_RESOLVED, WINDOW_K_RATIO,
+        DERIVATIVE_SPAN, DERIVATIVE_SPAN_TO_TSTAR, PEAK_FORMING_THETA, THETA_RESOLVED,
+        WINDOW_K_RATIO,
     };
     use atwood::gpu::snap_fit::*;
     use atwood::gpu::step::HIST_SNAP;
     let src = KERNELS[1].1;
     for (name, host) in [
         ("THETA_RESOLVED", THETA_RESOLVED),
+        ("PEAK_FORMING_THETA", PEAK_FORMING_THETA),
         ("WINDOW_K_RATIO", WINDOW_K_RATIO),
         ("DERIVATIVE_SPAN", DERIVATIVE_SPAN),
         ("DERIVATIVE_SPAN_TO_TSTAR", DERIVATIVE_SPAN_TO_TSTAR),
@@ -255,9 +258,12 @@ fn step_constants_match_the_cpu_path() {
     use atwood::cpu::run::{MAX_DT_GROWTH, MAX_ROTATION_PER_STEP};
     use atwood::cpu::step::{
         FREEZE_ACTIVE_SET_AFTER, MAX_NEWTON_ITERS, MAX_VELOCITY_PASSES, NEWTON_EPS_FACTOR,
+        TENSION_WINDOW,
     };
     use atwood::events::snap::STRAIGHT_FRACTION;
-    use atwood::gpu::step::{HIST_LO, HIST_LO_NONE, HIST_SNAP};
+    use atwood::gpu::step::{
+        HIST_LO, HIST_LO_NONE, HIST_SNAP, SAMPLE_CURVATURE, SAMPLE_PC_VALID, SAMPLE_WINDOW,
+    };
     use atwood::summary::record::{COMPRESSION_RTOL, ENERGY_CHECK_INTERVAL, ENERGY_GAIN_RTOL};
     let value = |name: &str| wgsl_const(KERNELS[0].1, name);
     for (name, cpu) in [
@@ -269,6 +275,10 @@ fn step_constants_match_the_cpu_path() {
         ("MAX_ROTATION_PER_STEP", MAX_ROTATION_PER_STEP),
         ("MAX_DT_GROWTH", MAX_DT_GROWTH),
         ("COMPRESSION_RTOL", COMPRESSION_RTOL),
+        ("TENSION_WINDOW", TENSION_WINDOW),
+        ("SAMPLE_PC_VALID", SAMPLE_PC_VALID as f64),
+        ("SAMPLE_CURVATURE", SAMPLE_CURVATURE as f64),
+        ("SAMPLE_WINDOW", SAMPLE_WINDOW as f64),
         ("ENERGY_GAIN_RTOL", ENERGY_GAIN_RTOL),
         ("ENERGY_CHECK_INTERVAL", ENERGY_CHECK_INTERVAL as f64),
         ("LO_WINDOW", atwood::events::liftoff::LO_WINDOW),
@@ -768,10 +778,15 @@ fn close(a: Option<f64>, b: Option<f64>, rtol: f64, what: &str) {
 fn gpu_runs_match_cpu_runs() {
     let Some(ctx) = context() else { return };
     // Each scene twice: ending at its events (after the snap: the host asks the fit, as the
-    // CPU loop does), and to t = 2, past the snap, where the whip compresses the chain (the
-    // device stops then).
+    // CPU loop does), and to t = 2, past the snap; and one that compresses before lift-off
+    // (the device stops then).
+    let slack = Scene {
+        t_end: 2.0,
+        ..Scene::with_defaults(0.0928, 2.5, 60)
+    };
     let scenes: Vec<Scene> = scenes(60, 2.0)
         .into_iter()
+        .chain([slack])
         .flat_map(|s| {
             [
                 s,
@@ -805,7 +820,10 @@ fn gpu_runs_match_cpu_runs() {
         assert_eq!(c.steps, g.steps);
         compressed += c.status_reason.contains("slack") as usize;
         at_events += (scene.stop == Stop::Events && c.t_final < scene.t_end) as usize;
-        assert!(c.t_lo.is_some());
+        assert_eq!(c.regime, g.regime);
+        assert_eq!(c.health, g.health);
+        close(c.t_compress, g.t_compress, RUN_T_STAR_RTOL, "t_compress");
+        assert!(c.t_lo.is_some() || c.regime == Regime::CompressedBeforeLiftOff);
         close(c.t_lo, g.t_lo, RUN_T_LO_RTOL, "t_lo");
         close(c.s_c_lo, g.s_c_lo, RUN_T_LO_RTOL, "s_c_lo");
         close(c.t_star, g.t_star, RUN_T_STAR_RTOL, "t_star");
@@ -835,9 +853,9 @@ fn gpu_runs_match_cpu_runs() {
         snapped += c.t_star.is_some() as usize;
     }
     // The comparison covers the snapping diagnostics and a compression stop, not only lift-off.
-    assert!(snapped >= 1, "no run of the four snapped");
-    assert!(compressed >= 1, "no run of the four went slack");
-    assert!(at_events >= 1, "no run of the four ended at its events");
+    assert!(snapped >= 1, "no run snapped");
+    assert!(compressed >= 1, "no run went slack");
+    assert!(at_events >= 1, "no run ended at its events");
 }
 
 #[test]
@@ -986,7 +1004,8 @@ fn gpu_runs_end_at_their_events_as_cpu_runs_do() {
         ..Scene::with_defaults(0.5 / PI, 0.0, 60)
     });
     let cpu: Vec<RunSummary> = scenes.iter().map(run_scene).collect();
-    // The runs without a fit go on until the whip after the snap compresses the chain.
+    // The runs without a fit: pi2 0.25, pi3 1 snapped (a peak and the tip's reversal), pi2 0.1
+    // compressed at a forming peak that did not snap; both go on to t_end.
     let count = |st: Status| cpu.iter().filter(|c| c.status == st).count();
     assert_eq!(
         [
@@ -994,7 +1013,7 @@ fn gpu_runs_end_at_their_events_as_cpu_runs_do() {
             count(Status::Compressed),
             count(Status::Completed)
         ],
-        [3, 2, 1],
+        [4, 1, 1],
         "{cpu:?}"
     );
     for hist_cap in [atwood::gpu::step::default_hist_cap(&scenes), 5] {

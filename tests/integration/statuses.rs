@@ -25,6 +25,13 @@ fn assert_finite(s: &RunSummary) {
             assert!(
                 [
                     "status_time",
+                    "t_compress",
+                    "t_lo_err",
+                    "s_c_lo_err",
+                    "t_star_err",
+                    "alpha_err",
+                    "t_kpeak_err",
+                    "beta_err",
                     "t_lo",
                     "t_lo_rel_err",
                     "s_c_lo",

@@ -61,10 +61,12 @@ fn a_run_that_ends_at_its_events_measures_what_a_run_to_t_end_measures() {
                     "pi2 {pi2} pi3 {pi3} n {n}"
                 );
                 assert!(e.steps <= full.steps && e.t_final <= full.t_final);
-                if e.status == Status::Snapped {
+                // A snap without an exponent fit (a peak and the tip's reversal) goes on to
+                // t_end as a run without a snap does.
+                if let (Status::Snapped, Some(t_star)) = (e.status, e.t_star) {
                     assert!(e.t_final < full.t_final, "pi2 {pi2} pi3 {pi3} n {n}");
                     // Not before the fitted t*.
-                    assert!(e.t_final >= e.t_star.unwrap());
+                    assert!(e.t_final >= t_star);
                     assert!(
                         e.status_reason.starts_with("blow-up fitted"),
                         "{}",

@@ -143,7 +143,7 @@ assert "[[sweep.axis]]" in f.attrs["sweep"] and f.attrs["backend"] == "cpu"
 assert list(f["axes/pi2"][()]) == [0.15915494309189535, 0.5]
 assert list(f["runs/done"][()]) == [1, 1, 1, 1]
 for key, first in runs[0].items():
-    if key == "alpha_local":
+    if key in ("alpha_local", "alpha_local_err"):  # rows: run files only
         continue
     d = f["runs"][key]
     assert d.attrs["description"] and "units" in d.attrs, key
