@@ -26,8 +26,6 @@ const TWO_M128: f64 = 2.938735877055719e-39lf;
 
 // Named constants of the CPU path (src/events/snap.rs).
 const THETA_RESOLVED: f64 = 0.2lf;
-// Twin of `PEAK_FORMING_THETA` (src/events/snap.rs): a curvature peak is forming.
-const PEAK_FORMING_THETA: f64 = 0.05lf;
 const DERIVATIVE_SPAN: f64 = 0.0625lf;
 
 // `HistRecord.kind`: the lift-off watch's sample, no arc to fit, the curvature sums.

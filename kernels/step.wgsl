@@ -1775,13 +1775,13 @@ fn book_step(r: u32, p: StepParams, sm: StepSample, lo_watching: bool, t_end_rea
     }
     state[r].hist_len = n_hist;
     // Tension range where a tension window closed (twin of `RunRecord::tension`): the chain
-    // went slack (in a blow-up the compression is booked and the run goes on), or the largest
-    // tension is booked.
+    // went slack (where the snap is watched the compression is booked and the run goes on), or
+    // the largest tension is booked.
     let closed = (sm.flags & SAMPLE_WINDOW) != 0u;
     b.t_min = min(b.t_min, sm.t_min);
-    let in_blow_up = (sm.flags & SAMPLE_CURVATURE) != 0u && sm.theta_max >= PEAK_FORMING_THETA;
+    let goes_on = (sm.flags & SAMPLE_CURVATURE) != 0u;
     let slack = closed && sm.t_min < -COMPRESSION_RTOL * abs(sm.t_max);
-    if slack && b.cmp_t < 0.0lf && !in_blow_up {
+    if slack && b.cmp_t < 0.0lf && !goes_on {
         status = STOPPED_COMPRESSED;
         b.event_time = sm.t;
         b.event_value = sm.t_min;

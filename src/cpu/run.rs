@@ -117,11 +117,10 @@ pub fn run_scene_full(
             r.observe(&st, curv.as_ref(), &rec.snap, lifted);
         }
         // The tension range where a tension window closed (its mean: `TENSION_WINDOW`).
-        if let Some(range) = st.tension_window_obs {
-            let in_blow_up = rec.in_blow_up(watch_snap);
-            if rec.tension(t_obs, range, in_blow_up) {
-                break;
-            }
+        if let Some(range) = st.tension_window_obs
+            && rec.tension(t_obs, range, watch_snap)
+        {
+            break;
         }
         // A run that may end at its events has its energy checked there too.
         let candidate = rec.events_candidate(t_obs);

@@ -36,8 +36,8 @@ use serde::Serialize;
 /// counts as resolved: the fit window ends where the peak first turns this much per segment.
 pub const THETA_RESOLVED: f64 = 0.2;
 /// Largest turning angle between two segments (radians) from which a curvature peak counts as
-/// forming: a quarter of [`THETA_RESOLVED`]. A compression or a solver stall from there on is
-/// the blow-up's own (docs/model.md, "Regimes").
+/// forming: a quarter of [`THETA_RESOLVED`]. A solver stall from there on is the blow-up's
+/// own (`solver_stalled_at_peak`).
 pub const PEAK_FORMING_THETA: f64 = 0.25 * THETA_RESOLVED;
 /// The fit window spans this factor in `Kbar` below its end.
 pub const WINDOW_K_RATIO: f64 = 4.0;

@@ -248,22 +248,16 @@ impl RunRecord {
         self.lo.first_negative().is_some()
     }
 
-    /// Whether the observation just booked is in a curvature blow-up: the run watches the
-    /// snap (`watch_snap`) and the peak is forming ([`SnapDetector::peak_forming`]). The
-    /// kernel's twin is `in_blow_up` in `book_step`.
-    pub fn in_blow_up(&self, watch_snap: bool) -> bool {
-        watch_snap && self.snap.peak_forming()
-    }
-
-    /// Books the tension range at `t_obs`; true when the chain is compressed (stop). A
-    /// compression in a curvature blow-up (`in_blow_up`) is the snap's own (docs/model.md,
-    /// "Regimes"): the first one is booked, the run goes on, and the largest tension is no
-    /// longer booked.
-    pub fn tension(&mut self, t_obs: f64, (tmin, tmax): (f64, f64), in_blow_up: bool) -> bool {
+    /// Books the tension range at `t_obs`; true when the chain is compressed (stop). Where the
+    /// snap is watched (`goes_on`: after lift-off) the first compression is booked instead and
+    /// the run goes on: [`RunRecord::finish`] decides whether it was the snap's (at or after
+    /// the snap: the earliest of `t*`, `t_kpeak`, `t_reversal`) or ends the valid run (docs/model.md, "Regimes and health"). The
+    /// largest tension is not booked after it. The kernel's twin is in `book_step`.
+    pub fn tension(&mut self, t_obs: f64, (tmin, tmax): (f64, f64), goes_on: bool) -> bool {
         self.t_min = self.t_min.min(tmin);
         let slack = tmin < -COMPRESSION_RTOL * tmax.abs();
         if slack && self.blow_up_compression.is_none() {
-            if !in_blow_up {
+            if !goes_on {
                 self.compressed(t_obs, tmin);
                 return true;
             }
@@ -328,22 +322,33 @@ impl RunRecord {
             pi3: scene.pi3,
         };
         self.lo.finish();
-        let snap = self.snap.finish();
+        let mut snap = self.snap.finish();
         let (mut status, mut status_reason) = (self.status, self.status_reason);
         let status_time = self.status_time;
         // The snap: the blow-up fitted, or a curvature peak and the tip's reversal after it
         // (the exponent fit failed: `alpha` is missing, the run has snapped). A run that
         // failed afterwards (the whip after the snap compresses the chain, or the solve stalls
         // at the peak) keeps that time.
-        let seen = match (snap.fit_p6, snap.t_kpeak, snap.t_reversal) {
+        // The curvature peak: the fit window's end, where the peak first turns by
+        // THETA_RESOLVED between two segments (the tip's reversal is looked for after it).
+        let seen = match (snap.fit_p6, snap.window, snap.t_reversal) {
             (Some(fit), _, _) => Some(format!("blow-up fitted, t* = {:.6}", fit.t_star)),
-            (None, Some(tk), Some(tr)) => Some(format!(
-                "curvature peak at t = {tk:.6} and tip reversal at t = {tr:.6}; no exponent fit"
+            (None, Some([_, tp]), Some(tr)) => Some(format!(
+                "curvature peak at t = {tp:.6} and tip reversal at t = {tr:.6}; no exponent fit"
             )),
             _ => None,
         };
+        // A compression is the snap's if it came at or after the snap itself: the earliest of
+        // the fitted t*, the curvature peak and the tip's reversal.
+        let snap_time = [snap.fit_p6.map(|f| f.t_star), snap.t_kpeak, snap.t_reversal]
+            .into_iter()
+            .flatten()
+            .fold(f64::INFINITY, f64::min);
+        let before_snap = self.blow_up_compression.is_some_and(|(t, _)| t < snap_time);
         let snapped = match (seen, snap.window) {
-            (Some(what), Some(window)) if status_time.is_none_or(|t| t > window[1]) => {
+            (Some(what), Some(window))
+                if status_time.is_none_or(|t| t > window[1]) && !before_snap =>
+            {
                 status_reason = match status {
                     Status::Completed => what,
                     _ => format!("{what}; then {} ({status_reason})", status.as_str()),
@@ -360,13 +365,13 @@ impl RunRecord {
                     "{status_reason}; compression in the blow-up at t = {t:.6} (minimum tension {tmin:.3e})"
                 );
             }
-            // The peak that was forming did not snap: the compression ends the valid run.
-            (false, Some((t, tmin))) if status == Status::Completed => {
+            // No snap after it: the compression ends the valid run, and what was measured after
+            // it (the snap's history) is not reported.
+            (false, Some((t, tmin))) if status_time.is_none_or(|s| s > t) => {
+                snap = Default::default();
                 status = Status::Compressed;
                 status_time = Some(t);
-                status_reason = format!(
-                    "minimum tension {tmin:.3e} < 0 at a forming curvature peak that did not snap: the chain would go slack"
-                );
+                status_reason = format!("minimum tension {tmin:.3e} < 0: the chain would go slack");
             }
             _ => {}
         }

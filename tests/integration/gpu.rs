@@ -186,15 +186,13 @@ fn wgsl_const(src: &str, name: &str) -> f64 {
 #[test]
 fn snap_fit_kernel_matches_the_host() {
     use atwood::events::snap::{
-        DERIVATIVE_SPAN, DERIVATIVE_SPAN_TO_TSTAR, PEAK_FORMING_THETA, THETA_RESOLVED,
-        WINDOW_K_RATIO,
+        DERIVATIVE_SPAN, DERIVATIVE_SPAN_TO_TSTAR, THETA_RESOLVED, WINDOW_K_RATIO,
     };
     use atwood::gpu::snap_fit::*;
     use atwood::gpu::step::HIST_SNAP;
     let src = KERNELS[1].1;
     for (name, host) in [
         ("THETA_RESOLVED", THETA_RESOLVED),
-        ("PEAK_FORMING_THETA", PEAK_FORMING_THETA),
         ("WINDOW_K_RATIO", WINDOW_K_RATIO),
         ("DERIVATIVE_SPAN", DERIVATIVE_SPAN),
         ("DERIVATIVE_SPAN_TO_TSTAR", DERIVATIVE_SPAN_TO_TSTAR),
@@ -1005,7 +1003,7 @@ fn gpu_runs_end_at_their_events_as_cpu_runs_do() {
     });
     let cpu: Vec<RunSummary> = scenes.iter().map(run_scene).collect();
     // The runs without a fit: pi2 0.25, pi3 1 snapped (a peak and the tip's reversal), pi2 0.1
-    // compressed at a forming peak that did not snap; both go on to t_end.
+    // compressed after lift-off with no snap after it; both go on to t_end.
     let count = |st: Status| cpu.iter().filter(|c| c.status == st).count();
     assert_eq!(
         [
