@@ -481,6 +481,18 @@ fn chunk_end(c: u32, nc: u32, b: u32, n: u32) -> u32 {
     return select((c + 1u) * b - 1u, n, c + 1u == nc);
 }
 
+// `assemble` then `solve_partitioned`, as the CPU's `assemble` then `BlockTridiagonal::solve`:
+// the rows with their columns at x_new (at x_n where `cols_old`), their rhs in and the solution
+// out. Returns, on every invocation, whether a pivot was singular (FLAG_SINGULAR, which the
+// caller clears beforehand).
+fn assemble_and_solve(lid: u32, p: StepParams, cols_old: bool) -> bool {
+    let n = p.n_nodes - 1u;
+    assemble(lid, p.offset, n, p.ds, cols_old);
+    sync();
+    solve_partitioned(lid, p.offset, n, p.n_chunks, p.chunk_rows);
+    return decide(lid, atomicLoad(&wg_flags) & FLAG_SINGULAR) != 0u;
+}
+
 // Twin of `BlockTridiagonal::solve` (src/cpu/solve.rs): solves the block-tridiagonal system
 // in `rows` (rhs in, solution out). Partitioned: see the header. Invocations `lid < nc` own a chunk each.
 fn solve_partitioned(lid: u32, o: u32, n: u32, nc: u32, b: u32) {
@@ -889,10 +901,7 @@ fn position_stage(lid: u32, p: StepParams, st0: RunState, h: f64, t1: f64) -> Po
             break;
         }
         sync();
-        assemble(lid, o, n, p.ds, true);
-        sync();
-        solve_partitioned(lid, o, n, p.n_chunks, p.chunk_rows);
-        if decide(lid, atomicLoad(&wg_flags) & FLAG_SINGULAR) != 0u {
+        if assemble_and_solve(lid, p, true) {
             out.outcome = ERR_SINGULAR;
             break;
         }
@@ -958,10 +967,7 @@ fn velocity_stage(lid: u32, p: StepParams, h: f64, t1: f64) -> u32 {
         if lid == 0u {
             atomicStore(&wg_flags, 0u);
         }
-        assemble(lid, o, n, p.ds, false);
-        sync();
-        solve_partitioned(lid, o, n, p.n_chunks, p.chunk_rows);
-        if decide(lid, atomicLoad(&wg_flags) & FLAG_SINGULAR) != 0u {
+        if assemble_and_solve(lid, p, false) {
             outcome = ERR_SINGULAR;
             break;
         }
@@ -1101,10 +1107,7 @@ fn acceleration_forces(lid: u32, p: StepParams) -> u32 {
         if lid == 0u {
             atomicStore(&wg_flags, 0u);
         }
-        assemble(lid, o, n, p.ds, false);
-        sync();
-        solve_partitioned(lid, o, n, p.n_chunks, p.chunk_rows);
-        if decide(lid, atomicLoad(&wg_flags) & FLAG_SINGULAR) != 0u {
+        if assemble_and_solve(lid, p, false) {
             outcome = ERR_SINGULAR;
             break;
         }

@@ -390,7 +390,7 @@ pub struct Book {
     pub sw_flags: u32,
     /// Padding.
     pub _pad3: u32,
-    /// Time of the first compression in a blow-up (the run went on; negative: none).
+    /// Time of the first compression booked after lift-off (the run went on; negative: none).
     pub cmp_t: f64,
     /// The minimum tension then.
     pub cmp_min: f64,
@@ -809,7 +809,7 @@ impl Live {
             min_tension: b.t_min,
             max_tension: b.t_max,
             energy_balance: (b.have_balance != 0).then_some(b.balance),
-            blow_up_compression: (b.cmp_t >= 0.0).then_some((b.cmp_t, b.cmp_min)),
+            booked_compression: (b.cmp_t >= 0.0).then_some((b.cmp_t, b.cmp_min)),
         });
         match st.status {
             // At its events: the reason was set when the host let it end.

@@ -92,9 +92,10 @@ pub struct RunRecord {
     events_not_before: f64,
     /// The run goes on to `t_end` (the snap was not fitted where the searches ended).
     events_declined: bool,
-    /// The first compression in a blow-up, `(time, minimum tension)`: booked, and the run
-    /// went on ([`RunRecord::tension`]).
-    blow_up_compression: Option<(f64, f64)>,
+    /// The first compression after lift-off where the snap is watched, `(time, minimum
+    /// tension)`: booked, and the run went on ([`RunRecord::tension`]); [`RunRecord::finish`]
+    /// decides whether it was the snap's.
+    booked_compression: Option<(f64, f64)>,
     /// With a fixed step: the largest `c dt / ds` and when it was reached.
     fixed_cfl_max: Option<(f64, f64)>,
     /// With a fixed step: when `c dt / ds` first passed [`CFL_STABLE_MAX`].
@@ -134,7 +135,7 @@ impl RunRecord {
             pulled_length: chain.pulled_length,
             events_not_before: f64::NEG_INFINITY,
             events_declined: false,
-            blow_up_compression: None,
+            booked_compression: None,
             fixed_cfl_max: None,
             fixed_cfl_over: None,
         }
@@ -256,14 +257,14 @@ impl RunRecord {
     pub fn tension(&mut self, t_obs: f64, (tmin, tmax): (f64, f64), goes_on: bool) -> bool {
         self.t_min = self.t_min.min(tmin);
         let slack = tmin < -COMPRESSION_RTOL * tmax.abs();
-        if slack && self.blow_up_compression.is_none() {
+        if slack && self.booked_compression.is_none() {
             if !goes_on {
                 self.compressed(t_obs, tmin);
                 return true;
             }
-            self.blow_up_compression = Some((t_obs, tmin));
+            self.booked_compression = Some((t_obs, tmin));
         }
-        if self.blow_up_compression.is_none() {
+        if self.booked_compression.is_none() {
             self.t_max = self.t_max.max(tmax);
         }
         false
@@ -296,7 +297,7 @@ impl RunRecord {
         self.t_min = t.min_tension;
         self.t_max = t.max_tension;
         self.energy.balance = t.energy_balance;
-        self.blow_up_compression = t.blow_up_compression;
+        self.booked_compression = t.booked_compression;
     }
 
     /// Books the pull's power at `t_obs`; true when the energy is due for a check.
@@ -344,7 +345,7 @@ impl RunRecord {
             .into_iter()
             .flatten()
             .fold(f64::INFINITY, f64::min);
-        let before_snap = self.blow_up_compression.is_some_and(|(t, _)| t < snap_time);
+        let before_snap = self.booked_compression.is_some_and(|(t, _)| t < snap_time);
         let snapped = match (seen, snap.window) {
             (Some(what), Some(window))
                 if status_time.is_none_or(|t| t > window[1]) && !before_snap =>
@@ -359,7 +360,7 @@ impl RunRecord {
             _ => false,
         };
         let mut status_time = status_time;
-        match (snapped, self.blow_up_compression) {
+        match (snapped, self.booked_compression) {
             (true, Some((t, tmin))) => {
                 status_reason = format!(
                     "{status_reason}; compression in the blow-up at t = {t:.6} (minimum tension {tmin:.3e})"
@@ -410,7 +411,7 @@ impl RunRecord {
         };
         let liftoff = self.lo.result().filter(|l| l.t_lo <= valid_until);
         let lifted_at = liftoff.map(|l| l.t_lo).or(self.lo.first_negative());
-        let compressed_at = match (self.status, self.blow_up_compression) {
+        let compressed_at = match (self.status, self.booked_compression) {
             (Status::Compressed, _) => status_time,
             (_, Some((t, _))) => Some(t),
             _ => None,
@@ -515,8 +516,8 @@ pub struct Totals {
     pub max_tension: f64,
     /// Last energy balance checked.
     pub energy_balance: Option<f64>,
-    /// The first compression in a blow-up: `(time, minimum tension)`.
-    pub blow_up_compression: Option<(f64, f64)>,
+    /// The first compression booked instead of ending the run: `(time, minimum tension)`.
+    pub booked_compression: Option<(f64, f64)>,
 }
 
 /// Energy of the dynamic nodes against the work done by the pulled end.
