@@ -13,6 +13,7 @@
 //! # dt = 2e-4                 # or a fixed step (units of sqrt(L/a)): exactly one of cfl, dt
 //! t_end = 1.2                 # in units of sqrt(L/a)
 //! t_lo_rtol = 1e-2            # requested relative accuracy of t_LO (default 1e-2)
+//! # t_star_rtol = 2e-2        # requested relative accuracy of t_star (default: none)
 //! stop = "events"             # end once every requested event is measured, or "t_end"
 //!
 //! [output]
@@ -72,6 +73,11 @@ pub struct Scene {
     /// segments across its radius for it ends `under_resolved`
     /// ([`crate::summary::record::min_segments_per_radius`]).
     pub t_lo_rtol: f64,
+    /// Requested relative accuracy of the snap time `t_star` (`numerics.t_star_rtol`; none by
+    /// default): `"auto"` resolution then gives the mesh the snap needs, and a run after
+    /// lift-off on a coarser one ends `under_resolved`
+    /// ([`crate::summary::record::snap_segments_per_length`]).
+    pub t_star_rtol: Option<f64>,
     /// What the run records beyond its summary (`[output]`).
     pub output: Output,
     /// The events the run measures (`output.events`).
@@ -98,13 +104,23 @@ pub enum Resolution {
 
 /// The segments per `L` that `numerics.resolution = "auto"` gives a pulley of radius `pi2`:
 /// enough segments across the radius for `t_lo_rtol`
-/// ([`crate::summary::record::min_segments_per_radius`]), twice that with
+/// ([`crate::summary::record::min_segments_per_radius`]) and, where asked, enough for
+/// `t_star_rtol` ([`crate::summary::record::snap_segments_per_length`]), twice that with
 /// `error_estimate` (so that the run at half the resolution is resolved too), at least
 /// `floor`, rounded up to an even count (the half-resolution run has exactly half).
-pub fn auto_segments_per_length(pi2: f64, t_lo_rtol: f64, error_estimate: bool, floor: u32) -> u32 {
-    let spr = crate::summary::record::min_segments_per_radius(t_lo_rtol);
+pub fn auto_segments_per_length(
+    pi2: f64,
+    t_lo_rtol: f64,
+    t_star_rtol: Option<f64>,
+    error_estimate: bool,
+    floor: u32,
+) -> u32 {
+    let lift_off = crate::summary::record::min_segments_per_radius(t_lo_rtol) / pi2;
+    let snap = t_star_rtol.map_or(0.0, |r| {
+        crate::summary::record::snap_segments_per_length(pi2, r)
+    });
     let levels = if error_estimate { 2.0 } else { 1.0 };
-    let need = (levels * spr / pi2).ceil().max(floor as f64);
+    let need = (levels * lift_off.max(snap)).ceil().max(floor as f64);
     let n = need.min(u32::MAX as f64 - 1.0) as u32;
     n + n % 2
 }
@@ -294,6 +310,7 @@ impl Scene {
             cfl: DEFAULT_CFL,
             t_end: DEFAULT_T_END,
             t_lo_rtol: DEFAULT_T_LO_RTOL,
+            t_star_rtol: None,
             output: Output {
                 series: 0,
                 interval: 0.0,

@@ -159,6 +159,7 @@ struct RawNumerics {
     cfl: Option<Spanned<f64>>,
     t_end: Option<Spanned<f64>>,
     t_lo_rtol: Option<Spanned<f64>>,
+    t_star_rtol: Option<Spanned<f64>>,
     stop: Option<Spanned<String>>,
     dt: Option<Spanned<f64>>,
     scheme: Option<Spanned<String>>,
@@ -263,6 +264,7 @@ struct SceneKeys {
     cfl: Option<Sourced<f64>>,
     t_end: Option<Sourced<f64>>,
     t_lo_rtol: Option<Sourced<f64>>,
+    t_star_rtol: Option<Sourced<f64>>,
     series: Option<Vec<Sourced<String>>>,
     events: Option<Sourced<Vec<Sourced<String>>>>,
     stop: Option<Sourced<String>>,
@@ -302,6 +304,7 @@ impl SceneKeys {
         put(&mut self.cfl, num.cfl, src);
         put(&mut self.t_end, num.t_end, src);
         put(&mut self.t_lo_rtol, num.t_lo_rtol, src);
+        put(&mut self.t_star_rtol, num.t_star_rtol, src);
         put(&mut self.stop, num.stop, src);
         put(&mut self.dt, num.dt, src);
         put(&mut self.scheme, num.scheme, src);
@@ -397,6 +400,11 @@ const CFL_RANGE: Range = Range::above(0.0, CFL_STABLE_MAX);
 const DT_RANGE: Range = Range::above(0.0, 1.0);
 /// Allowed range of `numerics.t_lo_rtol`.
 const T_LO_RTOL_RANGE: Range = Range::within(1e-6, 0.5);
+/// Allowed range of `numerics.t_star_rtol`: from 1e-2, the finest accuracy the snap envelope
+/// was measured to hold for at every `pi2` up to 2 (it needs 1150 per L at `pi2 = 2`; the
+/// study went to 1600 against 3200, and at `pi2 >= 0.6` the observed order of `t_star` is
+/// below 1, so the envelope is not extrapolated to finer meshes).
+const T_STAR_RTOL_RANGE: Range = Range::within(1e-2, 0.5);
 /// Allowed range of `output.interval` and `output.shape_interval`.
 const INTERVAL_RANGE: Range = Range::within(0.0, 100.0);
 /// Allowed range of `numerics.t_end`.
@@ -567,14 +575,22 @@ impl Scene {
                 "auto" => Some(Resolution::Auto),
                 _ => None,
             },
-            "\"fixed\" (numerics.segments_per_length as given, the default), \"auto\" (what the pulley needs for t_lo_rtol, at least segments_per_length)",
+            "\"fixed\" (numerics.segments_per_length as given, the default), \"auto\" (what the pulley needs for t_lo_rtol and t_star_rtol, at least segments_per_length)",
         )?;
+        let t_star_rtol = match keys.t_star_rtol {
+            Some(v) => Some(checked(Some(v), "numerics.t_star_rtol", T_STAR_RTOL_RANGE, None)?.0),
+            None => None,
+        };
         let error_estimate = keys.error_estimate.is_some_and(|v| v.value);
         let segments_per_length = match resolution {
             Resolution::Fixed => segments as u32,
-            Resolution::Auto => {
-                auto_segments_per_length(pi2, t_lo_rtol, error_estimate, segments as u32)
-            }
+            Resolution::Auto => auto_segments_per_length(
+                pi2,
+                t_lo_rtol,
+                t_star_rtol,
+                error_estimate,
+                segments as u32,
+            ),
         };
         let dt_given = keys.dt.clone();
         if let (Some(c), Some(d)) = (&keys.cfl, &keys.dt) {
@@ -636,6 +652,7 @@ impl Scene {
             cfl,
             t_end,
             t_lo_rtol,
+            t_star_rtol,
             output,
             events,
             stop,

@@ -43,6 +43,29 @@ pub fn min_segments_per_radius(t_lo_rtol: f64) -> f64 {
     MIN_SEGMENTS_PER_RADIUS.max(LIFT_OFF_ERROR_COEFF / t_lo_rtol)
 }
 
+/// Measured envelope of the snap's error against the mesh, `n` segments per `L`:
+/// `|t_star / t_star_ref - 1| <= (SNAP_ERROR_BASE + SNAP_ERROR_PER_PI2 pi2) / n`. In the snap
+/// resolution study (docs/numerics.md, "Resolution": `sweeps/snap-resolution.toml`, `pi2` 0.02
+/// to 2 at `pi3` 0 and 1, 200 to 1600 per L against 3200), the first-order estimate
+/// `n |t*(n) - t*(3200)| 3200 / (3200 - n) / t*` reached 2.2 at `pi2 = 0.063`, 2.6 at 0.2, 3.2
+/// at 0.63 and 10.7 at 2 (runs with `R/ds` of at least [`SNAP_MIN_SEGMENTS_PER_RADIUS`]); the
+/// line through 2.5 and 4.5 per unit `pi2` lies above every one.
+pub const SNAP_ERROR_BASE: f64 = 2.5;
+/// See [`SNAP_ERROR_BASE`].
+pub const SNAP_ERROR_PER_PI2: f64 = 4.5;
+/// Below this many segments across the radius the blow-up fit was not measured to hold: in the
+/// snap resolution study it failed at `R/ds` 25 and 32 (`pi2` 0.063 and 0.02) and was 2 to 5 %
+/// off at 12.6 and 16; from 40 on it lay inside the envelope.
+pub const SNAP_MIN_SEGMENTS_PER_RADIUS: f64 = 40.0;
+
+/// Fewest segments per `L` for a requested snap accuracy on a pulley of radius `pi2`: the
+/// envelope [`SNAP_ERROR_BASE`] solved for `n`, and [`SNAP_MIN_SEGMENTS_PER_RADIUS`] across the
+/// radius.
+pub fn snap_segments_per_length(pi2: f64, t_star_rtol: f64) -> f64 {
+    ((SNAP_ERROR_BASE + SNAP_ERROR_PER_PI2 * pi2) / t_star_rtol)
+        .max(SNAP_MIN_SEGMENTS_PER_RADIUS / pi2)
+}
+
 /// The energy of `chain` at rest under gravity `pi3`, as `energy_of` reads it from a stepper
 /// at rest.
 pub fn rest_energy(chain: &InitialChain, pi3: f64) -> f64 {
@@ -428,10 +451,33 @@ impl RunRecord {
         } else {
             Regime::NoLiftOff
         };
+        // The snap's accuracy, where asked: a run past lift-off on a mesh coarser than the snap
+        // envelope needs for `t_star_rtol` (its snap, or the absence of one, is not trusted).
+        let snap_need = scene
+            .t_star_rtol
+            .filter(|_| scene.events.snap)
+            .map(|r| snap_segments_per_length(scene.pi2, r));
+        let past_lift_off = matches!(
+            regime,
+            Regime::Snapped | Regime::LiftedOff | Regime::CompressedAfterLiftOff
+        );
+        let snap_resolved = match snap_need {
+            Some(need) if past_lift_off => scene.segments_per_length as f64 >= need,
+            _ => true,
+        };
+        if matches!(status, Status::Completed | Status::Snapped) && resolved && !snap_resolved {
+            status = Status::UnderResolved;
+            status_reason = format!(
+                "{} per L < {:.0}: the snap is under-resolved for t_star_rtol = {:e} ({status_reason})",
+                scene.segments_per_length,
+                snap_need.unwrap_or(0.0).ceil(),
+                scene.t_star_rtol.unwrap_or(0.0)
+            );
+        }
         let health = match status {
             Status::Unstable => Health::Unstable,
             Status::SolverStalledAtPeak if !snapped => Health::Unstable,
-            _ if !resolved => Health::UnderResolved,
+            _ if !resolved || !snap_resolved => Health::UnderResolved,
             _ => Health::Resolved,
         };
         let t_lo_theory = exact.t_lo();

@@ -33,7 +33,7 @@ use std::path::{Path, PathBuf};
 use toml::Spanned;
 
 /// Scene keys an axis may sweep (the numeric ones).
-pub const SWEEPABLE_KEYS: [&str; 7] = [
+pub const SWEEPABLE_KEYS: [&str; 8] = [
     "chain.pi2",
     "chain.pi3",
     "chain.pulled_length",
@@ -41,6 +41,7 @@ pub const SWEEPABLE_KEYS: [&str; 7] = [
     "numerics.cfl",
     "numerics.t_end",
     "numerics.t_lo_rtol",
+    "numerics.t_star_rtol",
 ];
 
 /// Fewest and most points of one axis; most runs of one sweep.

@@ -4,7 +4,7 @@
 
 use atwood::engine::Engine;
 use atwood::scene::{Events, Resolution, Scene, auto_segments_per_length};
-use atwood::summary::{Health, RunSummary};
+use atwood::summary::{Health, Regime, RunSummary};
 use atwood::sweep::Sweep;
 use rayon::prelude::*;
 use std::f64::consts::PI;
@@ -37,7 +37,7 @@ fn t_lo_error_bars_bracket_the_exact_value() {
     let mut scenes = Vec::new();
     for pi2 in [0.03, 0.06, 0.12, 0.25, 0.5, 1.0] {
         for pi3 in [0.0, 0.5, 1.0, 1.5] {
-            let n = auto_segments_per_length(pi2, 1e-2, true, 100);
+            let n = auto_segments_per_length(pi2, 1e-2, None, true, 100);
             scenes.push(Scene {
                 resolution: Resolution::Auto,
                 ..with_bars(pi2, pi3, n, true)
@@ -64,8 +64,13 @@ fn t_lo_error_bars_bracket_the_exact_value() {
     );
 }
 
+/// The `t_star` accuracy the rule's tests ask for: the finest `numerics.t_star_rtol` allows.
+const T_STAR_RTOL: f64 = 1e-2;
+
 /// On the four reference scenes (`pi2` 1/(2 pi) and 0.5, `pi3` 0 and 1) at 800 per L, the
-/// error bar of `t_star` brackets its difference from a run at four times the resolution.
+/// error bar of `t_star` brackets its difference from a run at four times the resolution; and
+/// at the mesh `"auto"` gives for `t_star_rtol = 1e-2` (322 and 476 per L, below that study's
+/// fine reference), `t_star` lies within 1e-2 of the same fine run.
 #[test]
 fn t_star_error_bars_bracket_a_four_times_finer_run() {
     let mut cases = Vec::new();
@@ -74,7 +79,7 @@ fn t_star_error_bars_bracket_a_four_times_finer_run() {
             cases.push((pi2, pi3));
         }
     }
-    let runs: Vec<(RunSummary, RunSummary)> = cases
+    let runs: Vec<(RunSummary, RunSummary, RunSummary)> = cases
         .par_iter()
         .map(|&(pi2, pi3)| {
             let scene = with_bars(pi2, pi3, 800, false);
@@ -83,17 +88,82 @@ fn t_star_error_bars_bracket_a_four_times_finer_run() {
                 error_estimate: false,
                 ..scene
             });
+            let n = auto_segments_per_length(pi2, 1e-2, Some(T_STAR_RTOL), false, 100);
+            let ruled = atwood::cpu::run::run_scene(&Scene {
+                segments_per_length: n,
+                error_estimate: false,
+                resolution: Resolution::Auto,
+                t_star_rtol: Some(T_STAR_RTOL),
+                ..scene
+            });
             let e = Engine::cpu(Some(1)).unwrap();
-            (e.run_all(&[scene]).unwrap().remove(0).0, fine)
+            (e.run_all(&[scene]).unwrap().remove(0).0, fine, ruled)
         })
         .collect();
-    for (s, fine) in runs {
+    for (s, fine, ruled) in runs {
         let what = format!("pi2 {} pi3 {}", s.pi2, s.pi3);
         let (t, err) = (s.t_star.unwrap(), s.t_star_err.expect("a bar"));
-        let off = (t - fine.t_star.unwrap()).abs();
+        let t_ref = fine.t_star.unwrap();
+        let off = (t - t_ref).abs();
         eprintln!("{what}: |t* - t*(3200 per L)| {off:.2e}, bar {err:.2e}");
         assert!(off <= err, "{what}: {off} > {err}");
+        assert_eq!(ruled.health, Health::Resolved, "{}", ruled.status_reason);
+        let rel = (ruled.t_star.expect("a fit") / t_ref - 1.0).abs();
+        eprintln!(
+            "{what}: at {} per L (t_star_rtol {T_STAR_RTOL:e}) |t*/t*(3200) - 1| {rel:.2e}",
+            ruled.segments_per_length
+        );
+        assert!(rel <= T_STAR_RTOL, "{what}: {rel:e}");
     }
+}
+
+/// `t_star_rtol` asks the mesh the snap envelope needs (and 40 segments across the radius),
+/// and a run past lift-off on a coarser mesh is `under_resolved`.
+#[test]
+fn t_star_rtol_sets_the_mesh_and_flags_a_coarser_one() {
+    let path = Path::new("snap.toml");
+    let text = "[chain]\npi2 = 0.05\n[numerics]\nresolution = \"auto\"\nsegments_per_length = 100\nt_star_rtol = 2e-2\n";
+    let s = Scene::from_text(path, text, &[]).unwrap();
+    assert_eq!(
+        s.segments_per_length, 800,
+        "40 across the radius: 40 / 0.05"
+    );
+    let big = Scene::from_text(path, text, &["chain.pi2=2".into()]).unwrap();
+    assert_eq!(
+        big.segments_per_length, 576,
+        "(2.5 + 4.5 * 2) / 2e-2 = 575, even"
+    );
+    let err = Scene::from_text(path, text, &["numerics.t_star_rtol=5e-3".into()])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("numerics.t_star_rtol") && err.contains("0.01"),
+        "{err}"
+    );
+    // pi2 = 0.5 needs (2.5 + 2.25) / 2e-2 = 237.5 per L: 200 is too coarse, 240 is not.
+    let run = |n: u32| {
+        atwood::cpu::run::run_scene(&Scene {
+            t_star_rtol: Some(2e-2),
+            t_end: 2.0,
+            ..Scene::with_defaults(0.5, 0.0, n)
+        })
+    };
+    let (coarse, fine) = (run(200), run(240));
+    assert_eq!(fine.regime, Regime::Snapped, "{}", fine.status_reason);
+    assert_eq!(fine.health, Health::Resolved, "{}", fine.status_reason);
+    assert_eq!(coarse.regime, Regime::Snapped, "{}", coarse.status_reason);
+    assert_eq!(coarse.health, Health::UnderResolved);
+    assert!(
+        coarse.status_reason.contains("t_star_rtol"),
+        "{}",
+        coarse.status_reason
+    );
+    // Without t_star_rtol the same run is resolved.
+    let plain = atwood::cpu::run::run_scene(&Scene {
+        t_end: 2.0,
+        ..Scene::with_defaults(0.5, 0.0, 200)
+    });
+    assert_eq!(plain.health, Health::Resolved, "{}", plain.status_reason);
 }
 
 /// The regimes of a small sweep hold when every run's resolution is doubled, or the runs
