@@ -103,6 +103,14 @@ enum Command {
         /// Instead: a 64-run sweep at 200 segments per L on 1 and on this many threads.
         #[arg(long, value_name = "THREADS")]
         sweep: Option<usize>,
+        /// Instead: where a single run's time goes (cycles per node-step by phase, before and
+        /// after the lift-off), on the reference scene.
+        #[arg(long)]
+        breakdown: bool,
+        /// Also run the independent reference script (reference_throughput.py, numba) on the
+        /// same scene and print the ratio of the two figures.
+        #[arg(long, value_name = "SCRIPT")]
+        reference: Option<PathBuf>,
         /// Instead: the --runs runs asking only for t_lo (they end at the lift-off), for the
         /// summary to t_end, and for every series at every step to t_end (wall time and
         /// node-steps per second of each; on the GPU path with --gpu, also on the general
@@ -253,6 +261,8 @@ fn main() -> Result<()> {
             repeat,
             sweep,
             economy,
+            breakdown,
+            reference,
         } => {
             use atwood::report::bench;
             match (gpu, sweep) {
@@ -269,10 +279,14 @@ fn main() -> Result<()> {
                     cpu,
                 )?,
                 (false, Some(threads)) => bench::sweep_speedup(threads)?,
+                _ if breakdown => {
+                    bench::breakdown(segments_per_length.unwrap_or(1000), t_end.unwrap_or(1.5))?
+                }
                 (false, None) => bench::node_steps(
                     segments_per_length.unwrap_or(1000),
                     t_end.unwrap_or(1.0),
                     repeat,
+                    reference.as_deref(),
                 )?,
             }
         }

@@ -4,6 +4,7 @@
 //! kernel's loop over steps (kernels/step.wgsl, `step`): the step size, the step, the
 //! observation, the bookkeeping, in that order.
 
+use crate::cpu::profile::{Phase, Profile};
 use crate::cpu::step::Stepper;
 use crate::events::liftoff::LiftOffRule;
 use crate::events::series::{Recorded, SeriesRecorder};
@@ -78,11 +79,34 @@ pub fn run_scene_full(
     rule: LiftOffRule,
     observer: &mut dyn FnMut(&Stepper),
 ) -> (RunSummary, Option<Recorded>) {
+    let (s, rec, _) = run_scene_inner(scene, rule, observer, None);
+    (s, rec)
+}
+
+/// Runs one scene on the CPU keeping a [`Profile`] of where the time goes, split at the
+/// lift-off (`atwood bench --breakdown`). The results are those of [`run_scene`].
+pub fn run_scene_profiled(scene: &Scene) -> (RunSummary, Profile) {
+    let (s, _, p) = run_scene_inner(
+        scene,
+        LiftOffRule::default(),
+        &mut |_| {},
+        Some(Box::new(Profile::new())),
+    );
+    (s, *p.expect("the profile given"))
+}
+
+fn run_scene_inner(
+    scene: &Scene,
+    rule: LiftOffRule,
+    observer: &mut dyn FnMut(&Stepper),
+    profile: Option<Box<Profile>>,
+) -> (RunSummary, Option<Recorded>, Option<Box<Profile>>) {
     let start = Instant::now();
     let chain = initial_chain(scene.pi2, scene.pulled_length, scene.segments_per_length)
         .expect("Scene::validate keeps ds below the pulley diameter");
     let mut st = Stepper::new(chain.x.clone(), chain.ds, scene.pi2, scene.pi3);
     st.scheme = scene.scheme;
+    st.profile = profile;
     let mut rec = RunRecord::new(scene, rule, &chain);
     let mut recorder = SeriesRecorder::new(scene.output);
 
@@ -93,6 +117,7 @@ pub fn run_scene_full(
             let t_max = st.tension_max_latest().unwrap_or(rec.tension_bound);
             rec.fixed_step_cfl(st.t, h * t_max.max(0.0).sqrt() / st.ds);
         }
+        st.mark(Phase::Bookkeeping);
         match st.step(h) {
             Ok(r) => rec.step_ok(h, r.newton_iters, r.length_residual),
             Err(e) => {
@@ -105,7 +130,12 @@ pub fn run_scene_full(
         let t_obs = st.t_obs;
         rec.lo
             .observe(t_obs, &st.x_obs, &st.contact_obs, &st.force_work);
+        st.mark(Phase::LiftOff);
         let lifted = rec.lifted();
+        if let Some(p) = st.profile.as_deref_mut() {
+            p.banks[p.bank].steps += 1;
+            p.bank = lifted as usize;
+        }
         // The snap's history only where the scene asks for the snap.
         let watch_snap = lifted && scene.events.snap;
         let need_curvature = watch_snap || recorder.as_ref().is_some_and(|r| r.needs_curvature());
@@ -113,6 +143,7 @@ pub fn run_scene_full(
         if let (true, Some(c)) = (watch_snap, curv) {
             rec.snap.record(t_obs, c);
         }
+        st.mark(Phase::Curvature);
         if let Some(r) = recorder.as_mut() {
             r.observe(&st, curv.as_ref(), &rec.snap, lifted);
         }
@@ -136,10 +167,12 @@ pub fn run_scene_full(
     if rec.status == Status::Completed {
         rec.energy_check(st.t_obs, energy_of(&st));
     }
+    st.mark(Phase::Bookkeeping);
     let wall_s = start.elapsed().as_secs_f64();
     (
         rec.finish(st.t, wall_s),
         recorder.map(SeriesRecorder::finish),
+        st.profile.take(),
     )
 }
 /// Kinetic plus gravitational energy of the dynamic nodes at the observation.

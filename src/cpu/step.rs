@@ -50,6 +50,7 @@
 //! level; the summed multipliers over `h^2` are the forces the step applied (first order, at
 //! `t_{n+1}`: the pull's work is booked with the previous step's at `t_n`).
 
+use super::profile::{Phase, Profile};
 use super::solve::{BlockTridiagonal, SingularBlock};
 use crate::math::{Mat2, Vec2};
 use crate::scene::Scheme;
@@ -187,6 +188,8 @@ pub struct Stepper {
     active: Vec<bool>,
     contact_new: Vec<bool>,
     sys: BlockTridiagonal,
+    /// Where the time goes, when asked (`atwood bench --breakdown`; [`Stepper::mark`]).
+    pub profile: Option<Box<Profile>>,
 }
 
 /// The free (unconstrained) part of the SHAKE position stage for one node:
@@ -205,6 +208,14 @@ pub fn node_mass(i: usize, ds: f64) -> f64 {
 /// and so starts in contact.
 pub fn starts_on_disk(p: Vec2, radius: f64, ds: f64) -> bool {
     p.norm() - radius <= 1e-12 * radius.max(ds)
+}
+
+/// [`Stepper::mark`] on the profile field alone, for code that holds other fields borrowed.
+#[inline]
+fn mark_in(profile: &mut Option<Box<Profile>>, phase: Phase) {
+    if let Some(p) = profile.as_deref_mut() {
+        p.mark(phase);
+    }
 }
 
 #[inline]
@@ -273,6 +284,7 @@ impl Stepper {
             contact_new: contact.clone(),
             active: contact,
             sys: BlockTridiagonal::new(n_dyn),
+            profile: None,
             x,
         };
         // The run starts consistently: the forces of the chain at rest, at the acceleration
@@ -284,6 +296,13 @@ impl Stepper {
             st.tension_range_obs = st.tension_range_next;
         }
         st
+    }
+
+    /// Books the time since the last mark to `phase` where a profile is kept (a no-op
+    /// otherwise: one branch).
+    #[inline]
+    pub fn mark(&mut self, phase: Phase) {
+        mark_in(&mut self.profile, phase);
     }
 
     /// Number of nodes, `n_segments + 1`.
@@ -339,6 +358,7 @@ impl Stepper {
             Scheme::FastProjection => self.fast_projection(h, t1)?,
         };
         self.tension_window(h);
+        self.mark(Phase::Window);
         // The forces of the new state. SHAKE's last velocity pass has factorised their matrix,
         // with its active set.
         self.acceleration_forces(true, self.scheme == Scheme::Shake)?;
@@ -359,6 +379,7 @@ impl Stepper {
         std::mem::swap(&mut self.force_now, &mut self.force_next);
         self.tension_range_obs = self.tension_range_now;
         self.tension_range_now = self.tension_range_next;
+        self.mark(Phase::Window);
         Ok(StepReport {
             newton_iters,
             length_residual,
@@ -431,8 +452,10 @@ impl Stepper {
                 };
                 rhs[i] = -Vec2::new(r_con, r_len);
             }
+            mark_in(&mut self.profile, Phase::AccelerationForces);
             if pass == 0 && reuse {
                 self.sys.solve_again(&self.active);
+                mark_in(&mut self.profile, Phase::Substitution);
             } else {
                 assemble(
                     &mut self.sys,
@@ -443,7 +466,9 @@ impl Stepper {
                     &self.inv_mass,
                     &self.active,
                 );
+                mark_in(&mut self.profile, Phase::Assembly);
                 self.sys.solve(&self.active).map_err(StepError::Singular)?;
+                mark_in(&mut self.profile, Phase::Factorisation);
             }
             if pass + 1 == MAX_VELOCITY_PASSES {
                 break;
@@ -473,6 +498,7 @@ impl Stepper {
             return Err(StepError::NonFinite);
         }
         self.tension_range_next = (t_min, t_max);
+        mark_in(&mut self.profile, Phase::AccelerationForces);
         Ok(())
     }
 
@@ -527,6 +553,7 @@ impl Stepper {
             }
             self.mult[i] = m;
         }
+        self.mark(Phase::FreeUpdate);
         let x_end = self.x_end(t1);
         self.x_scale = x2_max.sqrt().max(self.radius);
         let tol = NEWTON_EPS_FACTOR * f64::EPSILON * self.x_scale / self.ds;
@@ -602,6 +629,7 @@ impl Stepper {
                 rhs[i] = -Vec2::new(con_res, len_res);
             }
             residual = res_len.max(res_con) * inv_ds;
+            self.mark(Phase::PositionPass);
             if !(residual.is_finite() && nan_probe.is_finite()) {
                 return Err(StepError::NonFinite);
             }
@@ -613,6 +641,7 @@ impl Stepper {
             }
             if factorised && !changed {
                 self.sys.solve_again(&self.active);
+                self.mark(Phase::Substitution);
             } else {
                 assemble(
                     &mut self.sys,
@@ -623,7 +652,9 @@ impl Stepper {
                     &self.inv_mass,
                     &self.active,
                 );
+                self.mark(Phase::Assembly);
                 self.sys.solve(&self.active).map_err(StepError::Singular)?;
+                self.mark(Phase::Factorisation);
                 factorised = true;
             }
             for i in 0..n {
@@ -645,7 +676,10 @@ impl Stepper {
             &self.inv_mass,
             &self.active,
         );
-        self.sys.solve(&self.active).map_err(StepError::Singular)
+        self.mark(Phase::Assembly);
+        let solved = self.sys.solve(&self.active).map_err(StepError::Singular);
+        self.mark(Phase::Factorisation);
+        solved
     }
 
     /// The fast-projection step (module docs): free step, projection, velocities and forces.
@@ -705,6 +739,7 @@ impl Stepper {
                 self.sys.rhs[i] = -Vec2::new(con_res, len_res);
             }
             residual = res_len.max(res_con) * inv_ds;
+            self.mark(Phase::PositionPass);
             if !(residual.is_finite() && nan_probe.is_finite()) {
                 return Err(StepError::NonFinite);
             }
@@ -796,6 +831,7 @@ impl Stepper {
                 };
                 rhs[i] = -Vec2::new(r_con, e[i].dot(&(v_next - v_tilde[i])));
             }
+            self.mark(Phase::VelocityStage);
             self.solve_at_new()?;
             std::mem::swap(&mut self.mult, &mut self.sys.rhs);
             self.velocities_from_multipliers(v_end);
@@ -839,6 +875,7 @@ impl Stepper {
         }
         self.tension_max_vel = t_max_vel;
         self.have_force_vel = true;
+        self.mark(Phase::VelocityStage);
         Ok(())
     }
 }

@@ -8,13 +8,78 @@ use crate::scene::Scene;
 use crate::summary::RunSummary;
 use std::sync::Arc;
 
-/// Runs the reference scene (`pi2 = 1/(2 pi)`, `pi3 = 0`) at `segments_per_length` to
-/// `t_end`, `repeat` times on this thread, and prints the best node-steps per second.
-pub fn node_steps(segments_per_length: u32, t_end: f64, repeat: u32) -> anyhow::Result<()> {
-    let scene = Scene {
+/// The reference scene of the single-run benchmarks: `pi2 = 1/(2 pi)`, `pi3 = 0`, the default
+/// cfl, to `t_end`.
+fn reference_scene(segments_per_length: u32, t_end: f64) -> Scene {
+    Scene {
         t_end,
         ..Scene::with_defaults(0.5 / std::f64::consts::PI, 0.0, segments_per_length)
-    };
+    }
+}
+
+/// Runs the reference scene at `segments_per_length` to `t_end`, `repeat` times on this
+/// thread, and prints the best node-steps per second; with `reference`, the path of the
+/// independent reference script (`reference_throughput.py`, numba), runs it on the same
+/// scene in this process's CPU set and prints both figures and their ratio.
+pub fn node_steps(
+    segments_per_length: u32,
+    t_end: f64,
+    repeat: u32,
+    reference: Option<&std::path::Path>,
+) -> anyhow::Result<()> {
+    let best = engine_node_steps(segments_per_length, t_end, repeat);
+    if let Some(script) = reference {
+        let theirs = reference_node_steps(script, segments_per_length, t_end, repeat)?;
+        println!(
+            "reference (numba, {}): {theirs:.3e} node-steps/s; atwood / reference = {:.2}",
+            script.display(),
+            best / theirs
+        );
+    }
+    Ok(())
+}
+
+/// Runs the independent reference script on the reference scene (its default cfl, 0.5, is the
+/// engine's) and returns its node-steps per second (the best of `repeat`).
+pub fn reference_node_steps(
+    script: &std::path::Path,
+    segments_per_length: u32,
+    t_end: f64,
+    repeat: u32,
+) -> anyhow::Result<f64> {
+    use anyhow::Context;
+    let out = std::process::Command::new("python3")
+        .arg(script)
+        .args(["--nl", &segments_per_length.to_string()])
+        .args(["--t-end", &t_end.to_string()])
+        .args(["--cfl", &crate::scene::DEFAULT_CFL.to_string()])
+        .args(["--repeat", &repeat.max(1).to_string()])
+        .output()
+        .with_context(|| format!("running python3 {}", script.display()))?;
+    anyhow::ensure!(
+        out.status.success(),
+        "python3 {} failed ({}): {}",
+        script.display(),
+        out.status,
+        String::from_utf8_lossy(&out.stderr).trim()
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let line = text
+        .lines()
+        .rev()
+        .find(|l| l.trim_start().starts_with('{'))
+        .with_context(|| format!("no JSON line in the output of {}: {text}", script.display()))?;
+    let v: serde_json::Value = serde_json::from_str(line)
+        .with_context(|| format!("the output line of {}: {line}", script.display()))?;
+    v["node_steps_per_s"]
+        .as_f64()
+        .with_context(|| format!("no node_steps_per_s in {line}"))
+}
+
+/// The engine's best single-thread node-steps per second on the reference scene, each
+/// repetition printed.
+fn engine_node_steps(segments_per_length: u32, t_end: f64, repeat: u32) -> f64 {
+    let scene = reference_scene(segments_per_length, t_end);
     let mut best = 0.0f64;
     for k in 0..repeat.max(1) {
         let s = run_scene(&scene);
@@ -32,6 +97,67 @@ pub fn node_steps(segments_per_length: u32, t_end: f64, repeat: u32) -> anyhow::
     println!(
         "best: {best:.3e} node-steps/s (single thread, segments_per_length = {segments_per_length}, t_end = {t_end})"
     );
+    best
+}
+
+/// Runs the reference scene once with a [`crate::cpu::profile::Profile`] and prints where the
+/// time goes, before and after the lift-off: ticks (time-stamp-counter cycles on x86-64) per
+/// node-step in each phase, its share, and the solves per step and their ticks per row.
+pub fn breakdown(segments_per_length: u32, t_end: f64) -> anyhow::Result<()> {
+    use crate::cpu::profile::Phase;
+    let scene = reference_scene(segments_per_length, t_end);
+    let (s, prof) = crate::cpu::run::run_scene_profiled(&scene);
+    let unit = if crate::cpu::profile::Profile::CYCLES {
+        "cycles (TSC)"
+    } else {
+        "ns"
+    };
+    let nodes = (s.segments + 1) as f64;
+    println!(
+        "breakdown: reference scene at {segments_per_length} per L to t = {t_end}: {} nodes, {} steps, {:.3} s, status {}",
+        s.segments + 1,
+        s.steps,
+        prof.elapsed().as_secs_f64(),
+        s.status.as_str()
+    );
+    for (k, bank) in prof.banks.iter().enumerate() {
+        if bank.steps == 0 {
+            continue;
+        }
+        let total: u64 = bank.ticks.iter().sum();
+        let node_steps = nodes * bank.steps as f64;
+        println!(
+            "{} ({} steps): {:.1} {unit} per node-step",
+            if k == 0 {
+                "before lift-off"
+            } else {
+                "after lift-off"
+            },
+            bank.steps,
+            total as f64 / node_steps
+        );
+        for p in Phase::ALL {
+            let t = bank.ticks[p as usize];
+            println!(
+                "  {:<44} {:>8.1} {:>6.1} %",
+                p.name(),
+                t as f64 / node_steps,
+                100.0 * t as f64 / total.max(1) as f64
+            );
+        }
+        let rows = s.segments as f64;
+        let per = |t: u64, calls: u64| t as f64 / (calls.max(1) as f64 * rows);
+        println!(
+            "  per step: {:.2} factorisations ({:.1} {unit} per row each), {:.2} substitutions ({:.1} per row each)",
+            bank.factorisations as f64 / bank.steps as f64,
+            per(
+                bank.ticks[Phase::Factorisation as usize],
+                bank.factorisations
+            ),
+            bank.substitutions as f64 / bank.steps as f64,
+            per(bank.ticks[Phase::Substitution as usize], bank.substitutions),
+        );
+    }
     Ok(())
 }
 
