@@ -91,16 +91,18 @@ enum Command {
         /// Instead: an ensemble of --runs runs on the GPU path (any adapter with SHADER_F64).
         #[arg(long)]
         gpu: bool,
-        /// Runs of the --gpu ensemble (pi2 log-spaced over [0.1, 1], pi3 over [0, 1]).
-        #[arg(long, default_value_t = 64)]
-        runs: usize,
+        /// Runs of the --gpu ensemble and of --sweep (pi2 log-spaced over [0.1, 1], pi3 over
+        /// [0, 1]; default 64, 16 with --sweep).
+        #[arg(long)]
+        runs: Option<usize>,
         /// With --gpu: the same runs on the CPU path too, on all cores.
         #[arg(long)]
         cpu: bool,
         /// Repetitions; the best is reported.
         #[arg(long, default_value_t = 3)]
         repeat: u32,
-        /// Instead: a 64-run sweep at 200 segments per L on 1 and on this many threads.
+        /// Instead: --runs runs (default 16) at --segments-per-length (default 1000) to --t-end
+        /// (default 1) on 1 and on this many threads.
         #[arg(long, value_name = "THREADS")]
         sweep: Option<usize>,
         /// Instead: where a single run's time goes (cycles per node-step by phase, before and
@@ -267,18 +269,24 @@ fn main() -> Result<()> {
             use atwood::report::bench;
             match (gpu, sweep) {
                 _ if economy => bench::economy(
-                    runs,
+                    runs.unwrap_or(64),
                     segments_per_length.unwrap_or(200),
                     t_end.unwrap_or(1.5),
                     gpu,
                 )?,
                 (true, _) => bench::gpu_throughput(
-                    runs,
+                    runs.unwrap_or(64),
                     segments_per_length.unwrap_or(200),
                     t_end.unwrap_or(1.5),
                     cpu,
                 )?,
-                (false, Some(threads)) => bench::sweep_speedup(threads)?,
+                (false, Some(threads)) => bench::sweep_speedup(
+                    threads,
+                    runs.unwrap_or(16),
+                    segments_per_length.unwrap_or(1000),
+                    t_end.unwrap_or(1.0),
+                    reference.as_deref(),
+                )?,
                 _ if breakdown => {
                     bench::breakdown(segments_per_length.unwrap_or(1000), t_end.unwrap_or(1.5))?
                 }

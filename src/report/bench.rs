@@ -161,54 +161,29 @@ pub fn breakdown(segments_per_length: u32, t_end: f64) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The sweep of the parallel benchmark: 64 runs at 200 segments per L (pi2 log-spaced over
-/// [0.1, 1], pi3 over [0, 1], to tbar = 1.5, past lift-off and into the snap).
-pub const SWEEP_BENCH: &str = r#"
-[chain]
-pi2 = 0.15915494309189535
-[numerics]
-segments_per_length = 200
-t_end = 1.5
-[[sweep.axis]]
-key = "chain.pi2"
-log = [0.1, 1.0]
-n = 8
-[[sweep.axis]]
-key = "chain.pi3"
-lin = [0.0, 1.0]
-n = 8
-"#;
-
-/// Runs [`SWEEP_BENCH`] on 1 and on `threads` threads and prints node-steps per second and
-/// the speed-up.
-pub fn sweep_speedup(threads: usize) -> anyhow::Result<()> {
-    use crate::sweep::Sweep;
-    use crate::sweep::exec::{SweepOptions, run_sweep};
-    let sweep = Sweep::from_text(std::path::Path::new("bench-sweep.toml"), SWEEP_BENCH)?;
-    let dir = std::env::temp_dir().join(format!("atwood-bench-{}", std::process::id()));
-    std::fs::create_dir_all(&dir)?;
+/// Runs the scenes of [`bench_scenes`] (`runs` at `segments_per_length` to `t_end`) on 1 and on
+/// `threads` threads, as a sweep runs them (one run per worker), and prints node-steps per
+/// second and the speed-up; with `reference`, also the independent reference script's
+/// one-core figure on the reference scene at the same mesh, and the sweep's ratio to it.
+pub fn sweep_speedup(
+    threads: usize,
+    runs: usize,
+    segments_per_length: u32,
+    t_end: f64,
+    reference: Option<&std::path::Path>,
+) -> anyhow::Result<()> {
+    let scenes = bench_scenes(runs, segments_per_length, t_end);
     let mut rates = Vec::new();
     for t in [1, threads] {
-        let opts = SweepOptions {
-            engine: Engine::cpu(Some(t))?,
-            out: dir.join(format!("t{t}.h5")),
-            resume: false,
-            allow_other_build: false,
-            force: true,
-            progress: false,
-        };
-        let out = run_sweep(&sweep, &opts, &std::sync::atomic::AtomicBool::new(false))?;
-        let node_steps: f64 = out
-            .results
-            .iter()
-            .flatten()
-            .map(|(s, _)| s.node_steps())
-            .sum();
-        let rate = node_steps / out.wall_s;
+        let engine = Engine::cpu(Some(t))?;
+        let start = std::time::Instant::now();
+        let done = engine.run_all(&scenes)?;
+        let wall = start.elapsed().as_secs_f64();
+        let node_steps: f64 = done.iter().map(|(s, _)| s.node_steps()).sum();
+        let rate = node_steps / wall;
         println!(
-            "sweep bench: {} runs, {t} thread(s): {:.2} s, {node_steps:.3e} node-steps, {rate:.3e} node-steps/s",
-            sweep.runs.len(),
-            out.wall_s
+            "sweep bench: {} runs at {segments_per_length} per L to t = {t_end}, {t} thread(s): {wall:.2} s, {node_steps:.3e} node-steps, {rate:.3e} node-steps/s",
+            scenes.len()
         );
         rates.push(rate);
     }
@@ -216,7 +191,15 @@ pub fn sweep_speedup(threads: usize) -> anyhow::Result<()> {
         "speed-up {threads} threads / 1 thread: {:.2}x",
         rates[1] / rates[0]
     );
-    std::fs::remove_dir_all(&dir).ok();
+    if let Some(script) = reference {
+        let theirs = reference_node_steps(script, segments_per_length, t_end.min(1.0), 3)?;
+        println!(
+            "reference (numba, one core, {}): {theirs:.3e} node-steps/s; sweep on {threads} threads / reference = {:.2}, on 1 thread = {:.2}",
+            script.display(),
+            rates[1] / theirs,
+            rates[0] / theirs
+        );
+    }
     Ok(())
 }
 

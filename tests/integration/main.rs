@@ -1,6 +1,7 @@
 //! The integration tests, one binary (one link of the engine instead of one per file): each
 //! module tests one part of the engine as a user or a caller of the library meets it.
 
+mod bench;
 mod check;
 mod cli;
 mod common;

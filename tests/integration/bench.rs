@@ -1,0 +1,96 @@
+//! `atwood bench --breakdown` and `--reference`: the profile changes no result and books every
+//! step; the ratio is read from the reference script's JSON line (docs/benchmarks.md).
+
+use crate::common::atwood;
+use atwood::cpu::profile::Phase;
+use atwood::cpu::run::{run_scene, run_scene_profiled};
+use atwood::scene::Scene;
+
+/// A profiled run gives the run's results bit for bit, books each of its steps to one bank
+/// (before or after the lift-off), and finds time in every phase a snapping run goes through.
+#[test]
+fn a_profiled_run_is_the_same_run_and_books_every_step() {
+    let scene = Scene {
+        t_end: 1.5,
+        ..Scene::with_defaults(0.5 / std::f64::consts::PI, 0.0, 100)
+    };
+    let plain = run_scene(&scene);
+    let (profiled, prof) = run_scene_profiled(&scene);
+    let strip = |s: &atwood::summary::RunSummary| {
+        let mut v = serde_json::to_value(s).unwrap();
+        v.as_object_mut().unwrap().remove("wall_s");
+        v
+    };
+    assert_eq!(strip(&plain), strip(&profiled));
+    assert_eq!(prof.banks[0].steps + prof.banks[1].steps, plain.steps);
+    assert!(prof.banks[0].steps > 0 && prof.banks[1].steps > 0);
+    for p in Phase::ALL {
+        let t: u64 = prof.banks.iter().map(|b| b.ticks[p as usize]).sum();
+        assert!(t > 0, "no time in {}", p.name());
+    }
+    // Each step factorises at least twice (position and velocity stages).
+    let b = &prof.banks[0];
+    assert!(b.factorisations >= 2 * b.steps, "{b:?}");
+}
+
+/// `--reference` runs the script with the scene's mesh, end time and cfl, and prints the
+/// ratio of the two figures; a script that fails is an error naming it.
+#[test]
+fn the_reference_ratio_comes_from_the_scripts_figure() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = dir.path().join("fake_reference.py");
+    // A stand-in that checks its arguments and reports a fixed rate: the ratio must be the
+    // engine's rate over it.
+    std::fs::write(
+        &script,
+        "import sys, json\nargs = sys.argv[1:]\nassert args[args.index('--nl') + 1] == '50', args\nassert args[args.index('--cfl') + 1] == '0.5', args\nprint(json.dumps(dict(node_steps_per_s=1000.0)))\n",
+    )
+    .unwrap();
+    let out = atwood(&[
+        "bench",
+        "--segments-per-length",
+        "50",
+        "--t-end",
+        "0.3",
+        "--repeat",
+        "1",
+        "--reference",
+        script.to_str().unwrap(),
+    ]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let best: f64 = text
+        .lines()
+        .find_map(|l| l.strip_prefix("best: "))
+        .and_then(|l| l.split_whitespace().next())
+        .and_then(|x| x.parse().ok())
+        .expect("the engine's figure");
+    let ratio: f64 = text
+        .lines()
+        .find_map(|l| l.split("atwood / reference = ").nth(1))
+        .and_then(|x| x.trim().parse().ok())
+        .expect("the ratio");
+    assert!(
+        (ratio - best / 1000.0).abs() <= 0.01 * ratio.max(1.0),
+        "{text}"
+    );
+    std::fs::write(&script, "import sys\nsys.exit(3)\n").unwrap();
+    let out = atwood(&[
+        "bench",
+        "--segments-per-length",
+        "50",
+        "--t-end",
+        "0.3",
+        "--repeat",
+        "1",
+        "--reference",
+        script.to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("fake_reference.py"), "{err}");
+}
