@@ -176,3 +176,19 @@ mod tests {
         assert_eq!(line_fit(&[(1.0, 0.0), (1.0, 2.0)]), None);
     }
 }
+
+/// The larger of the running maximum `m` and `x`, for the reductions of the hot loops: one
+/// `maxsd`, where `f64::max`'s NaN rule compiles to a chain of four dependent instructions
+/// that the loop carries from node to node (measured: the position pass's largest cost). With
+/// `m` never NaN (the loops start it finite or infinite) the result is `f64::max`'s: a NaN `x`
+/// is dropped, and the loops detect NaN separately.
+#[inline(always)]
+pub fn max_of(m: f64, x: f64) -> f64 {
+    if x > m { x } else { m }
+}
+
+/// The smaller of the running minimum `m` and `x`: [`max_of`]'s twin.
+#[inline(always)]
+pub fn min_of(m: f64, x: f64) -> f64 {
+    if x < m { x } else { m }
+}

@@ -52,7 +52,7 @@
 
 use super::profile::{Phase, Profile};
 use super::solve::{BlockTridiagonal, SingularBlock};
-use crate::math::{Mat2, Vec2};
+use crate::math::{Mat2, Vec2, max_of, min_of};
 use crate::scene::Scheme;
 
 /// Newton on the position constraints stops once every relative length residual
@@ -337,7 +337,7 @@ impl Stepper {
         for k in 0..self.n_segments() {
             let d = self.x[k + 1] - self.x[k];
             let dv = self.v[k + 1] - self.v[k];
-            w_max = w_max.max((d.x * dv.y - d.y * dv.x).abs());
+            w_max = max_of(w_max, (d.x * dv.y - d.y * dv.x).abs());
         }
         w_max / (self.ds * self.ds)
     }
@@ -399,8 +399,8 @@ impl Stepper {
         for i in 0..n {
             let a = acc[i] + h * work[i].y;
             if close {
-                t_min = t_min.min(a * inv_dur);
-                t_max = t_max.max(a * inv_dur);
+                t_min = min_of(t_min, a * inv_dur);
+                t_max = max_of(t_max, a * inv_dur);
                 acc[i] = 0.0;
             } else {
                 acc[i] = a;
@@ -490,8 +490,8 @@ impl Stepper {
         for i in 0..n {
             let f = self.sys.rhs[i];
             finite &= f.x.is_finite() && f.y.is_finite();
-            t_min = t_min.min(f.y);
-            t_max = t_max.max(f.y);
+            t_min = min_of(t_min, f.y);
+            t_max = max_of(t_max, f.y);
             self.force_next[i] = f;
         }
         if !finite {
@@ -539,7 +539,7 @@ impl Stepper {
         let mut x2_max = self.x_end(t1).norm_squared();
         for i in 0..n {
             self.x_tilde[i] = free_update_node(self.x[i], self.v[i], h, self.gravity);
-            x2_max = x2_max.max(self.x_tilde[i].norm_squared());
+            x2_max = max_of(x2_max, self.x_tilde[i].norm_squared());
             // Warm start from the previous steps' forces, extrapolated linearly in time, and
             // the previous active set; contact forces only where contact is active.
             let f = self.force_pos[i];
@@ -611,7 +611,7 @@ impl Stepper {
                         // x / R rather than x / |x|, as for the tangents: unit up to the gap.
                         n_new[i] = xi * inv_r;
                         con_res = gap;
-                        res_con = res_con.max(gap.abs());
+                        res_con = max_of(res_con, gap.abs());
                     }
                 }
                 let d = x_next - xi;
@@ -623,7 +623,7 @@ impl Stepper {
                 // this loop.
                 e_new[i] = d * inv_ds;
                 let len_res = len - self.ds;
-                res_len = res_len.max(len_res.abs());
+                res_len = max_of(res_len, len_res.abs());
                 // f64::max drops NaN: a running sum keeps it, for the check below.
                 nan_probe += len_res + con_res;
                 rhs[i] = -Vec2::new(con_res, len_res);
@@ -694,7 +694,7 @@ impl Stepper {
             // Symplectic Euler: the velocity first, then the position with it.
             let xs = self.x[i] + h * (self.v[i] + h * g);
             self.x_new[i] = xs;
-            x2_max = x2_max.max(xs.norm_squared());
+            x2_max = max_of(x2_max, xs.norm_squared());
             self.mult[i] = Vec2::zeros();
             self.push[i] = Vec2::zeros();
             self.active[i] = self.contact[i];
@@ -728,13 +728,13 @@ impl Stepper {
                     if self.active[i] {
                         self.n_new[i] = xi * inv_r;
                         con_res = gap;
-                        res_con = res_con.max(gap.abs());
+                        res_con = max_of(res_con, gap.abs());
                     }
                 }
                 let d = self.x_new[i + 1] - xi;
                 self.e_new[i] = d * inv_ds;
                 let len_res = d.norm() - self.ds;
-                res_len = res_len.max(len_res.abs());
+                res_len = max_of(res_len, len_res.abs());
                 nan_probe += len_res + con_res;
                 self.sys.rhs[i] = -Vec2::new(con_res, len_res);
             }
@@ -792,7 +792,7 @@ impl Stepper {
             } else {
                 f
             };
-            t_max_now = t_max_now.max(f.y);
+            t_max_now = max_of(t_max_now, f.y);
             self.force_vel[i] = f;
         }
         if !finite {
@@ -867,7 +867,7 @@ impl Stepper {
             };
             let f = mult[i] * inv_scale;
             finite &= f.x.is_finite() && f.y.is_finite();
-            t_max_vel = t_max_vel.max(f.y);
+            t_max_vel = max_of(t_max_vel, f.y);
             force_vel[i] = f;
         }
         if !finite {
