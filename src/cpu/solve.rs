@@ -87,38 +87,63 @@ impl BlockTridiagonal {
             &mut self.pivot_inv[..n],
         );
         let coupled = &coupled[..n];
-        // Both fronts in one loop: independent chains the processor overlaps. `*_scalar`
-        // carries the pivot and kept coupling of a decoupled neighbour row.
-        let (mut top_scalar, mut bottom_scalar) = (None, None);
-        for k in 0..n - m {
+        // Both fronts in one loop: independent chains the processor overlaps. Each front
+        // carries its last row's `(fac, rhs, scalar pivot)` in registers (the scalar pivot
+        // and kept coupling of a decoupled row) rather than reading back what it just stored.
+        let first_top = eliminate(
+            diag[0],
+            lower[0],
+            upper[0],
+            rhs[0],
+            None,
+            coupled[0],
+            Front::Top,
+        )
+        .ok_or(SingularBlock { row: 0 })?;
+        (fac[0], pinv[0], rhs[0]) = (first_top.0, first_top.1, first_top.2);
+        let mut top = (first_top.0, first_top.2, first_top.3);
+        let last = n - 1;
+        let first_bottom = eliminate(
+            diag[last],
+            upper[last],
+            lower[last],
+            rhs[last],
+            None,
+            coupled[last],
+            Front::Bottom,
+        )
+        .ok_or(SingularBlock { row: last })?;
+        (fac[last], pinv[last], rhs[last]) = (first_bottom.0, first_bottom.1, first_bottom.2);
+        let mut bottom = (first_bottom.0, first_bottom.2, first_bottom.3);
+        for k in 1..n - m {
             if k < m {
                 let i = k;
-                let prev = (i > 0).then(|| (fac[i - 1], rhs[i - 1], top_scalar));
                 let (f, p, r, sc) = eliminate(
                     diag[i],
                     lower[i],
                     upper[i],
                     rhs[i],
-                    prev,
+                    Some(top),
                     coupled[i],
                     Front::Top,
                 )
                 .ok_or(SingularBlock { row: i })?;
-                (fac[i], pinv[i], rhs[i], top_scalar) = (f, p, r, sc);
+                (fac[i], pinv[i], rhs[i]) = (f, p, r);
+                top = (f, r, sc);
             }
             let j = n - 1 - k;
-            let next = (j + 1 < n).then(|| (fac[j + 1], rhs[j + 1], bottom_scalar));
             let (f, p, r, sc) = eliminate(
                 diag[j],
                 upper[j],
                 lower[j],
                 rhs[j],
-                next,
+                Some(bottom),
                 coupled[j],
                 Front::Bottom,
             )
             .ok_or(SingularBlock { row: j })?;
-            (fac[j], pinv[j], rhs[j], bottom_scalar) = (f, p, r, sc);
+            (fac[j], pinv[j], rhs[j]) = (f, p, r);
+            bottom = (f, r, sc);
         }
         // Meeting: u_a + F_a u_b = d_a (top), u_b + F_b u_a = g_b (bottom).
         let (a, b) = (m - 1, m);
@@ -137,23 +162,23 @@ impl BlockTridiagonal {
         let (lower, upper) = (&self.lower[..n], &self.upper[..n]);
         let (rhs, fac, pinv) = (&mut self.rhs[..n], &self.fac[..n], &self.pivot_inv[..n]);
         let coupled = &coupled[..n];
-        for k in 0..n - m {
+        // Each front carries its last solved row in a register, as in `solve`.
+        let last = n - 1;
+        let mut top = apply_pivot_inv(pinv[0], rhs[0], coupled[0]);
+        rhs[0] = top;
+        let mut bottom = apply_pivot_inv(pinv[last], rhs[last], coupled[last]);
+        rhs[last] = bottom;
+        for k in 1..n - m {
             if k < m {
                 let i = k;
-                let r = if i > 0 {
-                    subtract_coupling(rhs[i], lower[i], rhs[i - 1], coupled[i], Front::Top)
-                } else {
-                    rhs[i]
-                };
-                rhs[i] = apply_pivot_inv(pinv[i], r, coupled[i]);
+                let r = subtract_coupling(rhs[i], lower[i], top, coupled[i], Front::Top);
+                top = apply_pivot_inv(pinv[i], r, coupled[i]);
+                rhs[i] = top;
             }
             let j = n - 1 - k;
-            let r = if j + 1 < n {
-                subtract_coupling(rhs[j], upper[j], rhs[j + 1], coupled[j], Front::Bottom)
-            } else {
-                rhs[j]
-            };
-            rhs[j] = apply_pivot_inv(pinv[j], r, coupled[j]);
+            let r = subtract_coupling(rhs[j], upper[j], bottom, coupled[j], Front::Bottom);
+            bottom = apply_pivot_inv(pinv[j], r, coupled[j]);
+            rhs[j] = bottom;
         }
         meet_and_back_substitute(rhs, fac, self.meet_inv, m);
     }
@@ -260,15 +285,17 @@ fn meet_and_back_substitute(rhs: &mut [Vec2], fac: &[Mat2], meet_inv: Mat2, m: u
     let ua = meet_inv * (rhs[a] - fac[a] * rhs[b]);
     let ub = rhs[b] - fac[b] * ua;
     (rhs[a], rhs[b]) = (ua, ub);
+    // Each side carries the row it just solved in a register.
+    let (mut next, mut prev) = (ua, ub);
     for k in 1..n - m {
         if k <= a {
             let i = a - k;
-            let next = rhs[i + 1];
-            rhs[i] -= fac[i] * next;
+            next = rhs[i] - fac[i] * next;
+            rhs[i] = next;
         }
         let j = b + k;
-        let prev = rhs[j - 1];
-        rhs[j] -= fac[j] * prev;
+        prev = rhs[j] - fac[j] * prev;
+        rhs[j] = prev;
     }
 }
 
