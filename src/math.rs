@@ -137,6 +137,22 @@ pub fn line_fit(pts: &[(f64, f64)]) -> Option<(f64, f64)> {
     Some((ym - b * xm, b))
 }
 
+/// The larger of the running maximum `m` and `x`, for the reductions of the hot loops: one
+/// `maxsd`, where `f64::max`'s NaN rule compiles to a chain of four dependent instructions
+/// that the loop carries from node to node (measured: the position pass's largest cost). With
+/// `m` never NaN (the loops start it finite or infinite) the result is `f64::max`'s: a NaN `x`
+/// is dropped, and the loops detect NaN separately.
+#[inline(always)]
+pub fn max_of(m: f64, x: f64) -> f64 {
+    if x > m { x } else { m }
+}
+
+/// The smaller of the running minimum `m` and `x`: [`max_of`]'s twin.
+#[inline(always)]
+pub fn min_of(m: f64, x: f64) -> f64 {
+    if x < m { x } else { m }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -175,20 +191,25 @@ mod tests {
         assert_eq!(line_fit(&pts[..1]), None);
         assert_eq!(line_fit(&[(1.0, 0.0), (1.0, 2.0)]), None);
     }
-}
 
-/// The larger of the running maximum `m` and `x`, for the reductions of the hot loops: one
-/// `maxsd`, where `f64::max`'s NaN rule compiles to a chain of four dependent instructions
-/// that the loop carries from node to node (measured: the position pass's largest cost). With
-/// `m` never NaN (the loops start it finite or infinite) the result is `f64::max`'s: a NaN `x`
-/// is dropped, and the loops detect NaN separately.
-#[inline(always)]
-pub fn max_of(m: f64, x: f64) -> f64 {
-    if x > m { x } else { m }
-}
-
-/// The smaller of the running minimum `m` and `x`: [`max_of`]'s twin.
-#[inline(always)]
-pub fn min_of(m: f64, x: f64) -> f64 {
-    if x < m { x } else { m }
+    /// `max_of` and `min_of` give `f64::max` and `f64::min` for every running value that is
+    /// not NaN, NaN inputs included.
+    #[test]
+    fn fast_max_and_min_are_f64s_where_the_running_value_is_not_nan() {
+        let vals = [
+            0.5,
+            -3.0,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            1e-300,
+            7.25,
+        ];
+        for m in vals.into_iter().filter(|v| !v.is_nan()) {
+            for x in vals {
+                assert_eq!(max_of(m, x).to_bits(), m.max(x).to_bits(), "max {m} {x}");
+                assert_eq!(min_of(m, x).to_bits(), m.min(x).to_bits(), "min {m} {x}");
+            }
+        }
+    }
 }

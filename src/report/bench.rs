@@ -100,6 +100,54 @@ fn engine_node_steps(segments_per_length: u32, t_end: f64, repeat: u32) -> f64 {
     best
 }
 
+/// Cycles (TSC ticks on x86-64, else ns) per block row of the block-tridiagonal solve on
+/// `n_rows` rows, on its general path (every row coupled): one system at a time, and
+/// [`crate::cpu::lanes::LANES`] systems side by side (per row and system). Best of `repeat`.
+pub fn solve_rows(n_rows: usize, repeat: u32) -> (f64, f64) {
+    use crate::cpu::lanes::{LANES, LaneSystem};
+    use crate::cpu::profile::{Phase, Profile};
+    use crate::cpu::solve::BlockTridiagonal;
+    use crate::math::{Mat2, Vec2};
+    let mut seed = 7u64;
+    let mut rnd = || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+    };
+    let mut one = BlockTridiagonal::new(n_rows);
+    let mut lanes = LaneSystem::new(n_rows);
+    for i in 0..n_rows {
+        one.lower[i] = Mat2::new(rnd(), rnd(), rnd(), rnd());
+        one.upper[i] = Mat2::new(rnd(), rnd(), rnd(), rnd());
+        one.diag[i] = Mat2::new(4.0 + rnd(), rnd(), rnd(), 4.0 + rnd());
+        for (k, (r, c)) in [(0, 0), (0, 1), (1, 0), (1, 1)].into_iter().enumerate() {
+            lanes.lower[i][k] = [one.lower[i][(r, c)]; LANES];
+            lanes.diag[i][k] = [one.diag[i][(r, c)]; LANES];
+            lanes.upper[i][k] = [one.upper[i][(r, c)]; LANES];
+        }
+    }
+    let coupled = vec![true; n_rows];
+    let (mut best_one, mut best_lanes) = (f64::INFINITY, f64::INFINITY);
+    let total = |p: &Profile| p.banks[0].ticks.iter().sum::<u64>() as f64;
+    for _ in 0..repeat.max(1) {
+        let mut p = Profile::new();
+        for _ in 0..LANES {
+            one.rhs.fill(Vec2::new(1.0, -1.0));
+            one.solve(&coupled).expect("a regular system");
+        }
+        p.mark(Phase::Factorisation);
+        best_one = best_one.min(total(&p));
+        let mut p = Profile::new();
+        lanes.rhs.fill([[1.0; LANES], [-1.0; LANES]]);
+        assert_eq!(lanes.solve(), [None; LANES]);
+        p.mark(Phase::Factorisation);
+        best_lanes = best_lanes.min(total(&p));
+    }
+    let per = (n_rows * LANES) as f64;
+    (best_one / per, best_lanes / per)
+}
+
 /// Runs the reference scene once with a [`crate::cpu::profile::Profile`] and prints where the
 /// time goes, before and after the lift-off: ticks (time-stamp-counter cycles on x86-64) per
 /// node-step in each phase, its share, and the solves per step and their ticks per row.
@@ -158,6 +206,13 @@ pub fn breakdown(segments_per_length: u32, t_end: f64) -> anyhow::Result<()> {
             per(bank.ticks[Phase::Substitution as usize], bank.substitutions),
         );
     }
+    let (one, lanes) = solve_rows(s.segments, 20);
+    println!(
+        "solve on its general path (every row coupled), {} rows: {one:.1} {unit} per row one system at a time, {lanes:.1} per row and system with {} side by side ({:.2}x)",
+        s.segments,
+        crate::cpu::lanes::LANES,
+        one / lanes
+    );
     Ok(())
 }
 
