@@ -134,6 +134,20 @@ impl LaneSystem {
         self.diag.len()
     }
 
+    /// Sets lane `l` to the blocks and right-hand side of `sys` (of as many rows).
+    pub fn set_lane(&mut self, l: usize, sys: &crate::cpu::solve::BlockTridiagonal) {
+        assert_eq!(sys.n_rows(), self.n_rows(), "systems of one size");
+        for i in 0..self.n_rows() {
+            for (k, (r, c)) in [(0, 0), (0, 1), (1, 0), (1, 1)].into_iter().enumerate() {
+                self.lower[i][k][l] = sys.lower[i][(r, c)];
+                self.diag[i][k][l] = sys.diag[i][(r, c)];
+                self.upper[i][k][l] = sys.upper[i][(r, c)];
+            }
+            self.rhs[i][0][l] = sys.rhs[i].x;
+            self.rhs[i][1][l] = sys.rhs[i].y;
+        }
+    }
+
     /// Solves the `LANES` systems in place. Returns, per lane, the first row whose pivot was
     /// singular (that lane's `rhs` is then not a solution), or `None`.
     ///
@@ -224,39 +238,19 @@ impl LaneSystem {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cpu::solve::BlockTridiagonal;
-    use crate::math::Mat2;
+    use crate::cpu::solve::{BlockTridiagonal, lcg, random_dominant};
 
     /// Eight different diagonally dominant systems solved side by side give, lane by lane,
     /// the scalar solve's solution bit for bit.
     #[test]
     fn each_lane_is_the_scalar_solve() {
         let n = 301;
-        let mut seed = 99u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-        };
+        let mut rnd = lcg(99);
         let mut lanes = LaneSystem::new(n);
         let mut scalar: Vec<BlockTridiagonal> =
-            (0..LANES).map(|_| BlockTridiagonal::new(n)).collect();
-        for (l, sys) in scalar.iter_mut().enumerate() {
-            for i in 0..n {
-                sys.lower[i] = Mat2::new(rnd(), rnd(), rnd(), rnd());
-                sys.upper[i] = Mat2::new(rnd(), rnd(), rnd(), rnd());
-                sys.diag[i] = Mat2::new(4.0 + rnd(), rnd(), rnd(), 4.0 + rnd());
-                sys.rhs[i].x = rnd();
-                sys.rhs[i].y = rnd();
-                for (k, (r, c)) in [(0, 0), (0, 1), (1, 0), (1, 1)].into_iter().enumerate() {
-                    lanes.lower[i][k][l] = sys.lower[i][(r, c)];
-                    lanes.diag[i][k][l] = sys.diag[i][(r, c)];
-                    lanes.upper[i][k][l] = sys.upper[i][(r, c)];
-                }
-                lanes.rhs[i][0][l] = sys.rhs[i].x;
-                lanes.rhs[i][1][l] = sys.rhs[i].y;
-            }
+            (0..LANES).map(|_| random_dominant(n, &mut rnd)).collect();
+        for (l, sys) in scalar.iter().enumerate() {
+            lanes.set_lane(l, sys);
         }
         assert_eq!(lanes.solve(), [None; LANES]);
         for (l, sys) in scalar.iter_mut().enumerate() {

@@ -132,18 +132,27 @@ impl Profile {
         }
     }
 
+    /// Ticks since the last mark or lap, and starts the next interval (a stopwatch, for
+    /// timings outside the phases).
+    #[inline]
+    pub fn lap(&mut self) -> u64 {
+        let t = self.now();
+        let dt = t.wrapping_sub(self.last);
+        self.last = t;
+        dt
+    }
+
     /// Books the time since the last mark to `phase`.
     #[inline]
     pub fn mark(&mut self, phase: Phase) {
-        let t = self.now();
+        let dt = self.lap();
         let b = &mut self.banks[self.bank];
-        b.ticks[phase as usize] += t.wrapping_sub(self.last);
+        b.ticks[phase as usize] += dt;
         match phase {
             Phase::Factorisation => b.factorisations += 1,
             Phase::Substitution => b.substitutions += 1,
             _ => {}
         }
-        self.last = t;
     }
 
     /// Wall time since the profile started.

@@ -299,6 +299,30 @@ fn meet_and_back_substitute(rhs: &mut [Vec2], fac: &[Mat2], meet_inv: Mat2, m: u
     }
 }
 
+/// A deterministic pseudo-random source (an LCG) of values in `[-0.5, 0.5)`, for the
+/// solve's tests and benchmark.
+pub fn lcg(mut seed: u64) -> impl FnMut() -> f64 {
+    move || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+    }
+}
+
+/// A system of `n_rows` rows with entries from `rnd`, diagonally dominant by construction
+/// (diagonal entries near 4, others below 0.5), and a right-hand side from `rnd`.
+pub fn random_dominant(n_rows: usize, rnd: &mut impl FnMut() -> f64) -> BlockTridiagonal {
+    let mut sys = BlockTridiagonal::new(n_rows);
+    for i in 0..n_rows {
+        sys.lower[i] = Mat2::new(rnd(), rnd(), rnd(), rnd());
+        sys.upper[i] = Mat2::new(rnd(), rnd(), rnd(), rnd());
+        sys.diag[i] = Mat2::new(4.0 + rnd(), rnd(), rnd(), 4.0 + rnd());
+        sys.rhs[i] = Vec2::new(rnd(), rnd());
+    }
+    sys
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -309,22 +333,9 @@ mod tests {
     #[test]
     fn solves_a_random_diagonally_dominant_system() {
         let n = 300;
-        let mut sys = BlockTridiagonal::new(n);
-        // Deterministic pseudo-random entries (an LCG), diagonally dominant by construction.
-        let mut seed = 12345u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-        };
-        let mut exact = vec![Vec2::zeros(); n];
-        for i in 0..n {
-            sys.lower[i] = Mat2::new(rnd(), rnd(), rnd(), rnd());
-            sys.upper[i] = Mat2::new(rnd(), rnd(), rnd(), rnd());
-            sys.diag[i] = Mat2::new(4.0 + rnd(), rnd(), rnd(), 4.0 + rnd());
-            exact[i] = Vec2::new(rnd(), rnd());
-        }
+        let mut rnd = lcg(12345);
+        let mut sys = random_dominant(n, &mut rnd);
+        let exact: Vec<Vec2> = (0..n).map(|_| Vec2::new(rnd(), rnd())).collect();
         for i in 0..n {
             let mut r = sys.diag[i] * exact[i];
             if i > 0 {

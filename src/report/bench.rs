@@ -105,47 +105,29 @@ fn engine_node_steps(segments_per_length: u32, t_end: f64, repeat: u32) -> f64 {
 /// [`crate::cpu::lanes::LANES`] systems side by side (per row and system). Best of `repeat`.
 pub fn solve_rows(n_rows: usize, repeat: u32) -> (f64, f64) {
     use crate::cpu::lanes::{LANES, LaneSystem};
-    use crate::cpu::profile::{Phase, Profile};
-    use crate::cpu::solve::BlockTridiagonal;
-    use crate::math::{Mat2, Vec2};
-    let mut seed = 7u64;
-    let mut rnd = || {
-        seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-    };
-    let mut one = BlockTridiagonal::new(n_rows);
+    use crate::cpu::profile::Profile;
+    use crate::cpu::solve::{lcg, random_dominant};
+    use crate::math::Vec2;
+    let mut one = random_dominant(n_rows, &mut lcg(7));
     let mut lanes = LaneSystem::new(n_rows);
-    for i in 0..n_rows {
-        one.lower[i] = Mat2::new(rnd(), rnd(), rnd(), rnd());
-        one.upper[i] = Mat2::new(rnd(), rnd(), rnd(), rnd());
-        one.diag[i] = Mat2::new(4.0 + rnd(), rnd(), rnd(), 4.0 + rnd());
-        for (k, (r, c)) in [(0, 0), (0, 1), (1, 0), (1, 1)].into_iter().enumerate() {
-            lanes.lower[i][k] = [one.lower[i][(r, c)]; LANES];
-            lanes.diag[i][k] = [one.diag[i][(r, c)]; LANES];
-            lanes.upper[i][k] = [one.upper[i][(r, c)]; LANES];
-        }
+    for l in 0..LANES {
+        lanes.set_lane(l, &one);
     }
     let coupled = vec![true; n_rows];
-    let (mut best_one, mut best_lanes) = (f64::INFINITY, f64::INFINITY);
-    let total = |p: &Profile| p.banks[0].ticks.iter().sum::<u64>() as f64;
+    let (mut best_one, mut best_lanes) = (u64::MAX, u64::MAX);
     for _ in 0..repeat.max(1) {
-        let mut p = Profile::new();
+        let mut clock = Profile::new();
         for _ in 0..LANES {
             one.rhs.fill(Vec2::new(1.0, -1.0));
             one.solve(&coupled).expect("a regular system");
         }
-        p.mark(Phase::Factorisation);
-        best_one = best_one.min(total(&p));
-        let mut p = Profile::new();
+        best_one = best_one.min(clock.lap());
         lanes.rhs.fill([[1.0; LANES], [-1.0; LANES]]);
         assert_eq!(lanes.solve(), [None; LANES]);
-        p.mark(Phase::Factorisation);
-        best_lanes = best_lanes.min(total(&p));
+        best_lanes = best_lanes.min(clock.lap());
     }
     let per = (n_rows * LANES) as f64;
-    (best_one / per, best_lanes / per)
+    (best_one as f64 / per, best_lanes as f64 / per)
 }
 
 /// Runs the reference scene once with a [`crate::cpu::profile::Profile`] and prints where the
@@ -247,6 +229,8 @@ pub fn sweep_speedup(
         rates[1] / rates[0]
     );
     if let Some(script) = reference {
+        // The reference's fixed step is not made for the snap: it is timed to at most t = 1
+        // (the one-run mode's default, past lift-off and before the snap).
         let theirs = reference_node_steps(script, segments_per_length, t_end.min(1.0), 3)?;
         println!(
             "reference (numba, one core, {}): {theirs:.3e} node-steps/s; sweep on {threads} threads / reference = {:.2}, on 1 thread = {:.2}",

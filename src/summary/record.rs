@@ -453,31 +453,31 @@ impl RunRecord {
         };
         // The snap's accuracy, where asked: a run past lift-off on a mesh coarser than the snap
         // envelope needs for `t_star_rtol` (its snap, or the absence of one, is not trusted).
-        let snap_need = scene
-            .t_star_rtol
-            .filter(|_| scene.events.snap)
-            .map(|r| snap_segments_per_length(scene.pi2, r));
         let past_lift_off = matches!(
             regime,
             Regime::Snapped | Regime::LiftedOff | Regime::CompressedAfterLiftOff
         );
-        let snap_resolved = match snap_need {
-            Some(need) if past_lift_off => scene.segments_per_length as f64 >= need,
-            _ => true,
-        };
-        if matches!(status, Status::Completed | Status::Snapped) && resolved && !snap_resolved {
+        // `(t_star_rtol, segments per L it needs)` where the mesh is coarser than that.
+        let snap_short = scene
+            .t_star_rtol
+            .filter(|_| scene.events.snap && past_lift_off)
+            .map(|r| (r, snap_segments_per_length(scene.pi2, r)))
+            .filter(|&(_, need)| (scene.segments_per_length as f64) < need);
+        if let Some((rtol, need)) = snap_short
+            && resolved
+            && matches!(status, Status::Completed | Status::Snapped)
+        {
             status = Status::UnderResolved;
             status_reason = format!(
-                "{} per L < {:.0}: the snap is under-resolved for t_star_rtol = {:e} ({status_reason})",
+                "{} per L < {:.0}: the snap is under-resolved for t_star_rtol = {rtol:e} ({status_reason})",
                 scene.segments_per_length,
-                snap_need.unwrap_or(0.0).ceil(),
-                scene.t_star_rtol.unwrap_or(0.0)
+                need.ceil(),
             );
         }
         let health = match status {
             Status::Unstable => Health::Unstable,
             Status::SolverStalledAtPeak if !snapped => Health::Unstable,
-            _ if !resolved || !snap_resolved => Health::UnderResolved,
+            _ if !resolved || snap_short.is_some() => Health::UnderResolved,
             _ => Health::Resolved,
         };
         let t_lo_theory = exact.t_lo();

@@ -46,17 +46,20 @@ fn the_reference_ratio_comes_from_the_scripts_figure() {
         "import sys, json\nargs = sys.argv[1:]\nassert args[args.index('--nl') + 1] == '50', args\nassert args[args.index('--cfl') + 1] == '0.5', args\nprint(json.dumps(dict(node_steps_per_s=1000.0)))\n",
     )
     .unwrap();
-    let out = atwood(&[
-        "bench",
-        "--segments-per-length",
-        "50",
-        "--t-end",
-        "0.3",
-        "--repeat",
-        "1",
-        "--reference",
-        script.to_str().unwrap(),
-    ]);
+    let bench = || {
+        atwood(&[
+            "bench",
+            "--segments-per-length",
+            "50",
+            "--t-end",
+            "0.3",
+            "--repeat",
+            "1",
+            "--reference",
+            script.to_str().unwrap(),
+        ])
+    };
+    let out = bench();
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(
         out.status.success(),
@@ -79,17 +82,7 @@ fn the_reference_ratio_comes_from_the_scripts_figure() {
         "{text}"
     );
     std::fs::write(&script, "import sys\nsys.exit(3)\n").unwrap();
-    let out = atwood(&[
-        "bench",
-        "--segments-per-length",
-        "50",
-        "--t-end",
-        "0.3",
-        "--repeat",
-        "1",
-        "--reference",
-        script.to_str().unwrap(),
-    ]);
+    let out = bench();
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("fake_reference.py"), "{err}");
