@@ -64,22 +64,13 @@ pub fn run_scene_observed(
     rule: LiftOffRule,
     observer: &mut dyn FnMut(&Stepper),
 ) -> RunSummary {
-    run_scene_full(scene, rule, observer).0
+    run_scene_inner(scene, rule, Some(observer), None).0
 }
 
 /// Runs one scene on the CPU, with the series its `[output]` asks for (`None` when it asks
 /// for none).
 pub fn run_scene_recorded(scene: &Scene) -> (RunSummary, Option<Recorded>) {
-    run_scene_full(scene, LiftOffRule::default(), &mut |_| {})
-}
-
-/// [`run_scene_observed`] that also returns the recorded series.
-pub fn run_scene_full(
-    scene: &Scene,
-    rule: LiftOffRule,
-    observer: &mut dyn FnMut(&Stepper),
-) -> (RunSummary, Option<Recorded>) {
-    let (s, rec, _) = run_scene_inner(scene, rule, observer, None);
+    let (s, rec, _) = run_scene_inner(scene, LiftOffRule::default(), None, None);
     (s, rec)
 }
 
@@ -89,7 +80,7 @@ pub fn run_scene_profiled(scene: &Scene) -> (RunSummary, Profile) {
     let (s, _, p) = run_scene_inner(
         scene,
         LiftOffRule::default(),
-        &mut |_| {},
+        None,
         Some(Box::new(Profile::new())),
     );
     (s, *p.expect("the profile given"))
@@ -98,7 +89,7 @@ pub fn run_scene_profiled(scene: &Scene) -> (RunSummary, Profile) {
 fn run_scene_inner(
     scene: &Scene,
     rule: LiftOffRule,
-    observer: &mut dyn FnMut(&Stepper),
+    mut observer: Option<&mut dyn FnMut(&Stepper)>,
     profile: Option<Box<Profile>>,
 ) -> (RunSummary, Option<Recorded>, Option<Box<Profile>>) {
     let start = Instant::now();
@@ -109,6 +100,9 @@ fn run_scene_inner(
     st.profile = profile;
     let mut rec = RunRecord::new(scene, rule, &chain);
     let mut recorder = SeriesRecorder::new(scene.output);
+    // The constraint forces of each state only where something reads them.
+    st.forces_wanted =
+        observer.is_some() || recorder.as_ref().is_some_and(SeriesRecorder::needs_forces);
 
     while st.t < scene.t_end {
         let h = next_dt(&st, scene, rec.tension_bound, rec.dt_prev);
@@ -126,7 +120,9 @@ fn run_scene_inner(
             }
         }
         // Events read the observation (the state at the start of the step).
-        observer(&st);
+        if let Some(obs) = observer.as_mut() {
+            obs(&st);
+        }
         let t_obs = st.t_obs;
         rec.lo
             .observe(t_obs, &st.x_obs, &st.contact_obs, &st.force_work);

@@ -145,10 +145,12 @@ pub struct Stepper {
     /// Contact set at `t_obs`.
     pub contact_obs: Vec<bool>,
     /// `(contact force mu_i, tension lambda_i)` at `t_obs`: the constraint forces of the state
-    /// then, from its constraint accelerations ([`Stepper::acceleration_forces`], module docs).
+    /// then, from its constraint accelerations ([`Stepper::acceleration_forces`], module docs;
+    /// kept up to date only with [`Stepper::forces_wanted`]).
     pub force_obs: Vec<Vec2>,
     /// Smallest and largest tension at `t_obs` of its constraint-acceleration forces (the
-    /// series' largest tension; instantaneous, see [`TENSION_WINDOW`]).
+    /// series' largest tension; instantaneous, see [`TENSION_WINDOW`]; with
+    /// [`Stepper::forces_wanted`]).
     pub tension_range_obs: (f64, f64),
     /// Smallest and largest mean tension of the tension window that closed at `t_obs`
     /// (`None` while the window is open; [`TENSION_WINDOW`]).
@@ -190,6 +192,12 @@ pub struct Stepper {
     sys: BlockTridiagonal,
     /// Where the time goes, when asked (`atwood bench --breakdown`; [`Stepper::mark`]).
     pub profile: Option<Box<Profile>>,
+    /// Whether each step computes the constraint forces of its new state
+    /// ([`Stepper::acceleration_forces`]: `force_obs`, `tension_range_obs`). Only an observer
+    /// and the `tension_max` series read them (the step size, the tension window and the
+    /// energy ledger read the forces the steps applied), so a run that asks for neither
+    /// skips them: one linear solve and a pass per step. `true` unless set.
+    pub forces_wanted: bool,
 }
 
 /// The free (unconstrained) part of the SHAKE position stage for one node:
@@ -285,6 +293,7 @@ impl Stepper {
             active: contact,
             sys: BlockTridiagonal::new(n_dyn),
             profile: None,
+            forces_wanted: true,
             x,
         };
         // The run starts consistently: the forces of the chain at rest, at the acceleration
@@ -359,9 +368,11 @@ impl Stepper {
         };
         self.tension_window(h);
         self.mark(Phase::Window);
-        // The forces of the new state. SHAKE's last velocity pass has factorised their matrix,
-        // with its active set.
-        self.acceleration_forces(true, self.scheme == Scheme::Shake)?;
+        // The forces of the new state, where they are read. SHAKE's last velocity pass has
+        // factorised their matrix, with its active set.
+        if self.forces_wanted {
+            self.acceleration_forces(true, self.scheme == Scheme::Shake)?;
+        }
         // Shift: the old state becomes the observation, the new one the current state; the
         // directions at x_{n+1} computed by the last Newton iterate serve the next step.
         std::mem::swap(&mut self.x_obs, &mut self.x);

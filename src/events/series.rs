@@ -116,6 +116,12 @@ impl SeriesRecorder {
             || self.output.wants(Series::Collapse)
     }
 
+    /// Whether the recorder reads the constraint forces of the observation
+    /// ([`Stepper::forces_wanted`]).
+    pub fn needs_forces(&self) -> bool {
+        self.output.wants(Series::TensionMax)
+    }
+
     /// Records the observation of `st` (at `st.t_obs`); `curv` are its curvature measures
     /// (from `detector`, whose last turning angles belong to it) when
     /// [`SeriesRecorder::needs_curvature`] or the run measured them anyway.

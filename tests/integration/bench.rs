@@ -7,7 +7,8 @@ use atwood::cpu::run::{run_scene, run_scene_profiled};
 use atwood::scene::Scene;
 
 /// A profiled run gives the run's results bit for bit, books each of its steps to one bank
-/// (before or after the lift-off), and finds time in every phase a snapping run goes through.
+/// (before or after the lift-off), and finds time in every phase a snapping run goes through,
+/// except the constraint forces of each state, which nothing in a plain run reads.
 #[test]
 fn a_profiled_run_is_the_same_run_and_books_every_step() {
     let scene = Scene {
@@ -26,11 +27,41 @@ fn a_profiled_run_is_the_same_run_and_books_every_step() {
     assert!(prof.banks[0].steps > 0 && prof.banks[1].steps > 0);
     for p in Phase::ALL {
         let t: u64 = prof.banks.iter().map(|b| b.ticks[p as usize]).sum();
-        assert!(t > 0, "no time in {}", p.name());
+        if p == Phase::AccelerationForces {
+            assert_eq!(t, 0, "a plain run computed the forces of its states");
+        } else {
+            assert!(t > 0, "no time in {}", p.name());
+        }
     }
     // Each step factorises at least twice (position and velocity stages).
     let b = &prof.banks[0];
     assert!(b.factorisations >= 2 * b.steps, "{b:?}");
+}
+
+/// A run that skips the constraint forces of its states (nothing reads them) is the run that
+/// computes them for an observer, bit for bit; the observer sees forces that change from
+/// step to step.
+#[test]
+fn skipping_the_unread_forces_changes_no_result() {
+    use atwood::events::liftoff::LiftOffRule;
+    let scene = Scene {
+        t_end: 1.2,
+        ..Scene::with_defaults(0.1, 1.0, 100)
+    };
+    let plain = run_scene(&scene);
+    let mut tensions = Vec::new();
+    let observed =
+        atwood::cpu::run::run_scene_observed(&scene, LiftOffRule::default(), &mut |st| {
+            tensions.push(st.tension_range_obs.1)
+        });
+    let strip = |s: &atwood::summary::RunSummary| {
+        let mut v = serde_json::to_value(s).unwrap();
+        v.as_object_mut().unwrap().remove("wall_s");
+        v
+    };
+    assert_eq!(strip(&plain), strip(&observed));
+    assert_eq!(tensions.len() as u64, plain.steps);
+    assert!(tensions.windows(2).any(|w| w[0] != w[1]), "{tensions:?}");
 }
 
 /// `--reference` runs the script with the scene's mesh, end time and cfl, and prints the
