@@ -5,10 +5,13 @@
 //! time goes"); `LANES` systems of the same size step through their rows together, so that
 //! the processor works on `LANES` independent chains and the compiler vectorises each
 //! operation across them. Each entry is stored as `[f64; LANES]` (structure of arrays over the
-//! lanes), the order of operations is that of `BlockTridiagonal::solve` on its general path
-//! (every row coupled), two fronts meeting in the middle, so each lane's solution is that
-//! solve's bit for bit (tested). A singular pivot in one lane is reported for that lane; the
-//! other lanes' solutions stay valid.
+//! lanes). Each lane takes the path `BlockTridiagonal::solve` takes for it: its own decoupled
+//! rows (inactive contacts, the scalar pivot chain), and either a new factorisation or the one
+//! it kept (a Newton chord step, `solve_again`), in that solve's order of operations, two
+//! fronts meeting in the middle; so each lane's solution is the scalar solve's bit for bit
+//! (tested). The lanes compute both a row's paths and keep the one each lane asks for. A
+//! singular pivot in one lane is reported for that lane; the other lanes' solutions stay
+//! valid.
 
 /// Lanes per system batch: eight `f64`, one AVX-512 register or two AVX2 or four SSE2 ones.
 pub const LANES: usize = 8;
@@ -19,6 +22,10 @@ pub type Lane = [f64; LANES];
 pub type LaneMat = [Lane; 4];
 /// A 2-vector per lane.
 pub type LaneVec = [Lane; 2];
+/// A flag per lane.
+pub type Mask = [bool; LANES];
+/// A flag per lane as a bit mask (all ones or all zeros), for selects.
+type Bits = [u64; LANES];
 
 /// `LANES` block-tridiagonal systems of `n_rows` rows, with storage for their factorisation.
 #[derive(Debug, Clone)]
@@ -31,7 +38,11 @@ pub struct LaneSystem {
     pub upper: Vec<LaneMat>,
     /// Right-hand sides on entry to [`LaneSystem::solve`], the solutions on exit.
     pub rhs: Vec<LaneVec>,
+    /// Factorisation, as in `BlockTridiagonal`: the eliminated off-diagonal blocks, the
+    /// pivot blocks' inverses and the meeting block's inverse.
     fac: Vec<LaneMat>,
+    pivot_inv: Vec<LaneMat>,
+    meet_inv: LaneMat,
 }
 
 /// `a b` for 2x2 blocks, lane by lane (plain loops over the lanes, which the compiler
@@ -82,14 +93,12 @@ fn vec_sub(a: &LaneVec, b: &LaneVec) -> LaneVec {
 }
 
 /// The inverse of each lane's 2x2 block as nalgebra computes it (determinant, then each
-/// entry divided by it), and whether any lane's determinant is zero.
+/// entry divided by it), and the determinants (a lane's block is singular where it is zero).
 #[inline(always)]
-fn inverse(m: &LaneMat) -> (LaneMat, bool) {
+fn inverse(m: &LaneMat) -> (LaneMat, Lane) {
     let mut det = [0.0; LANES];
-    let mut any_zero = false;
     for l in 0..LANES {
         det[l] = m[0][l] * m[3][l] - m[2][l] * m[1][l];
-        any_zero |= det[l] == 0.0;
     }
     let mut o = [[0.0; LANES]; 4];
     for l in 0..LANES {
@@ -98,18 +107,7 @@ fn inverse(m: &LaneMat) -> (LaneMat, bool) {
         o[2][l] = -m[2][l] / det[l];
         o[3][l] = m[0][l] / det[l];
     }
-    (o, any_zero)
-}
-
-/// Books `row` as the first failure of each lane whose block `m` is singular (the slow path
-/// of a zero determinant).
-#[cold]
-fn note_singular(m: &LaneMat, row: usize, failed: &mut [Option<usize>; LANES]) {
-    for l in 0..LANES {
-        if m[0][l] * m[3][l] - m[2][l] * m[1][l] == 0.0 && failed[l].is_none() {
-            failed[l] = Some(row);
-        }
-    }
+    (o, det)
 }
 
 impl LaneSystem {
@@ -126,6 +124,8 @@ impl LaneSystem {
             upper: vec![zm; n_rows],
             rhs: vec![[[0.0; LANES]; 2]; n_rows],
             fac: vec![zm; n_rows],
+            pivot_inv: vec![zm; n_rows],
+            meet_inv: zm,
         }
     }
 
@@ -148,77 +148,119 @@ impl LaneSystem {
         }
     }
 
-    /// Solves the `LANES` systems in place. Returns, per lane, the first row whose pivot was
-    /// singular (that lane's `rhs` is then not a solution), or `None`.
+    /// Solves the `LANES` systems in place, each lane on the path the scalar solve takes for
+    /// it: `coupled[i][l]` is row `i`'s `coupled` flag in lane `l` (a decoupled row is
+    /// eliminated with [`BlockTridiagonal::solve`]'s scalar work, reading only the entries it
+    /// reads), and a lane outside `factor` solves its new right-hand side with the
+    /// factorisation it kept from its last solve ([`BlockTridiagonal::solve_again`]: the
+    /// Newton iterations' chord steps). Each lane's solution is that of the scalar solve of
+    /// its system bit for bit (tested). Returns, per lane of `factor`, the first row whose
+    /// pivot was singular (that lane's `rhs` is then not a solution), or `None`.
     ///
     /// Eight lanes of `f64` need the wide registers: with only SSE2's sixteen 2-lane registers
     /// (the baseline x86-64 build) each 2x2 block takes sixteen of them and the loop spills.
     /// The solve is therefore compiled a second time for AVX-512 and chosen at run time where
     /// the processor has it (the same IEEE operations in the same order: the same results).
-    pub fn solve(&mut self) -> [Option<usize>; LANES] {
+    ///
+    /// [`BlockTridiagonal::solve`]: crate::cpu::solve::BlockTridiagonal::solve
+    /// [`BlockTridiagonal::solve_again`]: crate::cpu::solve::BlockTridiagonal::solve_again
+    pub fn solve(&mut self, coupled: &[Mask], factor: Mask) -> [Option<usize>; LANES] {
         #[cfg(target_arch = "x86_64")]
         {
             if std::arch::is_x86_feature_detected!("avx512f") {
                 // SAFETY: the processor has AVX-512F (checked above).
-                return unsafe { self.solve_avx512() };
+                return unsafe { self.solve_avx512(coupled, factor) };
             }
         }
-        self.solve_portable()
+        self.solve_portable(coupled, factor)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f")]
-    unsafe fn solve_avx512(&mut self) -> [Option<usize>; LANES] {
-        self.solve_portable()
+    unsafe fn solve_avx512(&mut self, coupled: &[Mask], factor: Mask) -> [Option<usize>; LANES] {
+        self.solve_portable(coupled, factor)
     }
 
     #[inline(always)]
-    fn solve_portable(&mut self) -> [Option<usize>; LANES] {
+    fn solve_portable(&mut self, coupled: &[Mask], factor: Mask) -> [Option<usize>; LANES] {
         let n = self.n_rows();
         let m = n / 2;
         let (lower, diag, upper) = (&self.lower[..n], &self.diag[..n], &self.upper[..n]);
-        let (rhs, fac) = (&mut self.rhs[..n], &mut self.fac[..n]);
+        let (rhs, fac, pinv) = (
+            &mut self.rhs[..n],
+            &mut self.fac[..n],
+            &mut self.pivot_inv[..n],
+        );
+        let coupled = &coupled[..n];
         let mut failed = [None; LANES];
-        // The inverse of a pivot block, its row booked where a lane's is singular.
-        let mut inv_at = |m: &LaneMat, row: usize| {
-            let (inv, any_zero) = inverse(m);
-            if any_zero {
-                note_singular(m, row, &mut failed);
-            }
-            inv
-        };
         // Row 0 and row n-1 have no eliminated neighbour. The two fronts are those of
         // `BlockTridiagonal::solve`, with the same operations row by row; the lanes give the
         // parallelism, so here they run one after the other (interleaved, their live blocks
         // would not fit the registers).
-        let inv = inv_at(&diag[0], 0);
-        let mut top = (mat_mul(&inv, &upper[0]), mat_vec(&inv, &rhs[0]));
-        (fac[0], rhs[0]) = top;
+        let mut top = eliminate(
+            (&diag[0], &lower[0], &upper[0]),
+            None,
+            (&mut fac[0], &mut pinv[0], &mut rhs[0]),
+            coupled[0],
+            factor,
+            Front::Top,
+            0,
+            &mut failed,
+        );
         for i in 1..m {
-            let pivot = mat_sub(&diag[i], &mat_mul(&lower[i], &top.0));
-            let r = vec_sub(&rhs[i], &mat_vec(&lower[i], &top.1));
-            let inv = inv_at(&pivot, i);
-            top = (mat_mul(&inv, &upper[i]), mat_vec(&inv, &r));
-            (fac[i], rhs[i]) = top;
+            top = eliminate(
+                (&diag[i], &lower[i], &upper[i]),
+                Some(&top),
+                (&mut fac[i], &mut pinv[i], &mut rhs[i]),
+                coupled[i],
+                factor,
+                Front::Top,
+                i,
+                &mut failed,
+            );
         }
         let last = n - 1;
-        let inv = inv_at(&diag[last], last);
-        let mut bottom = (mat_mul(&inv, &lower[last]), mat_vec(&inv, &rhs[last]));
-        (fac[last], rhs[last]) = bottom;
+        let mut bottom = eliminate(
+            (&diag[last], &upper[last], &lower[last]),
+            None,
+            (&mut fac[last], &mut pinv[last], &mut rhs[last]),
+            coupled[last],
+            factor,
+            Front::Bottom,
+            last,
+            &mut failed,
+        );
         for j in (m..last).rev() {
-            let pivot = mat_sub(&diag[j], &mat_mul(&upper[j], &bottom.0));
-            let r = vec_sub(&rhs[j], &mat_vec(&upper[j], &bottom.1));
-            let inv = inv_at(&pivot, j);
-            bottom = (mat_mul(&inv, &lower[j]), mat_vec(&inv, &r));
-            (fac[j], rhs[j]) = bottom;
+            bottom = eliminate(
+                (&diag[j], &upper[j], &lower[j]),
+                Some(&bottom),
+                (&mut fac[j], &mut pinv[j], &mut rhs[j]),
+                coupled[j],
+                factor,
+                Front::Bottom,
+                j,
+                &mut failed,
+            );
         }
         // Meeting: u_a + F_a u_b = d_a (top), u_b + F_b u_a = g_b (bottom).
         let (a, b) = (m - 1, m);
         let one = [1.0; LANES];
         let zero = [0.0; LANES];
         let meet = mat_sub(&[one, zero, zero, one], &mat_mul(&fac[a], &fac[b]));
-        let meet_inv = inv_at(&meet, a);
-        let ua = mat_vec(&meet_inv, &vec_sub(&rhs[a], &mat_vec(&fac[a], &rhs[b])));
+        let (inv, det) = inverse(&meet);
+        for l in 0..LANES {
+            if factor[l] && det[l] == 0.0 && failed[l].is_none() {
+                failed[l] = Some(a);
+            }
+        }
+        let fm = bits(factor);
+        for k in 0..4 {
+            self.meet_inv[k] = select(&fm, &inv[k], &self.meet_inv[k]);
+        }
+        let ua = mat_vec(
+            &self.meet_inv,
+            &vec_sub(&rhs[a], &mat_vec(&fac[a], &rhs[b])),
+        );
         let ub = vec_sub(&rhs[b], &mat_vec(&fac[b], &ua));
         (rhs[a], rhs[b]) = (ua, ub);
         let mut next = ua;
@@ -235,37 +277,250 @@ impl LaneSystem {
     }
 }
 
+/// What an eliminated row hands the next row of its front: its `fac` block, its eliminated
+/// right-hand side, and, for the lanes where it was decoupled, its scalar pivot `p` and the
+/// `(1,1)` entry of its kept coupling (`BlockTridiagonal::solve`'s scalar pivot chain).
+struct Carry {
+    fac: LaneMat,
+    rhs: LaneVec,
+    decoupled: Bits,
+    p: Lane,
+    keep11: Lane,
+}
+
+/// Which way an elimination front runs.
+#[derive(Clone, Copy, PartialEq)]
+enum Front {
+    /// Down from row 0: eliminates `lower`, keeps `upper`.
+    Top,
+    /// Up from row n-1: eliminates `upper`, keeps `lower`.
+    Bottom,
+}
+
+/// Eliminates one row in every lane, as `eliminate` and `subtract_coupling` of
+/// `cpu/solve.rs` do for that lane's `coupled` flag (lanes of `factor`), or substitutes with
+/// the kept `fac` and pivot inverse as `solve_again` does (the other lanes): `blocks` are
+/// `(diag, drop, keep)`, `store` the row's `(fac, pivot inverse, rhs)`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn eliminate(
+    blocks: (&LaneMat, &LaneMat, &LaneMat),
+    neighbour: Option<&Carry>,
+    store: (&mut LaneMat, &mut LaneMat, &mut LaneVec),
+    coupled: Mask,
+    factor: Mask,
+    front: Front,
+    row: usize,
+    failed: &mut [Option<usize>; LANES],
+) -> Carry {
+    let (diag, drop, keep) = blocks;
+    let (fac, pinv, rhs) = store;
+    // Every lane computes both paths and keeps its own: selects on bit masks, which the
+    // compiler vectorises (selects on `bool`s it compiled to branches per lane).
+    let (cm, fm) = (bits(coupled), bits(factor));
+    // The coupled row's pivot block and the decoupled row's scalar pivot.
+    let (pivot, p) = match neighbour {
+        Some(nb) => {
+            let f = &nb.fac;
+            let mut chain = [0.0; LANES];
+            let mut general = [0.0; LANES];
+            for l in 0..LANES {
+                chain[l] = drop[3][l] * nb.keep11[l] / nb.p[l];
+                general[l] = drop[2][l] * f[1][l] + drop[3][l] * f[3][l];
+            }
+            let sub = select(&nb.decoupled, &chain, &general);
+            let mut p = [0.0; LANES];
+            for l in 0..LANES {
+                p[l] = diag[3][l] - sub[l];
+            }
+            (mat_sub(diag, &mat_mul(drop, f)), p)
+        }
+        None => (*diag, diag[3]),
+    };
+    let (inv, det) = inverse(&pivot);
+    let new_fac = mat_mul(&inv, keep);
+    let mut zero_det = [0u64; LANES];
+    let mut zero_p = [0u64; LANES];
+    let mut inv_p = [0.0; LANES];
+    for l in 0..LANES {
+        zero_det[l] = ((det[l] == 0.0) as u64).wrapping_neg();
+        zero_p[l] = ((p[l] == 0.0) as u64).wrapping_neg();
+        inv_p[l] = 1.0 / p[l];
+    }
+    let mut singular = 0u64;
+    for l in 0..LANES {
+        singular |= ((zero_det[l] & cm[l]) | (zero_p[l] & !cm[l])) & fm[l];
+    }
+    if singular != 0 {
+        note_singular(&det, &p, coupled, factor, row, failed);
+    }
+    // The decoupled row's blocks: `fac = [[0, 0], keep's row 1 / p]`, `pinv = diag(1, 1/p)`.
+    let zero = [0.0; LANES];
+    let one = [1.0; LANES];
+    let mut dec_fac = [zero, zero, zero, zero];
+    for l in 0..LANES {
+        dec_fac[2][l] = keep[2][l] * inv_p[l];
+        dec_fac[3][l] = keep[3][l] * inv_p[l];
+    }
+    let dec_pinv = [one, zero, zero, inv_p];
+    let mut o_fac = [zero; 4];
+    let mut o_pinv = [zero; 4];
+    for k in 0..4 {
+        o_fac[k] = select(&fm, &select(&cm, &new_fac[k], &dec_fac[k]), &fac[k]);
+        o_pinv[k] = select(&fm, &select(&cm, &inv[k], &dec_pinv[k]), &pinv[k]);
+    }
+    *fac = o_fac;
+    *pinv = o_pinv;
+    // The right-hand side: the neighbour's coupling taken out, then the pivot inverse.
+    let mut r = *rhs;
+    if let Some(nb) = neighbour {
+        let g = &nb.rhs;
+        let (mut r0, mut r1, mut r1_dec) = (zero, zero, zero);
+        for l in 0..LANES {
+            let c1 = drop[2][l] * g[0][l] + drop[3][l] * g[1][l];
+            r0[l] = rhs[0][l] - (drop[0][l] * g[0][l] + drop[1][l] * g[1][l]);
+            r1[l] = rhs[1][l] - c1;
+            r1_dec[l] = match front {
+                Front::Top => rhs[1][l] - drop[3][l] * g[1][l],
+                Front::Bottom => rhs[1][l] - c1,
+            };
+        }
+        r = [select(&cm, &r0, &rhs[0]), select(&cm, &r1, &r1_dec)];
+    }
+    let full = mat_vec(&o_pinv, &r);
+    let mut dec1 = zero;
+    let mut decoupled = [0u64; LANES];
+    for l in 0..LANES {
+        dec1[l] = o_pinv[3][l] * r[1][l];
+        decoupled[l] = !cm[l];
+    }
+    let out = [select(&cm, &full[0], &r[0]), select(&cm, &full[1], &dec1)];
+    *rhs = out;
+    Carry {
+        fac: o_fac,
+        rhs: out,
+        decoupled,
+        p,
+        keep11: keep[3],
+    }
+}
+
+/// A lane mask as bits: all ones where the flag is set.
+#[inline(always)]
+fn bits(m: Mask) -> Bits {
+    let mut o = [0u64; LANES];
+    for l in 0..LANES {
+        o[l] = (m[l] as u64).wrapping_neg();
+    }
+    o
+}
+
+/// `a` where `m` is set, else `b`, lane by lane.
+#[inline(always)]
+fn select(m: &Bits, a: &Lane, b: &Lane) -> Lane {
+    let mut o = [0.0; LANES];
+    for l in 0..LANES {
+        o[l] = f64::from_bits((a[l].to_bits() & m[l]) | (b[l].to_bits() & !m[l]));
+    }
+    o
+}
+
+/// Books `row` as the first failure of each factorised lane whose pivot is singular (the
+/// slow path of a zero pivot).
+#[cold]
+fn note_singular(
+    det: &Lane,
+    p: &Lane,
+    coupled: Mask,
+    factor: Mask,
+    row: usize,
+    failed: &mut [Option<usize>; LANES],
+) {
+    for l in 0..LANES {
+        let zero = if coupled[l] { det[l] } else { p[l] } == 0.0;
+        if factor[l] && zero && failed[l].is_none() {
+            failed[l] = Some(row);
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::cpu::solve::{BlockTridiagonal, lcg, random_dominant};
 
-    /// Eight different diagonally dominant systems solved side by side give, lane by lane,
-    /// the scalar solve's solution bit for bit.
+    /// Lane `l`'s row flags from `coupled`.
+    fn lane_flags(coupled: &[Mask], l: usize) -> Vec<bool> {
+        coupled.iter().map(|m| m[l]).collect()
+    }
+
+    fn assert_lane_is(lanes: &LaneSystem, l: usize, sys: &BlockTridiagonal, what: &str) {
+        for i in 0..lanes.n_rows() {
+            assert_eq!(
+                [lanes.rhs[i][0][l].to_bits(), lanes.rhs[i][1][l].to_bits()],
+                [sys.rhs[i].x.to_bits(), sys.rhs[i].y.to_bits()],
+                "{what}: lane {l} row {i}"
+            );
+        }
+    }
+
+    /// Eight different systems solved side by side give, lane by lane, the scalar solve's
+    /// solution bit for bit: every row coupled, and rows decoupled in runs and at random
+    /// (each lane its own pattern, the entries a decoupled row's path does not read left
+    /// as they are); then a second right-hand side where half the lanes are factorised anew
+    /// (new blocks) and half substitute with the factorisation they kept, as `solve_again`.
     #[test]
     fn each_lane_is_the_scalar_solve() {
         let n = 301;
         let mut rnd = lcg(99);
-        let mut lanes = LaneSystem::new(n);
-        let mut scalar: Vec<BlockTridiagonal> =
-            (0..LANES).map(|_| random_dominant(n, &mut rnd)).collect();
-        for (l, sys) in scalar.iter().enumerate() {
-            lanes.set_lane(l, sys);
-        }
-        assert_eq!(lanes.solve(), [None; LANES]);
-        for (l, sys) in scalar.iter_mut().enumerate() {
-            sys.solve(&vec![true; n]).unwrap();
-            for i in 0..n {
-                assert_eq!(
-                    [lanes.rhs[i][0][l], lanes.rhs[i][1][l]],
-                    [sys.rhs[i].x, sys.rhs[i].y],
-                    "lane {l} row {i}"
-                );
+        let patterns: [fn(usize, usize) -> bool; 4] = [
+            |_, _| true,
+            |i, l| (i / (3 + l)) % 2 == 0,
+            |i, l| (i * 7 + l * 13) % 5 != 0,
+            |i, _| !(100..240).contains(&i),
+        ];
+        for (k, pattern) in patterns.into_iter().enumerate() {
+            let coupled: Vec<Mask> = (0..n)
+                .map(|i| std::array::from_fn(|l| pattern(i, l)))
+                .collect();
+            let mut lanes = LaneSystem::new(n);
+            let mut scalar: Vec<BlockTridiagonal> =
+                (0..LANES).map(|_| random_dominant(n, &mut rnd)).collect();
+            for (l, sys) in scalar.iter().enumerate() {
+                lanes.set_lane(l, sys);
+            }
+            assert_eq!(lanes.solve(&coupled, [true; LANES]), [None; LANES]);
+            for (l, sys) in scalar.iter_mut().enumerate() {
+                sys.solve(&lane_flags(&coupled, l)).unwrap();
+                assert_lane_is(&lanes, l, sys, &format!("pattern {k}, first solve"));
+            }
+            // Even lanes: new blocks, factorised; odd lanes: a new right-hand side only.
+            let factor: Mask = std::array::from_fn(|l| l % 2 == 0);
+            for (l, sys) in scalar.iter_mut().enumerate() {
+                if factor[l] {
+                    *sys = random_dominant(n, &mut rnd);
+                } else {
+                    for r in sys.rhs.iter_mut() {
+                        *r = crate::math::Vec2::new(rnd(), rnd());
+                    }
+                }
+                lanes.set_lane(l, sys);
+            }
+            assert_eq!(lanes.solve(&coupled, factor), [None; LANES]);
+            for (l, sys) in scalar.iter_mut().enumerate() {
+                let flags = lane_flags(&coupled, l);
+                if factor[l] {
+                    sys.solve(&flags).unwrap();
+                } else {
+                    sys.solve_again(&flags);
+                }
+                assert_lane_is(&lanes, l, sys, &format!("pattern {k}, second solve"));
             }
         }
     }
 
-    /// A singular pivot in one lane is that lane's failure only.
+    /// A singular pivot in one lane is that lane's failure only, on the coupled and on the
+    /// decoupled path, and not a failure of a lane that substitutes.
     #[test]
     fn a_singular_lane_fails_alone() {
         let mut lanes = LaneSystem::new(3);
@@ -276,11 +531,20 @@ mod tests {
                 lanes.rhs[i][0][l] = 1.0;
             }
         }
-        lanes.diag[1][0][3] = 0.0;
-        lanes.diag[1][3][3] = 0.0;
-        let failed = lanes.solve();
+        let mut coupled = vec![[true; LANES]; 3];
+        coupled[1][5] = false;
+        assert_eq!(lanes.solve(&coupled, [true; LANES]), [None; LANES]);
+        for lane in [3, 5] {
+            lanes.diag[1][0][lane] = 0.0;
+            lanes.diag[1][3][lane] = 0.0;
+        }
+        let mut factor = [true; LANES];
+        factor[6] = false;
+        lanes.diag[1][3][6] = 0.0;
+        lanes.rhs.fill([[1.0; LANES], [0.0; LANES]]);
+        let failed = lanes.solve(&coupled, factor);
         for (l, f) in failed.iter().enumerate() {
-            assert_eq!(*f, (l == 3).then_some(1), "lane {l}");
+            assert_eq!(*f, (l == 3 || l == 5).then_some(1), "lane {l}");
         }
         assert_eq!(lanes.rhs[0][0][0], 0.5);
     }

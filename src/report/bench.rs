@@ -123,7 +123,10 @@ pub fn solve_rows(n_rows: usize, repeat: u32) -> (f64, f64) {
         }
         best_one = best_one.min(clock.lap());
         lanes.rhs.fill([[1.0; LANES], [-1.0; LANES]]);
-        assert_eq!(lanes.solve(), [None; LANES]);
+        assert_eq!(
+            lanes.solve(&vec![[true; LANES]; n_rows], [true; LANES]),
+            [None; LANES]
+        );
         best_lanes = best_lanes.min(clock.lap());
     }
     let per = (n_rows * LANES) as f64;
