@@ -287,9 +287,11 @@ fn main() -> Result<()> {
                     t_end.unwrap_or(1.0),
                     reference.as_deref(),
                 )?,
-                _ if breakdown => {
-                    bench::breakdown(segments_per_length.unwrap_or(1000), t_end.unwrap_or(1.5))?
-                }
+                _ if breakdown => bench::breakdown(
+                    segments_per_length.unwrap_or(1000),
+                    t_end.unwrap_or(1.5),
+                    repeat,
+                )?,
                 (false, None) => bench::node_steps(
                     segments_per_length.unwrap_or(1000),
                     t_end.unwrap_or(1.0),

@@ -133,13 +133,29 @@ pub fn solve_rows(n_rows: usize, repeat: u32) -> (f64, f64) {
     (best_one as f64 / per, best_lanes as f64 / per)
 }
 
-/// Runs the reference scene once with a [`crate::cpu::profile::Profile`] and prints where the
-/// time goes, before and after the lift-off: ticks (time-stamp-counter cycles on x86-64) per
-/// node-step in each phase, its share, and the solves per step and their ticks per row.
-pub fn breakdown(segments_per_length: u32, t_end: f64) -> anyhow::Result<()> {
+/// Runs the reference scene `repeat` times with a [`crate::cpu::profile::Profile`] and prints
+/// where the time goes, before and after the lift-off: ticks (time-stamp-counter cycles on
+/// x86-64) per node-step in each phase, its share, and the solves per step and their ticks per
+/// row. Each phase's figure is its least over the repetitions (the runs are the same run, so
+/// each phase's least is the one least disturbed by the machine; the totals are their sums).
+pub fn breakdown(segments_per_length: u32, t_end: f64, repeat: u32) -> anyhow::Result<()> {
     use crate::cpu::profile::Phase;
     let scene = reference_scene(segments_per_length, t_end);
-    let (s, prof) = crate::cpu::run::run_scene_profiled(&scene);
+    let (s, mut prof) = crate::cpu::run::run_scene_profiled(&scene);
+    for _ in 1..repeat.max(1) {
+        let (again, p) = crate::cpu::run::run_scene_profiled(&scene);
+        anyhow::ensure!(
+            again.steps == s.steps,
+            "a repeated run took {} steps, the first {}",
+            again.steps,
+            s.steps
+        );
+        for (b, q) in prof.banks.iter_mut().zip(&p.banks) {
+            for (t, u) in b.ticks.iter_mut().zip(&q.ticks) {
+                *t = (*t).min(*u);
+            }
+        }
+    }
     let unit = if crate::cpu::profile::Profile::CYCLES {
         "cycles (TSC)"
     } else {
@@ -147,11 +163,11 @@ pub fn breakdown(segments_per_length: u32, t_end: f64) -> anyhow::Result<()> {
     };
     let nodes = (s.segments + 1) as f64;
     println!(
-        "breakdown: reference scene at {segments_per_length} per L to t = {t_end}: {} nodes, {} steps, {:.3} s, status {}",
+        "breakdown: reference scene at {segments_per_length} per L to t = {t_end}: {} nodes, {} steps, status {}; each phase the least of {} runs",
         s.segments + 1,
         s.steps,
-        prof.elapsed().as_secs_f64(),
-        s.status.as_str()
+        s.status.as_str(),
+        repeat.max(1)
     );
     for (k, bank) in prof.banks.iter().enumerate() {
         if bank.steps == 0 {

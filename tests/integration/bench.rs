@@ -64,6 +64,65 @@ fn skipping_the_unread_forces_changes_no_result() {
     assert!(tensions.windows(2).any(|w| w[0] != w[1]), "{tensions:?}");
 }
 
+/// `--breakdown --repeat K` repeats the run and prints each bank's phases, their total the
+/// sum of the phases' figures, and no time in the forces a plain run skips.
+#[test]
+fn the_breakdown_prints_each_phase_of_repeated_runs() {
+    let out = atwood(&[
+        "bench",
+        "--breakdown",
+        "--segments-per-length",
+        "40",
+        "--t-end",
+        "1.2",
+        "--repeat",
+        "2",
+    ]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("each phase the least of 2 runs"), "{text}");
+    let number = |l: &str, k: usize| -> f64 {
+        l.split_whitespace()
+            .rev()
+            .nth(k)
+            .and_then(|x| x.parse().ok())
+            .unwrap_or_else(|| panic!("a number in {l:?}"))
+    };
+    let lines: Vec<&str> = text.lines().collect();
+    let mut banks = 0;
+    for (k, l) in lines.iter().enumerate() {
+        if !l.contains("per node-step") {
+            continue;
+        }
+        banks += 1;
+        let total: f64 = l
+            .split(": ")
+            .nth(1)
+            .and_then(|x| x.split_whitespace().next())
+            .and_then(|x| x.parse().ok())
+            .expect("a bank's total");
+        // The phase lines follow: "  name  value  share %".
+        let phases: Vec<&str> = lines[k + 1..]
+            .iter()
+            .take_while(|p| p.ends_with('%'))
+            .copied()
+            .collect();
+        assert_eq!(phases.len(), Phase::ALL.len(), "{text}");
+        let sum: f64 = phases.iter().map(|p| number(p, 2)).sum();
+        assert!((sum - total).abs() <= 0.1 * phases.len() as f64, "{text}");
+        let forces = phases
+            .iter()
+            .find(|p| p.contains(Phase::AccelerationForces.name()))
+            .expect("the forces' line");
+        assert_eq!(number(forces, 2), 0.0, "{text}");
+    }
+    assert_eq!(banks, 2, "{text}");
+}
+
 /// `--reference` runs the script with the scene's mesh, end time and cfl, and prints the
 /// ratio of the two figures; a script that fails is an error naming it.
 #[test]
