@@ -278,12 +278,13 @@ impl LaneSystem {
 }
 
 /// What an eliminated row hands the next row of its front: its `fac` block, its eliminated
-/// right-hand side, and, for the lanes where it was decoupled, its scalar pivot `p` and the
-/// `(1,1)` entry of its kept coupling (`BlockTridiagonal::solve`'s scalar pivot chain).
+/// right-hand side, its coupled flags, and, for the lanes where it was decoupled, its scalar
+/// pivot `p` and the `(1,1)` entry of its kept coupling (`BlockTridiagonal::solve`'s scalar
+/// pivot chain).
 struct Carry {
     fac: LaneMat,
     rhs: LaneVec,
-    decoupled: Bits,
+    coupled: Bits,
     p: Lane,
     keep11: Lane,
 }
@@ -328,7 +329,7 @@ fn eliminate(
                 chain[l] = drop[3][l] * nb.keep11[l] / nb.p[l];
                 general[l] = drop[2][l] * f[1][l] + drop[3][l] * f[3][l];
             }
-            let sub = select(&nb.decoupled, &chain, &general);
+            let sub = select(&nb.coupled, &general, &chain);
             let mut p = [0.0; LANES];
             for l in 0..LANES {
                 p[l] = diag[3][l] - sub[l];
@@ -389,17 +390,15 @@ fn eliminate(
     }
     let full = mat_vec(&o_pinv, &r);
     let mut dec1 = zero;
-    let mut decoupled = [0u64; LANES];
     for l in 0..LANES {
         dec1[l] = o_pinv[3][l] * r[1][l];
-        decoupled[l] = !cm[l];
     }
     let out = [select(&cm, &full[0], &r[0]), select(&cm, &full[1], &dec1)];
     *rhs = out;
     Carry {
         fac: o_fac,
         rhs: out,
-        decoupled,
+        coupled: cm,
         p,
         keep11: keep[3],
     }

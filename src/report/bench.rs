@@ -114,6 +114,7 @@ pub fn solve_rows(n_rows: usize, repeat: u32) -> (f64, f64) {
         lanes.set_lane(l, &one);
     }
     let coupled = vec![true; n_rows];
+    let coupled_lanes = vec![[true; LANES]; n_rows];
     let (mut best_one, mut best_lanes) = (u64::MAX, u64::MAX);
     for _ in 0..repeat.max(1) {
         let mut clock = Profile::new();
@@ -123,10 +124,7 @@ pub fn solve_rows(n_rows: usize, repeat: u32) -> (f64, f64) {
         }
         best_one = best_one.min(clock.lap());
         lanes.rhs.fill([[1.0; LANES], [-1.0; LANES]]);
-        assert_eq!(
-            lanes.solve(&vec![[true; LANES]; n_rows], [true; LANES]),
-            [None; LANES]
-        );
+        assert_eq!(lanes.solve(&coupled_lanes, [true; LANES]), [None; LANES]);
         best_lanes = best_lanes.min(clock.lap());
     }
     let per = (n_rows * LANES) as f64;
