@@ -8,6 +8,8 @@
 //! of threads or on the order in which runs finish (only `wall_s` does). On the GPU path runs
 //! are batched on the device and `wall_s` is the wall time of a run's batch up to its end.
 
+use crate::cpu::lanes::LANES;
+use crate::cpu::lockstep::{chain_key, lanes_pay, lanes_take, run_group};
 use crate::cpu::run::run_scene_recorded;
 use crate::events::series::Recorded;
 use crate::gpu::step::{DEFAULT_STEPS_PER_DISPATCH, StepVariant, default_hist_cap};
@@ -82,6 +84,57 @@ pub struct Engine {
     threads: usize,
     pool: Arc<rayon::ThreadPool>,
     gpu: GpuOptions,
+    lanes: bool,
+}
+
+/// A share of the CPU path's work: one run, or runs on one chain stepped side by side in
+/// SIMD lanes ([`crate::cpu::lockstep`]).
+#[derive(Debug, Clone, PartialEq)]
+pub enum CpuWork {
+    /// One run on the single-run path.
+    One(usize),
+    /// Runs on one chain geometry, in one lane group.
+    Lanes(Vec<usize>),
+}
+
+/// How the CPU path shares `scenes` among `threads` workers. With `lanes`, runs that
+/// [`lanes_take`] and that share a chain at rest ([`chain_key`]: the same `pi2`, pulled
+/// length and resolution) form lane groups, each stepping `LANES` runs at a time and taking
+/// its next run as one ends: a chain's runs are split into groups of at most
+/// `max(LANES, runs / (2 threads))`, balanced, so that every worker has groups to take. The
+/// other runs, and a chain's lone run, run alone. The results do not depend on the shares
+/// (each lane is its run's single-run path bit for bit).
+pub fn plan_cpu_work(scenes: &[Scene], threads: usize, lanes: bool) -> Vec<CpuWork> {
+    let mut work = Vec::new();
+    let mut buckets: Vec<((u64, u64, u32), Vec<usize>)> = Vec::new();
+    for (i, s) in scenes.iter().enumerate() {
+        if !(lanes && lanes_take(s)) {
+            work.push(CpuWork::One(i));
+            continue;
+        }
+        let key = chain_key(s);
+        match buckets.iter_mut().find(|(k, _)| *k == key) {
+            Some((_, runs)) => runs.push(i),
+            None => buckets.push((key, vec![i])),
+        }
+    }
+    for (_, runs) in buckets {
+        if runs.len() == 1 {
+            work.push(CpuWork::One(runs[0]));
+            continue;
+        }
+        let size = LANES.max(runs.len().div_ceil(2 * threads.max(1)));
+        let groups = runs.len().div_ceil(size);
+        // Balanced: the first `len % groups` groups take one run more.
+        let (base, extra) = (runs.len() / groups, runs.len() % groups);
+        let mut at = 0;
+        for g in 0..groups {
+            let take = base + usize::from(g < extra);
+            work.push(CpuWork::Lanes(runs[at..at + take].to_vec()));
+            at += take;
+        }
+    }
+    work
 }
 
 /// Worker threads for `--threads`: all cores by default, and at least one (`0` means one).
@@ -104,6 +157,7 @@ impl Engine {
             threads,
             pool: Arc::new(pool),
             gpu: GpuOptions::default(),
+            lanes: lanes_pay(),
         })
     }
 
@@ -135,6 +189,14 @@ impl Engine {
     /// The same engine with other GPU options.
     pub fn with_gpu_options(mut self, gpu: GpuOptions) -> Engine {
         self.gpu = gpu;
+        self
+    }
+
+    /// The same engine with the CPU path's lane groups on (the default where they pay,
+    /// [`lanes_pay`]) or off (every run on the single-run path: the benchmarks' comparison).
+    /// The results are the same.
+    pub fn with_lanes(mut self, lanes: bool) -> Engine {
+        self.lanes = lanes;
         self
     }
 
@@ -265,19 +327,24 @@ impl Engine {
         match &self.backend {
             Backend::Cpu => {
                 let (tx, rx) = mpsc::channel::<(usize, RunSummary, Option<Recorded>)>();
+                let work = plan_cpu_work(scenes, self.threads, self.lanes);
                 std::thread::scope(|scope| {
                     scope.spawn(move || {
                         self.pool.install(|| {
-                            scenes
-                                .par_iter()
-                                .enumerate()
-                                .for_each_with(tx, |tx, (i, sc)| {
+                            work.par_iter().for_each_with(tx, |tx, w| match w {
+                                CpuWork::One(i) => {
                                     if stop.load(Ordering::Relaxed) {
                                         return;
                                     }
-                                    let (s, rec) = run_scene_recorded(sc);
-                                    let _ = tx.send((i, s, rec));
-                                });
+                                    let (s, rec) = run_scene_recorded(&scenes[*i]);
+                                    let _ = tx.send((*i, s, rec));
+                                }
+                                CpuWork::Lanes(runs) => {
+                                    run_group(scenes, runs, stop, &mut |i, s| {
+                                        let _ = tx.send((i, s, None));
+                                    })
+                                }
+                            });
                         });
                     });
                     for (i, s, rec) in rx {

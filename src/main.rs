@@ -91,8 +91,8 @@ enum Command {
         /// Instead: an ensemble of --runs runs on the GPU path (any adapter with SHADER_F64).
         #[arg(long)]
         gpu: bool,
-        /// Runs of the --gpu ensemble and of --sweep (pi2 log-spaced over [0.1, 1], pi3 over
-        /// [0, 1]; default 64, 16 with --sweep).
+        /// Runs of the --gpu ensemble (pi2 log-spaced over [0.1, 1], pi3 over [0, 1]; default
+        /// 64) and of --sweep (rows of 8 runs of one pi2, pi3 over [0, 1]; default 16).
         #[arg(long)]
         runs: Option<usize>,
         /// With --gpu: the same runs on the CPU path too, on all cores.
@@ -102,7 +102,7 @@ enum Command {
         #[arg(long, default_value_t = 3)]
         repeat: u32,
         /// Instead: --runs runs (default 16) at --segments-per-length (default 1000) to --t-end
-        /// (default 1) on 1 and on this many threads.
+        /// (default 1): on 1 thread without and with lane groups, and on this many threads.
         #[arg(long, value_name = "THREADS")]
         sweep: Option<usize>,
         /// Instead: where a single run's time goes (cycles per node-step by phase, before and
@@ -285,6 +285,7 @@ fn main() -> Result<()> {
                     runs.unwrap_or(16),
                     segments_per_length.unwrap_or(1000),
                     t_end.unwrap_or(1.0),
+                    repeat,
                     reference.as_deref(),
                 )?,
                 _ if breakdown => bench::breakdown(

@@ -13,8 +13,11 @@
 //! singular pivot in one lane is reported for that lane; the other lanes' solutions stay
 //! valid.
 
-/// Lanes per system batch: eight `f64`, one AVX-512 register or two AVX2 or four SSE2 ones.
-pub const LANES: usize = 8;
+/// Lanes per batch: four `f64`, one AVX2 register. Measured on an AVX2 machine (AMD EPYC,
+/// 2026-12-18, docs/benchmarks.md): with eight lanes (two registers per value) the solve's
+/// live values spilled and eight side by side ran at 1.2 to 1.5 times one system at a time;
+/// with four, 2.3 to 2.4 times.
+pub const LANES: usize = 4;
 
 /// One value per lane.
 pub type Lane = [f64; LANES];
@@ -157,27 +160,29 @@ impl LaneSystem {
     /// its system bit for bit (tested). Returns, per lane of `factor`, the first row whose
     /// pivot was singular (that lane's `rhs` is then not a solution), or `None`.
     ///
-    /// Eight lanes of `f64` need the wide registers: with only SSE2's sixteen 2-lane registers
-    /// (the baseline x86-64 build) each 2x2 block takes sixteen of them and the loop spills.
-    /// The solve is therefore compiled a second time for AVX-512 and chosen at run time where
-    /// the processor has it (the same IEEE operations in the same order: the same results).
+    /// Four lanes of `f64` are one AVX2 register; the baseline x86-64 build has only SSE2's
+    /// 2-lane registers (each value two of them: the loop spills). The solve is therefore
+    /// compiled a second time for AVX2 and chosen at run time where the processor has it (the
+    /// same IEEE operations in the same order: the same results). A row that no lane
+    /// couples takes the decoupled path alone, and a solve where no lane factorises only
+    /// substitutes.
     ///
     /// [`BlockTridiagonal::solve`]: crate::cpu::solve::BlockTridiagonal::solve
     /// [`BlockTridiagonal::solve_again`]: crate::cpu::solve::BlockTridiagonal::solve_again
     pub fn solve(&mut self, coupled: &[Mask], factor: Mask) -> [Option<usize>; LANES] {
         #[cfg(target_arch = "x86_64")]
         {
-            if std::arch::is_x86_feature_detected!("avx512f") {
-                // SAFETY: the processor has AVX-512F (checked above).
-                return unsafe { self.solve_avx512(coupled, factor) };
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the processor has AVX2 (checked above).
+                return unsafe { self.solve_avx2(coupled, factor) };
             }
         }
         self.solve_portable(coupled, factor)
     }
 
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f")]
-    unsafe fn solve_avx512(&mut self, coupled: &[Mask], factor: Mask) -> [Option<usize>; LANES] {
+    #[target_feature(enable = "avx2")]
+    unsafe fn solve_avx2(&mut self, coupled: &[Mask], factor: Mask) -> [Option<usize>; LANES] {
         self.solve_portable(coupled, factor)
     }
 
@@ -193,6 +198,49 @@ impl LaneSystem {
         );
         let coupled = &coupled[..n];
         let mut failed = [None; LANES];
+        if !factor.iter().any(|&f| f) {
+            // Every lane substitutes with its kept factorisation (the chord steps of Newton
+            // and the lanes that have converged): no pivots to compute.
+            let mut g = substitute_row(
+                &lower[0],
+                &pinv[0],
+                &mut rhs[0],
+                None,
+                coupled[0],
+                Front::Top,
+            );
+            for i in 1..m {
+                g = substitute_row(
+                    &lower[i],
+                    &pinv[i],
+                    &mut rhs[i],
+                    Some(&g),
+                    coupled[i],
+                    Front::Top,
+                );
+            }
+            let last = n - 1;
+            let mut g = substitute_row(
+                &upper[last],
+                &pinv[last],
+                &mut rhs[last],
+                None,
+                coupled[last],
+                Front::Bottom,
+            );
+            for j in (m..last).rev() {
+                g = substitute_row(
+                    &upper[j],
+                    &pinv[j],
+                    &mut rhs[j],
+                    Some(&g),
+                    coupled[j],
+                    Front::Bottom,
+                );
+            }
+            self.meet_and_substitute_back(None);
+            return failed;
+        }
         // Row 0 and row n-1 have no eliminated neighbour. The two fronts are those of
         // `BlockTridiagonal::solve`, with the same operations row by row; the lanes give the
         // parallelism, so here they run one after the other (interleaved, their live blocks
@@ -253,9 +301,23 @@ impl LaneSystem {
                 failed[l] = Some(a);
             }
         }
-        let fm = bits(factor);
-        for k in 0..4 {
-            self.meet_inv[k] = select(&fm, &inv[k], &self.meet_inv[k]);
+        self.meet_and_substitute_back(Some((&inv, factor)));
+        failed
+    }
+
+    /// The meeting of the two fronts and the back substitution, with the meeting block's
+    /// inverse `inv` for the lanes of `factor` (`None`: every lane keeps its own).
+    #[inline(always)]
+    fn meet_and_substitute_back(&mut self, new_meet: Option<(&LaneMat, Mask)>) {
+        let n = self.n_rows();
+        let m = n / 2;
+        let (rhs, fac) = (&mut self.rhs[..n], &self.fac[..n]);
+        let (a, b) = (m - 1, m);
+        if let Some((inv, factor)) = new_meet {
+            let fm = bits(factor);
+            for k in 0..4 {
+                self.meet_inv[k] = select(&fm, &inv[k], &self.meet_inv[k]);
+            }
         }
         let ua = mat_vec(
             &self.meet_inv,
@@ -273,7 +335,6 @@ impl LaneSystem {
             prev = vec_sub(&rhs[j], &mat_vec(&fac[j], &prev));
             rhs[j] = prev;
         }
-        failed
     }
 }
 
@@ -319,6 +380,19 @@ fn eliminate(
     // Every lane computes both paths and keeps its own: selects on bit masks, which the
     // compiler vectorises (selects on `bool`s it compiled to branches per lane).
     let (cm, fm) = (bits(coupled), bits(factor));
+    if cm == [0; LANES] {
+        // No lane couples this row (a node off the pulley in every run, the common row):
+        // the decoupled path alone, one division per row on the chain.
+        return eliminate_decoupled(
+            (diag, drop, keep),
+            neighbour,
+            (fac, pinv, rhs),
+            (coupled, factor),
+            front,
+            row,
+            failed,
+        );
+    }
     // The coupled row's pivot block and the decoupled row's scalar pivot.
     let (pivot, p) = match neighbour {
         Some(nb) => {
@@ -367,8 +441,16 @@ fn eliminate(
     let mut o_fac = [zero; 4];
     let mut o_pinv = [zero; 4];
     for k in 0..4 {
-        o_fac[k] = select(&fm, &select(&cm, &new_fac[k], &dec_fac[k]), &fac[k]);
-        o_pinv[k] = select(&fm, &select(&cm, &inv[k], &dec_pinv[k]), &pinv[k]);
+        let (f, p) = (
+            select(&cm, &new_fac[k], &dec_fac[k]),
+            select(&cm, &inv[k], &dec_pinv[k]),
+        );
+        // Where every lane factorises, nothing is kept: the old blocks are not read.
+        (o_fac[k], o_pinv[k]) = if fm == [u64::MAX; LANES] {
+            (f, p)
+        } else {
+            (select(&fm, &f, &fac[k]), select(&fm, &p, &pinv[k]))
+        };
     }
     *fac = o_fac;
     *pinv = o_pinv;
@@ -399,6 +481,144 @@ fn eliminate(
         fac: o_fac,
         rhs: out,
         coupled: cm,
+        p,
+        keep11: keep[3],
+    }
+}
+
+/// One row of `solve_again`'s forward substitution in every lane, with the kept pivot
+/// inverse: the right-hand side path of [`eliminate`] for lanes outside `factor` (the same
+/// operations). `drop` is the row's block toward the substituted neighbour, whose result is
+/// `g`. Returns the row's result.
+#[inline(always)]
+fn substitute_row(
+    drop: &LaneMat,
+    pinv: &LaneMat,
+    rhs: &mut LaneVec,
+    g: Option<&LaneVec>,
+    coupled: Mask,
+    front: Front,
+) -> LaneVec {
+    let cm = bits(coupled);
+    let decoupled = cm == [0; LANES];
+    let zero = [0.0; LANES];
+    let mut r = *rhs;
+    if let Some(g) = g {
+        let (mut r0, mut r1, mut r1_dec) = (zero, zero, zero);
+        for l in 0..LANES {
+            let c1 = drop[2][l] * g[0][l] + drop[3][l] * g[1][l];
+            r0[l] = rhs[0][l] - (drop[0][l] * g[0][l] + drop[1][l] * g[1][l]);
+            r1[l] = rhs[1][l] - c1;
+            r1_dec[l] = match front {
+                Front::Top => rhs[1][l] - drop[3][l] * g[1][l],
+                Front::Bottom => rhs[1][l] - c1,
+            };
+        }
+        r = if decoupled {
+            [rhs[0], r1_dec]
+        } else {
+            [select(&cm, &r0, &rhs[0]), select(&cm, &r1, &r1_dec)]
+        };
+    }
+    let mut dec1 = zero;
+    for l in 0..LANES {
+        dec1[l] = pinv[3][l] * r[1][l];
+    }
+    let out = if decoupled {
+        [r[0], dec1]
+    } else {
+        let full = mat_vec(pinv, &r);
+        [select(&cm, &full[0], &r[0]), select(&cm, &full[1], &dec1)]
+    };
+    *rhs = out;
+    out
+}
+
+/// [`eliminate`] for a row that no lane couples: the decoupled path of each lane (the same
+/// operations as there, without the coupled path's).
+#[inline(always)]
+fn eliminate_decoupled(
+    blocks: (&LaneMat, &LaneMat, &LaneMat),
+    neighbour: Option<&Carry>,
+    store: (&mut LaneMat, &mut LaneMat, &mut LaneVec),
+    flags: (Mask, Mask),
+    front: Front,
+    row: usize,
+    failed: &mut [Option<usize>; LANES],
+) -> Carry {
+    let (diag, drop, keep) = blocks;
+    let (fac, pinv, rhs) = store;
+    let (coupled, factor) = flags;
+    let fm = bits(factor);
+    let p = match neighbour {
+        Some(nb) => {
+            let f = &nb.fac;
+            let mut chain = [0.0; LANES];
+            let mut general = [0.0; LANES];
+            for l in 0..LANES {
+                chain[l] = drop[3][l] * nb.keep11[l] / nb.p[l];
+                general[l] = drop[2][l] * f[1][l] + drop[3][l] * f[3][l];
+            }
+            let sub = select(&nb.coupled, &general, &chain);
+            let mut p = [0.0; LANES];
+            for l in 0..LANES {
+                p[l] = diag[3][l] - sub[l];
+            }
+            p
+        }
+        None => diag[3],
+    };
+    let mut inv_p = [0.0; LANES];
+    let mut singular = 0u64;
+    for l in 0..LANES {
+        singular |= ((p[l] == 0.0) as u64).wrapping_neg() & fm[l];
+        inv_p[l] = 1.0 / p[l];
+    }
+    if singular != 0 {
+        note_singular(&p, &p, coupled, factor, row, failed);
+    }
+    let zero = [0.0; LANES];
+    let one = [1.0; LANES];
+    let mut dec_fac = [zero, zero, zero, zero];
+    for l in 0..LANES {
+        dec_fac[2][l] = keep[2][l] * inv_p[l];
+        dec_fac[3][l] = keep[3][l] * inv_p[l];
+    }
+    let dec_pinv = [one, zero, zero, inv_p];
+    let mut o_fac = [zero; 4];
+    let mut o_pinv = [zero; 4];
+    for k in 0..4 {
+        (o_fac[k], o_pinv[k]) = if fm == [u64::MAX; LANES] {
+            (dec_fac[k], dec_pinv[k])
+        } else {
+            (
+                select(&fm, &dec_fac[k], &fac[k]),
+                select(&fm, &dec_pinv[k], &pinv[k]),
+            )
+        };
+    }
+    *fac = o_fac;
+    *pinv = o_pinv;
+    let mut r1 = rhs[1];
+    if let Some(nb) = neighbour {
+        let g = &nb.rhs;
+        for l in 0..LANES {
+            r1[l] = match front {
+                Front::Top => rhs[1][l] - drop[3][l] * g[1][l],
+                Front::Bottom => rhs[1][l] - (drop[2][l] * g[0][l] + drop[3][l] * g[1][l]),
+            };
+        }
+    }
+    let mut dec1 = zero;
+    for l in 0..LANES {
+        dec1[l] = o_pinv[3][l] * r1[l];
+    }
+    let out = [rhs[0], dec1];
+    *rhs = out;
+    Carry {
+        fac: o_fac,
+        rhs: out,
+        coupled: [0; LANES],
         p,
         keep11: keep[3],
     }
@@ -463,7 +683,7 @@ mod tests {
         }
     }
 
-    /// Eight different systems solved side by side give, lane by lane, the scalar solve's
+    /// `LANES` different systems solved side by side give, lane by lane, the scalar solve's
     /// solution bit for bit: every row coupled, and rows decoupled in runs and at random
     /// (each lane its own pattern, the entries a decoupled row's path does not read left
     /// as they are); then a second right-hand side where half the lanes are factorised anew
@@ -515,6 +735,18 @@ mod tests {
                 }
                 assert_lane_is(&lanes, l, sys, &format!("pattern {k}, second solve"));
             }
+            // Every lane substitutes (no pivot computed: the chord steps' own path).
+            for (l, sys) in scalar.iter_mut().enumerate() {
+                for r in sys.rhs.iter_mut() {
+                    *r = crate::math::Vec2::new(rnd(), rnd());
+                }
+                lanes.set_lane(l, sys);
+            }
+            assert_eq!(lanes.solve(&coupled, [false; LANES]), [None; LANES]);
+            for (l, sys) in scalar.iter_mut().enumerate() {
+                sys.solve_again(&lane_flags(&coupled, l));
+                assert_lane_is(&lanes, l, sys, &format!("pattern {k}, third solve"));
+            }
         }
     }
 
@@ -531,19 +763,19 @@ mod tests {
             }
         }
         let mut coupled = vec![[true; LANES]; 3];
-        coupled[1][5] = false;
+        coupled[1][2] = false;
         assert_eq!(lanes.solve(&coupled, [true; LANES]), [None; LANES]);
-        for lane in [3, 5] {
+        for lane in [1, 2] {
             lanes.diag[1][0][lane] = 0.0;
             lanes.diag[1][3][lane] = 0.0;
         }
         let mut factor = [true; LANES];
-        factor[6] = false;
-        lanes.diag[1][3][6] = 0.0;
+        factor[3] = false;
+        lanes.diag[1][3][3] = 0.0;
         lanes.rhs.fill([[1.0; LANES], [0.0; LANES]]);
         let failed = lanes.solve(&coupled, factor);
         for (l, f) in failed.iter().enumerate() {
-            assert_eq!(*f, (l == 3 || l == 5).then_some(1), "lane {l}");
+            assert_eq!(*f, (l == 1 || l == 2).then_some(1), "lane {l}");
         }
         assert_eq!(lanes.rhs[0][0][0], 0.5);
     }

@@ -3,7 +3,9 @@
 //! steps.
 
 pub mod lanes;
+pub mod lockstep;
 pub mod profile;
 pub mod run;
+pub mod simd;
 pub mod solve;
 pub mod step;

@@ -24,12 +24,36 @@ pub const MAX_DT_GROWTH: f64 = 1.25;
 /// Chooses the next step from the current tension and rotation rate, or the scene's fixed
 /// `dt`; the last step ends at `t_end`.
 pub fn next_dt(st: &Stepper, scene: &Scene, tension_bound: f64, dt_prev: Option<f64>) -> f64 {
+    step_size(
+        scene,
+        st.ds,
+        st.t,
+        st.tension_max_latest(),
+        || st.rotation_rate_max(),
+        tension_bound,
+        dt_prev,
+    )
+}
+
+/// [`next_dt`] from its inputs: the segment length `ds`, the time `t`, the latest largest
+/// tension (`None` before the first step: `tension_bound`) and the largest rotation rate
+/// (asked for only without a fixed `dt`). The lanes of [`crate::cpu::lockstep`] choose each
+/// lane's step with it.
+pub fn step_size(
+    scene: &Scene,
+    ds: f64,
+    t: f64,
+    tension_latest: Option<f64>,
+    rotation_rate: impl FnOnce() -> f64,
+    tension_bound: f64,
+    dt_prev: Option<f64>,
+) -> f64 {
     let mut h = match scene.dt {
         Some(dt) => dt,
         None => {
-            let t_max = st.tension_max_latest().unwrap_or(tension_bound).max(1e-300);
-            let mut h = scene.cfl * st.ds / t_max.sqrt();
-            let w = st.rotation_rate_max();
+            let t_max = tension_latest.unwrap_or(tension_bound).max(1e-300);
+            let mut h = scene.cfl * ds / t_max.sqrt();
+            let w = rotation_rate();
             if w > 0.0 {
                 h = h.min(MAX_ROTATION_PER_STEP / w);
             }
@@ -39,7 +63,7 @@ pub fn next_dt(st: &Stepper, scene: &Scene, tension_bound: f64, dt_prev: Option<
             h
         }
     };
-    let left = scene.t_end - st.t;
+    let left = scene.t_end - t;
     // Avoid a sliver of a last step.
     if h >= left || left - h < 1e-3 * h {
         h = left;

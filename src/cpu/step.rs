@@ -156,8 +156,8 @@ pub struct Stepper {
     /// (`None` while the window is open; [`TENSION_WINDOW`]).
     pub tension_window_obs: Option<(f64, f64)>,
     /// The open window: `h f_work.y` summed per segment, and its length.
-    w_acc: Vec<f64>,
-    w_dur: f64,
+    pub(crate) w_acc: Vec<f64>,
+    pub(crate) w_dur: f64,
     /// The forces the steps applied at `t_obs`, impacts included (module docs): the pull's
     /// power (the energy ledger) and the contact pressures of the lift-off rule read these.
     pub force_work: Vec<Vec2>,
@@ -169,26 +169,26 @@ pub struct Stepper {
     force_next: Vec<Vec2>,
     /// Smallest and largest tension there.
     tension_range_next: (f64, f64),
-    tension_max_vel: f64,
+    pub(crate) tension_max_vel: f64,
 
-    force_pos: Vec<Vec2>,
-    force_pos_prev: Vec<Vec2>,
+    pub(crate) force_pos: Vec<Vec2>,
+    pub(crate) force_pos_prev: Vec<Vec2>,
     /// Fast projection: each node's displacement by its contact multipliers in this step
     /// (taken back when the contact is released).
     push: Vec<Vec2>,
-    h_prev: f64,
-    force_vel: Vec<Vec2>,
-    have_force_vel: bool,
-    e_old: Vec<Vec2>,
-    n_old: Vec<Vec2>,
-    e_new: Vec<Vec2>,
-    n_new: Vec<Vec2>,
-    x_tilde: Vec<Vec2>,
-    x_new: Vec<Vec2>,
-    v_new: Vec<Vec2>,
-    mult: Vec<Vec2>,
-    active: Vec<bool>,
-    contact_new: Vec<bool>,
+    pub(crate) h_prev: f64,
+    pub(crate) force_vel: Vec<Vec2>,
+    pub(crate) have_force_vel: bool,
+    pub(crate) e_old: Vec<Vec2>,
+    pub(crate) n_old: Vec<Vec2>,
+    pub(crate) e_new: Vec<Vec2>,
+    pub(crate) n_new: Vec<Vec2>,
+    pub(crate) x_tilde: Vec<Vec2>,
+    pub(crate) x_new: Vec<Vec2>,
+    pub(crate) v_new: Vec<Vec2>,
+    pub(crate) mult: Vec<Vec2>,
+    pub(crate) active: Vec<bool>,
+    pub(crate) contact_new: Vec<bool>,
     sys: BlockTridiagonal,
     /// Where the time goes, when asked (`atwood bench --breakdown`; [`Stepper::mark`]).
     pub profile: Option<Box<Profile>>,

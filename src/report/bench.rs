@@ -103,7 +103,7 @@ fn engine_node_steps(segments_per_length: u32, t_end: f64, repeat: u32) -> f64 {
 /// Cycles (TSC ticks on x86-64, else ns) per block row of the block-tridiagonal solve on
 /// `n_rows` rows, on its general path (every row coupled): one system at a time, and
 /// [`crate::cpu::lanes::LANES`] systems side by side (per row and system). Best of `repeat`.
-pub fn solve_rows(n_rows: usize, repeat: u32) -> (f64, f64) {
+pub fn solve_rows(n_rows: usize, repeat: u32, coupled_share: f64) -> (f64, f64) {
     use crate::cpu::lanes::{LANES, LaneSystem};
     use crate::cpu::profile::Profile;
     use crate::cpu::solve::{lcg, random_dominant};
@@ -113,8 +113,10 @@ pub fn solve_rows(n_rows: usize, repeat: u32) -> (f64, f64) {
     for l in 0..LANES {
         lanes.set_lane(l, &one);
     }
-    let coupled = vec![true; n_rows];
-    let coupled_lanes = vec![[true; LANES]; n_rows];
+    // The first `coupled_share` of the rows coupled (a contact arc), the others decoupled.
+    let n_coupled = (coupled_share * n_rows as f64).round() as usize;
+    let coupled: Vec<bool> = (0..n_rows).map(|i| i < n_coupled).collect();
+    let coupled_lanes: Vec<[bool; LANES]> = coupled.iter().map(|&c| [c; LANES]).collect();
     let (mut best_one, mut best_lanes) = (u64::MAX, u64::MAX);
     for _ in 0..repeat.max(1) {
         let mut clock = Profile::new();
@@ -205,58 +207,123 @@ pub fn breakdown(segments_per_length: u32, t_end: f64, repeat: u32) -> anyhow::R
             per(bank.ticks[Phase::Substitution as usize], bank.substitutions),
         );
     }
-    let (one, lanes) = solve_rows(s.segments, 20);
-    println!(
-        "solve on its general path (every row coupled), {} rows: {one:.1} {unit} per row one system at a time, {lanes:.1} per row and system with {} side by side ({:.2}x)",
-        s.segments,
-        crate::cpu::lanes::LANES,
-        one / lanes
-    );
+    for (share, what) in [
+        (1.0, "every row coupled"),
+        (0.2, "a fifth of the rows coupled"),
+    ] {
+        let (one, lanes) = solve_rows(s.segments, 20, share);
+        println!(
+            "solve, {what}, {} rows: {one:.1} {unit} per row one system at a time, {lanes:.1} per row and system with {} side by side ({:.2}x)",
+            s.segments,
+            crate::cpu::lanes::LANES,
+            one / lanes
+        );
+    }
     Ok(())
 }
 
-/// Runs the scenes of [`bench_scenes`] (`runs` at `segments_per_length` to `t_end`) on 1 and on
-/// `threads` threads, as a sweep runs them (one run per worker), and prints node-steps per
-/// second and the speed-up; with `reference`, also the independent reference script's
-/// one-core figure on the reference scene at the same mesh, and the sweep's ratio to it.
+/// Runs the scenes of [`sweep_scenes`] (`runs` at `segments_per_length` to `t_end`) through
+/// the engine as a sweep runs them: on 1 thread with every run on the single-run path, then on
+/// 1 and on `threads` threads with the lane groups (runs on one chain stepped side by side,
+/// [`crate::cpu::lockstep`]); prints node-steps per second of each, the lanes' gain and the
+/// speed-up. With `reference`, also the independent reference script's one-core figure on the
+/// reference scene at the same mesh, and each figure's ratio to it. Every variant's
+/// summaries are checked to be the same (the lanes change no result).
 pub fn sweep_speedup(
     threads: usize,
     runs: usize,
     segments_per_length: u32,
     t_end: f64,
+    repeat: u32,
     reference: Option<&std::path::Path>,
 ) -> anyhow::Result<()> {
-    let scenes = bench_scenes(runs, segments_per_length, t_end);
-    let mut rates = Vec::new();
-    for t in [1, threads] {
-        let engine = Engine::cpu(Some(t))?;
-        let start = std::time::Instant::now();
-        let done = engine.run_all(&scenes)?;
-        let wall = start.elapsed().as_secs_f64();
-        let node_steps: f64 = done.iter().map(|(s, _)| s.node_steps()).sum();
-        let rate = node_steps / wall;
-        println!(
-            "sweep bench: {} runs at {segments_per_length} per L to t = {t_end}, {t} thread(s): {wall:.2} s, {node_steps:.3e} node-steps, {rate:.3e} node-steps/s",
-            scenes.len()
-        );
-        rates.push(rate);
+    let scenes = sweep_scenes(runs, segments_per_length, t_end);
+    let variants = [(1, false), (1, true), (threads, true)];
+    let mut rates = [0.0f64; 3];
+    let mut first: Option<Vec<serde_json::Value>> = None;
+    // The variants alternate, `repeat` rounds; each one's best round is reported (the VM's
+    // noise only ever slows a round down).
+    for round in 0..repeat.max(1) {
+        for (k, &(t, lanes)) in variants.iter().enumerate() {
+            let engine = Engine::cpu(Some(t))?.with_lanes(lanes);
+            let start = std::time::Instant::now();
+            let done = engine.run_all(&scenes)?;
+            let wall = start.elapsed().as_secs_f64();
+            let node_steps: f64 = done.iter().map(|(s, _)| s.node_steps()).sum();
+            let rate = node_steps / wall;
+            println!(
+                "sweep bench, round {}: {} runs at {segments_per_length} per L to t = {t_end}, {t} thread(s), {}: {wall:.2} s, {node_steps:.3e} node-steps, {rate:.3e} node-steps/s",
+                round + 1,
+                scenes.len(),
+                if lanes {
+                    "lane groups"
+                } else {
+                    "one run per worker"
+                }
+            );
+            let results: Vec<serde_json::Value> = done
+                .iter()
+                .map(|(s, _)| {
+                    let mut v = serde_json::to_value(s).expect("a summary serialises");
+                    v.as_object_mut().map(|o| o.remove("wall_s"));
+                    v
+                })
+                .collect();
+            match &first {
+                None => first = Some(results),
+                Some(f) => anyhow::ensure!(*f == results, "the lanes changed a result"),
+            }
+            rates[k] = rates[k].max(rate);
+        }
     }
     println!(
-        "speed-up {threads} threads / 1 thread: {:.2}x",
-        rates[1] / rates[0]
+        "best of {} rounds: {:.3e} node-steps/s on 1 thread, one run per worker; {:.3e} with lane groups; {:.3e} on {threads} threads with lane groups",
+        repeat.max(1),
+        rates[0],
+        rates[1],
+        rates[2]
+    );
+    println!(
+        "lanes / one run per worker, 1 thread: {:.2}x; speed-up {threads} threads / 1 thread: {:.2}x",
+        rates[1] / rates[0],
+        rates[2] / rates[1]
     );
     if let Some(script) = reference {
         // The reference's fixed step is not made for the snap: it is timed to at most t = 1
         // (the one-run mode's default, past lift-off and before the snap).
         let theirs = reference_node_steps(script, segments_per_length, t_end.min(1.0), 3)?;
         println!(
-            "reference (numba, one core, {}): {theirs:.3e} node-steps/s; sweep on {threads} threads / reference = {:.2}, on 1 thread = {:.2}",
+            "reference (numba, one core, {}): {theirs:.3e} node-steps/s; sweep / reference: {:.2} on 1 thread without lanes, {:.2} on 1 thread with lanes, {:.2} on {threads} threads with lanes",
             script.display(),
+            rates[0] / theirs,
             rates[1] / theirs,
-            rates[0] / theirs
+            rates[2] / theirs
         );
     }
     Ok(())
+}
+
+/// `runs` scenes laid out as a phase-diagram sweep: rows of [`crate::cpu::lanes::LANES`] runs
+/// of one `pi2` (log-spaced over [0.1, 1] from row to row), `pi3` over [0, 1] along each row,
+/// at `segments_per_length`, to `t_end`.
+pub fn sweep_scenes(runs: usize, segments_per_length: u32, t_end: f64) -> Vec<Scene> {
+    let per_row = crate::cpu::lanes::LANES;
+    let rows = runs.div_ceil(per_row).max(1);
+    (0..runs)
+        .map(|k| {
+            let (i, j) = (k / per_row, k % per_row);
+            let f2 = if rows > 1 {
+                i as f64 / (rows - 1) as f64
+            } else {
+                0.0
+            };
+            let pi3 = j as f64 / (per_row - 1) as f64;
+            Scene {
+                t_end,
+                ..Scene::with_defaults(0.1 * 10f64.powf(f2), pi3, segments_per_length)
+            }
+        })
+        .collect()
 }
 
 /// `runs` scenes on a near-square grid: `pi2` log-spaced over [0.1, 1], `pi3` over [0, 1], at

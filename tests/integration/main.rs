@@ -12,6 +12,7 @@ mod exact_solution;
 mod forces;
 mod gpu;
 mod hdf5;
+mod lanes;
 mod lift_off;
 mod outputs;
 mod regimes;

@@ -1,0 +1,999 @@
+//! Runs stepped side by side, one per SIMD lane (issue 16): [`LaneStepper`] is
+//! [`Stepper`]'s SHAKE/RATTLE step for [`LANES`] runs that share a chain at rest (the same
+//! `pi2`, pulled length and resolution: the same node count, segment length and masses), any
+//! `pi3`, each lane with its own step size, active sets, Newton iterations and stop.
+//! [`run_group`] is the twin of `run_scene`'s loop for such a group, and the sweep scheduler
+//! ([`crate::engine`]) forms the groups.
+//!
+//! One run's step is a chain of dependent operations (docs/benchmarks.md, "Where the time
+//! goes"); several runs' steps are independent chains, which the processor overlaps and the
+//! compiler vectorises (each node's values are `[f64; LANES]`, one AVX2 register: the step is
+//! compiled a second time for AVX2 and chosen at run time). Each lane performs the IEEE
+//! operations [`Stepper::step`] performs for its run, in the same order: a lane's results are
+//! the single-run path's bit for bit (tested). Where the scalar step branches on a node's
+//! contact, the lanes compute both sides and keep each lane's with a bit-mask select (and skip
+//! the contact part where no lane is near the disk); where it stops iterating, the lane's mask
+//! drops and its state is left as it was (a lane that has converged recomputes its last pass,
+//! which changes nothing, and its multipliers are held). A group iterates until its slowest
+//! lane has converged: that is the lanes' cost.
+//!
+//! The group steps while any lane runs: a lane whose run ended is refilled with the next run
+//! of the group's queue ([`run_group`]), so lanes idle only at the queue's end.
+
+use super::lanes::{LANES, Lane, LaneSystem, Mask};
+use super::run::step_size;
+use super::simd::{F8, M8, V8};
+use super::solve::SingularBlock;
+use super::step::{
+    FREEZE_ACTIVE_SET_AFTER, MAX_NEWTON_ITERS, MAX_VELOCITY_PASSES, NEWTON_EPS_FACTOR, StepError,
+    StepReport, Stepper, TENSION_WINDOW,
+};
+use crate::events::liftoff::LiftOffRule;
+use crate::math::Vec2;
+use crate::scene::chain::initial_chain;
+use crate::scene::{Scene, Scheme};
+use crate::summary::record::{RunRecord, node_energy};
+use crate::summary::{RunSummary, Status};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+/// Whether any lane of `m` is set.
+#[inline(always)]
+fn any(m: &Mask) -> bool {
+    m.iter().fold(false, |a, &b| a | b)
+}
+
+/// Whether this processor steps lanes faster than runs one at a time: with AVX2 (measured,
+/// docs/benchmarks.md); with SSE2 alone each lane value takes two registers and the lanes
+/// were slower than one run at a time.
+pub fn lanes_pay() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Whether a scene can be stepped in lanes: the SHAKE scheme, no series (the lanes keep no
+/// per-step recorder; such runs take the single-run path) and a run that takes a step.
+pub fn lanes_take(scene: &Scene) -> bool {
+    scene.scheme == Scheme::Shake && !scene.output.any() && scene.t_end > 0.0
+}
+
+/// The key of a scene's chain at rest: runs with equal keys share node count, segment length,
+/// masses and initial positions, and may share a lane group.
+pub fn chain_key(scene: &Scene) -> (u64, u64, u32) {
+    (
+        scene.pi2.to_bits(),
+        scene.pulled_length.to_bits(),
+        scene.segments_per_length,
+    )
+}
+
+/// The state of [`LANES`] runs on one chain geometry and the scratch of their step,
+/// allocated once: the fields of [`Stepper`] that a step without observed forces reads,
+/// each node's value per lane.
+#[derive(Debug, Clone)]
+pub struct LaneStepper {
+    /// Segments (= block rows).
+    n: usize,
+    /// Segment length `ds` (units of `L`).
+    pub ds: f64,
+    /// Pulley radius `R = pi2` (units of `L`).
+    pub radius: f64,
+    mass: Vec<f64>,
+    inv_mass: Vec<f64>,
+    /// Gravity `g = pi3` per lane (units of `a`).
+    pub gravity: Lane,
+    x_end0: V8,
+    x_scale: Lane,
+    /// Current time per lane.
+    pub t: Lane,
+    /// Time of the observation per lane (the start of the last step).
+    pub t_obs: Lane,
+    x: Vec<V8>,
+    v: Vec<V8>,
+    contact: Vec<Mask>,
+    x_obs: Vec<V8>,
+    v_obs: Vec<V8>,
+    contact_obs: Vec<Mask>,
+    /// Each lane's [`Stepper::tension_window_obs`].
+    pub tension_window_obs: [Option<(f64, f64)>; LANES],
+    w_acc: Vec<F8>,
+    w_dur: Lane,
+    force_work: Vec<V8>,
+    tension_max_vel: Lane,
+    have_force_vel: Mask,
+    force_pos: Vec<V8>,
+    force_pos_prev: Vec<V8>,
+    h_prev: Lane,
+    force_vel: Vec<V8>,
+    e_old: Vec<V8>,
+    n_old: Vec<V8>,
+    e_new: Vec<V8>,
+    n_new: Vec<V8>,
+    x_tilde: Vec<V8>,
+    x_new: Vec<V8>,
+    v_new: Vec<V8>,
+    mult: Vec<V8>,
+    active: Vec<Mask>,
+    contact_new: Vec<Mask>,
+    sys: LaneSystem,
+}
+
+fn put_vecs(dst: &mut [V8], l: usize, src: &[Vec2]) {
+    for (d, s) in dst.iter_mut().zip(src) {
+        d.x.0[l] = s.x;
+        d.y.0[l] = s.y;
+    }
+}
+
+fn put_flags(dst: &mut [Mask], l: usize, src: &[bool]) {
+    for (d, s) in dst.iter_mut().zip(src) {
+        d[l] = *s;
+    }
+}
+
+fn get_vecs(src: &[V8], l: usize, dst: &mut Vec<Vec2>) {
+    dst.clear();
+    dst.extend(src.iter().map(|s| s.lane(l)));
+}
+
+impl LaneStepper {
+    /// Lanes for runs on the chain of `template` (every lane empty until [`LaneStepper::load`]).
+    pub fn new(template: &Stepper) -> Self {
+        let n = template.n_segments();
+        let nodes = vec![V8::ZERO; n + 1];
+        let rows = vec![V8::ZERO; n];
+        let flags = vec![[false; LANES]; n];
+        Self {
+            n,
+            ds: template.ds,
+            radius: template.radius,
+            mass: template.mass.clone(),
+            inv_mass: template.inv_mass.clone(),
+            gravity: [0.0; LANES],
+            x_end0: V8::ZERO,
+            x_scale: [0.0; LANES],
+            t: [0.0; LANES],
+            t_obs: [0.0; LANES],
+            x: nodes.clone(),
+            v: nodes.clone(),
+            contact: flags.clone(),
+            x_obs: nodes.clone(),
+            v_obs: nodes.clone(),
+            contact_obs: flags.clone(),
+            tension_window_obs: [None; LANES],
+            w_acc: vec![F8::splat(0.0); n],
+            w_dur: [0.0; LANES],
+            force_work: rows.clone(),
+            tension_max_vel: [0.0; LANES],
+            have_force_vel: [false; LANES],
+            force_pos: rows.clone(),
+            force_pos_prev: rows.clone(),
+            h_prev: [0.0; LANES],
+            force_vel: rows.clone(),
+            e_old: rows.clone(),
+            n_old: rows.clone(),
+            e_new: rows.clone(),
+            n_new: rows.clone(),
+            x_tilde: nodes.clone(),
+            x_new: nodes.clone(),
+            v_new: nodes,
+            mult: rows,
+            active: flags.clone(),
+            contact_new: flags,
+            sys: LaneSystem::new(n),
+        }
+    }
+
+    /// Number of segments.
+    pub fn n_segments(&self) -> usize {
+        self.n
+    }
+
+    /// Puts the run `st` (on this chain geometry, SHAKE) in lane `l`, as it stands.
+    pub fn load(&mut self, l: usize, st: &Stepper) {
+        assert!(
+            st.n_segments() == self.n
+                && st.ds.to_bits() == self.ds.to_bits()
+                && st.radius.to_bits() == self.radius.to_bits()
+                && st.mass == self.mass
+                && st.inv_mass == self.inv_mass,
+            "a lane takes a run on the group's chain"
+        );
+        self.gravity[l] = st.gravity;
+        self.x_end0.x.0[l] = st.x_end0.x;
+        self.x_end0.y.0[l] = st.x_end0.y;
+        self.x_scale[l] = st.x_scale;
+        self.t[l] = st.t;
+        self.t_obs[l] = st.t_obs;
+        put_vecs(&mut self.x, l, &st.x);
+        put_vecs(&mut self.v, l, &st.v);
+        put_flags(&mut self.contact, l, &st.contact);
+        put_vecs(&mut self.x_obs, l, &st.x_obs);
+        put_vecs(&mut self.v_obs, l, &st.v_obs);
+        put_flags(&mut self.contact_obs, l, &st.contact_obs);
+        self.tension_window_obs[l] = st.tension_window_obs;
+        for (d, s) in self.w_acc.iter_mut().zip(&st.w_acc) {
+            d.0[l] = *s;
+        }
+        self.w_dur[l] = st.w_dur;
+        put_vecs(&mut self.force_work, l, &st.force_work);
+        self.tension_max_vel[l] = st.tension_max_vel;
+        self.have_force_vel[l] = st.have_force_vel;
+        put_vecs(&mut self.force_pos, l, &st.force_pos);
+        put_vecs(&mut self.force_pos_prev, l, &st.force_pos_prev);
+        self.h_prev[l] = st.h_prev;
+        put_vecs(&mut self.force_vel, l, &st.force_vel);
+        put_vecs(&mut self.e_old, l, &st.e_old);
+        put_vecs(&mut self.n_old, l, &st.n_old);
+        put_vecs(&mut self.e_new, l, &st.e_new);
+        put_vecs(&mut self.n_new, l, &st.n_new);
+        put_vecs(&mut self.x_tilde, l, &st.x_tilde);
+        put_vecs(&mut self.x_new, l, &st.x_new);
+        put_vecs(&mut self.v_new, l, &st.v_new);
+        put_vecs(&mut self.mult, l, &st.mult);
+        put_flags(&mut self.active, l, &st.active);
+        put_flags(&mut self.contact_new, l, &st.contact_new);
+    }
+
+    /// Lane `l`'s largest tension of its latest velocity stage ([`Stepper::tension_max_latest`]).
+    pub fn tension_max_latest(&self, l: usize) -> Option<f64> {
+        self.have_force_vel[l].then_some(self.tension_max_vel[l])
+    }
+
+    /// Every lane's [`Stepper::rotation_rate_max`].
+    pub fn rotation_rate_max(&self) -> Lane {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the processor has AVX2 (checked above).
+                return unsafe { self.rotation_rate_avx2() };
+            }
+        }
+        self.rotation_rate_portable()
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn rotation_rate_avx2(&self) -> Lane {
+        self.rotation_rate_portable()
+    }
+
+    #[inline(always)]
+    fn rotation_rate_portable(&self) -> Lane {
+        let mut w_max = F8::splat(0.0);
+        let (x, v) = (&self.x[..self.n + 1], &self.v[..self.n + 1]);
+        for k in 0..self.n {
+            let d = x[k + 1] - x[k];
+            let dv = v[k + 1] - v[k];
+            w_max = w_max.max_of((d.x * dv.y - d.y * dv.x).abs());
+        }
+        (w_max / F8::splat(self.ds * self.ds)).0
+    }
+
+    /// Lane `l`'s observation: positions, contact set and the forces the steps applied, as
+    /// [`Stepper::x_obs`], [`Stepper::contact_obs`] and [`Stepper::force_work`].
+    pub fn observation(
+        &self,
+        l: usize,
+        x: &mut Vec<Vec2>,
+        contact: &mut Vec<bool>,
+        force: &mut Vec<Vec2>,
+    ) {
+        get_vecs(&self.x_obs, l, x);
+        contact.clear();
+        contact.extend(self.contact_obs.iter().map(|m| m[l]));
+        get_vecs(&self.force_work, l, force);
+    }
+
+    /// Lane `l`'s kinetic plus gravitational energy at the observation (`energy_of` of
+    /// cpu/run.rs).
+    pub fn energy(&self, l: usize) -> f64 {
+        let mut e = 0.0;
+        for i in 0..self.n {
+            let v = self.v_obs[i].lane(l);
+            e += node_energy(self.mass[i], v, self.x_obs[i].y.0[l], self.gravity[l]);
+        }
+        e
+    }
+
+    /// Lane `l`'s power of the pulled end at the observation (`power_of` of cpu/run.rs).
+    pub fn power(&self, l: usize) -> f64 {
+        let n = self.n;
+        let e: Vec2 = (self.x_obs[n].lane(l) - self.x_obs[n - 1].lane(l)) / self.ds;
+        self.force_work[n - 1].y.0[l] * e.dot(&Vec2::new(0.0, -self.t_obs[l]))
+    }
+
+    /// Advances each lane of `live` by its `h` ([`Stepper::step`] without the observed
+    /// forces); the other lanes' results are `None` and their state is undefined. A lane
+    /// whose step failed is left mid-step (its run ends there).
+    pub fn step(&mut self, h: &Lane, live: Mask) -> [Option<Result<StepReport, StepError>>; LANES] {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the processor has AVX2 (checked above).
+                return unsafe { self.step_avx2(h, live) };
+            }
+        }
+        self.step_portable(h, live)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn step_avx2(
+        &mut self,
+        h: &Lane,
+        live: Mask,
+    ) -> [Option<Result<StepReport, StepError>>; LANES] {
+        self.step_portable(h, live)
+    }
+
+    #[inline(always)]
+    fn step_portable(
+        &mut self,
+        h: &Lane,
+        live: Mask,
+    ) -> [Option<Result<StepReport, StepError>>; LANES] {
+        let h = F8(*h);
+        let t1 = F8(self.t) + h;
+        let mut out = [None; LANES];
+        let pos = self.position_stage(h, t1, live);
+        let mut ok = [false; LANES];
+        for l in 0..LANES {
+            match pos[l] {
+                Some(Ok(_)) => ok[l] = true,
+                Some(Err(e)) => out[l] = Some(Err(e)),
+                None => {}
+            }
+        }
+        self.contact_new.copy_from_slice(&self.active);
+        let vel = self.velocity_stage(h, t1, ok);
+        for l in 0..LANES {
+            if let (true, Some(Ok((newton_iters, length_residual)))) = (ok[l], pos[l]) {
+                out[l] = Some(match vel[l] {
+                    Some(e) => Err(e),
+                    None => Ok(StepReport {
+                        newton_iters,
+                        length_residual,
+                    }),
+                });
+            }
+        }
+        self.tension_window(h);
+        std::mem::swap(&mut self.x_obs, &mut self.x);
+        std::mem::swap(&mut self.x, &mut self.x_new);
+        std::mem::swap(&mut self.v_obs, &mut self.v);
+        std::mem::swap(&mut self.v, &mut self.v_new);
+        std::mem::swap(&mut self.contact_obs, &mut self.contact);
+        std::mem::swap(&mut self.contact, &mut self.contact_new);
+        std::mem::swap(&mut self.e_old, &mut self.e_new);
+        self.t_obs = self.t;
+        self.t = t1.0;
+        self.h_prev = h.0;
+        out
+    }
+
+    /// [`Stepper`]'s `tension_window`, lane by lane.
+    #[inline(always)]
+    fn tension_window(&mut self, h: F8) {
+        let n = self.n;
+        let dur = F8(self.w_dur) + h;
+        let close = dur.gt(F8::splat(TENSION_WINDOW * self.ds))
+            | M8(std::array::from_fn(|l| {
+                ((dur.0[l] == TENSION_WINDOW * self.ds) as u64).wrapping_neg()
+            }));
+        let inv_dur = F8::splat(1.0) / dur;
+        let (acc, work) = (&mut self.w_acc[..n], &self.force_work[..n]);
+        let (mut t_min, mut t_max) = (F8::splat(f64::INFINITY), F8::splat(f64::NEG_INFINITY));
+        for i in 0..n {
+            let a = acc[i] + h * work[i].y;
+            let m = a * inv_dur;
+            t_min = close.sel(t_min.min_of(m), t_min);
+            t_max = close.sel(t_max.max_of(m), t_max);
+            acc[i] = close.sel(F8::splat(0.0), a);
+        }
+        for l in 0..LANES {
+            self.tension_window_obs[l] = (close.0[l] != 0).then_some((t_min.0[l], t_max.0[l]));
+            self.w_dur[l] = if close.0[l] != 0 { 0.0 } else { dur.0[l] };
+        }
+    }
+
+    /// [`Stepper`]'s SHAKE position stage, lane by lane for the lanes of `live`: per lane,
+    /// the Newton iterations and the largest relative length residual, or the failure.
+    #[inline(always)]
+    #[allow(clippy::type_complexity)]
+    fn position_stage(
+        &mut self,
+        h: F8,
+        t1: F8,
+        live: Mask,
+    ) -> [Option<Result<(usize, f64), StepError>>; LANES] {
+        let n = self.n;
+        let (r, r2) = (F8::splat(self.radius), F8::splat(self.radius * self.radius));
+        let half = F8::splat(0.5);
+        let zero = F8::splat(0.0);
+        let scale = half * h * h;
+        let mut ratio = [0.0; LANES];
+        for l in 0..LANES {
+            ratio[l] = if self.h_prev[l] > 0.0 {
+                h.0[l] / self.h_prev[l]
+            } else {
+                0.0
+            };
+        }
+        let ratio = F8(ratio);
+        let x_end = V8::new(self.x_end0.x - zero, self.x_end0.y - half * t1 * t1);
+        let mut x2_max = x_end.norm_squared();
+        {
+            let (x, v, x_tilde) = (&self.x[..n], &self.v[..n], &mut self.x_tilde[..n]);
+            let (f_pos, f_prev) = (&self.force_pos[..n], &mut self.force_pos_prev[..n]);
+            let (contact, active) = (&self.contact[..n], &mut self.active[..n]);
+            let (n_old, mult) = (&mut self.n_old[..n], &mut self.mult[..n]);
+            let g = V8::new(zero, -F8(self.gravity));
+            for i in 0..n {
+                let xt = x[i] + v[i].scale(h) + g.scale(scale);
+                x_tilde[i] = xt;
+                x2_max = x2_max.max_of(xt.norm_squared());
+                let f = f_pos[i];
+                let m = (f + (f - f_prev[i]).scale(ratio)).scale(scale);
+                f_prev[i] = f;
+                let a = M8::from_flags(&contact[i]);
+                mult[i] = V8::new(a.sel(m.x, zero), m.y);
+                active[i] = contact[i];
+                if a.any() {
+                    let p = x[i];
+                    let norm = p.norm_squared().sqrt();
+                    n_old[i] = V8::sel(a, V8::new(p.x / norm, p.y / norm), n_old[i]);
+                }
+            }
+        }
+        let mut tol = [0.0; LANES];
+        for l in 0..LANES {
+            self.x_scale[l] = x2_max.0[l].sqrt().max(self.radius);
+            tol[l] = NEWTON_EPS_FACTOR * f64::EPSILON * self.x_scale[l] / self.ds;
+        }
+        let (inv_ds, inv_r) = (F8::splat(1.0 / self.ds), F8::splat(1.0 / self.radius));
+        let ds = F8::splat(self.ds);
+        let mut out = [None; LANES];
+        let mut residual = [f64::INFINITY; LANES];
+        let mut iterating = live;
+        let mut factorised = [false; LANES];
+        for iter in 0..MAX_NEWTON_ITERS {
+            if !any(&iterating) {
+                break;
+            }
+            let keep = M8::splat(iter < FREEZE_ACTIVE_SET_AFTER);
+            let mut changed = M8::splat(false);
+            let (mut res_len, mut res_con, mut nan_probe) = (zero, zero, zero);
+            let x_new = &mut self.x_new[..n + 1];
+            let (x_old, x_tilde) = (&self.x[..n], &self.x_tilde[..n]);
+            let (mult, mass, w) = (&self.mult[..n], &self.mass[..n], &self.inv_mass[..n]);
+            let active = &mut self.active[..n];
+            let (e_old, n_old, n_new) =
+                (&self.e_old[..n], &mut self.n_old[..n], &mut self.n_new[..n]);
+            let e_new = &mut self.e_new[..n];
+            let rhs = &mut self.sys.rhs[..n];
+            let mut f_len = e_old[0].scale(mult[0].y);
+            let mut xi = x_tilde[0] + (f_len + n_old[0].scale(mult[0].x)).scale(F8::splat(w[0]));
+            x_new[0] = xi;
+            for i in 0..n {
+                let x_next = if i + 1 < n {
+                    let f_next = e_old[i + 1].scale(mult[i + 1].y);
+                    let xn = x_tilde[i + 1]
+                        + (f_next + n_old[i + 1].scale(mult[i + 1].x) - f_len)
+                            .scale(F8::splat(w[i + 1]));
+                    f_len = f_next;
+                    xn
+                } else {
+                    x_end
+                };
+                x_new[i + 1] = x_next;
+                let rho2 = xi.norm_squared();
+                let mu = mult[i].x;
+                let was = M8::from_flags(&active[i]);
+                let near = was | rho2.lt(r2);
+                // Most nodes are far from the disk in every lane: for them the contact
+                // part leaves everything as it is (no lane is active or turns active).
+                let con_res = if near.any() {
+                    let gap = rho2.sqrt() - r;
+                    let want = (mu - F8::splat(mass[i]) * gap).gt(zero);
+                    let flip = near & keep & (want ^ was);
+                    let act = was ^ flip;
+                    active[i] = act.flags();
+                    changed = changed | flip;
+                    n_new[i] = V8::sel(act, xi.scale(inv_r), n_new[i]);
+                    res_con = act.sel(res_con.max_of(gap.abs()), res_con);
+                    let turn_on = flip & want;
+                    if turn_on.any() {
+                        let p = x_old[i];
+                        let norm = p.norm_squared().sqrt();
+                        n_old[i] = V8::sel(turn_on, V8::new(p.x / norm, p.y / norm), n_old[i]);
+                    }
+                    act.sel(gap, mu)
+                } else {
+                    mu
+                };
+                let d = x_next - xi;
+                let len = d.norm_squared().sqrt();
+                e_new[i] = d.scale(inv_ds);
+                let len_res = len - ds;
+                res_len = res_len.max_of(len_res.abs());
+                nan_probe = nan_probe + (len_res + con_res);
+                rhs[i] = [(-con_res).0, (-len_res).0];
+                xi = x_next;
+            }
+            let mut done_now = [false; LANES];
+            let mut factor = [false; LANES];
+            let res = res_len.0.map(|x| x);
+            for l in 0..LANES {
+                if !iterating[l] {
+                    continue;
+                }
+                residual[l] = res[l].max(res_con.0[l]) * inv_ds.0[l];
+                let c = changed.0[l] != 0;
+                if !(residual[l].is_finite() && nan_probe.0[l].is_finite()) {
+                    out[l] = Some(Err(StepError::NonFinite));
+                    iterating[l] = false;
+                } else if !c && residual[l] <= tol[l] {
+                    out[l] = Some(Ok((iter, res[l] * inv_ds.0[l])));
+                    iterating[l] = false;
+                    done_now[l] = true;
+                } else {
+                    factor[l] = !factorised[l] || c;
+                }
+            }
+            if any(&done_now) {
+                let (f_pos, mult) = (&mut self.force_pos[..n], &self.mult[..n]);
+                let d = M8::from_flags(&done_now);
+                for i in 0..n {
+                    let m = mult[i];
+                    f_pos[i] = V8::sel(d, V8::new(m.x / scale, m.y / scale), f_pos[i]);
+                }
+            }
+            if !any(&iterating) {
+                break;
+            }
+            if any(&factor) {
+                assemble(
+                    &mut self.sys,
+                    &self.e_new,
+                    &self.n_new,
+                    &self.e_old,
+                    &self.n_old,
+                    &self.inv_mass,
+                    &self.active,
+                    factor,
+                );
+            }
+            let failed = self.sys.solve(&self.active, factor);
+            for l in 0..LANES {
+                if let (true, Some(row)) = (factor[l], failed[l]) {
+                    out[l] = Some(Err(StepError::Singular(SingularBlock { row })));
+                    iterating[l] = false;
+                }
+                factorised[l] |= factor[l];
+            }
+            let it = M8::from_flags(&iterating);
+            let (mult, rhs) = (&mut self.mult[..n], &self.sys.rhs[..n]);
+            for i in 0..n {
+                mult[i] = V8::sel(it, mult[i] + V8::of(&rhs[i]), mult[i]);
+            }
+        }
+        for l in 0..LANES {
+            if iterating[l] {
+                out[l] = Some(Err(StepError::NewtonStalled {
+                    residual: residual[l],
+                }));
+            }
+        }
+        out
+    }
+
+    /// [`Stepper`]'s RATTLE velocity stage for the lanes of `ok`: per lane, its failure or
+    /// `None`.
+    #[inline(always)]
+    fn velocity_stage(&mut self, h: F8, t1: F8, ok: Mask) -> [Option<StepError>; LANES] {
+        let n = self.n;
+        let zero = F8::splat(0.0);
+        let mut out = [None; LANES];
+        let inv_h = F8::splat(1.0) / h;
+        let half_h = F8::splat(0.5) * h;
+        let g_step = V8::new(half_h * zero, half_h * -F8(self.gravity));
+        let v_end = V8::new(zero, -t1);
+        {
+            let (x_new, x) = (&self.x_new[..n], &self.x[..n]);
+            let v_tilde = &mut self.x_tilde[..n];
+            for i in 0..n {
+                v_tilde[i] = (x_new[i] - x[i]).scale(inv_h) + g_step;
+            }
+        }
+        let mut passing = ok;
+        for pass in 0..MAX_VELOCITY_PASSES {
+            if !any(&passing) {
+                break;
+            }
+            {
+                let v_tilde = &self.x_tilde[..n];
+                let (e, nrm, active) = (&self.e_new[..n], &self.n_new[..n], &self.active[..n]);
+                let rhs = &mut self.sys.rhs[..n];
+                for i in 0..n {
+                    let v_next = if i + 1 < n { v_tilde[i + 1] } else { v_end };
+                    let vt = v_tilde[i];
+                    let r_con = if any(&active[i]) {
+                        M8::from_flags(&active[i]).sel(nrm[i].dot(vt), zero)
+                    } else {
+                        zero
+                    };
+                    rhs[i] = [(-r_con).0, (-e[i].dot(v_next - vt)).0];
+                }
+            }
+            assemble(
+                &mut self.sys,
+                &self.e_new,
+                &self.n_new,
+                &self.e_new,
+                &self.n_new,
+                &self.inv_mass,
+                &self.active,
+                passing,
+            );
+            let failed = self.sys.solve(&self.active, passing);
+            for l in 0..LANES {
+                if let (true, Some(row)) = (passing[l], failed[l]) {
+                    out[l] = Some(StepError::Singular(SingularBlock { row }));
+                    passing[l] = false;
+                }
+            }
+            let p = M8::from_flags(&passing);
+            {
+                let (mult, rhs) = (&mut self.mult[..n], &self.sys.rhs[..n]);
+                for i in 0..n {
+                    mult[i] = V8::sel(p, V8::of(&rhs[i]), mult[i]);
+                }
+            }
+            self.velocities_from_multipliers(v_end);
+            if pass + 1 == MAX_VELOCITY_PASSES {
+                break;
+            }
+            let mut changed = M8::splat(false);
+            {
+                let (active, mult) = (&mut self.active[..n], &self.mult[..n]);
+                for i in 0..n {
+                    let a = M8::from_flags(&active[i]);
+                    let release = p & a & mult[i].x.lt(zero);
+                    active[i] = (a & !release).flags();
+                    changed = changed | release;
+                }
+            }
+            for l in 0..LANES {
+                passing[l] &= changed.0[l] != 0;
+            }
+        }
+        let (mult, force_pos) = (&self.mult[..n], &self.force_pos[..n]);
+        let (force_vel, force_work) = (&mut self.force_vel[..n], &mut self.force_work[..n]);
+        let inv_scale = F8::splat(1.0) / (F8::splat(0.5) * h);
+        let hv = M8::from_flags(&self.have_force_vel);
+        let half = F8::splat(0.5);
+        let mut t_max_vel = zero;
+        let mut finite = M8::splat(true);
+        for i in 0..n {
+            let (fv, fp) = (force_vel[i], force_pos[i]);
+            force_work[i] = V8::sel(hv, (fv + fp).scale(half), fp);
+            let f = mult[i].scale(inv_scale);
+            finite = finite & f.x.finite() & f.y.finite();
+            t_max_vel = t_max_vel.max_of(f.y);
+            force_vel[i] = f;
+        }
+        for l in 0..LANES {
+            if !ok[l] {
+                continue;
+            }
+            if out[l].is_none() && finite.0[l] == 0 {
+                out[l] = Some(StepError::NonFinite);
+            }
+            self.tension_max_vel[l] = t_max_vel.0[l];
+            self.have_force_vel[l] = true;
+        }
+        out
+    }
+
+    /// Velocities `v_new` from `mult = h/2 Lambda`, starting from `v_tilde` (in `x_tilde`).
+    #[inline(always)]
+    fn velocities_from_multipliers(&mut self, v_end: V8) {
+        let n = self.n;
+        let (mult, w) = (&self.mult[..n], &self.inv_mass[..n]);
+        let (e, nrm, v_tilde) = (&self.e_new[..n], &self.n_new[..n], &self.x_tilde[..n]);
+        let v_new = &mut self.v_new[..n + 1];
+        let mut f_prev = V8::ZERO;
+        for i in 0..n {
+            let f_len = e[i].scale(mult[i].y);
+            v_new[i] =
+                v_tilde[i] + (f_len + nrm[i].scale(mult[i].x) - f_prev).scale(F8::splat(w[i]));
+            f_prev = f_len;
+        }
+        v_new[n] = v_end;
+    }
+}
+
+/// `assemble` of cpu/step.rs, lane by lane, for the lanes of `factor`: every entry of every
+/// block, where the scalar assembly writes only those a decoupled row's solve reads (the
+/// others are not read). The other lanes keep their blocks: a chord step's substitution reads
+/// the blocks of its factorisation.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn assemble(
+    sys: &mut LaneSystem,
+    e_row: &[V8],
+    n_row: &[V8],
+    e_col: &[V8],
+    n_col: &[V8],
+    inv_mass: &[f64],
+    active: &[Mask],
+    factor: Mask,
+) {
+    let n = e_row.len();
+    let fm = M8::from_flags(&factor);
+    let zero = F8::splat(0.0);
+    let (n_row, e_col, n_col) = (&n_row[..n], &e_col[..n], &n_col[..n]);
+    let (inv_mass, active) = (&inv_mass[..n + 1], &active[..n]);
+    let (lower_out, diag_out, upper_out) =
+        (&mut sys.lower[..n], &mut sys.diag[..n], &mut sys.upper[..n]);
+    // Every lane factorises, as in the velocity stage and the first Newton iteration: no
+    // blocks to keep.
+    let all = factor == [true; LANES];
+    let put = |out: &mut Lane, new: F8| {
+        *out = if all { new.0 } else { fm.sel(new, F8(*out)).0 };
+    };
+    for i in 0..n {
+        let (w, w1) = (F8::splat(inv_mass[i]), F8::splat(inv_mass[i + 1]));
+        let (er, nr) = (e_row[i], n_row[i]);
+        let e_prev = if i > 0 { e_col[i - 1] } else { V8::ZERO };
+        let l11 = w * er.dot(e_prev);
+        let d11 = -(w + w1) * er.dot(e_col[i]);
+        let (u10, u11) = if i + 1 < n {
+            (
+                if any(&active[i + 1]) {
+                    M8::from_flags(&active[i + 1]).sel(w1 * er.dot(n_col[i + 1]), zero)
+                } else {
+                    zero
+                },
+                w1 * er.dot(e_col[i + 1]),
+            )
+        } else {
+            (zero, zero)
+        };
+        put(&mut lower_out[i][3], l11);
+        put(&mut diag_out[i][3], d11);
+        put(&mut upper_out[i][2], u10);
+        put(&mut upper_out[i][3], u11);
+        if !any(&active[i]) {
+            // A row no lane couples: the solve reads only the entries above (`assemble` of
+            // cpu/step.rs writes only these for a decoupled row, the others stay zero).
+            continue;
+        }
+        put(&mut lower_out[i][0], zero);
+        put(&mut lower_out[i][1], -w * nr.dot(e_prev));
+        put(&mut lower_out[i][2], zero);
+        put(&mut diag_out[i][0], w * nr.dot(n_col[i]));
+        put(&mut diag_out[i][1], w * nr.dot(e_col[i]));
+        put(&mut diag_out[i][2], -w * er.dot(n_col[i]));
+        put(&mut upper_out[i][0], zero);
+        put(&mut upper_out[i][1], zero);
+    }
+}
+
+/// One lane's run: its scene, record and clock.
+struct Slot {
+    index: usize,
+    scene: Scene,
+    rec: RunRecord,
+    start: Instant,
+}
+
+/// Runs the scenes `order` of `scenes` (all on one chain geometry, [`chain_key`], and taken
+/// by [`lanes_take`]) in one lane group: [`LANES`] at a time, a lane refilled with the next
+/// run as its run ends. `emit` gets each run's index and summary as it ends, the summary of
+/// [`crate::cpu::run::run_scene`] for that scene (bit for bit but for `wall_s`, which is the
+/// run's time in the group). Once `stop` is set no new run is loaded.
+pub fn run_group(
+    scenes: &[Scene],
+    order: &[usize],
+    stop: &AtomicBool,
+    emit: &mut dyn FnMut(usize, RunSummary),
+) {
+    let rule = LiftOffRule::default();
+    let mut queue = order.iter().copied();
+    let mut slots: [Option<Slot>; LANES] = Default::default();
+    let mut lanes: Option<LaneStepper> = None;
+    let (mut x, mut contact, mut force) = (Vec::new(), Vec::new(), Vec::new());
+    loop {
+        // Fill the empty lanes.
+        for (l, slot) in slots.iter_mut().enumerate() {
+            while slot.is_none() && !stop.load(Ordering::Relaxed) {
+                let Some(index) = queue.next() else { break };
+                let scene = scenes[index];
+                let chain =
+                    initial_chain(scene.pi2, scene.pulled_length, scene.segments_per_length)
+                        .expect("Scene::validate keeps ds below the pulley diameter");
+                let st = Stepper::new(chain.x.clone(), chain.ds, scene.pi2, scene.pi3);
+                let rec = RunRecord::new(&scene, rule, &chain);
+                let start = Instant::now();
+                let group = lanes.get_or_insert_with(|| LaneStepper::new(&st));
+                group.load(l, &st);
+                *slot = Some(Slot {
+                    index,
+                    scene,
+                    rec,
+                    start,
+                });
+            }
+        }
+        let live: Mask = std::array::from_fn(|l| slots[l].is_some());
+        if !any(&live) {
+            return;
+        }
+        let g = lanes.as_mut().expect("a live lane has its group");
+        let w = g.rotation_rate_max();
+        let mut h = [1.0; LANES];
+        for (l, slot) in slots.iter_mut().enumerate() {
+            let Some(s) = slot else { continue };
+            h[l] = step_size(
+                &s.scene,
+                g.ds,
+                g.t[l],
+                g.tension_max_latest(l),
+                || w[l],
+                s.rec.tension_bound,
+                s.rec.dt_prev,
+            );
+            if s.scene.dt.is_some() {
+                let t_max = g.tension_max_latest(l).unwrap_or(s.rec.tension_bound);
+                s.rec
+                    .fixed_step_cfl(g.t[l], h[l] * t_max.max(0.0).sqrt() / g.ds);
+            }
+        }
+        let t_before = g.t;
+        let results = g.step(&h, live);
+        for (l, slot) in slots.iter_mut().enumerate() {
+            let Some(s) = slot else { continue };
+            let result = results[l].expect("a live lane steps");
+            let ended = match result {
+                Ok(r) => {
+                    s.rec.step_ok(h[l], r.newton_iters, r.length_residual);
+                    observe(g, l, s, &mut x, &mut contact, &mut force)
+                }
+                Err(e) => {
+                    s.rec.step_failed(t_before[l], e);
+                    Some(t_before[l])
+                }
+            };
+            let end = ended.or((g.t[l] >= s.scene.t_end).then_some(g.t[l]));
+            if let Some(t_end) = end {
+                let mut s = slot.take().expect("the lane is live");
+                if s.rec.status == Status::Completed {
+                    s.rec.energy_check(g.t_obs[l], g.energy(l));
+                }
+                emit(
+                    s.index,
+                    s.rec.finish(t_end, s.start.elapsed().as_secs_f64()),
+                );
+            }
+        }
+    }
+}
+
+/// The events and checks of `run_scene`'s loop after a step, for lane `l`; the run's end
+/// time where they end it.
+fn observe(
+    g: &LaneStepper,
+    l: usize,
+    s: &mut Slot,
+    x: &mut Vec<Vec2>,
+    contact: &mut Vec<bool>,
+    force: &mut Vec<Vec2>,
+) -> Option<f64> {
+    let rec = &mut s.rec;
+    g.observation(l, x, contact, force);
+    let t_obs = g.t_obs[l];
+    rec.lo.observe(t_obs, x, contact, force);
+    let lifted = rec.lifted();
+    let watch_snap = lifted && s.scene.events.snap;
+    if watch_snap {
+        let c = rec.snap.measure(x);
+        rec.snap.record(t_obs, c);
+    }
+    if let Some(range) = g.tension_window_obs[l]
+        && rec.tension(t_obs, range, watch_snap)
+    {
+        return Some(g.t[l]);
+    }
+    let candidate = rec.events_candidate(t_obs);
+    let due = rec.energy_due(t_obs, g.power(l));
+    if (due || candidate) && rec.energy_check(t_obs, g.energy(l)) {
+        return Some(g.t[l]);
+    }
+    if candidate && rec.events_over(t_obs) {
+        return Some(g.t[l]);
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::chain::initial_chain;
+
+    fn lane_of(v: &[V8], l: usize) -> Vec<Vec2> {
+        let mut o = Vec::new();
+        get_vecs(v, l, &mut o);
+        o
+    }
+
+    /// Lanes step as their scalar steppers do, bit for bit, step after step, each with its
+    /// own gravity and step size.
+    #[test]
+    fn a_lane_steps_as_the_stepper() {
+        let chain = initial_chain(0.5 / std::f64::consts::PI, 1.0, 100).unwrap();
+        let r = 0.5 / std::f64::consts::PI;
+        let mut sts: Vec<(usize, Stepper)> = [(0, 0.0), (1, 0.5), (3, 2.0)]
+            .into_iter()
+            .map(|(l, g)| {
+                let mut st = Stepper::new(chain.x.clone(), chain.ds, r, g);
+                st.forces_wanted = false;
+                (l, st)
+            })
+            .collect();
+        let mut g = LaneStepper::new(&sts[0].1);
+        let mut live = [false; LANES];
+        for (l, st) in &sts {
+            g.load(*l, st);
+            live[*l] = true;
+        }
+        for step in 0..1500 {
+            let mut hs = [1.0; LANES];
+            for (l, st) in &sts {
+                hs[*l] = 0.5 * st.ds / st.tension_max_latest().unwrap_or(4.0).sqrt();
+            }
+            let b = g.step(&hs, live);
+            for (l, st) in sts.iter_mut() {
+                let l = *l;
+                if !live[l] {
+                    continue;
+                }
+                let a = st.step(hs[l]);
+                let r = b[l].unwrap();
+                match (a, r) {
+                    (Ok(a), Ok(r)) => assert_eq!(
+                        (a.newton_iters, a.length_residual.to_bits()),
+                        (r.newton_iters, r.length_residual.to_bits()),
+                        "step {step} lane {l}"
+                    ),
+                    (Err(a), Err(r)) => {
+                        assert_eq!(a, r, "step {step} lane {l}");
+                        live[l] = false;
+                        continue;
+                    }
+                    (a, r) => panic!("step {step} lane {l}: {a:?} against {r:?}"),
+                }
+                assert_eq!(st.x, lane_of(&g.x, l), "x: step {step} lane {l}");
+                assert_eq!(st.v, lane_of(&g.v, l), "v: step {step} lane {l}");
+                assert_eq!(st.force_work, lane_of(&g.force_work, l), "fw: step {step}");
+                assert_eq!(st.force_pos, lane_of(&g.force_pos, l), "fp: step {step}");
+                assert_eq!(
+                    st.tension_window_obs, g.tension_window_obs[l],
+                    "step {step}"
+                );
+                assert_eq!(
+                    st.rotation_rate_max(),
+                    g.rotation_rate_max()[l],
+                    "step {step}"
+                );
+            }
+        }
+    }
+}

@@ -1,0 +1,143 @@
+//! Runs stepped side by side in SIMD lanes (`cpu/lockstep.rs`) give each run the single-run
+//! path's results bit for bit, whatever their statuses, and the sweep scheduler forms the
+//! lane groups itself.
+
+use atwood::cpu::lockstep::{lanes_take, run_group};
+use atwood::cpu::run::run_scene;
+use atwood::engine::{CpuWork, Engine, plan_cpu_work};
+use atwood::scene::Scene;
+use atwood::summary::{RunSummary, Status};
+use std::f64::consts::PI;
+use std::sync::atomic::AtomicBool;
+
+fn scene(pi2: f64, pi3: f64, cfl: f64, t_end: f64) -> Scene {
+    Scene {
+        cfl,
+        t_end,
+        ..Scene::with_defaults(pi2, pi3, 100)
+    }
+}
+
+fn strip(s: &RunSummary) -> serde_json::Value {
+    let mut v = serde_json::to_value(s).unwrap();
+    v.as_object_mut().unwrap().remove("wall_s");
+    v
+}
+
+/// One chain, eleven runs: more than the lanes, so lanes are refilled as runs end; runs that
+/// snap, one compressed before its lift-off, two that fail within steps (above the stability
+/// limit), one that ends before its lift-off, one on a fixed step. Each lane's summary is the
+/// single-run path's, every field bit for bit (`wall_s` aside), steps and status included.
+#[test]
+fn each_lane_is_its_single_run_bit_for_bit() {
+    let r = 0.5 / PI;
+    let mut scenes = vec![
+        scene(r, 0.0, 0.5, 1.5),
+        scene(r, 8.0, 0.5, 1.5),
+        scene(r, 0.0, 4.0, 1.0),
+        scene(r, 0.5, 0.5, 1.5),
+        scene(r, 1.0, 0.5, 1.5),
+        scene(r, 0.0, 0.5, 0.6),
+        scene(r, 0.25, 0.5, 1.5),
+        scene(r, 2.0, 0.5, 1.5),
+        scene(r, 0.0, 1.0, 1.0),
+        scene(r, 0.75, 0.25, 1.3),
+    ];
+    scenes.push(Scene {
+        dt: Some(2e-4),
+        ..scene(r, 0.1, 0.5, 1.2)
+    });
+    assert!(scenes.iter().all(lanes_take));
+    let order: Vec<usize> = (0..scenes.len()).collect();
+    let mut got: Vec<Option<RunSummary>> = vec![None; scenes.len()];
+    run_group(&scenes, &order, &AtomicBool::new(false), &mut |i, s| {
+        assert!(got[i].is_none(), "run {i} reported twice");
+        got[i] = Some(s);
+    });
+    let mut statuses = Vec::new();
+    for (i, sc) in scenes.iter().enumerate() {
+        let lane = got[i]
+            .as_ref()
+            .unwrap_or_else(|| panic!("run {i} not reported"));
+        let single = run_scene(sc);
+        assert_eq!(strip(lane), strip(&single), "run {i}: pi3 {}", sc.pi3);
+        statuses.push(single.status);
+    }
+    for want in [
+        Status::Snapped,
+        Status::Compressed,
+        Status::Unstable,
+        Status::Completed,
+    ] {
+        assert!(statuses.contains(&want), "no {want:?} among {statuses:?}");
+    }
+}
+
+/// A sweep through the engine: the scheduler groups the runs by chain (two pulley sizes, one
+/// of them under-resolved; and a fast-projection run, which runs alone) and the results are
+/// those with the lanes off, on one thread and on two.
+#[test]
+fn the_scheduler_groups_runs_by_chain_and_changes_no_result() {
+    let mut scenes = Vec::new();
+    for pi3 in [0.0, 0.5, 1.0, 8.0] {
+        scenes.push(scene(0.5 / PI, pi3, 0.5, 1.5));
+        scenes.push(scene(0.02, pi3, 0.5, 0.9));
+    }
+    scenes.push(Scene {
+        scheme: atwood::scene::Scheme::FastProjection,
+        ..scene(0.5 / PI, 0.0, 0.5, 1.0)
+    });
+    let plan = plan_cpu_work(&scenes, 2, true);
+    let groups: Vec<&Vec<usize>> = plan
+        .iter()
+        .filter_map(|w| match w {
+            CpuWork::Lanes(g) => Some(g),
+            CpuWork::One(_) => None,
+        })
+        .collect();
+    assert_eq!(groups.len(), 2, "{plan:?}");
+    for g in &groups {
+        assert_eq!(g.len(), 4);
+        assert!(g.iter().all(|&i| scenes[i].pi2 == scenes[g[0]].pi2));
+    }
+    assert!(plan.contains(&CpuWork::One(8)));
+    assert!(
+        plan_cpu_work(&scenes, 2, false)
+            .iter()
+            .all(|w| matches!(w, CpuWork::One(_)))
+    );
+    let off = Engine::cpu(Some(1))
+        .unwrap()
+        .with_lanes(false)
+        .run_all(&scenes)
+        .unwrap();
+    for threads in [1, 2] {
+        let on = Engine::cpu(Some(threads))
+            .unwrap()
+            .run_all(&scenes)
+            .unwrap();
+        for (i, (a, b)) in on.iter().zip(&off).enumerate() {
+            assert_eq!(strip(&a.0), strip(&b.0), "run {i}, {threads} threads");
+        }
+    }
+    assert!(off.iter().any(|r| r.0.status == Status::UnderResolved));
+}
+
+/// A chain of many runs is split so that every worker has groups to step.
+#[test]
+fn large_chains_are_shared_among_the_workers() {
+    let scenes: Vec<Scene> = (0..40)
+        .map(|k| scene(0.2, 0.05 * k as f64, 0.5, 1.0))
+        .collect();
+    let plan = plan_cpu_work(&scenes, 2, true);
+    assert_eq!(plan.len(), 4, "{plan:?}");
+    let mut all: Vec<usize> = plan
+        .iter()
+        .flat_map(|w| match w {
+            CpuWork::Lanes(g) => g.clone(),
+            CpuWork::One(i) => vec![*i],
+        })
+        .collect();
+    all.sort();
+    assert_eq!(all, (0..40).collect::<Vec<_>>());
+}
