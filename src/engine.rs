@@ -4,8 +4,10 @@
 //! the caller as it finishes ([`Engine::run_scenes`]). `sweep`, `check`, `converge` and `bench`
 //! all call it; none of them dispatches on the backend itself.
 //!
-//! On the CPU path each run is stepped on one thread, so results do not depend on the number
-//! of threads or on the order in which runs finish (only `wall_s` does). On the GPU path runs
+//! On the CPU path each run is stepped on one thread, alone or in a lane group with runs on
+//! the same chain ([`plan_cpu_work`]; a lane gives its run's results bit for bit), so results
+//! do not depend on the number of threads, on the groups or on the order in which runs finish
+//! (only `wall_s` does: in a group, the run's time in the group). On the GPU path runs
 //! are batched on the device and `wall_s` is the wall time of a run's batch up to its end.
 
 use crate::cpu::lanes::LANES;

@@ -463,6 +463,9 @@ impl LaneStepper {
         let mut residual = [f64::INFINITY; LANES];
         let mut iterating = live;
         let mut factorised = [false; LANES];
+        // The last solve's corrections, added to the multipliers of its lanes as the next
+        // pass reads them (a pass of its own in cpu/step.rs: the same sums).
+        let mut pending: Option<M8> = None;
         for iter in 0..MAX_NEWTON_ITERS {
             if !any(&iterating) {
                 break;
@@ -472,17 +475,24 @@ impl LaneStepper {
             let (mut res_len, mut res_con, mut nan_probe) = (zero, zero, zero);
             let x_new = &mut self.x_new[..n + 1];
             let (x_old, x_tilde) = (&self.x[..n], &self.x_tilde[..n]);
-            let (mult, mass, w) = (&self.mult[..n], &self.mass[..n], &self.inv_mass[..n]);
+            let (mult, mass, w) = (&mut self.mult[..n], &self.mass[..n], &self.inv_mass[..n]);
             let active = &mut self.active[..n];
             let (e_old, n_old, n_new) =
                 (&self.e_old[..n], &mut self.n_old[..n], &mut self.n_new[..n]);
             let e_new = &mut self.e_new[..n];
             let rhs = &mut self.sys.rhs[..n];
+            if let Some(it) = pending {
+                mult[0] = V8::sel(it, mult[0] + V8::of(&rhs[0]), mult[0]);
+            }
             let mut f_len = e_old[0].scale(mult[0].y);
             let mut xi = x_tilde[0] + (f_len + n_old[0].scale(mult[0].x)).scale(F8::splat(w[0]));
             x_new[0] = xi;
             for i in 0..n {
                 let x_next = if i + 1 < n {
+                    if let Some(it) = pending {
+                        // rhs[i + 1] is the solve's until this pass writes it at node i + 1.
+                        mult[i + 1] = V8::sel(it, mult[i + 1] + V8::of(&rhs[i + 1]), mult[i + 1]);
+                    }
                     let f_next = e_old[i + 1].scale(mult[i + 1].y);
                     let xn = x_tilde[i + 1]
                         + (f_next + n_old[i + 1].scale(mult[i + 1].x) - f_len)
@@ -559,16 +569,12 @@ impl LaneStepper {
                 break;
             }
             if any(&factor) {
-                assemble(
-                    &mut self.sys,
-                    &self.e_new,
-                    &self.n_new,
-                    &self.e_old,
-                    &self.n_old,
-                    &self.inv_mass,
-                    &self.active,
-                    factor,
-                );
+                let blocks = Blocks::of(factor);
+                let rows = (&self.e_new[..n], &self.n_new[..n]);
+                let cols = (&self.e_old[..n], &self.n_old[..n]);
+                for i in 0..n {
+                    blocks.row(&mut self.sys, i, rows, cols, &self.inv_mass, &self.active);
+                }
             }
             let failed = self.sys.solve(&self.active, factor);
             for l in 0..LANES {
@@ -578,11 +584,7 @@ impl LaneStepper {
                 }
                 factorised[l] |= factor[l];
             }
-            let it = M8::from_flags(&iterating);
-            let (mult, rhs) = (&mut self.mult[..n], &self.sys.rhs[..n]);
-            for i in 0..n {
-                mult[i] = V8::sel(it, mult[i] + V8::of(&rhs[i]), mult[i]);
-            }
+            pending = Some(M8::from_flags(&iterating));
         }
         for l in 0..LANES {
             if iterating[l] {
@@ -605,43 +607,42 @@ impl LaneStepper {
         let half_h = F8::splat(0.5) * h;
         let g_step = V8::new(half_h * zero, half_h * -F8(self.gravity));
         let v_end = V8::new(zero, -t1);
-        {
-            let (x_new, x) = (&self.x_new[..n], &self.x[..n]);
-            let v_tilde = &mut self.x_tilde[..n];
-            for i in 0..n {
-                v_tilde[i] = (x_new[i] - x[i]).scale(inv_h) + g_step;
-            }
-        }
         let mut passing = ok;
         for pass in 0..MAX_VELOCITY_PASSES {
             if !any(&passing) {
                 break;
             }
+            // One pass: (the first time) v_tilde = (x_new - x)/h + h/2 g, kept in x_tilde;
+            // the right-hand side; the blocks at the new configuration.
             {
-                let v_tilde = &self.x_tilde[..n];
+                let (x_new, x) = (&self.x_new[..n], &self.x[..n]);
+                let v_tilde = &mut self.x_tilde[..n];
                 let (e, nrm, active) = (&self.e_new[..n], &self.n_new[..n], &self.active[..n]);
-                let rhs = &mut self.sys.rhs[..n];
+                let inv_mass = &self.inv_mass[..n + 1];
+                let sys = &mut self.sys;
+                let blocks = Blocks::of(passing);
+                if pass == 0 {
+                    v_tilde[0] = (x_new[0] - x[0]).scale(inv_h) + g_step;
+                }
                 for i in 0..n {
-                    let v_next = if i + 1 < n { v_tilde[i + 1] } else { v_end };
+                    let v_next = if i + 1 < n {
+                        if pass == 0 {
+                            v_tilde[i + 1] = (x_new[i + 1] - x[i + 1]).scale(inv_h) + g_step;
+                        }
+                        v_tilde[i + 1]
+                    } else {
+                        v_end
+                    };
                     let vt = v_tilde[i];
                     let r_con = if any(&active[i]) {
                         M8::from_flags(&active[i]).sel(nrm[i].dot(vt), zero)
                     } else {
                         zero
                     };
-                    rhs[i] = [(-r_con).0, (-e[i].dot(v_next - vt)).0];
+                    sys.rhs[i] = [(-r_con).0, (-e[i].dot(v_next - vt)).0];
+                    blocks.row(sys, i, (e, nrm), (e, nrm), inv_mass, active);
                 }
             }
-            assemble(
-                &mut self.sys,
-                &self.e_new,
-                &self.n_new,
-                &self.e_new,
-                &self.n_new,
-                &self.inv_mass,
-                &self.active,
-                passing,
-            );
             let failed = self.sys.solve(&self.active, passing);
             for l in 0..LANES {
                 if let (true, Some(row)) = (passing[l], failed[l]) {
@@ -649,26 +650,38 @@ impl LaneStepper {
                     passing[l] = false;
                 }
             }
+            // One pass: the multipliers of the lanes still passing, the velocities from them
+            // (`velocities_from_multipliers` of cpu/step.rs), and (but after the last pass)
+            // the release of pulling contacts: a contact may only push.
             let p = M8::from_flags(&passing);
-            {
-                let (mult, rhs) = (&mut self.mult[..n], &self.sys.rhs[..n]);
-                for i in 0..n {
-                    mult[i] = V8::sel(p, V8::of(&rhs[i]), mult[i]);
-                }
-            }
-            self.velocities_from_multipliers(v_end);
-            if pass + 1 == MAX_VELOCITY_PASSES {
-                break;
-            }
+            let release_now = pass + 1 < MAX_VELOCITY_PASSES;
             let mut changed = M8::splat(false);
             {
-                let (active, mult) = (&mut self.active[..n], &self.mult[..n]);
+                let (mult, rhs) = (&mut self.mult[..n], &self.sys.rhs[..n]);
+                let (e, nrm, v_tilde) = (&self.e_new[..n], &self.n_new[..n], &self.x_tilde[..n]);
+                let (w, active) = (&self.inv_mass[..n], &mut self.active[..n]);
+                let v_new = &mut self.v_new[..n + 1];
+                let mut f_prev = V8::ZERO;
                 for i in 0..n {
-                    let a = M8::from_flags(&active[i]);
-                    let release = p & a & mult[i].x.lt(zero);
-                    active[i] = (a & !release).flags();
-                    changed = changed | release;
+                    let m = V8::sel(p, V8::of(&rhs[i]), mult[i]);
+                    mult[i] = m;
+                    let f_len = e[i].scale(m.y);
+                    v_new[i] =
+                        v_tilde[i] + (f_len + nrm[i].scale(m.x) - f_prev).scale(F8::splat(w[i]));
+                    f_prev = f_len;
+                    if release_now {
+                        let a = M8::from_flags(&active[i]);
+                        let release = p & a & m.x.lt(zero);
+                        if release.any() {
+                            active[i] = (a & !release).flags();
+                            changed = changed | release;
+                        }
+                    }
                 }
+                v_new[n] = v_end;
+            }
+            if !release_now {
+                break;
             }
             for l in 0..LANES {
                 passing[l] &= changed.0[l] != 0;
@@ -701,55 +714,52 @@ impl LaneStepper {
         }
         out
     }
-
-    /// Velocities `v_new` from `mult = h/2 Lambda`, starting from `v_tilde` (in `x_tilde`).
-    #[inline(always)]
-    fn velocities_from_multipliers(&mut self, v_end: V8) {
-        let n = self.n;
-        let (mult, w) = (&self.mult[..n], &self.inv_mass[..n]);
-        let (e, nrm, v_tilde) = (&self.e_new[..n], &self.n_new[..n], &self.x_tilde[..n]);
-        let v_new = &mut self.v_new[..n + 1];
-        let mut f_prev = V8::ZERO;
-        for i in 0..n {
-            let f_len = e[i].scale(mult[i].y);
-            v_new[i] =
-                v_tilde[i] + (f_len + nrm[i].scale(mult[i].x) - f_prev).scale(F8::splat(w[i]));
-            f_prev = f_len;
-        }
-        v_new[n] = v_end;
-    }
 }
 
-/// `assemble` of cpu/step.rs, lane by lane, for the lanes of `factor`: every entry of every
-/// block, where the scalar assembly writes only those a decoupled row's solve reads (the
-/// others are not read). The other lanes keep their blocks: a chord step's substitution reads
-/// the blocks of its factorisation.
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn assemble(
-    sys: &mut LaneSystem,
-    e_row: &[V8],
-    n_row: &[V8],
-    e_col: &[V8],
-    n_col: &[V8],
-    inv_mass: &[f64],
-    active: &[Mask],
-    factor: Mask,
-) {
-    let n = e_row.len();
-    let fm = M8::from_flags(&factor);
-    let zero = F8::splat(0.0);
-    let (n_row, e_col, n_col) = (&n_row[..n], &e_col[..n], &n_col[..n]);
-    let (inv_mass, active) = (&inv_mass[..n + 1], &active[..n]);
-    let (lower_out, diag_out, upper_out) =
-        (&mut sys.lower[..n], &mut sys.diag[..n], &mut sys.upper[..n]);
-    // Every lane factorises, as in the velocity stage and the first Newton iteration: no
-    // blocks to keep.
-    let all = factor == [true; LANES];
-    let put = |out: &mut Lane, new: F8| {
-        *out = if all { new.0 } else { fm.sel(new, F8(*out)).0 };
-    };
-    for i in 0..n {
+/// `assemble` of cpu/step.rs, lane by lane and row by row, for the lanes of a mask: the
+/// lanes outside it keep their blocks (a chord step's substitution reads the blocks of its
+/// factorisation).
+#[derive(Clone, Copy)]
+struct Blocks {
+    keep: M8,
+    all: bool,
+}
+
+impl Blocks {
+    /// Blocks for the lanes of `factor`.
+    #[inline(always)]
+    fn of(factor: Mask) -> Blocks {
+        Blocks {
+            keep: M8::from_flags(&factor),
+            all: factor == [true; LANES],
+        }
+    }
+
+    #[inline(always)]
+    fn put(&self, out: &mut Lane, new: F8) {
+        *out = if self.all {
+            new.0
+        } else {
+            self.keep.sel(new, F8(*out)).0
+        };
+    }
+
+    /// Row `i`'s blocks: rows are the constraints with gradients `(e_row, n_row)` at the
+    /// current configuration, columns the force directions `(e_col, n_col)`; a row that no
+    /// lane couples gets only the entries the solve reads (those `assemble` of cpu/step.rs
+    /// writes for a decoupled row; the others stay zero).
+    #[inline(always)]
+    fn row(
+        &self,
+        sys: &mut LaneSystem,
+        i: usize,
+        (e_row, n_row): (&[V8], &[V8]),
+        (e_col, n_col): (&[V8], &[V8]),
+        inv_mass: &[f64],
+        active: &[Mask],
+    ) {
+        let n = e_row.len();
+        let zero = F8::splat(0.0);
         let (w, w1) = (F8::splat(inv_mass[i]), F8::splat(inv_mass[i + 1]));
         let (er, nr) = (e_row[i], n_row[i]);
         let e_prev = if i > 0 { e_col[i - 1] } else { V8::ZERO };
@@ -767,23 +777,22 @@ fn assemble(
         } else {
             (zero, zero)
         };
-        put(&mut lower_out[i][3], l11);
-        put(&mut diag_out[i][3], d11);
-        put(&mut upper_out[i][2], u10);
-        put(&mut upper_out[i][3], u11);
+        let (lower, diag, upper) = (&mut sys.lower[i], &mut sys.diag[i], &mut sys.upper[i]);
+        self.put(&mut lower[3], l11);
+        self.put(&mut diag[3], d11);
+        self.put(&mut upper[2], u10);
+        self.put(&mut upper[3], u11);
         if !any(&active[i]) {
-            // A row no lane couples: the solve reads only the entries above (`assemble` of
-            // cpu/step.rs writes only these for a decoupled row, the others stay zero).
-            continue;
+            return;
         }
-        put(&mut lower_out[i][0], zero);
-        put(&mut lower_out[i][1], -w * nr.dot(e_prev));
-        put(&mut lower_out[i][2], zero);
-        put(&mut diag_out[i][0], w * nr.dot(n_col[i]));
-        put(&mut diag_out[i][1], w * nr.dot(e_col[i]));
-        put(&mut diag_out[i][2], -w * er.dot(n_col[i]));
-        put(&mut upper_out[i][0], zero);
-        put(&mut upper_out[i][1], zero);
+        self.put(&mut lower[0], zero);
+        self.put(&mut lower[1], -w * nr.dot(e_prev));
+        self.put(&mut lower[2], zero);
+        self.put(&mut diag[0], w * nr.dot(n_col[i]));
+        self.put(&mut diag[1], w * nr.dot(e_col[i]));
+        self.put(&mut diag[2], -w * er.dot(n_col[i]));
+        self.put(&mut upper[0], zero);
+        self.put(&mut upper[1], zero);
     }
 }
 

@@ -112,8 +112,10 @@ fn the_scheduler_groups_runs_by_chain_and_changes_no_result() {
         .run_all(&scenes)
         .unwrap();
     for threads in [1, 2] {
+        // Lanes on even where they do not pay (lanes_pay): the results are the same.
         let on = Engine::cpu(Some(threads))
             .unwrap()
+            .with_lanes(true)
             .run_all(&scenes)
             .unwrap();
         for (i, (a, b)) in on.iter().zip(&off).enumerate() {

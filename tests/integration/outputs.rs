@@ -259,14 +259,16 @@ fn spawn_sweep(dir: &Path, args: &[&str]) -> std::process::Child {
         .unwrap()
 }
 
-/// Twelve runs of about a tenth of a second each on one thread.
+/// Twelve runs of about a tenth of a second each on one thread, of different lengths: they
+/// end one after the other, also where they share a lane group (which steps runs of one chain
+/// side by side: runs of one length would end together, the sweep's last moments).
 fn slow(dir: &Path) {
     let text = FOUR
         .replace("= 40", "= 120")
-        .replace("t_end = 0.3", "t_end = 0.6")
+        .replace("key = \"chain.pi3\"", "key = \"numerics.t_end\"")
         .replace(
             "[0, 0.5, 1, 1.5]",
-            "[0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1, 1.1]",
+            "[0.15, 0.25, 0.35, 0.45, 0.55, 0.65, 0.75, 0.85, 0.95, 1.05, 1.15, 1.25]",
         );
     std::fs::write(dir.join("s.toml"), text).unwrap();
 }
