@@ -19,9 +19,8 @@ use crate::gpu::{GpuContext, GpuError};
 use crate::scene::Scene;
 use crate::store::Provenance;
 use crate::summary::{RunSummary, error};
-use rayon::prelude::*;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::mpsc;
 
 /// What the user asked for with `--backend`.
@@ -104,8 +103,9 @@ pub enum CpuWork {
 /// length and resolution) form lane groups, each stepping `LANES` runs at a time and taking
 /// its next run as one ends: a chain's runs are split into groups of at most
 /// `max(LANES, runs / (2 threads))`, balanced, so that every worker has groups to take. The
-/// other runs, and a chain's lone run, run alone. The results do not depend on the shares
-/// (each lane is its run's single-run path bit for bit).
+/// other runs, and a chain's lone run, run alone. The shares come largest first, by the
+/// estimated node-steps of their runs ([`crate::sweep::nodes_and_steps`]). The results do not
+/// depend on the shares (each lane is its run's single-run path bit for bit).
 pub fn plan_cpu_work(scenes: &[Scene], threads: usize, lanes: bool) -> Vec<CpuWork> {
     let mut work = Vec::new();
     let mut buckets: Vec<((u64, u64, u32), Vec<usize>)> = Vec::new();
@@ -120,6 +120,16 @@ pub fn plan_cpu_work(scenes: &[Scene], threads: usize, lanes: bool) -> Vec<CpuWo
             None => buckets.push((key, vec![i])),
         }
     }
+    let cost = |w: &CpuWork| -> f64 {
+        let of = |i: &usize| {
+            let (nodes, steps) = crate::sweep::nodes_and_steps(&scenes[*i]);
+            nodes * steps
+        };
+        match w {
+            CpuWork::One(i) => of(i),
+            CpuWork::Lanes(runs) => runs.iter().map(of).sum(),
+        }
+    };
     for (_, runs) in buckets {
         if runs.len() == 1 {
             work.push(CpuWork::One(runs[0]));
@@ -136,6 +146,8 @@ pub fn plan_cpu_work(scenes: &[Scene], threads: usize, lanes: bool) -> Vec<CpuWo
             at += take;
         }
     }
+    // Largest first (by the sweep's cost estimate), so that the last shares are small.
+    work.sort_by(|a, b| cost(b).total_cmp(&cost(a)));
     work
 }
 
@@ -330,23 +342,38 @@ impl Engine {
             Backend::Cpu => {
                 let (tx, rx) = mpsc::channel::<(usize, RunSummary, Option<Recorded>)>();
                 let work = plan_cpu_work(scenes, self.threads, self.lanes);
+                // Each worker takes the next share, largest first (shares differ by ten times
+                // and more: pulley sizes, lane groups; rayon's halving of the list could leave
+                // one worker the two largest).
+                let next = AtomicUsize::new(0);
+                let (work, next) = (&work, &next);
                 std::thread::scope(|scope| {
                     scope.spawn(move || {
-                        self.pool.install(|| {
-                            work.par_iter().for_each_with(tx, |tx, w| match w {
-                                CpuWork::One(i) => {
-                                    if stop.load(Ordering::Relaxed) {
-                                        return;
+                        self.pool.scope(|s| {
+                            for _ in 0..self.threads {
+                                let tx = tx.clone();
+                                s.spawn(move |_| {
+                                    while let Some(w) =
+                                        work.get(next.fetch_add(1, Ordering::Relaxed))
+                                    {
+                                        match w {
+                                            CpuWork::One(i) => {
+                                                if stop.load(Ordering::Relaxed) {
+                                                    continue;
+                                                }
+                                                let (s, rec) = run_scene_recorded(&scenes[*i]);
+                                                let _ = tx.send((*i, s, rec));
+                                            }
+                                            CpuWork::Lanes(runs) => {
+                                                run_group(scenes, runs, stop, &mut |i, s| {
+                                                    let _ = tx.send((i, s, None));
+                                                })
+                                            }
+                                        }
                                     }
-                                    let (s, rec) = run_scene_recorded(&scenes[*i]);
-                                    let _ = tx.send((*i, s, rec));
-                                }
-                                CpuWork::Lanes(runs) => {
-                                    run_group(scenes, runs, stop, &mut |i, s| {
-                                        let _ = tx.send((i, s, None));
-                                    })
-                                }
-                            });
+                                });
+                            }
+                            drop(tx);
                         });
                     });
                     for (i, s, rec) in rx {

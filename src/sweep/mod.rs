@@ -307,14 +307,8 @@ impl Sweep {
         let mut largest = 0.0f64;
         let fields = crate::summary::FIELDS.len() as f64;
         for s in &self.runs {
+            let (nodes, steps) = nodes_and_steps(s);
             let n = s.segments_per_length as f64;
-            let l_end = 1.0 + std::f64::consts::PI * s.pi2 + s.pulled_length;
-            let nodes = n * l_end + 2.0;
-            let tension = 1.6 * (1.0 + s.pi3) * l_end;
-            let steps = match s.dt {
-                Some(dt) => s.t_end / dt,
-                None => s.t_end * tension.sqrt() / (s.cfl / n),
-            };
             // The run at half the resolution for error bars: half the nodes, half the steps.
             let levels = if s.error_estimate { 1.25 } else { 1.0 };
             e.node_steps += levels * nodes * steps;
@@ -344,6 +338,21 @@ impl Sweep {
         e.memory = threads as f64 * largest * 450.0 + self.runs.len() as f64 * 2048.0;
         e
     }
+}
+
+/// A run's estimated nodes and steps ([`Sweep::estimate`]): steps `t_end sqrt(T) / (cfl ds)`
+/// with the tension `T = 1.6 (1 + pi3) L_end`, or `t_end / dt` for a fixed step. The engine
+/// also orders the CPU path's work by it, largest first.
+pub fn nodes_and_steps(s: &Scene) -> (f64, f64) {
+    let n = s.segments_per_length as f64;
+    let l_end = 1.0 + std::f64::consts::PI * s.pi2 + s.pulled_length;
+    let nodes = n * l_end + 2.0;
+    let tension = 1.6 * (1.0 + s.pi3) * l_end;
+    let steps = match s.dt {
+        Some(dt) => s.t_end / dt,
+        None => s.t_end * tension.sqrt() / (s.cfl / n),
+    };
+    (nodes, steps)
 }
 
 /// What a sweep will cost, before it runs ([`Sweep::estimate`]).
