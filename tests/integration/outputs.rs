@@ -306,6 +306,17 @@ fn one_writer_per_output() {
     while journal_entries(&journal) < 1 && start.elapsed().as_secs() < 60 {
         std::thread::sleep(std::time::Duration::from_millis(5));
     }
+    // Held in flight (stopped, its lock held) while the others try: a sweep this small ends
+    // within a second, sooner than two more processes start on a busy machine.
+    let signal = |sig: &str| {
+        let ok = std::process::Command::new("kill")
+            .args([sig, &first.id().to_string()])
+            .status()
+            .unwrap()
+            .success();
+        assert!(ok, "kill {sig}");
+    };
+    signal("-STOP");
     let second = sweep_in(dir, &["s.toml", "--out", "x.h5", "--force"]);
     let e = stderr(&second);
     assert!(
@@ -315,6 +326,7 @@ fn one_writer_per_output() {
     );
     let resume = sweep_in(dir, &["s.toml", "--out", "x.h5", "--resume"]);
     assert!(!resume.status.success() && stderr(&resume).contains("another atwood process"));
+    signal("-CONT");
     let first = first.wait_with_output().unwrap();
     assert!(first.status.success(), "{}", stderr(&first));
 }
