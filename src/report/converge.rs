@@ -717,13 +717,17 @@ pub fn run(
             &own
         }
     };
-    // The CPU rungs and the reference together; each run's wall time is its own.
+    // The CPU rungs and the reference together; each run's wall time is its own: one run per
+    // worker, no lane groups (rungs on one chain, a cfl ladder, would share one and its time).
     let mut scenes: Vec<Scene> = Vec::new();
     if cpu.is_some() {
         scenes.extend(ladder.rungs.iter().map(|r| r.scene));
     }
     scenes.push(ladder.reference);
-    let mut done = reference_engine.run_all(&scenes)?;
+    let mut done = reference_engine
+        .clone()
+        .with_lanes(false)
+        .run_all(&scenes)?;
     let (reference, _) = done.pop().expect("the reference run");
     let mut rows = Vec::new();
     let mut provenance = Provenance::default();

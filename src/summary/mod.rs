@@ -338,7 +338,11 @@ summary_fields! {
     t_end: f64 = (TIME, "requested end time", Column),
     t_final: f64 = (TIME, "time reached", Column),
     steps: u64 = ("1", "time steps taken", Column),
-    wall_s: f64 = ("s", "wall-clock time of the integration", Column),
+    wall_s: f64 = (
+        "s",
+        "wall-clock time of the integration (in a lane group, with its other runs)",
+        Column
+    ),
     dt_min: f64 = (TIME, "smallest time step", Column),
     dt_max: f64 = (TIME, "largest time step", Column),
     newton_iters_max: usize = ("1", "largest Newton iteration count of one step", Column),
