@@ -172,7 +172,7 @@ impl LaneSystem {
     pub fn solve(&mut self, coupled: &[Mask], factor: Mask) -> [Option<usize>; LANES] {
         #[cfg(target_arch = "x86_64")]
         {
-            if std::arch::is_x86_feature_detected!("avx2") {
+            if super::simd::avx2() {
                 // SAFETY: the processor has AVX2 (checked above).
                 return unsafe { self.solve_avx2(coupled, factor) };
             }
@@ -206,7 +206,7 @@ impl LaneSystem {
                 &pinv[0],
                 &mut rhs[0],
                 None,
-                coupled[0],
+                bits(coupled[0]),
                 Front::Top,
             );
             for i in 1..m {
@@ -215,7 +215,7 @@ impl LaneSystem {
                     &pinv[i],
                     &mut rhs[i],
                     Some(&g),
-                    coupled[i],
+                    bits(coupled[i]),
                     Front::Top,
                 );
             }
@@ -225,7 +225,7 @@ impl LaneSystem {
                 &pinv[last],
                 &mut rhs[last],
                 None,
-                coupled[last],
+                bits(coupled[last]),
                 Front::Bottom,
             );
             for j in (m..last).rev() {
@@ -234,7 +234,7 @@ impl LaneSystem {
                     &pinv[j],
                     &mut rhs[j],
                     Some(&g),
-                    coupled[j],
+                    bits(coupled[j]),
                     Front::Bottom,
                 );
             }
@@ -378,23 +378,14 @@ fn eliminate(
     let (diag, drop, keep) = blocks;
     let (fac, pinv, rhs) = store;
     // Every lane computes both paths and keeps its own: selects on bit masks, which the
-    // compiler vectorises (selects on `bool`s it compiled to branches per lane).
+    // compiler vectorises (selects on `bool`s it compiled to branches per lane). A row that
+    // no lane couples (a node off the pulley in every run, the common row) takes the
+    // decoupled path alone: one division per row on the chain.
     let (cm, fm) = (bits(coupled), bits(factor));
-    if cm == [0; LANES] {
-        // No lane couples this row (a node off the pulley in every run, the common row):
-        // the decoupled path alone, one division per row on the chain.
-        return eliminate_decoupled(
-            (diag, drop, keep),
-            neighbour,
-            (fac, pinv, rhs),
-            (coupled, factor),
-            front,
-            row,
-            failed,
-        );
-    }
-    // The coupled row's pivot block and the decoupled row's scalar pivot.
-    let (pivot, p) = match neighbour {
+    let any_coupled = cm != [0; LANES];
+    // The decoupled row's scalar pivot, and its blocks: `fac = [[0, 0], keep's row 1 / p]`,
+    // `pinv = diag(1, 1/p)`.
+    let p = match neighbour {
         Some(nb) => {
             let f = &nb.fac;
             let mut chain = [0.0; LANES];
@@ -408,28 +399,14 @@ fn eliminate(
             for l in 0..LANES {
                 p[l] = diag[3][l] - sub[l];
             }
-            (mat_sub(diag, &mat_mul(drop, f)), p)
+            p
         }
-        None => (*diag, diag[3]),
+        None => diag[3],
     };
-    let (inv, det) = inverse(&pivot);
-    let new_fac = mat_mul(&inv, keep);
-    let mut zero_det = [0u64; LANES];
-    let mut zero_p = [0u64; LANES];
     let mut inv_p = [0.0; LANES];
     for l in 0..LANES {
-        zero_det[l] = ((det[l] == 0.0) as u64).wrapping_neg();
-        zero_p[l] = ((p[l] == 0.0) as u64).wrapping_neg();
         inv_p[l] = 1.0 / p[l];
     }
-    let mut singular = 0u64;
-    for l in 0..LANES {
-        singular |= ((zero_det[l] & cm[l]) | (zero_p[l] & !cm[l])) & fm[l];
-    }
-    if singular != 0 {
-        note_singular(&det, &p, coupled, factor, row, failed);
-    }
-    // The decoupled row's blocks: `fac = [[0, 0], keep's row 1 / p]`, `pinv = diag(1, 1/p)`.
     let zero = [0.0; LANES];
     let one = [1.0; LANES];
     let mut dec_fac = [zero, zero, zero, zero];
@@ -438,45 +415,43 @@ fn eliminate(
         dec_fac[3][l] = keep[3][l] * inv_p[l];
     }
     let dec_pinv = [one, zero, zero, inv_p];
-    let mut o_fac = [zero; 4];
-    let mut o_pinv = [zero; 4];
-    for k in 0..4 {
-        let (f, p) = (
-            select(&cm, &new_fac[k], &dec_fac[k]),
-            select(&cm, &inv[k], &dec_pinv[k]),
-        );
-        // Where every lane factorises, nothing is kept: the old blocks are not read.
-        (o_fac[k], o_pinv[k]) = if fm == [u64::MAX; LANES] {
-            (f, p)
-        } else {
-            (select(&fm, &f, &fac[k]), select(&fm, &p, &pinv[k]))
+    // The coupled row's pivot block, where a lane couples; the singular pivots.
+    let (new_fac, new_pinv, det) = if any_coupled {
+        let pivot = match neighbour {
+            Some(nb) => mat_sub(diag, &mat_mul(drop, &nb.fac)),
+            None => *diag,
         };
+        let (inv, det) = inverse(&pivot);
+        let full_fac = mat_mul(&inv, keep);
+        let (mut f, mut pi) = ([zero; 4], [zero; 4]);
+        for k in 0..4 {
+            f[k] = select(&cm, &full_fac[k], &dec_fac[k]);
+            pi[k] = select(&cm, &inv[k], &dec_pinv[k]);
+        }
+        (f, pi, det)
+    } else {
+        (dec_fac, dec_pinv, p)
+    };
+    let mut singular = 0u64;
+    for l in 0..LANES {
+        let zero_det = ((det[l] == 0.0) as u64).wrapping_neg();
+        let zero_p = ((p[l] == 0.0) as u64).wrapping_neg();
+        singular |= ((zero_det & cm[l]) | (zero_p & !cm[l])) & fm[l];
+    }
+    if singular != 0 {
+        note_singular(&det, &p, coupled, factor, row, failed);
+    }
+    let (mut o_fac, mut o_pinv) = (new_fac, new_pinv);
+    // Where every lane factorises, nothing is kept: the old blocks are not read.
+    if fm != [u64::MAX; LANES] {
+        for k in 0..4 {
+            o_fac[k] = select(&fm, &new_fac[k], &fac[k]);
+            o_pinv[k] = select(&fm, &new_pinv[k], &pinv[k]);
+        }
     }
     *fac = o_fac;
     *pinv = o_pinv;
-    // The right-hand side: the neighbour's coupling taken out, then the pivot inverse.
-    let mut r = *rhs;
-    if let Some(nb) = neighbour {
-        let g = &nb.rhs;
-        let (mut r0, mut r1, mut r1_dec) = (zero, zero, zero);
-        for l in 0..LANES {
-            let c1 = drop[2][l] * g[0][l] + drop[3][l] * g[1][l];
-            r0[l] = rhs[0][l] - (drop[0][l] * g[0][l] + drop[1][l] * g[1][l]);
-            r1[l] = rhs[1][l] - c1;
-            r1_dec[l] = match front {
-                Front::Top => rhs[1][l] - drop[3][l] * g[1][l],
-                Front::Bottom => rhs[1][l] - c1,
-            };
-        }
-        r = [select(&cm, &r0, &rhs[0]), select(&cm, &r1, &r1_dec)];
-    }
-    let full = mat_vec(&o_pinv, &r);
-    let mut dec1 = zero;
-    for l in 0..LANES {
-        dec1[l] = o_pinv[3][l] * r[1][l];
-    }
-    let out = [select(&cm, &full[0], &r[0]), select(&cm, &full[1], &dec1)];
-    *rhs = out;
+    let out = substitute_row(drop, &o_pinv, rhs, neighbour.map(|nb| &nb.rhs), cm, front);
     Carry {
         fac: o_fac,
         rhs: out,
@@ -486,20 +461,19 @@ fn eliminate(
     }
 }
 
-/// One row of `solve_again`'s forward substitution in every lane, with the kept pivot
-/// inverse: the right-hand side path of [`eliminate`] for lanes outside `factor` (the same
-/// operations). `drop` is the row's block toward the substituted neighbour, whose result is
-/// `g`. Returns the row's result.
+/// One row's right-hand side in every lane: the neighbour's coupling (`drop` times its result
+/// `g`) taken out, then the pivot inverse `pinv` applied, as `subtract_coupling` and
+/// `apply_pivot_inv` of `cpu/solve.rs` do for each lane's `coupled` bits (`cm`). The
+/// substitution of `solve_again` and the last part of [`eliminate`]. Returns the row's result.
 #[inline(always)]
 fn substitute_row(
     drop: &LaneMat,
     pinv: &LaneMat,
     rhs: &mut LaneVec,
     g: Option<&LaneVec>,
-    coupled: Mask,
+    cm: Bits,
     front: Front,
 ) -> LaneVec {
-    let cm = bits(coupled);
     let decoupled = cm == [0; LANES];
     let zero = [0.0; LANES];
     let mut r = *rhs;
@@ -532,96 +506,6 @@ fn substitute_row(
     };
     *rhs = out;
     out
-}
-
-/// [`eliminate`] for a row that no lane couples: the decoupled path of each lane (the same
-/// operations as there, without the coupled path's).
-#[inline(always)]
-fn eliminate_decoupled(
-    blocks: (&LaneMat, &LaneMat, &LaneMat),
-    neighbour: Option<&Carry>,
-    store: (&mut LaneMat, &mut LaneMat, &mut LaneVec),
-    flags: (Mask, Mask),
-    front: Front,
-    row: usize,
-    failed: &mut [Option<usize>; LANES],
-) -> Carry {
-    let (diag, drop, keep) = blocks;
-    let (fac, pinv, rhs) = store;
-    let (coupled, factor) = flags;
-    let fm = bits(factor);
-    let p = match neighbour {
-        Some(nb) => {
-            let f = &nb.fac;
-            let mut chain = [0.0; LANES];
-            let mut general = [0.0; LANES];
-            for l in 0..LANES {
-                chain[l] = drop[3][l] * nb.keep11[l] / nb.p[l];
-                general[l] = drop[2][l] * f[1][l] + drop[3][l] * f[3][l];
-            }
-            let sub = select(&nb.coupled, &general, &chain);
-            let mut p = [0.0; LANES];
-            for l in 0..LANES {
-                p[l] = diag[3][l] - sub[l];
-            }
-            p
-        }
-        None => diag[3],
-    };
-    let mut inv_p = [0.0; LANES];
-    let mut singular = 0u64;
-    for l in 0..LANES {
-        singular |= ((p[l] == 0.0) as u64).wrapping_neg() & fm[l];
-        inv_p[l] = 1.0 / p[l];
-    }
-    if singular != 0 {
-        note_singular(&p, &p, coupled, factor, row, failed);
-    }
-    let zero = [0.0; LANES];
-    let one = [1.0; LANES];
-    let mut dec_fac = [zero, zero, zero, zero];
-    for l in 0..LANES {
-        dec_fac[2][l] = keep[2][l] * inv_p[l];
-        dec_fac[3][l] = keep[3][l] * inv_p[l];
-    }
-    let dec_pinv = [one, zero, zero, inv_p];
-    let mut o_fac = [zero; 4];
-    let mut o_pinv = [zero; 4];
-    for k in 0..4 {
-        (o_fac[k], o_pinv[k]) = if fm == [u64::MAX; LANES] {
-            (dec_fac[k], dec_pinv[k])
-        } else {
-            (
-                select(&fm, &dec_fac[k], &fac[k]),
-                select(&fm, &dec_pinv[k], &pinv[k]),
-            )
-        };
-    }
-    *fac = o_fac;
-    *pinv = o_pinv;
-    let mut r1 = rhs[1];
-    if let Some(nb) = neighbour {
-        let g = &nb.rhs;
-        for l in 0..LANES {
-            r1[l] = match front {
-                Front::Top => rhs[1][l] - drop[3][l] * g[1][l],
-                Front::Bottom => rhs[1][l] - (drop[2][l] * g[0][l] + drop[3][l] * g[1][l]),
-            };
-        }
-    }
-    let mut dec1 = zero;
-    for l in 0..LANES {
-        dec1[l] = o_pinv[3][l] * r1[l];
-    }
-    let out = [rhs[0], dec1];
-    *rhs = out;
-    Carry {
-        fac: o_fac,
-        rhs: out,
-        coupled: [0; LANES],
-        p,
-        keep11: keep[3],
-    }
 }
 
 /// A lane mask as bits: all ones where the flag is set.

@@ -47,14 +47,7 @@ fn any(m: &Mask) -> bool {
 /// docs/benchmarks.md); with SSE2 alone each lane value takes two registers and the lanes
 /// were slower than one run at a time.
 pub fn lanes_pay() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::arch::is_x86_feature_detected!("avx2")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
+    super::simd::avx2()
 }
 
 /// Whether a scene can be stepped in lanes: the SHAKE scheme, no series (the lanes keep no
@@ -250,7 +243,7 @@ impl LaneStepper {
     pub fn rotation_rate_max(&self) -> Lane {
         #[cfg(target_arch = "x86_64")]
         {
-            if std::arch::is_x86_feature_detected!("avx2") {
+            if super::simd::avx2() {
                 // SAFETY: the processor has AVX2 (checked above).
                 return unsafe { self.rotation_rate_avx2() };
             }
@@ -315,7 +308,7 @@ impl LaneStepper {
     pub fn step(&mut self, h: &Lane, live: Mask) -> [Option<Result<StepReport, StepError>>; LANES] {
         #[cfg(target_arch = "x86_64")]
         {
-            if std::arch::is_x86_feature_detected!("avx2") {
+            if super::simd::avx2() {
                 // SAFETY: the processor has AVX2 (checked above).
                 return unsafe { self.step_avx2(h, live) };
             }
@@ -383,10 +376,7 @@ impl LaneStepper {
     fn tension_window(&mut self, h: F8) {
         let n = self.n;
         let dur = F8(self.w_dur) + h;
-        let close = dur.gt(F8::splat(TENSION_WINDOW * self.ds))
-            | M8(std::array::from_fn(|l| {
-                ((dur.0[l] == TENSION_WINDOW * self.ds) as u64).wrapping_neg()
-            }));
+        let close = dur.ge(F8::splat(TENSION_WINDOW * self.ds));
         let inv_dur = F8::splat(1.0) / dur;
         let (acc, work) = (&mut self.w_acc[..n], &self.force_work[..n]);
         let (mut t_min, mut t_max) = (F8::splat(f64::INFINITY), F8::splat(f64::NEG_INFINITY));
@@ -446,9 +436,7 @@ impl LaneStepper {
                 mult[i] = V8::new(a.sel(m.x, zero), m.y);
                 active[i] = contact[i];
                 if a.any() {
-                    let p = x[i];
-                    let norm = p.norm_squared().sqrt();
-                    n_old[i] = V8::sel(a, V8::new(p.x / norm, p.y / norm), n_old[i]);
+                    n_old[i] = V8::sel(a, x[i].unit(), n_old[i]);
                 }
             }
         }
@@ -520,9 +508,7 @@ impl LaneStepper {
                     res_con = act.sel(res_con.max_of(gap.abs()), res_con);
                     let turn_on = flip & want;
                     if turn_on.any() {
-                        let p = x_old[i];
-                        let norm = p.norm_squared().sqrt();
-                        n_old[i] = V8::sel(turn_on, V8::new(p.x / norm, p.y / norm), n_old[i]);
+                        n_old[i] = V8::sel(turn_on, x_old[i].unit(), n_old[i]);
                     }
                     act.sel(gap, mu)
                 } else {
@@ -539,18 +525,17 @@ impl LaneStepper {
             }
             let mut done_now = [false; LANES];
             let mut factor = [false; LANES];
-            let res = res_len.0.map(|x| x);
             for l in 0..LANES {
                 if !iterating[l] {
                     continue;
                 }
-                residual[l] = res[l].max(res_con.0[l]) * inv_ds.0[l];
+                residual[l] = res_len.0[l].max(res_con.0[l]) * inv_ds.0[l];
                 let c = changed.0[l] != 0;
                 if !(residual[l].is_finite() && nan_probe.0[l].is_finite()) {
                     out[l] = Some(Err(StepError::NonFinite));
                     iterating[l] = false;
                 } else if !c && residual[l] <= tol[l] {
-                    out[l] = Some(Ok((iter, res[l] * inv_ds.0[l])));
+                    out[l] = Some(Ok((iter, res_len.0[l] * inv_ds.0[l])));
                     iterating[l] = false;
                     done_now[l] = true;
                 } else {
@@ -562,7 +547,7 @@ impl LaneStepper {
                 let d = M8::from_flags(&done_now);
                 for i in 0..n {
                     let m = mult[i];
-                    f_pos[i] = V8::sel(d, V8::new(m.x / scale, m.y / scale), f_pos[i]);
+                    f_pos[i] = V8::sel(d, m.over(scale), f_pos[i]);
                 }
             }
             if !any(&iterating) {

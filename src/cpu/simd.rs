@@ -134,6 +134,15 @@ impl F8 {
     pub fn lt(self, o: F8) -> M8 {
         o.gt(self)
     }
+    /// Lanes where `self >= o`.
+    #[inline(always)]
+    pub fn ge(self, o: F8) -> M8 {
+        let mut r = [0; LANES];
+        for l in 0..LANES {
+            r[l] = ((self.0[l] >= o.0[l]) as u64).wrapping_neg();
+        }
+        M8(r)
+    }
     /// Lanes where `self` is finite.
     #[inline(always)]
     pub fn finite(self) -> M8 {
@@ -142,6 +151,19 @@ impl F8 {
             r[l] = (self.0[l].is_finite() as u64).wrapping_neg();
         }
         M8(r)
+    }
+}
+
+/// Whether this processor has AVX2, for which the lanes are compiled a second time (chosen
+/// at run time; the check is cached by `std`).
+pub fn avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
     }
 }
 
@@ -234,6 +256,16 @@ impl V8 {
     pub fn scale(self, s: F8) -> V8 {
         V8::new(self.x * s, self.y * s)
     }
+    /// Each component over the lane's `s` (nalgebra's vector / scalar).
+    #[inline(always)]
+    pub fn over(self, s: F8) -> V8 {
+        V8::new(self.x / s, self.y / s)
+    }
+    /// `self / |self|` (`unit` of cpu/step.rs).
+    #[inline(always)]
+    pub fn unit(self) -> V8 {
+        self.over(self.norm_squared().sqrt())
+    }
     /// Lane `l` as a scalar vector.
     #[inline(always)]
     pub fn lane(&self, l: usize) -> crate::math::Vec2 {
@@ -287,6 +319,7 @@ mod tests {
                 crate::math::min_of(x, y).to_bits()
             );
             assert_eq!(a.gt(b).0[l] != 0, x > y);
+            assert_eq!(a.ge(b).0[l] != 0, x >= y);
             let m = a.gt(b);
             assert_eq!(
                 m.sel(a, b).0[l].to_bits(),
