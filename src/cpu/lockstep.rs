@@ -269,16 +269,14 @@ impl LaneStepper {
         (w_max / F8::splat(self.ds * self.ds)).0
     }
 
-    /// Lane `l`'s observation: positions, contact set and the forces the steps applied, as
-    /// [`Stepper::x_obs`], [`Stepper::contact_obs`] and [`Stepper::force_work`].
-    pub fn observation(
-        &self,
-        l: usize,
-        x: &mut Vec<Vec2>,
-        contact: &mut Vec<bool>,
-        force: &mut Vec<Vec2>,
-    ) {
+    /// Lane `l`'s observed positions, as [`Stepper::x_obs`].
+    pub fn positions(&self, l: usize, x: &mut Vec<Vec2>) {
         get_vecs(&self.x_obs, l, x);
+    }
+
+    /// Lane `l`'s observed contact set and the forces the steps applied, as
+    /// [`Stepper::contact_obs`] and [`Stepper::force_work`].
+    pub fn contact_and_forces(&self, l: usize, contact: &mut Vec<bool>, force: &mut Vec<Vec2>) {
         contact.clear();
         contact.extend(self.contact_obs.iter().map(|m| m[l]));
         get_vecs(&self.force_work, l, force);
@@ -892,12 +890,21 @@ fn observe(
     force: &mut Vec<Vec2>,
 ) -> Option<f64> {
     let rec = &mut s.rec;
-    g.observation(l, x, contact, force);
     let t_obs = g.t_obs[l];
-    rec.lo.observe(t_obs, x, contact, force);
+    // Only what the detectors read is taken out of the lanes: all of it until the lift-off
+    // is decided, then the positions while the snap is watched.
+    let watching_lift_off = !rec.lo.is_done();
+    if watching_lift_off {
+        g.positions(l, x);
+        g.contact_and_forces(l, contact, force);
+        rec.lo.observe(t_obs, x, contact, force);
+    }
     let lifted = rec.lifted();
     let watch_snap = lifted && s.scene.events.snap;
     if watch_snap {
+        if !watching_lift_off {
+            g.positions(l, x);
+        }
         let c = rec.snap.measure(x);
         rec.snap.record(t_obs, c);
     }

@@ -92,6 +92,9 @@ pub struct LiftOffDetector {
     ds: f64,
     dtheta: f64,
     with_gravity: bool,
+    /// `(sin, cos)` of `k dtheta` for `k = 0, 1, ...` (grown as the fits need them): each fitted
+    /// node's `sin psi` and `cos psi` by the angle-addition formulas, one `sin_cos` per fit.
+    turn: Vec<(f64, f64)>,
     samples: Vec<Sample>,
     first_negative: Option<f64>,
     result: Option<LiftOff>,
@@ -119,6 +122,7 @@ impl LiftOffDetector {
             ds,
             dtheta: 2.0 * (ds / (2.0 * radius)).asin(),
             with_gravity,
+            turn: Vec::new(),
             samples: Vec::new(),
             first_negative: None,
             result: None,
@@ -199,7 +203,7 @@ impl LiftOffDetector {
 
     /// Pressure of the main arc extrapolated to `psi = 0` (units of `rho a`), or `None`
     /// without enough nodes.
-    pub fn pressure_at_c(&self, x: &[Vec2], contact: &[bool], force: &[Vec2]) -> Option<f64> {
+    pub fn pressure_at_c(&mut self, x: &[Vec2], contact: &[bool], force: &[Vec2]) -> Option<f64> {
         let (lo, hi) = main_arc_interior(contact, self.rule.arc_end_skip);
         let basis = if self.with_gravity { 4 } else { 2 };
         if hi <= lo || hi - lo < basis + MIN_EXTRA_FIT_NODES {
@@ -208,18 +212,35 @@ impl LiftOffDetector {
         // Angle travelled from C of the first fitted node; the others follow by dtheta.
         let p0 = x[lo];
         let psi0 = PI - p0.y.atan2(p0.x).rem_euclid(2.0 * PI);
+        let (sin0, cos0) = if self.with_gravity {
+            self.turn_table(hi - lo);
+            psi0.sin_cos()
+        } else {
+            (0.0, 0.0)
+        };
         let mut ne = NormalEquations::new(basis);
         for i in lo..hi {
             let psi = psi0 + (i - lo) as f64 * self.dtheta;
             let p = force[i].x / self.ds;
             if self.with_gravity {
-                ne.add(&[1.0, psi, psi.sin(), psi.cos()], p);
+                // sin and cos of psi0 + k dtheta: within a few ulp of `psi.sin()` and
+                // `psi.cos()` (tested), for a tenth of their cost.
+                let (sin, cos) = turned((sin0, cos0), self.turn[i - lo]);
+                ne.add(&[1.0, psi, sin, cos], p);
             } else {
                 ne.add(&[1.0, psi], p);
             }
         }
         let c = ne.solve()?;
         Some(if self.with_gravity { c[0] + c[3] } else { c[0] })
+    }
+
+    /// Grows [`Self::turn`] to at least `len` entries.
+    fn turn_table(&mut self, len: usize) {
+        while self.turn.len() < len {
+            self.turn
+                .push((self.turn.len() as f64 * self.dtheta).sin_cos());
+        }
     }
 
     /// Material coordinate where the free side crosses `y = 0` (the hanging length).
@@ -311,6 +332,11 @@ pub fn main_arc_interior(contact: &[bool], skip: usize) -> (usize, usize) {
     (a + skip, b.saturating_sub(skip))
 }
 
+/// `(sin, cos)` of `a + b` from those of `a` and `b`.
+fn turned((sin_a, cos_a): (f64, f64), (sin_b, cos_b): (f64, f64)) -> (f64, f64) {
+    (sin_a * cos_b + cos_a * sin_b, cos_a * cos_b - sin_a * sin_b)
+}
+
 /// Root of `c0 + c1 u + c2 u^2` nearest `u = 0`, computed without cancellation.
 fn quadratic_root_near_zero(c0: f64, c1: f64, c2: f64) -> Option<f64> {
     if c2 == 0.0 || (c2 * c0 / (c1 * c1)).abs() < 1e-14 {
@@ -328,6 +354,29 @@ fn quadratic_root_near_zero(c0: f64, c1: f64, c2: f64) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The fit's `sin psi`, `cos psi` by angle addition against `f64::sin`, `f64::cos` of the
+    /// same `psi`: they differ by the rounding of `psi = psi0 + k dtheta` (half an ulp of
+    /// `psi <= 2 pi`, about 4.4e-16) and a few roundings of the sums (ulps of 1).
+    #[test]
+    fn angle_addition_is_sin_and_cos() {
+        const ANGLE_ADDITION_TOL: f64 = 8.0 * f64::EPSILON;
+        let mut det = LiftOffDetector::new(0.15, 1e-3, true, 0);
+        det.turn_table(1200);
+        let mut worst: f64 = 0.0;
+        for psi0 in [-0.3, 0.0, 1e-3, 0.7, 2.0] {
+            let (sin0, cos0) = f64::sin_cos(psi0);
+            for (k, &turn) in det.turn.iter().enumerate() {
+                let psi = psi0 + k as f64 * det.dtheta;
+                let (sin, cos) = turned((sin0, cos0), turn);
+                worst = worst
+                    .max((sin - psi.sin()).abs())
+                    .max((cos - psi.cos()).abs());
+            }
+        }
+        assert!(worst <= ANGLE_ADDITION_TOL, "largest difference {worst:e}");
+        assert!(worst > 0.0, "the two ways round differently somewhere");
+    }
 
     #[test]
     fn main_arc_is_the_longest_run() {
