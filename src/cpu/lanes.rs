@@ -201,7 +201,10 @@ impl LaneSystem {
         if !factor.iter().any(|&f| f) {
             // Every lane substitutes with its kept factorisation (the chord steps of Newton
             // and the lanes that have converged): no pivots to compute.
-            let mut g = substitute_row(
+            // The two fronts in one loop, in `BlockTridiagonal::solve`'s order: independent
+            // chains that the processor overlaps.
+            let last = n - 1;
+            let mut top = substitute_row(
                 &lower[0],
                 &pinv[0],
                 &mut rhs[0],
@@ -209,18 +212,7 @@ impl LaneSystem {
                 bits(coupled[0]),
                 Front::Top,
             );
-            for i in 1..m {
-                g = substitute_row(
-                    &lower[i],
-                    &pinv[i],
-                    &mut rhs[i],
-                    Some(&g),
-                    bits(coupled[i]),
-                    Front::Top,
-                );
-            }
-            let last = n - 1;
-            let mut g = substitute_row(
+            let mut bottom = substitute_row(
                 &upper[last],
                 &pinv[last],
                 &mut rhs[last],
@@ -228,12 +220,23 @@ impl LaneSystem {
                 bits(coupled[last]),
                 Front::Bottom,
             );
-            for j in (m..last).rev() {
-                g = substitute_row(
+            for k in 1..n - m {
+                if k < m {
+                    top = substitute_row(
+                        &lower[k],
+                        &pinv[k],
+                        &mut rhs[k],
+                        Some(&top),
+                        bits(coupled[k]),
+                        Front::Top,
+                    );
+                }
+                let j = last - k;
+                bottom = substitute_row(
                     &upper[j],
                     &pinv[j],
                     &mut rhs[j],
-                    Some(&g),
+                    Some(&bottom),
                     bits(coupled[j]),
                     Front::Bottom,
                 );
