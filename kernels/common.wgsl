@@ -51,8 +51,17 @@ struct HistRecord {
 }
 
 // Loop trips this invocation has taken in this dispatch: every loop of both kernels adds one
-// per trip (see LAVAPIPE_LOOP_LIMIT in kernels/step.wgsl), the loops below included.
+// per trip (`count_trip`; see LAVAPIPE_LOOP_LIMIT in kernels/step.wgsl), the loops below
+// included. Only a software adapter needs the count: the host compiles the pipelines of a
+// hardware adapter with COUNT_TRIPS = false, and they carry neither the count nor its checks.
+override COUNT_TRIPS: bool = true;
 var<private> n_trips: u32;
+
+fn count_trip() {
+    if COUNT_TRIPS {
+        n_trips += 1u;
+    }
+}
 
 fn is_finite(v: f64) -> bool {
     return abs(v) <= BIG;
@@ -64,7 +73,7 @@ fn is_finite(v: f64) -> bool {
 fn atan_unit(q0: f64) -> f64 {
     var q = q0;
     for (var k = 0u; k < 3u; k++) {
-        n_trips += 1u;
+        count_trip();
         q = q / (1.0lf + sqrt(1.0lf + q * q));
     }
     let q2 = q * q;
@@ -103,12 +112,12 @@ fn ln_f64(x: f64) -> f64 {
     var m = x;
     var e = 0.0lf;
     for (var k = 0u; k < 9u && m >= TWO128; k++) {
-        n_trips += 1u;
+        count_trip();
         m *= TWO_M128;
         e += 128.0lf;
     }
     for (var k = 0u; k < 9u && m < 1.0lf; k++) {
-        n_trips += 1u;
+        count_trip();
         m *= TWO128;
         e -= 128.0lf;
     }
@@ -190,7 +199,7 @@ fn exp_f64(y: f64) -> f64 {
     var kk = u32(abs(k));
     var pw = select(0.5lf, 2.0lf, k > 0);
     for (var b = 0u; b < 11u; b++) {
-        n_trips += 1u;
+        count_trip();
         if (kk & 1u) != 0u {
             s *= pw;
         }
@@ -223,24 +232,24 @@ fn lsq_solve(ne: array<f64, 14>, m: u32) -> LsqSolution {
     var x: array<f64, 4>;
     var k = 0u;
     for (var r = 0u; r < m; r++) {
-        n_trips += 1u;
+        count_trip();
         for (var c = r; c < m; c++) {
-            n_trips += 1u;
+            count_trip();
             a[r][c] = packed[k];
             a[c][r] = packed[k];
             k++;
         }
     }
     for (var r = 0u; r < m; r++) {
-        n_trips += 1u;
+        count_trip();
         a[r][4] = packed[10u + r];
     }
     var singular = false;
     for (var c = 0u; c < m; c++) {
-        n_trips += 1u;
+        count_trip();
         var p = c;
         for (var r = c + 1u; r < m; r++) {
-            n_trips += 1u;
+            count_trip();
             if abs(a[r][c]) > abs(a[p][c]) {
                 p = r;
             }
@@ -255,20 +264,20 @@ fn lsq_solve(ne: array<f64, 14>, m: u32) -> LsqSolution {
             a[c] = tmp;
         }
         for (var r = c + 1u; r < m; r++) {
-            n_trips += 1u;
+            count_trip();
             let f = a[r][c] / a[c][c];
             for (var j = c; j < 5u; j++) {
-                n_trips += 1u;
+                count_trip();
                 a[r][j] -= f * a[c][j];
             }
         }
     }
     for (var kk = m; kk > 0u; kk--) {
-        n_trips += 1u;
+        count_trip();
         let r = kk - 1u;
         var s = a[r][4];
         for (var j = r + 1u; j < m; j++) {
-            n_trips += 1u;
+            count_trip();
             s -= a[r][j] * x[j];
         }
         x[r] = s / a[r][r];

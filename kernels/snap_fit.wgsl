@@ -117,7 +117,7 @@ fn reduce_sum4(lid: u32, v: vec4<f64>) -> vec4<f64> {
     red[lid] = v;
     workgroupBarrier();
     for (var s = WG / 2u; s > 0u; s >>= 1u) {
-        n_trips += 1u;
+        count_trip();
         if lid < s {
             red[lid] += red[lid + s];
         }
@@ -135,7 +135,7 @@ fn dlnk_dt(p: FitParams, i: u32, half_width: f64, which: u32) -> vec2<f64> {
     let t = hist[base + i].t;
     var lo = select(0u, i - 2u, i >= 2u);
     loop {
-        n_trips += 1u;
+        count_trip();
         if lo == 0u || t - hist[base + lo - 1u].t > half_width {
             break;
         }
@@ -143,7 +143,7 @@ fn dlnk_dt(p: FitParams, i: u32, half_width: f64, which: u32) -> vec2<f64> {
     }
     var hi = min(i + 2u, n - 1u);
     loop {
-        n_trips += 1u;
+        count_trip();
         if hi + 1u >= n || hist[base + hi + 1u].t - t > half_width {
             break;
         }
@@ -170,7 +170,7 @@ fn dlnk_dt(p: FitParams, i: u32, half_width: f64, which: u32) -> vec2<f64> {
         var b3 = 0.0lf;
         var ok = true;
         for (var j = lo; j <= hi; j++) {
-            n_trips += 1u;
+            count_trip();
             // Field by field: other invocations write `y` and `y_ok` of these entries.
             let k = p.scratch_offset + j;
             let y = select(scratch[k].lnk6, scratch[k].lnk8, which == 1u);
@@ -240,7 +240,7 @@ fn line_point(p: FitParams, i: u32, kind: u32, t_star: f64) -> vec3<f64> {
 fn centred_line(lid: u32, p: FitParams, i_start: u32, i_end: u32, kind: u32, t_star: f64) -> vec3<f64> {
     var sums = vec4<f64>(0.0lf, 0.0lf, 0.0lf, 0.0lf);
     for (var i = i_start + lid; i <= i_end; i += WG) {
-        n_trips += 1u;
+        count_trip();
         let q = line_point(p, i, kind, t_star);
         if q.z != 0.0lf {
             sums += vec4<f64>(1.0lf, q.x, q.y, 0.0lf);
@@ -252,7 +252,7 @@ fn centred_line(lid: u32, p: FitParams, i_start: u32, i_end: u32, kind: u32, t_s
     var sxx = 0.0lf;
     var sxy = 0.0lf;
     for (var i = i_start + lid; i <= i_end; i += WG) {
-        n_trips += 1u;
+        count_trip();
         let q = line_point(p, i, kind, t_star);
         if q.z != 0.0lf {
             let dx = q.x - xm;
@@ -280,7 +280,7 @@ fn blow_up_pass(
     let base = p.hist_offset;
     let so = p.scratch_offset;
     for (var i = i_start + lid; i <= i_end; i += WG) {
-        n_trips += 1u;
+        count_trip();
         let t = hist[base + i].t;
         let hw = select(DERIVATIVE_SPAN * width, DERIVATIVE_SPAN_TO_TSTAR * (t_first - t), mode == 1u);
         let d = dlnk_dt(p, i, hw, which);
@@ -359,15 +359,15 @@ fn local_exponents(lid: u32, r: u32, p: FitParams, i_end: u32, t_star: f64) {
         let tau0 = t_star - hist[base + 1u].t;
         var tau = 1.0lf;
         for (var k = 0u; k < 1100u && tau > tau0; k++) {
-            n_trips += 1u;
+            count_trip();
             tau *= 0.5lf;
         }
         for (var k = 0u; k < 1100u && 2.0lf * tau <= tau0; k++) {
-            n_trips += 1u;
+            count_trip();
             tau *= 2.0lf;
         }
         for (var k = 0u; k < lid; k++) {
-            n_trips += 1u;
+            count_trip();
             tau *= 0.5lf;
         }
         if tau >= tau_min && tau > 0.0lf {
@@ -376,7 +376,7 @@ fn local_exponents(lid: u32, r: u32, p: FitParams, i_end: u32, t_star: f64) {
             var a = 0u;
             var b = n;
             for (var k = 0u; k < 32u && a < b; k++) {
-                n_trips += 1u;
+                count_trip();
                 let mid = (a + b) / 2u;
                 if hist[base + mid].t < t {
                     a = mid + 1u;
@@ -408,7 +408,7 @@ fn ln_kbar(lid: u32, p: FitParams) {
     let base = p.hist_offset;
     let so = p.scratch_offset;
     for (var i = lid; i < p.n; i += WG) {
-        n_trips += 1u;
+        count_trip();
         let e = hist[base + i];
         if e.kind != HIST_SNAP {
             atomicOr(&wg_not_snap, 1u);
@@ -439,7 +439,7 @@ fn blow_up_window(p: FitParams) -> vec4<f64> {
     var win = vec4<f64>(-1.0lf, 0.0lf, 0.0lf, 0.0lf);
     var i_end = NONE;
     for (var i = 0u; i < p.n; i++) {
-        n_trips += 1u;
+        count_trip();
         if hist[base + i].v3 >= THETA_RESOLVED {
             i_end = i;
             break;
@@ -449,7 +449,7 @@ fn blow_up_window(p: FitParams) -> vec4<f64> {
         let thr = scratch[so + i_end].lnk6 - ln_f64(WINDOW_K_RATIO);
         var i_start = i_end;
         loop {
-            n_trips += 1u;
+            count_trip();
             if i_start <= 1u || scratch[so + i_start - 1u].lnk6 < thr {
                 break;
             }
@@ -474,7 +474,7 @@ fn kbar_peak(p: FitParams, i_end: u32) -> vec3<f64> {
     var i_max = i_end;
     var i = i_end;
     loop {
-        n_trips += 1u;
+        count_trip();
         if i >= n || scratch[so + i].lnk6 < lnk_end {
             break;
         }
@@ -507,7 +507,7 @@ fn reversal(p: FitParams, i_end: u32) -> vec2<f64> {
     var out = vec2<f64>(0.0lf, 0.0lf);
     var i_tip = NONE;
     for (var j = i_end; j < n; j++) {
-        n_trips += 1u;
+        count_trip();
         if hist[base + j].i_peak <= p.tip_nodes {
             i_tip = j;
             break;
@@ -516,7 +516,7 @@ fn reversal(p: FitParams, i_end: u32) -> vec2<f64> {
     if i_tip != NONE {
         let sign = select(-1.0lf, 1.0lf, hist[base + i_tip].v5 >= 0.0lf);
         for (var j = i_tip; j < n; j++) {
-            n_trips += 1u;
+            count_trip();
             if hist[base + j].v5 * sign < 0.0lf {
                 out = vec2<f64>(hist[base + j].t, 1.0lf);
                 break;
@@ -568,7 +568,9 @@ fn record_fits(r: u32, p: FitParams, i_start: u32, i_end: u32, f6: vec4<f64>, f8
 // whose history holds anything but snapping entries (the host's choice of runs rules it out),
 // is left to the host (FIT_LEFT_TO_HOST). The busiest invocation's trips decide.
 fn fit_status(lid: u32, r: u32, p: FitParams, flags: u32) {
-    atomicMax(&wg_trips, n_trips);
+    if COUNT_TRIPS {
+        atomicMax(&wg_trips, n_trips);
+    }
     workgroupBarrier();
     if lid == 0u {
         var status = FIT_DONE;

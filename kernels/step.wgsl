@@ -57,7 +57,8 @@ const MIN_EXTRA_FIT_NODES: u32 = 2u;
 // So every loop trip is counted (`n_trips`), a dispatch takes no step that could push the count
 // past `StepParams.trip_budget` in the worst case (40 Newton iterations, 6 velocity passes), and
 // a step that ends above it is reported as failed. The host sets the budget from the adapter:
-// 65535 on a software adapter, unlimited elsewhere.
+// 65535 on a software adapter; elsewhere none, and the pipelines are compiled without the
+// count and its checks (COUNT_TRIPS = false, kernels/common.wgsl).
 const LAVAPIPE_LOOP_LIMIT: u32 = 65535u;
 // Fixed loop trips of a step after its loop-limit check (see `trips_left`).
 const STEP_TAIL_TRIPS: u32 = 224u;
@@ -387,7 +388,7 @@ fn reduce_max2(lid: u32, v: vec2<f64>) -> vec2<f64> {
     red_a[lid] = v;
     wbar();
     for (var s = WG / 2u; s > 0u; s >>= 1u) {
-        n_trips += 1u;
+        count_trip();
         if lid < s {
             red_a[lid] = max(red_a[lid], red_a[lid + s]);
         }
@@ -407,10 +408,10 @@ fn reduce_min2(lid: u32, v: vec2<f64>) -> vec2<f64> {
 fn reduce_sums(lid: u32, m: u32) {
     wbar();
     for (var s = WG / 2u; s > 0u; s >>= 1u) {
-        n_trips += 1u;
+        count_trip();
         if lid < s {
             for (var k = 0u; k < m; k++) {
-                n_trips += 1u;
+                count_trip();
                 red_sum[lid][k] += red_sum[lid + s][k];
             }
         }
@@ -434,7 +435,7 @@ fn node_mass(i: u32, ds: f64) -> f64 {
 // decoupled row `mu_i = value` written in full (the CPU writes only what its scalar path reads).
 fn assemble(lid: u32, o: u32, n: u32, ds: f64, cols_old: bool) {
     for (var i = lid; i < n; i += WG) {
-        n_trips += 1u;
+        count_trip();
         let nd = nodes[o + i];
         let w = inv_mass(i, n, ds);
         let w1 = inv_mass(i + 1u, n, ds);
@@ -502,7 +503,7 @@ fn solve_partitioned(lid: u32, o: u32, n: u32, nc: u32, b: u32) {
         let a0 = lid * b;
         let a1 = chunk_end(lid, nc, b, n);
         for (var i = a0; i < a1; i++) {
-            n_trips += 1u;
+            count_trip();
             let rw = rows[o + i];
             var piv = rw.diag;
             var gt = zero2();
@@ -528,7 +529,7 @@ fn solve_partitioned(lid: u32, o: u32, n: u32, nc: u32, b: u32) {
         rows[o + last].g = rl.g * -1.0lf;
         rows[o + last].f = rl.f * -1.0lf;
         for (var k = last; k > a0; k--) {
-            n_trips += 1u;
+            count_trip();
             let i = k - 1u;
             let rw = rows[o + i];
             let nx = rows[o + i + 1u];
@@ -555,7 +556,7 @@ fn solve_partitioned(lid: u32, o: u32, n: u32, nc: u32, b: u32) {
     // eliminated factors in place, rhs the forward-substituted values).
     if lid == 0u && ns > 0u {
         for (var k = 0u; k < ns; k++) {
-            n_trips += 1u;
+            count_trip();
             var piv = red_diag[k];
             var r = red_rhs[k];
             if k > 0u {
@@ -567,7 +568,7 @@ fn solve_partitioned(lid: u32, o: u32, n: u32, nc: u32, b: u32) {
             red_rhs[k] = pinv * r;
         }
         for (var k = ns - 1u; k > 0u; k--) {
-            n_trips += 1u;
+            count_trip();
             red_rhs[k - 1u] = red_rhs[k - 1u] - red_upper[k - 1u] * red_rhs[k];
         }
     }
@@ -586,7 +587,7 @@ fn solve_partitioned(lid: u32, o: u32, n: u32, nc: u32, b: u32) {
             rows[o + a1].rhs = u_right;
         }
         for (var i = a0; i < a1; i++) {
-            n_trips += 1u;
+            count_trip();
             let rw = rows[o + i];
             rows[o + i].rhs = rw.d + rw.g * u_left + rw.f * u_right;
         }
@@ -677,9 +678,11 @@ fn may_step(lid: u32, r: u32, p: StepParams, written: u32) -> bool {
             go = 0u;
         }
     }
-    let trips = u32(reduce_max2(lid, vec2<f64>(f64(n_trips), 0.0lf)).x);
-    if written > 0u && trips > p.trip_budget - p.worst_trips {
-        go = 0u;
+    if COUNT_TRIPS {
+        let trips = u32(reduce_max2(lid, vec2<f64>(f64(n_trips), 0.0lf)).x);
+        if written > 0u && trips > p.trip_budget - p.worst_trips {
+            go = 0u;
+        }
     }
     return decide(lid, go) != 0u;
 }
@@ -693,7 +696,7 @@ fn next_dt(lid: u32, p: StepParams, st0: RunState) -> f64 {
     let ds = p.ds;
     var w_loc = 0.0lf;
     for (var k = lid; k < n; k += WG) {
-        n_trips += 1u;
+        count_trip();
         let a = nodes[o + k];
         let b = nodes[o + k + 1u];
         w_loc = max(w_loc, abs(cross2(b.x - a.x, b.v - a.v)));
@@ -744,7 +747,7 @@ fn warm_start(lid: u32, p: StepParams, st0: RunState, h: f64, t1: f64) -> f64 {
     }
     var x2_loc = dot(x_end, x_end);
     for (var i = lid; i < n; i += WG) {
-        n_trips += 1u;
+        count_trip();
         let nd = nodes[o + i];
         let xt = free_update(nd.x, nd.v, h, gvec);
         nodes[o + i].x_tilde = xt;
@@ -777,7 +780,7 @@ fn from_multipliers(lid: u32, p: StepParams, at_old: bool) {
     let o = p.offset;
     let n = p.n_nodes - 1u;
     for (var i = lid; i < n; i += WG) {
-        n_trips += 1u;
+        count_trip();
         let nd = nodes[o + i];
         let e = select(nd.e_new, nd.e_old, at_old);
         let nrm = select(nd.n_new, nd.n_old, at_old);
@@ -819,7 +822,7 @@ fn newton_pass(lid: u32, p: StepParams, freeze: bool) -> vec2<f64> {
     var res_con = 0.0lf;
     var finite = true;
     for (var i = lid; i < n; i += WG) {
-        n_trips += 1u;
+        count_trip();
         let nd = nodes[o + i];
         let xi = nd.x_new;
         let x_next = nodes[o + i + 1u].x_new;
@@ -871,7 +874,7 @@ fn position_stage(lid: u32, p: StepParams, st0: RunState, h: f64, t1: f64) -> Po
     let tol = NEWTON_EPS_FACTOR * EPS * x_scale / p.ds;
     var out = PositionStage(RUNNING, 0u, 0.0lf, BIG);
     for (var iter = 0u; iter < MAX_NEWTON_ITERS; iter++) {
-        n_trips += 1u;
+        count_trip();
         if lid == 0u {
             atomicStore(&wg_flags, 0u);
         }
@@ -895,7 +898,7 @@ fn position_stage(lid: u32, p: StepParams, st0: RunState, h: f64, t1: f64) -> Po
             out.iters = iter;
             out.length_residual = res.x * inv_ds;
             for (var i = lid; i < n; i += WG) {
-                n_trips += 1u;
+                count_trip();
                 nodes[o + i].f_pos = nodes[o + i].mult / scale;
             }
             break;
@@ -906,7 +909,7 @@ fn position_stage(lid: u32, p: StepParams, st0: RunState, h: f64, t1: f64) -> Po
             break;
         }
         for (var i = lid; i < n; i += WG) {
-            n_trips += 1u;
+            count_trip();
             nodes[o + i].mult += rows[o + i].rhs;
         }
         sync();
@@ -938,7 +941,7 @@ fn velocity_stage(lid: u32, p: StepParams, h: f64, t1: f64) -> u32 {
     let v_end = v_end_at(t1);
     var outcome = RUNNING;
     for (var i = lid; i < n; i += WG) {
-        n_trips += 1u;
+        count_trip();
         let nd = nodes[o + i];
         nodes[o + i].contact_new = nd.is_active;
         var vt = (nd.x_new - nd.x) * (1.0lf / h);
@@ -949,9 +952,9 @@ fn velocity_stage(lid: u32, p: StepParams, h: f64, t1: f64) -> u32 {
     }
     sync();
     for (var vpass = 0u; vpass < MAX_VELOCITY_PASSES; vpass++) {
-        n_trips += 1u;
+        count_trip();
         for (var i = lid; i < n; i += WG) {
-            n_trips += 1u;
+            count_trip();
             let nd = nodes[o + i];
             var v_next = v_end;
             if i + 1u < n {
@@ -972,7 +975,7 @@ fn velocity_stage(lid: u32, p: StepParams, h: f64, t1: f64) -> u32 {
             break;
         }
         for (var i = lid; i < n; i += WG) {
-            n_trips += 1u;
+            count_trip();
             nodes[o + i].mult = rows[o + i].rhs;
         }
         sync();
@@ -983,7 +986,7 @@ fn velocity_stage(lid: u32, p: StepParams, h: f64, t1: f64) -> u32 {
         sync();
         // A contact may only push: release pulling ones.
         for (var i = lid; i < n; i += WG) {
-            n_trips += 1u;
+            count_trip();
             let nd = nodes[o + i];
             if nd.is_active != 0u && nd.mult.x < 0.0lf {
                 nodes[o + i].is_active = 0u;
@@ -1012,7 +1015,7 @@ fn forces_at_t_n(lid: u32, p: StepParams, st0: RunState, h: f64) -> Forces {
     var tmax = -BIG;
     var t_max_vel = 0.0lf;
     for (var i = lid; i < n; i += WG) {
-        n_trips += 1u;
+        count_trip();
         let nd = nodes[o + i];
         var f_work = nd.f_pos;
         if st0.have_force_vel != 0u {
@@ -1049,7 +1052,7 @@ fn tension_window(lid: u32, r: u32, p: StepParams, h: f64) -> vec3<f64> {
     var tmin = BIG;
     var tmax = -BIG;
     for (var i = lid; i < n; i += WG) {
-        n_trips += 1u;
+        count_trip();
         let a = nodes[o + i].w_acc + h * nodes[o + i].f_work.y;
         if close {
             tmin = min(tmin, a * inv_dur);
@@ -1086,9 +1089,9 @@ fn acceleration_forces(lid: u32, p: StepParams) -> u32 {
     let a_end = vec2<f64>(0.0lf, -1.0lf);
     var outcome = RUNNING;
     for (var apass = 0u; apass < MAX_VELOCITY_PASSES; apass++) {
-        n_trips += 1u;
+        count_trip();
         for (var i = lid; i < n; i += WG) {
-            n_trips += 1u;
+            count_trip();
             let nd = nodes[o + i];
             let dv = nodes[o + i + 1u].v_new - nd.v_new;
             let e_dv = dot(nd.e_new, dv);
@@ -1116,7 +1119,7 @@ fn acceleration_forces(lid: u32, p: StepParams) -> u32 {
         }
         // A contact may only push: release pulling ones.
         for (var i = lid; i < n; i += WG) {
-            n_trips += 1u;
+            count_trip();
             if nodes[o + i].is_active != 0u && rows[o + i].rhs.x < 0.0lf {
                 nodes[o + i].is_active = 0u;
                 atomicOr(&wg_flags, FLAG_CHANGED);
@@ -1130,7 +1133,7 @@ fn acceleration_forces(lid: u32, p: StepParams) -> u32 {
     if outcome == RUNNING {
         var finite = true;
         for (var i = lid; i < n; i += WG) {
-            n_trips += 1u;
+            count_trip();
             let f = rows[o + i].rhs;
             finite = finite && is_finite(f.x) && is_finite(f.y);
             nodes[o + i].f_next = f;
@@ -1172,7 +1175,7 @@ fn energy_of(lid: u32, p: StepParams) -> f64 {
     wbar();
     var energy = 0.0lf;
     for (var i = lid; i < n; i += WG) {
-        n_trips += 1u;
+        count_trip();
         let nd = nodes[o + i];
         var e = 0.5lf * dot(nd.v, nd.v);
         if WITH_GRAVITY {
@@ -1208,7 +1211,7 @@ fn main_arc(lid: u32, p: StepParams) -> vec2<u32> {
     // No `continue` here: lavapipe mishandled divergent `continue` in this kernel (lanes lost
     // for the rest of the dispatch).
     for (var i = a0; i < a1; i++) {
-        n_trips += 1u;
+        count_trip();
         let on = nodes[o + i].contact != 0u;
         if in_pre {
             if on {
@@ -1241,7 +1244,7 @@ fn main_arc(lid: u32, p: StepParams) -> vec2<u32> {
         var bs = 0u;
         var bl = 0u;
         for (var c = 0u; c < WG; c++) {
-            n_trips += 1u;
+            count_trip();
             let c0 = min(c * cs, n);
             let c1 = min(c0 + cs, n);
             let s = arc_chunks[c];
@@ -1320,7 +1323,7 @@ fn pressure_at_c(lid: u32, p: StepParams, arc: vec2<u32>) -> PressureAtC {
         var bs = 0.0lf;
         var bc = 0.0lf;
         for (var i = arc.x + lid; i < arc.y; i += WG) {
-            n_trips += 1u;
+            count_trip();
             let k = i - arc.x;
             let rot = nodes[o + k].rot;
             let psi = psi0 + f64(k) * p.dtheta;
@@ -1469,7 +1472,7 @@ fn measure(lid: u32, p: StepParams) -> Curvature {
     var tm = 0.0lf;
     var ip = 1u;
     for (var i = 1u + lid; i <= ns; i += WG) {
-        n_trips += 1u;
+        count_trip();
         let prev = nodes[o + i].x - nodes[o + i - 1u].x;
         let next = nodes[o + i + 1u].x - nodes[o + i].x;
         let th = turning_angle_chain(prev, next, len2);
@@ -1508,7 +1511,7 @@ fn measure(lid: u32, p: StepParams) -> Curvature {
     sync();
     let thr = STRAIGHT_FRACTION * c.theta_max;
     for (var i = 2u + lid; i <= c.i_peak; i += WG) {
-        n_trips += 1u;
+        count_trip();
         if nodes[o + i].theta_abs < thr {
             atomicMax(&wg_index, i);
         }
@@ -1525,10 +1528,13 @@ fn measure(lid: u32, p: StepParams) -> Curvature {
 // of 90 and 12 trips, the 41-trip solve) and the shift (cs + 1), with 32 to spare:
 // STEP_TAIL_TRIPS + 4 cs + 2 hist_cap / WG in all (`worst_step_trips`, host). Uniform.
 fn loop_limit_reached(lid: u32, r: u32, p: StepParams, written: u32, t0: f64, h: f64) -> bool {
-    let cs = (p.n_nodes - 1u + WG - 1u) / WG;
-    let trips_now = u32(reduce_max2(lid, vec2<f64>(f64(n_trips), 0.0lf)).x);
-    let trips_left = STEP_TAIL_TRIPS + 4u * cs + 2u * (p.hist_cap / WG);
-    let reached = decide(lid, select(0u, 1u, trips_now + trips_left >= p.trip_budget)) != 0u;
+    var reached = false;
+    if COUNT_TRIPS {
+        let cs = (p.n_nodes - 1u + WG - 1u) / WG;
+        let trips_now = u32(reduce_max2(lid, vec2<f64>(f64(n_trips), 0.0lf)).x);
+        let trips_left = STEP_TAIL_TRIPS + 4u * cs + 2u * (p.hist_cap / WG);
+        reached = decide(lid, select(0u, 1u, trips_now + trips_left >= p.trip_budget)) != 0u;
+    }
     if reached && lid == 0u {
         if p.trace != 0u {
             let k = p.sample_offset + written;
@@ -1564,7 +1570,7 @@ fn record_series(
     if shape != 0u {
         let base = p.series_offset + decide(lid, state[r].series_len);
         for (var i = lid; i <= n; i += WG) {
-            n_trips += 1u;
+            count_trip();
             let x = nodes[o + i].x;
             series[base + 2u + 2u * i] = x.x;
             series[base + 3u + 2u * i] = x.y;
@@ -1590,7 +1596,7 @@ fn record_series(
         let base = p.series_offset + decide(lid, state[r].series_len);
         let ns = min(p.n_free, p.n_nodes - 2u);
         for (var i = 1u + lid; i <= ns; i += WG) {
-            n_trips += 1u;
+            count_trip();
             series[base + 3u + i] = nodes[o + i].theta_abs;
         }
         if lid == 0u {
@@ -1611,7 +1617,7 @@ fn record_series(
             let j = clamp(u32(curv.l_straight / p.ds + 0.5lf), 1u, n);
             var sum = 0.0lf;
             for (var i = lid; i < j; i += WG) {
-                n_trips += 1u;
+                count_trip();
                 sum += length(nodes[o + i].v);
             }
             red_sum[lid][0] = sum;
@@ -1863,7 +1869,7 @@ fn lift_off_fit(lid: u32, r: u32, p: StepParams, tx: f64, n_hist: u32) {
     var b2 = 0.0lf;
     var n_lo = 0.0lf;
     for (var i = lid; i < n_hist; i += WG) {
-        n_trips += 1u;
+        count_trip();
         let e = hist[p.hist_offset + i];
         if e.kind == HIST_LO {
             n_lo += 1.0lf;
@@ -1924,7 +1930,7 @@ fn lift_off_fit(lid: u32, r: u32, p: StepParams, tx: f64, n_hist: u32) {
         // history, in time order).
         var below = 0.0lf;
         for (var i = lid; i < n_lo_all; i += WG) {
-            n_trips += 1u;
+            count_trip();
             if hist[p.hist_offset + i].t <= lo.x {
                 below += 1.0lf;
             }
@@ -1977,7 +1983,7 @@ fn shift(lid: u32, r: u32, p: StepParams, t1: f64, h: f64, t_max_vel: f64, ended
     let o = p.offset;
     let n = p.n_nodes - 1u;
     for (var i = lid; i <= n; i += WG) {
-        n_trips += 1u;
+        count_trip();
         let nd = nodes[o + i];
         nodes[o + i].x = nd.x_new;
         nodes[o + i].v = nd.v_new;
@@ -2014,7 +2020,7 @@ fn step(
     let p = params[r];
     var written = 0u;
     loop {
-        n_trips += 1u;
+        count_trip();
         if !may_step(lid, r, p, written) {
             break;
         }

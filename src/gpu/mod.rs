@@ -141,6 +141,9 @@ pub struct GpuContext {
     step_pipelines:
         std::sync::Mutex<std::collections::HashMap<step::StepVariant, wgpu::ComputePipeline>>,
     snap_fit: wgpu::ComputePipeline,
+    /// Whether the kernels count their loop trips (`COUNT_TRIPS`, kernels/common.wgsl): only
+    /// a software adapter's loop limiter needs it.
+    count_trips: bool,
 }
 
 impl std::fmt::Debug for GpuContext {
@@ -152,6 +155,11 @@ impl std::fmt::Debug for GpuContext {
 }
 
 impl GpuContext {
+    /// Whether the kernels count their loop trips (a software adapter's loop limiter).
+    pub fn counts_trips(&self) -> bool {
+        self.count_trips
+    }
+
     /// The first adapter with `SHADER_F64`, software adapters included.
     pub fn new() -> Result<GpuContext, GpuError> {
         Self::with_options(true)
@@ -160,6 +168,18 @@ impl GpuContext {
     /// The first adapter with `SHADER_F64` (hardware before software); software adapters
     /// (device type CPU, such as lavapipe) only with `software`.
     pub fn with_options(software: bool) -> Result<GpuContext, GpuError> {
+        Self::open(software, None)
+    }
+
+    /// The first adapter with `SHADER_F64`, software adapters included, with the kernels'
+    /// loop-trip counting on or off whatever the adapter (by default it is on only for a
+    /// software adapter): for comparing the two builds of the kernels. Off on a software
+    /// adapter, only runs whose dispatches stay below its loop limit are right.
+    pub fn with_trip_counting(count_trips: bool) -> Result<GpuContext, GpuError> {
+        Self::open(true, Some(count_trips))
+    }
+
+    fn open(software: bool, count_trips: Option<bool>) -> Result<GpuContext, GpuError> {
         let inst = instance();
         let mut all = pollster::block_on(inst.enumerate_adapters(wgpu::Backends::all()));
         if all.is_empty() {
@@ -205,6 +225,7 @@ impl GpuContext {
                 source: wgpu::ShaderSource::Wgsl(src.into()),
             })
         };
+        let count_trips = count_trips.unwrap_or(is_soft(adapter));
         let pipeline = |kernel: (&str, &str), entry: &str| {
             let module = module(kernel);
             device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
@@ -212,7 +233,10 @@ impl GpuContext {
                 layout: None,
                 module: &module,
                 entry_point: Some(entry),
-                compilation_options: Default::default(),
+                compilation_options: wgpu::PipelineCompilationOptions {
+                    constants: &[("COUNT_TRIPS", f64::from(u8::from(count_trips)))],
+                    ..Default::default()
+                },
                 cache: None,
             })
         };
@@ -226,6 +250,7 @@ impl GpuContext {
             step_module,
             step_pipelines: Default::default(),
             snap_fit,
+            count_trips,
         })
     }
 
@@ -251,7 +276,7 @@ impl GpuContext {
                 module: &self.step_module,
                 entry_point: Some("step"),
                 compilation_options: wgpu::PipelineCompilationOptions {
-                    constants: &variant.constants(),
+                    constants: &variant.constants(self.count_trips),
                     ..Default::default()
                 },
                 cache: None,

@@ -158,13 +158,14 @@ impl StepVariant {
         }
     }
 
-    /// The pipeline constants.
-    pub fn constants(&self) -> [(&'static str, f64); 3] {
+    /// The pipeline constants, with the adapter's `COUNT_TRIPS` (kernels/common.wgsl).
+    pub fn constants(&self, count_trips: bool) -> [(&'static str, f64); 4] {
         let b = |x: bool| if x { 1.0 } else { 0.0 };
         [
             ("WITH_GRAVITY", b(self.gravity)),
             ("WITH_SERIES", b(self.series)),
             ("WITH_SNAP", b(self.snap)),
+            ("COUNT_TRIPS", b(count_trips)),
         ]
     }
 }
@@ -825,7 +826,7 @@ impl Live {
 impl GpuContext {
     /// The loop budget of one dispatch on this adapter (see [`SOFTWARE_TRIP_BUDGET`]).
     pub fn trip_budget(&self) -> u32 {
-        if self.adapter.device_type == "Cpu" {
+        if self.counts_trips() {
             SOFTWARE_TRIP_BUDGET
         } else {
             u32::MAX

@@ -1092,6 +1092,57 @@ fn specialised_pipelines_compute_what_the_general_one_does() {
     assert_eq!(v.len(), 3, "{v:?}");
 }
 
+/// The kernels compiled without their loop-trip counting (as for a hardware adapter) compute
+/// what the counting build computes: the count and its checks only decide where a dispatch
+/// ends, and these runs' dispatches stay below the software adapter's loop limit (40 segments
+/// per L, 16 steps per dispatch: a few thousand trips).
+#[test]
+fn kernels_without_trip_counting_compute_the_same_runs() {
+    use atwood::gpu::GpuContext;
+    let Some(counting) = context() else { return };
+    let plain = GpuContext::with_trip_counting(false).expect("the same adapter opens again");
+    assert_eq!(plain.trip_budget(), u32::MAX, "no budget without the count");
+    assert_eq!(
+        counting.counts_trips(),
+        counting.adapter.device_type == "Cpu"
+    );
+    let mut with_series = Scene::with_defaults(0.5, 1.0, 40);
+    with_series.output.request(atwood::scene::Series::Kbar);
+    // To t = 1: past the lift-off (about 0.82), so the watch after it runs too.
+    let scenes = [
+        Scene::with_defaults(0.5 / PI, 0.0, 40),
+        Scene::with_defaults(0.3, 0.5, 40),
+        with_series,
+    ]
+    .map(|sc| Scene { t_end: 1.0, ..sc });
+    let run = |ctx: &GpuContext| {
+        let mut out = vec![None; scenes.len()];
+        ctx.run_scenes_with(
+            &scenes,
+            16,
+            atwood::gpu::step::default_hist_cap(&scenes),
+            StepVariant::default(),
+            &mut |i, mut s, rec| {
+                s.wall_s = 0.0;
+                out[i] = Some((s, rec));
+            },
+            &|| false,
+        )
+        .unwrap();
+        out
+    };
+    let (a, b) = (run(&counting), run(&plain));
+    for (i, (a, b)) in a.into_iter().zip(b).enumerate() {
+        let (a, b) = (a.unwrap(), b.unwrap());
+        assert!(
+            a.0.status != Status::Unstable,
+            "run {i} went wrong: {:?}",
+            a.0
+        );
+        assert_eq!(format!("{a:?}"), format!("{b:?}"), "run {i}");
+    }
+}
+
 /// The kernels run SHAKE with the cfl rule: the second scheme and a fixed step are refused
 /// with what to do, before anything runs.
 #[test]
