@@ -128,6 +128,14 @@ pub fn check_workgroup_memory(name: &str, source: &str, limit: u32) -> Result<u3
     Ok(bytes)
 }
 
+/// What a buffer's `map_async` reports when it is done.
+type MapDone = std::sync::mpsc::Receiver<Result<(), wgpu::BufferAsyncError>>;
+
+/// Dispatches queued between two readbacks on a hardware adapter: the device steps on while
+/// the host would otherwise wait for each round trip (not yet measured on a GPU). A software
+/// adapter, which runs a dispatch for much longer than a round trip, reads after each.
+pub const HARDWARE_DISPATCHES_PER_READ: u32 = 4;
+
 /// A device with `SHADER_F64` and the pipelines, set up once.
 pub struct GpuContext {
     device: wgpu::Device,
@@ -144,6 +152,8 @@ pub struct GpuContext {
     /// Whether the kernels count their loop trips (`COUNT_TRIPS`, kernels/common.wgsl): only
     /// a software adapter's loop limiter needs it.
     count_trips: bool,
+    /// Dispatches queued between two readbacks of the runs' states.
+    dispatches_per_read: u32,
 }
 
 impl std::fmt::Debug for GpuContext {
@@ -158,6 +168,17 @@ impl GpuContext {
     /// Whether the kernels count their loop trips (a software adapter's loop limiter).
     pub fn counts_trips(&self) -> bool {
         self.count_trips
+    }
+
+    /// Dispatches queued between two readbacks of the runs' states (1 on a software adapter,
+    /// [`HARDWARE_DISPATCHES_PER_READ`] on a hardware one).
+    pub fn dispatches_per_read(&self) -> u32 {
+        self.dispatches_per_read
+    }
+
+    /// Sets [`GpuContext::dispatches_per_read`] (at least 1).
+    pub fn set_dispatches_per_read(&mut self, k: u32) {
+        self.dispatches_per_read = k.max(1);
     }
 
     /// The first adapter with `SHADER_F64`, software adapters included.
@@ -251,6 +272,11 @@ impl GpuContext {
             step_pipelines: Default::default(),
             snap_fit,
             count_trips,
+            dispatches_per_read: if is_soft(adapter) {
+                1
+            } else {
+                HARDWARE_DISPATCHES_PER_READ
+            },
         })
     }
 
@@ -315,17 +341,50 @@ impl GpuContext {
 
     /// Waits for the queue and reads a mappable buffer back whole.
     fn read<T: Pod>(&self, buf: &wgpu::Buffer) -> Result<Vec<T>, GpuError> {
-        let slice = buf.slice(..);
+        self.read_slice(buf, buf.size())
+    }
+
+    /// Waits for the queue and reads the first `len` bytes of a mappable buffer.
+    fn read_slice<T: Pod>(&self, buf: &wgpu::Buffer, len: u64) -> Result<Vec<T>, GpuError> {
+        let rx = Self::map(buf, len);
+        self.wait()?;
+        Self::take(buf, len, rx)
+    }
+
+    /// Two mappable buffers read back whole after one wait for the queue.
+    fn read_pair<A: Pod, B: Pod>(
+        &self,
+        a: &wgpu::Buffer,
+        b: &wgpu::Buffer,
+    ) -> Result<(Vec<A>, Vec<B>), GpuError> {
+        let (ra, rb) = (Self::map(a, a.size()), Self::map(b, b.size()));
+        self.wait()?;
+        Ok((Self::take(a, a.size(), ra)?, Self::take(b, b.size(), rb)?))
+    }
+
+    /// Asks for the first `len` bytes of `buf` to be mapped; the receiver says when.
+    fn map(buf: &wgpu::Buffer, len: u64) -> MapDone {
         let (tx, rx) = std::sync::mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
+        buf.slice(..len).map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
         });
+        rx
+    }
+
+    /// Waits until the queue is idle (and the mappings asked for are done).
+    fn wait(&self) -> Result<(), GpuError> {
         self.device
             .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| GpuError::Readback(e.to_string()))?;
-        rx.recv()
+            .map(|_| ())
+            .map_err(|e| GpuError::Readback(e.to_string()))
+    }
+
+    /// The mapped bytes of `buf` as `T`s, then unmaps it.
+    fn take<T: Pod>(buf: &wgpu::Buffer, len: u64, done: MapDone) -> Result<Vec<T>, GpuError> {
+        done.recv()
             .map_err(|e| GpuError::Readback(e.to_string()))?
             .map_err(|e| GpuError::Readback(e.to_string()))?;
+        let slice = buf.slice(..len);
         let out = {
             let data = slice
                 .get_mapped_range()
@@ -372,16 +431,27 @@ impl GpuContext {
         let mut enc = self
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(label) });
-        {
-            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some(label),
-                timestamp_writes: None,
-            });
-            pass.set_pipeline(pipeline);
-            pass.set_bind_group(0, bind, &[]);
-            pass.dispatch_workgroups(workgroups as u32, 1, 1);
-        }
+        self.add_pass(&mut enc, label, pipeline, bind, workgroups);
         enc
+    }
+
+    /// Adds to `enc` a compute pass of `workgroups` workgroups of `pipeline` with `bind`
+    /// (each pass sees the writes of the passes before it).
+    fn add_pass(
+        &self,
+        enc: &mut wgpu::CommandEncoder,
+        label: &str,
+        pipeline: &wgpu::ComputePipeline,
+        bind: &wgpu::BindGroup,
+        workgroups: usize,
+    ) {
+        let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some(label),
+            timestamp_writes: None,
+        });
+        pass.set_pipeline(pipeline);
+        pass.set_bind_group(0, bind, &[]);
+        pass.dispatch_workgroups(workgroups as u32, 1, 1);
     }
 
     /// The whole of `buf` as `T`s, copied out through a mappable buffer.

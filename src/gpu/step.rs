@@ -881,6 +881,7 @@ impl GpuContext {
             let group = &order[at..at + n];
             let batching = Batching {
                 steps_per_dispatch,
+                dispatches_per_read: self.dispatches_per_read(),
                 hist_cap: hist_cap.max(2),
                 variant: v,
             };
@@ -1037,7 +1038,10 @@ impl GpuContext {
             if stop() {
                 return Ok(counts);
             }
-            let (st, books) = batch.bufs.dispatch(self, scenes.len())?;
+            let (st, books) =
+                batch
+                    .bufs
+                    .dispatch(self, scenes.len(), batching.dispatches_per_read)?;
             let ended: Vec<bool> = (0..scenes.len())
                 .map(|r| batch.live[r].rec.is_some() && st[r].status != code::RUNNING)
                 .collect();
@@ -1085,7 +1089,7 @@ impl GpuContext {
         let bufs = StepBuffers::new(self, &[s.params], &s.nodes, steps as usize, variant)?;
         let mut samples = Vec::new();
         loop {
-            let (st, book) = bufs.dispatch(self, 1)?;
+            let (st, book) = bufs.dispatch(self, 1, 1)?;
             let st = st[0];
             let trace: Vec<StepSample> = self.read_whole(&bufs.samples)?;
             samples.extend_from_slice(&trace[..st.samples_written as usize]);
@@ -1122,6 +1126,8 @@ pub struct FitCounts {
 #[derive(Debug, Clone, Copy)]
 struct Batching {
     steps_per_dispatch: u32,
+    /// Dispatches queued between two readbacks ([`GpuContext::dispatches_per_read`]).
+    dispatches_per_read: u32,
     hist_cap: u32,
     variant: StepVariant,
 }
@@ -1155,6 +1161,7 @@ impl Batch {
             steps_per_dispatch,
             hist_cap,
             variant,
+            ..
         } = batching;
         let m = scenes.len();
         let (mut params, mut nodes) = (Vec::with_capacity(m), Vec::new());
@@ -1251,7 +1258,10 @@ impl Batch {
         ended: &[bool],
         left_to_host: &[bool],
     ) -> Result<ReadBack, GpuError> {
-        let (k, hist_cap) = (self.batching.steps_per_dispatch, self.batching.hist_cap);
+        // Steps a run may take before the next readback: its history must have room for them
+        // (two entries a step at most), or it waits on the device until it is read.
+        let k = self.batching.steps_per_dispatch * self.batching.dispatches_per_read;
+        let hist_cap = self.batching.hist_cap;
         let live = &self.live;
         let history: Vec<usize> = (0..st.len())
             .filter(|&r| {
@@ -1394,6 +1404,8 @@ struct StepBuffers {
     series: wgpu::Buffer,
     state_rb: wgpu::Buffer,
     books_rb: wgpu::Buffer,
+    /// The mappable buffer that series and history pieces are read through (kept and grown).
+    pieces_rb: std::cell::RefCell<Option<wgpu::Buffer>>,
     bind: wgpu::BindGroup,
     pipeline: wgpu::ComputePipeline,
 }
@@ -1442,6 +1454,7 @@ impl StepBuffers {
         Ok(StepBuffers {
             state_rb: ctx.readback_buffer("run state readback", state.size()),
             books_rb: ctx.readback_buffer("books readback", books.size()),
+            pieces_rb: Default::default(),
             params,
             state,
             nodes,
@@ -1466,17 +1479,28 @@ impl StepBuffers {
         ctx.queue.write_buffer(&self.books, offset as u64, bytes);
     }
 
-    /// One dispatch of `runs` workgroups; returns every run's state and bookkeeping.
+    /// `dispatches` dispatches of `runs` workgroups in one submission, then one readback of
+    /// every run's state and bookkeeping. A run that ends, stops at its events or fills a
+    /// buffer in one of them does nothing in the next (the kernel checks its status and its
+    /// room first): queuing changes when the host sees a run, not what the run computes.
     fn dispatch(
         &self,
         ctx: &GpuContext,
         runs: usize,
+        dispatches: u32,
     ) -> Result<(Vec<RunState>, Vec<Book>), GpuError> {
-        let mut enc = ctx.one_pass("step", &self.pipeline, &self.bind, runs);
+        let mut enc = ctx
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("step"),
+            });
+        for _ in 0..dispatches.max(1) {
+            ctx.add_pass(&mut enc, "step", &self.pipeline, &self.bind, runs);
+        }
         enc.copy_buffer_to_buffer(&self.state, 0, &self.state_rb, 0, self.state.size());
         enc.copy_buffer_to_buffer(&self.books, 0, &self.books_rb, 0, self.books.size());
         ctx.queue.submit([enc.finish()]);
-        Ok((ctx.read(&self.state_rb)?, ctx.read(&self.books_rb)?))
+        ctx.read_pair(&self.state_rb, &self.books_rb)
     }
 
     /// The elements `[offset, offset + len)` of `buf` (of `T`s) for each `(offset, len)` piece.
@@ -1491,7 +1515,13 @@ impl StepBuffers {
         if total == 0 {
             return Ok(vec![Vec::new(); pieces.len()]);
         }
-        let rb = ctx.readback_buffer("pieces readback", total * size);
+        // One mappable buffer for the batch, grown (to a power of two) when a read needs more.
+        let mut kept = self.pieces_rb.borrow_mut();
+        if kept.as_ref().is_none_or(|b| b.size() < total * size) {
+            *kept =
+                Some(ctx.readback_buffer("pieces readback", (total * size).next_power_of_two()));
+        }
+        let rb = kept.as_ref().expect("just made");
         let mut enc = ctx.device.create_command_encoder(&Default::default());
         let mut at = 0;
         for &(offset, len) in pieces {
@@ -1499,7 +1529,7 @@ impl StepBuffers {
                 enc.copy_buffer_to_buffer(
                     buf,
                     offset as u64 * size,
-                    &rb,
+                    rb,
                     at * size,
                     len as u64 * size,
                 );
@@ -1507,7 +1537,7 @@ impl StepBuffers {
             at += len as u64;
         }
         ctx.queue.submit([enc.finish()]);
-        let all: Vec<T> = ctx.read(&rb)?;
+        let all: Vec<T> = ctx.read_slice(rb, total * size)?;
         let mut out = Vec::with_capacity(pieces.len());
         let mut at = 0;
         for &(_, len) in pieces {

@@ -1092,10 +1092,49 @@ fn specialised_pipelines_compute_what_the_general_one_does() {
     assert_eq!(v.len(), 3, "{v:?}");
 }
 
+/// Every run's summary (without its wall time) and series, run on `ctx` at 16 steps per
+/// dispatch.
+fn summaries_on(
+    ctx: &atwood::gpu::GpuContext,
+    scenes: &[Scene],
+) -> Vec<(RunSummary, Option<atwood::events::series::Recorded>)> {
+    let mut out = vec![None; scenes.len()];
+    ctx.run_scenes_with(
+        scenes,
+        16,
+        atwood::gpu::step::default_hist_cap(scenes),
+        StepVariant::default(),
+        &mut |i, mut s, rec| {
+            s.wall_s = 0.0;
+            out[i] = Some((s, rec));
+        },
+        &|| false,
+    )
+    .unwrap();
+    out.into_iter().map(Option::unwrap).collect()
+}
+
+/// Three small runs (40 segments per L: a few thousand loop trips per 16-step dispatch, below
+/// the software adapter's limit), one with a series; to `t_end` (or, with `None`, to their
+/// events: the snap).
+fn three_small_runs(t_end: Option<f64>) -> Vec<Scene> {
+    let mut with_series = Scene::with_defaults(0.5, 1.0, 40);
+    with_series.output.request(atwood::scene::Series::Kbar);
+    [
+        Scene::with_defaults(0.5 / PI, 0.0, 40),
+        Scene::with_defaults(0.3, 0.5, 40),
+        with_series,
+    ]
+    .map(|sc| Scene {
+        t_end: t_end.unwrap_or(sc.t_end),
+        ..sc
+    })
+    .to_vec()
+}
+
 /// The kernels compiled without their loop-trip counting (as for a hardware adapter) compute
 /// what the counting build computes: the count and its checks only decide where a dispatch
-/// ends, and these runs' dispatches stay below the software adapter's loop limit (40 segments
-/// per L, 16 steps per dispatch: a few thousand trips).
+/// ends, and these runs' dispatches stay below the software adapter's loop limit.
 #[test]
 fn kernels_without_trip_counting_compute_the_same_runs() {
     use atwood::gpu::GpuContext;
@@ -1106,34 +1145,42 @@ fn kernels_without_trip_counting_compute_the_same_runs() {
         counting.counts_trips(),
         counting.adapter.device_type == "Cpu"
     );
-    let mut with_series = Scene::with_defaults(0.5, 1.0, 40);
-    with_series.output.request(atwood::scene::Series::Kbar);
     // To t = 1: past the lift-off (about 0.82), so the watch after it runs too.
-    let scenes = [
-        Scene::with_defaults(0.5 / PI, 0.0, 40),
-        Scene::with_defaults(0.3, 0.5, 40),
-        with_series,
-    ]
-    .map(|sc| Scene { t_end: 1.0, ..sc });
-    let run = |ctx: &GpuContext| {
-        let mut out = vec![None; scenes.len()];
-        ctx.run_scenes_with(
-            &scenes,
-            16,
-            atwood::gpu::step::default_hist_cap(&scenes),
-            StepVariant::default(),
-            &mut |i, mut s, rec| {
-                s.wall_s = 0.0;
-                out[i] = Some((s, rec));
-            },
-            &|| false,
-        )
-        .unwrap();
-        out
-    };
-    let (a, b) = (run(&counting), run(&plain));
+    let scenes = three_small_runs(Some(1.0));
+    let (a, b) = (
+        summaries_on(&counting, &scenes),
+        summaries_on(&plain, &scenes),
+    );
     for (i, (a, b)) in a.into_iter().zip(b).enumerate() {
-        let (a, b) = (a.unwrap(), b.unwrap());
+        assert!(
+            a.0.status != Status::Unstable,
+            "run {i} went wrong: {:?}",
+            a.0
+        );
+        assert_eq!(format!("{a:?}"), format!("{b:?}"), "run {i}");
+    }
+}
+
+/// Dispatches queued between readbacks (as on a hardware adapter) change when the host sees
+/// a run, not what it computes: runs that end at their events (the host decides whether they
+/// go on) and fill their series buffer in between give the same summaries and series.
+#[test]
+fn queued_dispatches_compute_the_same_runs() {
+    let Some(mut ctx) = context() else { return };
+    let scenes = three_small_runs(None);
+    ctx.set_dispatches_per_read(1);
+    let one = summaries_on(&ctx, &scenes);
+    ctx.set_dispatches_per_read(3);
+    let three = summaries_on(&ctx, &scenes);
+    assert!(
+        one.iter().any(|(s, _)| s.status == Status::Snapped),
+        "a run ends at its events: {one:?}"
+    );
+    assert!(
+        one.iter().any(|(_, rec)| rec.is_some()),
+        "a run records a series"
+    );
+    for (i, (a, b)) in one.into_iter().zip(three).enumerate() {
         assert!(
             a.0.status != Status::Unstable,
             "run {i} went wrong: {:?}",
