@@ -119,6 +119,15 @@ enum Command {
         /// pipeline).
         #[arg(long)]
         economy: bool,
+        /// Instead, with --gpu: the device check. The adapter; --compare-runs runs at 200 per L
+        /// (or --segments-per-length where less) to their events on both paths, compared run
+        /// by run as the tests compare them; then --runs runs (default 4096) at
+        /// --segments-per-length (default 1000) to their events, timed; last, one JSON line.
+        #[arg(long, requires = "gpu")]
+        check: bool,
+        /// Runs compared by --check (default 64).
+        #[arg(long, requires = "check")]
+        compare_runs: Option<usize>,
     },
 }
 
@@ -265,9 +274,20 @@ fn main() -> Result<()> {
             economy,
             breakdown,
             reference,
+            check,
+            compare_runs,
         } => {
             use atwood::report::bench;
             match (gpu, sweep) {
+                _ if check => {
+                    let spl = segments_per_length.unwrap_or(1000);
+                    atwood::report::gpu_check::device_check(
+                        compare_runs.unwrap_or(64),
+                        spl.min(200),
+                        runs.unwrap_or(4096),
+                        spl,
+                    )?;
+                }
                 _ if economy => bench::economy(
                     runs.unwrap_or(64),
                     segments_per_length.unwrap_or(200),

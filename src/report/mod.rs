@@ -6,5 +6,6 @@
 pub mod bench;
 pub mod check;
 pub mod converge;
+pub mod gpu_check;
 pub mod lift_off;
 pub mod verify;

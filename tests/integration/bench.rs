@@ -177,3 +177,47 @@ fn the_reference_ratio_comes_from_the_scripts_figure() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("fake_reference.py"), "{err}");
 }
+
+/// The device check (`scripts/gpu-check`, which runs `atwood bench --gpu --check`) runs on any
+/// adapter with SHADER_F64 (here, in CI, lavapipe, on a few small runs) and leaves the adapters
+/// in info.txt and its figures as one JSON line in check.json: the comparison with the CPU path
+/// and the timing.
+#[test]
+fn the_device_check_writes_its_json_line() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dir = tempfile::tempdir().unwrap();
+    let out = std::process::Command::new(root.join("scripts/gpu-check"))
+        .args(["--runs", "2", "--segments-per-length", "40"])
+        .args(["--compare-runs", "3"])
+        .env("ATWOOD_BIN", env!("CARGO_BIN_EXE_atwood"))
+        .env("OUT", dir.path())
+        .current_dir(root)
+        .output()
+        .unwrap();
+    if crate::common::gpu_missing(&out) {
+        return;
+    }
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let info = std::fs::read_to_string(dir.path().join("info.txt")).unwrap();
+    assert!(info.contains("SHADER_F64"), "{info}");
+    let last = std::fs::read_to_string(dir.path().join("check.json")).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&last).expect("check.json is one JSON line");
+    assert_eq!(v["compare"]["runs"], 3);
+    assert_eq!(v["compare"]["segments_per_length"], 40);
+    assert_eq!(v["compare"]["agree"], 3, "{last}");
+    assert_eq!(v["timing"]["runs"], 2);
+    let statuses: u64 = v["timing"]["statuses"]
+        .as_object()
+        .unwrap()
+        .values()
+        .map(|n| n.as_u64().unwrap())
+        .sum();
+    assert_eq!(statuses, 2, "{last}");
+    assert!(v["timing"]["node_steps_per_s"].as_f64().unwrap() > 0.0);
+    assert!(!v["adapter"].as_str().unwrap().is_empty());
+}

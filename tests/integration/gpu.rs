@@ -752,13 +752,9 @@ fn a_run_beyond_the_binding_limit_is_refused() {
     assert!(started.elapsed().as_secs() < 30, "refused before running");
 }
 
-/// Whole runs, GPU against CPU. The fits read step-by-step samples whose values agree to the
-/// node-level differences above (1e-11..1e-9); the least-squares fits and root finding
-/// amplify them by at most 1e2..1e3 (measured on the four scenes at 60 per L: t_lo up to
-/// 6.7e-11, t* up to 5.9e-9 relative; at 50 per L alpha 3e-9).
-const RUN_T_LO_RTOL: f64 = 1e-9;
-const RUN_T_STAR_RTOL: f64 = 1e-7;
-const RUN_ALPHA_RTOL: f64 = 1e-6;
+// Whole runs, GPU against CPU: the tolerances of the device check, with how they were chosen,
+// are in src/report/gpu_check.rs.
+use atwood::report::gpu_check::{RUN_T_LO_RTOL, RUN_T_STAR_RTOL};
 
 fn close(a: Option<f64>, b: Option<f64>, rtol: f64, what: &str) {
     match (a, b) {
@@ -813,41 +809,13 @@ fn gpu_runs_match_cpu_runs() {
             c.t_star,
             g.t_star
         );
-        assert_eq!(c.status, g.status);
-        assert_eq!(c.status_reason, g.status_reason);
-        assert_eq!(c.steps, g.steps);
+        // The comparison of the device check (`atwood bench --gpu --check`), with its named
+        // tolerances (src/report/gpu_check.rs).
+        let d = atwood::report::gpu_check::run_differences(&c, &g);
+        assert!(d.is_empty(), "pi2 {} pi3 {}: {d:#?}", scene.pi2, scene.pi3);
         compressed += c.status_reason.contains("slack") as usize;
         at_events += (scene.stop == Stop::Events && c.t_final < scene.t_end) as usize;
-        assert_eq!(c.regime, g.regime);
-        assert_eq!(c.health, g.health);
-        close(c.t_compress, g.t_compress, RUN_T_STAR_RTOL, "t_compress");
         assert!(c.t_lo.is_some() || c.regime == Regime::CompressedBeforeLiftOff);
-        close(c.t_lo, g.t_lo, RUN_T_LO_RTOL, "t_lo");
-        close(c.s_c_lo, g.s_c_lo, RUN_T_LO_RTOL, "s_c_lo");
-        close(c.t_star, g.t_star, RUN_T_STAR_RTOL, "t_star");
-        close(c.t_kpeak, g.t_kpeak, RUN_T_STAR_RTOL, "t_kpeak");
-        close(c.alpha, g.alpha, RUN_ALPHA_RTOL, "alpha");
-        close(c.status_time, g.status_time, RUN_T_STAR_RTOL, "status_time");
-        // Booked on the device: the step sizes and tension extremes follow the forces
-        // (NODE_FORCE_RTOL); the energy balance (E - E0 - W) / W, with E and W of order 1,
-        // moves by about |v| |dv| where the velocities differ by dv (NODE_VELOCITY_ATOL; 1.9e-11
-        // measured at 60 per L).
-        close(Some(c.dt_min), Some(g.dt_min), NODE_FORCE_RTOL, "dt_min");
-        close(Some(c.dt_max), Some(g.dt_max), NODE_FORCE_RTOL, "dt_max");
-        close(
-            Some(c.max_tension),
-            Some(g.max_tension),
-            NODE_FORCE_RTOL,
-            "max_tension",
-        );
-        assert!(
-            (c.min_tension - g.min_tension).abs() <= NODE_FORCE_RTOL * c.max_tension,
-            "min_tension: {} / {}",
-            c.min_tension,
-            g.min_tension
-        );
-        let (ce, ge) = (c.energy_balance.unwrap(), g.energy_balance.unwrap());
-        assert!((ce - ge).abs() <= NODE_VELOCITY_ATOL, "balance {ce} / {ge}");
         snapped += c.t_star.is_some() as usize;
     }
     // The comparison covers the snapping diagnostics and a compression stop, not only lift-off.

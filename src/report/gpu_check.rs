@@ -1,0 +1,225 @@
+//! The GPU path against the CPU path, run by run: the comparison the tests make
+//! (`tests/integration/gpu.rs`) and the device check (`atwood bench --gpu --check`) prints.
+//!
+//! The kernels are twins of the CPU step and differ from it in round-off only (docs/gpu.md,
+//! "Differences from the CPU twin"): a run must end with the same status, reason, regime,
+//! health and step count on both paths, and its measured times and exponents agree within the
+//! tolerances below.
+
+use crate::engine::{Backend, Engine};
+use crate::report::bench::bench_scenes;
+use crate::scene::Scene;
+use crate::summary::RunSummary;
+use serde::Serialize;
+use std::sync::Arc;
+
+/// `t_lo` and `s_c_lo`, relative. The fits read step-by-step samples whose values agree to the
+/// node-level differences (1e-11..1e-9); the least-squares fits and root finding amplify them
+/// by at most 1e2..1e3 (measured on four scenes at 60 per L: `t_lo` up to 6.7e-11, `t*` up to
+/// 5.9e-9 relative; at 50 per L `alpha` 3e-9).
+pub const RUN_T_LO_RTOL: f64 = 1e-9;
+/// `t_star`, `t_kpeak`, `t_compress` and `status_time`, relative (see [`RUN_T_LO_RTOL`]).
+pub const RUN_T_STAR_RTOL: f64 = 1e-7;
+/// `alpha`, relative (see [`RUN_T_LO_RTOL`]).
+pub const RUN_ALPHA_RTOL: f64 = 1e-6;
+/// Step sizes and tension extremes, relative (to the largest tension for `min_tension`): they
+/// follow the forces, which the Newton stop on the lengths leaves further apart than the
+/// positions (measured 3e-10 to 1.1e-8 after 200 steps at 40 per L).
+pub const RUN_FORCE_RTOL: f64 = 1e-6;
+/// The energy balance `(E - E0 - W) / W`, absolute: with `E` and `W` of order 1 it moves by
+/// about `|v| |dv|` where the velocities differ by `dv` (1.9e-11 measured at 60 per L).
+pub const RUN_ENERGY_ATOL: f64 = 1e-8;
+
+/// What differs between a run's CPU summary `c` and GPU summary `g` beyond the tolerances
+/// above, one line each (empty where they agree).
+pub fn run_differences(c: &RunSummary, g: &RunSummary) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut same = |what: &str, a: String, b: String| {
+        if a != b {
+            out.push(format!("{what}: cpu {a} gpu {b}"));
+        }
+    };
+    same("status", c.status.as_str().into(), g.status.as_str().into());
+    same(
+        "status_reason",
+        c.status_reason.clone(),
+        g.status_reason.clone(),
+    );
+    same("steps", c.steps.to_string(), g.steps.to_string());
+    same(
+        "regime",
+        format!("{:?}", c.regime),
+        format!("{:?}", g.regime),
+    );
+    same(
+        "health",
+        format!("{:?}", c.health),
+        format!("{:?}", g.health),
+    );
+    let rel = [
+        ("t_lo", c.t_lo, g.t_lo, RUN_T_LO_RTOL),
+        ("s_c_lo", c.s_c_lo, g.s_c_lo, RUN_T_LO_RTOL),
+        ("t_compress", c.t_compress, g.t_compress, RUN_T_STAR_RTOL),
+        ("t_star", c.t_star, g.t_star, RUN_T_STAR_RTOL),
+        ("t_kpeak", c.t_kpeak, g.t_kpeak, RUN_T_STAR_RTOL),
+        ("alpha", c.alpha, g.alpha, RUN_ALPHA_RTOL),
+        ("status_time", c.status_time, g.status_time, RUN_T_STAR_RTOL),
+        ("dt_min", Some(c.dt_min), Some(g.dt_min), RUN_FORCE_RTOL),
+        ("dt_max", Some(c.dt_max), Some(g.dt_max), RUN_FORCE_RTOL),
+        (
+            "max_tension",
+            Some(c.max_tension),
+            Some(g.max_tension),
+            RUN_FORCE_RTOL,
+        ),
+    ];
+    for (what, a, b, rtol) in rel {
+        match (a, b) {
+            (Some(a), Some(b)) if (a - b).abs() <= rtol * a.abs() => {}
+            (None, None) => {}
+            (Some(a), Some(b)) => out.push(format!(
+                "{what}: cpu {a} gpu {b} ({:.1e} relative, tolerance {rtol:.0e})",
+                (a - b).abs() / a.abs()
+            )),
+            _ => out.push(format!("{what}: cpu {a:?} gpu {b:?}")),
+        }
+    }
+    let d = (c.min_tension - g.min_tension).abs();
+    if d.is_nan() || d > RUN_FORCE_RTOL * c.max_tension {
+        out.push(format!(
+            "min_tension: cpu {} gpu {} ({d:.1e} against the largest tension {})",
+            c.min_tension, g.min_tension, c.max_tension
+        ));
+    }
+    match (c.energy_balance, g.energy_balance) {
+        (Some(a), Some(b)) if (a - b).abs() <= RUN_ENERGY_ATOL => {}
+        (None, None) => {}
+        (a, b) => out.push(format!(
+            "energy_balance: cpu {a:?} gpu {b:?} (tolerance {RUN_ENERGY_ATOL:.0e})"
+        )),
+    }
+    out
+}
+
+/// The comparison part of the device check.
+#[derive(Debug, Clone, Serialize)]
+pub struct Comparison {
+    /// Runs compared.
+    pub runs: usize,
+    /// Segments per L of the compared runs.
+    pub segments_per_length: u32,
+    /// Runs whose summaries agree (every line of [`run_differences`] empty).
+    pub agree: usize,
+    /// The others: run index, `pi2`, `pi3` and what differs.
+    pub differ: Vec<(usize, f64, f64, Vec<String>)>,
+}
+
+/// The timed part of the device check.
+#[derive(Debug, Clone, Serialize)]
+pub struct Timing {
+    /// Runs timed.
+    pub runs: usize,
+    /// Segments per L.
+    pub segments_per_length: u32,
+    /// Wall time, s.
+    pub wall_s: f64,
+    /// Node-steps of all runs.
+    pub node_steps: f64,
+    /// Node-steps per second.
+    pub node_steps_per_s: f64,
+    /// Runs per second.
+    pub runs_per_s: f64,
+    /// How many runs ended with each status.
+    pub statuses: std::collections::BTreeMap<String, usize>,
+}
+
+/// What `atwood bench --gpu --check` prints as its last line.
+#[derive(Debug, Clone, Serialize)]
+pub struct DeviceCheck {
+    /// The adapter: name, device type, backend.
+    pub adapter: String,
+    /// Whether the kernels count loop trips on it (a software adapter).
+    pub counts_trips: bool,
+    /// The GPU path against the CPU path.
+    pub compare: Comparison,
+    /// The timed ensemble.
+    pub timing: Timing,
+}
+
+/// The device check: `compare` runs of [`bench_scenes`] at `compare_spl` segments per L (to
+/// their events) on both paths, compared run by run with [`run_differences`]; then `runs`
+/// runs at `segments_per_length` (to their events) timed on the GPU path. Prints progress
+/// lines and, last, the [`DeviceCheck`] as one JSON line.
+pub fn device_check(
+    compare: usize,
+    compare_spl: u32,
+    runs: usize,
+    segments_per_length: u32,
+) -> anyhow::Result<DeviceCheck> {
+    let ctx = Arc::new(crate::gpu::GpuContext::new()?);
+    let adapter = format!(
+        "{} ({}, {})",
+        ctx.adapter.name, ctx.adapter.device_type, ctx.adapter.backend
+    );
+    for a in crate::gpu::adapters() {
+        println!(
+            "adapter: {} ({}, {}), SHADER_F64 {}",
+            a.name, a.device_type, a.backend, a.shader_f64
+        );
+    }
+    println!("device check on {adapter}");
+    let gpu = Engine::on(Backend::Gpu(ctx.clone()), None)?;
+    let events = |runs: usize, spl: u32| -> Vec<Scene> {
+        bench_scenes(runs, spl, Scene::with_defaults(0.5, 0.0, spl).t_end)
+    };
+    let scenes = events(compare, compare_spl);
+    let on_gpu = gpu.run_all(&scenes)?;
+    let on_cpu = Engine::cpu(None)?.run_all(&scenes)?;
+    let mut differ = Vec::new();
+    for (i, ((c, _), (g, _))) in on_cpu.iter().zip(&on_gpu).enumerate() {
+        let d = run_differences(c, g);
+        if !d.is_empty() {
+            differ.push((i, scenes[i].pi2, scenes[i].pi3, d));
+        }
+    }
+    let comparison = Comparison {
+        runs: scenes.len(),
+        segments_per_length: compare_spl,
+        agree: scenes.len() - differ.len(),
+        differ,
+    };
+    println!(
+        "compared {} runs at {compare_spl} per L with the CPU path: {} agree",
+        comparison.runs, comparison.agree
+    );
+    let timed = events(runs, segments_per_length);
+    let start = std::time::Instant::now();
+    let done = gpu.run_all(&timed)?;
+    let wall_s = start.elapsed().as_secs_f64();
+    let node_steps: f64 = done.iter().map(|(s, _)| s.node_steps()).sum();
+    let mut statuses = std::collections::BTreeMap::new();
+    for (s, _) in &done {
+        *statuses.entry(s.status.as_str().to_string()).or_insert(0) += 1;
+    }
+    let timing = Timing {
+        runs: timed.len(),
+        segments_per_length,
+        wall_s,
+        node_steps,
+        node_steps_per_s: node_steps / wall_s,
+        runs_per_s: timed.len() as f64 / wall_s,
+        statuses,
+    };
+    println!(
+        "timed {} runs at {segments_per_length} per L: {wall_s:.2} s, {:.3e} node-steps/s",
+        timing.runs, timing.node_steps_per_s
+    );
+    let check = DeviceCheck {
+        adapter,
+        counts_trips: ctx.counts_trips(),
+        compare: comparison,
+        timing,
+    };
+    println!("{}", serde_json::to_string(&check)?);
+    Ok(check)
+}
