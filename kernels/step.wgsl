@@ -40,6 +40,7 @@ const FREEZE_ACTIVE_SET_AFTER: u32 = 16u;
 const MAX_VELOCITY_PASSES: u32 = 6u;
 const MAX_ROTATION_PER_STEP: f64 = 0.05lf;
 const MAX_DT_GROWTH: f64 = 1.25lf;
+const CFL_STABLE_MAX: f64 = 0.6lf; // src/scene/mod.rs
 const COMPRESSION_RTOL: f64 = 1e-6lf;
 const TENSION_WINDOW: f64 = 0.5lf;
 const ENERGY_GAIN_RTOL: f64 = 0.02lf;
@@ -100,7 +101,7 @@ override WITH_GRAVITY: bool = true;
 override WITH_SERIES: bool = true;
 override WITH_SNAP: bool = true;
 
-// Mirrors `StepParams` in src/gpu/step.rs (176 bytes).
+// Mirrors `StepParams` in src/gpu/step.rs (192 bytes).
 struct StepParams {
     x_end0: vec2<f64>,
     ds: f64,
@@ -133,6 +134,8 @@ struct StepParams {
     series_offset: u32,
     series_cap: u32,
     series_step_words: u32,
+    dt_fixed: f64,
+    _pad_dt: f64,
 }
 
 // Mirrors `RunState` in src/gpu/step.rs (64 bytes).
@@ -195,6 +198,9 @@ struct Book {
     cmp_t: f64,
     cmp_min: f64,
     w_dur: f64,
+    fc_max: f64,
+    fc_max_t: f64,
+    fc_over: f64,
 }
 
 // The series a scene asks for (`StepParams.series`: bit k for `Series::ALL[k]`, src/scene/mod.rs)
@@ -714,11 +720,34 @@ fn next_dt(lid: u32, p: StepParams, st0: RunState) -> f64 {
     if st0.steps > 0u {
         h = min(h, MAX_DT_GROWTH * st0.h_prev);
     }
+    // A fixed step (`numerics.dt`) takes neither the CFL rule nor its limits (computed above
+    // all the same: the reduction is uniform control flow).
+    if p.dt_fixed > 0.0lf {
+        h = p.dt_fixed;
+    }
     let left = p.t_end - st0.t;
     if h >= left || left - h < 1e-3lf * h {
         h = left;
     }
     return h;
+}
+
+// Twin of `RunRecord::fixed_step_cfl` (src/summary/record.rs), as `run_scene_full` calls it
+// before a fixed step `h` from t0: the CFL number c h / ds with the latest largest tension (the
+// bound before the first step), its largest value and when it first passed CFL_STABLE_MAX.
+fn book_fixed_step(r: u32, p: StepParams, st0: RunState, h: f64) {
+    var t_max = p.tension_bound;
+    if st0.have_force_vel != 0u {
+        t_max = st0.tension_max_vel;
+    }
+    let c = h * sqrt(max(t_max, 0.0lf)) / p.ds;
+    if books[r].fc_max_t < 0.0lf || c > books[r].fc_max {
+        books[r].fc_max = c;
+        books[r].fc_max_t = st0.t;
+    }
+    if c > CFL_STABLE_MAX && books[r].fc_over < 0.0lf {
+        books[r].fc_over = st0.t;
+    }
 }
 
 // Twin of `free_update_node` (src/cpu/step.rs): the free (unconstrained) part of the SHAKE
@@ -2028,6 +2057,9 @@ fn step(
         let st0 = state[r];
         let t0 = st0.t;
         let h = next_dt(lid, p, st0);
+        if p.dt_fixed > 0.0lf && lid == 0u {
+            book_fixed_step(r, p, st0, h);
+        }
         let t1 = t0 + h;
         let pos = position_stage(lid, p, st0, h, t1);
         var outcome = pos.outcome;

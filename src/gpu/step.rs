@@ -278,8 +278,12 @@ pub struct StepParams {
     pub series_cap: u32,
     /// Most words one step writes ([`series_step_words`]).
     pub series_step_words: u32,
+    /// The fixed step `numerics.dt` (units of `sqrt(L/a)`), or 0: the CFL rule.
+    pub dt_fixed: f64,
+    /// Padding to the WGSL struct's 16-byte alignment.
+    pub _pad_dt: f64,
 }
-const _: () = assert!(std::mem::size_of::<StepParams>() == 176);
+const _: () = assert!(std::mem::size_of::<StepParams>() == 192);
 
 /// Per-run state the kernel keeps between dispatches. Mirrors `struct RunState`.
 #[repr(C)]
@@ -397,8 +401,14 @@ pub struct Book {
     pub cmp_min: f64,
     /// Length of the open tension window ([`crate::cpu::step::TENSION_WINDOW`]).
     pub w_dur: f64,
+    /// With a fixed step: the largest `c dt / ds` so far ([`RunRecord::fixed_step_cfl`]).
+    pub fc_max: f64,
+    /// Its time (-1: none yet).
+    pub fc_max_t: f64,
+    /// When `c dt / ds` first passed [`crate::scene::CFL_STABLE_MAX`] (-1: it has not).
+    pub fc_over: f64,
 }
-const _: () = assert!(std::mem::size_of::<Book>() == 264);
+const _: () = assert!(std::mem::size_of::<Book>() == 288);
 
 impl Book {
     /// The lift-off the device measured: `Some((first negative time, result))`, or `None`
@@ -427,6 +437,8 @@ impl Book {
             t_max: f64::NEG_INFINITY,
             sw_not_before: f64::NEG_INFINITY,
             cmp_t: -1.0,
+            fc_max_t: -1.0,
+            fc_over: -1.0,
             ..Book::zeroed()
         }
     }
@@ -666,6 +678,8 @@ pub fn setup(
         series_offset: 0,
         series_cap: 0,
         series_step_words: series_step_words(&scene.output, n_nodes, scene.segments_per_length),
+        dt_fixed: scene.dt.unwrap_or(0.0),
+        _pad_dt: 0.0,
     };
     RunSetup {
         params,
@@ -811,6 +825,8 @@ impl Live {
             max_tension: b.t_max,
             energy_balance: (b.have_balance != 0).then_some(b.balance),
             booked_compression: (b.cmp_t >= 0.0).then_some((b.cmp_t, b.cmp_min)),
+            fixed_cfl_max: (b.fc_max_t >= 0.0).then_some((b.fc_max, b.fc_max_t)),
+            fixed_cfl_over: (b.fc_over >= 0.0).then_some(b.fc_over),
         });
         match st.status {
             // At its events: the reason was set when the host let it end.
@@ -897,19 +913,14 @@ impl GpuContext {
     }
 
     /// Whether the device runs every one of `scenes` with `hist_cap` history entries: the
-    /// kernels step with SHAKE at the CFL rule only, and one run's nodes, history and series
+    /// kernels step with SHAKE only (the CFL rule or a fixed step), and one run's nodes, history and series
     /// must each fit one storage binding. Checked before anything runs (and before a sweep
     /// creates its outputs).
     pub fn check_scenes(&self, scenes: &[Scene], hist_cap: u32) -> Result<(), GpuError> {
-        if let Some(sc) = scenes
-            .iter()
-            .find(|s| s.scheme != Scheme::Shake || s.dt.is_some())
-        {
+        if let Some(sc) = scenes.iter().find(|s| s.scheme != Scheme::Shake) {
             return Err(GpuError::NotPorted(format!(
-                "the GPU path runs numerics.scheme = \"shake\" with the cfl rule only; this scene asks for scheme {:?}{}: run it with --backend cpu",
+                "the GPU path runs numerics.scheme = \"shake\" only; this scene asks for scheme {:?}: run it with --backend cpu",
                 sc.scheme.name(),
-                sc.dt
-                    .map_or(String::new(), |dt| format!(" and a fixed dt = {dt:e}"))
             )));
         }
         let binding = self.binding_limit();

@@ -164,8 +164,8 @@ impl RunRecord {
         }
     }
 
-    /// Books the CFL number `c dt / ds` of a fixed step taken at `t` (the CPU path only: the
-    /// GPU path refuses a fixed step).
+    /// Books the CFL number `c dt / ds` of a fixed step taken at `t` (the kernel's twin is in
+    /// `book_fixed_step`, kernels/step.wgsl).
     pub fn fixed_step_cfl(&mut self, t: f64, cfl: f64) {
         if self.fixed_cfl_max.is_none_or(|(c, _)| cfl > c) {
             self.fixed_cfl_max = Some((cfl, t));
@@ -321,6 +321,8 @@ impl RunRecord {
         self.t_max = t.max_tension;
         self.energy.balance = t.energy_balance;
         self.booked_compression = t.booked_compression;
+        self.fixed_cfl_max = t.fixed_cfl_max;
+        self.fixed_cfl_over = t.fixed_cfl_over;
     }
 
     /// Books the pull's power at `t_obs`; true when the energy is due for a check.
@@ -399,18 +401,24 @@ impl RunRecord {
             }
             _ => {}
         }
-        // A fixed step that the tension took past the stability limit: said, not hidden, with
-        // where that lies against the fit window (values fitted before it are not affected).
-        if let (Some(t_over), Some((c, t))) = (self.fixed_cfl_over, self.fixed_cfl_max) {
-            let against = match snap.window {
-                Some([_, w1]) if t_over > w1 => format!(" (after the fit window's end {w1:.4})"),
-                Some([_, w1]) => format!(" (before the fit window's end {w1:.4})"),
-                None => String::new(),
-            };
-            status_reason = format!(
-                "{status_reason}; fixed dt: c dt/ds passed {CFL_STABLE_MAX} (the stability limit measured for scheme \"shake\") at t = {t_over:.4}{against} and reached {c:.3} at t = {t:.4}"
-            );
-        }
+        // A fixed step that the tension took past the stability limit: said, not hidden (also
+        // where the run is under-resolved, below), with where that lies against the fit
+        // window (values fitted before it are not affected).
+        let fixed_step_note = match (self.fixed_cfl_over, self.fixed_cfl_max) {
+            (Some(t_over), Some((c, t))) => {
+                let against = match snap.window {
+                    Some([_, w1]) if t_over > w1 => {
+                        format!(" (after the fit window's end {w1:.4})")
+                    }
+                    Some([_, w1]) => format!(" (before the fit window's end {w1:.4})"),
+                    None => String::new(),
+                };
+                format!(
+                    "; fixed dt: c dt/ds passed {CFL_STABLE_MAX} (the stability limit measured for scheme \"shake\") at t = {t_over:.4}{against} and reached {c:.3} at t = {t:.4}"
+                )
+            }
+            _ => String::new(),
+        };
         let segments_per_radius = scene.pi2 / self.chain_ds;
         let min_spr = min_segments_per_radius(scene.t_lo_rtol);
         let resolved = segments_per_radius >= min_spr;
@@ -427,6 +435,7 @@ impl RunRecord {
                 scene.t_lo_rtol
             );
         }
+        status_reason.push_str(&fixed_step_note);
         // A lift-off after the chain went slack is not valid.
         let valid_until = match status {
             Status::Compressed | Status::Unstable => status_time.unwrap_or(f64::INFINITY),
@@ -564,6 +573,10 @@ pub struct Totals {
     pub energy_balance: Option<f64>,
     /// The first compression booked instead of ending the run: `(time, minimum tension)`.
     pub booked_compression: Option<(f64, f64)>,
+    /// With a fixed step: the largest `c dt / ds` and its time ([`RunRecord::fixed_step_cfl`]).
+    pub fixed_cfl_max: Option<(f64, f64)>,
+    /// With a fixed step: when `c dt / ds` first passed [`CFL_STABLE_MAX`].
+    pub fixed_cfl_over: Option<f64>,
 }
 
 /// Energy of the dynamic nodes against the work done by the pulled end.

@@ -101,7 +101,7 @@ fn step_structs_match_the_wgsl_structs() {
                 e0, offset, n_nodes, n_chunks, chunk_rows, n_free, tip_nodes, arc_skip,
                 with_gravity, sample_offset, steps_per_dispatch, trip_budget, worst_trips,
                 hist_offset, hist_cap, trace, events, interval, shape_interval, series,
-                series_offset, series_cap, series_step_words),
+                series_offset, series_cap, series_step_words, dt_fixed, _pad_dt),
             std::mem::size_of::<StepParams>(),
         ),
         (
@@ -117,7 +117,7 @@ fn step_structs_match_the_wgsl_structs() {
                 lo_dp_dt, newton_total, newton_max, have_power, have_balance, lo_found, _pad,
                 next_sample, next_shape, next_collapse, _pad2, sw_t_first, sw_t_end,
                 sw_sum6_end, sw_tip_sign, sw_not_before, sw_n, sw_i_end, sw_flags, _pad3, cmp_t,
-                cmp_min, w_dur),
+                cmp_min, w_dur, fc_max, fc_max_t, fc_over),
             std::mem::size_of::<Book>(),
         ),
         (
@@ -272,6 +272,7 @@ fn step_constants_match_the_cpu_path() {
         ("MAX_VELOCITY_PASSES", MAX_VELOCITY_PASSES as f64),
         ("MAX_ROTATION_PER_STEP", MAX_ROTATION_PER_STEP),
         ("MAX_DT_GROWTH", MAX_DT_GROWTH),
+        ("CFL_STABLE_MAX", atwood::scene::CFL_STABLE_MAX),
         ("COMPRESSION_RTOL", COMPRESSION_RTOL),
         ("TENSION_WINDOW", TENSION_WINDOW),
         ("SAMPLE_PC_VALID", SAMPLE_PC_VALID as f64),
@@ -1158,28 +1159,64 @@ fn queued_dispatches_compute_the_same_runs() {
     }
 }
 
-/// The kernels run SHAKE with the cfl rule: the second scheme and a fixed step are refused
-/// with what to do, before anything runs.
+/// The kernels run SHAKE: the second scheme is refused with what to do, before anything runs.
 #[test]
-fn the_gpu_path_refuses_the_second_scheme_and_a_fixed_step() {
+fn the_gpu_path_refuses_the_second_scheme() {
     use atwood::scene::Scheme;
     let Some(ctx) = context() else { return };
-    for s in [
+    let s = Scene {
+        scheme: Scheme::FastProjection,
+        ..Scene::with_defaults(0.5, 0.0, 20)
+    };
+    let mut called = false;
+    let e = ctx
+        .run_scenes(&[s], 64, &mut |_, _, _| called = true, &|| false)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("--backend cpu") && e.contains("shake"), "{e}");
+    assert!(!called);
+}
+
+/// A fixed step (`numerics.dt`) on the GPU path: the CPU path's runs, status, reason and steps
+/// the same, the rest within the device check's tolerances. Two steps stay within the CFL limit
+/// to the snap; one passes it after the lift-off (at t = 1.32; the reason says when, on both
+/// paths) and runs to t = 1.35 (`stop = "t_end"`). Beyond the limit the step is unstable, and the two paths'
+/// round-off grows until their solves stall at different steps (measured: steps 229 and 231,
+/// about t = 1.37), so that run ends before.
+#[test]
+fn fixed_steps_on_the_gpu_match_the_cpu() {
+    let Some(ctx) = context() else { return };
+    let scenes: Vec<Scene> = [
+        (0.5 / PI, 0.0, 2e-3, None),
+        (0.3, 0.5, 2e-3, None),
+        (0.5 / PI, 0.0, 6e-3, Some(1.35)),
+    ]
+    .map(|(pi2, pi3, dt, t_end)| {
+        let sc = Scene::with_defaults(pi2, pi3, 40);
         Scene {
-            scheme: Scheme::FastProjection,
-            ..Scene::with_defaults(0.5, 0.0, 20)
-        },
-        Scene {
-            dt: Some(1e-3),
-            ..Scene::with_defaults(0.5, 0.0, 20)
-        },
-    ] {
-        let mut called = false;
-        let e = ctx
-            .run_scenes(&[s], 64, &mut |_, _, _| called = true, &|| false)
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("--backend cpu") && e.contains("shake"), "{e}");
-        assert!(!called);
+            dt: Some(dt),
+            t_end: t_end.unwrap_or(sc.t_end),
+            stop: if t_end.is_some() { Stop::TEnd } else { sc.stop },
+            ..sc
+        }
+    })
+    .to_vec();
+    let gpu = summaries_on(&ctx, &scenes);
+    let mut passed = 0;
+    for (scene, (g, _)) in scenes.iter().zip(gpu) {
+        let c = run_scene(scene);
+        eprintln!(
+            "dt {:?}: {} / {}",
+            scene.dt, c.status_reason, g.status_reason
+        );
+        let d = atwood::report::gpu_check::run_differences(&c, &g);
+        assert!(d.is_empty(), "dt {:?}: {d:#?}", scene.dt);
+        assert_eq!(
+            Some(g.dt_max),
+            scene.dt,
+            "every step the fixed one, but a last sliver"
+        );
+        passed += c.status_reason.contains("c dt/ds passed") as usize;
     }
+    assert_eq!(passed, 1, "one of the steps passes the CFL limit");
 }

@@ -178,3 +178,24 @@ fn a_fixed_step_past_the_limit_after_lift_off_is_reported() {
         "{r:?}"
     );
 }
+
+/// A fixed step that the tension takes past the CFL limit is said in the reason also where the
+/// run ends under-resolved, whose reason is the resolution's (40 per L on R = 1/(2 pi): R/ds =
+/// 6.4 < 8; dt = 6e-3 passes c dt/ds = 0.6 at t = 1.32).
+#[test]
+fn an_under_resolved_run_still_says_its_fixed_step_passed_the_limit() {
+    let sc = Scene {
+        dt: Some(6e-3),
+        t_end: 1.35,
+        stop: Stop::TEnd,
+        ..Scene::with_defaults(0.5 / PI, 0.0, 40)
+    };
+    let s = run_scene(&sc);
+    assert_eq!(s.status, Status::UnderResolved, "{}", s.status_reason);
+    assert!(
+        s.status_reason.contains("under-resolved")
+            && s.status_reason.contains("fixed dt: c dt/ds passed 0.6"),
+        "{}",
+        s.status_reason
+    );
+}
