@@ -154,7 +154,7 @@ struct RunState {
     series_len: u32,
 }
 
-// Mirrors `Book` in src/gpu/step.rs (240 bytes): the run's bookkeeping, twin of the per-step
+// Mirrors `Book` in src/gpu/step.rs (288 bytes): the run's bookkeeping, twin of the per-step
 // part of `RunRecord` (src/summary/record.rs), and the lift-off measured on the device (`lo_found`: 0 not
 // measured here, 1 P_C crossed zero at `lo_tx` but gave no root, 2 a root `lo_t`). Read back
 // after every dispatch.

@@ -1269,10 +1269,12 @@ impl Batch {
         ended: &[bool],
         left_to_host: &[bool],
     ) -> Result<ReadBack, GpuError> {
-        // Steps a run may take before the next readback: its history must have room for them
-        // (two entries a step at most), or it waits on the device until it is read.
-        let k = self.batching.steps_per_dispatch * self.batching.dispatches_per_read;
-        let hist_cap = self.batching.hist_cap;
+        // A history read while the run goes on marks it drained, and its fits move to the host
+        // (the same values to round-off): read when one more dispatch might not fit (two
+        // entries a step at most), as with one dispatch per readback. With several queued, a
+        // run whose history fills before the readback waits on the device (`may_step`) until
+        // it is read: nothing is lost, and the runs drained are nearly those of one per read.
+        let (k, hist_cap) = (self.batching.steps_per_dispatch, self.batching.hist_cap);
         let live = &self.live;
         let history: Vec<usize> = (0..st.len())
             .filter(|&r| {
@@ -1529,8 +1531,11 @@ impl StepBuffers {
         // One mappable buffer for the batch, grown (to a power of two) when a read needs more.
         let mut kept = self.pieces_rb.borrow_mut();
         if kept.as_ref().is_none_or(|b| b.size() < total * size) {
-            *kept =
-                Some(ctx.readback_buffer("pieces readback", (total * size).next_power_of_two()));
+            let grown = (total * size)
+                .next_power_of_two()
+                .min(ctx.limits.max_buffer_size)
+                .max(total * size);
+            *kept = Some(ctx.readback_buffer("pieces readback", grown));
         }
         let rb = kept.as_ref().expect("just made");
         let mut enc = ctx.device.create_command_encoder(&Default::default());

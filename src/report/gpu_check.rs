@@ -149,7 +149,8 @@ pub struct DeviceCheck {
 /// The device check: `compare` runs of [`bench_scenes`] at `compare_spl` segments per L (to
 /// their events) on both paths, compared run by run with [`run_differences`]; then `runs`
 /// runs at `segments_per_length` (to their events) timed on the GPU path. Prints progress
-/// lines and, last, the [`DeviceCheck`] as one JSON line.
+/// lines and, last, the [`DeviceCheck`] as one JSON line; an error (after the line) where any
+/// compared run differs.
 pub fn device_check(
     compare: usize,
     compare_spl: u32,
@@ -221,5 +222,12 @@ pub fn device_check(
         timing,
     };
     println!("{}", serde_json::to_string(&check)?);
+    if !check.compare.differ.is_empty() {
+        anyhow::bail!(
+            "{} of {} runs differ between the GPU and the CPU path (listed in the JSON line)",
+            check.compare.differ.len(),
+            check.compare.runs
+        );
+    }
     Ok(check)
 }
