@@ -1083,6 +1083,23 @@ fn summaries_on(
     out.into_iter().map(Option::unwrap).collect()
 }
 
+/// Two computations of the same runs gave the same summaries and series, bit for bit, and
+/// none of the runs went wrong.
+fn assert_same_runs(
+    a: Vec<(RunSummary, Option<atwood::events::series::Recorded>)>,
+    b: Vec<(RunSummary, Option<atwood::events::series::Recorded>)>,
+) {
+    assert_eq!(a.len(), b.len());
+    for (i, (a, b)) in a.into_iter().zip(b).enumerate() {
+        assert!(
+            a.0.status != Status::Unstable,
+            "run {i} went wrong: {:?}",
+            a.0
+        );
+        assert_eq!(format!("{a:?}"), format!("{b:?}"), "run {i}");
+    }
+}
+
 /// Three small runs (40 segments per L: a few thousand loop trips per 16-step dispatch, below
 /// the software adapter's limit), one with a series; to `t_end` (or, with `None`, to their
 /// events: the snap).
@@ -1120,19 +1137,13 @@ fn kernels_without_trip_counting_compute_the_same_runs() {
         summaries_on(&counting, &scenes),
         summaries_on(&plain, &scenes),
     );
-    for (i, (a, b)) in a.into_iter().zip(b).enumerate() {
-        assert!(
-            a.0.status != Status::Unstable,
-            "run {i} went wrong: {:?}",
-            a.0
-        );
-        assert_eq!(format!("{a:?}"), format!("{b:?}"), "run {i}");
-    }
+    assert_same_runs(a, b);
 }
 
 /// Dispatches queued between readbacks (as on a hardware adapter) change when the host sees
 /// a run, not what it computes: runs that end at their events (the host decides whether they
-/// go on) and fill their series buffer in between give the same summaries and series.
+/// go on), one of them recording a series, give the same summaries and series (their
+/// histories stay on the device).
 #[test]
 fn queued_dispatches_compute_the_same_runs() {
     let Some(mut ctx) = context() else { return };
@@ -1149,14 +1160,7 @@ fn queued_dispatches_compute_the_same_runs() {
         one.iter().any(|(_, rec)| rec.is_some()),
         "a run records a series"
     );
-    for (i, (a, b)) in one.into_iter().zip(three).enumerate() {
-        assert!(
-            a.0.status != Status::Unstable,
-            "run {i} went wrong: {:?}",
-            a.0
-        );
-        assert_eq!(format!("{a:?}"), format!("{b:?}"), "run {i}");
-    }
+    assert_same_runs(one, three);
 }
 
 /// The kernels run SHAKE: the second scheme is refused with what to do, before anything runs.
