@@ -101,6 +101,51 @@ override WITH_GRAVITY: bool = true;
 override WITH_SERIES: bool = true;
 override WITH_SNAP: bool = true;
 
+// The traffic count (`atwood bench --gpu --traffic`; the model in docs/gpu.md): a pipeline
+// compiled with COUNT_TRAFFIC adds the bytes each node and row plane accessor reads and writes
+// to the current phase's count (`phase`), and at the end of every step to the run's
+// `Book.traffic` (read and written per phase, in bytes). Off in every other pipeline.
+override COUNT_TRAFFIC: bool = false;
+const PH_STEP_SIZE: u32 = 0u;
+const PH_WARM_START: u32 = 1u;
+const PH_SHAKE_MAP: u32 = 2u;
+const PH_NEWTON_PASS: u32 = 3u;
+const PH_ASSEMBLY: u32 = 4u;
+const PH_SOLVE: u32 = 5u;
+const PH_MULT: u32 = 6u;
+const PH_VELOCITY: u32 = 7u;
+const PH_FORCES: u32 = 8u;
+const PH_ACCEL: u32 = 9u;
+const PH_OBSERVE: u32 = 10u;
+const PH_SHIFT: u32 = 11u;
+const N_PHASES: u32 = 12u;
+var<private> phase: u32;
+var<workgroup> wg_traffic: array<atomic<u32>, 24>;
+
+fn traffic_read(bytes: u32) {
+    if COUNT_TRAFFIC {
+        atomicAdd(&wg_traffic[2u * phase], bytes);
+    }
+}
+
+fn traffic_write(bytes: u32) {
+    if COUNT_TRAFFIC {
+        atomicAdd(&wg_traffic[2u * phase + 1u], bytes);
+    }
+}
+
+// Adds this step's counts to the run's book and clears them (a step moves at most a few
+// hundred bytes per node: no u32 count overflows within one). Uniform control flow.
+fn traffic_flush(lid: u32, r: u32) {
+    if COUNT_TRAFFIC {
+        wbar();
+        if lid < 2u * N_PHASES {
+            books[r].traffic[lid] += f64(atomicExchange(&wg_traffic[lid], 0u));
+        }
+        wbar();
+    }
+}
+
 // Mirrors `StepParams` in src/gpu/step.rs (192 bytes).
 struct StepParams {
     x_end0: vec2<f64>,
@@ -201,6 +246,7 @@ struct Book {
     fc_max: f64,
     fc_max_t: f64,
     fc_over: f64,
+    traffic: array<f64, 24>,
 }
 
 // The series a scene asks for (`StepParams.series`: bit k for `Series::ALL[k]`, src/scene/mod.rs)
@@ -228,46 +274,142 @@ const SER_SHAPE: u32 = 2u;
 const SER_COLLAPSE: u32 = 3u;
 const SER_SCALAR_WORDS: u32 = 10u;
 
-// Mirrors `GpuNode` in src/gpu/step.rs (304 bytes). `f_work`: the forces the steps applied at
-// t_n (the pull's power, the pressure fit, the tension window); `f_obs`: the constraint forces
-// of the state at t_n from its constraint accelerations (the series' largest tension); `f_next`:
-// those of the state the step reached, f_obs after the shift; `w_acc`: h f_work.y summed over the
-// open tension window.
-struct Node {
-    x: vec2<f64>,
-    v: vec2<f64>,
-    x_new: vec2<f64>,
-    x_tilde: vec2<f64>,
-    e_old: vec2<f64>,
-    e_new: vec2<f64>,
-    n_old: vec2<f64>,
-    n_new: vec2<f64>,
-    mult: vec2<f64>,
-    f_pos: vec2<f64>,
-    f_pos_prev: vec2<f64>,
-    f_vel: vec2<f64>,
-    f_work: vec2<f64>,
-    v_new: vec2<f64>,
-    rot: vec2<f64>,
-    f_obs: vec2<f64>,
-    f_next: vec2<f64>,
-    theta_abs: f64,
-    w_acc: f64,
-    contact: u32,
-    is_active: u32,
-    contact_new: u32,
-    _pad: u32,
+// The nodes and the block rows in structure-of-arrays form: one plane of `stride` values per
+// field component (`stride`: the batch's node count), so that the invocations of a node loop,
+// which take consecutive nodes, read and write consecutive addresses, and a phase loads only the
+// fields it uses. Node k of the batch (k = the run's offset + the node's index) has component c
+// of its field f in `nodes[(2 f + c) stride + k]`; its flags in `node_flags[q stride + k]`; its block
+// row in `rows`, each 2x2 block as four planes in WGSL's column order. Mirrors `plane` in
+// src/gpu/step.rs (`GpuNode` is the host's node-by-node view of the same state).
+//
+// Vector fields (two planes each):
+// x, v: position, velocity; x_new, x_tilde: the new position, the free update (v_tilde in the
+// velocity stage); e_old, e_new, n_old, n_new: the segment and contact directions at x_n and at
+// the iterate; mult: the multipliers (mu, lambda); f_pos, f_pos_prev: the position stage's forces
+// and the step's before; f_vel: the velocity stage's; f_work: the forces the steps applied at t_n
+// (the pull's power, the pressure fit, the tension window); v_new: the new velocity; rot:
+// (cos, sin)(j dtheta) for the arc fit; f_obs: the constraint forces of the state at t_n from
+// its constraint accelerations (the series' largest tension); f_next: those of the state the
+// step reached, f_obs after the shift.
+const N_X: u32 = 0u;
+const N_V: u32 = 1u;
+const N_X_NEW: u32 = 2u;
+const N_X_TILDE: u32 = 3u;
+const N_E_OLD: u32 = 4u;
+const N_E_NEW: u32 = 5u;
+const N_N_OLD: u32 = 6u;
+const N_N_NEW: u32 = 7u;
+const N_MULT: u32 = 8u;
+const N_F_POS: u32 = 9u;
+const N_F_POS_PREV: u32 = 10u;
+const N_F_VEL: u32 = 11u;
+const N_F_WORK: u32 = 12u;
+const N_V_NEW: u32 = 13u;
+const N_ROT: u32 = 14u;
+const N_F_OBS: u32 = 15u;
+const N_F_NEXT: u32 = 16u;
+// Scalar planes: the turning angle (scratch), and h f_work.y summed over the open tension window.
+const S_THETA_ABS: u32 = 34u;
+const S_W_ACC: u32 = 35u;
+const NODE_PLANES: u32 = 36u;
+// Flag planes: the contact at t_n, the active contact of the iterate, the contact at t_{n+1}.
+const F_CONTACT: u32 = 0u;
+const F_ACTIVE: u32 = 1u;
+const F_CONTACT_NEW: u32 = 2u;
+const FLAG_PLANES: u32 = 3u;
+// Row blocks (four planes each) and vectors (two each): the block row of the constraint system
+// (lower, diag, upper), its partitioned factorisation (f, g, d) and the right-hand side (rhs in,
+// solution out).
+const R_LOWER: u32 = 0u;
+const R_DIAG: u32 = 1u;
+const R_UPPER: u32 = 2u;
+const R_F: u32 = 3u;
+const R_G: u32 = 4u;
+const R_RHS: u32 = 10u;
+const R_D: u32 = 11u;
+const ROW_PLANES: u32 = 24u;
+
+// The plane stride: set from the flag planes' length at the entry point.
+var<private> stride: u32;
+
+// Node field f of node k.
+fn node2(f: u32, k: u32) -> vec2<f64> {
+    let q = 2u * f * stride + k;
+    traffic_read(16u);
+    return vec2<f64>(nodes[q], nodes[q + stride]);
 }
 
-// One block row of the constraint system and its partitioned factorisation (192 bytes).
-struct Row {
-    lower: mat2x2<f64>,
-    diag: mat2x2<f64>,
-    upper: mat2x2<f64>,
-    f: mat2x2<f64>,
-    g: mat2x2<f64>,
-    rhs: vec2<f64>,
-    d: vec2<f64>,
+// Its first and second components alone.
+fn node_x(f: u32, k: u32) -> f64 {
+    traffic_read(8u);
+    return nodes[2u * f * stride + k];
+}
+
+fn node_y(f: u32, k: u32) -> f64 {
+    traffic_read(8u);
+    return nodes[(2u * f + 1u) * stride + k];
+}
+
+fn set_node2(f: u32, k: u32, v: vec2<f64>) {
+    let q = 2u * f * stride + k;
+    traffic_write(16u);
+    nodes[q] = v.x;
+    nodes[q + stride] = v.y;
+}
+
+// Scalar plane q of node k.
+fn node1(q: u32, k: u32) -> f64 {
+    traffic_read(8u);
+    return nodes[q * stride + k];
+}
+
+fn set_node1(q: u32, k: u32, v: f64) {
+    traffic_write(8u);
+    nodes[q * stride + k] = v;
+}
+
+// Flag plane q of node k.
+fn flag(q: u32, k: u32) -> u32 {
+    traffic_read(4u);
+    return node_flags[q * stride + k];
+}
+
+fn set_flag(q: u32, k: u32, v: u32) {
+    traffic_write(4u);
+    node_flags[q * stride + k] = v;
+}
+
+// Row block m of row k.
+fn row_m(m: u32, k: u32) -> mat2x2<f64> {
+    let q = 4u * m * stride + k;
+    traffic_read(32u);
+    return mat2x2<f64>(
+        vec2<f64>(rows[q], rows[q + stride]),
+        vec2<f64>(rows[q + 2u * stride], rows[q + 3u * stride]),
+    );
+}
+
+fn set_row_m(m: u32, k: u32, a: mat2x2<f64>) {
+    let q = 4u * m * stride + k;
+    traffic_write(32u);
+    rows[q] = a[0].x;
+    rows[q + stride] = a[0].y;
+    rows[q + 2u * stride] = a[1].x;
+    rows[q + 3u * stride] = a[1].y;
+}
+
+// Row vector v of row k (R_RHS, R_D: planes 2 v, 2 v + 1).
+fn row2(v: u32, k: u32) -> vec2<f64> {
+    let q = 2u * v * stride + k;
+    traffic_read(16u);
+    return vec2<f64>(rows[q], rows[q + stride]);
+}
+
+fn set_row2(v: u32, k: u32, a: vec2<f64>) {
+    let q = 2u * v * stride + k;
+    traffic_write(16u);
+    rows[q] = a.x;
+    rows[q + stride] = a.y;
 }
 
 // Mirrors `StepSample` in src/gpu/step.rs (144 bytes): what one step observed at t_obs.
@@ -300,13 +442,14 @@ const SAMPLE_WINDOW: u32 = 4u;
 
 @group(0) @binding(0) var<storage, read> params: array<StepParams>;
 @group(0) @binding(1) var<storage, read_write> state: array<RunState>;
-@group(0) @binding(2) var<storage, read_write> nodes: array<Node>;
-@group(0) @binding(3) var<storage, read_write> rows: array<Row>;
+@group(0) @binding(2) var<storage, read_write> nodes: array<f64>;
+@group(0) @binding(3) var<storage, read_write> rows: array<f64>;
 // Written only with `StepParams.trace` (the node-by-node tests); one element otherwise.
 @group(0) @binding(4) var<storage, read_write> samples: array<StepSample>;
 @group(0) @binding(5) var<storage, read_write> books: array<Book>;
 @group(0) @binding(6) var<storage, read_write> hist: array<HistRecord>;
 @group(0) @binding(7) var<storage, read_write> series: array<f64>;
+@group(0) @binding(8) var<storage, read_write> node_flags: array<u32>;
 
 // Reductions.
 var<workgroup> red_a: array<vec2<f64>, WG>;
@@ -442,42 +585,47 @@ fn node_mass(i: u32, ds: f64) -> f64 {
 fn assemble(lid: u32, o: u32, n: u32, ds: f64, cols_old: bool) {
     for (var i = lid; i < n; i += WG) {
         count_trip();
-        let nd = nodes[o + i];
         let w = inv_mass(i, n, ds);
         let w1 = inv_mass(i + 1u, n, ds);
-        let er = nd.e_new;
-        let nr = nd.n_new;
-        var e_col_i = nd.e_new;
-        var n_col_i = nd.n_new;
+        let er = node2(N_E_NEW, o + i);
+        let on_disk = flag(F_ACTIVE, o + i) != 0u;
+        // The normal row only where the contact is active.
+        var nr = vec2<f64>(0.0lf, 0.0lf);
+        if on_disk {
+            nr = node2(N_N_NEW, o + i);
+        }
+        var e_col_i = er;
+        var n_col_i = nr;
         if cols_old {
-            e_col_i = nd.e_old;
-            n_col_i = nd.n_old;
+            e_col_i = node2(N_E_OLD, o + i);
+            if on_disk {
+                n_col_i = node2(N_N_OLD, o + i);
+            }
         }
         var e_prev = vec2<f64>(0.0lf, 0.0lf);
         if i > 0u {
-            e_prev = select(nodes[o + i - 1u].e_new, nodes[o + i - 1u].e_old, cols_old);
+            e_prev = node2(select(N_E_NEW, N_E_OLD, cols_old), o + i - 1u);
         }
         let l11 = w * dot(er, e_prev);
         let d11 = -(w + w1) * dot(er, e_col_i);
         var u10 = 0.0lf;
         var u11 = 0.0lf;
         if i + 1u < n {
-            let nx = nodes[o + i + 1u];
-            let e_col_next = select(nx.e_new, nx.e_old, cols_old);
-            let n_col_next = select(nx.n_new, nx.n_old, cols_old);
-            if nx.is_active != 0u {
+            let e_col_next = node2(select(N_E_NEW, N_E_OLD, cols_old), o + i + 1u);
+            if flag(F_ACTIVE, o + i + 1u) != 0u {
+                let n_col_next = node2(select(N_N_NEW, N_N_OLD, cols_old), o + i + 1u);
                 u10 = w1 * dot(er, n_col_next);
             }
             u11 = w1 * dot(er, e_col_next);
         }
-        if nd.is_active == 0u {
-            rows[o + i].lower = m2(0.0lf, 0.0lf, 0.0lf, l11);
-            rows[o + i].diag = m2(1.0lf, 0.0lf, 0.0lf, d11);
-            rows[o + i].upper = m2(0.0lf, 0.0lf, u10, u11);
+        if !on_disk {
+            set_row_m(R_LOWER, o + i, m2(0.0lf, 0.0lf, 0.0lf, l11));
+            set_row_m(R_DIAG, o + i, m2(1.0lf, 0.0lf, 0.0lf, d11));
+            set_row_m(R_UPPER, o + i, m2(0.0lf, 0.0lf, u10, u11));
         } else {
-            rows[o + i].lower = m2(0.0lf, -w * dot(nr, e_prev), 0.0lf, l11);
-            rows[o + i].diag = m2(w * dot(nr, n_col_i), w * dot(nr, e_col_i), -w * dot(er, n_col_i), d11);
-            rows[o + i].upper = m2(0.0lf, 0.0lf, u10, u11);
+            set_row_m(R_LOWER, o + i, m2(0.0lf, -w * dot(nr, e_prev), 0.0lf, l11));
+            set_row_m(R_DIAG, o + i, m2(w * dot(nr, n_col_i), w * dot(nr, e_col_i), -w * dot(er, n_col_i), d11));
+            set_row_m(R_UPPER, o + i, m2(0.0lf, 0.0lf, u10, u11));
         }
     }
 }
@@ -494,9 +642,13 @@ fn chunk_end(c: u32, nc: u32, b: u32, n: u32) -> u32 {
 // caller clears beforehand).
 fn assemble_and_solve(lid: u32, p: StepParams, cols_old: bool) -> bool {
     let n = p.n_nodes - 1u;
+    let outer = phase;
+    phase = PH_ASSEMBLY;
     assemble(lid, p.offset, n, p.ds, cols_old);
     sync();
+    phase = PH_SOLVE;
     solve_partitioned(lid, p.offset, n, p.n_chunks, p.chunk_rows);
+    phase = outer;
     return decide(lid, atomicLoad(&wg_flags) & FLAG_SINGULAR) != 0u;
 }
 
@@ -508,54 +660,66 @@ fn solve_partitioned(lid: u32, o: u32, n: u32, nc: u32, b: u32) {
     if lid < nc {
         let a0 = lid * b;
         let a1 = chunk_end(lid, nc, b, n);
+        // The row before's f, g, d, carried in registers.
+        var pf = zero2();
+        var pg = zero2();
+        var pd = vec2<f64>(0.0lf, 0.0lf);
         for (var i = a0; i < a1; i++) {
             count_trip();
-            let rw = rows[o + i];
-            var piv = rw.diag;
+            let lower = row_m(R_LOWER, o + i);
+            let diag = row_m(R_DIAG, o + i);
+            let rhs = row2(R_RHS, o + i);
+            var piv = diag;
             var gt = zero2();
-            var r = rw.rhs;
+            var r = rhs;
             if i == a0 {
                 if lid > 0u {
-                    gt = rw.lower;
+                    gt = lower;
                 }
             } else {
-                let pr = rows[o + i - 1u];
-                piv = rw.diag - rw.lower * pr.f;
-                gt = (rw.lower * pr.g) * -1.0lf;
-                r = rw.rhs - rw.lower * pr.d;
+                piv = diag - lower * pf;
+                gt = (lower * pg) * -1.0lf;
+                r = rhs - lower * pd;
             }
             let pinv = inv2(piv);
-            rows[o + i].f = pinv * rw.upper;
-            rows[o + i].g = pinv * gt;
-            rows[o + i].d = pinv * r;
+            pf = pinv * row_m(R_UPPER, o + i);
+            pg = pinv * gt;
+            pd = pinv * r;
+            set_row_m(R_F, o + i, pf);
+            set_row_m(R_G, o + i, pg);
+            set_row2(R_D, o + i, pd);
         }
-        // Backward: the last interior row first.
+        // Backward: the last interior row first (its d stays; the row after's f, g, d in
+        // registers).
         let last = a1 - 1u;
-        let rl = rows[o + last];
-        rows[o + last].g = rl.g * -1.0lf;
-        rows[o + last].f = rl.f * -1.0lf;
+        var nf = pf * -1.0lf;
+        var ng = pg * -1.0lf;
+        var nd = pd;
+        set_row_m(R_G, o + last, ng);
+        set_row_m(R_F, o + last, nf);
         for (var k = last; k > a0; k--) {
             count_trip();
             let i = k - 1u;
-            let rw = rows[o + i];
-            let nx = rows[o + i + 1u];
-            rows[o + i].d = rw.d - rw.f * nx.d;
-            rows[o + i].g = rw.g * -1.0lf - rw.f * nx.g;
-            rows[o + i].f = (rw.f * nx.f) * -1.0lf;
+            let rf = row_m(R_F, o + i);
+            nd = row2(R_D, o + i) - rf * nd;
+            ng = row_m(R_G, o + i) * -1.0lf - rf * ng;
+            nf = (rf * nf) * -1.0lf;
+            set_row2(R_D, o + i, nd);
+            set_row_m(R_G, o + i, ng);
+            set_row_m(R_F, o + i, nf);
         }
     }
     sync();
     // Phase B: the reduced row of separator c (between chunks c and c + 1).
     let ns = nc - 1u;
     if lid < ns {
-        let s = (lid + 1u) * b - 1u;
-        let rs = rows[o + s];
-        let lo = rows[o + s - 1u];
-        let up = rows[o + s + 1u];
-        red_lower[lid] = rs.lower * lo.g;
-        red_diag[lid] = rs.diag + rs.lower * lo.f + rs.upper * up.g;
-        red_upper[lid] = rs.upper * up.f;
-        red_rhs[lid] = rs.rhs - rs.lower * lo.d - rs.upper * up.d;
+        let s = o + (lid + 1u) * b - 1u;
+        let lower = row_m(R_LOWER, s);
+        let upper = row_m(R_UPPER, s);
+        red_lower[lid] = lower * row_m(R_G, s - 1u);
+        red_diag[lid] = row_m(R_DIAG, s) + lower * row_m(R_F, s - 1u) + upper * row_m(R_G, s + 1u);
+        red_upper[lid] = upper * row_m(R_F, s + 1u);
+        red_rhs[lid] = row2(R_RHS, s) - lower * row2(R_D, s - 1u) - upper * row2(R_D, s + 1u);
     }
     wbar();
     // Phase C: block Thomas on the reduced system by one invocation (upper blocks become the
@@ -590,12 +754,12 @@ fn solve_partitioned(lid: u32, o: u32, n: u32, nc: u32, b: u32) {
         }
         if lid + 1u < nc {
             u_right = red_rhs[lid];
-            rows[o + a1].rhs = u_right;
+            set_row2(R_RHS, o + a1, u_right);
         }
         for (var i = a0; i < a1; i++) {
             count_trip();
-            let rw = rows[o + i];
-            rows[o + i].rhs = rw.d + rw.g * u_left + rw.f * u_right;
+            let u = row2(R_D, o + i) + row_m(R_G, o + i) * u_left + row_m(R_F, o + i) * u_right;
+            set_row2(R_RHS, o + i, u);
         }
     }
     sync();
@@ -703,9 +867,9 @@ fn next_dt(lid: u32, p: StepParams, st0: RunState) -> f64 {
     var w_loc = 0.0lf;
     for (var k = lid; k < n; k += WG) {
         count_trip();
-        let a = nodes[o + k];
-        let b = nodes[o + k + 1u];
-        w_loc = max(w_loc, abs(cross2(b.x - a.x, b.v - a.v)));
+        let dx = node2(N_X, o + k + 1u) - node2(N_X, o + k);
+        let dv = node2(N_V, o + k + 1u) - node2(N_V, o + k);
+        w_loc = max(w_loc, abs(cross2(dx, dv)));
     }
     let w_max = reduce_max2(lid, vec2<f64>(w_loc, 0.0lf)).x / (ds * ds);
     var t_max = p.tension_bound;
@@ -777,24 +941,25 @@ fn warm_start(lid: u32, p: StepParams, st0: RunState, h: f64, t1: f64) -> f64 {
     var x2_loc = dot(x_end, x_end);
     for (var i = lid; i < n; i += WG) {
         count_trip();
-        let nd = nodes[o + i];
-        let xt = free_update(nd.x, nd.v, h, gvec);
-        nodes[o + i].x_tilde = xt;
+        let x = node2(N_X, o + i);
+        let xt = free_update(x, node2(N_V, o + i), h, gvec);
+        set_node2(N_X_TILDE, o + i, xt);
         x2_loc = max(x2_loc, dot(xt, xt));
-        let f = nd.f_pos;
-        var m = scale * (f + ratio * (f - nd.f_pos_prev));
-        nodes[o + i].f_pos_prev = f;
-        nodes[o + i].is_active = nd.contact;
-        if nd.contact != 0u {
-            nodes[o + i].n_old = unit(nd.x);
+        let f = node2(N_F_POS, o + i);
+        var m = scale * (f + ratio * (f - node2(N_F_POS_PREV, o + i)));
+        set_node2(N_F_POS_PREV, o + i, f);
+        let contact = flag(F_CONTACT, o + i);
+        set_flag(F_ACTIVE, o + i, contact);
+        if contact != 0u {
+            set_node2(N_N_OLD, o + i, unit(x));
         } else {
             m.x = 0.0lf;
         }
-        nodes[o + i].mult = m;
+        set_node2(N_MULT, o + i, m);
     }
     let x_scale = max(sqrt(reduce_max2(lid, vec2<f64>(x2_loc, 0.0lf)).x), p.radius);
     if lid == 0u {
-        nodes[o + n].x_new = x_end;
+        set_node2(N_X_NEW, o + n, x_end);
     }
     sync();
     return x_scale;
@@ -810,22 +975,20 @@ fn from_multipliers(lid: u32, p: StepParams, at_old: bool) {
     let n = p.n_nodes - 1u;
     for (var i = lid; i < n; i += WG) {
         count_trip();
-        let nd = nodes[o + i];
-        let e = select(nd.e_new, nd.e_old, at_old);
-        let nrm = select(nd.n_new, nd.n_old, at_old);
-        let f_len = nd.mult.y * e;
+        let mult = node2(N_MULT, o + i);
+        let f_len = mult.y * node2(select(N_E_NEW, N_E_OLD, at_old), o + i);
+        // mu n only where the contact is active (mu = 0 elsewhere).
+        var f_con = vec2<f64>(0.0lf, 0.0lf);
+        if flag(F_ACTIVE, o + i) != 0u {
+            f_con = mult.x * node2(select(N_N_NEW, N_N_OLD, at_old), o + i);
+        }
         var f_prev = vec2<f64>(0.0lf, 0.0lf);
         if i > 0u {
-            // Field loads: the neighbour's owner writes its x_new or v_new meanwhile.
-            let e_prev = select(nodes[o + i - 1u].e_new, nodes[o + i - 1u].e_old, at_old);
-            f_prev = nodes[o + i - 1u].mult.y * e_prev;
+            let e_prev = node2(select(N_E_NEW, N_E_OLD, at_old), o + i - 1u);
+            f_prev = node_y(N_MULT, o + i - 1u) * e_prev;
         }
-        let moved = nd.x_tilde + inv_mass(i, n, p.ds) * (f_len + nd.mult.x * nrm - f_prev);
-        if at_old {
-            nodes[o + i].x_new = moved;
-        } else {
-            nodes[o + i].v_new = moved;
-        }
+        let moved = node2(N_X_TILDE, o + i) + inv_mass(i, n, p.ds) * (f_len + f_con - f_prev);
+        set_node2(select(N_V_NEW, N_X_NEW, at_old), o + i, moved);
     }
 }
 
@@ -852,37 +1015,40 @@ fn newton_pass(lid: u32, p: StepParams, freeze: bool) -> vec2<f64> {
     var finite = true;
     for (var i = lid; i < n; i += WG) {
         count_trip();
-        let nd = nodes[o + i];
-        let xi = nd.x_new;
-        let x_next = nodes[o + i + 1u].x_new;
+        let xi = node2(N_X_NEW, o + i);
+        let x_next = node2(N_X_NEW, o + i + 1u);
         let rho2 = dot(xi, xi);
-        var con_res = nd.mult.x;
-        var act = nd.is_active;
+        // mu is 0 on an inactive contact away from the disk (the warm start and the solve that
+        // followed its release set it to 0): only nodes in or near contact read it.
+        var con_res = 0.0lf;
+        var act = flag(F_ACTIVE, o + i);
         if act != 0u || rho2 < r2 {
+            let mu = node_x(N_MULT, o + i);
+            con_res = mu;
             let rho = sqrt(rho2);
             let gap = rho - rad;
-            let want = nd.mult.x - node_mass(i, ds) * gap > 0.0lf;
+            let want = mu - node_mass(i, ds) * gap > 0.0lf;
             if !freeze && want != (act != 0u) {
                 if want {
-                    nodes[o + i].n_old = unit(nd.x);
+                    set_node2(N_N_OLD, o + i, unit(node2(N_X, o + i)));
                 }
                 act = select(0u, 1u, want);
-                nodes[o + i].is_active = act;
+                set_flag(F_ACTIVE, o + i, act);
                 atomicOr(&wg_flags, FLAG_CHANGED);
             }
             if act != 0u {
-                nodes[o + i].n_new = xi * inv_r;
+                set_node2(N_N_NEW, o + i, xi * inv_r);
                 con_res = gap;
                 res_con = max(res_con, abs(gap));
             }
         }
         let d = x_next - xi;
         let len = length(d);
-        nodes[o + i].e_new = d * inv_ds;
+        set_node2(N_E_NEW, o + i, d * inv_ds);
         let len_res = len - ds;
         res_len = max(res_len, abs(len_res));
         finite = finite && is_finite(len_res) && is_finite(con_res);
-        rows[o + i].rhs = -vec2<f64>(con_res, len_res);
+        set_row2(R_RHS, o + i, -vec2<f64>(con_res, len_res));
     }
     if !finite {
         atomicOr(&wg_flags, FLAG_NON_FINITE);
@@ -899,6 +1065,7 @@ fn position_stage(lid: u32, p: StepParams, st0: RunState, h: f64, t1: f64) -> Po
     let n = p.n_nodes - 1u;
     let inv_ds = 1.0lf / p.ds;
     let scale = 0.5lf * h * h;
+    phase = PH_WARM_START;
     let x_scale = warm_start(lid, p, st0, h, t1);
     let tol = NEWTON_EPS_FACTOR * EPS * x_scale / p.ds;
     var out = PositionStage(RUNNING, 0u, 0.0lf, BIG);
@@ -907,8 +1074,10 @@ fn position_stage(lid: u32, p: StepParams, st0: RunState, h: f64, t1: f64) -> Po
         if lid == 0u {
             atomicStore(&wg_flags, 0u);
         }
+        phase = PH_SHAKE_MAP;
         shake_map(lid, p);
         sync();
+        phase = PH_NEWTON_PASS;
         let res = newton_pass(lid, p, iter >= FREEZE_ACTIVE_SET_AFTER);
         out.residual = max(res.x, res.y) * inv_ds;
         let flags = atomicLoad(&wg_flags);
@@ -926,9 +1095,10 @@ fn position_stage(lid: u32, p: StepParams, st0: RunState, h: f64, t1: f64) -> Po
         if dec == 2u {
             out.iters = iter;
             out.length_residual = res.x * inv_ds;
+            phase = PH_MULT;
             for (var i = lid; i < n; i += WG) {
                 count_trip();
-                nodes[o + i].f_pos = nodes[o + i].mult / scale;
+                set_node2(N_F_POS, o + i, node2(N_MULT, o + i) / scale);
             }
             break;
         }
@@ -937,9 +1107,10 @@ fn position_stage(lid: u32, p: StepParams, st0: RunState, h: f64, t1: f64) -> Po
             out.outcome = ERR_SINGULAR;
             break;
         }
+        phase = PH_MULT;
         for (var i = lid; i < n; i += WG) {
             count_trip();
-            nodes[o + i].mult += rows[o + i].rhs;
+            set_node2(N_MULT, o + i, node2(N_MULT, o + i) + row2(R_RHS, o + i));
         }
         sync();
         if iter + 1u == MAX_NEWTON_ITERS {
@@ -954,7 +1125,7 @@ fn position_stage(lid: u32, p: StepParams, st0: RunState, h: f64, t1: f64) -> Po
 fn velocities_from_multipliers(lid: u32, p: StepParams, v_end: vec2<f64>) {
     from_multipliers(lid, p, false);
     if lid == 0u {
-        nodes[p.offset + p.n_nodes - 1u].v_new = v_end;
+        set_node2(N_V_NEW, p.offset + p.n_nodes - 1u, v_end);
     }
 }
 
@@ -971,29 +1142,28 @@ fn velocity_stage(lid: u32, p: StepParams, h: f64, t1: f64) -> u32 {
     var outcome = RUNNING;
     for (var i = lid; i < n; i += WG) {
         count_trip();
-        let nd = nodes[o + i];
-        nodes[o + i].contact_new = nd.is_active;
-        var vt = (nd.x_new - nd.x) * (1.0lf / h);
+        set_flag(F_CONTACT_NEW, o + i, flag(F_ACTIVE, o + i));
+        var vt = (node2(N_X_NEW, o + i) - node2(N_X, o + i)) * (1.0lf / h);
         if WITH_GRAVITY {
             vt += 0.5lf * h * gvec;
         }
-        nodes[o + i].x_tilde = vt;
+        set_node2(N_X_TILDE, o + i, vt);
     }
     sync();
     for (var vpass = 0u; vpass < MAX_VELOCITY_PASSES; vpass++) {
         count_trip();
         for (var i = lid; i < n; i += WG) {
             count_trip();
-            let nd = nodes[o + i];
+            let vt = node2(N_X_TILDE, o + i);
             var v_next = v_end;
             if i + 1u < n {
-                v_next = nodes[o + i + 1u].x_tilde;
+                v_next = node2(N_X_TILDE, o + i + 1u);
             }
             var r_con = 0.0lf;
-            if nd.is_active != 0u {
-                r_con = dot(nd.n_new, nd.x_tilde);
+            if flag(F_ACTIVE, o + i) != 0u {
+                r_con = dot(node2(N_N_NEW, o + i), vt);
             }
-            rows[o + i].rhs = -vec2<f64>(r_con, dot(nd.e_new, v_next - nd.x_tilde));
+            set_row2(R_RHS, o + i, -vec2<f64>(r_con, dot(node2(N_E_NEW, o + i), v_next - vt)));
         }
         sync();
         if lid == 0u {
@@ -1005,7 +1175,7 @@ fn velocity_stage(lid: u32, p: StepParams, h: f64, t1: f64) -> u32 {
         }
         for (var i = lid; i < n; i += WG) {
             count_trip();
-            nodes[o + i].mult = rows[o + i].rhs;
+            set_node2(N_MULT, o + i, row2(R_RHS, o + i));
         }
         sync();
         velocities_from_multipliers(lid, p, v_end);
@@ -1016,9 +1186,8 @@ fn velocity_stage(lid: u32, p: StepParams, h: f64, t1: f64) -> u32 {
         // A contact may only push: release pulling ones.
         for (var i = lid; i < n; i += WG) {
             count_trip();
-            let nd = nodes[o + i];
-            if nd.is_active != 0u && nd.mult.x < 0.0lf {
-                nodes[o + i].is_active = 0u;
+            if flag(F_ACTIVE, o + i) != 0u && node_x(N_MULT, o + i) < 0.0lf {
+                set_flag(F_ACTIVE, o + i, 0u);
                 atomicOr(&wg_flags, FLAG_CHANGED);
             }
         }
@@ -1045,18 +1214,19 @@ fn forces_at_t_n(lid: u32, p: StepParams, st0: RunState, h: f64) -> Forces {
     var t_max_vel = 0.0lf;
     for (var i = lid; i < n; i += WG) {
         count_trip();
-        let nd = nodes[o + i];
-        var f_work = nd.f_pos;
+        let f_pos = node2(N_F_POS, o + i);
+        var f_work = f_pos;
         if st0.have_force_vel != 0u {
-            f_work = 0.5lf * (nd.f_vel + nd.f_pos);
+            f_work = 0.5lf * (node2(N_F_VEL, o + i) + f_pos);
         }
-        nodes[o + i].f_work = f_work;
-        tmin = min(tmin, nd.f_obs.y);
-        tmax = max(tmax, nd.f_obs.y);
-        let f = nd.mult * inv_scale;
+        set_node2(N_F_WORK, o + i, f_work);
+        let t_obs = node_y(N_F_OBS, o + i);
+        tmin = min(tmin, t_obs);
+        tmax = max(tmax, t_obs);
+        let f = node2(N_MULT, o + i) * inv_scale;
         finite = finite && is_finite(f.x) && is_finite(f.y);
         t_max_vel = max(t_max_vel, f.y);
-        nodes[o + i].f_vel = f;
+        set_node2(N_F_VEL, o + i, f);
     }
     let mn = reduce_min2(lid, vec2<f64>(tmin, select(-1.0lf, 1.0lf, finite)));
     let mx = reduce_max2(lid, vec2<f64>(tmax, t_max_vel));
@@ -1082,13 +1252,13 @@ fn tension_window(lid: u32, r: u32, p: StepParams, h: f64) -> vec3<f64> {
     var tmax = -BIG;
     for (var i = lid; i < n; i += WG) {
         count_trip();
-        let a = nodes[o + i].w_acc + h * nodes[o + i].f_work.y;
+        let a = node1(S_W_ACC, o + i) + h * node_y(N_F_WORK, o + i);
         if close {
             tmin = min(tmin, a * inv_dur);
             tmax = max(tmax, a * inv_dur);
-            nodes[o + i].w_acc = 0.0lf;
+            set_node1(S_W_ACC, o + i, 0.0lf);
         } else {
-            nodes[o + i].w_acc = a;
+            set_node1(S_W_ACC, o + i, a);
         }
     }
     let mx = reduce_max2(lid, vec2<f64>(-tmin, tmax));
@@ -1121,19 +1291,20 @@ fn acceleration_forces(lid: u32, p: StepParams) -> u32 {
         count_trip();
         for (var i = lid; i < n; i += WG) {
             count_trip();
-            let nd = nodes[o + i];
-            let dv = nodes[o + i + 1u].v_new - nd.v_new;
-            let e_dv = dot(nd.e_new, dv);
+            let v = node2(N_V_NEW, o + i);
+            let e = node2(N_E_NEW, o + i);
+            let dv = node2(N_V_NEW, o + i + 1u) - v;
+            let e_dv = dot(e, dv);
             let a_next = select(g, a_end, i + 1u == n);
-            let r_len = (dot(dv, dv) - e_dv * e_dv) * inv_ds + dot(nd.e_new, a_next - g);
+            let r_len = (dot(dv, dv) - e_dv * e_dv) * inv_ds + dot(e, a_next - g);
             var r_con = 0.0lf;
-            if nd.is_active != 0u {
-                let nrm = nd.x_new * inv_r;
-                nodes[o + i].n_new = nrm;
-                let n_v = dot(nrm, nd.v_new);
-                r_con = (dot(nd.v_new, nd.v_new) - n_v * n_v) * inv_r + dot(nrm, g);
+            if flag(F_ACTIVE, o + i) != 0u {
+                let nrm = node2(N_X_NEW, o + i) * inv_r;
+                set_node2(N_N_NEW, o + i, nrm);
+                let n_v = dot(nrm, v);
+                r_con = (dot(v, v) - n_v * n_v) * inv_r + dot(nrm, g);
             }
-            rows[o + i].rhs = -vec2<f64>(r_con, r_len);
+            set_row2(R_RHS, o + i, -vec2<f64>(r_con, r_len));
         }
         sync();
         if lid == 0u {
@@ -1149,8 +1320,8 @@ fn acceleration_forces(lid: u32, p: StepParams) -> u32 {
         // A contact may only push: release pulling ones.
         for (var i = lid; i < n; i += WG) {
             count_trip();
-            if nodes[o + i].is_active != 0u && rows[o + i].rhs.x < 0.0lf {
-                nodes[o + i].is_active = 0u;
+            if flag(F_ACTIVE, o + i) != 0u && row2(R_RHS, o + i).x < 0.0lf {
+                set_flag(F_ACTIVE, o + i, 0u);
                 atomicOr(&wg_flags, FLAG_CHANGED);
             }
         }
@@ -1163,9 +1334,9 @@ fn acceleration_forces(lid: u32, p: StepParams) -> u32 {
         var finite = true;
         for (var i = lid; i < n; i += WG) {
             count_trip();
-            let f = rows[o + i].rhs;
+            let f = row2(R_RHS, o + i);
             finite = finite && is_finite(f.x) && is_finite(f.y);
-            nodes[o + i].f_next = f;
+            set_node2(N_F_NEXT, o + i, f);
         }
         let fin = reduce_min2(lid, vec2<f64>(select(-1.0lf, 1.0lf, finite), 0.0lf));
         if decide(lid, select(0u, 1u, fin.x < 0.0lf)) != 0u {
@@ -1205,13 +1376,14 @@ fn energy_of(lid: u32, p: StepParams) -> f64 {
     var energy = 0.0lf;
     for (var i = lid; i < n; i += WG) {
         count_trip();
-        let nd = nodes[o + i];
-        var e = 0.5lf * dot(nd.v, nd.v);
+        let v = node2(N_V, o + i);
+        let y = node_y(N_X, o + i);
+        var e = 0.5lf * dot(v, v);
         if WITH_GRAVITY {
-            e += p.gravity * nd.x.y;
+            e += p.gravity * y;
         }
         energy += node_mass(i, p.ds) * e;
-        if nd.x.y < 0.0lf && nodes[o + i + 1u].x.y >= 0.0lf {
+        if y < 0.0lf && node_y(N_X, o + i + 1u) >= 0.0lf {
             atomicMin(&wg_index, i);
         }
     }
@@ -1241,7 +1413,7 @@ fn main_arc(lid: u32, p: StepParams) -> vec2<u32> {
     // for the rest of the dispatch).
     for (var i = a0; i < a1; i++) {
         count_trip();
-        let on = nodes[o + i].contact != 0u;
+        let on = flag(F_CONTACT, o + i) != 0u;
         if in_pre {
             if on {
                 pre += 1u;
@@ -1326,7 +1498,7 @@ fn pressure_at_c(lid: u32, p: StepParams, arc: vec2<u32>) -> PressureAtC {
     var out = PressureAtC(0.0lf, false);
     if arc.y > arc.x && arc.y - arc.x >= basis + MIN_EXTRA_FIT_NODES {
         // Angle travelled from C of the first fitted node; the others follow by dtheta.
-        let p0 = nodes[o + arc.x].x;
+        let p0 = node2(N_X, o + arc.x);
         var phi = atan2_f64(p0.y, p0.x);
         if phi < 0.0lf {
             phi += 2.0lf * PI;
@@ -1354,11 +1526,11 @@ fn pressure_at_c(lid: u32, p: StepParams, arc: vec2<u32>) -> PressureAtC {
         for (var i = arc.x + lid; i < arc.y; i += WG) {
             count_trip();
             let k = i - arc.x;
-            let rot = nodes[o + k].rot;
+            let rot = node2(N_ROT, o + k);
             let psi = psi0 + f64(k) * p.dtheta;
             let sn = s0 * rot.x + c0 * rot.y;
             let cn = c0 * rot.x - s0 * rot.y;
-            let b = nodes[o + i].f_work.x / ds;
+            let b = node_x(N_F_WORK, o + i) / ds;
             s11 += 1.0lf;
             s1p += psi;
             s1s += sn;
@@ -1432,8 +1604,8 @@ fn hanging_length(p: StepParams) -> f64 {
     if j == 0xffffffffu {
         j = 0u;
     }
-    let ya = nodes[o + j].x.y;
-    let yb = nodes[o + j + 1u].x.y;
+    let ya = node_y(N_X, o + j);
+    let yb = node_y(N_X, o + j + 1u);
     var frac = 0.0lf;
     if yb > ya {
         frac = clamp(-ya / (yb - ya), 0.0lf, 1.0lf);
@@ -1450,10 +1622,10 @@ fn arch(p: StepParams) -> vec4<f64> {
     let j0 = atomicLoad(&wg_index);
     var out = vec4<f64>(0.0lf, 0.0lf, 0.0lf, 0.0lf);
     if arc_raw.y > arc_raw.x && j0 < arc_raw.x {
-        let ya0 = nodes[o + j0].x.y;
-        let yb0 = nodes[o + j0 + 1u].x.y;
+        let ya0 = node_y(N_X, o + j0);
+        let yb0 = node_y(N_X, o + j0 + 1u);
         let s_c0 = (f64(j0) + (-ya0 / (yb0 - ya0))) * p.ds;
-        let pc = nodes[o + arc_raw.x].x;
+        let pc = node2(N_X, o + arc_raw.x);
         var phi = atan2_f64(pc.y, pc.x);
         if phi < 0.0lf {
             phi += 2.0lf * PI;
@@ -1502,8 +1674,9 @@ fn measure(lid: u32, p: StepParams) -> Curvature {
     var ip = 1u;
     for (var i = 1u + lid; i <= ns; i += WG) {
         count_trip();
-        let prev = nodes[o + i].x - nodes[o + i - 1u].x;
-        let next = nodes[o + i + 1u].x - nodes[o + i].x;
+        let xi = node2(N_X, o + i);
+        let prev = xi - node2(N_X, o + i - 1u);
+        let next = node2(N_X, o + i + 1u) - xi;
         let th = turning_angle_chain(prev, next, len2);
         let w = select(ds, 0.5lf * ds, i == ns);
         let k2 = (th / ds) * (th / ds);
@@ -1518,7 +1691,7 @@ fn measure(lid: u32, p: StepParams) -> Curvature {
             tm = abs(th);
             ip = i;
         }
-        nodes[o + i].theta_abs = abs(th);
+        set_node1(S_THETA_ABS, o + i, abs(th));
     }
     red_sum[lid][0] = sum6;
     red_sum[lid][1] = sum8;
@@ -1541,7 +1714,7 @@ fn measure(lid: u32, p: StepParams) -> Curvature {
     let thr = STRAIGHT_FRACTION * c.theta_max;
     for (var i = 2u + lid; i <= c.i_peak; i += WG) {
         count_trip();
-        if nodes[o + i].theta_abs < thr {
+        if node1(S_THETA_ABS, o + i) < thr {
             atomicMax(&wg_index, i);
         }
     }
@@ -1600,7 +1773,7 @@ fn record_series(
         let base = p.series_offset + decide(lid, state[r].series_len);
         for (var i = lid; i <= n; i += WG) {
             count_trip();
-            let x = nodes[o + i].x;
+            let x = node2(N_X, o + i);
             series[base + 2u + 2u * i] = x.x;
             series[base + 3u + 2u * i] = x.y;
         }
@@ -1626,7 +1799,7 @@ fn record_series(
         let ns = min(p.n_free, p.n_nodes - 2u);
         for (var i = 1u + lid; i <= ns; i += WG) {
             count_trip();
-            series[base + 3u + i] = nodes[o + i].theta_abs;
+            series[base + 3u + i] = node1(S_THETA_ABS, o + i);
         }
         if lid == 0u {
             series[base] = f64(SER_COLLAPSE);
@@ -1647,7 +1820,7 @@ fn record_series(
             var sum = 0.0lf;
             for (var i = lid; i < j; i += WG) {
                 count_trip();
-                sum += length(nodes[o + i].v);
+                sum += length(node2(N_V, o + i));
             }
             red_sum[lid][0] = sum;
             reduce_sums(lid, 1u);
@@ -1660,7 +1833,7 @@ fn record_series(
             series[base + 2u] = curv.sum6;
             series[base + 3u] = curv.sum_s;
             series[base + 4u] = v_hang;
-            series[base + 5u] = length(nodes[o].v);
+            series[base + 5u] = length(node2(N_V, o));
             series[base + 6u] = arch.x;
             series[base + 7u] = arch.y;
             series[base + 8u] = arch.z;
@@ -1692,8 +1865,7 @@ fn step_sample(
 ) -> StepSample {
     let o = p.offset;
     let n = p.n_nodes - 1u;
-    let nd1 = nodes[o + n - 1u];
-    let e = (nodes[o + n].x - nd1.x) / p.ds;
+    let e = (node2(N_X, o + n) - node2(N_X, o + n - 1u)) / p.ds;
     var sm: StepSample;
     sm.t = t0;
     sm.h = h;
@@ -1702,7 +1874,7 @@ fn step_sample(
     sm.t_min = window.x;
     sm.t_max = window.y;
     sm.energy = energy;
-    sm.power = nd1.f_work.y * dot(e, v_end_at(t0));
+    sm.power = node_y(N_F_WORK, o + n - 1u) * dot(e, v_end_at(t0));
     sm.length_residual = pos.length_residual;
     sm.sum6 = curv.sum6;
     sm.sum8 = curv.sum8;
@@ -2013,13 +2185,12 @@ fn shift(lid: u32, r: u32, p: StepParams, t1: f64, h: f64, t_max_vel: f64, ended
     let n = p.n_nodes - 1u;
     for (var i = lid; i <= n; i += WG) {
         count_trip();
-        let nd = nodes[o + i];
-        nodes[o + i].x = nd.x_new;
-        nodes[o + i].v = nd.v_new;
+        set_node2(N_X, o + i, node2(N_X_NEW, o + i));
+        set_node2(N_V, o + i, node2(N_V_NEW, o + i));
         if i < n {
-            nodes[o + i].contact = nd.contact_new;
-            nodes[o + i].e_old = nd.e_new;
-            nodes[o + i].f_obs = nd.f_next;
+            set_flag(F_CONTACT, o + i, flag(F_CONTACT_NEW, o + i));
+            set_node2(N_E_OLD, o + i, node2(N_E_NEW, o + i));
+            set_node2(N_F_OBS, o + i, node2(N_F_NEXT, o + i));
         }
     }
     if lid == 0u {
@@ -2047,6 +2218,7 @@ fn step(
 ) {
     let r = wid.x;
     let p = params[r];
+    stride = arrayLength(&node_flags) / FLAG_PLANES;
     var written = 0u;
     loop {
         count_trip();
@@ -2056,6 +2228,7 @@ fn step(
         // --- The step.
         let st0 = state[r];
         let t0 = st0.t;
+        phase = PH_STEP_SIZE;
         let h = next_dt(lid, p, st0);
         if p.dt_fixed > 0.0lf && lid == 0u {
             book_fixed_step(r, p, st0, h);
@@ -2064,16 +2237,19 @@ fn step(
         let pos = position_stage(lid, p, st0, h, t1);
         var outcome = pos.outcome;
         if outcome == RUNNING {
+            phase = PH_VELOCITY;
             outcome = velocity_stage(lid, p, h, t1);
         }
         var forces = Forces(vec2<f64>(BIG, -BIG), 0.0lf, outcome);
         if outcome == RUNNING {
+            phase = PH_FORCES;
             forces = forces_at_t_n(lid, p, st0, h);
             outcome = forces.outcome;
         }
         var window = vec3<f64>(BIG, -BIG, 0.0lf);
         if outcome == RUNNING {
             window = tension_window(lid, r, p, h);
+            phase = PH_ACCEL;
             outcome = acceleration_forces(lid, p);
         }
         if outcome != RUNNING {
@@ -2082,10 +2258,12 @@ fn step(
             }
             written += 1u;
             sync();
+            traffic_flush(lid, r);
             break;
         }
         // --- The observation of the old state: energy, the main contact arc, the lift-off
         // watch (P_C on the arc, s_C), the arch.
+        phase = PH_OBSERVE;
         let energy = energy_of(lid, p);
         let arc = main_arc(lid, p);
         let lo_state = decide(lid, state[r].lo_state);
@@ -2120,6 +2298,7 @@ fn step(
         if loop_limit_reached(lid, r, p, written, t0, h) {
             written += 1u;
             sync();
+            traffic_flush(lid, r);
             break;
         }
         if WITH_SERIES && p.series != 0u {
@@ -2142,9 +2321,11 @@ fn step(
         if lo_state == LO_WATCHING {
             lift_off_finish(lid, r, p, t0);
         }
+        phase = PH_SHIFT;
         shift(lid, r, p, t1, h, forces.t_max_vel, ended);
         written += 1u;
         sync();
+        traffic_flush(lid, r);
     }
     if lid == 0u {
         state[r].samples_written = written;

@@ -128,6 +128,14 @@ enum Command {
         /// Runs compared by --check (default 64).
         #[arg(long, requires = "check")]
         compare_runs: Option<usize>,
+        /// Instead, with --gpu: the bytes the step kernel moves through its node and row
+        /// planes per node-step, phase by phase, counted by the kernel over --steps steps of
+        /// the reference scene at --segments-per-length (default 1000) from rest.
+        #[arg(long, requires = "gpu")]
+        traffic: bool,
+        /// Steps counted by --traffic (default 200).
+        #[arg(long, requires = "traffic")]
+        steps: Option<u32>,
     },
 }
 
@@ -276,9 +284,16 @@ fn main() -> Result<()> {
             reference,
             check,
             compare_runs,
+            traffic,
+            steps,
         } => {
             use atwood::report::bench;
             match (gpu, sweep) {
+                _ if traffic => {
+                    use atwood::report::gpu_check::{print_traffic, traffic_count};
+                    let scene = bench::reference_scene(segments_per_length.unwrap_or(1000), 1.0e9);
+                    print_traffic(&traffic_count(&scene, steps.unwrap_or(200))?)?;
+                }
                 _ if check => {
                     let spl = segments_per_length.unwrap_or(1000);
                     atwood::report::gpu_check::device_check(

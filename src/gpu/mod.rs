@@ -25,14 +25,21 @@ pub struct AdapterSummary {
     pub max_storage_binding: u64,
 }
 
+/// The step kernel's storage bindings (kernels/step.wgsl: params, state, node planes, row
+/// planes, trace, books, history, series, node flags): one more than wgpu's default limit of
+/// 8, so the adapter must offer them (every Vulkan and D3D12 adapter with f64 does).
+pub const STEP_STORAGE_BINDINGS: u32 = 9;
+
 /// Why no GPU context could be made.
 #[derive(Debug, thiserror::Error)]
 pub enum GpuError {
     /// No adapter at all.
     #[error("no GPU adapter found (WGPU_BACKEND selects the backends tried)")]
     NoAdapter,
-    /// Adapters, but none with `SHADER_F64`.
-    #[error("no adapter with SHADER_F64 (f64 kernels); found: {0}")]
+    /// Adapters, but none with `SHADER_F64` and [`STEP_STORAGE_BINDINGS`] storage buffers.
+    #[error(
+        "no adapter with SHADER_F64 (f64 kernels) and 9 storage buffers per shader stage; found: {0}"
+    )]
     NoF64(String),
     /// The device could not be made.
     #[error("request_device: {0}")]
@@ -152,6 +159,8 @@ pub struct GpuContext {
     /// Whether the kernels count their loop trips (`COUNT_TRIPS`, kernels/common.wgsl): only
     /// a software adapter's loop limiter needs it.
     count_trips: bool,
+    /// Whether the step pipelines count their plane traffic (`COUNT_TRAFFIC`).
+    count_traffic: bool,
     /// Dispatches queued between two readbacks of the runs' states.
     dispatches_per_read: u32,
 }
@@ -168,6 +177,18 @@ impl GpuContext {
     /// Whether the kernels count their loop trips (a software adapter's loop limiter).
     pub fn counts_trips(&self) -> bool {
         self.count_trips
+    }
+
+    /// Compiles the step pipelines with the traffic count (`Book::traffic`, the model in
+    /// docs/gpu.md) or without it (the default); pipelines compiled before are dropped.
+    pub fn set_traffic_counting(&mut self, on: bool) {
+        if on != self.count_traffic {
+            self.count_traffic = on;
+            self.step_pipelines
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .clear();
+        }
     }
 
     /// Dispatches queued between two readbacks of the runs' states (1 on a software adapter,
@@ -209,7 +230,9 @@ impl GpuContext {
         let is_soft = |a: &wgpu::Adapter| a.get_info().device_type == wgpu::DeviceType::Cpu;
         all.sort_by_key(is_soft);
         let Some(adapter) = all.iter().find(|a| {
-            a.features().contains(wgpu::Features::SHADER_F64) && (software || !is_soft(a))
+            a.features().contains(wgpu::Features::SHADER_F64)
+                && a.limits().max_storage_buffers_per_shader_stage >= STEP_STORAGE_BINDINGS
+                && (software || !is_soft(a))
         }) else {
             let names: Vec<String> = all
                 .iter()
@@ -272,6 +295,7 @@ impl GpuContext {
             step_pipelines: Default::default(),
             snap_fit,
             count_trips,
+            count_traffic: false,
             dispatches_per_read: if is_soft(adapter) {
                 1
             } else {
@@ -302,7 +326,7 @@ impl GpuContext {
                 module: &self.step_module,
                 entry_point: Some("step"),
                 compilation_options: wgpu::PipelineCompilationOptions {
-                    constants: &variant.constants(self.count_trips),
+                    constants: &variant.constants(self.count_trips, self.count_traffic),
                     ..Default::default()
                 },
                 cache: None,

@@ -158,14 +158,16 @@ impl StepVariant {
         }
     }
 
-    /// The pipeline constants, with the adapter's `COUNT_TRIPS` (kernels/common.wgsl).
-    pub fn constants(&self, count_trips: bool) -> [(&'static str, f64); 4] {
+    /// The pipeline constants, with the adapter's `COUNT_TRIPS` (kernels/common.wgsl) and the
+    /// context's `COUNT_TRAFFIC` (kernels/step.wgsl).
+    pub fn constants(&self, count_trips: bool, count_traffic: bool) -> [(&'static str, f64); 5] {
         let b = |x: bool| if x { 1.0 } else { 0.0 };
         [
             ("WITH_GRAVITY", b(self.gravity)),
             ("WITH_SERIES", b(self.series)),
             ("WITH_SNAP", b(self.snap)),
             ("COUNT_TRIPS", b(count_trips)),
+            ("COUNT_TRAFFIC", b(count_traffic)),
         ]
     }
 }
@@ -407,8 +409,41 @@ pub struct Book {
     pub fc_max_t: f64,
     /// When `c dt / ds` first passed [`crate::scene::CFL_STABLE_MAX`] (-1: it has not).
     pub fc_over: f64,
+    /// Bytes read and written by the node and row planes in each phase ([`traffic`]), summed
+    /// over the steps; zero unless the pipeline counts them
+    /// ([`crate::gpu::GpuContext::set_traffic_counting`]).
+    pub traffic: [f64; 2 * traffic::PHASES.len()],
 }
-const _: () = assert!(std::mem::size_of::<Book>() == 288);
+const _: () = assert!(std::mem::size_of::<Book>() == 480);
+
+/// The phases of a step that the traffic count (`COUNT_TRAFFIC` in kernels/step.wgsl) books
+/// bytes to: `Book::traffic[2 k]` is read and `[2 k + 1]` written in phase `PHASES[k]`.
+pub mod traffic {
+    /// The kernel's `PH_*` constants in order, with what each covers.
+    pub const PHASES: [(&str, &str); 12] = [
+        ("STEP_SIZE", "step size (rotation rate)"),
+        ("WARM_START", "free update and warm start"),
+        ("SHAKE_MAP", "SHAKE map (per Newton iterate)"),
+        (
+            "NEWTON_PASS",
+            "active set, residuals, directions (per iterate)",
+        ),
+        ("ASSEMBLY", "assembly (every solve)"),
+        ("SOLVE", "partitioned solve (every solve)"),
+        ("MULT", "multiplier update, position forces"),
+        (
+            "VELOCITY",
+            "velocity stage (v_tilde, rhs, velocities, releases)",
+        ),
+        ("FORCES", "forces at t_n, tension window"),
+        ("ACCEL", "acceleration forces (rhs, releases, f_next)"),
+        (
+            "OBSERVE",
+            "observation (energy, arc, P_C, curvature, series)",
+        ),
+        ("SHIFT", "shift to the new state"),
+    ];
+}
 
 impl Book {
     /// The lift-off the device measured: `Some((first negative time, result))`, or `None`
@@ -491,7 +526,8 @@ pub const HIST_LO_NONE: u32 = 2;
 /// The snapping sample: the curvature sums.
 pub const HIST_SNAP: u32 = 3;
 
-/// One node's state and scratch. Mirrors `struct Node` (fields in the kernel's order).
+/// One node's state and scratch, as the host builds and reads it: the kernel keeps the same
+/// fields in planes ([`plane`]; [`to_planes`], [`from_planes`]).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct GpuNode {
@@ -506,7 +542,68 @@ pub struct GpuNode {
     pub flags: [u32; 4],
 }
 const _: () = assert!(std::mem::size_of::<GpuNode>() == 304);
-/// Indices into [`GpuNode::vec`].
+
+/// The kernel's planes (structure of arrays, kernels/step.wgsl): component `c` of node field
+/// `f` ([`field`]) of batch node `k` at `nodes[(2 f + c) stride + k]`, scalar `q` at
+/// `nodes[q stride + k]`, flag `q` at `node_flags[q stride + k]`; the row planes hold each
+/// 2x2 block as four planes. `stride`: the batch's node count.
+pub mod plane {
+    /// f64 planes of the nodes: 17 vector fields and 2 scalars.
+    pub const NODE_PLANES: usize = 36;
+    /// The turning angle's plane.
+    pub const THETA_ABS: usize = 34;
+    /// The tension window's sum's plane.
+    pub const W_ACC: usize = 35;
+    /// u32 planes: contact, active, new contact.
+    pub const FLAG_PLANES: usize = 3;
+    /// f64 planes of the block rows: lower, diag, upper, f, g (four each), rhs, d (two each).
+    pub const ROW_PLANES: usize = 24;
+    /// Device bytes per node of the three plane buffers.
+    pub const BYTES_PER_NODE: usize = 8 * NODE_PLANES + 4 * FLAG_PLANES + 8 * ROW_PLANES;
+}
+
+/// `nodes` laid out as the kernel's node and flag planes.
+pub fn to_planes(nodes: &[GpuNode]) -> (Vec<f64>, Vec<u32>) {
+    let m = nodes.len();
+    let mut planes = vec![0.0; plane::NODE_PLANES * m];
+    let mut flags = vec![0u32; plane::FLAG_PLANES * m];
+    for (k, nd) in nodes.iter().enumerate() {
+        for (f, v) in nd.vec.iter().enumerate() {
+            planes[2 * f * m + k] = v[0];
+            planes[(2 * f + 1) * m + k] = v[1];
+        }
+        planes[plane::THETA_ABS * m + k] = nd.scal[0];
+        planes[plane::W_ACC * m + k] = nd.scal[1];
+        for q in 0..plane::FLAG_PLANES {
+            flags[q * m + k] = nd.flags[q];
+        }
+    }
+    (planes, flags)
+}
+
+/// The nodes of the kernel's planes (the inverse of [`to_planes`]).
+pub fn from_planes(planes: &[f64], flags: &[u32]) -> Vec<GpuNode> {
+    let m = flags.len() / plane::FLAG_PLANES;
+    assert_eq!(planes.len(), plane::NODE_PLANES * m, "node and flag planes");
+    (0..m)
+        .map(|k| {
+            let mut nd = GpuNode::zeroed();
+            for (f, v) in nd.vec.iter_mut().enumerate() {
+                *v = [planes[2 * f * m + k], planes[(2 * f + 1) * m + k]];
+            }
+            nd.scal = [
+                planes[plane::THETA_ABS * m + k],
+                planes[plane::W_ACC * m + k],
+            ];
+            for q in 0..plane::FLAG_PLANES {
+                nd.flags[q] = flags[q * m + k];
+            }
+            nd
+        })
+        .collect()
+}
+
+/// Indices into [`GpuNode::vec`], the kernel's `N_*` field numbers.
 pub mod field {
     /// Position.
     pub const X: usize = 0;
@@ -521,17 +618,6 @@ pub mod field {
     /// The constraint forces of the current state ([`crate::cpu::step::Stepper::forces_now`]).
     pub const F_OBS: usize = 15;
 }
-
-/// One block row and its factorisation. Mirrors `struct Row` (192 bytes).
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
-pub struct GpuRow {
-    /// lower, diag, upper, f, g (column-major 2x2).
-    pub mats: [[f64; 4]; 5],
-    /// rhs, d.
-    pub vecs: [[f64; 2]; 2],
-}
-const _: () = assert!(std::mem::size_of::<GpuRow>() == 192);
 
 /// What one step observed. Mirrors `struct StepSample`.
 #[repr(C)]
@@ -716,7 +802,7 @@ pub fn series_cap(step_words: u32) -> u32 {
 
 /// Device bytes one run takes with `n_nodes` nodes and a history of `hist_cap` entries.
 pub fn bytes_per_run(n_nodes: usize, hist_cap: u32) -> u64 {
-    (n_nodes * (std::mem::size_of::<GpuNode>() + std::mem::size_of::<GpuRow>())) as u64
+    (n_nodes * plane::BYTES_PER_NODE) as u64
         + hist_cap as u64 * std::mem::size_of::<HistRecord>() as u64
         + (std::mem::size_of::<StepParams>()
             + std::mem::size_of::<RunState>()
@@ -927,7 +1013,8 @@ impl GpuContext {
         let hist_bytes = hist_cap.max(2) as u64 * std::mem::size_of::<HistRecord>() as u64;
         for sc in scenes {
             let n_nodes = node_count(sc);
-            let node_bytes = n_nodes as u64 * std::mem::size_of::<GpuNode>() as u64;
+            // The largest plane buffer: the node planes.
+            let node_bytes = (n_nodes * 8 * plane::NODE_PLANES) as u64;
             let run_series = 8 * series_cap(series_step_words(
                 &sc.output,
                 n_nodes,
@@ -993,7 +1080,7 @@ impl GpuContext {
             {
                 let sc = &scenes[end];
                 let n_nodes = node_count(sc);
-                let node_bytes = (nodes + n_nodes as u64) * std::mem::size_of::<GpuNode>() as u64;
+                let node_bytes = (nodes + n_nodes as u64) * (8 * plane::NODE_PLANES) as u64;
                 let runs_hist_bytes = (end - start + 1) as u64 * hist_bytes;
                 let run_series = 8 * series_cap(series_step_words(
                     &sc.output,
@@ -1107,7 +1194,10 @@ impl GpuContext {
             let left = steps.saturating_sub(st.steps);
             if left == 0 || st.status != code::RUNNING || st.samples_written == 0 {
                 return Ok(Stepped {
-                    nodes: self.read_whole::<GpuNode>(&bufs.nodes)?,
+                    nodes: from_planes(
+                        &self.read_whole::<f64>(&bufs.nodes)?,
+                        &self.read_whole::<u32>(&bufs.node_flags)?,
+                    ),
                     state: st,
                     book: book[0],
                     samples,
@@ -1411,6 +1501,7 @@ struct StepBuffers {
     params: wgpu::Buffer,
     state: wgpu::Buffer,
     nodes: wgpu::Buffer,
+    node_flags: wgpu::Buffer,
     samples: wgpu::Buffer,
     books: wgpu::Buffer,
     hist: wgpu::Buffer,
@@ -1438,7 +1529,8 @@ impl StepBuffers {
         let m = params.len();
         let states = vec![RunState::zeroed(); m];
         let books = vec![Book::new(); m];
-        let rows = vec![GpuRow::zeroed(); nodes.len()];
+        let (planes, flags) = to_planes(nodes);
+        let rows = vec![0f64; plane::ROW_PLANES * nodes.len()];
         let samples = vec![StepSample::zeroed(); trace.max(1)];
         let hist_len = params
             .iter()
@@ -1455,15 +1547,26 @@ impl StepBuffers {
         let bufs = [
             ctx.storage_buffer("step params", bytemuck::cast_slice(params)),
             ctx.storage_buffer("run state", bytemuck::cast_slice(&states)),
-            ctx.storage_buffer("nodes", bytemuck::cast_slice(nodes)),
-            ctx.storage_buffer("rows", bytemuck::cast_slice(&rows)),
+            ctx.storage_buffer("node planes", bytemuck::cast_slice(&planes)),
+            ctx.storage_buffer("row planes", bytemuck::cast_slice(&rows)),
             ctx.storage_buffer("trace samples", bytemuck::cast_slice(&samples)),
             ctx.storage_buffer("books", bytemuck::cast_slice(&books)),
             ctx.storage_buffer("history", bytemuck::cast_slice(&hist)),
             ctx.storage_buffer("series", bytemuck::cast_slice(&vec![0f64; series_len])),
+            ctx.storage_buffer("node flags", bytemuck::cast_slice(&flags)),
         ];
         let bind = ctx.bind_group("step bindings", &pipeline, &bufs.each_ref());
-        let [params, state, nodes, _rows, samples, books, hist, series] = bufs;
+        let [
+            params,
+            state,
+            nodes,
+            _rows,
+            samples,
+            books,
+            hist,
+            series,
+            node_flags,
+        ] = bufs;
         Ok(StepBuffers {
             state_rb: ctx.readback_buffer("run state readback", state.size()),
             books_rb: ctx.readback_buffer("books readback", books.size()),
@@ -1471,6 +1574,7 @@ impl StepBuffers {
             params,
             state,
             nodes,
+            node_flags,
             samples,
             books,
             hist,

@@ -10,7 +10,8 @@ use std::sync::Arc;
 
 /// The reference scene of the single-run benchmarks: `pi2 = 1/(2 pi)`, `pi3 = 0`, the default
 /// cfl, to `t_end`.
-fn reference_scene(segments_per_length: u32, t_end: f64) -> Scene {
+/// The reference scene of the benchmarks: `pi2 = 0.5 / pi`, no gravity.
+pub fn reference_scene(segments_per_length: u32, t_end: f64) -> Scene {
     Scene {
         t_end,
         ..Scene::with_defaults(0.5 / std::f64::consts::PI, 0.0, segments_per_length)

@@ -231,3 +231,97 @@ pub fn device_check(
     }
     Ok(check)
 }
+
+/// One phase's plane traffic (bytes per node-step, summed over the phase's passes in a step).
+#[derive(Debug, Clone, Serialize)]
+pub struct PhaseTraffic {
+    /// The kernel's phase (`PH_*`, [`crate::gpu::step::traffic::PHASES`]).
+    pub phase: &'static str,
+    /// What it covers.
+    pub what: &'static str,
+    /// Bytes read per node-step.
+    pub read: f64,
+    /// Bytes written per node-step.
+    pub written: f64,
+}
+
+/// The plane traffic of one run, counted by the kernel (`COUNT_TRAFFIC`).
+#[derive(Debug, Clone, Serialize)]
+pub struct TrafficCount {
+    /// Segments per L.
+    pub segments_per_length: u32,
+    /// Nodes of the run.
+    pub n_nodes: u32,
+    /// Steps counted (from rest).
+    pub steps: u32,
+    /// Newton iterations per step (each a SHAKE map and a Newton pass; all but the last a solve).
+    pub newton_iters_per_step: f64,
+    /// Phase by phase.
+    pub phases: Vec<PhaseTraffic>,
+    /// All phases: bytes read and written per node-step.
+    pub bytes_per_node_step: f64,
+}
+
+/// Counts the bytes the step kernel moves through its node and row planes, phase by phase, for
+/// `steps` steps of `scene` from rest (a pipeline compiled with `COUNT_TRAFFIC`; the counts are
+/// of what the kernel's accessors load and store, so on hardware a cache may serve part of it).
+pub fn traffic_count(scene: &Scene, steps: u32) -> anyhow::Result<TrafficCount> {
+    let mut ctx = crate::gpu::GpuContext::new()?;
+    traffic_count_on(&mut ctx, scene, steps)
+}
+
+/// [`traffic_count`] on `ctx` (left counting).
+pub fn traffic_count_on(
+    ctx: &mut crate::gpu::GpuContext,
+    scene: &Scene,
+    steps: u32,
+) -> anyhow::Result<TrafficCount> {
+    use crate::gpu::step::traffic::PHASES;
+    ctx.set_traffic_counting(true);
+    let run = ctx.step_run(scene, steps)?;
+    let n_nodes = run.nodes.len() as u32;
+    let steps = run.state.steps;
+    anyhow::ensure!(
+        steps > 0,
+        "the run took no step (status {})",
+        run.state.status
+    );
+    let per = 1.0 / (steps as f64 * n_nodes as f64);
+    let phases: Vec<PhaseTraffic> = PHASES
+        .iter()
+        .enumerate()
+        .map(|(k, &(phase, what))| PhaseTraffic {
+            phase,
+            what,
+            read: run.book.traffic[2 * k] * per,
+            written: run.book.traffic[2 * k + 1] * per,
+        })
+        .collect();
+    let iters: u32 = run.samples.iter().map(|s| s.newton_iters).sum();
+    Ok(TrafficCount {
+        segments_per_length: scene.segments_per_length,
+        n_nodes,
+        steps,
+        newton_iters_per_step: iters as f64 / steps as f64,
+        bytes_per_node_step: phases.iter().map(|p| p.read + p.written).sum(),
+        phases,
+    })
+}
+
+/// Prints a [`TrafficCount`] as a table, then as one JSON line.
+pub fn print_traffic(t: &TrafficCount) -> anyhow::Result<()> {
+    println!(
+        "plane traffic, {} per L ({} nodes), {} steps from rest, {:.2} Newton iterations per step",
+        t.segments_per_length, t.n_nodes, t.steps, t.newton_iters_per_step
+    );
+    println!("{:<12} {:>10} {:>10}  what", "phase", "read B", "written B");
+    for p in &t.phases {
+        println!(
+            "{:<12} {:>10.1} {:>10.1}  {}",
+            p.phase, p.read, p.written, p.what
+        );
+    }
+    println!("total: {:.1} bytes per node-step", t.bytes_per_node_step);
+    println!("{}", serde_json::to_string(t)?);
+    Ok(())
+}

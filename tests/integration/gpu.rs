@@ -9,8 +9,8 @@ use atwood::cpu::run::{next_dt, run_scene};
 use atwood::cpu::step::Stepper;
 use atwood::gpu::KERNELS;
 use atwood::gpu::step::{
-    Book, GpuNode, GpuRow, HistRecord, RunState, StepParams, StepSample, StepVariant, code, field,
-    partition,
+    Book, GpuNode, HistRecord, RunState, StepParams, StepSample, StepVariant, code, field,
+    partition, plane,
 };
 use atwood::math::Vec2;
 use atwood::scene::chain::initial_chain;
@@ -117,7 +117,7 @@ fn step_structs_match_the_wgsl_structs() {
                 lo_dp_dt, newton_total, newton_max, have_power, have_balance, lo_found, _pad,
                 next_sample, next_shape, next_collapse, _pad2, sw_t_first, sw_t_end,
                 sw_sum6_end, sw_tip_sign, sw_not_before, sw_n, sw_i_end, sw_flags, _pad3, cmp_t,
-                cmp_min, w_dur, fc_max, fc_max_t, fc_over),
+                cmp_min, w_dur, fc_max, fc_max_t, fc_over, traffic),
             std::mem::size_of::<Book>(),
         ),
         (
@@ -138,22 +138,40 @@ fn step_structs_match_the_wgsl_structs() {
         assert_eq!(wgsl, rust, "{name}: members or offsets differ");
         assert_eq!(wsize as usize, size, "{name}: size differs");
     }
-    // The node and the row are arrays on the Rust side: 17 vec2, 2 f64, 4 u32; 5 mat2, 2 vec2.
-    let (node, size) = wgsl_layout(src, "Node");
-    assert_eq!(size as usize, std::mem::size_of::<GpuNode>());
-    let at = |name: &str| node.iter().find(|(n, _)| n == name).unwrap().1 as usize;
+    // The planes: the kernel's field numbers are the host's (`field`, `plane`), every field
+    // of `GpuNode` has its planes, and the row planes hold five blocks and two vectors.
     for (name, k) in [
-        ("x", field::X),
-        ("v", field::V),
-        ("e_old", field::E_OLD),
-        ("f_work", field::F_WORK),
-        ("rot", field::ROT),
-        ("f_obs", field::F_OBS),
+        ("N_X", field::X),
+        ("N_V", field::V),
+        ("N_E_OLD", field::E_OLD),
+        ("N_F_WORK", field::F_WORK),
+        ("N_ROT", field::ROT),
+        ("N_F_OBS", field::F_OBS),
+        ("N_F_NEXT", 16),
+        ("S_THETA_ABS", plane::THETA_ABS),
+        ("S_W_ACC", plane::W_ACC),
+        ("NODE_PLANES", plane::NODE_PLANES),
+        ("FLAG_PLANES", plane::FLAG_PLANES),
+        ("ROW_PLANES", plane::ROW_PLANES),
+        ("R_D", plane::ROW_PLANES / 2 - 1),
     ] {
-        assert_eq!(at(name), 16 * k, "Node.{name}");
+        assert_eq!(wgsl_const(src, name), k as f64, "{name}");
     }
-    assert_eq!(at("theta_abs"), 272);
-    assert_eq!(at("contact"), 288);
+    let nd: GpuNode = bytemuck::Zeroable::zeroed();
+    assert_eq!(2 * nd.vec.len() + nd.scal.len(), plane::NODE_PLANES);
+    assert_eq!(plane::THETA_ABS, 2 * nd.vec.len());
+    assert!(plane::FLAG_PLANES < nd.flags.len());
+    assert_eq!(
+        wgsl_const(src, "N_PHASES") as usize,
+        atwood::gpu::step::traffic::PHASES.len()
+    );
+    for (k, (name, _)) in atwood::gpu::step::traffic::PHASES.iter().enumerate() {
+        assert_eq!(
+            wgsl_const(src, &format!("PH_{name}")),
+            k as f64,
+            "PH_{name}"
+        );
+    }
     // The host's partition and trip bound assume the kernel's workgroup size.
     let m = module(src);
     let ep = m.entry_points.iter().find(|e| e.name == "step").unwrap();
@@ -161,9 +179,6 @@ fn step_structs_match_the_wgsl_structs() {
         ep.workgroup_size,
         [atwood::gpu::step::WORKGROUP_SIZE as u32, 1, 1]
     );
-    let (row, size) = wgsl_layout(src, "Row");
-    assert_eq!(size as usize, std::mem::size_of::<GpuRow>());
-    assert_eq!(row.last().unwrap(), &("d".to_string(), 176));
 }
 
 /// The named constants the kernel repeats from the CPU path have the CPU path's values.
