@@ -19,10 +19,11 @@
 // across the workgroup:
 //
 // - node loops are strided over the invocations, each reduction a tree in workgroup memory;
-// - the banded solve is partitioned (`solve_partitioned`): chunk c (invocation c) eliminates
-//   its rows in storage down to its two separator rows, the reduced block-tridiagonal system
-//   on the separators is solved in workgroup memory by invocation 0, then every chunk
+// - the banded solve is partitioned (`solve_partitioned`): chunk c (invocation c) assembles
+//   and eliminates its rows down to its two separator rows, the reduced block-tridiagonal
+//   system on the separators is solved in workgroup memory by invocation 0, then every chunk
 //   back-substitutes. The CPU eliminates from both ends of the chain (its two-chunk case);
+// - the nodes and rows are planes, one array per field component (structure of arrays);
 // - Newton refactorises at every iterate (the CPU reuses its factorisation for chord steps
 //   while the active set holds): both stop at the same round-off tolerance.
 // - angles (psi0 of the contact arc, large turning angles) come from `atan2_f64`
@@ -317,17 +318,18 @@ const F_CONTACT: u32 = 0u;
 const F_ACTIVE: u32 = 1u;
 const F_CONTACT_NEW: u32 = 2u;
 const FLAG_PLANES: u32 = 3u;
-// Row blocks (four planes each) and vectors (two each): the block row of the constraint system
-// (lower, diag, upper), its partitioned factorisation (f, g, d) and the right-hand side (rhs in,
-// solution out).
-const R_LOWER: u32 = 0u;
-const R_DIAG: u32 = 1u;
-const R_UPPER: u32 = 2u;
-const R_F: u32 = 3u;
-const R_G: u32 = 4u;
-const R_RHS: u32 = 10u;
-const R_D: u32 = 11u;
-const ROW_PLANES: u32 = 24u;
+// Row blocks (four planes each) and vectors (two each): the partitioned factorisation of the
+// constraint system (f, g, d), the spikes of each chunk's first and last rows (sf, sg, sd: see
+// `solve_partitioned`), and the right-hand side (rhs in, solution out). The system's own blocks
+// are not stored (`assemble_row`).
+const R_F: u32 = 0u;
+const R_G: u32 = 1u;
+const R_SF: u32 = 2u;
+const R_SG: u32 = 3u;
+const R_D: u32 = 8u;
+const R_RHS: u32 = 9u;
+const R_SD: u32 = 10u;
+const ROW_PLANES: u32 = 22u;
 
 // The plane stride: set from the flag planes' length at the entry point.
 var<private> stride: u32;
@@ -398,7 +400,7 @@ fn set_row_m(m: u32, k: u32, a: mat2x2<f64>) {
     rows[q + 3u * stride] = a[1].y;
 }
 
-// Row vector v of row k (R_RHS, R_D: planes 2 v, 2 v + 1).
+// Row vector v of row k (R_D, R_RHS, R_SD: planes 2 v, 2 v + 1).
 fn row2(v: u32, k: u32) -> vec2<f64> {
     let q = 2u * v * stride + k;
     traffic_read(16u);
@@ -579,55 +581,81 @@ fn node_mass(i: u32, ds: f64) -> f64 {
     return select(ds, 0.5lf * ds, i == 0u);
 }
 
-// Twin of `assemble` (src/cpu/step.rs). `rows_old` selects the column directions: the old
-// configuration's (SHAKE) or the current one's (velocity stage). Inactive contacts get the
-// decoupled row `mu_i = value` written in full (the CPU writes only what its scalar path reads).
-fn assemble(lid: u32, o: u32, n: u32, ds: f64, cols_old: bool) {
-    for (var i = lid; i < n; i += WG) {
-        count_trip();
-        let w = inv_mass(i, n, ds);
-        let w1 = inv_mass(i + 1u, n, ds);
-        let er = node2(N_E_NEW, o + i);
-        let on_disk = flag(F_ACTIVE, o + i) != 0u;
-        // The normal row only where the contact is active.
-        var nr = vec2<f64>(0.0lf, 0.0lf);
-        if on_disk {
-            nr = node2(N_N_NEW, o + i);
-        }
-        var e_col_i = er;
-        var n_col_i = nr;
-        if cols_old {
-            e_col_i = node2(N_E_OLD, o + i);
-            if on_disk {
-                n_col_i = node2(N_N_OLD, o + i);
-            }
-        }
-        var e_prev = vec2<f64>(0.0lf, 0.0lf);
-        if i > 0u {
-            e_prev = node2(select(N_E_NEW, N_E_OLD, cols_old), o + i - 1u);
-        }
-        let l11 = w * dot(er, e_prev);
-        let d11 = -(w + w1) * dot(er, e_col_i);
-        var u10 = 0.0lf;
-        var u11 = 0.0lf;
-        if i + 1u < n {
-            let e_col_next = node2(select(N_E_NEW, N_E_OLD, cols_old), o + i + 1u);
-            if flag(F_ACTIVE, o + i + 1u) != 0u {
-                let n_col_next = node2(select(N_N_NEW, N_N_OLD, cols_old), o + i + 1u);
-                u10 = w1 * dot(er, n_col_next);
-            }
-            u11 = w1 * dot(er, e_col_next);
-        }
-        if !on_disk {
-            set_row_m(R_LOWER, o + i, m2(0.0lf, 0.0lf, 0.0lf, l11));
-            set_row_m(R_DIAG, o + i, m2(1.0lf, 0.0lf, 0.0lf, d11));
-            set_row_m(R_UPPER, o + i, m2(0.0lf, 0.0lf, u10, u11));
-        } else {
-            set_row_m(R_LOWER, o + i, m2(0.0lf, -w * dot(nr, e_prev), 0.0lf, l11));
-            set_row_m(R_DIAG, o + i, m2(w * dot(nr, n_col_i), w * dot(nr, e_col_i), -w * dot(er, n_col_i), d11));
-            set_row_m(R_UPPER, o + i, m2(0.0lf, 0.0lf, u10, u11));
+// One block row of the constraint system, as `assemble_row` builds it.
+struct BlockRow {
+    lower: mat2x2<f64>,
+    diag: mat2x2<f64>,
+    upper: mat2x2<f64>,
+}
+
+// The column directions of node k (its segment's e and, where its contact is active, n) at
+// x_n where `cols_old`, at x_new otherwise; zeros past the last segment. Read once per row as a
+// chunk's rows are walked (`solve_partitioned` carries them from row to row).
+struct Cols {
+    e: vec2<f64>,
+    nrm: vec2<f64>,
+    on: bool,
+}
+
+fn cols_of(o: u32, k: u32, n: u32, cols_old: bool) -> Cols {
+    let outer = phase;
+    phase = PH_ASSEMBLY;
+    var c = Cols(vec2<f64>(0.0lf, 0.0lf), vec2<f64>(0.0lf, 0.0lf), false);
+    if k < n {
+        c.e = node2(select(N_E_NEW, N_E_OLD, cols_old), o + k);
+        c.on = flag(F_ACTIVE, o + k) != 0u;
+        if c.on {
+            c.nrm = node2(select(N_N_NEW, N_N_OLD, cols_old), o + k);
         }
     }
+    phase = outer;
+    return c;
+}
+
+// Twin of `assemble` (src/cpu/step.rs) for row i, built where the solve reads it (the blocks are
+// not stored: the node planes they come from are fewer bytes), from the column directions of
+// nodes i - 1 (its e, `e_prev`; zero at i = 0), i (`here`) and i + 1 (`next`). `cols_old`
+// selects the columns: the old configuration's (SHAKE) or the current one's (velocity stage);
+// the rows are always at x_new (the same as the columns without `cols_old`). An inactive
+// contact gets the decoupled row `mu_i = value` in full (the CPU keeps only what its scalar
+// path reads). Its node loads count as assembly traffic.
+fn assemble_row(o: u32, i: u32, n: u32, ds: f64, cols_old: bool, e_prev: vec2<f64>, here: Cols, next: Cols) -> BlockRow {
+    let outer = phase;
+    phase = PH_ASSEMBLY;
+    let w = inv_mass(i, n, ds);
+    let w1 = inv_mass(i + 1u, n, ds);
+    var er = here.e;
+    var nr = here.nrm;
+    if cols_old {
+        er = node2(N_E_NEW, o + i);
+        // The normal row only where the contact is active.
+        if here.on {
+            nr = node2(N_N_NEW, o + i);
+        }
+    }
+    let e_col_i = here.e;
+    let n_col_i = here.nrm;
+    let l11 = w * dot(er, e_prev);
+    let d11 = -(w + w1) * dot(er, e_col_i);
+    var u10 = 0.0lf;
+    var u11 = 0.0lf;
+    if i + 1u < n {
+        if next.on {
+            u10 = w1 * dot(er, next.nrm);
+        }
+        u11 = w1 * dot(er, next.e);
+    }
+    var out = BlockRow(
+        m2(0.0lf, 0.0lf, 0.0lf, l11),
+        m2(1.0lf, 0.0lf, 0.0lf, d11),
+        m2(0.0lf, 0.0lf, u10, u11),
+    );
+    if here.on {
+        out.lower = m2(0.0lf, -w * dot(nr, e_prev), 0.0lf, l11);
+        out.diag = m2(w * dot(nr, n_col_i), w * dot(nr, e_col_i), -w * dot(er, n_col_i), d11);
+    }
+    phase = outer;
+    return out;
 }
 
 // Rows of chunk c: interior [c B, end), left separator c B - 1 (c > 0), right separator
@@ -636,27 +664,23 @@ fn chunk_end(c: u32, nc: u32, b: u32, n: u32) -> u32 {
     return select((c + 1u) * b - 1u, n, c + 1u == nc);
 }
 
-// `assemble` then `solve_partitioned`, as the CPU's `assemble` then `BlockTridiagonal::solve`:
-// the rows with their columns at x_new (at x_n where `cols_old`), their rhs in and the solution
-// out. Returns, on every invocation, whether a pivot was singular (FLAG_SINGULAR, which the
-// caller clears beforehand).
-fn assemble_and_solve(lid: u32, p: StepParams, cols_old: bool) -> bool {
-    let n = p.n_nodes - 1u;
+// Twin of `assemble` then `BlockTridiagonal::solve` (src/cpu/step.rs, src/cpu/solve.rs): solves
+// the block-tridiagonal system of the rows with their columns at x_new (at x_n where `cols_old`),
+// the rhs in R_RHS in and the solution out. Partitioned: see the header; invocations `lid < nc`
+// own a chunk each, and each row is assembled where it is eliminated (`assemble_row`). Returns,
+// on every invocation, whether a pivot was singular (FLAG_SINGULAR, which the caller clears
+// beforehand).
+fn solve_partitioned(lid: u32, p: StepParams, cols_old: bool) -> bool {
     let outer = phase;
-    phase = PH_ASSEMBLY;
-    assemble(lid, p.offset, n, p.ds, cols_old);
-    sync();
     phase = PH_SOLVE;
-    solve_partitioned(lid, p.offset, n, p.n_chunks, p.chunk_rows);
-    phase = outer;
-    return decide(lid, atomicLoad(&wg_flags) & FLAG_SINGULAR) != 0u;
-}
-
-// Twin of `BlockTridiagonal::solve` (src/cpu/solve.rs): solves the block-tridiagonal system
-// in `rows` (rhs in, solution out). Partitioned: see the header. Invocations `lid < nc` own a chunk each.
-fn solve_partitioned(lid: u32, o: u32, n: u32, nc: u32, b: u32) {
-    // Phase A: forward elimination of each chunk's interior, carrying the left separator's
-    // column (g), then backward to u_i = d_i + g_i u_left + f_i u_right (stored in d, g, f).
+    let o = p.offset;
+    let n = p.n_nodes - 1u;
+    let nc = p.n_chunks;
+    let b = p.chunk_rows;
+    // Phase A: forward elimination of each chunk's interior rows, carrying the left separator's
+    // column: u_i + f_i u_{i+1} + g_i u_left = d_i (f, g, d stored). Then backward, in registers,
+    // to the spikes u_i = D_i + G_i u_left + F_i u_right of the chunk's first and last rows
+    // (stored in the spike planes for phase B).
     if lid < nc {
         let a0 = lid * b;
         let a1 = chunk_end(lid, nc, b, n);
@@ -664,62 +688,74 @@ fn solve_partitioned(lid: u32, o: u32, n: u32, nc: u32, b: u32) {
         var pf = zero2();
         var pg = zero2();
         var pd = vec2<f64>(0.0lf, 0.0lf);
+        // The column directions of the rows before, at and after i.
+        var e_prev = vec2<f64>(0.0lf, 0.0lf);
+        if a0 > 0u {
+            e_prev = cols_of(o, a0 - 1u, n, cols_old).e;
+        }
+        var here = cols_of(o, a0, n, cols_old);
         for (var i = a0; i < a1; i++) {
             count_trip();
-            let lower = row_m(R_LOWER, o + i);
-            let diag = row_m(R_DIAG, o + i);
+            let next = cols_of(o, i + 1u, n, cols_old);
+            let br = assemble_row(o, i, n, p.ds, cols_old, e_prev, here, next);
+            e_prev = here.e;
+            here = next;
             let rhs = row2(R_RHS, o + i);
-            var piv = diag;
+            var piv = br.diag;
             var gt = zero2();
             var r = rhs;
             if i == a0 {
                 if lid > 0u {
-                    gt = lower;
+                    gt = br.lower;
                 }
             } else {
-                piv = diag - lower * pf;
-                gt = (lower * pg) * -1.0lf;
-                r = rhs - lower * pd;
+                piv = br.diag - br.lower * pf;
+                gt = (br.lower * pg) * -1.0lf;
+                r = rhs - br.lower * pd;
             }
             let pinv = inv2(piv);
-            pf = pinv * row_m(R_UPPER, o + i);
+            pf = pinv * br.upper;
             pg = pinv * gt;
             pd = pinv * r;
             set_row_m(R_F, o + i, pf);
             set_row_m(R_G, o + i, pg);
             set_row2(R_D, o + i, pd);
         }
-        // Backward: the last interior row first (its d stays; the row after's f, g, d in
-        // registers).
+        // The last row's spike, then backward to the first row's.
         let last = a1 - 1u;
-        var nf = pf * -1.0lf;
-        var ng = pg * -1.0lf;
-        var nd = pd;
-        set_row_m(R_G, o + last, ng);
-        set_row_m(R_F, o + last, nf);
+        var sf = pf * -1.0lf;
+        var sg = pg * -1.0lf;
+        var sd = pd;
+        set_row_m(R_SF, o + last, sf);
+        set_row_m(R_SG, o + last, sg);
+        set_row2(R_SD, o + last, sd);
         for (var k = last; k > a0; k--) {
             count_trip();
             let i = k - 1u;
             let rf = row_m(R_F, o + i);
-            nd = row2(R_D, o + i) - rf * nd;
-            ng = row_m(R_G, o + i) * -1.0lf - rf * ng;
-            nf = (rf * nf) * -1.0lf;
-            set_row2(R_D, o + i, nd);
-            set_row_m(R_G, o + i, ng);
-            set_row_m(R_F, o + i, nf);
+            sd = row2(R_D, o + i) - rf * sd;
+            sg = row_m(R_G, o + i) * -1.0lf - rf * sg;
+            sf = (rf * sf) * -1.0lf;
+        }
+        if last > a0 {
+            set_row_m(R_SF, o + a0, sf);
+            set_row_m(R_SG, o + a0, sg);
+            set_row2(R_SD, o + a0, sd);
         }
     }
     sync();
-    // Phase B: the reduced row of separator c (between chunks c and c + 1).
+    // Phase B: the reduced row of separator c (between chunks c and c + 1), from the spikes of
+    // the rows beside it.
     let ns = nc - 1u;
     if lid < ns {
-        let s = o + (lid + 1u) * b - 1u;
-        let lower = row_m(R_LOWER, s);
-        let upper = row_m(R_UPPER, s);
-        red_lower[lid] = lower * row_m(R_G, s - 1u);
-        red_diag[lid] = row_m(R_DIAG, s) + lower * row_m(R_F, s - 1u) + upper * row_m(R_G, s + 1u);
-        red_upper[lid] = upper * row_m(R_F, s + 1u);
-        red_rhs[lid] = row2(R_RHS, s) - lower * row2(R_D, s - 1u) - upper * row2(R_D, s + 1u);
+        let s = (lid + 1u) * b - 1u;
+        let e_prev = cols_of(o, s - 1u, n, cols_old).e;
+        let br = assemble_row(o, s, n, p.ds, cols_old, e_prev, cols_of(o, s, n, cols_old), cols_of(o, s + 1u, n, cols_old));
+        let k = o + s;
+        red_lower[lid] = br.lower * row_m(R_SG, k - 1u);
+        red_diag[lid] = br.diag + br.lower * row_m(R_SF, k - 1u) + br.upper * row_m(R_SG, k + 1u);
+        red_upper[lid] = br.upper * row_m(R_SF, k + 1u);
+        red_rhs[lid] = row2(R_RHS, k) - br.lower * row2(R_SD, k - 1u) - br.upper * row2(R_SD, k + 1u);
     }
     wbar();
     // Phase C: block Thomas on the reduced system by one invocation (upper blocks become the
@@ -743,26 +779,30 @@ fn solve_partitioned(lid: u32, o: u32, n: u32, nc: u32, b: u32) {
         }
     }
     wbar();
-    // Phase D: back-substitution in every chunk, separators from the reduced solution.
+    // Phase D: back-substitution in every chunk from its separators' values,
+    // u_i = d_i - f_i u_{i+1} - g_i u_left.
     if lid < nc {
         let a0 = lid * b;
         let a1 = chunk_end(lid, nc, b, n);
         var u_left = vec2<f64>(0.0lf, 0.0lf);
-        var u_right = vec2<f64>(0.0lf, 0.0lf);
+        var u = vec2<f64>(0.0lf, 0.0lf);
         if lid > 0u {
             u_left = red_rhs[lid - 1u];
         }
         if lid + 1u < nc {
-            u_right = red_rhs[lid];
-            set_row2(R_RHS, o + a1, u_right);
+            u = red_rhs[lid];
+            set_row2(R_RHS, o + a1, u);
         }
-        for (var i = a0; i < a1; i++) {
+        for (var k = a1; k > a0; k--) {
             count_trip();
-            let u = row2(R_D, o + i) + row_m(R_G, o + i) * u_left + row_m(R_F, o + i) * u_right;
+            let i = k - 1u;
+            u = row2(R_D, o + i) - row_m(R_F, o + i) * u - row_m(R_G, o + i) * u_left;
             set_row2(R_RHS, o + i, u);
         }
     }
     sync();
+    phase = outer;
+    return decide(lid, atomicLoad(&wg_flags) & FLAG_SINGULAR) != 0u;
 }
 
 // lid 0 decides, every invocation reads the decision as a uniform value.
@@ -1103,7 +1143,7 @@ fn position_stage(lid: u32, p: StepParams, st0: RunState, h: f64, t1: f64) -> Po
             break;
         }
         sync();
-        if assemble_and_solve(lid, p, true) {
+        if solve_partitioned(lid, p, true) {
             out.outcome = ERR_SINGULAR;
             break;
         }
@@ -1169,7 +1209,7 @@ fn velocity_stage(lid: u32, p: StepParams, h: f64, t1: f64) -> u32 {
         if lid == 0u {
             atomicStore(&wg_flags, 0u);
         }
-        if assemble_and_solve(lid, p, false) {
+        if solve_partitioned(lid, p, false) {
             outcome = ERR_SINGULAR;
             break;
         }
@@ -1310,7 +1350,7 @@ fn acceleration_forces(lid: u32, p: StepParams) -> u32 {
         if lid == 0u {
             atomicStore(&wg_flags, 0u);
         }
-        if assemble_and_solve(lid, p, false) {
+        if solve_partitioned(lid, p, false) {
             outcome = ERR_SINGULAR;
             break;
         }

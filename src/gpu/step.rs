@@ -428,8 +428,8 @@ pub mod traffic {
             "NEWTON_PASS",
             "active set, residuals, directions (per iterate)",
         ),
-        ("ASSEMBLY", "assembly (every solve)"),
-        ("SOLVE", "partitioned solve (every solve)"),
+        ("ASSEMBLY", "the rows' node reads (assembled in the solve)"),
+        ("SOLVE", "partitioned solve: factors, spikes, solution"),
         ("MULT", "multiplier update, position forces"),
         (
             "VELOCITY",
@@ -556,8 +556,9 @@ pub mod plane {
     pub const W_ACC: usize = 35;
     /// u32 planes: contact, active, new contact.
     pub const FLAG_PLANES: usize = 3;
-    /// f64 planes of the block rows: lower, diag, upper, f, g (four each), rhs, d (two each).
-    pub const ROW_PLANES: usize = 24;
+    /// f64 planes of the block rows: the factors f, g and the spikes' F, G (four each), d,
+    /// rhs and the spikes' D (two each).
+    pub const ROW_PLANES: usize = 22;
     /// Device bytes per node of the three plane buffers.
     pub const BYTES_PER_NODE: usize = 8 * NODE_PLANES + 4 * FLAG_PLANES + 8 * ROW_PLANES;
 }

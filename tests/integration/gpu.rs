@@ -153,7 +153,7 @@ fn step_structs_match_the_wgsl_structs() {
         ("NODE_PLANES", plane::NODE_PLANES),
         ("FLAG_PLANES", plane::FLAG_PLANES),
         ("ROW_PLANES", plane::ROW_PLANES),
-        ("R_D", plane::ROW_PLANES / 2 - 1),
+        ("R_SD", plane::ROW_PLANES / 2 - 1),
     ] {
         assert_eq!(wgsl_const(src, name), k as f64, "{name}");
     }
@@ -1238,4 +1238,43 @@ fn fixed_steps_on_the_gpu_match_the_cpu() {
         passed += c.status_reason.contains("c dt/ds passed") as usize;
     }
     assert_eq!(passed, 1, "one of the steps passes the CFL limit");
+}
+
+/// The traffic count (`COUNT_TRAFFIC`) counts what the kernel's accessors move, checked on two
+/// phases whose loads are fixed by the mesh: the step size reads x and v of every segment's two
+/// ends (4 x 16 bytes per segment), and the shift reads and writes x, v of every node and the
+/// contact, e and f of every segment (32 bytes per node, 36 per segment). And the counting
+/// pipeline computes the same run, bit for bit.
+#[test]
+fn the_traffic_count_counts_what_the_kernel_moves() {
+    use atwood::gpu::step::traffic::PHASES;
+    let Some(mut ctx) = context() else { return };
+    let scene = Scene::with_defaults(0.5, 0.3, 20);
+    let steps = 12;
+    let plain = ctx.step_run(&scene, steps).unwrap();
+    ctx.set_traffic_counting(true);
+    let counted = ctx.step_run(&scene, steps).unwrap();
+    assert_eq!(counted.state.steps, steps);
+    assert_eq!(
+        plain.nodes, counted.nodes,
+        "the counting build moved the run"
+    );
+    assert_eq!(
+        plain.book.traffic, [0.0; 24],
+        "the plain build counts nothing"
+    );
+    let phase = |name: &str| PHASES.iter().position(|p| p.0 == name).unwrap();
+    let (nodes, k) = (counted.nodes.len() as f64, steps as f64);
+    let seg = nodes - 1.0;
+    let t = &counted.book.traffic;
+    let size = phase("STEP_SIZE");
+    assert_eq!(t[2 * size], k * seg * 64.0);
+    assert_eq!(t[2 * size + 1], 0.0);
+    let shift = phase("SHIFT");
+    assert_eq!(t[2 * shift], k * (32.0 * nodes + 36.0 * seg));
+    assert_eq!(t[2 * shift + 1], k * (32.0 * nodes + 36.0 * seg));
+    // Every phase of a step with gravity reads its planes.
+    for (i, (name, _)) in PHASES.iter().enumerate() {
+        assert!(t[2 * i] > 0.0, "{name} read nothing");
+    }
 }
