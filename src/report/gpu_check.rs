@@ -144,6 +144,59 @@ pub struct DeviceCheck {
     pub compare: Comparison,
     /// The timed ensemble.
     pub timing: Timing,
+    /// The kernel's traffic count on the reference scene at the timed resolution, and the
+    /// model's prediction for this card.
+    pub model: Model,
+}
+
+/// Published figures of the cards the model knows: a substring of the adapter's name, the
+/// memory bandwidth (bytes/s) and the f64 rate (flop/s, without tensor cores). The first match
+/// is taken (the PCIe H100 before the SXM one).
+pub const CARDS: [(&str, f64, f64); 6] = [
+    ("H100 PCIe", 2.0e12, 2.6e13),
+    ("H100", 3.35e12, 3.4e13),
+    ("H200", 4.8e12, 3.4e13),
+    ("A100", 2.0e12, 9.7e12),
+    ("RTX 4090", 1.0e12, 1.29e12),
+    ("RTX 3090", 0.94e12, 0.56e12),
+];
+
+/// f64 operations per node-step of the reference scene at 1000 per L, counted by reading the
+/// kernel phase by phase (docs/gpu.md, "What a step moves, and what it should run at"): each
+/// add, multiply, division and square root one, at the visits per node-step the traffic count
+/// measured (2.06 Newton passes, 3.06 solves).
+pub const MODEL_F64_OPS_PER_NODE_STEP: f64 = 630.0;
+
+/// The model's figures for one adapter.
+#[derive(Debug, Clone, Serialize)]
+pub struct Model {
+    /// The traffic count it rests on.
+    pub traffic: TrafficCount,
+    /// The card's published bandwidth and f64 rate, where [`CARDS`] knows it.
+    pub card: Option<(String, f64, f64)>,
+    /// Node-steps per second allowed by the bandwidth (bytes counted / bandwidth).
+    pub memory_bound: Option<f64>,
+    /// Node-steps per second allowed by the f64 rate ([`MODEL_F64_OPS_PER_NODE_STEP`]).
+    pub compute_bound: Option<f64>,
+    /// The smaller of the two: the prediction.
+    pub predicted_node_steps_per_s: Option<f64>,
+}
+
+/// The model for `adapter_name` from a traffic count.
+pub fn model(adapter_name: &str, traffic: TrafficCount) -> Model {
+    let card = CARDS
+        .iter()
+        .find(|(k, _, _)| adapter_name.contains(k))
+        .map(|&(k, bw, f)| (k.to_string(), bw, f));
+    let memory_bound = card.as_ref().map(|c| c.1 / traffic.bytes_per_node_step);
+    let compute_bound = card.as_ref().map(|c| c.2 / MODEL_F64_OPS_PER_NODE_STEP);
+    Model {
+        predicted_node_steps_per_s: memory_bound.zip(compute_bound).map(|(a, b)| a.min(b)),
+        traffic,
+        card,
+        memory_bound,
+        compute_bound,
+    }
 }
 
 /// The device check: `compare` runs of [`bench_scenes`] at `compare_spl` segments per L (to
@@ -215,11 +268,24 @@ pub fn device_check(
         "timed {} runs at {segments_per_length} per L: {wall_s:.2} s, {:.3e} node-steps/s",
         timing.runs, timing.node_steps_per_s
     );
+    // The traffic count: its own context (a pipeline compiled with the count).
+    let mut counting = crate::gpu::GpuContext::new()?;
+    let reference = crate::report::bench::reference_scene(segments_per_length, 1.0e9);
+    let traffic = traffic_count_on(&mut counting, &reference, TRAFFIC_STEPS)?;
+    println!(
+        "traffic on the reference scene at {segments_per_length} per L: {:.0} bytes per node-step",
+        traffic.bytes_per_node_step
+    );
+    let model = model(&ctx.adapter.name, traffic);
+    if let Some(p) = model.predicted_node_steps_per_s {
+        println!("the model's prediction for this card: {p:.3e} node-steps/s");
+    }
     let check = DeviceCheck {
         adapter,
         counts_trips: ctx.counts_trips(),
         compare: comparison,
         timing,
+        model,
     };
     println!("{}", serde_json::to_string(&check)?);
     if !check.compare.differ.is_empty() {
@@ -231,6 +297,9 @@ pub fn device_check(
     }
     Ok(check)
 }
+
+/// Steps from rest the device check counts the traffic over.
+pub const TRAFFIC_STEPS: u32 = 64;
 
 /// One phase's plane traffic (bytes per node-step, summed over the phase's passes in a step).
 #[derive(Debug, Clone, Serialize)]

@@ -211,6 +211,12 @@ fn the_device_check_writes_its_json_line() {
     assert_eq!(v["compare"]["segments_per_length"], 40);
     assert_eq!(v["compare"]["agree"], 3, "{last}");
     assert_eq!(v["timing"]["runs"], 2);
+    // The traffic count of the reference scene at the timed resolution: every phase that
+    // touches the nodes moves bytes, and lavapipe is no card the model knows.
+    let t = &v["model"]["traffic"];
+    assert_eq!(t["segments_per_length"], 40);
+    assert!(t["bytes_per_node_step"].as_f64().unwrap() > 0.0, "{last}");
+    assert!(v["model"]["predicted_node_steps_per_s"].is_null(), "{last}");
     let statuses: u64 = v["timing"]["statuses"]
         .as_object()
         .unwrap()
