@@ -1,8 +1,8 @@
 // Joined after kernels/common.wgsl (src/gpu/mod.rs, `KERNELS`): WG, PI, BIG, the history
 // record and its kinds, `n_trips`, `is_finite` and `atan2_f64` are declared there.
 //
-// One RATTLE step per loop trip, up to `steps_per_dispatch` trips per dispatch, one workgroup
-// per run. CPU twin: `Stepper::step` (src/cpu/step.rs) for the step, `run_scene_full`
+// One step per loop trip (RATTLE with SHAKE, or fast projection: `StepParams.scheme`), up to
+// `steps_per_dispatch` trips per dispatch, one workgroup per run. CPU twin: `Stepper::step` (src/cpu/step.rs) for the step, `run_scene_full`
 // (src/cpu/run.rs) for the step size and the per-run stop, `LiftOffDetector::pressure_at_c`,
 // `hanging_length` (src/events/liftoff.rs) and `SnapDetector::measure` (src/events/snap.rs)
 // for the per-step observation, and `RunRecord` (src/summary/record.rs) for the per-step bookkeeping
@@ -64,6 +64,10 @@ const MIN_EXTRA_FIT_NODES: u32 = 2u;
 const LAVAPIPE_LOOP_LIMIT: u32 = 65535u;
 // Fixed loop trips of a step after its loop-limit check (see `trips_left`).
 const STEP_TAIL_TRIPS: u32 = 224u;
+
+// `StepParams.scheme` (src/gpu/step.rs, `scheme`): RATTLE with SHAKE, or fast projection.
+const SCHEME_SHAKE: u32 = 0u;
+const SCHEME_FAST_PROJECTION: u32 = 1u;
 
 // Step outcome codes (`RunState.status`, `StepSample.error`); mirrored in src/gpu/step.rs.
 const RUNNING: u32 = 0u;
@@ -181,7 +185,8 @@ struct StepParams {
     series_cap: u32,
     series_step_words: u32,
     dt_fixed: f64,
-    _pad_dt: f64,
+    scheme: u32,
+    _pad_scheme: u32,
 }
 
 // Mirrors `RunState` in src/gpu/step.rs (64 bytes).
@@ -1240,30 +1245,216 @@ fn velocity_stage(lid: u32, p: StepParams, h: f64, t1: f64) -> u32 {
     return outcome;
 }
 
+// Twin of `Stepper::fast_projection` (src/cpu/step.rs) up to its forces (`forces_at_t_n`): the
+// symplectic Euler free step into x_new, then Newton on the length and contact constraints with
+// rows and columns at the iterate, each iterate moving the positions by its multipliers'
+// increments (`projection_move`); the velocities from the positions. The pushes an active
+// contact made are summed in x_tilde (the CPU's `push`: no velocity stage reads it here).
+fn fast_projection(lid: u32, p: StepParams, h: f64, t1: f64) -> PositionStage {
+    let o = p.offset;
+    let n = p.n_nodes - 1u;
+    let gvec = vec2<f64>(0.0lf, -p.gravity);
+    let x_end = x_end_at(p, t1);
+    phase = PH_WARM_START;
+    var x2_loc = dot(x_end, x_end);
+    for (var i = lid; i < n; i += WG) {
+        count_trip();
+        // Symplectic Euler: the velocity first, then the position with it.
+        var vs = node2(N_V, o + i);
+        if WITH_GRAVITY {
+            vs += h * gvec;
+        }
+        let xs = node2(N_X, o + i) + h * vs;
+        set_node2(N_X_NEW, o + i, xs);
+        x2_loc = max(x2_loc, dot(xs, xs));
+        set_node2(N_MULT, o + i, vec2<f64>(0.0lf, 0.0lf));
+        set_node2(N_X_TILDE, o + i, vec2<f64>(0.0lf, 0.0lf));
+        set_flag(F_ACTIVE, o + i, flag(F_CONTACT, o + i));
+    }
+    let x_scale = max(sqrt(reduce_max2(lid, vec2<f64>(x2_loc, 0.0lf)).x), p.radius);
+    if lid == 0u {
+        set_node2(N_X_NEW, o + n, x_end);
+    }
+    sync();
+    let inv_ds = 1.0lf / p.ds;
+    let tol = NEWTON_EPS_FACTOR * EPS * x_scale / p.ds;
+    var out = PositionStage(RUNNING, 0u, 0.0lf, BIG);
+    for (var iter = 0u; iter < MAX_NEWTON_ITERS; iter++) {
+        count_trip();
+        if lid == 0u {
+            atomicStore(&wg_flags, 0u);
+        }
+        wbar();
+        phase = PH_NEWTON_PASS;
+        let res = projection_pass(lid, p, iter >= FREEZE_ACTIVE_SET_AFTER);
+        out.residual = max(res.x, res.y) * inv_ds;
+        let flags = atomicLoad(&wg_flags);
+        var what = 0u;
+        if (flags & FLAG_NON_FINITE) != 0u || !is_finite(out.residual) {
+            what = 1u;
+        } else if (flags & FLAG_CHANGED) == 0u && out.residual <= tol {
+            what = 2u;
+        }
+        let dec = decide(lid, what);
+        if dec == 1u {
+            out.outcome = ERR_NON_FINITE;
+            break;
+        }
+        if dec == 2u {
+            out.iters = iter;
+            out.length_residual = res.x * inv_ds;
+            break;
+        }
+        sync();
+        if solve_partitioned(lid, p, false) {
+            out.outcome = ERR_SINGULAR;
+            break;
+        }
+        phase = PH_MULT;
+        projection_move(lid, p);
+        sync();
+        if iter + 1u == MAX_NEWTON_ITERS {
+            out.outcome = ERR_NEWTON_STALLED;
+        }
+    }
+    if out.outcome == RUNNING {
+        phase = PH_VELOCITY;
+        let inv_h = 1.0lf / h;
+        for (var i = lid; i < n; i += WG) {
+            count_trip();
+            set_node2(N_V_NEW, o + i, (node2(N_X_NEW, o + i) - node2(N_X, o + i)) * inv_h);
+            set_flag(F_CONTACT_NEW, o + i, flag(F_ACTIVE, o + i));
+        }
+        if lid == 0u {
+            set_node2(N_V_NEW, o + n, v_end_at(t1));
+        }
+    }
+    sync();
+    return out;
+}
+
+// The residual pass of a Newton iteration of `Stepper::fast_projection`: `newton_pass` with the
+// projection's rule for the active set (once frozen, a contact may still be released, never
+// taken on: there is no velocity stage to release a pulling one) and no n_old (the columns are
+// at the iterate). Sets FLAG_CHANGED and FLAG_NON_FINITE; returns the largest |length residual|
+// and |gap| of the workgroup.
+fn projection_pass(lid: u32, p: StepParams, freeze: bool) -> vec2<f64> {
+    let o = p.offset;
+    let n = p.n_nodes - 1u;
+    let ds = p.ds;
+    let rad = p.radius;
+    let r2 = rad * rad;
+    let inv_ds = 1.0lf / ds;
+    let inv_r = 1.0lf / rad;
+    var res_len = 0.0lf;
+    var res_con = 0.0lf;
+    var finite = true;
+    for (var i = lid; i < n; i += WG) {
+        count_trip();
+        let xi = node2(N_X_NEW, o + i);
+        let x_next = node2(N_X_NEW, o + i + 1u);
+        let rho2 = dot(xi, xi);
+        // mu is 0 on an inactive contact away from the disk (as in `newton_pass`).
+        var con_res = 0.0lf;
+        var act = flag(F_ACTIVE, o + i);
+        if act != 0u || rho2 < r2 {
+            let mu = node_x(N_MULT, o + i);
+            con_res = mu;
+            let gap = sqrt(rho2) - rad;
+            let want = mu - node_mass(i, ds) * gap > 0.0lf;
+            if (!freeze || !want) && want != (act != 0u) {
+                act = select(0u, 1u, want);
+                set_flag(F_ACTIVE, o + i, act);
+                atomicOr(&wg_flags, FLAG_CHANGED);
+            }
+            if act != 0u {
+                set_node2(N_N_NEW, o + i, xi * inv_r);
+                con_res = gap;
+                res_con = max(res_con, abs(gap));
+            }
+        }
+        let d = x_next - xi;
+        set_node2(N_E_NEW, o + i, d * inv_ds);
+        let len_res = length(d) - ds;
+        res_len = max(res_len, abs(len_res));
+        finite = finite && is_finite(len_res) && is_finite(con_res);
+        set_row2(R_RHS, o + i, -vec2<f64>(con_res, len_res));
+    }
+    if !finite {
+        atomicOr(&wg_flags, FLAG_NON_FINITE);
+    }
+    return reduce_max2(lid, vec2<f64>(res_len, res_con));
+}
+
+// The move of a Newton iteration of `Stepper::fast_projection`: x_i += w_i (dlambda_i e_i -
+// dlambda_{i-1} e_{i-1} + dmu_i n_i), the multipliers summed; an inactive contact's pushes are
+// taken back (its summed multiplier is 0 again: its row was decoupled).
+fn projection_move(lid: u32, p: StepParams) {
+    let o = p.offset;
+    let n = p.n_nodes - 1u;
+    for (var i = lid; i < n; i += WG) {
+        count_trip();
+        let dl = row2(R_RHS, o + i);
+        let f_len = dl.y * node2(N_E_NEW, o + i);
+        var f_prev = vec2<f64>(0.0lf, 0.0lf);
+        if i > 0u {
+            f_prev = row2(R_RHS, o + i - 1u).y * node2(N_E_NEW, o + i - 1u);
+        }
+        let w = inv_mass(i, n, p.ds);
+        var x = node2(N_X_NEW, o + i) + w * (f_len - f_prev);
+        if flag(F_ACTIVE, o + i) != 0u {
+            let push = w * dl.x * node2(N_N_NEW, o + i);
+            x += push;
+            set_node2(N_X_TILDE, o + i, node2(N_X_TILDE, o + i) + push);
+        } else {
+            let push = node2(N_X_TILDE, o + i);
+            if push.x != 0.0lf || push.y != 0.0lf {
+                x -= push;
+                set_node2(N_X_TILDE, o + i, vec2<f64>(0.0lf, 0.0lf));
+            }
+        }
+        set_node2(N_X_NEW, o + i, x);
+        set_node2(N_MULT, o + i, node2(N_MULT, o + i) + dl);
+    }
+}
+
 // The end of `Stepper::velocity_stage` (src/cpu/step.rs): the forces the steps applied at t_n
 // (f_work, the mean of the last velocity stage's and this position stage's; the position stage's
 // alone at the first step), this velocity stage's forces f_vel = mult / (h/2), and the tension
-// range at t_n of the state's constraint forces f_obs.
+// range at t_n of the state's constraint forces f_obs. With fast projection, the end of
+// `Stepper::fast_projection`: f_vel = mult / h^2 (the summed multipliers, at t_{n+1}), and f_work
+// the previous step's (this one's at the first step).
 fn forces_at_t_n(lid: u32, p: StepParams, st0: RunState, h: f64) -> Forces {
     let o = p.offset;
     let n = p.n_nodes - 1u;
-    let inv_scale = 1.0lf / (0.5lf * h);
+    let fast = p.scheme == SCHEME_FAST_PROJECTION;
+    var inv_scale = 1.0lf / (0.5lf * h);
+    if fast {
+        inv_scale = 1.0lf / (h * h);
+    }
     var finite = true;
     var tmin = BIG;
     var tmax = -BIG;
     var t_max_vel = 0.0lf;
     for (var i = lid; i < n; i += WG) {
         count_trip();
-        let f_pos = node2(N_F_POS, o + i);
-        var f_work = f_pos;
-        if st0.have_force_vel != 0u {
-            f_work = 0.5lf * (node2(N_F_VEL, o + i) + f_pos);
+        let f = node2(N_MULT, o + i) * inv_scale;
+        var f_work = f;
+        if fast {
+            if st0.have_force_vel != 0u {
+                f_work = node2(N_F_VEL, o + i);
+            }
+        } else {
+            let f_pos = node2(N_F_POS, o + i);
+            f_work = f_pos;
+            if st0.have_force_vel != 0u {
+                f_work = 0.5lf * (node2(N_F_VEL, o + i) + f_pos);
+            }
         }
         set_node2(N_F_WORK, o + i, f_work);
         let t_obs = node_y(N_F_OBS, o + i);
         tmin = min(tmin, t_obs);
         tmax = max(tmax, t_obs);
-        let f = node2(N_MULT, o + i) * inv_scale;
         finite = finite && is_finite(f.x) && is_finite(f.y);
         t_max_vel = max(t_max_vel, f.y);
         set_node2(N_F_VEL, o + i, f);
@@ -2274,11 +2465,18 @@ fn step(
             book_fixed_step(r, p, st0, h);
         }
         let t1 = t0 + h;
-        let pos = position_stage(lid, p, st0, h, t1);
-        var outcome = pos.outcome;
-        if outcome == RUNNING {
-            phase = PH_VELOCITY;
-            outcome = velocity_stage(lid, p, h, t1);
+        var pos: PositionStage;
+        var outcome = RUNNING;
+        if p.scheme == SCHEME_FAST_PROJECTION {
+            pos = fast_projection(lid, p, h, t1);
+            outcome = pos.outcome;
+        } else {
+            pos = position_stage(lid, p, st0, h, t1);
+            outcome = pos.outcome;
+            if outcome == RUNNING {
+                phase = PH_VELOCITY;
+                outcome = velocity_stage(lid, p, h, t1);
+            }
         }
         var forces = Forces(vec2<f64>(BIG, -BIG), 0.0lf, outcome);
         if outcome == RUNNING {

@@ -53,9 +53,6 @@ pub enum GpuError {
     /// A run does not fit the adapter's buffers.
     #[error("{0}")]
     TooLarge(String),
-    /// A scene asks for what the kernels do not do (yet).
-    #[error("{0}")]
-    NotPorted(String),
 }
 
 fn instance() -> wgpu::Instance {

@@ -189,8 +189,15 @@ pub mod watch {
 }
 
 /// llvmpipe/lavapipe ends every loop of an invocation once all its loops have taken 65535
-/// trips in one dispatch (`LAVAPIPE_LOOP_LIMIT` in the kernel): the budget of a dispatch there.
-pub const SOFTWARE_TRIP_BUDGET: u32 = 65535;
+/// trips in one dispatch (`LAVAPIPE_LOOP_LIMIT` in the kernel). The budget of a dispatch there
+/// is half of it: lavapipe counts more than `count_trip` does, by an amount that depends on
+/// the kernel's code (measured: once the fast projection was added, a SHAKE run at 40 per L
+/// went wrong in a dispatch of 97 steps counted below 65535 trips; with a budget of 20000, or
+/// of half the limit, it matches the CPU node by node).
+pub const SOFTWARE_TRIP_BUDGET: u32 = LAVAPIPE_LOOP_LIMIT / 2;
+
+/// The loop limit of llvmpipe/lavapipe (trips per invocation and dispatch).
+pub const LAVAPIPE_LOOP_LIMIT: u32 = 65535;
 
 /// An upper bound on the loop trips one invocation takes in one step of a run with `n_rows`
 /// block rows: 40 Newton iterations, 6 velocity passes and 6 passes of the solve for the new
@@ -282,10 +289,20 @@ pub struct StepParams {
     pub series_step_words: u32,
     /// The fixed step `numerics.dt` (units of `sqrt(L/a)`), or 0: the CFL rule.
     pub dt_fixed: f64,
+    /// The step's scheme ([`scheme`]).
+    pub scheme: u32,
     /// Padding to the WGSL struct's 16-byte alignment.
-    pub _pad_dt: f64,
+    pub _pad_scheme: u32,
 }
 const _: () = assert!(std::mem::size_of::<StepParams>() == 192);
+
+/// `StepParams::scheme` (the kernel's `SCHEME_*`).
+pub mod scheme {
+    /// RATTLE with SHAKE (`Stepper::position_stage`, `Stepper::velocity_stage`).
+    pub const SHAKE: u32 = 0;
+    /// Fast projection (`Stepper::fast_projection`).
+    pub const FAST_PROJECTION: u32 = 1;
+}
 
 /// Per-run state the kernel keeps between dispatches. Mirrors `struct RunState`.
 #[repr(C)]
@@ -766,7 +783,11 @@ pub fn setup(
         series_cap: 0,
         series_step_words: series_step_words(&scene.output, n_nodes, scene.segments_per_length),
         dt_fixed: scene.dt.unwrap_or(0.0),
-        _pad_dt: 0.0,
+        scheme: match scene.scheme {
+            Scheme::Shake => scheme::SHAKE,
+            Scheme::FastProjection => scheme::FAST_PROJECTION,
+        },
+        _pad_scheme: 0,
     };
     RunSetup {
         params,
@@ -999,17 +1020,11 @@ impl GpuContext {
         Ok(counts)
     }
 
-    /// Whether the device runs every one of `scenes` with `hist_cap` history entries: the
-    /// kernels step with SHAKE only (the CFL rule or a fixed step), and one run's nodes, history and series
-    /// must each fit one storage binding. Checked before anything runs (and before a sweep
+    /// Whether the device runs every one of `scenes` with `hist_cap` history entries: one
+    /// run's nodes, history and series must each fit one storage binding (both schemes and
+    /// both step rules run on the device). Checked before anything runs (and before a sweep
     /// creates its outputs).
     pub fn check_scenes(&self, scenes: &[Scene], hist_cap: u32) -> Result<(), GpuError> {
-        if let Some(sc) = scenes.iter().find(|s| s.scheme != Scheme::Shake) {
-            return Err(GpuError::NotPorted(format!(
-                "the GPU path runs numerics.scheme = \"shake\" only; this scene asks for scheme {:?}: run it with --backend cpu",
-                sc.scheme.name(),
-            )));
-        }
         let binding = self.binding_limit();
         let hist_bytes = hist_cap.max(2) as u64 * std::mem::size_of::<HistRecord>() as u64;
         for sc in scenes {

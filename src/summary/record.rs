@@ -262,7 +262,7 @@ impl RunRecord {
             StepError::NonFinite => (Status::Unstable, "non-finite state".to_string()),
             StepError::DeviceLimit => (
                 Status::Unstable,
-                "the software adapter's loop limit (65535 trips per dispatch) was reached inside one step: the mesh is too large for it".to_string(),
+                "the software adapter's loop budget (half its limit of 65535 trips per dispatch) was reached inside one step: the mesh is too large for it".to_string(),
             ),
         };
     }

@@ -302,3 +302,56 @@ fn the_table_of_values_reads_a_power_law() {
     let v = study_values(&RunSummary::default(), Some(&rec));
     assert!(v.iter().all(|x| x.is_nan()));
 }
+
+/// The scheme study (sweeps/scheme-study.toml, its mesh and steps scaled down) runs on both
+/// backends: both schemes at a fixed step on the GPU path give the CPU path's rows, every
+/// printed figure but the wall time the same.
+#[test]
+fn the_scheme_study_runs_on_both_backends() {
+    let tmp = common::tmp();
+    let dir = tmp.path();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let study = std::fs::read_to_string(root.join("sweeps/scheme-study.toml")).unwrap();
+    let small = study
+        .replace("segments_per_length = [2000]", "segments_per_length = [50]")
+        .replace(
+            "dt = [1.1e-4, 5.5e-5, 2.75e-5, 1.375e-5]",
+            "dt = [2e-3, 1e-3]",
+        );
+    assert_ne!(small, study);
+    assert!(
+        small.contains("[50]") && small.contains("[2e-3, 1e-3]"),
+        "{small}"
+    );
+    std::fs::write(dir.join("s.toml"), small).unwrap();
+    let run = common::atwood_in(dir, &["converge", "s.toml", "--backend", "both"]);
+    let text = String::from_utf8_lossy(&run.stdout);
+    let err = String::from_utf8_lossy(&run.stderr);
+    if common::gpu_missing(&run) {
+        return;
+    }
+    assert!(run.status.success(), "{text}{err}");
+    let errors = text.split("values (").next().unwrap_or_default();
+    let rows = |backend: &str| -> Vec<Vec<String>> {
+        errors
+            .lines()
+            .filter(|l| l.starts_with(backend))
+            .map(|l| {
+                let mut f: Vec<String> = l.split_whitespace().map(String::from).collect();
+                // The wall time (s) is the one column that may differ.
+                f.remove(5);
+                f.remove(0);
+                f
+            })
+            .collect()
+    };
+    let (cpu, gpu) = (rows("cpu "), rows("gpu "));
+    assert_eq!(cpu.len(), 4, "{text}");
+    assert_eq!(cpu, gpu, "{text}");
+    let schemes: Vec<&str> = cpu.iter().map(|r| r.last().unwrap().as_str()).collect();
+    assert_eq!(
+        schemes,
+        ["shake", "shake", "fast_projection", "fast_projection"],
+        "{text}"
+    );
+}

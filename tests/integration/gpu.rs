@@ -101,7 +101,7 @@ fn step_structs_match_the_wgsl_structs() {
                 e0, offset, n_nodes, n_chunks, chunk_rows, n_free, tip_nodes, arc_skip,
                 with_gravity, sample_offset, steps_per_dispatch, trip_budget, worst_trips,
                 hist_offset, hist_cap, trace, events, interval, shape_interval, series,
-                series_offset, series_cap, series_step_words, dt_fixed, _pad_dt),
+                series_offset, series_cap, series_step_words, dt_fixed, scheme, _pad_scheme),
             std::mem::size_of::<StepParams>(),
         ),
         (
@@ -154,6 +154,11 @@ fn step_structs_match_the_wgsl_structs() {
         ("FLAG_PLANES", plane::FLAG_PLANES),
         ("ROW_PLANES", plane::ROW_PLANES),
         ("R_SD", plane::ROW_PLANES / 2 - 1),
+        ("SCHEME_SHAKE", atwood::gpu::step::scheme::SHAKE as usize),
+        (
+            "SCHEME_FAST_PROJECTION",
+            atwood::gpu::step::scheme::FAST_PROJECTION as usize,
+        ),
     ] {
         assert_eq!(wgsl_const(src, name), k as f64, "{name}");
     }
@@ -295,6 +300,10 @@ fn step_constants_match_the_cpu_path() {
         ("SAMPLE_WINDOW", SAMPLE_WINDOW as f64),
         ("ENERGY_GAIN_RTOL", ENERGY_GAIN_RTOL),
         ("ENERGY_CHECK_INTERVAL", ENERGY_CHECK_INTERVAL as f64),
+        (
+            "LAVAPIPE_LOOP_LIMIT",
+            atwood::gpu::step::LAVAPIPE_LOOP_LIMIT as f64,
+        ),
         ("LO_WINDOW", atwood::events::liftoff::LO_WINDOW),
         (
             "MIN_LO_FIT_SAMPLES",
@@ -1179,21 +1188,35 @@ fn queued_dispatches_compute_the_same_runs() {
 }
 
 /// The kernels run SHAKE: the second scheme is refused with what to do, before anything runs.
+/// Fast projection on the GPU path (twin of `Stepper::fast_projection`): the CPU path's runs,
+/// status, reason and steps the same, the rest within the device check's tolerances, on the four
+/// scenes with the CFL rule and one with a fixed step.
 #[test]
-fn the_gpu_path_refuses_the_second_scheme() {
+fn fast_projection_on_the_gpu_matches_the_cpu() {
     use atwood::scene::Scheme;
     let Some(ctx) = context() else { return };
-    let s = Scene {
-        scheme: Scheme::FastProjection,
-        ..Scene::with_defaults(0.5, 0.0, 20)
-    };
-    let mut called = false;
-    let e = ctx
-        .run_scenes(&[s], 64, &mut |_, _, _| called = true, &|| false)
-        .unwrap_err()
-        .to_string();
-    assert!(e.contains("--backend cpu") && e.contains("shake"), "{e}");
-    assert!(!called);
+    let mut scenes: Vec<Scene> = scenes(40, 2.0)
+        .into_iter()
+        .map(|s| Scene {
+            scheme: Scheme::FastProjection,
+            ..s
+        })
+        .collect();
+    scenes.push(Scene {
+        dt: Some(2e-3),
+        ..scenes[0]
+    });
+    let gpu = summaries_on(&ctx, &scenes);
+    for (scene, (g, _)) in scenes.iter().zip(gpu) {
+        let c = run_scene(scene);
+        eprintln!(
+            "pi2 {} pi3 {} dt {:?}: {} / {}",
+            scene.pi2, scene.pi3, scene.dt, c.status_reason, g.status_reason
+        );
+        let d = atwood::report::gpu_check::run_differences(&c, &g);
+        assert!(d.is_empty(), "{scene:?}: {d:#?}");
+        assert!(c.t_lo.is_some(), "the runs lift off");
+    }
 }
 
 /// A fixed step (`numerics.dt`) on the GPU path: the CPU path's runs, status, reason and steps
