@@ -139,8 +139,9 @@ fn traffic_write(bytes: u32) {
     }
 }
 
-// Adds this step's counts to the run's book and clears them (a step moves at most a few
-// hundred bytes per node: no u32 count overflows within one). Uniform control flow.
+// Adds this step's counts to the run's book and clears them (a step moves a few thousand bytes
+// per node: a u32 count holds a step of up to about 500 000 nodes at the reference scene's
+// solves, fewer for a step that takes many Newton iterations). Uniform control flow.
 fn traffic_flush(lid: u32, r: u32) {
     if COUNT_TRAFFIC {
         wbar();
@@ -205,7 +206,7 @@ struct RunState {
     series_len: u32,
 }
 
-// Mirrors `Book` in src/gpu/step.rs (288 bytes): the run's bookkeeping, twin of the per-step
+// Mirrors `Book` in src/gpu/step.rs (480 bytes): the run's bookkeeping, twin of the per-step
 // part of `RunRecord` (src/summary/record.rs), and the lift-off measured on the device (`lo_found`: 0 not
 // measured here, 1 P_C crossed zero at `lo_tx` but gave no root, 2 a root `lo_t`). Read back
 // after every dispatch.
@@ -1063,7 +1064,7 @@ fn newton_pass(lid: u32, p: StepParams, freeze: bool) -> vec2<f64> {
         let xi = node2(N_X_NEW, o + i);
         let x_next = node2(N_X_NEW, o + i + 1u);
         let rho2 = dot(xi, xi);
-        // mu is 0 on an inactive contact away from the disk (the warm start and the solve that
+        // mu is 0 on an inactive contact away from the disk (the warm start and the update that
         // followed its release set it to 0): only nodes in or near contact read it.
         var con_res = 0.0lf;
         var act = flag(F_ACTIVE, o + i);
@@ -1155,7 +1156,13 @@ fn position_stage(lid: u32, p: StepParams, st0: RunState, h: f64, t1: f64) -> Po
         phase = PH_MULT;
         for (var i = lid; i < n; i += WG) {
             count_trip();
-            set_node2(N_MULT, o + i, node2(N_MULT, o + i) + row2(R_RHS, o + i));
+            var m = node2(N_MULT, o + i) + row2(R_RHS, o + i);
+            // An inactive contact's mu is 0, as the CPU's scalar path leaves it (the decoupled
+            // 2x2 row gives -mu (d / d), which may miss by an ulp).
+            if flag(F_ACTIVE, o + i) == 0u {
+                m.x = 0.0lf;
+            }
+            set_node2(N_MULT, o + i, m);
         }
         sync();
         if iter + 1u == MAX_NEWTON_ITERS {
@@ -1214,6 +1221,8 @@ fn velocity_stage(lid: u32, p: StepParams, h: f64, t1: f64) -> u32 {
         if lid == 0u {
             atomicStore(&wg_flags, 0u);
         }
+        // The solve's first pivots may flag at once: no invocation before the clear.
+        wbar();
         if solve_partitioned(lid, p, false) {
             outcome = ERR_SINGULAR;
             break;
@@ -1414,7 +1423,12 @@ fn projection_move(lid: u32, p: StepParams) {
             }
         }
         set_node2(N_X_NEW, o + i, x);
-        set_node2(N_MULT, o + i, node2(N_MULT, o + i) + dl);
+        var m = node2(N_MULT, o + i) + dl;
+        // An inactive contact's summed mu is 0, as in the position stage.
+        if flag(F_ACTIVE, o + i) == 0u {
+            m.x = 0.0lf;
+        }
+        set_node2(N_MULT, o + i, m);
     }
 }
 
@@ -1541,6 +1555,8 @@ fn acceleration_forces(lid: u32, p: StepParams) -> u32 {
         if lid == 0u {
             atomicStore(&wg_flags, 0u);
         }
+        // The solve's first pivots may flag at once: no invocation before the clear.
+        wbar();
         if solve_partitioned(lid, p, false) {
             outcome = ERR_SINGULAR;
             break;

@@ -8,9 +8,8 @@ use crate::scene::Scene;
 use crate::summary::RunSummary;
 use std::sync::Arc;
 
-/// The reference scene of the single-run benchmarks: `pi2 = 1/(2 pi)`, `pi3 = 0`, the default
-/// cfl, to `t_end`.
-/// The reference scene of the benchmarks: `pi2 = 0.5 / pi`, no gravity.
+/// The reference scene of the benchmarks and of the GPU traffic count: `pi2 = 1/(2 pi)`,
+/// `pi3 = 0`, the default cfl, to `t_end`.
 pub fn reference_scene(segments_per_length: u32, t_end: f64) -> Scene {
     Scene {
         t_end,

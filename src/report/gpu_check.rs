@@ -151,9 +151,10 @@ pub struct DeviceCheck {
 
 /// Published figures of the cards the model knows: a substring of the adapter's name, the
 /// memory bandwidth (bytes/s) and the f64 rate (flop/s, without tensor cores). The first match
-/// is taken (the PCIe H100 before the SXM one).
-pub const CARDS: [(&str, f64, f64); 6] = [
+/// is taken (the PCIe and NVL H100 before the SXM one).
+pub const CARDS: [(&str, f64, f64); 7] = [
     ("H100 PCIe", 2.0e12, 2.6e13),
+    ("H100 NVL", 3.9e12, 3.0e13),
     ("H100", 3.35e12, 3.4e13),
     ("H200", 4.8e12, 3.4e13),
     ("A100", 2.0e12, 9.7e12),

@@ -751,7 +751,8 @@ fn a_run_beyond_the_binding_limit_is_refused() {
     use atwood::gpu::step::node_count;
     let Some(ctx) = context() else { return };
     let limit = ctx.adapter.max_storage_binding;
-    let node_bytes = std::mem::size_of::<GpuNode>() as u64;
+    // The largest of a run's buffers: its node planes.
+    let node_bytes = (8 * plane::NODE_PLANES) as u64;
     // About 540 000 nodes (250 000 segments per L): above lavapipe's 128 MiB, within the
     // scene's 2 000 000-node limit. Adapters with larger bindings would run it: skip there.
     let scene = Scene::with_defaults(0.05, 0.0, 250_000);
@@ -1187,7 +1188,6 @@ fn queued_dispatches_compute_the_same_runs() {
     assert_same_runs(one, three);
 }
 
-/// The kernels run SHAKE: the second scheme is refused with what to do, before anything runs.
 /// Fast projection on the GPU path (twin of `Stepper::fast_projection`): the CPU path's runs,
 /// status, reason and steps the same, the rest within the device check's tolerances, on the four
 /// scenes with the CFL rule and one with a fixed step.

@@ -333,14 +333,28 @@ fn one_writer_per_output() {
 
 #[test]
 fn a_refusal_of_the_backend_comes_before_any_output() {
+    use atwood::gpu::step::{node_count, plane};
     let tmp = common::tmp();
     let dir = tmp.path();
-    std::fs::write(
-        dir.join("s.toml"),
-        FOUR.replace("t_end = 0.3", "t_end = 0.3\nscheme = \"fast_projection\""),
-    )
-    .unwrap();
-    let r = sweep_in(dir, &["s.toml", "--backend", "gpu"]);
+    // Runs of about 616 000 nodes: above lavapipe's 128 MiB binding for the node planes, so
+    // the GPU path refuses them. An adapter with larger bindings would run them: skip there.
+    let text = FOUR
+        .replace("pi2 = 0.5", "pi2 = 0.05\npulled_length = 5.0")
+        .replace("segments_per_length = 40", "segments_per_length = 100000");
+    let scene = atwood::scene::Scene {
+        pulled_length: 5.0,
+        ..atwood::scene::Scene::with_defaults(0.05, 0.0, 100_000)
+    };
+    let node_bytes = (node_count(&scene) * 8 * plane::NODE_PLANES) as u64;
+    if let Ok(ctx) = atwood::gpu::GpuContext::new()
+        && node_bytes <= ctx.adapter.max_storage_binding
+    {
+        eprintln!("skipping: the runs fit this adapter's bindings");
+        return;
+    }
+    std::fs::write(dir.join("s.toml"), text).unwrap();
+    // (--yes: past the size guard, which would also stop it before any output.)
+    let r = sweep_in(dir, &["s.toml", "--backend", "gpu", "--yes"]);
     assert!(!r.status.success());
     let e = stderr(&r);
     // Refused by the GPU path, or for want of an adapter: either way before any output.
