@@ -136,6 +136,11 @@ enum Command {
         /// Steps counted by --traffic (default 200).
         #[arg(long, requires = "traffic")]
         steps: Option<u32>,
+        /// With --gpu: the ensemble again with the partitioned solve split into at most each of
+        /// these chunk counts (1 to 64, comma-separated), after the default rule (about
+        /// sqrt(n)); each is timed and compared run by run with the rule's.
+        #[arg(long, requires = "gpu", value_delimiter = ',')]
+        chunks: Vec<u32>,
     },
 }
 
@@ -286,6 +291,7 @@ fn main() -> Result<()> {
             compare_runs,
             traffic,
             steps,
+            chunks,
         } => {
             use atwood::report::bench;
             match (gpu, sweep) {
@@ -314,6 +320,7 @@ fn main() -> Result<()> {
                     segments_per_length.unwrap_or(200),
                     t_end.unwrap_or(1.5),
                     cpu,
+                    &chunks,
                 )?,
                 (false, Some(threads)) => bench::sweep_speedup(
                     threads,

@@ -160,6 +160,8 @@ pub struct GpuContext {
     count_traffic: bool,
     /// Dispatches queued between two readbacks of the runs' states.
     dispatches_per_read: u32,
+    /// The solve's chunk count where it is set ([`GpuContext::set_chunks`]; 0: the rule).
+    chunks: std::sync::atomic::AtomicU32,
 }
 
 impl std::fmt::Debug for GpuContext {
@@ -192,6 +194,20 @@ impl GpuContext {
     /// [`HARDWARE_DISPATCHES_PER_READ`] on a hardware one).
     pub fn dispatches_per_read(&self) -> u32 {
         self.dispatches_per_read
+    }
+
+    /// The chunk count of the partitioned solve for the runs set up from now on: `Some(k)`
+    /// takes at most `k` chunks per run (1 to 64; fewer where a chunk would have no interior
+    /// row: `step::partition_into`), `None` the rule of `step::partition` (about `sqrt(n)`). For
+    /// `atwood bench --gpu --chunks`; the runs compute the same to round-off.
+    pub fn set_chunks(&self, chunks: Option<u32>) {
+        self.chunks
+            .store(chunks.unwrap_or(0), std::sync::atomic::Ordering::Relaxed);
+    }
+
+    /// The chunk count set by [`GpuContext::set_chunks`].
+    pub fn chunks(&self) -> Option<u32> {
+        Some(self.chunks.load(std::sync::atomic::Ordering::Relaxed)).filter(|&k| k > 0)
     }
 
     /// Sets [`GpuContext::dispatches_per_read`] (at least 1).
@@ -293,6 +309,7 @@ impl GpuContext {
             snap_fit,
             count_trips,
             count_traffic: false,
+            chunks: Default::default(),
             dispatches_per_read: if is_soft(adapter) {
                 1
             } else {

@@ -209,8 +209,13 @@ pub const LAVAPIPE_LOOP_LIMIT: u32 = 65535;
 /// (`trips_left`: [`STEP_TAIL_TRIPS`], 4 strided loops, two passes over a history of
 /// `hist_cap` entries).
 pub fn worst_step_trips(n_rows: usize, hist_cap: u32) -> u32 {
-    let l = n_rows.div_ceil(WORKGROUP_SIZE) as u64;
     let (nc, b) = partition(n_rows);
+    worst_step_trips_for(n_rows, nc, b, hist_cap)
+}
+
+/// [`worst_step_trips`] for a solve partitioned into `nc` chunks of `b` rows.
+pub fn worst_step_trips_for(n_rows: usize, nc: u32, b: u32, hist_cap: u32) -> u32 {
+    let l = n_rows.div_ceil(WORKGROUP_SIZE) as u64;
     let per_pass = 5 * l + 3 * b as u64 + 2 * nc as u64 + 20;
     let bound = (40 + 6 + 6) * per_pass + 14 * l + 300;
     let tail = STEP_TAIL_TRIPS as u64 + 4 * l + 2 * (hist_cap as u64 / WORKGROUP_SIZE as u64);
@@ -694,7 +699,14 @@ pub const SAMPLE_WINDOW: u32 = 4;
 /// chunks (the serial reduced solve and each chunk's elimination then take about as long),
 /// at most one per invocation, each chunk with at least one interior row.
 pub fn partition(n_rows: usize) -> (u32, u32) {
-    let mut nc = ((n_rows as f64).sqrt() as usize).clamp(1, WORKGROUP_SIZE);
+    partition_into(n_rows, (n_rows as f64).sqrt() as usize)
+}
+
+/// [`partition`] into at most `chunks` chunks (1 to [`WORKGROUP_SIZE`]; fewer where a chunk
+/// would have no interior row): the override `atwood bench --gpu --chunks` sweeps
+/// ([`crate::gpu::GpuContext::set_chunks`]).
+pub fn partition_into(n_rows: usize, chunks: usize) -> (u32, u32) {
+    let mut nc = chunks.clamp(1, WORKGROUP_SIZE);
     loop {
         let b = (n_rows + 1).div_ceil(nc);
         if nc == 1 || (b >= 2 && (nc - 1) * b < n_rows) {
@@ -1178,6 +1190,13 @@ impl GpuContext {
         Ok(counts)
     }
 
+    /// Applies the context's chunk count ([`GpuContext::set_chunks`]) to a run's partition.
+    fn repartition(&self, p: &mut StepParams) {
+        if let Some(k) = self.chunks() {
+            (p.n_chunks, p.chunk_rows) = partition_into(p.n_nodes as usize - 1, k as usize);
+        }
+    }
+
     /// Steps one run `steps` times (or until it stops) and returns its nodes, its state and
     /// the trace of every step, for the node-by-node comparison with the CPU path.
     pub fn step_run(&self, scene: &Scene, steps: u32) -> Result<Stepped, GpuError> {
@@ -1192,12 +1211,18 @@ impl GpuContext {
         edit: &dyn Fn(&mut StepParams),
     ) -> Result<Stepped, GpuError> {
         let mut s = setup(scene, LiftOffRule::default(), steps, self.trip_budget());
+        self.repartition(&mut s.params);
         edit(&mut s.params);
         s.params.trace = 1;
         // Room for the whole history: the run never waits for the host to empty it.
         s.params.hist_cap = 2 * steps + 2;
-        s.params.worst_trips = worst_step_trips(s.params.n_nodes as usize - 1, s.params.hist_cap)
-            .min(s.params.trip_budget);
+        s.params.worst_trips = worst_step_trips_for(
+            s.params.n_nodes as usize - 1,
+            s.params.n_chunks,
+            s.params.chunk_rows,
+            s.params.hist_cap,
+        )
+        .min(s.params.trip_budget);
         s.params.series_cap = series_cap(s.params.series_step_words);
         let variant = StepVariant::of(&s.params);
         let bufs = StepBuffers::new(self, &[s.params], &s.nodes, steps as usize, variant)?;
@@ -1287,10 +1312,13 @@ impl Batch {
         for (r, sc) in scenes.iter().enumerate() {
             let s = setup(sc, rule, steps_per_dispatch, ctx.trip_budget());
             let mut p = s.params;
+            ctx.repartition(&mut p);
             p.offset = nodes.len() as u32;
             p.hist_offset = r as u32 * hist_cap;
             p.hist_cap = hist_cap;
-            p.worst_trips = worst_step_trips(p.n_nodes as usize - 1, hist_cap).min(p.trip_budget);
+            p.worst_trips =
+                worst_step_trips_for(p.n_nodes as usize - 1, p.n_chunks, p.chunk_rows, hist_cap)
+                    .min(p.trip_budget);
             p.series_offset = series_words;
             p.series_cap = series_cap(p.series_step_words);
             series_words += p.series_cap;

@@ -365,15 +365,19 @@ pub fn gpu_throughput(
     segments_per_length: u32,
     t_end: f64,
     cpu: bool,
+    chunks: &[u32],
 ) -> anyhow::Result<()> {
     let scenes = bench_scenes(runs, segments_per_length, t_end);
-    let gpu = Engine::on(Backend::Gpu(Arc::new(crate::gpu::GpuContext::new()?)), None)?;
+    let ctx = Arc::new(crate::gpu::GpuContext::new()?);
+    // The pipelines compiled before the timing.
+    ctx.prepare(&scenes, Default::default())?;
+    let gpu = Engine::on(Backend::Gpu(ctx.clone()), None)?;
     println!(
         "gpu bench: {} runs at {segments_per_length} segments per L to t = {t_end}, {}",
         scenes.len(),
         gpu.describe()
     );
-    let report = |label: &str, engine: &Engine| -> anyhow::Result<()> {
+    let report = |label: &str, engine: &Engine| -> anyhow::Result<Vec<RunSummary>> {
         let start = std::time::Instant::now();
         let done = engine.run_all(&scenes)?;
         let wall = start.elapsed().as_secs_f64();
@@ -384,9 +388,25 @@ pub fn gpu_throughput(
             done.len() as f64 / wall,
             node_steps / wall
         );
-        Ok(())
+        Ok(done.into_iter().map(|(s, _)| s).collect())
     };
-    report("gpu", &gpu)?;
+    let base = report("gpu (about sqrt(n) chunks)", &gpu)?;
+    // The chunk counts asked for: the same runs, compared with the rule's.
+    for &k in chunks {
+        ctx.set_chunks(Some(k));
+        let got = report(&format!("gpu (at most {k} chunks)"), &gpu);
+        ctx.set_chunks(None);
+        let got = got?;
+        let differ = base
+            .iter()
+            .zip(&got)
+            .filter(|(a, b)| !crate::report::gpu_check::run_differences(a, b).is_empty())
+            .count();
+        println!(
+            "  {differ} of {} runs differ from the rule's beyond the device check's tolerances",
+            got.len()
+        );
+    }
     if cpu {
         let engine = Engine::cpu(None)?;
         report(&format!("cpu ({} threads)", engine.threads()), &engine)?;

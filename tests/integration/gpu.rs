@@ -344,20 +344,66 @@ fn step_constants_match_the_cpu_path() {
 
 #[test]
 fn partition_leaves_every_chunk_interior_rows() {
-    for n in 2..=6000usize {
-        let (nc, b) = partition(n);
+    use atwood::gpu::step::partition_into;
+    let interior = |n: usize, (nc, b): (u32, u32), what: &str| {
         let (nc, b) = (nc as usize, b as usize);
-        assert!((1..=64).contains(&nc), "n = {n}: {nc} chunks");
+        assert!((1..=64).contains(&nc), "n = {n}, {what}: {nc} chunks");
         for c in 0..nc {
             let end = if c + 1 == nc { n } else { (c + 1) * b - 1 };
             assert!(
                 end > c * b,
-                "n = {n}: chunk {c} of {nc} (rows {b}) is empty"
+                "n = {n}, {what}: chunk {c} of {nc} (rows {b}) is empty"
             );
+        }
+    };
+    for n in 2..=6000usize {
+        interior(n, partition(n), "the rule");
+    }
+    // The override of `bench --gpu --chunks`: at most the count asked for, never an empty chunk.
+    for n in (2..=3000usize).step_by(7) {
+        for k in [0, 1, 2, 5, 16, 64, 65, 1000] {
+            let p = partition_into(n, k);
+            assert!(p.0 as usize <= k.clamp(1, 64), "n = {n}, k = {k}: {p:?}");
+            interior(n, p, &format!("at most {k}"));
         }
     }
     // About sqrt(n) chunks, all 64 for the meshes of the sweeps.
     assert_eq!(partition(5000).0, 64);
+}
+
+/// The chunk count of the partitioned solve (`GpuContext::set_chunks`, swept by `atwood bench
+/// --gpu --chunks`) moves a run by round-off only: the runs with 3 chunks and with the rule's
+/// agree within the device check's tolerances, and the override is applied.
+#[test]
+fn the_chunk_count_changes_runs_by_round_off_only() {
+    let Some(ctx) = context() else { return };
+    let scenes: Vec<Scene> = scenes(40, 1.6).into_iter().take(2).collect();
+    let rule = summaries_on(&ctx, &scenes);
+    ctx.set_chunks(Some(3));
+    assert_eq!(ctx.chunks(), Some(3));
+    let three = summaries_on(&ctx, &scenes);
+    ctx.set_chunks(None);
+    for ((a, _), (b, _)) in rule.iter().zip(&three) {
+        let d = atwood::report::gpu_check::run_differences(a, b);
+        assert!(d.is_empty(), "{d:#?}");
+    }
+    // The rule's partition has more than 3 chunks here, and the solve rounds differently with
+    // 3: the runs are not the same bit for bit (so the override was applied).
+    let n = atwood::gpu::step::node_count(&scenes[0]) - 1;
+    assert!(partition(n).0 > 3, "{n} rows");
+    let bits = |s: &RunSummary| {
+        (
+            s.dt_min.to_bits(),
+            s.max_tension.to_bits(),
+            s.t_lo.map(f64::to_bits),
+        )
+    };
+    assert!(
+        rule.iter()
+            .zip(&three)
+            .any(|((a, _), (b, _))| bits(a) != bits(b)),
+        "3 chunks computed the rule's runs bit for bit"
+    );
 }
 
 /// The four scenes of the verification: pi2 in {1/(2 pi), 0.5}, pi3 in {0, 1}.
