@@ -1043,12 +1043,13 @@ fn shake_map(lid: u32, p: StepParams) {
     from_multipliers(lid, p, true);
 }
 
-// The rest of a Newton iteration's pass in `Stepper::position_stage`: the primal-dual active set
-// (active while q_mu - m gap > 0; frozen with `freeze`), the residuals of the lengths and the
-// active contacts as the right-hand side, and the row directions of the Jacobian at this iterate
-// (e_new, n_new). Sets FLAG_CHANGED and FLAG_NON_FINITE in wg_flags; returns the largest
-// |length residual| and |gap| of the workgroup.
-fn newton_pass(lid: u32, p: StepParams, freeze: bool) -> vec2<f64> {
+// The rest of a Newton iteration's pass in `Stepper::position_stage` (with `projection`: the
+// residual pass of `Stepper::fast_projection`): the primal-dual active set (active while
+// q_mu - m gap > 0; frozen with `freeze`), the residuals of the lengths and the active contacts
+// as the right-hand side, and the row directions of the Jacobian at this iterate (e_new, n_new).
+// Sets FLAG_CHANGED and FLAG_NON_FINITE in wg_flags; returns the largest |length residual| and
+// |gap| of the workgroup.
+fn newton_pass(lid: u32, p: StepParams, freeze: bool, projection: bool) -> vec2<f64> {
     let o = p.offset;
     let n = p.n_nodes - 1u;
     let ds = p.ds;
@@ -1074,8 +1075,11 @@ fn newton_pass(lid: u32, p: StepParams, freeze: bool) -> vec2<f64> {
             let rho = sqrt(rho2);
             let gap = rho - rad;
             let want = mu - node_mass(i, ds) * gap > 0.0lf;
-            if !freeze && want != (act != 0u) {
-                if want {
+            // Once frozen, the projection may still release a contact (never take one on): it
+            // has no velocity stage to release a pulling one, and releases alone cannot cycle.
+            if (!freeze || (projection && !want)) && want != (act != 0u) {
+                // SHAKE's columns are at x_n: a contact taken on gets its normal there.
+                if want && !projection {
                     set_node2(N_N_OLD, o + i, unit(node2(N_X, o + i)));
                 }
                 act = select(0u, 1u, want);
@@ -1102,6 +1106,20 @@ fn newton_pass(lid: u32, p: StepParams, freeze: bool) -> vec2<f64> {
     return reduce_max2(lid, vec2<f64>(res_len, res_con));
 }
 
+// What a Newton iteration of either scheme does after its pass: 1 where a residual is not
+// finite, 2 where the active set held and the residual is within `tol` (converged), 0 to go on.
+// The same on every invocation.
+fn newton_decision(lid: u32, residual: f64, tol: f64) -> u32 {
+    let flags = atomicLoad(&wg_flags);
+    var what = 0u;
+    if (flags & FLAG_NON_FINITE) != 0u || !is_finite(residual) {
+        what = 1u;
+    } else if (flags & FLAG_CHANGED) == 0u && residual <= tol {
+        what = 2u;
+    }
+    return decide(lid, what);
+}
+
 // Twin of `Stepper::position_stage` (src/cpu/step.rs): SHAKE, Newton on the length and contact
 // constraints from the free update and the warm start, up to MAX_NEWTON_ITERS iterations, to the
 // round-off tolerance; converged, the position stage's forces f_pos. Newton refactorises at
@@ -1124,16 +1142,9 @@ fn position_stage(lid: u32, p: StepParams, st0: RunState, h: f64, t1: f64) -> Po
         shake_map(lid, p);
         sync();
         phase = PH_NEWTON_PASS;
-        let res = newton_pass(lid, p, iter >= FREEZE_ACTIVE_SET_AFTER);
+        let res = newton_pass(lid, p, iter >= FREEZE_ACTIVE_SET_AFTER, false);
         out.residual = max(res.x, res.y) * inv_ds;
-        let flags = atomicLoad(&wg_flags);
-        var what = 0u;
-        if (flags & FLAG_NON_FINITE) != 0u || !is_finite(out.residual) {
-            what = 1u;
-        } else if (flags & FLAG_CHANGED) == 0u && out.residual <= tol {
-            what = 2u;
-        }
-        let dec = decide(lid, what);
+        let dec = newton_decision(lid, out.residual, tol);
         if dec == 1u {
             out.outcome = ERR_NON_FINITE;
             break;
@@ -1256,8 +1267,9 @@ fn velocity_stage(lid: u32, p: StepParams, h: f64, t1: f64) -> u32 {
 
 // Twin of `Stepper::fast_projection` (src/cpu/step.rs) up to its forces (`forces_at_t_n`): the
 // symplectic Euler free step into x_new, then Newton on the length and contact constraints with
-// rows and columns at the iterate, each iterate moving the positions by its multipliers'
-// increments (`projection_move`); the velocities from the positions. The pushes an active
+// rows and columns at the iterate (`newton_pass` with `projection`), each iterate moving the
+// positions by its multipliers' increments (`projection_move`); the velocities from the
+// positions. The pushes an active
 // contact made are summed in x_tilde (the CPU's `push`: no velocity stage reads it here).
 fn fast_projection(lid: u32, p: StepParams, h: f64, t1: f64) -> PositionStage {
     let o = p.offset;
@@ -1295,16 +1307,9 @@ fn fast_projection(lid: u32, p: StepParams, h: f64, t1: f64) -> PositionStage {
         }
         wbar();
         phase = PH_NEWTON_PASS;
-        let res = projection_pass(lid, p, iter >= FREEZE_ACTIVE_SET_AFTER);
+        let res = newton_pass(lid, p, iter >= FREEZE_ACTIVE_SET_AFTER, true);
         out.residual = max(res.x, res.y) * inv_ds;
-        let flags = atomicLoad(&wg_flags);
-        var what = 0u;
-        if (flags & FLAG_NON_FINITE) != 0u || !is_finite(out.residual) {
-            what = 1u;
-        } else if (flags & FLAG_CHANGED) == 0u && out.residual <= tol {
-            what = 2u;
-        }
-        let dec = decide(lid, what);
+        let dec = newton_decision(lid, out.residual, tol);
         if dec == 1u {
             out.outcome = ERR_NON_FINITE;
             break;
@@ -1340,59 +1345,6 @@ fn fast_projection(lid: u32, p: StepParams, h: f64, t1: f64) -> PositionStage {
     }
     sync();
     return out;
-}
-
-// The residual pass of a Newton iteration of `Stepper::fast_projection`: `newton_pass` with the
-// projection's rule for the active set (once frozen, a contact may still be released, never
-// taken on: there is no velocity stage to release a pulling one) and no n_old (the columns are
-// at the iterate). Sets FLAG_CHANGED and FLAG_NON_FINITE; returns the largest |length residual|
-// and |gap| of the workgroup.
-fn projection_pass(lid: u32, p: StepParams, freeze: bool) -> vec2<f64> {
-    let o = p.offset;
-    let n = p.n_nodes - 1u;
-    let ds = p.ds;
-    let rad = p.radius;
-    let r2 = rad * rad;
-    let inv_ds = 1.0lf / ds;
-    let inv_r = 1.0lf / rad;
-    var res_len = 0.0lf;
-    var res_con = 0.0lf;
-    var finite = true;
-    for (var i = lid; i < n; i += WG) {
-        count_trip();
-        let xi = node2(N_X_NEW, o + i);
-        let x_next = node2(N_X_NEW, o + i + 1u);
-        let rho2 = dot(xi, xi);
-        // mu is 0 on an inactive contact away from the disk (as in `newton_pass`).
-        var con_res = 0.0lf;
-        var act = flag(F_ACTIVE, o + i);
-        if act != 0u || rho2 < r2 {
-            let mu = node_x(N_MULT, o + i);
-            con_res = mu;
-            let gap = sqrt(rho2) - rad;
-            let want = mu - node_mass(i, ds) * gap > 0.0lf;
-            if (!freeze || !want) && want != (act != 0u) {
-                act = select(0u, 1u, want);
-                set_flag(F_ACTIVE, o + i, act);
-                atomicOr(&wg_flags, FLAG_CHANGED);
-            }
-            if act != 0u {
-                set_node2(N_N_NEW, o + i, xi * inv_r);
-                con_res = gap;
-                res_con = max(res_con, abs(gap));
-            }
-        }
-        let d = x_next - xi;
-        set_node2(N_E_NEW, o + i, d * inv_ds);
-        let len_res = length(d) - ds;
-        res_len = max(res_len, abs(len_res));
-        finite = finite && is_finite(len_res) && is_finite(con_res);
-        set_row2(R_RHS, o + i, -vec2<f64>(con_res, len_res));
-    }
-    if !finite {
-        atomicOr(&wg_flags, FLAG_NON_FINITE);
-    }
-    return reduce_max2(lid, vec2<f64>(res_len, res_con));
 }
 
 // The move of a Newton iteration of `Stepper::fast_projection`: x_i += w_i (dlambda_i e_i -

@@ -146,6 +146,19 @@ print("ok")
     }
 }
 
+/// `atwood converge FILE --backend both` in `dir`: its output, or `None` where no adapter is
+/// there (and none is required).
+fn converge_on_both(dir: &Path, file: &str) -> Option<String> {
+    let run = common::atwood_in(dir, &["converge", file, "--backend", "both"]);
+    if common::gpu_missing(&run) {
+        return None;
+    }
+    let text = String::from_utf8_lossy(&run.stdout).into_owned();
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{text}{err}");
+    Some(text)
+}
+
 /// `--backend both`: the CPU and GPU rows of one table (lavapipe in CI) agree on the steps and
 /// the lift-off error (the whole-run tolerance of tests/integration/gpu.rs, 1e-9 on t_lo, is 1e-6 of an
 /// error of 1e-3).
@@ -160,13 +173,9 @@ fn both_backends_share_one_table() {
             .replace("400", "200"),
     )
     .unwrap();
-    let run = common::atwood_in(dir, &["converge", "l.toml", "--backend", "both"]);
-    let text = String::from_utf8_lossy(&run.stdout);
-    let err = String::from_utf8_lossy(&run.stderr);
-    if common::gpu_missing(&run) {
+    let Some(text) = converge_on_both(dir, "l.toml") else {
         return;
-    }
-    assert!(run.status.success(), "{text}{err}");
+    };
     // The error table (the table of values follows it).
     let errors = text.split("values (").next().unwrap_or_default();
     let rows: Vec<Vec<&str>> = errors
@@ -324,13 +333,9 @@ fn the_scheme_study_runs_on_both_backends() {
         "{small}"
     );
     std::fs::write(dir.join("s.toml"), small).unwrap();
-    let run = common::atwood_in(dir, &["converge", "s.toml", "--backend", "both"]);
-    let text = String::from_utf8_lossy(&run.stdout);
-    let err = String::from_utf8_lossy(&run.stderr);
-    if common::gpu_missing(&run) {
+    let Some(text) = converge_on_both(dir, "s.toml") else {
         return;
-    }
-    assert!(run.status.success(), "{text}{err}");
+    };
     let errors = text.split("values (").next().unwrap_or_default();
     let rows = |backend: &str| -> Vec<Vec<String>> {
         errors
