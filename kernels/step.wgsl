@@ -2,11 +2,12 @@
 // record and its kinds, `n_trips`, `is_finite` and `atan2_f64` are declared there.
 //
 // One step per loop trip (RATTLE with SHAKE, or fast projection: `StepParams.scheme`), up to
-// `steps_per_dispatch` trips per dispatch, one workgroup per run. CPU twin: `Stepper::step` (src/cpu/step.rs) for the step, `run_scene_full`
-// (src/cpu/run.rs) for the step size and the per-run stop, `LiftOffDetector::pressure_at_c`,
-// `hanging_length` (src/events/liftoff.rs) and `SnapDetector::measure` (src/events/snap.rs)
-// for the per-step observation, and `RunRecord` (src/summary/record.rs) for the per-step bookkeeping
-// (`book_step`: step statistics, tension range, energy ledger, the run's history).
+// `steps_per_dispatch` trips per dispatch, one workgroup per run. CPU twin: `Stepper::step`
+// (src/cpu/step.rs) for the step, `run_scene_full` (src/cpu/run.rs) for the step size and the
+// per-run stop, `LiftOffDetector::pressure_at_c`, `hanging_length` (src/events/liftoff.rs) and
+// `SnapDetector::measure` (src/events/snap.rs) for the per-step observation, and `RunRecord`
+// (src/summary/record.rs) for the per-step bookkeeping (`book_step`: step statistics, tension
+// range, energy ledger, the run's history).
 //
 // The entry point `step` (at the end) reads as that loop: `may_step`, then the step
 // (`next_dt`, `position_stage` with `warm_start`, `free_update`, `shake_map` and
@@ -608,7 +609,7 @@ fn cols_of(o: u32, k: u32, n: u32, cols_old: bool) -> Cols {
     phase = PH_ASSEMBLY;
     var c = Cols(vec2<f64>(0.0lf, 0.0lf), vec2<f64>(0.0lf, 0.0lf), false);
     if k < n {
-        c.e = node2(select(N_E_NEW, N_E_OLD, cols_old), o + k);
+        c.e = col_e(o, k, cols_old);
         c.on = flag(F_ACTIVE, o + k) != 0u;
         if c.on {
             c.nrm = node2(select(N_N_NEW, N_N_OLD, cols_old), o + k);
@@ -616,6 +617,16 @@ fn cols_of(o: u32, k: u32, n: u32, cols_old: bool) -> Cols {
     }
     phase = outer;
     return c;
+}
+
+// The column direction e of segment k alone (the `e_prev` of the row after it), as assembly
+// traffic.
+fn col_e(o: u32, k: u32, cols_old: bool) -> vec2<f64> {
+    let outer = phase;
+    phase = PH_ASSEMBLY;
+    let e = node2(select(N_E_NEW, N_E_OLD, cols_old), o + k);
+    phase = outer;
+    return e;
 }
 
 // Twin of `assemble` (src/cpu/step.rs) for row i, built where the solve reads it (the blocks are
@@ -674,9 +685,14 @@ fn chunk_end(c: u32, nc: u32, b: u32, n: u32) -> u32 {
 // the block-tridiagonal system of the rows with their columns at x_new (at x_n where `cols_old`),
 // the rhs in R_RHS in and the solution out. Partitioned: see the header; invocations `lid < nc`
 // own a chunk each, and each row is assembled where it is eliminated (`assemble_row`). Returns,
-// on every invocation, whether a pivot was singular (FLAG_SINGULAR, which the caller clears
-// beforehand).
+// on every invocation, whether a pivot was singular (FLAG_SINGULAR, cleared first; the other
+// flags are left as they are).
 fn solve_partitioned(lid: u32, p: StepParams, cols_old: bool) -> bool {
+    if lid == 0u {
+        atomicAnd(&wg_flags, ~FLAG_SINGULAR);
+    }
+    // No pivot may flag before the clear.
+    wbar();
     let outer = phase;
     phase = PH_SOLVE;
     let o = p.offset;
@@ -697,7 +713,7 @@ fn solve_partitioned(lid: u32, p: StepParams, cols_old: bool) -> bool {
         // The column directions of the rows before, at and after i.
         var e_prev = vec2<f64>(0.0lf, 0.0lf);
         if a0 > 0u {
-            e_prev = cols_of(o, a0 - 1u, n, cols_old).e;
+            e_prev = col_e(o, a0 - 1u, cols_old);
         }
         var here = cols_of(o, a0, n, cols_old);
         for (var i = a0; i < a1; i++) {
@@ -755,7 +771,7 @@ fn solve_partitioned(lid: u32, p: StepParams, cols_old: bool) -> bool {
     let ns = nc - 1u;
     if lid < ns {
         let s = (lid + 1u) * b - 1u;
-        let e_prev = cols_of(o, s - 1u, n, cols_old).e;
+        let e_prev = col_e(o, s - 1u, cols_old);
         let br = assemble_row(o, s, n, p.ds, cols_old, e_prev, cols_of(o, s, n, cols_old), cols_of(o, s + 1u, n, cols_old));
         let k = o + s;
         red_lower[lid] = br.lower * row_m(R_SG, k - 1u);
@@ -1106,6 +1122,17 @@ fn newton_pass(lid: u32, p: StepParams, freeze: bool, projection: bool) -> vec2<
     return reduce_max2(lid, vec2<f64>(res_len, res_con));
 }
 
+// A Newton iteration's multiplier update (both schemes): mult += d at node k; an inactive
+// contact's mu is 0, as the CPU's scalar path leaves it (the decoupled 2x2 row gives
+// -mu (d / d), which may miss by an ulp).
+fn add_to_mult(k: u32, d: vec2<f64>, on: bool) {
+    var m = node2(N_MULT, k) + d;
+    if !on {
+        m.x = 0.0lf;
+    }
+    set_node2(N_MULT, k, m);
+}
+
 // What a Newton iteration of either scheme does after its pass: 1 where a residual is not
 // finite, 2 where the active set held and the residual is within `tol` (converged), 0 to go on.
 // The same on every invocation.
@@ -1167,13 +1194,7 @@ fn position_stage(lid: u32, p: StepParams, st0: RunState, h: f64, t1: f64) -> Po
         phase = PH_MULT;
         for (var i = lid; i < n; i += WG) {
             count_trip();
-            var m = node2(N_MULT, o + i) + row2(R_RHS, o + i);
-            // An inactive contact's mu is 0, as the CPU's scalar path leaves it (the decoupled
-            // 2x2 row gives -mu (d / d), which may miss by an ulp).
-            if flag(F_ACTIVE, o + i) == 0u {
-                m.x = 0.0lf;
-            }
-            set_node2(N_MULT, o + i, m);
+            add_to_mult(o + i, row2(R_RHS, o + i), flag(F_ACTIVE, o + i) != 0u);
         }
         sync();
         if iter + 1u == MAX_NEWTON_ITERS {
@@ -1232,8 +1253,6 @@ fn velocity_stage(lid: u32, p: StepParams, h: f64, t1: f64) -> u32 {
         if lid == 0u {
             atomicStore(&wg_flags, 0u);
         }
-        // The solve's first pivots may flag at once: no invocation before the clear.
-        wbar();
         if solve_partitioned(lid, p, false) {
             outcome = ERR_SINGULAR;
             break;
@@ -1269,8 +1288,8 @@ fn velocity_stage(lid: u32, p: StepParams, h: f64, t1: f64) -> u32 {
 // symplectic Euler free step into x_new, then Newton on the length and contact constraints with
 // rows and columns at the iterate (`newton_pass` with `projection`), each iterate moving the
 // positions by its multipliers' increments (`projection_move`); the velocities from the
-// positions. The pushes an active
-// contact made are summed in x_tilde (the CPU's `push`: no velocity stage reads it here).
+// positions. The pushes an active contact made are summed in x_tilde (the CPU's `push`: no
+// velocity stage reads it here).
 fn fast_projection(lid: u32, p: StepParams, h: f64, t1: f64) -> PositionStage {
     let o = p.offset;
     let n = p.n_nodes - 1u;
@@ -1363,7 +1382,8 @@ fn projection_move(lid: u32, p: StepParams) {
         }
         let w = inv_mass(i, n, p.ds);
         var x = node2(N_X_NEW, o + i) + w * (f_len - f_prev);
-        if flag(F_ACTIVE, o + i) != 0u {
+        let on = flag(F_ACTIVE, o + i) != 0u;
+        if on {
             let push = w * dl.x * node2(N_N_NEW, o + i);
             x += push;
             set_node2(N_X_TILDE, o + i, node2(N_X_TILDE, o + i) + push);
@@ -1375,12 +1395,7 @@ fn projection_move(lid: u32, p: StepParams) {
             }
         }
         set_node2(N_X_NEW, o + i, x);
-        var m = node2(N_MULT, o + i) + dl;
-        // An inactive contact's summed mu is 0, as in the position stage.
-        if flag(F_ACTIVE, o + i) == 0u {
-            m.x = 0.0lf;
-        }
-        set_node2(N_MULT, o + i, m);
+        add_to_mult(o + i, dl, on);
     }
 }
 
@@ -1507,8 +1522,6 @@ fn acceleration_forces(lid: u32, p: StepParams) -> u32 {
         if lid == 0u {
             atomicStore(&wg_flags, 0u);
         }
-        // The solve's first pivots may flag at once: no invocation before the clear.
-        wbar();
         if solve_partitioned(lid, p, false) {
             outcome = ERR_SINGULAR;
             break;
@@ -2433,18 +2446,17 @@ fn step(
             book_fixed_step(r, p, st0, h);
         }
         let t1 = t0 + h;
+        let fast = p.scheme == SCHEME_FAST_PROJECTION;
         var pos: PositionStage;
-        var outcome = RUNNING;
-        if p.scheme == SCHEME_FAST_PROJECTION {
+        if fast {
             pos = fast_projection(lid, p, h, t1);
-            outcome = pos.outcome;
         } else {
             pos = position_stage(lid, p, st0, h, t1);
-            outcome = pos.outcome;
-            if outcome == RUNNING {
-                phase = PH_VELOCITY;
-                outcome = velocity_stage(lid, p, h, t1);
-            }
+        }
+        var outcome = pos.outcome;
+        if !fast && outcome == RUNNING {
+            phase = PH_VELOCITY;
+            outcome = velocity_stage(lid, p, h, t1);
         }
         var forces = Forces(vec2<f64>(BIG, -BIG), 0.0lf, outcome);
         if outcome == RUNNING {

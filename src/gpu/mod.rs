@@ -27,7 +27,7 @@ pub struct AdapterSummary {
 
 /// The step kernel's storage bindings (kernels/step.wgsl: params, state, node planes, row
 /// planes, trace, books, history, series, node flags): one more than wgpu's default limit of
-/// 8, so the adapter must offer them (every Vulkan and D3D12 adapter with f64 does).
+/// 8, so the adapter must offer them (lavapipe offers far more); one with fewer is passed over.
 pub const STEP_STORAGE_BINDINGS: u32 = 9;
 
 /// Why no GPU context could be made.
@@ -38,7 +38,8 @@ pub enum GpuError {
     NoAdapter,
     /// Adapters, but none with `SHADER_F64` and [`STEP_STORAGE_BINDINGS`] storage buffers.
     #[error(
-        "no adapter with SHADER_F64 (f64 kernels) and 9 storage buffers per shader stage; found: {0}"
+        "no adapter with SHADER_F64 (f64 kernels) and {n} storage buffers per shader stage; found: {0}",
+        n = STEP_STORAGE_BINDINGS
     )]
     NoF64(String),
     /// The device could not be made.

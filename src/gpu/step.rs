@@ -301,6 +301,20 @@ pub struct StepParams {
 }
 const _: () = assert!(std::mem::size_of::<StepParams>() == 192);
 
+impl StepParams {
+    /// Sets `worst_trips` from the run's rows, partition and history ([`worst_step_trips_for`]),
+    /// at most `trip_budget`.
+    fn bound_trips(&mut self) {
+        self.worst_trips = worst_step_trips_for(
+            self.n_nodes as usize - 1,
+            self.n_chunks,
+            self.chunk_rows,
+            self.hist_cap,
+        )
+        .min(self.trip_budget);
+    }
+}
+
 /// `StepParams::scheme` (the kernel's `SCHEME_*`).
 pub mod scheme {
     /// RATTLE with SHAKE (`Stepper::position_stage`, `Stepper::velocity_stage`).
@@ -581,6 +595,9 @@ pub mod plane {
     /// f64 planes of the block rows: the factors f, g and the spikes' F, G (four each), d,
     /// rhs and the spikes' D (two each).
     pub const ROW_PLANES: usize = 22;
+    /// Device bytes per node of the node planes, the largest of the three plane buffers (the
+    /// binding limit bounds it).
+    pub const NODE_PLANE_BYTES: usize = 8 * NODE_PLANES;
     /// Device bytes per node of the three plane buffers.
     pub const BYTES_PER_NODE: usize = 8 * NODE_PLANES + 4 * FLAG_PLANES + 8 * ROW_PLANES;
 }
@@ -760,7 +777,7 @@ pub fn setup(
         }
     }
     let (n_chunks, chunk_rows) = partition(n);
-    let params = StepParams {
+    let mut params = StepParams {
         x_end0: [x[n].x, x[n].y],
         ds,
         radius,
@@ -781,7 +798,8 @@ pub fn setup(
         sample_offset: 0,
         steps_per_dispatch,
         trip_budget,
-        worst_trips: worst_step_trips(n, MIN_HIST_CAP).min(trip_budget),
+        // Set below, from the fields above (`bound_trips`).
+        worst_trips: 0,
         hist_offset: 0,
         hist_cap: MIN_HIST_CAP,
         trace: 0,
@@ -801,6 +819,7 @@ pub fn setup(
         },
         _pad_scheme: 0,
     };
+    params.bound_trips();
     RunSetup {
         params,
         nodes,
@@ -1041,8 +1060,7 @@ impl GpuContext {
         let hist_bytes = hist_cap.max(2) as u64 * std::mem::size_of::<HistRecord>() as u64;
         for sc in scenes {
             let n_nodes = node_count(sc);
-            // The largest plane buffer: the node planes.
-            let node_bytes = (n_nodes * 8 * plane::NODE_PLANES) as u64;
+            let node_bytes = (n_nodes * plane::NODE_PLANE_BYTES) as u64;
             let run_series = 8 * series_cap(series_step_words(
                 &sc.output,
                 n_nodes,
@@ -1108,7 +1126,7 @@ impl GpuContext {
             {
                 let sc = &scenes[end];
                 let n_nodes = node_count(sc);
-                let node_bytes = (nodes + n_nodes as u64) * (8 * plane::NODE_PLANES) as u64;
+                let node_bytes = (nodes + n_nodes as u64) * plane::NODE_PLANE_BYTES as u64;
                 let runs_hist_bytes = (end - start + 1) as u64 * hist_bytes;
                 let run_series = 8 * series_cap(series_step_words(
                     &sc.output,
@@ -1216,13 +1234,7 @@ impl GpuContext {
         s.params.trace = 1;
         // Room for the whole history: the run never waits for the host to empty it.
         s.params.hist_cap = 2 * steps + 2;
-        s.params.worst_trips = worst_step_trips_for(
-            s.params.n_nodes as usize - 1,
-            s.params.n_chunks,
-            s.params.chunk_rows,
-            s.params.hist_cap,
-        )
-        .min(s.params.trip_budget);
+        s.params.bound_trips();
         s.params.series_cap = series_cap(s.params.series_step_words);
         let variant = StepVariant::of(&s.params);
         let bufs = StepBuffers::new(self, &[s.params], &s.nodes, steps as usize, variant)?;
@@ -1316,9 +1328,7 @@ impl Batch {
             p.offset = nodes.len() as u32;
             p.hist_offset = r as u32 * hist_cap;
             p.hist_cap = hist_cap;
-            p.worst_trips =
-                worst_step_trips_for(p.n_nodes as usize - 1, p.n_chunks, p.chunk_rows, hist_cap)
-                    .min(p.trip_budget);
+            p.bound_trips();
             p.series_offset = series_words;
             p.series_cap = series_cap(p.series_step_words);
             series_words += p.series_cap;

@@ -798,7 +798,7 @@ fn a_run_beyond_the_binding_limit_is_refused() {
     let Some(ctx) = context() else { return };
     let limit = ctx.adapter.max_storage_binding;
     // The largest of a run's buffers: its node planes.
-    let node_bytes = (8 * plane::NODE_PLANES) as u64;
+    let node_bytes = plane::NODE_PLANE_BYTES as u64;
     // About 540 000 nodes (250 000 segments per L): above lavapipe's 128 MiB, within the
     // scene's 2 000 000-node limit. Adapters with larger bindings would run it: skip there.
     let scene = Scene::with_defaults(0.05, 0.0, 250_000);

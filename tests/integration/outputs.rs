@@ -345,7 +345,7 @@ fn a_refusal_of_the_backend_comes_before_any_output() {
         pulled_length: 5.0,
         ..atwood::scene::Scene::with_defaults(0.05, 0.0, 100_000)
     };
-    let node_bytes = (node_count(&scene) * 8 * plane::NODE_PLANES) as u64;
+    let node_bytes = (node_count(&scene) * plane::NODE_PLANE_BYTES) as u64;
     if let Ok(ctx) = atwood::gpu::GpuContext::new()
         && node_bytes <= ctx.adapter.max_storage_binding
     {
