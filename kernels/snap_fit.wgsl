@@ -586,7 +586,7 @@ fn fit_status(lid: u32, r: u32, p: FitParams, flags: u32) {
 // Twin of `SnapDetector::finish` (src/events/snap.rs) for run `wid.x`: the window, the blow-up
 // fits of Kbar_6 and Kbar_8, the local exponents and beta from the Kbar_6 fit, the peak and
 // the reversal.
-@compute @workgroup_size(64)
+@compute @workgroup_size(WG)
 fn snap_fit(
     @builtin(workgroup_id) wid: vec3<u32>,
     @builtin(local_invocation_index) lid: u32,

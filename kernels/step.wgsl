@@ -63,8 +63,10 @@ const MIN_EXTRA_FIT_NODES: u32 = 2u;
 // 65535 on a software adapter; elsewhere none, and the pipelines are compiled without the
 // count and its checks (COUNT_TRIPS = false, kernels/common.wgsl).
 const LAVAPIPE_LOOP_LIMIT: u32 = 65535u;
-// Fixed loop trips of a step after its loop-limit check (see `trips_left`).
-const STEP_TAIL_TRIPS: u32 = 224u;
+// Fixed loop trips of a step after its loop-limit check (see `trips_left`), at 64 invocations,
+// and the trips its sums' folds add per further block of 64 (`reduce_sums`).
+const STEP_TAIL_TRIPS: u32 = 240u;
+const TAIL_FOLD_TRIPS: u32 = 24u;
 
 // `StepParams.scheme` (src/gpu/step.rs, `scheme`): RATTLE with SHAKE, or fast projection.
 const SCHEME_SHAKE: u32 = 0u;
@@ -460,9 +462,16 @@ const SAMPLE_WINDOW: u32 = 4u;
 @group(0) @binding(7) var<storage, read_write> series: array<f64>;
 @group(0) @binding(8) var<storage, read_write> node_flags: array<u32>;
 
-// Reductions.
+// Rows of red_sum, and the most chunks of the partitioned solve (`MAX_CHUNKS` on the host):
+// fixed, so that the workgroup memory stays under 32 KiB at 256 invocations.
+const SUM_ROWS: u32 = 64u;
+const MAX_CHUNKS: u32 = 64u;
+
+// Reductions. Each invocation puts what it sums in `sums`; `reduce_sums` leaves the totals in
+// red_sum[0].
 var<workgroup> red_a: array<vec2<f64>, WG>;
-var<workgroup> red_sum: array<array<f64, 16>, WG>;
+var<workgroup> red_sum: array<array<f64, 16>, SUM_ROWS>;
+var<private> sums: array<f64, 16>;
 var<workgroup> wg_flags: atomic<u32>;
 var<workgroup> wg_index: atomic<u32>;
 var<workgroup> wg_decision: u32;
@@ -473,11 +482,11 @@ var<workgroup> wg_arc: vec2<u32>;
 var<workgroup> wg_arc_raw: vec2<u32>;
 // The lift-off root (t_lo, 1 where found) for every invocation.
 var<workgroup> wg_lo: vec2<f64>;
-// Reduced system on the separators (at most WG - 1 rows) and its solution.
-var<workgroup> red_lower: array<mat2x2<f64>, WG>;
-var<workgroup> red_diag: array<mat2x2<f64>, WG>;
-var<workgroup> red_upper: array<mat2x2<f64>, WG>;
-var<workgroup> red_rhs: array<vec2<f64>, WG>;
+// Reduced system on the separators (at most MAX_CHUNKS - 1 rows) and its solution.
+var<workgroup> red_lower: array<mat2x2<f64>, MAX_CHUNKS>;
+var<workgroup> red_diag: array<mat2x2<f64>, MAX_CHUNKS>;
+var<workgroup> red_upper: array<mat2x2<f64>, MAX_CHUNKS>;
+var<workgroup> red_rhs: array<vec2<f64>, MAX_CHUNKS>;
 
 const FLAG_CHANGED: u32 = 1u;
 const FLAG_NON_FINITE: u32 = 2u;
@@ -562,10 +571,30 @@ fn reduce_min2(lid: u32, v: vec2<f64>) -> vec2<f64> {
     return -reduce_max2(lid, -v);
 }
 
-// Sums the first `m` entries of every invocation's red_sum row into red_sum[0].
+// Sums the first `m` entries of every invocation's `sums` into red_sum[0]: the first SUM_ROWS
+// invocations store theirs, those past them add theirs to row lid % SUM_ROWS one block of
+// SUM_ROWS at a time (none at 64 invocations), then a tree over the rows.
 fn reduce_sums(lid: u32, m: u32) {
+    // Every reader of the last totals is done.
     wbar();
-    for (var s = WG / 2u; s > 0u; s >>= 1u) {
+    if lid < SUM_ROWS {
+        for (var k = 0u; k < m; k++) {
+            count_trip();
+            red_sum[lid][k] = sums[k];
+        }
+    }
+    wbar();
+    for (var j = 1u; j < WG / SUM_ROWS; j++) {
+        count_trip();
+        if lid / SUM_ROWS == j {
+            for (var k = 0u; k < m; k++) {
+                count_trip();
+                red_sum[lid - j * SUM_ROWS][k] += sums[k];
+            }
+        }
+        wbar();
+    }
+    for (var s = SUM_ROWS / 2u; s > 0u; s >>= 1u) {
         count_trip();
         if lid < s {
             for (var k = 0u; k < m; k++) {
@@ -1599,7 +1628,7 @@ fn energy_of(lid: u32, p: StepParams) -> f64 {
             atomicMin(&wg_index, i);
         }
     }
-    red_sum[lid][0] = energy;
+    sums[0] = energy;
     reduce_sums(lid, 1u);
     return red_sum[0][0];
 }
@@ -1760,25 +1789,25 @@ fn pressure_at_c(lid: u32, p: StepParams, arc: vec2<u32>) -> PressureAtC {
         }
         // Packed upper triangle, row by row, then the right-hand side at 10 (`lsq_solve`).
         if basis == 4u {
-            red_sum[lid][0] = s11;
-            red_sum[lid][1] = s1p;
-            red_sum[lid][2] = s1s;
-            red_sum[lid][3] = s1c;
-            red_sum[lid][4] = spp;
-            red_sum[lid][5] = sps;
-            red_sum[lid][6] = spc;
-            red_sum[lid][7] = sss;
-            red_sum[lid][8] = ssc;
-            red_sum[lid][9] = scc;
+            sums[0] = s11;
+            sums[1] = s1p;
+            sums[2] = s1s;
+            sums[3] = s1c;
+            sums[4] = spp;
+            sums[5] = sps;
+            sums[6] = spc;
+            sums[7] = sss;
+            sums[8] = ssc;
+            sums[9] = scc;
         } else {
-            red_sum[lid][0] = s11;
-            red_sum[lid][1] = s1p;
-            red_sum[lid][2] = spp;
+            sums[0] = s11;
+            sums[1] = s1p;
+            sums[2] = spp;
         }
-        red_sum[lid][10] = b1;
-        red_sum[lid][11] = bp;
-        red_sum[lid][12] = bs;
-        red_sum[lid][13] = bc;
+        sums[10] = b1;
+        sums[11] = bp;
+        sums[12] = bs;
+        sums[13] = bc;
         reduce_sums(lid, 14u);
         if lid == 0u {
             out.p_c = arc_fit_solve(basis);
@@ -1905,10 +1934,10 @@ fn measure(lid: u32, p: StepParams) -> Curvature {
         }
         set_node1(S_THETA_ABS, o + i, abs(th));
     }
-    red_sum[lid][0] = sum6;
-    red_sum[lid][1] = sum8;
-    red_sum[lid][2] = sum_s;
-    red_sum[lid][3] = tip_turn;
+    sums[0] = sum6;
+    sums[1] = sum8;
+    sums[2] = sum_s;
+    sums[3] = tip_turn;
     reduce_sums(lid, 4u);
     var c: Curvature;
     c.sum6 = red_sum[0][0];
@@ -1938,15 +1967,18 @@ fn measure(lid: u32, p: StepParams) -> Curvature {
 // A step that ran into the software adapter's loop limit (or would, in what is left of it) is
 // not to be trusted: it is reported as failed (ERR_LOOP_LIMIT), like any failed step, and not
 // taken. What is left of the step after this check: the series (at most 3 cs + 3 strided trips
-// and a 12-trip reduction), the lift-off fit (two strided loops over the history, two reductions
-// of 90 and 12 trips, the 41-trip solve) and the shift (cs + 1), with 32 to spare:
-// STEP_TAIL_TRIPS + 4 cs + 2 hist_cap / WG in all (`worst_step_trips`, host). Uniform.
+// and a 13-trip reduction), the lift-off fit (two strided loops over the history, two reductions
+// of 104 and 13 trips, the 41-trip solve) and the shift (cs + 1), with 32 to spare; past 64
+// invocations the three reductions' folds, 19 trips per block of 64 (TAIL_FOLD_TRIPS keeps 5
+// to spare): STEP_TAIL_TRIPS + TAIL_FOLD_TRIPS (WG / 64 - 1) + 4 cs + 2 hist_cap / WG in all
+// (`worst_step_trips`, host). Uniform.
 fn loop_limit_reached(lid: u32, r: u32, p: StepParams, written: u32, t0: f64, h: f64) -> bool {
     var reached = false;
     if COUNT_TRIPS {
         let cs = (p.n_nodes - 1u + WG - 1u) / WG;
         let trips_now = u32(reduce_max2(lid, vec2<f64>(f64(n_trips), 0.0lf)).x);
-        let trips_left = STEP_TAIL_TRIPS + 4u * cs + 2u * (p.hist_cap / WG);
+        let folds = TAIL_FOLD_TRIPS * (WG / SUM_ROWS - 1u);
+        let trips_left = STEP_TAIL_TRIPS + folds + 4u * cs + 2u * (p.hist_cap / WG);
         reached = decide(lid, select(0u, 1u, trips_now + trips_left >= p.trip_budget)) != 0u;
     }
     if reached && lid == 0u {
@@ -2034,7 +2066,7 @@ fn record_series(
                 count_trip();
                 sum += length(node2(N_V, o + i));
             }
-            red_sum[lid][0] = sum;
+            sums[0] = sum;
             reduce_sums(lid, 1u);
             v_hang = red_sum[0][0] / f64(j);
         }
@@ -2301,16 +2333,16 @@ fn lift_off_fit(lid: u32, r: u32, p: StepParams, tx: f64, n_hist: u32) {
         }
     }
     // Packed upper triangle of the 3x3 normal equations, the right-hand side at 10.
-    red_sum[lid][0] = s0;
-    red_sum[lid][1] = s1;
-    red_sum[lid][2] = s2;
-    red_sum[lid][3] = s2;
-    red_sum[lid][4] = s3;
-    red_sum[lid][5] = s4;
-    red_sum[lid][10] = b0;
-    red_sum[lid][11] = b1;
-    red_sum[lid][12] = b2;
-    red_sum[lid][13] = n_lo;
+    sums[0] = s0;
+    sums[1] = s1;
+    sums[2] = s2;
+    sums[3] = s2;
+    sums[4] = s3;
+    sums[5] = s4;
+    sums[10] = b0;
+    sums[11] = b1;
+    sums[12] = b2;
+    sums[13] = n_lo;
     reduce_sums(lid, 14u);
     let n_lo_all = u32(red_sum[0][13]);
     if lid == 0u {
@@ -2348,7 +2380,7 @@ fn lift_off_fit(lid: u32, r: u32, p: StepParams, tx: f64, n_hist: u32) {
                 below += 1.0lf;
             }
         }
-        red_sum[lid][0] = below;
+        sums[0] = below;
         reduce_sums(lid, 1u);
         if lid == 0u {
             let k = clamp(u32(red_sum[0][0]), 1u, n_lo_all - 1u);
@@ -2423,7 +2455,7 @@ fn shift(lid: u32, r: u32, p: StepParams, t1: f64, h: f64, t_max_vel: f64, ended
 // steps (`may_step`): the step (`Stepper::step`: its step size, position and velocity stages
 // and forces), then what the loop observes of the old state (x, v, contact, f_obs at t0: the
 // lift-off watch, the curvature, the series) and books (`RunRecord`), and the shift.
-@compute @workgroup_size(64)
+@compute @workgroup_size(WG)
 fn step(
     @builtin(workgroup_id) wid: vec3<u32>,
     @builtin(local_invocation_index) lid: u32,

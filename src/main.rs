@@ -141,7 +141,23 @@ enum Command {
         /// sqrt(n)); each is timed and compared run by run with the rule's.
         #[arg(long, requires = "gpu", value_delimiter = ',')]
         chunks: Vec<u32>,
+        /// With --gpu: the ensemble again at each of these workgroup sizes (64, 128 or 256
+        /// invocations per run, comma-separated), after the default rule; each is timed and
+        /// compared run by run with the rule's.
+        #[arg(long, requires = "gpu", value_delimiter = ',', value_parser = workgroup_size_arg)]
+        workgroup_sizes: Vec<u32>,
     },
+}
+
+/// A workgroup size the step kernel is compiled for (`--workgroup-sizes`).
+fn workgroup_size_arg(s: &str) -> Result<u32, String> {
+    use atwood::gpu::step::WORKGROUP_SIZES;
+    let w: u32 = s.parse().map_err(|e| format!("{s:?}: {e}"))?;
+    if WORKGROUP_SIZES.contains(&w) {
+        Ok(w)
+    } else {
+        Err(format!("{w} invocations: allowed are {WORKGROUP_SIZES:?}"))
+    }
 }
 
 fn print_summary(s: &RunSummary) {
@@ -292,6 +308,7 @@ fn main() -> Result<()> {
             traffic,
             steps,
             chunks,
+            workgroup_sizes,
         } => {
             use atwood::report::bench;
             match (gpu, sweep) {
@@ -321,6 +338,7 @@ fn main() -> Result<()> {
                     t_end.unwrap_or(1.5),
                     cpu,
                     &chunks,
+                    &workgroup_sizes,
                 )?,
                 (false, Some(threads)) => bench::sweep_speedup(
                     threads,

@@ -54,6 +54,9 @@ pub enum GpuError {
     /// A run does not fit the adapter's buffers.
     #[error("{0}")]
     TooLarge(String),
+    /// A setting the kernels are not built for.
+    #[error("{0}")]
+    Setting(String),
 }
 
 fn instance() -> wgpu::Instance {
@@ -106,9 +109,22 @@ pub const KERNELS: [(&str, &str); 2] = [
 /// 64 KiB kernel, GL failed with an error that escaped error scopes), so we do.
 pub const WORKGROUP_MEMORY_BUDGET: u32 = 32 * 1024;
 
-/// Bytes of `var<workgroup>` storage a WGSL source declares (all entry points together).
-pub fn workgroup_bytes(source: &str) -> Result<u32, String> {
-    let module = naga::front::wgsl::parse_str(source).map_err(|e| e.to_string())?;
+/// Bytes of `var<workgroup>` storage a WGSL source declares (all entry points together), with
+/// its override constants set to `constants` (those not named keep their defaults: arrays
+/// sized by `WG` take the workgroup size given).
+pub fn workgroup_bytes(source: &str, constants: &[(&str, f64)]) -> Result<u32, String> {
+    let parsed = naga::front::wgsl::parse_str(source).map_err(|e| e.to_string())?;
+    let info = naga::valid::Validator::new(
+        naga::valid::ValidationFlags::all(),
+        naga::valid::Capabilities::all(),
+    )
+    .validate(&parsed)
+    .map_err(|e| format!("{e:?}"))?;
+    let constants: naga::back::PipelineConstants =
+        constants.iter().map(|&(k, v)| (k.to_string(), v)).collect();
+    let (module, _) =
+        naga::back::pipeline_constants::process_overrides(&parsed, &info, None, &constants)
+            .map_err(|e| format!("{e:?}"))?;
     let mut layouter = naga::proc::Layouter::default();
     layouter
         .update(module.to_ctx())
@@ -121,9 +137,16 @@ pub fn workgroup_bytes(source: &str) -> Result<u32, String> {
         .sum())
 }
 
-/// Checks a kernel's workgroup memory against the budget and the adapter's limit.
-pub fn check_workgroup_memory(name: &str, source: &str, limit: u32) -> Result<u32, GpuError> {
-    let bytes = workgroup_bytes(source).map_err(|e| GpuError::Kernel(format!("{name}: {e}")))?;
+/// Checks a kernel's workgroup memory, with its override constants set to `constants`, against
+/// the budget and the adapter's limit.
+pub fn check_workgroup_memory(
+    name: &str,
+    source: &str,
+    constants: &[(&str, f64)],
+    limit: u32,
+) -> Result<u32, GpuError> {
+    let bytes =
+        workgroup_bytes(source, constants).map_err(|e| GpuError::Kernel(format!("{name}: {e}")))?;
     let allowed = WORKGROUP_MEMORY_BUDGET.min(limit);
     if bytes > allowed {
         return Err(GpuError::Kernel(format!(
@@ -141,6 +164,22 @@ type MapDone = std::sync::mpsc::Receiver<Result<(), wgpu::BufferAsyncError>>;
 /// adapter, which runs a dispatch for much longer than a round trip, reads after each.
 pub const HARDWARE_DISPATCHES_PER_READ: u32 = 4;
 
+/// Readbacks counted by a context ([`GpuContext::readbacks`]).
+#[derive(Debug, Default)]
+struct Readbacks {
+    states: std::sync::atomic::AtomicU64,
+    books: std::sync::atomic::AtomicU64,
+}
+
+/// What [`GpuContext::readbacks`] returns.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ReadbackCounts {
+    /// Readbacks of a batch's state block (64 bytes per run), one per group of dispatches.
+    pub states: u64,
+    /// Runs' bookkeeping read ([`step::Book`], 480 bytes each): only of runs found ended.
+    pub books: u64,
+}
+
 /// A device with `SHADER_F64` and the pipelines, set up once.
 pub struct GpuContext {
     device: wgpu::Device,
@@ -151,8 +190,11 @@ pub struct GpuContext {
     /// kernels/step.wgsl, compiled into one pipeline per [`step::StepVariant`] as batches
     /// need them.
     step_module: wgpu::ShaderModule,
-    step_pipelines:
-        std::sync::Mutex<std::collections::HashMap<step::StepVariant, wgpu::ComputePipeline>>,
+    /// One pipeline per variant and workgroup size.
+    #[allow(clippy::type_complexity)]
+    step_pipelines: std::sync::Mutex<
+        std::collections::HashMap<(step::StepVariant, u32), wgpu::ComputePipeline>,
+    >,
     snap_fit: wgpu::ComputePipeline,
     /// Whether the kernels count their loop trips (`COUNT_TRIPS`, kernels/common.wgsl): only
     /// a software adapter's loop limiter needs it.
@@ -161,8 +203,14 @@ pub struct GpuContext {
     count_traffic: bool,
     /// Dispatches queued between two readbacks of the runs' states.
     dispatches_per_read: u32,
+    /// Whether the next group of dispatches is queued before the last one is read.
+    pipelined: bool,
+    /// What the batches have read back so far ([`GpuContext::readbacks`]).
+    readbacks: Readbacks,
     /// The solve's chunk count where it is set ([`GpuContext::set_chunks`]; 0: the rule).
     chunks: std::sync::atomic::AtomicU32,
+    /// The workgroup size where it is set ([`GpuContext::set_workgroup_size`]; 0: the rule).
+    workgroup_size: std::sync::atomic::AtomicU32,
 }
 
 impl std::fmt::Debug for GpuContext {
@@ -209,6 +257,53 @@ impl GpuContext {
     /// The chunk count set by [`GpuContext::set_chunks`].
     pub fn chunks(&self) -> Option<u32> {
         Some(self.chunks.load(std::sync::atomic::Ordering::Relaxed)).filter(|&k| k > 0)
+    }
+
+    /// Whether a batch queues its next group of dispatches before it reads the state after the
+    /// last one (double-buffered: the device steps while the host reads and decides; on by
+    /// default). The runs compute the same either way.
+    pub fn pipelined(&self) -> bool {
+        self.pipelined
+    }
+
+    /// Sets [`GpuContext::pipelined`].
+    pub fn set_pipelined(&mut self, on: bool) {
+        self.pipelined = on;
+    }
+
+    /// What the batches run on this context have read back so far: the state block after each
+    /// group of dispatches, and the bookkeeping of the runs found ended.
+    pub fn readbacks(&self) -> ReadbackCounts {
+        let get = |a: &std::sync::atomic::AtomicU64| a.load(std::sync::atomic::Ordering::Relaxed);
+        ReadbackCounts {
+            states: get(&self.readbacks.states),
+            books: get(&self.readbacks.books),
+        }
+    }
+
+    /// The workgroup size of the batches set up from now on: `Some(w)` takes `w` invocations
+    /// per run (one of [`step::WORKGROUP_SIZES`]), `None` the rule of
+    /// [`GpuContext::workgroup_size_for`]. For `atwood bench --gpu --workgroup-sizes` and the
+    /// tests; the runs compute the same to round-off.
+    pub fn set_workgroup_size(&self, wg: Option<u32>) -> Result<(), GpuError> {
+        if let Some(w) = wg.filter(|w| !step::WORKGROUP_SIZES.contains(w)) {
+            return Err(GpuError::Setting(format!(
+                "a workgroup size of {w} invocations: allowed are {:?}",
+                step::WORKGROUP_SIZES
+            )));
+        }
+        self.workgroup_size
+            .store(wg.unwrap_or(0), std::sync::atomic::Ordering::Relaxed);
+        Ok(())
+    }
+
+    /// The workgroup size set by [`GpuContext::set_workgroup_size`].
+    pub fn workgroup_size(&self) -> Option<u32> {
+        Some(
+            self.workgroup_size
+                .load(std::sync::atomic::Ordering::Relaxed),
+        )
+        .filter(|&w| w > 0)
     }
 
     /// Sets [`GpuContext::dispatches_per_read`] (at least 1).
@@ -270,13 +365,12 @@ impl GpuContext {
             ..Default::default()
         }))
         .map_err(|e| GpuError::Device(e.to_string()))?;
-        for (name, src) in KERNELS {
-            check_workgroup_memory(
-                name,
-                src,
-                adapter.limits().max_compute_workgroup_storage_size,
-            )?;
+        // The step kernel at each workgroup size it may be compiled for; the fit at its one.
+        let storage = adapter.limits().max_compute_workgroup_storage_size;
+        for wg in step::WORKGROUP_SIZES {
+            check_workgroup_memory(KERNELS[0].0, KERNELS[0].1, &[("WG", wg as f64)], storage)?;
         }
+        check_workgroup_memory(KERNELS[1].0, KERNELS[1].1, &[], storage)?;
         let module = |(file, src): (&str, &str)| {
             device.create_shader_module(wgpu::ShaderModuleDescriptor {
                 label: Some(file),
@@ -311,6 +405,9 @@ impl GpuContext {
             count_trips,
             count_traffic: false,
             chunks: Default::default(),
+            workgroup_size: Default::default(),
+            pipelined: true,
+            readbacks: Default::default(),
             dispatches_per_read: if is_soft(adapter) {
                 1
             } else {
@@ -324,12 +421,13 @@ impl GpuContext {
     pub(crate) fn step_pipeline(
         &self,
         variant: step::StepVariant,
+        wg: u32,
     ) -> Result<wgpu::ComputePipeline, GpuError> {
         let mut cache = self
             .step_pipelines
             .lock()
             .unwrap_or_else(|e| e.into_inner());
-        if let Some(p) = cache.get(&variant) {
+        if let Some(p) = cache.get(&(variant, wg)) {
             return Ok(p.clone());
         }
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
@@ -341,17 +439,17 @@ impl GpuContext {
                 module: &self.step_module,
                 entry_point: Some("step"),
                 compilation_options: wgpu::PipelineCompilationOptions {
-                    constants: &variant.constants(self.count_trips, self.count_traffic),
+                    constants: &variant.constants(self.count_trips, self.count_traffic, wg),
                     ..Default::default()
                 },
                 cache: None,
             });
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(GpuError::Device(format!(
-                "the step kernel's pipeline {variant:?} did not compile: {e}"
+                "the step kernel's pipeline {variant:?} at {wg} invocations did not compile: {e}"
             )));
         }
-        cache.insert(variant, pipeline.clone());
+        cache.insert((variant, wg), pipeline.clone());
         Ok(pipeline)
     }
 
@@ -390,17 +488,6 @@ impl GpuContext {
         Self::take(buf, len, rx)
     }
 
-    /// Two mappable buffers read back whole after one wait for the queue.
-    fn read_pair<A: Pod, B: Pod>(
-        &self,
-        a: &wgpu::Buffer,
-        b: &wgpu::Buffer,
-    ) -> Result<(Vec<A>, Vec<B>), GpuError> {
-        let (ra, rb) = (Self::map(a, a.size()), Self::map(b, b.size()));
-        self.wait()?;
-        Ok((Self::take(a, a.size(), ra)?, Self::take(b, b.size(), rb)?))
-    }
-
     /// Asks for the first `len` bytes of `buf` to be mapped; the receiver says when.
     fn map(buf: &wgpu::Buffer, len: u64) -> MapDone {
         let (tx, rx) = std::sync::mpsc::channel();
@@ -408,6 +495,17 @@ impl GpuContext {
             let _ = tx.send(r);
         });
         rx
+    }
+
+    /// Waits until submission `index` has run (and the mappings asked for after it are done).
+    fn wait_for(&self, index: wgpu::SubmissionIndex) -> Result<(), GpuError> {
+        self.device
+            .poll(wgpu::PollType::Wait {
+                submission_index: Some(index),
+                timeout: None,
+            })
+            .map(|_| ())
+            .map_err(|e| GpuError::Readback(e.to_string()))
     }
 
     /// Waits until the queue is idle (and the mappings asked for are done).

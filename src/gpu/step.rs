@@ -45,10 +45,44 @@ use crate::scene::{Output, Scene, Scheme, Series, Stop};
 use crate::summary::RunSummary;
 use crate::summary::record::{RunRecord, Totals, rest_energy};
 use bytemuck::{Pod, Zeroable};
+use std::sync::atomic::Ordering::Relaxed;
 use std::time::Instant;
 
-/// Invocations per workgroup (`WG` in the kernel).
-pub const WORKGROUP_SIZE: usize = 64;
+/// Invocations per workgroup that the step kernel is compiled for (its override `WG`): 64, the
+/// verified default, and 128 and 256 for batches of few runs ([`workgroup_size_rule`]).
+pub const WORKGROUP_SIZES: [u32; 3] = [64, 128, 256];
+/// The default workgroup size, and the one on a software adapter.
+pub const WORKGROUP_SIZE: u32 = WORKGROUP_SIZES[0];
+/// The most chunks of the partitioned solve (`MAX_CHUNKS` in the kernel): the reduced system's
+/// arrays in workgroup memory are sized by it, not by the workgroup size.
+pub const MAX_CHUNKS: usize = 64;
+/// Invocations a GPU keeps resident, by the occupancy model of docs/gpu.md: an H100's 132 SMs
+/// at 512 each (its 64 K registers per SM at 128 per invocation).
+pub const RESIDENT_INVOCATIONS: usize = 132 * 512;
+/// The fewest block rows per invocation that a larger workgroup must leave: below it a node
+/// pass is mostly its fixed cost, and a larger workgroup shortens nothing.
+pub const MIN_ROWS_PER_INVOCATION: usize = 8;
+
+/// The workgroup size for a batch of `runs` runs whose largest has `n_rows` block rows, on a
+/// hardware adapter (a software one takes [`WORKGROUP_SIZE`]): the largest of
+/// [`WORKGROUP_SIZES`] with `runs x size` within [`RESIDENT_INVOCATIONS`] and at least
+/// [`MIN_ROWS_PER_INVOCATION`] rows per invocation, else 64.
+///
+/// Why (docs/gpu.md, "Choosing the workgroup size"): bytes per node-step do not depend on the
+/// workgroup size, so a batch that fills the device (4096 runs) is bound by memory whatever
+/// it is, and 64 keeps the most runs resident to hide the solve's serial latency. A batch
+/// that leaves the device idle is bound by each run's step time, whose node passes take
+/// `n_rows / size` trips: there a larger workgroup puts the idle invocations to work.
+pub fn workgroup_size_rule(runs: usize, n_rows: usize) -> u32 {
+    WORKGROUP_SIZES
+        .into_iter()
+        .rev()
+        .find(|&w| {
+            runs * w as usize <= RESIDENT_INVOCATIONS
+                && n_rows >= MIN_ROWS_PER_INVOCATION * w as usize
+        })
+        .unwrap_or(WORKGROUP_SIZE)
+}
 /// Steps each run takes per dispatch before the host reads the samples back.
 pub const DEFAULT_STEPS_PER_DISPATCH: u32 = 64;
 /// Largest device memory one batch of runs may take (bytes), whatever the adapter allows.
@@ -158,11 +192,17 @@ impl StepVariant {
         }
     }
 
-    /// The pipeline constants, with the adapter's `COUNT_TRIPS` (kernels/common.wgsl) and the
-    /// context's `COUNT_TRAFFIC` (kernels/step.wgsl).
-    pub fn constants(&self, count_trips: bool, count_traffic: bool) -> [(&'static str, f64); 5] {
+    /// The pipeline constants, with the adapter's `COUNT_TRIPS` (kernels/common.wgsl), the
+    /// context's `COUNT_TRAFFIC` (kernels/step.wgsl) and the workgroup size `wg` (`WG`).
+    pub fn constants(
+        &self,
+        count_trips: bool,
+        count_traffic: bool,
+        wg: u32,
+    ) -> [(&'static str, f64); 6] {
         let b = |x: bool| if x { 1.0 } else { 0.0 };
         [
+            ("WG", wg as f64),
             ("WITH_GRAVITY", b(self.gravity)),
             ("WITH_SERIES", b(self.series)),
             ("WITH_SNAP", b(self.snap)),
@@ -200,30 +240,42 @@ pub const SOFTWARE_TRIP_BUDGET: u32 = LAVAPIPE_LOOP_LIMIT / 2;
 pub const LAVAPIPE_LOOP_LIMIT: u32 = 65535;
 
 /// An upper bound on the loop trips one invocation takes in one step of a run with `n_rows`
-/// block rows: 40 Newton iterations, 6 velocity passes and 6 passes of the solve for the new
-/// state's constraint forces (`acceleration_forces`), each at most 5 strided node loops,
-/// the three sweeps of its chunk and the serial reduced solve (2 trips per separator) plus the
-/// reductions (6 trips each); the step's other loops are 14 strided loops and about 300 fixed
-/// trips (reductions, the arc combine over the 64 chunks, the fit), counted from the kernel's
-/// code, with a margin of 25 %; then the tail the kernel allows after its loop-limit check
+/// block rows at `wg` invocations: 40 Newton iterations, 6 velocity passes and 6 passes of the
+/// solve for the new state's constraint forces (`acceleration_forces`), each at most 5 strided
+/// node loops, the three sweeps of its chunk and the serial reduced solve (2 trips per
+/// separator) plus the reductions (6 trips each); the step's other loops are 14 strided loops
+/// and about 300 fixed trips at 64 invocations (reductions, the arc combine over the 64
+/// chunks, the fit), counted from the kernel's code, plus at more invocations the arc
+/// combine's longer loop and the sums' folds (`reduce_sums`: 36 sums a step, once per block of
+/// 64); with a margin of 25 %; then the tail the kernel allows after its loop-limit check
 /// (`trips_left`: [`STEP_TAIL_TRIPS`], 4 strided loops, two passes over a history of
 /// `hist_cap` entries).
-pub fn worst_step_trips(n_rows: usize, hist_cap: u32) -> u32 {
+pub fn worst_step_trips(n_rows: usize, hist_cap: u32, wg: u32) -> u32 {
     let (nc, b) = partition(n_rows);
-    worst_step_trips_for(n_rows, nc, b, hist_cap)
+    worst_step_trips_for(n_rows, nc, b, hist_cap, wg)
 }
 
 /// [`worst_step_trips`] for a solve partitioned into `nc` chunks of `b` rows.
-pub fn worst_step_trips_for(n_rows: usize, nc: u32, b: u32, hist_cap: u32) -> u32 {
-    let l = n_rows.div_ceil(WORKGROUP_SIZE) as u64;
-    let per_pass = 5 * l + 3 * b as u64 + 2 * nc as u64 + 20;
-    let bound = (40 + 6 + 6) * per_pass + 14 * l + 300;
-    let tail = STEP_TAIL_TRIPS as u64 + 4 * l + 2 * (hist_cap as u64 / WORKGROUP_SIZE as u64);
+pub fn worst_step_trips_for(n_rows: usize, nc: u32, b: u32, hist_cap: u32, wg: u32) -> u32 {
+    let wg = wg as u64;
+    let l = (n_rows as u64).div_ceil(wg);
+    // The reductions' trees: 20 trips a pass at 64 invocations, 4 more per doubling.
+    let trees = 20 + 4 * (wg.ilog2() as u64 - 6);
+    let per_pass = 5 * l + 3 * b as u64 + 2 * nc as u64 + trees;
+    let blocks = wg / 64 - 1;
+    let bound = (40 + 6 + 6) * per_pass + 14 * l + 336 + (wg - 64) + blocks * (36 + 8);
+    let tail = STEP_TAIL_TRIPS as u64
+        + TAIL_FOLD_TRIPS as u64 * blocks
+        + 4 * l
+        + 2 * (hist_cap as u64 / wg);
     (bound + bound / 4 + tail).min(u32::MAX as u64) as u32
 }
 
-/// Fixed loop trips of a step after its loop-limit check (`STEP_TAIL_TRIPS` in the kernel).
-pub const STEP_TAIL_TRIPS: u32 = 224;
+/// Fixed loop trips of a step after its loop-limit check at 64 invocations (`STEP_TAIL_TRIPS`
+/// in the kernel).
+pub const STEP_TAIL_TRIPS: u32 = 240;
+/// The trips the tail's sums add per further block of 64 invocations (`TAIL_FOLD_TRIPS`).
+pub const TAIL_FOLD_TRIPS: u32 = 24;
 
 /// Per-run constants. Mirrors `struct StepParams` in kernels/step.wgsl.
 #[repr(C)]
@@ -302,14 +354,15 @@ pub struct StepParams {
 const _: () = assert!(std::mem::size_of::<StepParams>() == 192);
 
 impl StepParams {
-    /// Sets `worst_trips` from the run's rows, partition and history ([`worst_step_trips_for`]),
-    /// at most `trip_budget`.
-    fn bound_trips(&mut self) {
+    /// Sets `worst_trips` from the run's rows, partition and history at `wg` invocations
+    /// ([`worst_step_trips_for`]), at most `trip_budget`.
+    pub fn bound_trips(&mut self, wg: u32) {
         self.worst_trips = worst_step_trips_for(
             self.n_nodes as usize - 1,
             self.n_chunks,
             self.chunk_rows,
             self.hist_cap,
+            wg,
         )
         .min(self.trip_budget);
     }
@@ -719,11 +772,11 @@ pub fn partition(n_rows: usize) -> (u32, u32) {
     partition_into(n_rows, (n_rows as f64).sqrt() as usize)
 }
 
-/// [`partition`] into at most `chunks` chunks (1 to [`WORKGROUP_SIZE`]; fewer where a chunk
+/// [`partition`] into at most `chunks` chunks (1 to [`MAX_CHUNKS`]; fewer where a chunk
 /// would have no interior row): the override `atwood bench --gpu --chunks` sweeps
 /// ([`crate::gpu::GpuContext::set_chunks`]).
 pub fn partition_into(n_rows: usize, chunks: usize) -> (u32, u32) {
-    let mut nc = chunks.clamp(1, WORKGROUP_SIZE);
+    let mut nc = chunks.clamp(1, MAX_CHUNKS);
     loop {
         let b = (n_rows + 1).div_ceil(nc);
         if nc == 1 || (b >= 2 && (nc - 1) * b < n_rows) {
@@ -819,7 +872,7 @@ pub fn setup(
         },
         _pad_scheme: 0,
     };
-    params.bound_trips();
+    params.bound_trips(WORKGROUP_SIZE);
     RunSetup {
         params,
         nodes,
@@ -1039,6 +1092,7 @@ impl GpuContext {
                 dispatches_per_read: self.dispatches_per_read(),
                 hist_cap: hist_cap.max(2),
                 variant: v,
+                wg: WORKGROUP_SIZE,
             };
             let c = self.run_group(scenes, group, batching, on_done, stop)?;
             counts.device += c.device;
@@ -1085,15 +1139,37 @@ impl GpuContext {
     /// Compiles the pipelines that runs of `scenes` need (with at least the parts of
     /// `at_least`) now rather than at their first batch; returns how many were compiled
     /// (benchmarks time the runs without the compilation).
+    /// The workgroup size is that of a batch holding every run of a variant (the batches of a
+    /// sweep too large for one batch may take another, compiled at their first dispatch).
     pub fn prepare(&self, scenes: &[Scene], at_least: StepVariant) -> Result<usize, GpuError> {
-        let variants: std::collections::BTreeSet<StepVariant> = scenes
-            .iter()
-            .map(|sc| at_least.union(StepVariant::of_scene(sc)))
-            .collect();
-        for &v in &variants {
-            self.step_pipeline(v)?;
+        let mut groups: std::collections::BTreeMap<StepVariant, Vec<Scene>> = Default::default();
+        for sc in scenes {
+            let v = at_least.union(StepVariant::of_scene(sc));
+            groups.entry(v).or_default().push(*sc);
         }
-        Ok(variants.len())
+        for (&v, group) in &groups {
+            self.step_pipeline(v, self.batch_workgroup_size(group))?;
+        }
+        Ok(groups.len())
+    }
+
+    /// The workgroup size of a batch of `scenes`: the one set
+    /// ([`GpuContext::set_workgroup_size`]), else [`WORKGROUP_SIZE`] on a software adapter and
+    /// [`workgroup_size_rule`] on a hardware one.
+    pub fn batch_workgroup_size(&self, scenes: &[Scene]) -> u32 {
+        if let Some(w) = self.workgroup_size() {
+            return w;
+        }
+        if self.adapter.device_type == "Cpu" {
+            return WORKGROUP_SIZE;
+        }
+        let rows = scenes
+            .iter()
+            .map(node_count)
+            .max()
+            .unwrap_or(1)
+            .saturating_sub(1);
+        workgroup_size_rule(scenes.len(), rows)
     }
 
     /// Runs `scenes[i]` for each `i` of `group`, all needing `batching.variant`, in batches
@@ -1163,9 +1239,18 @@ impl GpuContext {
     }
 
     /// Runs one batch of `scenes` (their indices in the caller's list: `indices`) to their ends:
-    /// dispatch after dispatch, the host reads each run's state and bookkeeping, fits the runs
-    /// that ended, reads what must be read, lets the runs at their events end or go on, and
-    /// reports the ended ones.
+    /// group after group of dispatches, the host reads each run's state (64 bytes); where a run
+    /// ended or a buffer must be read, it reads the ended runs' bookkeeping, fits them, reads
+    /// what must be read, lets the runs at their events end or go on, and reports the ended
+    /// ones.
+    ///
+    /// Double-buffered ([`GpuContext::pipelined`]): the next group is queued before the state
+    /// after the last one is read, so the device steps while the host reads and decides. Where
+    /// the host has something to do, it first waits for the group in flight and acts on the
+    /// newest state: what it writes back (a run sent on from its events, a buffer emptied) is
+    /// never overtaken by a group that was queued before the decision. Runs that wait (at their
+    /// events, or with a full buffer) do nothing in the groups they wait through, so the runs
+    /// compute the same as with one group at a time.
     fn run_batch(
         &self,
         scenes: &[Scene],
@@ -1175,34 +1260,53 @@ impl GpuContext {
         stop: &dyn Fn() -> bool,
     ) -> Result<FitCounts, GpuError> {
         let began = Instant::now();
+        let batching = Batching {
+            wg: self.batch_workgroup_size(scenes),
+            ..batching
+        };
         let mut batch = Batch::new(self, scenes, batching)?;
-        let mut remaining = scenes.len();
+        let m = scenes.len();
+        let per_read = batching.dispatches_per_read;
+        let mut remaining = m;
         let mut counts = FitCounts::default();
-        while remaining > 0 {
+        let mut flight = (m > 0).then(|| batch.bufs.submit(self, m, per_read, 0));
+        while let Some(current) = flight.take() {
             if stop() {
                 return Ok(counts);
             }
-            let (st, books) =
-                batch
-                    .bufs
-                    .dispatch(self, scenes.len(), batching.dispatches_per_read)?;
-            let ended: Vec<bool> = (0..scenes.len())
+            let next = self
+                .pipelined()
+                .then(|| batch.bufs.submit(self, m, per_read, 1 - current.slot));
+            let mut st = batch.bufs.collect(self, current)?;
+            if !(0..m).any(|r| batch.host_is_due(r, &st[r])) {
+                flight = Some(next.unwrap_or_else(|| batch.bufs.submit(self, m, per_read, 0)));
+                continue;
+            }
+            if let Some(next) = next {
+                st = batch.bufs.collect(self, next)?;
+            }
+            let ended: Vec<bool> = (0..m)
                 .map(|r| batch.live[r].rec.is_some() && st[r].status != code::RUNNING)
                 .collect();
+            let books = batch.books_of_ended(self, &ended)?;
             let fits = batch.fit_on_device(self, &st, &books, &ended)?;
             let read = batch.read_back(self, &st, &ended, &fits.left_to_host)?;
             let goes_on = batch.decide_events(self, &st, &books, &ended);
             batch.empty_what_was_read(self, &st, &goes_on, &read);
-            for r in (0..scenes.len()).filter(|&r| ended[r] && !goes_on[r]) {
+            for r in (0..m).filter(|&r| ended[r] && !goes_on[r]) {
                 if fits.fitted[r] {
                     counts.device += 1;
                 } else if st[r].drained != 0 || fits.left_to_host[r] {
                     counts.host += 1;
                 }
                 let lv = &mut batch.live[r];
-                let summary = lv.finish(&st[r], &books[r], began.elapsed().as_secs_f64());
+                let book = ended_book(&books, r);
+                let summary = lv.finish(&st[r], book, began.elapsed().as_secs_f64());
                 on_done(indices[r], summary, lv.series.take());
                 remaining -= 1;
+            }
+            if remaining > 0 {
+                flight = Some(batch.bufs.submit(self, m, per_read, 0));
             }
         }
         Ok(counts)
@@ -1234,10 +1338,11 @@ impl GpuContext {
         s.params.trace = 1;
         // Room for the whole history: the run never waits for the host to empty it.
         s.params.hist_cap = 2 * steps + 2;
-        s.params.bound_trips();
+        let wg = self.batch_workgroup_size(std::slice::from_ref(scene));
+        s.params.bound_trips(wg);
         s.params.series_cap = series_cap(s.params.series_step_words);
         let variant = StepVariant::of(&s.params);
-        let bufs = StepBuffers::new(self, &[s.params], &s.nodes, steps as usize, variant)?;
+        let bufs = StepBuffers::new(self, &[s.params], &s.nodes, steps as usize, variant, wg)?;
         let mut samples = Vec::new();
         loop {
             let (st, book) = bufs.dispatch(self, 1, 1)?;
@@ -1284,6 +1389,8 @@ struct Batching {
     dispatches_per_read: u32,
     hist_cap: u32,
     variant: StepVariant,
+    /// Invocations per workgroup (set per batch: [`GpuContext::batch_workgroup_size`]).
+    wg: u32,
 }
 
 /// The runs of one batch on the device: their constants, their host-side records and the
@@ -1315,6 +1422,7 @@ impl Batch {
             steps_per_dispatch,
             hist_cap,
             variant,
+            wg,
             ..
         } = batching;
         let m = scenes.len();
@@ -1328,7 +1436,7 @@ impl Batch {
             p.offset = nodes.len() as u32;
             p.hist_offset = r as u32 * hist_cap;
             p.hist_cap = hist_cap;
-            p.bound_trips();
+            p.bound_trips(wg);
             p.series_offset = series_words;
             p.series_cap = series_cap(p.series_step_words);
             series_words += p.series_cap;
@@ -1342,13 +1450,50 @@ impl Batch {
                 n_free: sc.segments_per_length as usize,
             });
         }
-        let bufs = StepBuffers::new(ctx, &params, &nodes, 1, variant)?;
+        let bufs = StepBuffers::new(ctx, &params, &nodes, 1, variant, wg)?;
         Ok(Batch {
             params,
             live,
             bufs,
             batching,
         })
+    }
+
+    /// Whether run `r`, in state `st`, needs the host: it ended (or stopped at its events), or
+    /// its history or its series must be read.
+    fn host_is_due(&self, r: usize, st: &RunState) -> bool {
+        self.live[r].rec.is_some()
+            && (st.status != code::RUNNING || self.history_due(r, st) || self.series_due(r, st))
+    }
+
+    /// Whether run `r`, going on, must have its history read: one more dispatch might not fit
+    /// (two entries a step at most), as with one dispatch per readback. With several queued,
+    /// a run whose history fills before the readback waits on the device (`may_step`) until it
+    /// is read: nothing is lost, and the runs drained are nearly those of one per read.
+    fn history_due(&self, r: usize, st: &RunState) -> bool {
+        let (k, hist_cap) = (self.batching.steps_per_dispatch, self.batching.hist_cap);
+        self.live[r].rec.is_some() && st.status == code::RUNNING && st.hist_len + 2 * k > hist_cap
+    }
+
+    /// Whether run `r`'s series must be read (its buffer is half full; at the run's end too).
+    fn series_due(&self, r: usize, st: &RunState) -> bool {
+        self.live[r].rec.is_some()
+            && st.series_len > 0
+            && (st.status != code::RUNNING || 2 * st.series_len > self.params[r].series_cap)
+    }
+
+    /// The bookkeeping of the runs that `ended` (read for those alone), `None` for the others.
+    fn books_of_ended(
+        &self,
+        ctx: &GpuContext,
+        ended: &[bool],
+    ) -> Result<Vec<Option<Book>>, GpuError> {
+        let which: Vec<usize> = (0..ended.len()).filter(|&r| ended[r]).collect();
+        let mut out = vec![None; ended.len()];
+        for (r, b) in which.iter().zip(self.bufs.books_of(ctx, &which)?) {
+            out[*r] = Some(b);
+        }
+        Ok(out)
     }
 
     /// Fits the blow-up of the runs that ended with their whole history on the device (the
@@ -1359,12 +1504,12 @@ impl Batch {
         &mut self,
         ctx: &GpuContext,
         st: &[RunState],
-        books: &[Book],
+        books: &[Option<Book>],
         ended: &[bool],
     ) -> Result<DeviceFits, GpuError> {
         let m = st.len();
         let on_device: Vec<usize> = (0..m)
-            .filter(|&r| ended[r] && st[r].drained == 0 && books[r].lo_found != 0)
+            .filter(|&r| ended[r] && st[r].drained == 0 && ended_book(books, r).lo_found != 0)
             .collect();
         let fit_params: Vec<FitParams> = on_device
             .iter()
@@ -1414,26 +1559,14 @@ impl Batch {
         left_to_host: &[bool],
     ) -> Result<ReadBack, GpuError> {
         // A history read while the run goes on marks it drained, and its fits move to the host
-        // (the same values to round-off): read when one more dispatch might not fit (two
-        // entries a step at most), as with one dispatch per readback. With several queued, a
-        // run whose history fills before the readback waits on the device (`may_step`) until
-        // it is read: nothing is lost, and the runs drained are nearly those of one per read.
-        let (k, hist_cap) = (self.batching.steps_per_dispatch, self.batching.hist_cap);
-        let live = &self.live;
+        // (the same values to round-off): `history_due`.
         let history: Vec<usize> = (0..st.len())
             .filter(|&r| {
-                (ended[r] && (st[r].drained != 0 || left_to_host[r]))
-                    || (live[r].rec.is_some()
-                        && st[r].status == code::RUNNING
-                        && st[r].hist_len + 2 * k > hist_cap)
+                (ended[r] && (st[r].drained != 0 || left_to_host[r])) || self.history_due(r, &st[r])
             })
             .collect();
         let series: Vec<usize> = (0..st.len())
-            .filter(|&r| {
-                live[r].rec.is_some()
-                    && st[r].series_len > 0
-                    && (ended[r] || 2 * st[r].series_len > self.params[r].series_cap)
-            })
+            .filter(|&r| self.series_due(r, &st[r]))
             .collect();
         let pieces = |runs: &[usize], offset: fn(&StepParams) -> u32, len: fn(&RunState) -> u32| {
             runs.iter()
@@ -1466,18 +1599,19 @@ impl Batch {
         &mut self,
         ctx: &GpuContext,
         st: &[RunState],
-        books: &[Book],
+        books: &[Option<Book>],
         ended: &[bool],
     ) -> Vec<bool> {
         let mut goes_on = vec![false; st.len()];
         for r in (0..st.len()).filter(|&r| ended[r] && st[r].status == code::STOPPED_AT_EVENTS) {
             let rec = self.live[r].rec.as_mut().expect("live run");
+            let book = ended_book(books, r);
             // The lift-off measured on the device, as `Live::finish` takes it.
-            if let Some((tx, result)) = books[r].lift_off() {
+            if let Some((tx, result)) = book.lift_off() {
                 rec.lo.set_measured(tx, result);
             }
             // At t_end the run ends whatever the fit says (as the CPU loop does).
-            if rec.events_over(books[r].event_time) || st[r].t >= self.params[r].t_end {
+            if rec.events_over(book.event_time) || st[r].t >= self.params[r].t_end {
                 continue;
             }
             goes_on[r] = true;
@@ -1495,7 +1629,7 @@ impl Batch {
                     ctx,
                     r,
                     std::mem::offset_of!(Book, sw_flags),
-                    bytemuck::bytes_of(&(books[r].sw_flags | watch::DECLINED)),
+                    bytemuck::bytes_of(&(book.sw_flags | watch::DECLINED)),
                 );
             }
             bufs.write_state(
@@ -1549,8 +1683,8 @@ pub struct Stepped {
     pub samples: Vec<StepSample>,
 }
 
-/// The device buffers of a batch of runs, their bind group, and the mappable copies of the
-/// state and the bookkeeping that each dispatch reads back.
+/// The device buffers of a batch of runs, their bind group, and the two mappable copies of the
+/// state that the groups of dispatches read back in turn.
 struct StepBuffers {
     params: wgpu::Buffer,
     state: wgpu::Buffer,
@@ -1560,8 +1694,9 @@ struct StepBuffers {
     books: wgpu::Buffer,
     hist: wgpu::Buffer,
     series: wgpu::Buffer,
-    state_rb: wgpu::Buffer,
-    books_rb: wgpu::Buffer,
+    /// One per group of dispatches in flight: a group's state is copied into one while the
+    /// host reads the other.
+    state_rb: [wgpu::Buffer; 2],
     /// The mappable buffer that series and history pieces are read through (kept and grown).
     pieces_rb: std::cell::RefCell<Option<wgpu::Buffer>>,
     bind: wgpu::BindGroup,
@@ -1578,8 +1713,9 @@ impl StepBuffers {
         nodes: &[GpuNode],
         trace: usize,
         variant: StepVariant,
+        wg: u32,
     ) -> Result<Self, GpuError> {
-        let pipeline = ctx.step_pipeline(variant)?;
+        let pipeline = ctx.step_pipeline(variant, wg)?;
         let m = params.len();
         let states = vec![RunState::zeroed(); m];
         let books = vec![Book::new(); m];
@@ -1622,8 +1758,7 @@ impl StepBuffers {
             node_flags,
         ] = bufs;
         Ok(StepBuffers {
-            state_rb: ctx.readback_buffer("run state readback", state.size()),
-            books_rb: ctx.readback_buffer("books readback", books.size()),
+            state_rb: [0, 1].map(|_| ctx.readback_buffer("run state readback", state.size())),
             pieces_rb: Default::default(),
             params,
             state,
@@ -1650,16 +1785,12 @@ impl StepBuffers {
         ctx.queue.write_buffer(&self.books, offset as u64, bytes);
     }
 
-    /// `dispatches` dispatches of `runs` workgroups in one submission, then one readback of
-    /// every run's state and bookkeeping. A run that ends, stops at its events or fills a
-    /// buffer in one of them does nothing in the next (the kernel checks its status and its
-    /// room first): queuing changes when the host sees a run, not what the run computes.
-    fn dispatch(
-        &self,
-        ctx: &GpuContext,
-        runs: usize,
-        dispatches: u32,
-    ) -> Result<(Vec<RunState>, Vec<Book>), GpuError> {
+    /// `dispatches` dispatches of `runs` workgroups in one submission, then a copy of every
+    /// run's state into `state_rb[slot]`, mapped once the submission has run. A run that ends,
+    /// stops at its events or fills a buffer in one of them does nothing in the next (the
+    /// kernel checks its status and its room first): queuing changes when the host sees a run,
+    /// not what the run computes.
+    fn submit(&self, ctx: &GpuContext, runs: usize, dispatches: u32, slot: usize) -> InFlight {
         let mut enc = ctx
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
@@ -1668,10 +1799,46 @@ impl StepBuffers {
         for _ in 0..dispatches.max(1) {
             ctx.add_pass(&mut enc, "step", &self.pipeline, &self.bind, runs);
         }
-        enc.copy_buffer_to_buffer(&self.state, 0, &self.state_rb, 0, self.state.size());
-        enc.copy_buffer_to_buffer(&self.books, 0, &self.books_rb, 0, self.books.size());
-        ctx.queue.submit([enc.finish()]);
-        ctx.read_pair(&self.state_rb, &self.books_rb)
+        let rb = &self.state_rb[slot];
+        enc.copy_buffer_to_buffer(&self.state, 0, rb, 0, self.state.size());
+        let index = ctx.queue.submit([enc.finish()]);
+        InFlight {
+            slot,
+            index,
+            mapped: GpuContext::map(rb, rb.size()),
+        }
+    }
+
+    /// Waits for the group `f` and returns every run's state after it.
+    fn collect(&self, ctx: &GpuContext, f: InFlight) -> Result<Vec<RunState>, GpuError> {
+        ctx.wait_for(f.index)?;
+        let rb = &self.state_rb[f.slot];
+        ctx.readbacks.states.fetch_add(1, Relaxed);
+        GpuContext::take(rb, rb.size(), f.mapped)
+    }
+
+    /// The bookkeeping of the runs `which` (indices into the batch), in that order.
+    fn books_of(&self, ctx: &GpuContext, which: &[usize]) -> Result<Vec<Book>, GpuError> {
+        let pieces: Vec<(u32, u32)> = which.iter().map(|&r| (r as u32, 1)).collect();
+        ctx.readbacks.books.fetch_add(which.len() as u64, Relaxed);
+        Ok(self
+            .read_pieces::<Book>(ctx, &self.books, &pieces)?
+            .into_iter()
+            .flatten()
+            .collect())
+    }
+
+    /// One group of `dispatches` dispatches, waited for: the state and bookkeeping of the first
+    /// `runs` runs after it (the node-by-node runs of [`GpuContext::step_run`]).
+    fn dispatch(
+        &self,
+        ctx: &GpuContext,
+        runs: usize,
+        dispatches: u32,
+    ) -> Result<(Vec<RunState>, Vec<Book>), GpuError> {
+        let st = self.collect(ctx, self.submit(ctx, runs, dispatches, 0))?;
+        let all: Vec<usize> = (0..runs).collect();
+        Ok((st, self.books_of(ctx, &all)?))
     }
 
     /// The elements `[offset, offset + len)` of `buf` (of `T`s) for each `(offset, len)` piece.
@@ -1720,6 +1887,18 @@ impl StepBuffers {
         }
         Ok(out)
     }
+}
+
+/// The bookkeeping of run `r`, which ended (and so was read: `Batch::books_of_ended`).
+fn ended_book(books: &[Option<Book>], r: usize) -> &Book {
+    books[r].as_ref().expect("read for every ended run")
+}
+
+/// A group of dispatches submitted, and the mapping of its state copy.
+struct InFlight {
+    slot: usize,
+    index: wgpu::SubmissionIndex,
+    mapped: super::MapDone,
 }
 
 /// Nodes of a scene's chain.

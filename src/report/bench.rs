@@ -359,13 +359,16 @@ pub fn bench_scenes(runs: usize, segments_per_length: u32, t_end: f64) -> Vec<Sc
 
 /// Runs [`bench_scenes`] on the first adapter with `SHADER_F64` (software ones included) and,
 /// with `cpu`, the same runs on the CPU path on all cores; prints runs per second and
-/// node-steps per second for each.
+/// node-steps per second for each. Then again with the solve cut into at most each of
+/// `chunks`, and at each workgroup size of `workgroup_sizes`, each compared run by run with
+/// the rule's.
 pub fn gpu_throughput(
     runs: usize,
     segments_per_length: u32,
     t_end: f64,
     cpu: bool,
     chunks: &[u32],
+    workgroup_sizes: &[u32],
 ) -> anyhow::Result<()> {
     let scenes = bench_scenes(runs, segments_per_length, t_end);
     let ctx = Arc::new(crate::gpu::GpuContext::new()?);
@@ -390,22 +393,38 @@ pub fn gpu_throughput(
         );
         Ok(done.into_iter().map(|(s, _)| s).collect())
     };
-    let base = report("gpu (about sqrt(n) chunks)", &gpu)?;
-    // The chunk counts asked for: the same runs, compared with the rule's.
-    for &k in chunks {
-        ctx.set_chunks(Some(k));
-        let got = report(&format!("gpu (at most {k} chunks)"), &gpu);
-        ctx.set_chunks(None);
-        let got = got?;
+    let rule_wg = ctx.batch_workgroup_size(&scenes);
+    let base = report(
+        &format!("gpu (about sqrt(n) chunks, {rule_wg} invocations by the rule)"),
+        &gpu,
+    )?;
+    let compare = |got: &[RunSummary]| {
         let differ = base
             .iter()
-            .zip(&got)
+            .zip(got)
             .filter(|(a, b)| !crate::report::gpu_check::run_differences(a, b).is_empty())
             .count();
         println!(
             "  {differ} of {} runs differ from the rule's beyond the device check's tolerances",
             got.len()
         );
+    };
+    // The chunk counts asked for: the same runs, compared with the rule's.
+    for &k in chunks {
+        ctx.set_chunks(Some(k));
+        let got = report(&format!("gpu (at most {k} chunks)"), &gpu);
+        ctx.set_chunks(None);
+        compare(&got?);
+    }
+    // The workgroup sizes asked for, their pipelines compiled before the timing.
+    for &w in workgroup_sizes {
+        ctx.set_workgroup_size(Some(w))?;
+        let got = ctx
+            .prepare(&scenes, Default::default())
+            .map_err(anyhow::Error::from)
+            .and_then(|_| report(&format!("gpu ({w} invocations per run)"), &gpu));
+        ctx.set_workgroup_size(None)?;
+        compare(&got?);
     }
     if cpu {
         let engine = Engine::cpu(None)?;

@@ -121,6 +121,8 @@ pub struct Timing {
     pub runs: usize,
     /// Segments per L.
     pub segments_per_length: u32,
+    /// Invocations per run that the rule chose for the batch (`workgroup_size_rule`).
+    pub workgroup_size: u32,
     /// Wall time, s.
     pub wall_s: f64,
     /// Node-steps of all runs.
@@ -259,6 +261,7 @@ pub fn device_check(
     let timing = Timing {
         runs: timed.len(),
         segments_per_length,
+        workgroup_size: ctx.batch_workgroup_size(&timed),
         wall_s,
         node_steps,
         node_steps_per_s: node_steps / wall_s,

@@ -211,6 +211,8 @@ fn the_device_check_writes_its_json_line() {
     assert_eq!(v["compare"]["segments_per_length"], 40);
     assert_eq!(v["compare"]["agree"], 3, "{last}");
     assert_eq!(v["timing"]["runs"], 2);
+    // lavapipe, a software adapter, runs at the verified 64 invocations.
+    assert_eq!(v["timing"]["workgroup_size"], 64);
     // The traffic count of the reference scene at the timed resolution: every phase that
     // touches the nodes moves bytes, and lavapipe is no card the model knows.
     let t = &v["model"]["traffic"];

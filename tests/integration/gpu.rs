@@ -37,13 +37,41 @@ fn every_kernel_validates_with_f64() {
     }
 }
 
+/// `src` with its override constants set (the others at their defaults), as a pipeline gets it.
+fn with_overrides(src: &str, constants: &[(&str, f64)]) -> naga::Module {
+    let m = module(src);
+    let info = naga::valid::Validator::new(
+        naga::valid::ValidationFlags::all(),
+        naga::valid::Capabilities::all(),
+    )
+    .validate(&m)
+    .expect("the kernel validates");
+    let constants: naga::back::PipelineConstants =
+        constants.iter().map(|&(k, v)| (k.to_string(), v)).collect();
+    naga::back::pipeline_constants::process_overrides(&m, &info, None, &constants)
+        .expect("the overrides apply")
+        .0
+        .into_owned()
+}
+
+/// Every kernel at every workgroup size it is compiled for stays within the budget, and the
+/// count grows with the size only in the arrays sized by `WG` (the sums and the reduced system
+/// are not: 17.3 KiB at 64, under 24 KiB at 256).
 #[test]
 fn workgroup_memory_is_counted_and_bounded() {
+    use atwood::gpu::step::WORKGROUP_SIZES;
     use atwood::gpu::{WORKGROUP_MEMORY_BUDGET, check_workgroup_memory, workgroup_bytes};
-    for (name, src) in KERNELS {
-        let bytes = check_workgroup_memory(name, src, 32768).unwrap();
-        assert!(bytes <= WORKGROUP_MEMORY_BUDGET);
-    }
+    let (step_name, step_src) = KERNELS[0];
+    let at = |wg: u32| check_workgroup_memory(step_name, step_src, &[("WG", wg as f64)], 32768);
+    let sizes: Vec<u32> = WORKGROUP_SIZES.iter().map(|&w| at(w).unwrap()).collect();
+    eprintln!("step kernel's workgroup memory at {WORKGROUP_SIZES:?}: {sizes:?} bytes");
+    // red_a (16 B), arc_chunks (16 B) per invocation; the rest fixed.
+    assert_eq!(sizes[1] - sizes[0], 64 * 32, "{sizes:?}");
+    assert_eq!(sizes[2] - sizes[1], 128 * 32, "{sizes:?}");
+    assert!(sizes[2] <= 24 * 1024, "{sizes:?}");
+    let (fit_name, fit_src) = KERNELS[1];
+    let bytes = check_workgroup_memory(fit_name, fit_src, &[], 32768).unwrap();
+    assert!(bytes <= WORKGROUP_MEMORY_BUDGET);
     let kernel = |n: u32| {
         format!(
             "var<workgroup> a: array<f64, {n}>;\nvar<workgroup> b: array<vec2<f64>, 2>;\n\
@@ -51,15 +79,20 @@ fn workgroup_memory_is_counted_and_bounded() {
         )
     };
     // 8 n + 32 bytes.
-    assert_eq!(workgroup_bytes(&kernel(10)).unwrap(), 112);
-    assert!(check_workgroup_memory("fits", &kernel(4092), 32768).is_ok());
-    let e = check_workgroup_memory("too big", &kernel(4093), 32768).unwrap_err();
+    assert_eq!(workgroup_bytes(&kernel(10), &[]).unwrap(), 112);
+    assert!(check_workgroup_memory("fits", &kernel(4092), &[], 32768).is_ok());
+    let e = check_workgroup_memory("too big", &kernel(4093), &[], 32768).unwrap_err();
     assert!(
         e.to_string()
             .contains("32776 bytes of workgroup memory, allowed 32768"),
         "{e}"
     );
-    assert!(check_workgroup_memory("small adapter", &kernel(2100), 16384).is_err());
+    assert!(check_workgroup_memory("small adapter", &kernel(2100), &[], 16384).is_err());
+    // An override-sized array is counted at the size given.
+    let sized = "override N: u32 = 4u;\nvar<workgroup> a: array<f64, N>;\n\
+                 @compute @workgroup_size(1) fn main() { a[0] = 1.0lf; }\n";
+    assert_eq!(workgroup_bytes(sized, &[]).unwrap(), 32);
+    assert_eq!(workgroup_bytes(sized, &[("N", 100.0)]).unwrap(), 800);
 }
 
 /// Offsets of a WGSL struct's members by name, from naga's layout, and its size.
@@ -177,13 +210,16 @@ fn step_structs_match_the_wgsl_structs() {
             "PH_{name}"
         );
     }
-    // The host's partition and trip bound assume the kernel's workgroup size.
-    let m = module(src);
+    // The host's trip bound takes the workgroup size the pipeline sets (the kernel's default
+    // is the host's).
+    for wg in atwood::gpu::step::WORKGROUP_SIZES {
+        let m = with_overrides(src, &[("WG", wg as f64)]);
+        let ep = m.entry_points.iter().find(|e| e.name == "step").unwrap();
+        assert_eq!(ep.workgroup_size, [wg, 1, 1]);
+    }
+    let m = with_overrides(src, &[]);
     let ep = m.entry_points.iter().find(|e| e.name == "step").unwrap();
-    assert_eq!(
-        ep.workgroup_size,
-        [atwood::gpu::step::WORKGROUP_SIZE as u32, 1, 1]
-    );
+    assert_eq!(ep.workgroup_size, [atwood::gpu::step::WORKGROUP_SIZE, 1, 1]);
 }
 
 /// The named constants the kernel repeats from the CPU path have the CPU path's values.
@@ -337,8 +373,46 @@ fn step_constants_match_the_cpu_path() {
         ("HIST_LO_NONE", HIST_LO_NONE as f64),
         ("HIST_SNAP", HIST_SNAP as f64),
         ("STEP_TAIL_TRIPS", atwood::gpu::step::STEP_TAIL_TRIPS as f64),
+        ("TAIL_FOLD_TRIPS", atwood::gpu::step::TAIL_FOLD_TRIPS as f64),
+        ("MAX_CHUNKS", atwood::gpu::step::MAX_CHUNKS as f64),
     ] {
         assert_eq!(value(name), cpu, "{name}");
+    }
+}
+
+/// The workgroup-size rule (docs/gpu.md, "Choosing the workgroup size"): the largest size
+/// whose batch stays within the resident invocations and leaves each invocation enough rows,
+/// and 64 otherwise; the sweep of 4096 runs at 1000 per L takes 64.
+#[test]
+fn the_workgroup_size_rule_takes_the_largest_size_that_fits() {
+    use atwood::gpu::step::{
+        MIN_ROWS_PER_INVOCATION, RESIDENT_INVOCATIONS, WORKGROUP_SIZES, workgroup_size_rule,
+    };
+    assert_eq!(workgroup_size_rule(4096, 2500), 64);
+    assert_eq!(workgroup_size_rule(64, 2500), 256);
+    assert_eq!(workgroup_size_rule(512, 2500), 128);
+    assert_eq!(workgroup_size_rule(64, 1500), 128);
+    assert_eq!(workgroup_size_rule(64, 500), 64);
+    assert_eq!(workgroup_size_rule(1, 100), 64);
+    let fits = |runs: usize, rows: usize, w: u32| {
+        runs * w as usize <= RESIDENT_INVOCATIONS && rows >= MIN_ROWS_PER_INVOCATION * w as usize
+    };
+    for runs in [
+        1, 7, 64, 263, 264, 527, 528, 1000, 1056, 1057, 4096, 100_000,
+    ] {
+        for rows in [1, 100, 511, 512, 1023, 1024, 2047, 2048, 2500, 10_000] {
+            let w = workgroup_size_rule(runs, rows);
+            assert!(
+                w == 64 || fits(runs, rows, w),
+                "{runs} runs, {rows} rows: {w}"
+            );
+            assert!(
+                WORKGROUP_SIZES
+                    .iter()
+                    .all(|&v| v <= w || !fits(runs, rows, v)),
+                "{runs} runs, {rows} rows: {w} is not the largest that fits"
+            );
+        }
     }
 }
 
@@ -404,6 +478,56 @@ fn the_chunk_count_changes_runs_by_round_off_only() {
             .any(|((a, _), (b, _))| bits(a) != bits(b)),
         "3 chunks computed the rule's runs bit for bit"
     );
+}
+
+/// The workgroup size (`GpuContext::set_workgroup_size`, swept by `atwood bench --gpu
+/// --workgroup-sizes`) moves a run by round-off only, in its sums. Where a run has fewer rows
+/// than 64 invocations handle twice (40 per L: about 100 rows), each sum adds its terms in the
+/// same order at 64, 128 and 256 invocations (the first block's rows, then each further
+/// block's, then the tree over 64 rows), and the runs are the same bit for bit. At 110 per L
+/// (about 280 rows) an invocation of 64 sums several rows before the tree does: the runs at
+/// 256 agree with those at 64 within the device check's tolerances, but not bit for bit (so
+/// the size was applied). The positions do not depend on it (`long_runs_stay_within_the_
+/// software_loop_limit`). A size the kernel is not compiled for is refused.
+#[test]
+fn the_workgroup_size_changes_runs_by_round_off_only() {
+    let Some(ctx) = context() else { return };
+    let at = |wg: u32, scenes: &[Scene]| {
+        ctx.set_workgroup_size(Some(wg)).unwrap();
+        assert_eq!(ctx.batch_workgroup_size(scenes), wg);
+        let got = summaries_on(&ctx, scenes);
+        ctx.set_workgroup_size(None).unwrap();
+        got
+    };
+    let small: Vec<Scene> = scenes(40, 1.6).into_iter().take(2).collect();
+    assert_eq!(
+        ctx.batch_workgroup_size(&small),
+        64,
+        "the software adapter's size"
+    );
+    let base = summaries_on(&ctx, &small);
+    assert_same_runs(base.clone(), at(128, &small));
+    assert_same_runs(base, at(256, &small));
+
+    let mut larger = Scene::with_defaults(0.5 / PI, 0.0, 110);
+    larger.t_end = 0.9;
+    let larger = [larger];
+    let n = atwood::gpu::step::node_count(&larger[0]) - 1;
+    assert!(n > 256, "{n} rows");
+    let (a, b) = (&at(64, &larger)[0].0, &at(256, &larger)[0].0);
+    let d = atwood::report::gpu_check::run_differences(a, b);
+    assert!(d.is_empty(), "{d:#?}");
+    assert_eq!((a.status, a.steps), (b.status, b.steps));
+    assert!(a.t_lo.is_some(), "the run lifts off: {a:?}");
+    let bits = |s: &RunSummary| (s.t_lo.map(f64::to_bits), s.energy_balance.map(f64::to_bits));
+    assert_ne!(
+        bits(a),
+        bits(b),
+        "256 invocations computed the run at 64 bit for bit"
+    );
+
+    let e = ctx.set_workgroup_size(Some(96)).unwrap_err().to_string();
+    assert!(e.contains("96") && e.contains("[64, 128, 256]"), "{e}");
 }
 
 /// The four scenes of the verification: pi2 in {1/(2 pi), 0.5}, pi3 in {0, 1}.
@@ -767,27 +891,36 @@ fn long_runs_stay_within_the_software_loop_limit() {
     let scene = Scene::with_defaults(1.0, 1.0 / 7.0, 200);
     let chain = initial_chain(scene.pi2, scene.pulled_length, scene.segments_per_length).unwrap();
     let n = chain.x.len() - 1;
-    // A worst-case step fits one dispatch of the software adapter at this mesh.
-    assert!(
-        worst_step_trips(n, 602) < SOFTWARE_TRIP_BUDGET,
-        "{}",
-        worst_step_trips(n, 602)
-    );
     let steps = 300;
-    let run = ctx.step_run(&scene, steps).unwrap();
-    let (nodes, st, samples) = (run.nodes, run.state, run.samples);
-    assert_eq!(st.steps, steps, "{st:?}");
-    let mut cpu = Stepper::new(chain.x.clone(), chain.ds, scene.pi2, scene.pi3);
-    for s in &samples {
-        cpu.step(s.h).unwrap();
+    // At every workgroup size a worst-case step fits one dispatch of the software adapter at
+    // this mesh (the trip bound's fixed loops grow with the size, its node loops shrink).
+    for wg in atwood::gpu::step::WORKGROUP_SIZES {
+        assert!(
+            worst_step_trips(n, 602, wg) < SOFTWARE_TRIP_BUDGET,
+            "{wg}: {}",
+            worst_step_trips(n, 602, wg)
+        );
+        ctx.set_workgroup_size(Some(wg)).unwrap();
+        let run = ctx.step_run(&scene, steps);
+        ctx.set_workgroup_size(None).unwrap();
+        let run = run.unwrap();
+        let (nodes, st, samples) = (run.nodes, run.state, run.samples);
+        assert_eq!(st.steps, steps, "{wg}: {st:?}");
+        let mut cpu = Stepper::new(chain.x.clone(), chain.ds, scene.pi2, scene.pi3);
+        for s in &samples {
+            cpu.step(s.h).unwrap();
+        }
+        let dx = nodes
+            .iter()
+            .zip(&cpu.x)
+            .map(|(nd, c)| (Vec2::new(nd.vec[field::X][0], nd.vec[field::X][1]) - c).norm())
+            .fold(0.0f64, worse);
+        eprintln!(
+            "{wg} invocations, {} nodes, {steps} steps: max |dx| {dx:.1e}",
+            nodes.len()
+        );
+        assert!(dx <= NODE_POSITION_ATOL, "{wg}: positions differ by {dx:e}");
     }
-    let dx = nodes
-        .iter()
-        .zip(&cpu.x)
-        .map(|(nd, c)| (Vec2::new(nd.vec[field::X][0], nd.vec[field::X][1]) - c).norm())
-        .fold(0.0f64, worse);
-    eprintln!("{} nodes, {steps} steps: max |dx| {dx:.1e}", nodes.len());
-    assert!(dx <= NODE_POSITION_ATOL, "positions differ by {dx:e}");
 }
 
 /// One workgroup handles any mesh whose nodes fit one storage binding (workgroup memory does
@@ -1211,16 +1344,23 @@ fn kernels_without_trip_counting_compute_the_same_runs() {
     assert_same_runs(a, b);
 }
 
-/// Dispatches queued between readbacks (as on a hardware adapter) change when the host sees
-/// a run, not what it computes: runs that end at their events (the host decides whether they
-/// go on), one of them recording a series, give the same summaries and series (their
-/// histories stay on the device).
+/// Dispatches queued between readbacks (as on a hardware adapter), and the next group queued
+/// before the last one is read (double-buffered), change when the host sees a run, not what it
+/// computes: runs that end at their events (the host decides whether they go on), one of them
+/// recording a series, give the same summaries and series (their histories stay on the
+/// device). The host reads the bookkeeping of the runs found ended alone, not every run's
+/// after every group.
 #[test]
 fn queued_dispatches_compute_the_same_runs() {
     let Some(mut ctx) = context() else { return };
     let scenes = three_small_runs(None);
     ctx.set_dispatches_per_read(1);
+    ctx.set_pipelined(false);
     let one = summaries_on(&ctx, &scenes);
+    ctx.set_pipelined(true);
+    let before = ctx.readbacks();
+    let piped = summaries_on(&ctx, &scenes);
+    let after = ctx.readbacks();
     ctx.set_dispatches_per_read(3);
     let three = summaries_on(&ctx, &scenes);
     assert!(
@@ -1231,6 +1371,15 @@ fn queued_dispatches_compute_the_same_runs() {
         one.iter().any(|(_, rec)| rec.is_some()),
         "a run records a series"
     );
+    // Each run's bookkeeping is read where it ends, and where it stops at its events and
+    // goes on (a handful of times): far fewer than one per run and state readback.
+    let (states, books) = (after.states - before.states, after.books - before.books);
+    let runs = scenes.len() as u64;
+    assert!(
+        books >= runs && 4 * books < runs * states,
+        "{books} books read for {runs} runs over {states} state readbacks"
+    );
+    assert_same_runs(one.clone(), piped);
     assert_same_runs(one, three);
 }
 
