@@ -18,6 +18,7 @@ pub mod exact;
 pub mod gpu;
 pub mod json;
 pub mod math;
+pub mod plot;
 pub mod report;
 pub mod scene;
 pub mod store;

@@ -77,6 +77,22 @@ enum Command {
         #[arg(long)]
         threads: Option<usize>,
     },
+    /// Draw the picture of a file atwood wrote: a sweep's regime map with the exact
+    /// compression boundary and a field as colour, or a field against its one long axis.
+    Plot {
+        /// The HDF5 file (a sweep file).
+        file: PathBuf,
+        /// The picture: .svg (default: the file's name with .svg) or .png.
+        #[arg(short = 'o', long = "out", value_name = "OUT.svg|OUT.png")]
+        out: Option<PathBuf>,
+        /// The summary field drawn as colour, or against the axis (default: t_star on a map,
+        /// t_lo_rel_err on curves, where stored).
+        #[arg(long)]
+        field: Option<String>,
+        /// Overwrite an existing picture.
+        #[arg(long)]
+        force: bool,
+    },
     /// List the GPU adapters found, their type, and whether each has SHADER_F64.
     Info,
     /// Measure CPU node-steps per second for one run (single thread); with --gpu, runs per
@@ -291,6 +307,12 @@ fn main() -> Result<()> {
             force,
             threads,
         } => converge_command(&file, backend, out, force, threads)?,
+        Command::Plot {
+            file,
+            out,
+            field,
+            force,
+        } => plot_command(&file, &atwood::plot::PlotOptions { out, field, force })?,
         Command::Info => info_command(),
         Command::Bench {
             segments_per_length,
@@ -464,6 +486,10 @@ struct SweepFlags {
     /// No progress output.
     #[arg(long)]
     quiet: bool,
+    /// At the end, draw the sweep's picture next to its output (the output's name with .svg;
+    /// `atwood plot`).
+    #[arg(long)]
+    plot: bool,
     /// Start a sweep whose estimate is beyond the sizes that need confirming (node-steps,
     /// memory, output size).
     #[arg(long)]
@@ -589,6 +615,7 @@ fn sweep_command(path: &Path, flags: SweepFlags) -> Result<()> {
         force,
         dry_run,
         quiet,
+        plot,
         yes,
         backend,
     } = flags;
@@ -597,6 +624,11 @@ fn sweep_command(path: &Path, flags: SweepFlags) -> Result<()> {
     let out = out.unwrap_or_else(|| {
         PathBuf::from(path.file_stem().unwrap_or_default()).with_extension("h5")
     });
+    // The picture's target is checked before anything runs, as the output's is.
+    let picture = plot.then(|| atwood::plot::default_out(&out));
+    if let Some(p) = &picture {
+        atwood::store::check_target(p, force, &[path])?;
+    }
     let n_threads = atwood::engine::thread_count(threads);
     let e = sweep.estimate(n_threads);
     let mib = |b: f64| b / (1024.0 * 1024.0);
@@ -658,6 +690,16 @@ fn sweep_command(path: &Path, flags: SweepFlags) -> Result<()> {
         .map(|r| r.as_ref().map(|(s, _)| s))
         .collect();
     print!("{}", atwood::report::lift_off::independence(&summaries));
+    if let Some(p) = picture {
+        plot_command(
+            &out,
+            &atwood::plot::PlotOptions {
+                out: Some(p),
+                field: None,
+                force,
+            },
+        )?;
+    }
     if outcome.stopped {
         // A script must tell a stopped sweep from a finished one: the status of an interrupt.
         eprintln!(
@@ -668,6 +710,23 @@ fn sweep_command(path: &Path, flags: SweepFlags) -> Result<()> {
             out.display()
         );
         std::process::exit(EXIT_INTERRUPTED);
+    }
+    Ok(())
+}
+
+/// `atwood plot`: draws the picture and says what it shows and what it leaves out.
+fn plot_command(file: &Path, opts: &atwood::plot::PlotOptions) -> Result<()> {
+    let done = atwood::plot::plot(file, opts)?;
+    println!(
+        "atwood plot {}: wrote {}",
+        file.display(),
+        done.out.display()
+    );
+    for d in &done.drawn {
+        println!("  {d}");
+    }
+    for n in &done.notes {
+        println!("  not drawn: {n}");
     }
     Ok(())
 }

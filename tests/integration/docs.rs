@@ -78,7 +78,8 @@ fn no_document_points_outside_the_repository() {
         }
     }
     for f in files {
-        let text = std::fs::read_to_string(&f).unwrap();
+        // Binary files too (the bundled font, the README's picture), read as lossy text.
+        let text = String::from_utf8_lossy(&std::fs::read(&f).unwrap()).into_owned();
         assert!(
             !text.contains("../shared") && !text.contains("MODEL.md"),
             "{} refers to a file outside the repository",

@@ -15,6 +15,7 @@ mod hdf5;
 mod lanes;
 mod lift_off;
 mod outputs;
+mod plot;
 mod regimes;
 mod schemes;
 mod snap;

@@ -1,0 +1,104 @@
+//! Reading atwood's own HDF5 files back for the pictures (hdf5-pure's reader): the few
+//! accessors the pictures need, each error naming the file and the dataset.
+
+use super::PlotError;
+use hdf5_pure::{AttrValue, File};
+use std::path::{Path, PathBuf};
+
+/// An HDF5 file opened for reading.
+pub struct H5 {
+    file: File,
+    path: PathBuf,
+}
+
+/// Which of atwood's files a file is, from its root attributes (docs/output.md).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FileKind {
+    /// `atwood sweep`: root attribute `sweep`.
+    Sweep,
+    /// `atwood run --out`: root attribute `scene`.
+    Run,
+    /// `atwood converge --out`: root attribute `converge`.
+    Converge,
+}
+
+impl H5 {
+    /// Opens `path`.
+    pub fn open(path: &Path) -> Result<H5, PlotError> {
+        let file = File::open(path).map_err(|e| PlotError::Read {
+            path: path.to_path_buf(),
+            what: e.to_string(),
+        })?;
+        Ok(H5 {
+            file,
+            path: path.to_path_buf(),
+        })
+    }
+
+    /// The file's kind, or an error that says it is none of atwood's.
+    pub fn kind(&self) -> Result<FileKind, PlotError> {
+        let attrs = self.file.root().attrs().map_err(|e| self.error("/", e))?;
+        let has = |k: &str| attrs.contains_key(k);
+        match (has("engine"), has("sweep"), has("scene"), has("converge")) {
+            (true, true, _, _) => Ok(FileKind::Sweep),
+            (true, _, true, _) => Ok(FileKind::Run),
+            (true, _, _, true) => Ok(FileKind::Converge),
+            _ => Err(PlotError::Read {
+                path: self.path.clone(),
+                what: "not a file atwood wrote (no root attributes engine and sweep, scene or \
+                       converge)"
+                    .into(),
+            }),
+        }
+    }
+
+    /// The root attribute `name` as texts (one for a scalar text).
+    pub fn root_texts(&self, name: &str) -> Result<Vec<String>, PlotError> {
+        let attrs = self.file.root().attrs().map_err(|e| self.error("/", e))?;
+        match attrs.get(name) {
+            Some(AttrValue::VarLenString(s) | AttrValue::String(s)) => Ok(vec![s.clone()]),
+            Some(AttrValue::VarLenStringArray(v) | AttrValue::StringArray(v)) => Ok(v.clone()),
+            Some(other) => Err(self.error(name, format!("not a text attribute: {other:?}"))),
+            None => Err(self.error(name, "no such root attribute")),
+        }
+    }
+
+    /// Whether the dataset `path` exists.
+    pub fn has(&self, path: &str) -> bool {
+        self.file.dataset(path).is_ok()
+    }
+
+    /// The numbers of the dataset `path`, row-major, and its shape.
+    pub fn numbers(&self, path: &str) -> Result<(Vec<f64>, Vec<usize>), PlotError> {
+        let d = self.file.dataset(path).map_err(|e| self.error(path, e))?;
+        let shape = d.shape().map_err(|e| self.error(path, e))?;
+        let v = d.read_f64().map_err(|e| self.error(path, e))?;
+        Ok((v, shape.into_iter().map(|n| n as usize).collect()))
+    }
+
+    /// The numbers of the dataset `path`, flat.
+    pub fn column(&self, path: &str) -> Result<Vec<f64>, PlotError> {
+        Ok(self.numbers(path)?.0)
+    }
+
+    /// The texts of the string dataset `path`.
+    pub fn texts(&self, path: &str) -> Result<Vec<String>, PlotError> {
+        let d = self.file.dataset(path).map_err(|e| self.error(path, e))?;
+        d.read_string().map_err(|e| self.error(path, e))
+    }
+
+    /// The names of the members of group `path` that are groups.
+    pub fn groups(&self, path: &str) -> Vec<String> {
+        self.file
+            .group(path)
+            .and_then(|g| g.groups())
+            .unwrap_or_default()
+    }
+
+    fn error(&self, what: &str, e: impl std::fmt::Display) -> PlotError {
+        PlotError::Read {
+            path: self.path.clone(),
+            what: format!("{what}: {e}"),
+        }
+    }
+}
