@@ -33,9 +33,13 @@ enum Command {
         /// Write the summary and the series the scene asks for to this HDF5 file.
         #[arg(long, value_name = "FILE.h5")]
         out: Option<PathBuf>,
-        /// Overwrite an existing --out file.
+        /// Overwrite an existing --out file (and with --plot, its picture).
         #[arg(long)]
         force: bool,
+        /// With --out: draw the run's picture next to it (the output's name with .svg;
+        /// `atwood plot`).
+        #[arg(long, requires = "out")]
+        plot: bool,
     },
     /// Run a grid of scenes in parallel and write one HDF5 file.
     Sweep {
@@ -80,7 +84,7 @@ enum Command {
     /// Draw the picture of a file atwood wrote: a sweep's regime map with the exact
     /// compression boundary and a field as colour, or a field against its one long axis.
     Plot {
-        /// The HDF5 file (a sweep file).
+        /// The HDF5 file: a sweep, run or converge file.
         file: PathBuf,
         /// The picture: .svg (default: the file's name with .svg) or .png.
         #[arg(short = 'o', long = "out", value_name = "OUT.svg|OUT.png")]
@@ -89,6 +93,10 @@ enum Command {
         /// t_lo_rel_err on curves, where stored).
         #[arg(long)]
         field: Option<String>,
+        /// Instead of the picture: the chain in motion, one frame per shape snapshot, as a GIF
+        /// (a run file that recorded `shape`).
+        #[arg(long, value_name = "OUT.gif", conflicts_with_all = ["out", "field"])]
+        movie: Option<PathBuf>,
         /// Overwrite an existing picture.
         #[arg(long)]
         force: bool,
@@ -293,7 +301,8 @@ fn main() -> Result<()> {
             json,
             out,
             force,
-        } => run_command(&path, &set, json, out.as_deref(), force)?,
+            plot,
+        } => run_command(&path, &set, json, out.as_deref(), force, plot)?,
         Command::Sweep { sweep, flags } => sweep_command(&sweep, flags)?,
         Command::Check {
             suite,
@@ -311,8 +320,17 @@ fn main() -> Result<()> {
             file,
             out,
             field,
+            movie,
             force,
-        } => plot_command(&file, &atwood::plot::PlotOptions { out, field, force })?,
+        } => plot_command(
+            &file,
+            &atwood::plot::PlotOptions {
+                out,
+                field,
+                movie,
+                force,
+            },
+        )?,
         Command::Info => info_command(),
         Command::Bench {
             segments_per_length,
@@ -393,11 +411,17 @@ fn run_command(
     json: bool,
     out: Option<&Path>,
     force: bool,
+    plot: bool,
 ) -> Result<()> {
     let scene = Scene::load(path, set)?;
     warn(std::slice::from_ref(&scene));
     if let Some(out) = out {
         atwood::store::check_target(out, force, &[path])?;
+    }
+    // The picture's target is checked before the run, as the output's is.
+    let picture = out.filter(|_| plot).map(atwood::plot::default_out);
+    if let Some(p) = &picture {
+        atwood::store::check_target(p, force, &[path])?;
     }
     let (mut summary, recorded) = atwood::cpu::run::run_scene_recorded(&scene);
     if scene.error_estimate {
@@ -413,6 +437,22 @@ fn run_command(
         println!("{}", summary.to_json());
     } else {
         print_summary(&summary);
+    }
+    if let (Some(out), Some(p)) = (out, picture) {
+        let opts = atwood::plot::PlotOptions {
+            out: Some(p),
+            field: None,
+            movie: None,
+            force,
+        };
+        // With --json, stdout holds the JSON alone: the picture's lines go to stderr.
+        let done = atwood::plot::plot(out, &opts)?;
+        let lines = plot_lines(out, &done);
+        if json {
+            eprint!("{lines}");
+        } else {
+            print!("{lines}");
+        }
     }
     Ok(())
 }
@@ -696,6 +736,7 @@ fn sweep_command(path: &Path, flags: SweepFlags) -> Result<()> {
             &atwood::plot::PlotOptions {
                 out: Some(p),
                 field: None,
+                movie: None,
                 force,
             },
         )?;
@@ -717,18 +758,24 @@ fn sweep_command(path: &Path, flags: SweepFlags) -> Result<()> {
 /// `atwood plot`: draws the picture and says what it shows and what it leaves out.
 fn plot_command(file: &Path, opts: &atwood::plot::PlotOptions) -> Result<()> {
     let done = atwood::plot::plot(file, opts)?;
-    println!(
-        "atwood plot {}: wrote {}",
+    print!("{}", plot_lines(file, &done));
+    Ok(())
+}
+
+/// What `atwood plot` says: the picture written, what it shows, what it leaves out.
+fn plot_lines(file: &Path, done: &atwood::plot::Plotted) -> String {
+    let mut s = format!(
+        "atwood plot {}: wrote {}\n",
         file.display(),
         done.out.display()
     );
     for d in &done.drawn {
-        println!("  {d}");
+        s += &format!("  {d}\n");
     }
     for n in &done.notes {
-        println!("  not drawn: {n}");
+        s += &format!("  not drawn: {n}\n");
     }
-    Ok(())
+    s
 }
 
 /// Exit status of a sweep stopped by Ctrl-C, as shells report a command ended by SIGINT.

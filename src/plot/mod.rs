@@ -1,6 +1,9 @@
 //! Pictures of atwood's files (`atwood plot FILE.h5`): the file's kind decides what is drawn
-//! (docs/plots.md). A sweep: its regime map over two axes with the exact boundary of
-//! compression before lift-off and a field as colour, or a field against its one long axis.
+//! (docs/plots.md). A sweep (`sweep.rs`): its regime map over two axes with the exact boundary
+//! of compression before lift-off and a field as colour with contours, or a field against its
+//! one long axis. A run (`run.rs`): the blow-up with its fit, the local exponent, the shapes,
+//! the collapse profiles, and the chain in motion as a GIF. A converge file (`converge.rs`):
+//! work against precision.
 //!
 //! SVG by default; PNG where the output's name ends in `.png`, its text drawn with the font
 //! bundled in this folder (DejaVu Sans, `DejaVuSans-LICENSE.txt`), so that no system font
@@ -8,12 +11,23 @@
 //! `--force`. What a file does not hold is said (`Plotted::notes`), not an error: a picture of
 //! a sweep without regimes draws its field alone.
 
+pub mod converge;
 pub mod read;
+pub mod run;
 pub mod sweep;
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
+
+/// Four colours of the Okabe-Ito palette (blue, vermillion, bluish green, reddish purple),
+/// told apart with the common colour-vision deficiencies: curves of different things.
+pub const CURVES: [RGBColor; 4] = [
+    RGBColor(0, 114, 178),
+    RGBColor(213, 94, 0),
+    RGBColor(0, 158, 115),
+    RGBColor(204, 121, 167),
+];
 
 /// Why a picture could not be made.
 #[derive(Debug, thiserror::Error)]
@@ -57,6 +71,8 @@ pub struct PlotOptions {
     pub out: Option<PathBuf>,
     /// The summary field drawn as colour (a sweep); default `t_star` where it is stored.
     pub field: Option<String>,
+    /// Instead of the picture, the chain in motion as a GIF here (a run file with shapes).
+    pub movie: Option<PathBuf>,
     /// Replace an existing picture.
     pub force: bool,
 }
@@ -100,8 +116,11 @@ pub fn default_out(input: &Path) -> PathBuf {
     input.with_extension("svg")
 }
 
-/// Draws the picture that fits `input` (its kind is read from the file).
+/// Draws the picture that fits `input` (its kind is read from the file), or its movie.
 pub fn plot(input: &Path, opts: &PlotOptions) -> Result<Plotted, PlotError> {
+    if let Some(movie) = &opts.movie {
+        return write_movie(input, movie, opts.force);
+    }
     let out = opts.out.clone().unwrap_or_else(|| default_out(input));
     let format = Format::of(&out)?;
     crate::store::check_target(&out, opts.force, &[input])?;
@@ -113,11 +132,16 @@ pub fn plot(input: &Path, opts: &PlotOptions) -> Result<Plotted, PlotError> {
             let bytes = render(format, &picture, &out)?;
             (bytes, picture.drawn(), picture.notes.clone())
         }
-        kind => {
-            return Err(PlotError::Nothing {
-                path: input.to_path_buf(),
-                why: format!("pictures of a {kind:?} file are not drawn yet (sweep files are)"),
-            });
+        read::FileKind::Run => {
+            let data = run::RunData::read(&h5)?;
+            let picture = run::RunPicture::new(&data, input)?;
+            let bytes = render(format, &picture, &out)?;
+            (bytes, picture.drawn(), picture.notes.clone())
+        }
+        read::FileKind::Converge => {
+            let picture = converge::ConvergePicture::new(&h5, input)?;
+            let bytes = render(format, &picture, &out)?;
+            (bytes, picture.drawn(), picture.notes.clone())
         }
     };
     crate::store::write_atomic(&out, &bytes).map_err(|e| PlotError::Write {
@@ -125,6 +149,43 @@ pub fn plot(input: &Path, opts: &PlotOptions) -> Result<Plotted, PlotError> {
         what: e.to_string(),
     })?;
     Ok(Plotted { out, drawn, notes })
+}
+
+/// The chain in motion of the run file `input`, as a GIF at `out`.
+fn write_movie(input: &Path, out: &Path, force: bool) -> Result<Plotted, PlotError> {
+    if !out
+        .extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("gif"))
+    {
+        return Err(PlotError::Options(format!(
+            "{}: a movie's name ends in .gif",
+            out.display()
+        )));
+    }
+    crate::store::check_target(out, force, &[input])?;
+    let h5 = read::H5::open(input)?;
+    if h5.kind()? != read::FileKind::Run {
+        return Err(PlotError::Options(format!(
+            "{}: --movie takes a run file (atwood run --out), with shapes",
+            input.display()
+        )));
+    }
+    let data = run::RunData::read(&h5)?;
+    let bytes = run::movie(&data, input)?;
+    crate::store::write_atomic(out, &bytes).map_err(|e| PlotError::Write {
+        path: out.to_path_buf(),
+        what: e.to_string(),
+    })?;
+    let frames = data.shapes.as_ref().map_or(0, |s| s.0.len());
+    Ok(Plotted {
+        out: out.to_path_buf(),
+        drawn: vec![format!(
+            "{frames} frames of the chain over the pulley, {} ms each, time and phase on each",
+            run::FRAME_MS
+        )],
+        notes: vec![],
+    })
 }
 
 /// A drawing error as text (plotters' errors carry the backend's type).
@@ -180,7 +241,7 @@ fn render(format: Format, picture: &impl Picture, out: &Path) -> Result<Vec<u8>,
 
 /// The bundled font, registered once as plotters' `sans-serif` (PNG text; SVG text names the
 /// family and leaves the glyphs to the viewer).
-fn register_font() {
+pub(crate) fn register_font() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
         // The font is bundled and valid: a failure here is a build defect.

@@ -62,7 +62,7 @@ impl AxisData {
 }
 
 /// A number in at most four significant digits.
-fn num(v: f64) -> String {
+pub fn num(v: f64) -> String {
     if v == 0.0 {
         "0".into()
     } else if v.abs() >= 1e4 || v.abs() < 1e-4 {
@@ -574,7 +574,36 @@ impl<'a> SweepPicture<'a> {
             Rectangle::new([(ex[j], ey[i]), (ex[j + 1], ey[i + 1])], style)
         });
         chart.draw_series(cells).map_err(drawing)?;
+        // Labelled contours, where the grid holds the runs in grid order.
         let mut legend = vec![(Glyph::Square(MISSING), format!("{name} not measured"))];
+        if d.n_runs == ay.values.len() * n1 {
+            let levels = nice_levels(lo, hi, 6);
+            let font = ("sans-serif", 11).into_font().color(&WHITE);
+            for &level in &levels {
+                let segs = contour_segments(values, ax, ay, level);
+                if segs.is_empty() {
+                    continue;
+                }
+                chart
+                    .draw_series(
+                        segs.iter()
+                            .map(|&(a, b)| PathElement::new(vec![a, b], WHITE.stroke_width(1))),
+                    )
+                    .map_err(drawing)?;
+                // The label at the level's middle segment.
+                let (a, b) = segs[segs.len() / 2];
+                let at = (mid(ax, a.0, b.0), mid(ay, a.1, b.1));
+                chart
+                    .draw_series(std::iter::once(Text::new(num(level), at, font.clone())))
+                    .map_err(drawing)?;
+            }
+            if !levels.is_empty() {
+                legend.push((
+                    Glyph::Line(RGBColor(150, 150, 150)),
+                    format!("contours of {name}: white, labelled"),
+                ));
+            }
+        }
         if let Some((i2, i3)) = self.boundary_axes() {
             let line = boundary_line(&d.axes[i2], &d.axes[i3], i2 == 0);
             chart
@@ -684,7 +713,7 @@ impl<'a> SweepPicture<'a> {
         };
         let resolved = |r: usize| d.health.as_ref().is_none_or(|h| h[r].is_none());
         for (k, (label, runs)) in groups.iter().enumerate() {
-            let colour = CURVE_COLOURS[k % CURVE_COLOURS.len()];
+            let colour = super::CURVES[k % super::CURVES.len()];
             let mut pts: Vec<(f64, f64, usize)> = runs
                 .iter()
                 .filter(|&&r| values[r].is_finite())
@@ -756,14 +785,6 @@ const LEGEND_HEIGHT: u32 = 116;
 
 /// The colour of a cell whose field was not measured.
 const MISSING: RGBColor = RGBColor(225, 225, 225);
-
-/// The colours of a field's curves (Okabe-Ito).
-const CURVE_COLOURS: [RGBColor; 4] = [
-    RGBColor(0, 114, 178),
-    RGBColor(213, 94, 0),
-    RGBColor(0, 158, 115),
-    RGBColor(204, 121, 167),
-];
 
 /// A legend entry's glyph.
 #[derive(Debug, Clone, Copy)]
@@ -894,6 +915,104 @@ fn finite_range(v: &[f64]) -> (f64, f64) {
             (a.min(x), b.max(x))
         });
     if lo.is_finite() { (lo, hi) } else { (0.0, 1.0) }
+}
+
+/// At most `n` round levels (1, 2 or 5 times a power of ten apart, the smallest such step that
+/// gives no more than `n`) strictly inside `(lo, hi)`, each the nearest f64 to its decimal.
+pub fn nice_levels(lo: f64, hi: f64, n: usize) -> Vec<f64> {
+    if hi <= lo || !lo.is_finite() || !hi.is_finite() || n == 0 {
+        return vec![];
+    }
+    let raw = (hi - lo) / n as f64;
+    let e = raw.log10().floor() as i32;
+    let (m, e) = [1.0, 2.0, 5.0, 10.0]
+        .iter()
+        .map(|&m| (m, e))
+        .find(|&(m, e)| m * 10f64.powi(e) >= raw)
+        .unwrap_or((1.0, e + 1));
+    // k m 10^e, divided rather than multiplied by a power below 1 (exact decimals).
+    let value = |k: f64| {
+        if e < 0 {
+            k * m / 10f64.powi(-e)
+        } else {
+            k * m * 10f64.powi(e)
+        }
+    };
+    let step = value(1.0);
+    let mut out = Vec::new();
+    let mut k = (lo / step).floor() + 1.0;
+    while value(k) < hi {
+        if value(k) > lo {
+            out.push(value(k));
+        }
+        k += 1.0;
+    }
+    out
+}
+
+/// An axis coordinate halfway between `a` and `b` (geometric on a log axis).
+fn mid(axis: &AxisData, a: f64, b: f64) -> f64 {
+    if axis.log {
+        (a * b).sqrt()
+    } else {
+        0.5 * (a + b)
+    }
+}
+
+/// The segments of the contour `level` of `values` (row-major over the grid: rows the values
+/// of `ay`, columns those of `ax`), by marching squares over the cells between neighbouring
+/// runs, linear in each axis's drawing scale (log on a log axis). A cell with a missing corner
+/// has none; a saddle is split by its centre's mean.
+pub fn contour_segments(
+    values: &[f64],
+    ax: &AxisData,
+    ay: &AxisData,
+    level: f64,
+) -> Vec<((f64, f64), (f64, f64))> {
+    let (nx, ny) = (ax.values.len(), ay.values.len());
+    let scale = |a: &AxisData, v: f64| if a.log { v.log10() } else { v };
+    let unscale = |a: &AxisData, u: f64| if a.log { 10f64.powf(u) } else { u };
+    let mut out = Vec::new();
+    for i in 0..ny.saturating_sub(1) {
+        for j in 0..nx.saturating_sub(1) {
+            // Corners counter-clockwise from (j, i): their grid values and positions.
+            let c = [(i, j), (i, j + 1), (i + 1, j + 1), (i + 1, j)];
+            let v: Vec<f64> = c.iter().map(|&(r, q)| values[r * nx + q]).collect();
+            if v.iter().any(|x| !x.is_finite()) {
+                continue;
+            }
+            let pos = |k: usize| {
+                let (r, q) = c[k];
+                (scale(ax, ax.values[q]), scale(ay, ay.values[r]))
+            };
+            // The crossing on edge k (corner k to k + 1).
+            let cross = |k: usize| {
+                let (a, b) = (k, (k + 1) % 4);
+                let f = (level - v[a]) / (v[b] - v[a]);
+                let (pa, pb) = (pos(a), pos(b));
+                let u = (pa.0 + f * (pb.0 - pa.0), pa.1 + f * (pb.1 - pa.1));
+                (unscale(ax, u.0), unscale(ay, u.1))
+            };
+            let above: Vec<bool> = v.iter().map(|&x| x > level).collect();
+            let edges: Vec<usize> = (0..4).filter(|&k| above[k] != above[(k + 1) % 4]).collect();
+            match edges.len() {
+                2 => out.push((cross(edges[0]), cross(edges[1]))),
+                4 => {
+                    // A saddle: the centre's mean says which corners connect.
+                    let centre = 0.25 * v.iter().sum::<f64>();
+                    if (centre > level) == above[0] {
+                        out.push((cross(0), cross(1)));
+                        out.push((cross(2), cross(3)));
+                    } else {
+                        out.push((cross(3), cross(0)));
+                        out.push((cross(1), cross(2)));
+                    }
+                }
+                _ => {}
+            }
+        }
+    }
+    out
 }
 
 /// Viridis at `v` on `[lo, hi]`.
