@@ -10,6 +10,15 @@ use atwood::plot::sweep::{RegimeClass, SweepData, log_spaced};
 use atwood::summary::Regime;
 use std::path::Path;
 
+/// The width and height of the PNG at `path`, decoded whole (a truncated file fails).
+fn png_size(path: &Path) -> (u32, u32) {
+    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
+    let mut reader = decoder.read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    (info.width, info.height)
+}
+
 /// `atwood ARGS` in `dir`, which must succeed; its standard output.
 fn atwood_ok(dir: &Path, args: &[&str]) -> String {
     let out = common::atwood_in(dir, args);
@@ -139,9 +148,7 @@ fn the_regime_map_and_its_boundary_agree_with_the_runs() {
 
     let png = dir.path().join("across.png");
     atwood_ok(dir.path(), &["plot", "across.h5", "-o", "across.png"]);
-    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&png).unwrap()));
-    let reader = decoder.read_info().unwrap();
-    assert_eq!((reader.info().width, reader.info().height), (1300, 560));
+    assert_eq!(png_size(&png), (1300, 560));
     // An existing picture is kept without --force.
     let again = common::atwood_in(dir.path(), &["plot", "across.h5", "-o", "across.png"]);
     assert!(!again.status.success());
@@ -265,6 +272,8 @@ fn a_run_is_drawn_with_its_blow_up_shapes_and_movie() {
         "{phases:?}"
     );
 
+    atwood_ok(dir.path(), &["plot", "run.h5", "-o", "run.png"]);
+    assert_eq!(png_size(&dir.path().join("run.png")), (1200, 900));
     atwood_ok(dir.path(), &["plot", "run.h5", "--movie", "chain.gif"]);
     let mut decoder = gif::DecodeOptions::new()
         .read_info(std::fs::File::open(dir.path().join("chain.gif")).unwrap())
@@ -313,6 +322,8 @@ fn a_converge_file_is_drawn_as_work_against_precision() {
     let svg = std::fs::read_to_string(dir.path().join("wp.svg")).unwrap();
     // Three rungs' dots and the legend's.
     assert_eq!(svg.matches("<circle").count(), 4, "{svg}");
+    atwood_ok(dir.path(), &["plot", "wp.h5", "-o", "wp.png"]);
+    assert_eq!(png_size(&dir.path().join("wp.png")), (1000, 700));
 }
 
 /// The contours of a linear field lie on its level lines exactly (marching squares
