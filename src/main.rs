@@ -81,6 +81,19 @@ enum Command {
         #[arg(long)]
         threads: Option<usize>,
     },
+    /// Merge the files of a sweep's shards (`atwood sweep --shard I/N`) into the file the
+    /// sweep writes in one process; checks that they are of one sweep and engine build and
+    /// hold every run once, and writes nothing otherwise.
+    Merge {
+        /// The merged file.
+        out: PathBuf,
+        /// The shards' files.
+        #[arg(required = true)]
+        shards: Vec<PathBuf>,
+        /// Overwrite an existing merged file.
+        #[arg(long)]
+        force: bool,
+    },
     /// Draw the picture of a file atwood wrote: a sweep's regime map with the exact
     /// compression boundary and a field as colour, or a field against its one long axis.
     Plot {
@@ -171,6 +184,11 @@ enum Command {
         #[arg(long, requires = "gpu", value_delimiter = ',', value_parser = workgroup_size_arg)]
         workgroup_sizes: Vec<u32>,
     },
+}
+
+/// `--shard I/N` or `--shard slurm`.
+fn shard_arg(s: &str) -> Result<atwood::sweep::shard::Shard, String> {
+    atwood::sweep::shard::Shard::parse(s)
 }
 
 /// A workgroup size the step kernel is compiled for (`--workgroup-sizes`).
@@ -331,6 +349,15 @@ fn main() -> Result<()> {
                 force,
             },
         )?,
+        Command::Merge { out, shards, force } => {
+            let m = atwood::sweep::shard::merge(&out, &shards, force)?;
+            println!(
+                "atwood merge: {} runs from {} shards into {}",
+                m.runs,
+                m.shards,
+                out.display()
+            );
+        }
         Command::Info => info_command(),
         Command::Bench {
             segments_per_length,
@@ -530,6 +557,11 @@ struct SweepFlags {
     /// `atwood plot`).
     #[arg(long)]
     plot: bool,
+    /// Run only share I of N of the runs (balanced by estimated cost), into a file of its own
+    /// (default NAME.shardIofN.h5) that `atwood merge` takes; `slurm` takes I and N from the
+    /// Slurm array task.
+    #[arg(long, value_name = "I/N|slurm", value_parser = shard_arg, conflicts_with = "plot")]
+    shard: Option<atwood::sweep::shard::Shard>,
     /// Start a sweep whose estimate is beyond the sizes that need confirming (node-steps,
     /// memory, output size).
     #[arg(long)]
@@ -656,13 +688,15 @@ fn sweep_command(path: &Path, flags: SweepFlags) -> Result<()> {
         dry_run,
         quiet,
         plot,
+        shard,
         yes,
         backend,
     } = flags;
     let sweep = Sweep::load(path)?;
     warn(&sweep.runs);
     let out = out.unwrap_or_else(|| {
-        PathBuf::from(path.file_stem().unwrap_or_default()).with_extension("h5")
+        let whole = PathBuf::from(path.file_stem().unwrap_or_default()).with_extension("h5");
+        shard.map_or(whole.clone(), |s| s.default_out(&whole))
     });
     // The picture's target is checked before anything runs, as the output's is.
     let picture = plot.then(|| atwood::plot::default_out(&out));
@@ -718,6 +752,7 @@ fn sweep_command(path: &Path, flags: SweepFlags) -> Result<()> {
         force,
         allow_other_build,
         progress: !quiet,
+        shard,
     };
     let outcome = run_sweep(&sweep, &opts, &stop)?;
     if let Some(w) = &outcome.journal_warning {
@@ -744,11 +779,15 @@ fn sweep_command(path: &Path, flags: SweepFlags) -> Result<()> {
     if outcome.stopped {
         // A script must tell a stopped sweep from a finished one: the status of an interrupt.
         eprintln!(
-            "stopped: {} runs not run; {} holds the runs so far; continue with: atwood sweep {} --out {} --resume",
-            outcome.results.iter().filter(|r| r.is_none()).count(),
+            "stopped: {} runs not run; {} holds the runs so far; continue with: atwood sweep {} --out {}{} --resume",
+            outcome.not_run,
             out.display(),
             path.display(),
-            out.display()
+            out.display(),
+            shard.map_or(String::new(), |s| format!(
+                " --shard {}/{}",
+                s.index, s.count
+            ))
         );
         std::process::exit(EXIT_INTERRUPTED);
     }

@@ -12,8 +12,9 @@
 //! a sweep without regimes draws its field alone.
 
 pub mod converge;
-pub mod read;
 pub mod run;
+
+pub use crate::store::read;
 pub mod sweep;
 
 use plotters::coord::Shift;
@@ -33,13 +34,8 @@ pub const CURVES: [RGBColor; 4] = [
 #[derive(Debug, thiserror::Error)]
 pub enum PlotError {
     /// The input could not be read, or is not one of atwood's files.
-    #[error("{path}: {what}")]
-    Read {
-        /// The input.
-        path: PathBuf,
-        /// What went wrong.
-        what: String,
-    },
+    #[error(transparent)]
+    Read(#[from] crate::store::read::ReadError),
     /// The file holds nothing this picture can draw.
     #[error("{path}: nothing to draw: {why}")]
     Nothing {

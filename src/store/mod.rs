@@ -6,6 +6,7 @@
 //! for a converge table) and [`encode`]s it; [`write_atomic`] puts the bytes in place so that
 //! a reader never sees half a file. The layouts are described in docs/output.md.
 
+pub mod read;
 pub mod run;
 
 use hdf5_pure::{AttrValue, FileBuilder, GroupBuilder};

@@ -10,11 +10,12 @@
 //! renamed; once complete the journal is removed.
 
 use super::Sweep;
-use super::file::{RunResult, sweep_file};
+use super::file::{RunResult, sweep_group};
 pub use super::journal::journal_path;
 use super::journal::{Identity, Journal, JournalError, Resumed};
+use super::shard::{self, Shard};
 use crate::engine::{Engine, EngineError};
-use crate::store::{Provenance, StoreError, TargetError, check_target, write_atomic};
+use crate::store::{Provenance, StoreError, TargetError, check_target, encode, write_atomic};
 use crate::summary::RunSummary;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -41,6 +42,9 @@ pub struct SweepOptions {
     pub progress: bool,
     /// Where the runs are computed.
     pub engine: Engine,
+    /// Run only this share of the runs (`--shard`; none: all), and write the file the merge
+    /// takes ([`super::shard`]).
+    pub shard: Option<Shard>,
 }
 
 /// Why a sweep could not run.
@@ -68,8 +72,12 @@ pub enum SweepRunError {
 pub struct SweepOutcome {
     /// Per run: its summary and series, or `None` if it did not run (stopped).
     pub results: Vec<Option<RunResult>>,
-    /// Whether the sweep was stopped before all runs finished.
+    /// Whether the sweep was stopped before all its runs (its shard's) finished.
     pub stopped: bool,
+    /// This process's runs: all, or its shard's.
+    pub own: usize,
+    /// Its runs not run (stopped).
+    pub not_run: usize,
     /// Runs by status.
     pub counts: BTreeMap<&'static str, usize>,
     /// Runs taken from the journal rather than run.
@@ -84,14 +92,19 @@ impl SweepOutcome {
     /// One line: the output, the runs done (and from the journal), the wall time, the counts
     /// by status.
     pub fn describe(&self, out: &Path, runs: usize) -> String {
-        let done = self.results.iter().filter(|r| r.is_some()).count();
+        let done = self.own - self.not_run;
+        let of = if self.own == runs {
+            format!("{runs}")
+        } else {
+            format!("{} (this shard's, of {runs})", self.own)
+        };
         let counts: Vec<String> = self
             .counts
             .iter()
             .map(|(k, v)| format!("{k} {v}"))
             .collect();
         format!(
-            "{}: {done}/{runs} runs ({} from the journal) in {:.1} s: {}",
+            "{}: {done}/{of} runs ({} from the journal) in {:.1} s: {}",
             out.display(),
             self.resumed,
             self.wall_s,
@@ -119,7 +132,10 @@ fn take_outputs(
     if !opts.resume && !opts.force && opts.out.exists() {
         return Err(SweepRunError::Exists(opts.out.clone()));
     }
-    let id = Identity::of(sweep);
+    let id = Identity {
+        shard: opts.shard,
+        ..Identity::of(sweep)
+    };
     Ok(if opts.resume {
         let (j, r) = Journal::resume(&journal, &id, opts.allow_other_build)?;
         (j, r, id)
@@ -147,10 +163,16 @@ pub fn run_sweep(
     let journal_warning = taken.warning();
     let mut results = taken.results;
     let resumed = results.iter().filter(|r| r.is_some()).count();
-    let todo: Vec<usize> = (0..n).filter(|&i| results[i].is_none()).collect();
+    // This process's runs: all, or its shard's.
+    let shares = opts.shard.map(|s| shard::shares(sweep, s.count));
+    let own = |i: usize| match (&opts.shard, &shares) {
+        (Some(s), Some(sh)) => s.owns(sh, i),
+        _ => true,
+    };
+    let todo: Vec<usize> = (0..n).filter(|&i| own(i) && results[i].is_none()).collect();
     let progress = Progress::new(
         opts.progress,
-        n,
+        (0..n).filter(|&i| own(i)).count(),
         resumed,
         results.iter().flatten().filter(|r| failed(&r.0)).count(),
     );
@@ -176,7 +198,7 @@ pub fn run_sweep(
                 let saved = journal
                     .sync()
                     .map_err(SweepRunError::from)
-                    .and_then(|_| checkpoint(sweep, &results, &opts.out, &prov));
+                    .and_then(|_| checkpoint(sweep, &results, opts, &id, &prov));
                 if let Err(e) = saved {
                     outcome_err.get_or_insert(e);
                     stop.store(true, Ordering::Relaxed);
@@ -193,13 +215,14 @@ pub fn run_sweep(
         if matches!(e, SweepRunError::Engine(_)) {
             // The device failed: the runs finished before it are kept in the file.
             let _ = journal.sync();
-            let _ = checkpoint(sweep, &results, &opts.out, &prov);
+            let _ = checkpoint(sweep, &results, opts, &id, &prov);
         }
         return Err(e);
     }
     journal.sync()?;
-    checkpoint(sweep, &results, &opts.out, &prov)?;
-    let stopped = results.iter().any(|r| r.is_none());
+    checkpoint(sweep, &results, opts, &id, &prov)?;
+    let not_run = (0..n).filter(|&i| own(i) && results[i].is_none()).count();
+    let stopped = not_run > 0;
     if !stopped {
         // Finished: the file is complete, the journal is no longer needed.
         journal.finish()?;
@@ -209,6 +232,8 @@ pub fn run_sweep(
         *counts.entry(s.status.as_str()).or_insert(0) += 1;
     }
     Ok(SweepOutcome {
+        own: (0..n).filter(|&i| own(i)).count(),
+        not_run,
         results,
         stopped,
         counts,
@@ -218,14 +243,19 @@ pub fn run_sweep(
     })
 }
 
+/// Writes the file of `results` so far (with a shard's `/shard` group).
 fn checkpoint(
     sweep: &Sweep,
     results: &[Option<RunResult>],
-    out: &Path,
+    opts: &SweepOptions,
+    id: &Identity,
     prov: &Provenance,
 ) -> Result<(), SweepRunError> {
-    let bytes = sweep_file(sweep, results, prov)?;
-    write_atomic(out, &bytes)?;
+    let mut tree = sweep_group(sweep, results, prov);
+    if let Some(s) = &opts.shard {
+        tree.add(shard::shard_group(s, id, results));
+    }
+    write_atomic(&opts.out, &encode(&tree)?)?;
     Ok(())
 }
 

@@ -32,6 +32,11 @@ pub fn sweep_file(
     results: &[Option<RunResult>],
     prov: &Provenance,
 ) -> Result<Vec<u8>, StoreError> {
+    encode(&sweep_group(sweep, results, prov))
+}
+
+/// The tree of [`sweep_file`] (a shard adds its `/shard` group before encoding).
+pub fn sweep_group(sweep: &Sweep, results: &[Option<RunResult>], prov: &Provenance) -> Group {
     let mut r = root("sweep", &sweep.text, prov);
     let keys: Vec<String> = sweep.axes.iter().map(|a| a.key.clone()).collect();
     r.attr("axes", Attr::Texts(keys));
@@ -136,5 +141,5 @@ pub fn sweep_file(
             r.add(run_group(&format!("run{i:06}"), None, Some(rec)));
         }
     }
-    encode(&r)
+    r
 }

@@ -50,6 +50,9 @@ pub struct Identity {
     /// Digest of each run's scene (not written: each entry carries its own).
     #[serde(skip)]
     pub scenes: Vec<String>,
+    /// The share of the runs this journal's sweep runs (`--shard`; none: all).
+    #[serde(default)]
+    pub shard: Option<super::shard::Shard>,
 }
 
 impl Identity {
@@ -70,6 +73,7 @@ impl Identity {
             runs: sweep.runs.len(),
             sweep_text: sweep.text.clone(),
             scenes,
+            shard: None,
         }
     }
 
@@ -87,6 +91,18 @@ impl Identity {
             return Some(format!(
                 "it has {} runs, this sweep {}",
                 self.runs, other.runs
+            ));
+        }
+        if self.shard != other.shard {
+            let say = |s: &Option<super::shard::Shard>| {
+                s.map_or("the whole sweep".to_string(), |s| {
+                    format!("shard {}/{}", s.index, s.count)
+                })
+            };
+            return Some(format!(
+                "it is of {}, this of {}",
+                say(&self.shard),
+                say(&other.shard)
             ));
         }
         if self.sweep_hash == other.sweep_hash {

@@ -25,6 +25,7 @@
 pub mod exec;
 pub mod file;
 pub mod journal;
+pub mod shard;
 
 use crate::scene::{Origin, Override, Scene, SceneError};
 use crate::summary::field;

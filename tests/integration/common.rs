@@ -15,6 +15,24 @@ pub fn atwood_in(dir: &Path, args: &[&str]) -> Output {
         .expect("atwood runs")
 }
 
+/// `atwood ARGS` in `dir`, which must succeed; its standard output.
+pub fn atwood_ok(dir: &Path, args: &[&str]) -> String {
+    let out = atwood_in(dir, args);
+    assert!(
+        out.status.success(),
+        "atwood {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// `atwood ARGS` in `dir`, which must fail; its standard error.
+pub fn atwood_fails(dir: &Path, args: &[&str]) -> String {
+    let out = atwood_in(dir, args);
+    assert!(!out.status.success(), "atwood {args:?} succeeded");
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
 /// The `atwood` binary run with `args` in the repository (its `sweeps/` at hand).
 pub fn atwood(args: &[&str]) -> Output {
     atwood_in(Path::new(env!("CARGO_MANIFEST_DIR")), args)

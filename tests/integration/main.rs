@@ -18,6 +18,7 @@ mod outputs;
 mod plot;
 mod regimes;
 mod schemes;
+mod shard;
 mod snap;
 mod statuses;
 mod stop;

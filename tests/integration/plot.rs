@@ -19,16 +19,7 @@ fn png_size(path: &Path) -> (u32, u32) {
     (info.width, info.height)
 }
 
-/// `atwood ARGS` in `dir`, which must succeed; its standard output.
-fn atwood_ok(dir: &Path, args: &[&str]) -> String {
-    let out = common::atwood_in(dir, args);
-    assert!(
-        out.status.success(),
-        "atwood {args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
+use common::atwood_ok;
 
 /// Every stored regime has its class and the not-run runs theirs, whatever the regime field
 /// holds; an unknown regime is drawn as not run.

@@ -46,6 +46,7 @@ fn results_do_not_depend_on_the_thread_count() {
             allow_other_build: false,
             force: true,
             progress: false,
+            shard: None,
         };
         let out = run_sweep(&sweep, &opts, &AtomicBool::new(false)).unwrap();
         assert!(!out.stopped);

@@ -1,0 +1,198 @@
+//! `atwood sweep --shard I/N` and `atwood merge`: shares balanced by cost and the same on every
+//! call, shards that merge into the single-process file (every dataset equal but the wall
+//! times), a merge that names what is wrong and writes nothing, and the share of a Slurm array
+//! task read from its environment.
+
+use crate::common;
+
+use atwood::sweep::shard::{Shard, shares_of};
+use std::collections::HashMap;
+
+/// The shares: every run in one, the loads within the costliest run of each other, the same
+/// split on every call.
+#[test]
+fn shares_are_balanced_by_cost_and_deterministic() {
+    // Costs spread over three decades, in a scrambled order.
+    let costs: Vec<f64> = (0..37)
+        .map(|k| 10f64.powf(((k * 17) % 37) as f64 / 12.0))
+        .collect();
+    for count in [1, 2, 3, 4, 7] {
+        let s = shares_of(&costs, count);
+        assert_eq!(s, shares_of(&costs, count), "deterministic");
+        let mut load = vec![0.0; count];
+        for (r, &k) in s.iter().enumerate() {
+            assert!(k < count);
+            load[k] += costs[r];
+        }
+        let (lo, hi) = load
+            .iter()
+            .fold((f64::INFINITY, 0f64), |(a, b), &l| (a.min(l), b.max(l)));
+        let top = costs.iter().cloned().fold(0.0, f64::max);
+        assert!(hi - lo <= top, "{count} shards: loads {load:?}");
+    }
+}
+
+/// `I/N` and `slurm` (the array task's id less the array's first, of its count).
+#[test]
+fn the_shard_is_read_from_its_flag_or_the_slurm_array() {
+    assert_eq!(Shard::parse("2/4").unwrap(), Shard { index: 2, count: 4 });
+    for bad in ["4/4", "1/0", "x/2", "3"] {
+        let e = Shard::parse(bad).unwrap_err();
+        assert!(e.contains(bad) && e.contains("0 <= I < N"), "{e}");
+    }
+    let env = |pairs: &[(&str, &str)]| {
+        let m: HashMap<String, String> = pairs
+            .iter()
+            .map(|(k, v)| (k.to_string(), v.to_string()))
+            .collect();
+        move |k: &str| m.get(k).cloned()
+    };
+    let task = env(&[
+        ("SLURM_ARRAY_TASK_ID", "5"),
+        ("SLURM_ARRAY_TASK_MIN", "4"),
+        ("SLURM_ARRAY_TASK_COUNT", "3"),
+    ]);
+    assert_eq!(
+        Shard::from_slurm(task).unwrap(),
+        Shard { index: 1, count: 3 }
+    );
+    let by_max = env(&[("SLURM_ARRAY_TASK_ID", "2"), ("SLURM_ARRAY_TASK_MAX", "3")]);
+    assert_eq!(
+        Shard::from_slurm(by_max).unwrap(),
+        Shard { index: 2, count: 4 }
+    );
+    let e = Shard::from_slurm(env(&[])).unwrap_err();
+    assert!(e.contains("SLURM_ARRAY_TASK_ID"), "{e}");
+    let outside = env(&[
+        ("SLURM_ARRAY_TASK_ID", "9"),
+        ("SLURM_ARRAY_TASK_COUNT", "4"),
+    ]);
+    assert!(Shard::from_slurm(outside).is_err());
+}
+
+use common::{atwood_fails as fails, atwood_ok as ok};
+
+/// Three shards of a sweep with series, merged, give the single-process file: the same
+/// datasets with the same values bit for bit, the wall times apart. A shard's file is a valid
+/// sweep file of its own runs. A merge missing a shard, with one twice, with a shard of
+/// another sweep, or with a file that is no shard says which and writes nothing.
+#[test]
+fn shards_merge_into_the_single_process_file() {
+    let dir = common::tmp();
+    let d = dir.path();
+    // 3 x 3 runs, one of them asking for a series.
+    let text = "[chain]\npi2 = 0.3\npi3 = 0.0\n\n[numerics]\nsegments_per_length = 60\n\
+                t_end = 1.5\n\n[output]\nseries = [\"kbar\"]\ninterval = 0.05\n\n\
+                [[sweep.axis]]\nkey = \"chain.pi2\"\nvalues = [0.1, 0.3, 0.6]\n\n\
+                [[sweep.axis]]\nkey = \"chain.pi3\"\nvalues = [0, 0.5, 1]\n";
+    std::fs::write(d.join("s.toml"), text).unwrap();
+    ok(d, &["sweep", "s.toml", "--quiet", "--out", "whole.h5"]);
+    for i in 0..3 {
+        let said = ok(
+            d,
+            &["sweep", "s.toml", "--quiet", "--shard", &format!("{i}/3")],
+        );
+        assert!(said.contains(&format!("s.shard{i}of3.h5")), "{said}");
+    }
+    let said = ok(
+        d,
+        &[
+            "merge",
+            "merged.h5",
+            "s.shard0of3.h5",
+            "s.shard1of3.h5",
+            "s.shard2of3.h5",
+        ],
+    );
+    assert!(said.contains("9 runs from 3 shards"), "{said}");
+    common::python(
+        d,
+        r#"
+import h5py, numpy as np
+a, b = h5py.File("whole.h5", "r"), h5py.File("merged.h5", "r")
+def walk(g, out, p=""):
+    for k in g:
+        o = g[k]
+        if isinstance(o, h5py.Group):
+            walk(o, out, p + "/" + k)
+        else:
+            out[p + "/" + k] = o
+da, db = {}, {}
+walk(a, da); walk(b, db)
+assert sorted(da) == sorted(db), set(da) ^ set(db)
+assert any(k.startswith("/run000") for k in da), "a run's series"
+for k in da:
+    if k.endswith("wall_s"):
+        continue
+    x, y = da[k][()], db[k][()]
+    assert x.dtype == y.dtype and x.shape == y.shape, k
+    if x.dtype.kind == "f":
+        assert np.array_equal(x.view(np.uint64), y.view(np.uint64)), k
+    else:
+        assert np.array_equal(x, y), k
+    assert dict(da[k].attrs) == dict(db[k].attrs), k
+for k in a.attrs:
+    if k != "created_unix_s":
+        assert np.array_equal(a.attrs[k], b.attrs[k]), k
+# A shard's file: its own runs done, the others not run.
+s = h5py.File("s.shard0of3.h5", "r")
+done = s["runs/done"][()]
+assert 0 < done.sum() < 9, done
+assert all(st == "not_run" for st, d in zip(s["runs/status"].asstr()[()], done) if d == 0)
+print("ok")
+"#,
+    );
+
+    let e = fails(d, &["merge", "m.h5", "s.shard0of3.h5", "s.shard2of3.h5"]);
+    assert!(e.contains("are in no shard given (runs "), "{e}");
+    let e = fails(
+        d,
+        &[
+            "merge",
+            "m.h5",
+            "s.shard0of3.h5",
+            "s.shard0of3.h5",
+            "s.shard1of3.h5",
+            "s.shard2of3.h5",
+        ],
+    );
+    assert!(e.contains("is in two shards"), "{e}");
+    let e = fails(d, &["merge", "m.h5", "s.shard0of3.h5", "whole.h5"]);
+    assert!(
+        e.contains("whole.h5") && e.contains("no /shard group"),
+        "{e}"
+    );
+    std::fs::write(
+        d.join("other.toml"),
+        text.replace("t_end = 1.5", "t_end = 1.4"),
+    )
+    .unwrap();
+    ok(d, &["sweep", "other.toml", "--quiet", "--shard", "1/3"]);
+    let e = fails(
+        d,
+        &[
+            "merge",
+            "m.h5",
+            "s.shard0of3.h5",
+            "other.shard1of3.h5",
+            "s.shard2of3.h5",
+        ],
+    );
+    assert!(
+        e.contains("other.shard1of3.h5: a shard of another sweep"),
+        "{e}"
+    );
+    assert!(!d.join("m.h5").exists(), "nothing written");
+    // The merged file is not replaced without --force.
+    let e = fails(
+        d,
+        &[
+            "merge",
+            "merged.h5",
+            "s.shard0of3.h5",
+            "s.shard1of3.h5",
+            "s.shard2of3.h5",
+        ],
+    );
+    assert!(e.contains("--force"), "{e}");
+}
