@@ -81,6 +81,41 @@ enum Command {
         #[arg(long)]
         threads: Option<usize>,
     },
+    /// Print (or write with -o, or submit with --submit) the script that runs a sweep as a
+    /// Slurm job array of --tasks shards, each with --resume, and merges them once the array
+    /// has succeeded (docs/cluster.md).
+    Slurm {
+        /// Sweep file (TOML).
+        sweep: PathBuf,
+        /// Array tasks: the sweep's shards.
+        #[arg(long)]
+        tasks: usize,
+        /// One GPU per task (--gres=gpu:1), the tasks on the GPU path.
+        #[arg(long)]
+        gpu: bool,
+        /// At most this many tasks at once (the array's %K).
+        #[arg(long)]
+        throttle: Option<usize>,
+        /// The tasks' time limit (Slurm's --time: HH:MM:SS, D-HH:MM:SS, ...).
+        #[arg(long, value_parser = slurm_time_arg)]
+        time: Option<String>,
+        /// The partition.
+        #[arg(long)]
+        partition: Option<String>,
+        /// The merged file (default: the sweep file's name with .h5, in the current folder;
+        /// the shards and the job files go beside it).
+        #[arg(long = "merged", value_name = "FILE.h5")]
+        merged: Option<PathBuf>,
+        /// Write the script here instead of printing it.
+        #[arg(short = 'o', long = "out", value_name = "SCRIPT.sh")]
+        out: Option<PathBuf>,
+        /// Submit it (writes it first: -o, default NAME.slurm.sh).
+        #[arg(long)]
+        submit: bool,
+        /// Overwrite an existing script.
+        #[arg(long)]
+        force: bool,
+    },
     /// Merge the files of a sweep's shards (`atwood sweep --shard I/N`) into the file the
     /// sweep writes in one process; checks that they are of one sweep and engine build and
     /// hold every run once, and writes nothing otherwise.
@@ -184,6 +219,87 @@ enum Command {
         #[arg(long, requires = "gpu", value_delimiter = ',', value_parser = workgroup_size_arg)]
         workgroup_sizes: Vec<u32>,
     },
+}
+
+/// `--time` of `atwood slurm`.
+fn slurm_time_arg(s: &str) -> Result<String, String> {
+    atwood::sweep::slurm::check_time(s).map(|_| s.to_string())
+}
+
+/// `atwood slurm`: the job array's script, printed, written or submitted.
+#[allow(clippy::too_many_arguments)]
+fn slurm_command(
+    path: &Path,
+    tasks: usize,
+    gpu: bool,
+    throttle: Option<usize>,
+    time: Option<String>,
+    partition: Option<String>,
+    merged: Option<PathBuf>,
+    out: Option<PathBuf>,
+    submit: bool,
+    force: bool,
+) -> Result<()> {
+    use atwood::sweep::slurm::{SlurmJob, plain_name};
+    let sweep = atwood::sweep::Sweep::load(path)?;
+    if tasks == 0 || tasks > sweep.runs.len() {
+        anyhow::bail!(
+            "--tasks {tasks}: give 1 to {} (the sweep's runs)",
+            sweep.runs.len()
+        );
+    }
+    if throttle == Some(0) {
+        anyhow::bail!("--throttle 0: give at least 1 task at once");
+    }
+    let merged = merged.unwrap_or_else(|| {
+        PathBuf::from(path.file_stem().unwrap_or_default()).with_extension("h5")
+    });
+    let stem = merged.file_stem().unwrap_or_default().to_string_lossy();
+    if !plain_name(&stem) || merged.file_name() != Some(merged.as_os_str()) {
+        anyhow::bail!(
+            "--merged {}: a file name in the current folder whose stem has only letters, digits, '.', '_' and '-' (it names the job files and logs)",
+            merged.display()
+        );
+    }
+    if let Some(p) = partition.as_deref().filter(|p| !plain_name(p)) {
+        anyhow::bail!("--partition {p}: letters, digits, '.', '_' and '-' only");
+    }
+    let abs = |p: &Path| std::path::absolute(p).with_context(|| p.display().to_string());
+    let job = SlurmJob {
+        sweep: abs(path)?,
+        dir: abs(Path::new("."))?,
+        out: merged.clone(),
+        atwood: std::env::current_exe().context("the atwood binary's path")?,
+        tasks,
+        throttle,
+        gpu,
+        time,
+        partition,
+    };
+    let script = job.script();
+    let target = out.or_else(|| submit.then(|| merged.with_extension("slurm.sh")));
+    let Some(target) = target else {
+        print!("{script}");
+        return Ok(());
+    };
+    atwood::store::check_target(&target, force, &[path])?;
+    atwood::store::write_atomic(&target, script.as_bytes())?;
+    println!("atwood slurm: wrote {}", target.display());
+    if submit {
+        let run = std::process::Command::new("bash")
+            .arg(&target)
+            .output()
+            .context("bash runs the script")?;
+        if !run.status.success() {
+            anyhow::bail!(
+                "submitting {} failed: {}",
+                target.display(),
+                String::from_utf8_lossy(&run.stderr).trim()
+            );
+        }
+        print!("{}", String::from_utf8_lossy(&run.stdout));
+    }
+    Ok(())
 }
 
 /// `--shard I/N` or `--shard slurm`.
@@ -348,6 +464,20 @@ fn main() -> Result<()> {
                 movie,
                 force,
             },
+        )?,
+        Command::Slurm {
+            sweep,
+            tasks,
+            gpu,
+            throttle,
+            time,
+            partition,
+            merged,
+            out,
+            submit,
+            force,
+        } => slurm_command(
+            &sweep, tasks, gpu, throttle, time, partition, merged, out, submit, force,
         )?,
         Command::Merge { out, shards, force } => {
             let m = atwood::sweep::shard::merge(&out, &shards, force)?;

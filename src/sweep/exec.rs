@@ -65,6 +65,9 @@ pub enum SweepRunError {
     /// The engine failed (the runs finished before are kept).
     #[error(transparent)]
     Engine(#[from] EngineError),
+    /// A shard's output is not this shard's.
+    #[error("{0}")]
+    Shard(String),
 }
 
 /// What a sweep produced.
@@ -137,8 +140,29 @@ fn take_outputs(
         ..Identity::of(sweep)
     };
     Ok(if opts.resume {
-        let (j, r) = Journal::resume(&journal, &id, opts.allow_other_build)?;
-        (j, r, id)
+        match Journal::resume(&journal, &id, opts.allow_other_build) {
+            Ok((j, r)) => (j, r, id),
+            // A shard without a journal (a Slurm task started, or sent again after it was
+            // done): it starts from what its file holds, or from nothing.
+            Err(JournalError::NothingToResume(_)) if opts.shard.is_some() => {
+                let results = shard::results_in(&opts.out, &id)
+                    .map_err(SweepRunError::Shard)?
+                    .unwrap_or_else(|| vec![None; sweep.runs.len()]);
+                // The file's runs go into the new journal: a later resume reads the journal.
+                let mut j = Journal::start(&journal, &id, true)?;
+                for (i, r) in results.iter().enumerate() {
+                    if let Some((s, rec)) = r {
+                        j.append(i, &id.scenes[i], s.clone(), rec.clone())?;
+                    }
+                }
+                let r = Resumed {
+                    results,
+                    ..Resumed::default()
+                };
+                (j, r, id)
+            }
+            Err(e) => return Err(e.into()),
+        }
     } else {
         let j = Journal::start(&journal, &id, opts.force)?;
         let r = Resumed {

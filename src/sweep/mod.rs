@@ -26,6 +26,7 @@ pub mod exec;
 pub mod file;
 pub mod journal;
 pub mod shard;
+pub mod slurm;
 
 use crate::scene::{Origin, Override, Scene, SceneError};
 use crate::summary::field;

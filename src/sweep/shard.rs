@@ -249,6 +249,7 @@ fn list(runs: &[usize]) -> String {
 /// One shard file read back.
 struct ShardFile {
     path: PathBuf,
+    index: u64,
     count: u64,
     runs: u64,
     sweep_hash: String,
@@ -295,6 +296,7 @@ fn read_shard(path: &Path) -> Result<ShardFile, MergeError> {
         .collect::<Result<Vec<_>, _>>()?;
     Ok(ShardFile {
         path: path.to_path_buf(),
+        index: num("index")?,
         count: num("count")?,
         runs: num("runs")?,
         sweep_hash: text("sweep_hash")?,
@@ -308,6 +310,46 @@ fn read_shard(path: &Path) -> Result<ShardFile, MergeError> {
         adapter: root("adapter")?,
         entries,
     })
+}
+
+/// The finished runs a shard's file at `out` holds for the shard `id` is of (`None`: there
+/// is no file there). A file of another sweep, build or shard is an error that says which.
+pub fn results_in(
+    out: &Path,
+    id: &Identity,
+) -> Result<Option<Vec<Option<super::file::RunResult>>>, String> {
+    if !out.exists() {
+        return Ok(None);
+    }
+    let f =
+        read_shard(out).map_err(|e| format!("{e}; resume it with its journal or pass --force"))?;
+    let shard = id.shard.expect("a shard's identity");
+    let build = format!("atwood {} (commit {})", id.engine_version, id.git_commit);
+    if f.sweep_hash != id.sweep_hash || f.runs as usize != id.runs || f.build != build {
+        return Err(format!(
+            "{}: a shard of another sweep or engine build ({}, {}); pass --force to replace it",
+            out.display(),
+            f.sweep_hash,
+            f.build
+        ));
+    }
+    if f.count as usize != shard.count || f.index != shard.index as u64 {
+        return Err(format!(
+            "{}: shard {}/{}, not {}/{}; pass --force to replace it",
+            out.display(),
+            f.index,
+            f.count,
+            shard.index,
+            shard.count
+        ));
+    }
+    let mut results: Vec<Option<super::file::RunResult>> = (0..id.runs).map(|_| None).collect();
+    for e in f.entries {
+        if e.index < id.runs {
+            results[e.index] = Some((e.summary, e.recorded));
+        }
+    }
+    Ok(Some(results))
 }
 
 /// What a merge made.

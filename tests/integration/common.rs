@@ -131,6 +131,43 @@ pub fn python(dir: &Path, script: &str) {
     );
 }
 
+/// The sweep files `a` and `b` in `dir` hold the same datasets and attributes with the same
+/// values bit for bit, the wall times (`wall_s`) and the root's creation time apart (h5py).
+pub fn assert_same_sweep_files(dir: &Path, a: &str, b: &str) {
+    python(
+        dir,
+        &format!(
+            r#"
+import h5py, numpy as np
+a, b = h5py.File("{a}", "r"), h5py.File("{b}", "r")
+def walk(g, out, p=""):
+    for k in g:
+        o = g[k]
+        if isinstance(o, h5py.Group):
+            walk(o, out, p + "/" + k)
+        else:
+            out[p + "/" + k] = o
+da, db = {{}}, {{}}
+walk(a, da); walk(b, db)
+assert sorted(da) == sorted(db), set(da) ^ set(db)
+for k in da:
+    if k.endswith("wall_s"):
+        continue
+    x, y = da[k][()], db[k][()]
+    assert x.dtype == y.dtype and x.shape == y.shape, k
+    if x.dtype.kind == "f":
+        assert np.array_equal(x.view(np.uint64), y.view(np.uint64)), k
+    else:
+        assert np.array_equal(x, y), k
+    assert dict(da[k].attrs) == dict(db[k].attrs), k
+for k in a.attrs:
+    if k != "created_unix_s":
+        assert np.array_equal(a.attrs[k], b.attrs[k]), k
+"#
+        ),
+    );
+}
+
 /// `h5dump -H file` in `dir` succeeds; returns its output (`None` if h5dump is missing, off CI).
 pub fn h5dump_header(dir: &Path, file: &str) -> Option<String> {
     if !tool_available("h5dump", &["--version"]) {

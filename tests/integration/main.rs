@@ -19,6 +19,7 @@ mod plot;
 mod regimes;
 mod schemes;
 mod shard;
+mod slurm;
 mod snap;
 mod statuses;
 mod stop;

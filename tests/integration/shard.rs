@@ -105,35 +105,12 @@ fn shards_merge_into_the_single_process_file() {
         ],
     );
     assert!(said.contains("9 runs from 3 shards"), "{said}");
+    common::assert_same_sweep_files(d, "whole.h5", "merged.h5");
     common::python(
         d,
         r#"
-import h5py, numpy as np
-a, b = h5py.File("whole.h5", "r"), h5py.File("merged.h5", "r")
-def walk(g, out, p=""):
-    for k in g:
-        o = g[k]
-        if isinstance(o, h5py.Group):
-            walk(o, out, p + "/" + k)
-        else:
-            out[p + "/" + k] = o
-da, db = {}, {}
-walk(a, da); walk(b, db)
-assert sorted(da) == sorted(db), set(da) ^ set(db)
-assert any(k.startswith("/run000") for k in da), "a run's series"
-for k in da:
-    if k.endswith("wall_s"):
-        continue
-    x, y = da[k][()], db[k][()]
-    assert x.dtype == y.dtype and x.shape == y.shape, k
-    if x.dtype.kind == "f":
-        assert np.array_equal(x.view(np.uint64), y.view(np.uint64)), k
-    else:
-        assert np.array_equal(x, y), k
-    assert dict(da[k].attrs) == dict(db[k].attrs), k
-for k in a.attrs:
-    if k != "created_unix_s":
-        assert np.array_equal(a.attrs[k], b.attrs[k]), k
+import h5py
+assert any(k.startswith("run0") for k in h5py.File("merged.h5", "r")), "a run's series"
 # A shard's file: its own runs done, the others not run.
 s = h5py.File("s.shard0of3.h5", "r")
 done = s["runs/done"][()]
