@@ -12,8 +12,8 @@
 //
 // Units: lengths in L, times in sqrt(L/a), forces in rho a L. f64 throughout (SHADER_F64).
 
-// Invocations per workgroup: 64, 128 or 256, set per pipeline (`WorkgroupSize` in src/gpu/step.rs;
-// kernels/snap_fit.wgsl keeps 64). Workgroup arrays sized by it are counted against the
+// Invocations per workgroup: 64, 128 or 256, set per pipeline (`WORKGROUP_SIZES` and
+// `workgroup_size_rule` in src/gpu/step.rs; kernels/snap_fit.wgsl keeps 64). Workgroup arrays sized by it are counted against the
 // budget at each size (`check_workgroup_memory`).
 override WG: u32 = 64u;
 const PI: f64 = 3.141592653589793lf;

@@ -596,12 +596,7 @@ fn run_command(
         print_summary(&summary);
     }
     if let (Some(out), Some(p)) = (out, picture) {
-        let opts = atwood::plot::PlotOptions {
-            out: Some(p),
-            field: None,
-            movie: None,
-            force,
-        };
+        let opts = atwood::plot::PlotOptions::picture(p, force);
         // With --json, stdout holds the JSON alone: the picture's lines go to stderr.
         let done = atwood::plot::plot(out, &opts)?;
         let lines = plot_lines(out, &done);
@@ -826,7 +821,10 @@ fn sweep_command(path: &Path, flags: SweepFlags) -> Result<()> {
     warn(&sweep.runs);
     let out = out.unwrap_or_else(|| {
         let whole = PathBuf::from(path.file_stem().unwrap_or_default()).with_extension("h5");
-        shard.map_or(whole.clone(), |s| s.default_out(&whole))
+        match shard {
+            Some(s) => s.default_out(&whole),
+            None => whole,
+        }
     });
     // The picture's target is checked before anything runs, as the output's is.
     let picture = plot.then(|| atwood::plot::default_out(&out));
@@ -896,15 +894,7 @@ fn sweep_command(path: &Path, flags: SweepFlags) -> Result<()> {
         .collect();
     print!("{}", atwood::report::lift_off::independence(&summaries));
     if let Some(p) = picture {
-        plot_command(
-            &out,
-            &atwood::plot::PlotOptions {
-                out: Some(p),
-                field: None,
-                movie: None,
-                force,
-            },
-        )?;
+        plot_command(&out, &atwood::plot::PlotOptions::picture(p, force))?;
     }
     if outcome.stopped {
         // A script must tell a stopped sweep from a finished one: the status of an interrupt.

@@ -109,10 +109,9 @@ pub const KERNELS: [(&str, &str); 2] = [
 /// 64 KiB kernel, GL failed with an error that escaped error scopes), so we do.
 pub const WORKGROUP_MEMORY_BUDGET: u32 = 32 * 1024;
 
-/// Bytes of `var<workgroup>` storage a WGSL source declares (all entry points together), with
-/// its override constants set to `constants` (those not named keep their defaults: arrays
-/// sized by `WG` take the workgroup size given).
-pub fn workgroup_bytes(source: &str, constants: &[(&str, f64)]) -> Result<u32, String> {
+/// A WGSL source parsed and validated with its override constants set to `constants` (those
+/// not named keep their defaults), as a pipeline compiled with them sees it.
+pub fn with_overrides(source: &str, constants: &[(&str, f64)]) -> Result<naga::Module, String> {
     let parsed = naga::front::wgsl::parse_str(source).map_err(|e| e.to_string())?;
     let info = naga::valid::Validator::new(
         naga::valid::ValidationFlags::all(),
@@ -125,6 +124,14 @@ pub fn workgroup_bytes(source: &str, constants: &[(&str, f64)]) -> Result<u32, S
     let (module, _) =
         naga::back::pipeline_constants::process_overrides(&parsed, &info, None, &constants)
             .map_err(|e| format!("{e:?}"))?;
+    Ok(module.into_owned())
+}
+
+/// Bytes of `var<workgroup>` storage a WGSL source declares (all entry points together), with
+/// its override constants set to `constants` ([`with_overrides`]: arrays sized by `WG` take
+/// the workgroup size given).
+pub fn workgroup_bytes(source: &str, constants: &[(&str, f64)]) -> Result<u32, String> {
+    let module = with_overrides(source, constants)?;
     let mut layouter = naga::proc::Layouter::default();
     layouter
         .update(module.to_ctx())
@@ -283,7 +290,7 @@ impl GpuContext {
 
     /// The workgroup size of the batches set up from now on: `Some(w)` takes `w` invocations
     /// per run (one of [`step::WORKGROUP_SIZES`]), `None` the rule of
-    /// [`GpuContext::workgroup_size_for`]. For `atwood bench --gpu --workgroup-sizes` and the
+    /// [`GpuContext::batch_workgroup_size`]. For `atwood bench --gpu --workgroup-sizes` and the
     /// tests; the runs compute the same to round-off.
     pub fn set_workgroup_size(&self, wg: Option<u32>) -> Result<(), GpuError> {
         if let Some(w) = wg.filter(|w| !step::WORKGROUP_SIZES.contains(w)) {

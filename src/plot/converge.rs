@@ -39,9 +39,10 @@ pub fn curves(h5: &H5) -> Result<Vec<Curve>, PlotError> {
         };
         format!("{step}, {}, {}", scheme[r], backend[r])
     };
-    let mut ladders: Vec<String> = Vec::new();
-    for r in 0..backend.len() {
-        let l = ladder_of(r);
+    // Each row's ladder, and the ladders in the order of their first rows.
+    let ladder: Vec<String> = (0..backend.len()).map(ladder_of).collect();
+    let mut ladders: Vec<&String> = Vec::new();
+    for l in &ladder {
         if !ladders.contains(&l) {
             ladders.push(l);
         }
@@ -54,8 +55,8 @@ pub fn curves(h5: &H5) -> Result<Vec<Curve>, PlotError> {
         }
         let err = h5.column(&err_path)?;
         let order = nums(&format!("order_{q}")).unwrap_or_else(|_| vec![f64::NAN; err.len()]);
-        for l in &ladders {
-            let rows: Vec<usize> = (0..err.len()).filter(|&r| ladder_of(r) == *l).collect();
+        for &l in &ladders {
+            let rows: Vec<usize> = (0..err.len()).filter(|&r| ladder[r] == *l).collect();
             let points: Vec<(f64, f64)> = rows
                 .iter()
                 .filter(|&&r| err[r] > 0.0 && wall[r] > 0.0 && err[r].is_finite())
@@ -89,7 +90,7 @@ pub fn curves(h5: &H5) -> Result<Vec<Curve>, PlotError> {
 pub struct ConvergePicture {
     curves: Vec<Curve>,
     /// What the file lacks.
-    pub notes: Vec<String>,
+    notes: Vec<String>,
 }
 
 impl ConvergePicture {
@@ -110,9 +111,19 @@ impl ConvergePicture {
         }
         Ok(ConvergePicture { curves, notes })
     }
+}
 
+fn order_text(o: f64) -> String {
+    if o.is_finite() {
+        format!("{o:.2}")
+    } else {
+        "-".into()
+    }
+}
+
+impl Picture for ConvergePicture {
     /// What the picture shows, a line each.
-    pub fn drawn(&self) -> Vec<String> {
+    fn drawn(&self) -> Vec<String> {
         self.curves
             .iter()
             .map(|c| {
@@ -126,17 +137,11 @@ impl ConvergePicture {
             })
             .collect()
     }
-}
 
-fn order_text(o: f64) -> String {
-    if o.is_finite() {
-        format!("{o:.2}")
-    } else {
-        "-".into()
+    fn notes(&self) -> &[String] {
+        &self.notes
     }
-}
 
-impl Picture for ConvergePicture {
     fn size(&self) -> (u32, u32) {
         (1000, 700)
     }

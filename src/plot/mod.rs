@@ -73,6 +73,17 @@ pub struct PlotOptions {
     pub force: bool,
 }
 
+impl PlotOptions {
+    /// The default picture at `out` (`--plot` of `run` and `sweep`).
+    pub fn picture(out: PathBuf, force: bool) -> PlotOptions {
+        PlotOptions {
+            out: Some(out),
+            force,
+            ..Default::default()
+        }
+    }
+}
+
 /// What was drawn.
 #[derive(Debug, Clone)]
 pub struct Plotted {
@@ -121,30 +132,44 @@ pub fn plot(input: &Path, opts: &PlotOptions) -> Result<Plotted, PlotError> {
     let format = Format::of(&out)?;
     crate::store::check_target(&out, opts.force, &[input])?;
     let h5 = read::H5::open(input)?;
-    let (bytes, drawn, notes) = match h5.kind()? {
+    match h5.kind()? {
         read::FileKind::Sweep => {
             let data = sweep::SweepData::read(&h5, input)?;
             let picture = sweep::SweepPicture::new(&data, opts.field.as_deref(), input)?;
-            let bytes = render(format, &picture, &out)?;
-            (bytes, picture.drawn(), picture.notes.clone())
+            write_picture(format, &picture, out)
         }
         read::FileKind::Run => {
             let data = run::RunData::read(&h5)?;
-            let picture = run::RunPicture::new(&data, input)?;
-            let bytes = render(format, &picture, &out)?;
-            (bytes, picture.drawn(), picture.notes.clone())
+            write_picture(format, &run::RunPicture::new(&data, input)?, out)
         }
         read::FileKind::Converge => {
             let picture = converge::ConvergePicture::new(&h5, input)?;
-            let bytes = render(format, &picture, &out)?;
-            (bytes, picture.drawn(), picture.notes.clone())
+            write_picture(format, &picture, out)
         }
-    };
-    crate::store::write_atomic(&out, &bytes).map_err(|e| PlotError::Write {
-        path: out.clone(),
+    }
+}
+
+/// Renders `picture` in `format` and writes it to `out`, atomically; says what it shows and
+/// what it leaves out.
+fn write_picture(
+    format: Format,
+    picture: &impl Picture,
+    out: PathBuf,
+) -> Result<Plotted, PlotError> {
+    write_out(&out, &render(format, picture, &out)?)?;
+    Ok(Plotted {
+        out,
+        drawn: picture.drawn(),
+        notes: picture.notes().to_vec(),
+    })
+}
+
+/// Writes `bytes` to `out` atomically ([`crate::store::write_atomic`]).
+fn write_out(out: &Path, bytes: &[u8]) -> Result<(), PlotError> {
+    crate::store::write_atomic(out, bytes).map_err(|e| PlotError::Write {
+        path: out.to_path_buf(),
         what: e.to_string(),
-    })?;
-    Ok(Plotted { out, drawn, notes })
+    })
 }
 
 /// The chain in motion of the run file `input`, as a GIF at `out`.
@@ -168,11 +193,7 @@ fn write_movie(input: &Path, out: &Path, force: bool) -> Result<Plotted, PlotErr
         )));
     }
     let data = run::RunData::read(&h5)?;
-    let bytes = run::movie(&data, input)?;
-    crate::store::write_atomic(out, &bytes).map_err(|e| PlotError::Write {
-        path: out.to_path_buf(),
-        what: e.to_string(),
-    })?;
+    write_out(out, &run::movie(&data, input)?)?;
     let frames = data.shapes.as_ref().map_or(0, |s| s.0.len());
     Ok(Plotted {
         out: out.to_path_buf(),
@@ -191,6 +212,10 @@ pub(crate) fn drawing<E: std::fmt::Debug>(e: E) -> String {
 
 /// A picture drawn on either backend.
 pub trait Picture {
+    /// What it shows, a line each.
+    fn drawn(&self) -> Vec<String>;
+    /// What the file lacks for it and it leaves out, a line each.
+    fn notes(&self) -> &[String];
     /// Its size in pixels.
     fn size(&self) -> (u32, u32);
     /// Draws it on `area`.

@@ -152,7 +152,7 @@ impl RunData {
 pub struct RunPicture<'a> {
     data: &'a RunData,
     /// What the file lacks for this picture.
-    pub notes: Vec<String>,
+    notes: Vec<String>,
 }
 
 impl<'a> RunPicture<'a> {
@@ -188,28 +188,6 @@ impl<'a> RunPicture<'a> {
             });
         }
         Ok(RunPicture { data, notes })
-    }
-
-    /// What the picture shows, a line each.
-    pub fn drawn(&self) -> Vec<String> {
-        let d = self.data;
-        let mut out = Vec::new();
-        if d.kbar.is_some() && d.t_star.is_finite() {
-            out.push(format!(
-                "Kbar_6 against t* - t (t* = {:.6}), the fit alpha = {:.4} over [{:.4}, {:.4}]",
-                d.t_star, d.alpha, d.window[0], d.window[1]
-            ));
-        }
-        if !d.alpha_local.is_empty() {
-            out.push(format!("{} local exponents", d.alpha_local.len()));
-        }
-        if let Some((t, _)) = &d.shapes {
-            out.push(format!("{} shapes over the pulley", t.len()));
-        }
-        if let Some((t, _)) = &d.collapse {
-            out.push(format!("{} collapse profiles", t.len()));
-        }
-        out
     }
 
     fn draw_blow_up<DB: DrawingBackend>(
@@ -479,6 +457,32 @@ impl<'a> RunPicture<'a> {
 }
 
 impl Picture for RunPicture<'_> {
+    /// What the picture shows, a line each.
+    fn drawn(&self) -> Vec<String> {
+        let d = self.data;
+        let mut out = Vec::new();
+        if d.kbar.is_some() && d.t_star.is_finite() {
+            out.push(format!(
+                "Kbar_6 against t* - t (t* = {:.6}), the fit alpha = {:.4} over [{:.4}, {:.4}]",
+                d.t_star, d.alpha, d.window[0], d.window[1]
+            ));
+        }
+        if !d.alpha_local.is_empty() {
+            out.push(format!("{} local exponents", d.alpha_local.len()));
+        }
+        if let Some((t, _)) = &d.shapes {
+            out.push(format!("{} shapes over the pulley", t.len()));
+        }
+        if let Some((t, _)) = &d.collapse {
+            out.push(format!("{} collapse profiles", t.len()));
+        }
+        out
+    }
+
+    fn notes(&self) -> &[String] {
+        &self.notes
+    }
+
     fn size(&self) -> (u32, u32) {
         (1200, 900)
     }
@@ -648,7 +652,7 @@ fn positive_range(v: impl Iterator<Item = f64>) -> (f64, f64) {
 
 /// A panel that says why it is empty.
 fn say<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, what: &str) -> Result<(), String> {
-    let (w, h) = area.dim_in_pixel();
+    let (_, h) = area.dim_in_pixel();
     area.draw(&Text::new(
         format!("not drawn: {what}"),
         (20, h as i32 / 2),
@@ -657,7 +661,6 @@ fn say<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, what: &str) -> Result<
             .color(&RGBColor(120, 120, 120)),
     ))
     .map_err(drawing)?;
-    let _ = w;
     Ok(())
 }
 

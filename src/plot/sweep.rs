@@ -328,7 +328,7 @@ pub struct SweepPicture<'a> {
     layout: Layout,
     field: Option<String>,
     /// What the file lacks for this picture.
-    pub notes: Vec<String>,
+    notes: Vec<String>,
 }
 
 /// The fields of the default choice, in order.
@@ -432,45 +432,6 @@ impl<'a> SweepPicture<'a> {
             field,
             notes,
         })
-    }
-
-    /// What the picture shows, a line each.
-    pub fn drawn(&self) -> Vec<String> {
-        let mut out = Vec::new();
-        let d = self.data;
-        if let (Layout::Maps, Some(classes)) = (self.layout, &d.classes) {
-            let counts: Vec<String> = RegimeClass::ALL
-                .iter()
-                .filter_map(|c| {
-                    let n = classes.iter().filter(|x| *x == c).count();
-                    (n > 0).then(|| format!("{} {n}", c.label()))
-                })
-                .collect();
-            out.push(format!(
-                "regime map of {} runs over {} and {}: {}",
-                d.n_runs,
-                d.axes[1].name,
-                d.axes[0].name,
-                counts.join(", ")
-            ));
-            if self.boundary_axes().is_some() {
-                out.push("the exact boundary of compression before lift-off".into());
-            }
-        }
-        if let Some(f) = &self.field {
-            match self.layout {
-                Layout::Maps => out.push(format!("{f} as colour (viridis)")),
-                Layout::Curves { long, short } => out.push(format!(
-                    "{f} against {}{}",
-                    d.axes[long].name,
-                    short.map_or(String::new(), |s| format!(
-                        ", one curve per {}",
-                        d.axes[s].name
-                    ))
-                )),
-            }
-        }
-        out
     }
 
     /// Which axes are `pi2` and `pi3` (`(i_pi2, i_pi3)`), where the exact boundary is drawn.
@@ -846,6 +807,49 @@ fn draw_legend<DB: DrawingBackend>(
 }
 
 impl Picture for SweepPicture<'_> {
+    /// What the picture shows, a line each.
+    fn drawn(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        let d = self.data;
+        if let (Layout::Maps, Some(classes)) = (self.layout, &d.classes) {
+            let counts: Vec<String> = RegimeClass::ALL
+                .iter()
+                .filter_map(|c| {
+                    let n = classes.iter().filter(|x| *x == c).count();
+                    (n > 0).then(|| format!("{} {n}", c.label()))
+                })
+                .collect();
+            out.push(format!(
+                "regime map of {} runs over {} and {}: {}",
+                d.n_runs,
+                d.axes[1].name,
+                d.axes[0].name,
+                counts.join(", ")
+            ));
+            if self.boundary_axes().is_some() {
+                out.push("the exact boundary of compression before lift-off".into());
+            }
+        }
+        if let Some(f) = &self.field {
+            match self.layout {
+                Layout::Maps => out.push(format!("{f} as colour (viridis)")),
+                Layout::Curves { long, short } => out.push(format!(
+                    "{f} against {}{}",
+                    d.axes[long].name,
+                    short.map_or(String::new(), |s| format!(
+                        ", one curve per {}",
+                        d.axes[s].name
+                    ))
+                )),
+            }
+        }
+        out
+    }
+
+    fn notes(&self) -> &[String] {
+        &self.notes
+    }
+
     fn size(&self) -> (u32, u32) {
         match self.layout {
             Layout::Maps => (1300, 560),

@@ -105,14 +105,6 @@ impl H5 {
         d.read_string().map_err(|e| self.error(path, e))
     }
 
-    /// The names of the members of group `path` that are groups.
-    pub fn groups(&self, path: &str) -> Vec<String> {
-        self.file
-            .group(path)
-            .and_then(|g| g.groups())
-            .unwrap_or_default()
-    }
-
     fn error(&self, what: &str, e: impl std::fmt::Display) -> ReadError {
         ReadError {
             path: self.path.clone(),

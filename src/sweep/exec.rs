@@ -188,15 +188,12 @@ pub fn run_sweep(
     let mut results = taken.results;
     let resumed = results.iter().filter(|r| r.is_some()).count();
     // This process's runs: all, or its shard's.
-    let shares = opts.shard.map(|s| shard::shares(sweep, s.count));
-    let own = |i: usize| match (&opts.shard, &shares) {
-        (Some(s), Some(sh)) => s.owns(sh, i),
-        _ => true,
-    };
-    let todo: Vec<usize> = (0..n).filter(|&i| own(i) && results[i].is_none()).collect();
+    let own = opts.shard.map_or_else(|| vec![true; n], |s| s.owned(sweep));
+    let own_count = own.iter().filter(|&&o| o).count();
+    let todo: Vec<usize> = (0..n).filter(|&i| own[i] && results[i].is_none()).collect();
     let progress = Progress::new(
         opts.progress,
-        (0..n).filter(|&i| own(i)).count(),
+        own_count,
         resumed,
         results.iter().flatten().filter(|r| failed(&r.0)).count(),
     );
@@ -245,7 +242,7 @@ pub fn run_sweep(
     }
     journal.sync()?;
     checkpoint(sweep, &results, opts, &id, &prov)?;
-    let not_run = (0..n).filter(|&i| own(i) && results[i].is_none()).count();
+    let not_run = (0..n).filter(|&i| own[i] && results[i].is_none()).count();
     let stopped = not_run > 0;
     if !stopped {
         // Finished: the file is complete, the journal is no longer needed.
@@ -256,7 +253,7 @@ pub fn run_sweep(
         *counts.entry(s.status.as_str()).or_insert(0) += 1;
     }
     Ok(SweepOutcome {
-        own: (0..n).filter(|&i| own(i)).count(),
+        own: own_count,
         not_run,
         results,
         stopped,

@@ -32,6 +32,11 @@ pub fn digest(text: &str) -> String {
     d[..16].iter().map(|b| format!("{b:02x}")).collect()
 }
 
+/// An engine build as the journal and the shards name it: `atwood VERSION (commit COMMIT)`.
+pub fn build_name(engine_version: &str, git_commit: &str) -> String {
+    format!("atwood {engine_version} (commit {git_commit})")
+}
+
 /// What a journal belongs to: the engine build and the sweep.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Identity {
@@ -77,11 +82,9 @@ impl Identity {
         }
     }
 
-    fn build(&self) -> String {
-        format!(
-            "atwood {} (commit {})",
-            self.engine_version, self.git_commit
-        )
+    /// The engine build it names ([`build_name`]).
+    pub fn build(&self) -> String {
+        build_name(&self.engine_version, &self.git_commit)
     }
 
     /// What differs between the sweep this journal was written for and `other` (`None`: the

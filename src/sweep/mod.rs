@@ -311,9 +311,7 @@ impl Sweep {
         for s in &self.runs {
             let (nodes, steps) = nodes_and_steps(s);
             let n = s.segments_per_length as f64;
-            // The run at half the resolution for error bars: half the nodes, half the steps.
-            let levels = if s.error_estimate { 1.25 } else { 1.0 };
-            e.node_steps += levels * nodes * steps;
+            e.node_steps += run_cost(s);
             largest = largest.max(nodes);
             // The summary (a column and a grid copy of each field), then the series asked for.
             e.output_bytes += 16.0 * fields + 64.0;
@@ -340,6 +338,15 @@ impl Sweep {
         e.memory = threads as f64 * largest * 450.0 + self.runs.len() as f64 * 2048.0;
         e
     }
+}
+
+/// A run's estimated node-steps ([`Sweep::estimate`], the shares of `--shard`): nodes times
+/// steps ([`nodes_and_steps`]), and a quarter more with `error_estimate` (the run at half the
+/// resolution for error bars: half the nodes, half the steps).
+pub fn run_cost(s: &Scene) -> f64 {
+    let (nodes, steps) = nodes_and_steps(s);
+    let levels = if s.error_estimate { 1.25 } else { 1.0 };
+    levels * nodes * steps
 }
 
 /// A run's estimated nodes and steps ([`Sweep::estimate`]): steps `t_end sqrt(T) / (cfl ds)`

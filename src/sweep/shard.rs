@@ -6,7 +6,7 @@
 //! once, then writes the file the single-process sweep writes.
 
 use super::journal::Identity;
-use super::{Sweep, nodes_and_steps};
+use super::{Sweep, run_cost};
 use crate::events::series::Recorded;
 use crate::store::read::{H5, ReadError};
 use crate::store::{Attr, Group, Provenance};
@@ -80,23 +80,18 @@ impl Shard {
         out.with_file_name(format!("{stem}.shard{}of{}.h5", self.index, self.count))
     }
 
-    /// Whether run `r` of `shares` ([`shares`]) is this shard's.
-    pub fn owns(&self, shares: &[usize], r: usize) -> bool {
-        shares[r] == self.index
+    /// Whether each run of `sweep` is this shard's ([`shares`]).
+    pub fn owned(&self, sweep: &Sweep) -> Vec<bool> {
+        shares(sweep, self.count)
+            .into_iter()
+            .map(|k| k == self.index)
+            .collect()
     }
 }
 
-/// The estimated cost of each run (node-steps, as `--dry-run` estimates them).
+/// The estimated cost of each run (node-steps, as `--dry-run` estimates them: [`run_cost`]).
 pub fn run_costs(sweep: &Sweep) -> Vec<f64> {
-    sweep
-        .runs
-        .iter()
-        .map(|s| {
-            let (nodes, steps) = nodes_and_steps(s);
-            let levels = if s.error_estimate { 1.25 } else { 1.0 };
-            levels * nodes * steps
-        })
-        .collect()
+    sweep.runs.iter().map(run_cost).collect()
 }
 
 /// The shard of each of `costs`' runs among `count` shards: the costliest first, each to the
@@ -300,11 +295,7 @@ fn read_shard(path: &Path) -> Result<ShardFile, MergeError> {
         count: num("count")?,
         runs: num("runs")?,
         sweep_hash: text("sweep_hash")?,
-        build: format!(
-            "atwood {} (commit {})",
-            text("engine_version")?,
-            text("git_commit")?
-        ),
+        build: super::journal::build_name(&text("engine_version")?, &text("git_commit")?),
         sweep_text: root("sweep")?,
         backend: root("backend")?,
         adapter: root("adapter")?,
@@ -324,8 +315,7 @@ pub fn results_in(
     let f =
         read_shard(out).map_err(|e| format!("{e}; resume it with its journal or pass --force"))?;
     let shard = id.shard.expect("a shard's identity");
-    let build = format!("atwood {} (commit {})", id.engine_version, id.git_commit);
-    if f.sweep_hash != id.sweep_hash || f.runs as usize != id.runs || f.build != build {
+    if f.sweep_hash != id.sweep_hash || f.runs as usize != id.runs || f.build != id.build() {
         return Err(format!(
             "{}: a shard of another sweep or engine build ({}, {}); pass --force to replace it",
             out.display(),

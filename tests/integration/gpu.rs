@@ -37,23 +37,6 @@ fn every_kernel_validates_with_f64() {
     }
 }
 
-/// `src` with its override constants set (the others at their defaults), as a pipeline gets it.
-fn with_overrides(src: &str, constants: &[(&str, f64)]) -> naga::Module {
-    let m = module(src);
-    let info = naga::valid::Validator::new(
-        naga::valid::ValidationFlags::all(),
-        naga::valid::Capabilities::all(),
-    )
-    .validate(&m)
-    .expect("the kernel validates");
-    let constants: naga::back::PipelineConstants =
-        constants.iter().map(|&(k, v)| (k.to_string(), v)).collect();
-    naga::back::pipeline_constants::process_overrides(&m, &info, None, &constants)
-        .expect("the overrides apply")
-        .0
-        .into_owned()
-}
-
 /// Every kernel at every workgroup size it is compiled for stays within the budget, and the
 /// count grows with the size only in the arrays sized by `WG` (the sums and the reduced system
 /// are not: 17.3 KiB at 64, under 24 KiB at 256).
@@ -213,11 +196,11 @@ fn step_structs_match_the_wgsl_structs() {
     // The host's trip bound takes the workgroup size the pipeline sets (the kernel's default
     // is the host's).
     for wg in atwood::gpu::step::WORKGROUP_SIZES {
-        let m = with_overrides(src, &[("WG", wg as f64)]);
+        let m = atwood::gpu::with_overrides(src, &[("WG", wg as f64)]).unwrap();
         let ep = m.entry_points.iter().find(|e| e.name == "step").unwrap();
         assert_eq!(ep.workgroup_size, [wg, 1, 1]);
     }
-    let m = with_overrides(src, &[]);
+    let m = atwood::gpu::with_overrides(src, &[]).unwrap();
     let ep = m.entry_points.iter().find(|e| e.name == "step").unwrap();
     assert_eq!(ep.workgroup_size, [atwood::gpu::step::WORKGROUP_SIZE, 1, 1]);
 }
