@@ -218,6 +218,18 @@ enum Command {
         /// compared run by run with the rule's.
         #[arg(long, requires = "gpu", value_delimiter = ',', value_parser = workgroup_size_arg)]
         workgroup_sizes: Vec<u32>,
+        /// Instead: what a sweep's output costs at each of these run counts (comma-separated,
+        /// for example 1000,10000,100000,1000000) with synthetic summaries: checkpoint time,
+        /// snapshot and final write times, file size and peak memory, each size in a fresh
+        /// process.
+        #[arg(long, value_delimiter = ',')]
+        store: Vec<usize>,
+        /// One size of --store, in this process (what --store runs in each child).
+        #[arg(long, hide = true, requires = "store_dir")]
+        store_one: Option<usize>,
+        /// The scratch folder of --store-one.
+        #[arg(long, hide = true)]
+        store_dir: Option<PathBuf>,
     },
 }
 
@@ -506,9 +518,18 @@ fn main() -> Result<()> {
             steps,
             chunks,
             workgroup_sizes,
+            store,
+            store_one,
+            store_dir,
         } => {
-            use atwood::report::bench;
+            use atwood::report::{bench, store_bench};
             match (gpu, sweep) {
+                _ if store_one.is_some() => {
+                    let (n, dir) = (store_one.unwrap_or(0), store_dir.unwrap_or_default());
+                    let f = store_bench::store_one(n, &dir)?;
+                    println!("{}", serde_json::to_string(&f)?);
+                }
+                _ if !store.is_empty() => store_bench::store_scaling(&store)?,
                 _ if traffic => {
                     use atwood::report::gpu_check::{print_traffic, traffic_count};
                     let scene = bench::reference_scene(segments_per_length.unwrap_or(1000), 1.0e9);
@@ -887,12 +908,7 @@ fn sweep_command(path: &Path, flags: SweepFlags) -> Result<()> {
         eprintln!("warning: {w}");
     }
     println!("{}", outcome.describe(&out, sweep.runs.len()));
-    let summaries: Vec<Option<&RunSummary>> = outcome
-        .results
-        .iter()
-        .map(|r| r.as_ref().map(|(s, _)| s))
-        .collect();
-    print!("{}", atwood::report::lift_off::independence(&summaries));
+    print!("{}", outcome.independence);
     if let Some(p) = picture {
         plot_command(&out, &atwood::plot::PlotOptions::picture(p, force))?;
     }

@@ -7,27 +7,46 @@ use crate::summary::{RunSummary, Status};
 use std::fmt;
 
 /// The largest `|t_lo / t_lo_theory - 1|` of a set of runs and the runs left out.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct Independence {
     /// The largest deviation, the index of its run, and that run's `pi2` and `pi3`; `None`
-    /// where no run kept a valid lift-off.
+    /// where no run kept a valid lift-off. On a tie, the lowest index.
     pub worst: Option<(f64, usize, f64, f64)>,
-    /// The runs left out: index, `pi2`, `pi3`, and why.
+    /// The first [`EXCLUDED_LISTED`] runs left out, by index: index, `pi2`, `pi3`, and why.
     pub excluded: Vec<(usize, f64, f64, String)>,
+    /// How many runs were left out in all.
+    pub excluded_count: usize,
 }
+
+/// Runs left out that the comparison names (the lowest indices); the others are counted. A
+/// sweep of a million runs keeps no reason per run, and its file has every run's status.
+pub const EXCLUDED_LISTED: usize = 20;
 
 /// Compares the lift-off of every run that kept one (runs that went slack before lift-off
 /// report none) and is not `under_resolved` with the exact value. `summaries[i]` is run `i`,
 /// `None` where it did not run (not counted).
 pub fn independence(summaries: &[Option<&RunSummary>]) -> Independence {
-    let mut worst: Option<(f64, usize, f64, f64)> = None;
-    let mut excluded = Vec::new();
+    let mut out = Independence::default();
     for (i, s) in summaries.iter().enumerate() {
-        let Some(s) = s else { continue };
+        if let Some(s) = s {
+            out.observe(i, s);
+        }
+    }
+    out
+}
+
+impl Independence {
+    /// Takes run `i` into the comparison, in any order of the runs: the result is the same
+    /// for every order (a sweep observes its runs as they end). Each run is observed once.
+    pub fn observe(&mut self, i: usize, s: &RunSummary) {
         match (s.status, s.t_lo_rel_err) {
             (status, Some(e)) if status != Status::UnderResolved => {
-                if worst.is_none_or(|(w, ..)| e.abs() > w) {
-                    worst = Some((e.abs(), i, s.pi2, s.pi3));
+                let e = e.abs();
+                if self
+                    .worst
+                    .is_none_or(|(w, k, ..)| e > w || (e == w && i < k))
+                {
+                    self.worst = Some((e, i, s.pi2, s.pi3));
                 }
             }
             (status, e) => {
@@ -36,11 +55,20 @@ pub fn independence(summaries: &[Option<&RunSummary>]) -> Independence {
                 } else {
                     format!("{} ({})", status.as_str(), s.status_reason)
                 };
-                excluded.push((i, s.pi2, s.pi3, why));
+                let at = self.excluded.partition_point(|x| x.0 < i);
+                let entry = (i, s.pi2, s.pi3, why);
+                if self.excluded.get(at).is_some_and(|x| x.0 == i) {
+                    self.excluded[at] = entry;
+                } else {
+                    self.excluded_count += 1;
+                    if at < EXCLUDED_LISTED {
+                        self.excluded.insert(at, entry);
+                        self.excluded.truncate(EXCLUDED_LISTED);
+                    }
+                }
             }
         }
     }
-    Independence { worst, excluded }
 }
 
 impl fmt::Display for Independence {
@@ -52,14 +80,21 @@ impl fmt::Display for Independence {
             )?,
             None => writeln!(f, "t_LO vs theory: no resolved run measured a lift-off")?,
         }
-        if !self.excluded.is_empty() {
+        if self.excluded_count > 0 {
             writeln!(
                 f,
                 "excluded from the t_LO comparison ({}):",
-                self.excluded.len()
+                self.excluded_count
             )?;
             for (i, pi2, pi3, why) in &self.excluded {
                 writeln!(f, "  run {i} (pi2 = {pi2:.4}, pi3 = {pi3:.4}): {why}")?;
+            }
+            let more = self.excluded_count - self.excluded.len();
+            if more > 0 {
+                writeln!(
+                    f,
+                    "  and {more} more (the file's /runs/status and /runs/status_reason give each)"
+                )?;
             }
         }
         Ok(())
@@ -98,5 +133,32 @@ mod tests {
             text.contains("run 2 (pi2 = 0.3000, pi3 = 0.0000): compressed, no lift-off measured"),
             "{text}"
         );
+    }
+
+    #[test]
+    fn the_order_the_runs_end_in_does_not_change_the_comparison() {
+        // Ties in the deviation, and more runs left out than are listed.
+        let n = EXCLUDED_LISTED + 7;
+        let runs: Vec<RunSummary> = (0..2 * n)
+            .map(|i| match i % 2 {
+                0 => run(i as f64, Status::Compressed, None),
+                _ => run(
+                    i as f64,
+                    Status::Completed,
+                    Some(if i % 3 == 0 { 1e-3 } else { -1e-3 }),
+                ),
+            })
+            .collect();
+        let refs: Vec<Option<&RunSummary>> = runs.iter().map(Some).collect();
+        let in_order = independence(&refs);
+        assert_eq!(in_order.excluded_count, n);
+        assert_eq!(in_order.excluded.len(), EXCLUDED_LISTED);
+        assert_eq!(in_order.worst.map(|w| w.1), Some(1));
+        let mut reversed = Independence::default();
+        for i in (0..runs.len()).rev() {
+            reversed.observe(i, &runs[i]);
+        }
+        assert_eq!(reversed, in_order);
+        assert!(in_order.to_string().contains("and 7 more"), "{in_order}");
     }
 }

@@ -8,4 +8,5 @@ pub mod check;
 pub mod converge;
 pub mod gpu_check;
 pub mod lift_off;
+pub mod store_bench;
 pub mod verify;

@@ -12,6 +12,7 @@ pub mod run;
 use hdf5_pure::{AttrValue, FileBuilder, GroupBuilder};
 use std::io::Write;
 use std::path::Path;
+use std::sync::Arc;
 
 /// Why a file could not be written.
 #[derive(Debug, thiserror::Error)]
@@ -47,13 +48,21 @@ pub enum Attr {
 pub enum Data {
     /// Numbers in row-major order with their shape (NaN where missing).
     F64 {
-        /// The values.
-        values: Vec<f64>,
+        /// The values (shared: a sweep's columns are written without a copy).
+        values: Arc<Vec<f64>>,
         /// The shape (its product is the number of values).
         shape: Vec<u64>,
     },
     /// Texts (a 1-D dataset of variable-length strings).
     Text(Vec<String>),
+    /// Texts given as codes into a table of distinct texts (the same dataset as
+    /// [`Data::Text`] of `table[codes[i]]`, without a string per row in memory).
+    Coded {
+        /// Each row's code.
+        codes: Arc<Vec<u32>>,
+        /// The distinct texts.
+        table: Arc<Vec<String>>,
+    },
 }
 
 /// One dataset with its `units` and `description`.
@@ -105,6 +114,18 @@ impl Group {
         units: &str,
         description: &str,
     ) {
+        self.shared_numbers(name, Arc::new(values), shape, units, description);
+    }
+
+    /// [`Group::numbers`] of values shared with their owner (written without a copy).
+    pub fn shared_numbers(
+        &mut self,
+        name: &str,
+        values: Arc<Vec<f64>>,
+        shape: &[u64],
+        units: &str,
+        description: &str,
+    ) {
         debug_assert_eq!(values.len() as u64, shape.iter().product::<u64>(), "{name}");
         self.datasets.push(Dataset {
             name: name.to_string(),
@@ -128,6 +149,23 @@ impl Group {
         self.datasets.push(Dataset {
             name: name.to_string(),
             data: Data::Text(values),
+            units: units.to_string(),
+            description: description.to_string(),
+        });
+    }
+
+    /// Adds a 1-D dataset of texts given as codes into `table` ([`Data::Coded`]).
+    pub fn coded_texts(
+        &mut self,
+        name: &str,
+        codes: Arc<Vec<u32>>,
+        table: Arc<Vec<String>>,
+        units: &str,
+        description: &str,
+    ) {
+        self.datasets.push(Dataset {
+            name: name.to_string(),
+            data: Data::Coded { codes, table },
             units: units.to_string(),
             description: description.to_string(),
         });
@@ -192,52 +230,148 @@ fn attr_value(a: &Attr) -> AttrValue {
     }
 }
 
-/// Writes the datasets and subgroups of `g` into `gb`.
-fn build(gb: &mut GroupBuilder, g: &Group) {
+/// Writes the datasets and subgroups of `g` into `gb`, each dataset's values dropped once
+/// the builder holds them (so a big tree is never held twice over).
+fn build(gb: &mut GroupBuilder, g: Group) {
     for (k, v) in &g.attrs {
         gb.set_attr(k, attr_value(v));
     }
-    for d in &g.datasets {
-        let ds = gb.create_dataset(&d.name);
-        match &d.data {
-            Data::F64 { values, shape } => {
-                ds.with_f64_data(values).with_shape(shape);
-            }
-            Data::Text(texts) => {
-                let refs: Vec<&str> = texts.iter().map(String::as_str).collect();
-                ds.with_vlen_strings(&refs);
-            }
-        }
-        ds.set_attr("units", AttrValue::VarLenString(d.units.clone()));
-        ds.set_attr(
-            "description",
-            AttrValue::VarLenString(d.description.clone()),
-        );
+    for d in g.datasets {
+        stage(gb.create_dataset(&d.name), d);
     }
-    for sub in &g.groups {
+    for sub in g.groups {
         let mut sb = gb.create_group(&sub.name);
         build(&mut sb, sub);
         gb.add_group(sb.finish());
     }
 }
 
-/// The bytes of the HDF5 file whose root group is `root` (root datasets are not used).
-pub fn encode(root: &Group) -> Result<Vec<u8>, StoreError> {
+/// The file builder of the tree `root` (root datasets are not used).
+fn builder(root: Group) -> FileBuilder {
     let mut fb = FileBuilder::new();
     for (k, v) in &root.attrs {
         fb.set_attr(k, attr_value(v));
     }
-    for sub in &root.groups {
+    for sub in root.groups {
         let mut gb = fb.create_group(&sub.name);
         build(&mut gb, sub);
         fb.add_group(gb.finish());
     }
-    fb.finish().map_err(|e| StoreError::Encode(e.to_string()))
+    fb
+}
+
+/// The bytes of the HDF5 file whose root group is `root` (root datasets are not used).
+pub fn encode(root: &Group) -> Result<Vec<u8>, StoreError> {
+    builder(root.clone())
+        .finish()
+        .map_err(|e| StoreError::Encode(e.to_string()))
+}
+
+/// Datasets above this size (bytes of values) are added to a file one at a time after the
+/// rest is written ([`write_tree`]), so that no more than one of them is in memory twice.
+pub const DEFERRED_DATASET_BYTES: usize = 1 << 16;
+
+/// Takes out of `g` (at `path`) the datasets above [`DEFERRED_DATASET_BYTES`], with their
+/// paths in the file.
+fn take_big(g: &mut Group, path: &str, out: &mut Vec<(String, Dataset)>) {
+    let (big, small): (Vec<Dataset>, Vec<Dataset>) = std::mem::take(&mut g.datasets)
+        .into_iter()
+        .partition(|d| d.data.bytes() > DEFERRED_DATASET_BYTES);
+    g.datasets = small;
+    out.extend(big.into_iter().map(|d| (format!("{path}{}", d.name), d)));
+    for sub in &mut g.groups {
+        let p = format!("{path}{}/", sub.name);
+        take_big(sub, &p, out);
+    }
+}
+
+impl Data {
+    /// Bytes of its values in memory (texts: their rows' bytes).
+    fn bytes(&self) -> usize {
+        match self {
+            Data::F64 { values, .. } => 8 * values.len(),
+            Data::Text(t) => t.iter().map(|s| s.len() + 16).sum(),
+            Data::Coded { codes, .. } => 16 * codes.len(),
+        }
+    }
+}
+
+/// Stages `d` into `ds` with its attributes, dropping its values once the builder holds them
+/// (where the tree held the last reference to them).
+fn stage(ds: &mut hdf5_pure::DatasetBuilder, d: Dataset) {
+    match d.data {
+        Data::F64 { values, shape } => {
+            ds.with_f64_data(&values).with_shape(&shape);
+        }
+        Data::Text(texts) => {
+            let refs: Vec<&str> = texts.iter().map(String::as_str).collect();
+            ds.with_vlen_strings(&refs);
+        }
+        Data::Coded { codes, table } => {
+            let refs: Vec<&str> = codes.iter().map(|&c| table[c as usize].as_str()).collect();
+            ds.with_vlen_strings(&refs);
+        }
+    }
+    ds.set_attr("units", AttrValue::VarLenString(d.units));
+    ds.set_attr("description", AttrValue::VarLenString(d.description));
+}
+
+/// Writes the HDF5 file of the tree `root` to `path` atomically, as [`write_atomic`] does,
+/// streaming it to disk: the tree's values are held once (by the encoder), never also as the
+/// file's bytes. The same bytes as [`encode`] gives.
+pub fn write_tree(path: &Path, mut root: Group) -> Result<(), StoreError> {
+    let mut big = Vec::new();
+    take_big(&mut root, "", &mut big);
+    let fb = builder(root);
+    let h5 = |e: hdf5_pure::Error| match e {
+        hdf5_pure::Error::Io(io) => io,
+        other => std::io::Error::other(format!("HDF5 encoding: {other}")),
+    };
+    write_atomic_at(path, |tmp| {
+        fb.write(tmp).map_err(h5)?;
+        if big.is_empty() {
+            return Ok(());
+        }
+        // The temporary file is this process's alone: no lock (which some cluster file
+        // systems refuse), no fsync per commit (the file goes to disk once, before the rename),
+        // and never a whole-file mirror.
+        let props = hdf5_pure::FileAccessProperties::new()
+            .with_locking(hdf5_pure::FileLocking::Disabled)
+            .with_memory_strategy(hdf5_pure::MemoryStrategy::Bounded)
+            .with_sync_policy(hdf5_pure::SyncPolicy::OnClose);
+        let file = hdf5_pure::File::open_rw_with_options(tmp, props).map_err(h5)?;
+        for (at, d) in big {
+            file.root()
+                .create_dataset(&at, |b| stage(b, d))
+                .map_err(h5)?;
+            file.commit().map_err(h5)?;
+        }
+        file.close().map_err(h5)
+    })
 }
 
 /// Writes `bytes` to `path` atomically: a temporary file beside it, flushed to disk, then
 /// renamed over the target. On any error the temporary file is removed.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
+    write_atomic_with(path, |f| f.write_all(bytes))
+}
+
+/// [`write_atomic`] of what `write` puts in the temporary file.
+fn write_atomic_with(
+    path: &Path,
+    write: impl FnOnce(&mut std::fs::File) -> std::io::Result<()>,
+) -> Result<(), StoreError> {
+    write_atomic_at(path, |tmp| {
+        let mut f = std::fs::File::create(tmp)?;
+        write(&mut f)
+    })
+}
+
+/// [`write_atomic`] of what `write` puts at the temporary path it is given.
+fn write_atomic_at(
+    path: &Path,
+    write: impl FnOnce(&Path) -> std::io::Result<()>,
+) -> Result<(), StoreError> {
     let io = |source| StoreError::Io {
         path: path.display().to_string(),
         source,
@@ -247,10 +381,8 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
         .map_or("out.h5".into(), |f| f.to_string_lossy().to_string());
     let tmp = path.with_file_name(format!(".{file_name}.tmp-{}", std::process::id()));
     let written = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        drop(f);
+        write(&tmp)?;
+        std::fs::File::open(&tmp)?.sync_all()?;
         std::fs::rename(&tmp, path)
     })();
     if written.is_err() {

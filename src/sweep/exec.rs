@@ -1,29 +1,40 @@
 //! Running a sweep: all runs through the [`Engine`], a journal of finished runs for
-//! `--resume` ([`super::journal`]), atomic checkpoints of the HDF5 file, progress, and a clean
-//! stop on request.
+//! `--resume` ([`super::journal`]), checkpoints, snapshots of the HDF5 file, progress, and a
+//! clean stop on request.
 //!
 //! Before anything is created the outputs are checked (only a regular file the user meant is
 //! ever replaced: [`crate::store::check_target`]) and the backend is asked whether it runs every
-//! scene. The journal beside the output holds one checksummed line per finished run, flushed as
-//! each run ends, and the process's lock for the whole sweep. The HDF5 file is rebuilt from all
-//! finished runs every [`CHECKPOINT_SECONDS`] and at the end, written to a temporary file and
-//! renamed; once complete the journal is removed.
+//! scene. The journal beside the output holds one checksummed line per finished run, written
+//! as each run ends, and the process's lock for the whole sweep; a checkpoint puts the lines
+//! written since the last one on disk (every [`CHECKPOINT_SECONDS`]), so its cost is that of
+//! the runs it adds, whatever the sweep's size. The finished runs are kept in columns
+//! ([`Results`]). The HDF5 file is written from them at the end, and as a snapshot of the
+//! runs so far when a checkpoint finds one due ([`Snapshots`]): a whole file each time,
+//! written to a temporary file and renamed, but spaced so that at most
+//! [`SNAPSHOT_TIME_SHARE`] of the sweep's time goes to them. Once complete the journal is
+//! removed.
 
 use super::Sweep;
-use super::file::{RunResult, sweep_group};
+use super::file::sweep_group;
 pub use super::journal::journal_path;
 use super::journal::{Identity, Journal, JournalError, Resumed};
+use super::results::Results;
 use super::shard::{self, Shard};
 use crate::engine::{Engine, EngineError};
-use crate::store::{Provenance, StoreError, TargetError, check_target, encode, write_atomic};
+use crate::report::lift_off::Independence;
+use crate::store::{Provenance, StoreError, TargetError, check_target, write_tree};
 use crate::summary::RunSummary;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-/// Seconds between two checkpoints of the HDF5 file.
+/// Seconds between two checkpoints (the journal's new lines put on disk), and the least
+/// between two snapshots of the HDF5 file.
 pub const CHECKPOINT_SECONDS: f64 = 10.0;
+/// The largest share of a sweep's wall time spent writing snapshots of its file: a snapshot
+/// waits at least its predecessor's writing time divided by this share.
+pub const SNAPSHOT_TIME_SHARE: f64 = 0.05;
 /// Seconds between two progress lines when stderr is not a terminal.
 pub const PLAIN_PROGRESS_SECONDS: f64 = 10.0;
 
@@ -73,8 +84,8 @@ pub enum SweepRunError {
 /// What a sweep produced.
 #[derive(Debug)]
 pub struct SweepOutcome {
-    /// Per run: its summary and series, or `None` if it did not run (stopped).
-    pub results: Vec<Option<RunResult>>,
+    /// The t_LO comparison of the finished runs.
+    pub independence: Independence,
     /// Whether the sweep was stopped before all its runs (its shard's) finished.
     pub stopped: bool,
     /// This process's runs: all, or its shard's.
@@ -125,6 +136,7 @@ fn failed(s: &RunSummary) -> bool {
 fn take_outputs(
     sweep: &Sweep,
     opts: &SweepOptions,
+    results: &mut Results,
 ) -> Result<(Journal, Resumed, Identity), SweepRunError> {
     let journal = journal_path(&opts.out);
     let inputs = [sweep.path.as_path()];
@@ -140,37 +152,59 @@ fn take_outputs(
         ..Identity::of(sweep)
     };
     Ok(if opts.resume {
-        match Journal::resume(&journal, &id, opts.allow_other_build) {
+        match Journal::resume(&journal, &id, opts.allow_other_build, results) {
             Ok((j, r)) => (j, r, id),
             // A shard without a journal (a Slurm task started, or sent again after it was
             // done): it starts from what its file holds, or from nothing.
             Err(JournalError::NothingToResume(_)) if opts.shard.is_some() => {
-                let results = shard::results_in(&opts.out, &id)
-                    .map_err(SweepRunError::Shard)?
-                    .unwrap_or_else(|| vec![None; sweep.runs.len()]);
                 // The file's runs go into the new journal: a later resume reads the journal.
                 let mut j = Journal::start(&journal, &id, true)?;
-                for (i, r) in results.iter().enumerate() {
-                    if let Some((s, rec)) = r {
-                        j.append(i, &id.scenes[i], s.clone(), rec.clone())?;
+                let mut appended = Ok(());
+                shard::results_in(&opts.out, &id, &mut |i, s, rec| {
+                    if appended.is_ok() {
+                        appended = j.append(i, &id.scene(i), &s, rec.as_ref());
                     }
-                }
-                let r = Resumed {
-                    results,
-                    ..Resumed::default()
-                };
-                (j, r, id)
+                    results.insert(i, &s, rec);
+                })
+                .map_err(SweepRunError::Shard)?;
+                appended?;
+                (j, Resumed::default(), id)
             }
             Err(e) => return Err(e.into()),
         }
     } else {
         let j = Journal::start(&journal, &id, opts.force)?;
-        let r = Resumed {
-            results: vec![None; sweep.runs.len()],
-            ..Resumed::default()
-        };
-        (j, r, id)
+        (j, Resumed::default(), id)
     })
+}
+
+/// When the next snapshot of the file is due: [`CHECKPOINT_SECONDS`] after the last one, and
+/// no sooner than its writing time over [`SNAPSHOT_TIME_SHARE`]. A snapshot rewrites the whole
+/// file (its cost grows with the sweep's runs), so this keeps their total at most that share
+/// of the sweep's time, whatever its size.
+#[derive(Debug)]
+struct Snapshots {
+    last: Instant,
+    cost: Duration,
+}
+
+impl Snapshots {
+    fn due(&self) -> bool {
+        let wait = CHECKPOINT_SECONDS.max(self.cost.as_secs_f64() / SNAPSHOT_TIME_SHARE);
+        self.last.elapsed().as_secs_f64() >= wait
+    }
+
+    /// Writes a snapshot and times it.
+    fn write(
+        &mut self,
+        write: impl FnOnce() -> Result<(), SweepRunError>,
+    ) -> Result<(), SweepRunError> {
+        let start = Instant::now();
+        let written = write();
+        self.last = Instant::now();
+        self.cost = start.elapsed();
+        written
+    }
 }
 
 /// Runs `sweep`; stops starting new runs once `stop` is set.
@@ -183,31 +217,35 @@ pub fn run_sweep(
     let n = sweep.runs.len();
     // The backend's refusal comes before any output is created.
     opts.engine.check(&sweep.runs)?;
-    let (mut journal, taken, id) = take_outputs(sweep, opts)?;
+    let mut results = Results::of(sweep, opts.shard.is_some());
+    let (mut journal, taken, id) = take_outputs(sweep, opts, &mut results)?;
     let journal_warning = taken.warning();
-    let mut results = taken.results;
-    let resumed = results.iter().filter(|r| r.is_some()).count();
+    let resumed = results.count_done();
     // This process's runs: all, or its shard's.
     let own = opts.shard.map_or_else(|| vec![true; n], |s| s.owned(sweep));
     let own_count = own.iter().filter(|&&o| o).count();
-    let todo: Vec<usize> = (0..n).filter(|&i| own[i] && results[i].is_none()).collect();
-    let progress = Progress::new(
-        opts.progress,
-        own_count,
-        resumed,
-        results.iter().flatten().filter(|r| failed(&r.0)).count(),
-    );
+    let todo: Vec<usize> = (0..n).filter(|&i| own[i] && !results.is_done(i)).collect();
+    let progress = Progress::new(opts.progress, own_count, resumed, results.failures());
     let mut last_checkpoint = Instant::now();
+    let mut snapshots = Snapshots {
+        last: Instant::now(),
+        cost: Duration::ZERO,
+    };
     let mut outcome_err: Option<SweepRunError> = None;
     let prov = opts.engine.provenance();
-    let scenes: Vec<_> = todo.iter().map(|&i| sweep.runs[i]).collect();
+    // A fresh sweep runs every scene: no copy of them.
+    let scenes: std::borrow::Cow<[_]> = if todo.len() == n {
+        std::borrow::Cow::Borrowed(&sweep.runs)
+    } else {
+        todo.iter().map(|&i| sweep.runs[i]).collect()
+    };
     let ran = opts.engine.run_scenes(
         &scenes,
         &mut |j, s, rec| {
             let i = todo[j];
             let failure = failed(&s);
-            match journal.append(i, &id.scenes[i], s, rec) {
-                Ok(r) => results[i] = Some(r),
+            match journal.append(i, &id.scene(i), &s, rec.as_ref()) {
+                Ok(()) => results.insert(i, &s, rec),
                 Err(e) => {
                     outcome_err.get_or_insert(e.into());
                     stop.store(true, Ordering::Relaxed);
@@ -216,10 +254,10 @@ pub fn run_sweep(
             progress.finished(failure);
             if last_checkpoint.elapsed().as_secs_f64() >= CHECKPOINT_SECONDS {
                 last_checkpoint = Instant::now();
-                let saved = journal
-                    .sync()
-                    .map_err(SweepRunError::from)
-                    .and_then(|_| checkpoint(sweep, &results, opts, &id, &prov));
+                let mut saved = journal.sync().map_err(SweepRunError::from);
+                if saved.is_ok() && snapshots.due() {
+                    saved = snapshots.write(|| write_file(sweep, &results, opts, &id, &prov));
+                }
                 if let Err(e) = saved {
                     outcome_err.get_or_insert(e);
                     stop.store(true, Ordering::Relaxed);
@@ -236,26 +274,27 @@ pub fn run_sweep(
         if matches!(e, SweepRunError::Engine(_)) {
             // The device failed: the runs finished before it are kept in the file.
             let _ = journal.sync();
-            let _ = checkpoint(sweep, &results, opts, &id, &prov);
+            let _ = write_file(sweep, &results, opts, &id, &prov);
         }
         return Err(e);
     }
     journal.sync()?;
-    checkpoint(sweep, &results, opts, &id, &prov)?;
-    let not_run = (0..n).filter(|&i| own[i] && results[i].is_none()).count();
+    let not_run = (0..n).filter(|&i| own[i] && !results.is_done(i)).count();
+    let counts = results.counts();
+    let independence = results.independence().clone();
+    let tree = file_tree(sweep, &results, opts, &id, &prov);
+    // The columns go as they are written.
+    drop(results);
+    write_tree(&opts.out, tree)?;
     let stopped = not_run > 0;
     if !stopped {
         // Finished: the file is complete, the journal is no longer needed.
         journal.finish()?;
     }
-    let mut counts = BTreeMap::new();
-    for (s, _) in results.iter().flatten() {
-        *counts.entry(s.status.as_str()).or_insert(0) += 1;
-    }
     Ok(SweepOutcome {
         own: own_count,
         not_run,
-        results,
+        independence,
         stopped,
         counts,
         resumed,
@@ -264,19 +303,30 @@ pub fn run_sweep(
     })
 }
 
-/// Writes the file of `results` so far (with a shard's `/shard` group).
-fn checkpoint(
+/// The file's tree of `results` so far (with a shard's `/shard` group).
+fn file_tree(
     sweep: &Sweep,
-    results: &[Option<RunResult>],
+    results: &Results,
     opts: &SweepOptions,
     id: &Identity,
     prov: &Provenance,
-) -> Result<(), SweepRunError> {
+) -> crate::store::Group {
     let mut tree = sweep_group(sweep, results, prov);
     if let Some(s) = &opts.shard {
         tree.add(shard::shard_group(s, id, results));
     }
-    write_atomic(&opts.out, &encode(&tree)?)?;
+    tree
+}
+
+/// Writes the file of `results` so far.
+fn write_file(
+    sweep: &Sweep,
+    results: &Results,
+    opts: &SweepOptions,
+    id: &Identity,
+    prov: &Provenance,
+) -> Result<(), SweepRunError> {
+    write_tree(&opts.out, file_tree(sweep, results, opts, id, prov))?;
     Ok(())
 }
 
@@ -357,5 +407,42 @@ impl Progress {
         if let Some(bar) = &self.bar {
             bar.finish();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn after(secs: f64, cost: f64) -> Snapshots {
+        Snapshots {
+            last: Instant::now() - Duration::from_secs_f64(secs),
+            cost: Duration::from_secs_f64(cost),
+        }
+    }
+
+    #[test]
+    fn snapshots_wait_for_the_checkpoint_interval_and_for_their_own_cost() {
+        // A cheap file: every checkpoint interval.
+        assert!(!after(0.5 * CHECKPOINT_SECONDS, 0.01).due());
+        assert!(after(CHECKPOINT_SECONDS, 0.01).due());
+        // A file that takes 2 s to write: no sooner than 2 s / share (40 s), so that at most
+        // that share of the time goes to snapshots.
+        let wait = 2.0 / SNAPSHOT_TIME_SHARE;
+        assert!(wait > CHECKPOINT_SECONDS);
+        assert!(!after(0.9 * wait, 2.0).due());
+        assert!(after(1.01 * wait, 2.0).due());
+    }
+
+    #[test]
+    fn a_snapshot_is_timed_even_when_it_fails() {
+        let mut s = after(100.0, 0.0);
+        let r = s.write(|| {
+            std::thread::sleep(Duration::from_millis(20));
+            Err(SweepRunError::Shard("refused".into()))
+        });
+        assert!(r.is_err());
+        assert!(s.cost >= Duration::from_millis(20));
+        assert!(!s.due());
     }
 }

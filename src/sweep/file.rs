@@ -12,11 +12,12 @@
 //! /runNNNNNN/...    series of run NNNNNN, only when the scene asks for series
 //! ```
 
+use super::results::{Column, Results};
 use super::{Sweep, axis_name, grid_point};
 use crate::events::series::Recorded;
 use crate::store::run::run_group;
-use crate::store::{Attr, Group, Provenance, StoreError, encode, root};
-use crate::summary::{FIELDS, Field, RunSummary, Store, Value, field};
+use crate::store::{Attr, Group, Provenance, root};
+use crate::summary::{RunSummary, Store, field};
 
 /// One run's result in a sweep: its summary and the series it recorded.
 pub type RunResult = (RunSummary, Option<Recorded>);
@@ -26,17 +27,11 @@ fn axis_units(name: &str) -> &'static str {
     field(name).map_or("1", |f| f.units)
 }
 
-/// The bytes of the sweep file of `sweep` with `results` (one per run, `None` where not run).
-pub fn sweep_file(
-    sweep: &Sweep,
-    results: &[Option<RunResult>],
-    prov: &Provenance,
-) -> Result<Vec<u8>, StoreError> {
-    encode(&sweep_group(sweep, results, prov))
-}
-
-/// The tree of [`sweep_file`] (a shard adds its `/shard` group before encoding).
-pub fn sweep_group(sweep: &Sweep, results: &[Option<RunResult>], prov: &Provenance) -> Group {
+/// The tree of the sweep file of `sweep` with `results`; a shard adds its `/shard` group
+/// before writing it. The datasets share the results' columns (no copy): drop the results
+/// before writing the tree, and each column's memory goes as it is written.
+pub fn sweep_group(sweep: &Sweep, results: &Results, prov: &Provenance) -> Group {
+    let n = results.runs();
     let mut r = root("sweep", &sweep.text, prov);
     let keys: Vec<String> = sweep.axes.iter().map(|a| a.key.clone()).collect();
     r.attr("axes", Attr::Texts(keys));
@@ -55,27 +50,18 @@ pub fn sweep_group(sweep: &Sweep, results: &[Option<RunResult>], prov: &Provenan
     }
     r.add(axes);
 
-    let fields: Vec<&Field> = if sweep.fields.is_empty() {
-        FIELDS.iter().collect()
-    } else {
-        sweep.fields.iter().filter_map(|n| field(n)).collect()
-    };
-    let summaries: Vec<Option<&RunSummary>> =
-        results.iter().map(|r| r.as_ref().map(|(s, _)| s)).collect();
     let mut runs = Group::new("runs");
-    let done: Vec<f64> = summaries.iter().map(|s| s.is_some() as u8 as f64).collect();
     runs.column(
         "done",
-        done,
+        results.done_column(),
         "1",
         "1 where the run finished, 0 where it did not run",
     );
+    let columns = results.columns();
     for (k, a) in sweep.axes.iter().enumerate() {
         let name = axis_name(&a.key);
-        if !fields.iter().any(|f| f.name == name) {
-            let col = (0..results.len())
-                .map(|i| grid_point(&sweep.axes, i)[k])
-                .collect();
+        if !columns.iter().any(|(f, _)| f.name == name) {
+            let col = (0..n).map(|i| grid_point(&sweep.axes, i)[k]).collect();
             runs.column(
                 name,
                 col,
@@ -85,44 +71,18 @@ pub fn sweep_group(sweep: &Sweep, results: &[Option<RunResult>], prov: &Provenan
         }
     }
     let mut grid = Group::new("grid");
-    for f in fields {
-        let values: Vec<Option<Value>> = summaries.iter().map(|s| s.map(|s| (f.get)(s))).collect();
-        match f.store {
-            Store::Text => {
-                let texts = values
-                    .iter()
-                    .map(|v| match v {
-                        Some(Value::Text(t)) => t.to_string(),
-                        _ => "not_run".to_string(),
-                    })
-                    .collect();
-                runs.texts(f.name, texts, f.units, f.description);
+    for (f, column) in columns {
+        match column {
+            Column::Texts { codes, table, .. } => {
+                runs.coded_texts(f.name, codes.clone(), table.clone(), f.units, f.description);
             }
-            Store::Pair => {
-                let flat: Vec<f64> = values
-                    .iter()
-                    .flat_map(|v| match v {
-                        Some(Value::Pair(Some(p))) => *p,
-                        _ => [f64::NAN; 2],
-                    })
-                    .collect();
-                runs.numbers(
-                    f.name,
-                    flat,
-                    &[results.len() as u64, 2],
-                    f.units,
-                    f.description,
-                );
+            Column::Pairs(pairs) => {
+                let shape = [n as u64, 2];
+                runs.shared_numbers(f.name, pairs.clone(), &shape, f.units, f.description);
             }
-            // A variable number of rows per run: in the runs' own files only.
-            Store::Rows => {}
-            Store::Column | Store::Grid => {
-                let col: Vec<f64> = values
-                    .iter()
-                    .map(|v| v.and_then(|v| v.number()).unwrap_or(f64::NAN))
-                    .collect();
+            Column::Numbers(col) => {
                 if f.store == Store::Grid {
-                    grid.numbers(
+                    grid.shared_numbers(
                         f.name,
                         col.clone(),
                         &shape,
@@ -130,16 +90,15 @@ pub fn sweep_group(sweep: &Sweep, results: &[Option<RunResult>], prov: &Provenan
                         &format!("{} (on the grid)", f.description),
                     );
                 }
-                runs.column(f.name, col, f.units, f.description);
+                let shape = [n as u64];
+                runs.shared_numbers(f.name, col.clone(), &shape, f.units, f.description);
             }
         }
     }
     r.add(runs);
     r.add(grid);
-    for (i, res) in results.iter().enumerate() {
-        if let Some((_, Some(rec))) = res {
-            r.add(run_group(&format!("run{i:06}"), None, Some(rec)));
-        }
+    for (i, rec) in results.series() {
+        r.add(run_group(&format!("run{i:06}"), None, Some(rec)));
     }
     r
 }

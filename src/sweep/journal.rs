@@ -14,7 +14,7 @@
 //! process refuses at once, naming the holder's pid.
 
 use super::Sweep;
-use super::file::RunResult;
+use super::results::Results;
 use crate::events::series::Recorded;
 use crate::summary::RunSummary;
 use serde::{Deserialize, Serialize};
@@ -28,8 +28,20 @@ pub const FORMAT: u32 = 1;
 
 /// The first 128 bits of the SHA-256 of `text`, in hex.
 pub fn digest(text: &str) -> String {
+    hex(&digest_bytes(text))
+}
+
+/// The first 128 bits of the SHA-256 of `text`.
+pub fn digest_bytes(text: &str) -> [u8; 16] {
     let d = Sha256::digest(text.as_bytes());
-    d[..16].iter().map(|b| format!("{b:02x}")).collect()
+    let mut out = [0; 16];
+    out.copy_from_slice(&d[..16]);
+    out
+}
+
+/// Bytes in hex.
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 
 /// An engine build as the journal and the shards name it: `atwood VERSION (commit COMMIT)`.
@@ -52,9 +64,10 @@ pub struct Identity {
     pub runs: usize,
     /// The sweep file's text (to say what changed).
     pub sweep_text: String,
-    /// Digest of each run's scene (not written: each entry carries its own).
+    /// Digest of each run's scene ([`Identity::scene`]; not written: each entry carries its
+    /// own). 16 bytes a run.
     #[serde(skip)]
-    pub scenes: Vec<String>,
+    pub scenes: Vec<[u8; 16]>,
     /// The share of the runs this journal's sweep runs (`--shard`; none: all).
     #[serde(default)]
     pub shard: Option<super::shard::Shard>,
@@ -63,10 +76,10 @@ pub struct Identity {
 impl Identity {
     /// The identity of `sweep` as this engine runs it.
     pub fn of(sweep: &Sweep) -> Identity {
-        let scenes: Vec<String> = sweep
+        let scenes: Vec<[u8; 16]> = sweep
             .runs
             .iter()
-            .map(|s| digest(&serde_json::to_string(s).expect("a scene serialises")))
+            .map(|s| digest_bytes(&serde_json::to_string(s).expect("a scene serialises")))
             .collect();
         Identity {
             format: FORMAT,
@@ -74,12 +87,17 @@ impl Identity {
             git_commit: option_env!("ATWOOD_GIT_COMMIT")
                 .unwrap_or("unknown")
                 .to_string(),
-            sweep_hash: digest(&scenes.concat()),
+            sweep_hash: digest(&scenes.iter().map(|d| hex(d)).collect::<String>()),
             runs: sweep.runs.len(),
             sweep_text: sweep.text.clone(),
             scenes,
             shard: None,
         }
+    }
+
+    /// The digest of run `i`'s scene, in hex (as a journal entry carries it).
+    pub fn scene(&self, i: usize) -> String {
+        hex(&self.scenes[i])
     }
 
     /// The engine build it names ([`build_name`]).
@@ -149,6 +167,22 @@ enum Record {
     Entry(Box<Entry>),
 }
 
+/// [`Entry`], borrowed: the same JSON.
+#[derive(Serialize)]
+struct EntryRef<'a> {
+    index: usize,
+    scene: &'a str,
+    summary: &'a RunSummary,
+    recorded: Option<&'a Recorded>,
+}
+
+/// The entry record, borrowed: the same JSON as [`Record::Entry`].
+#[derive(Serialize)]
+#[serde(rename_all = "snake_case")]
+enum RecordRef<'a> {
+    Entry(EntryRef<'a>),
+}
+
 /// Why a journal cannot be taken.
 #[derive(Debug, thiserror::Error)]
 pub enum JournalError {
@@ -207,11 +241,9 @@ pub enum JournalError {
     },
 }
 
-/// What [`Journal::resume`] read.
+/// What [`Journal::resume`] read, besides the results.
 #[derive(Debug, Default)]
 pub struct Resumed {
-    /// Per run: its result from the journal, where an entry proved it.
-    pub results: Vec<Option<RunResult>>,
     /// Lines that could not be trusted (a checksum that does not match, a line cut short or
     /// not a record): their runs run again.
     pub bad_lines: usize,
@@ -248,7 +280,7 @@ pub struct Journal {
     file: File,
 }
 
-fn line(record: &Record) -> String {
+fn line(record: &impl Serialize) -> String {
     let body = serde_json::to_string(record).expect("journal records serialise");
     format!("{} {body}\n", digest(&body))
 }
@@ -320,11 +352,13 @@ impl Journal {
     }
 
     /// Takes the journal at `path` to resume the sweep `id`: refuses another sweep's, or another
-    /// build's unless `allow_other_build`; returns the runs its entries prove.
+    /// build's unless `allow_other_build`; puts the runs its entries prove into `results`.
+    /// The journal is read a line at a time: no more than one entry is held at once.
     pub fn resume(
         path: &Path,
         id: &Identity,
         allow_other_build: bool,
+        results: &mut Results,
     ) -> Result<(Journal, Resumed), JournalError> {
         let io = Self::io(path);
         let file = match OpenOptions::new().read(true).write(true).open(path) {
@@ -335,10 +369,7 @@ impl Journal {
             Err(e) => return Err(io(e)),
         };
         Self::lock(path, &file)?;
-        let mut out = Resumed {
-            results: vec![None; id.runs],
-            ..Resumed::default()
-        };
+        let mut out = Resumed::default();
         let mut identity = None;
         for (k, text) in BufReader::new(&file).split(b'\n').enumerate() {
             let text = text.map_err(&io)?;
@@ -363,8 +394,8 @@ impl Journal {
                 (_, None) => return Err(JournalError::NotAJournal(path.to_path_buf())),
                 (Some(Record::Holder { .. }), Some(_)) => {}
                 (Some(Record::Entry(e)), Some(_)) => {
-                    if e.index < id.runs && e.scene == id.scenes[e.index] {
-                        out.results[e.index] = Some((e.summary, e.recorded));
+                    if e.index < id.runs && e.scene == id.scene(e.index) {
+                        results.insert(e.index, &e.summary, e.recorded);
                     } else {
                         out.foreign_entries += 1;
                     }
@@ -399,7 +430,7 @@ impl Journal {
         Ok((j, out))
     }
 
-    fn write(&mut self, record: &Record) -> Result<(), JournalError> {
+    fn write(&mut self, record: &impl Serialize) -> Result<(), JournalError> {
         self.file
             .seek(std::io::SeekFrom::End(0))
             .map_err(Self::io(&self.path))?;
@@ -414,20 +445,15 @@ impl Journal {
         &mut self,
         index: usize,
         scene: &str,
-        summary: RunSummary,
-        recorded: Option<Recorded>,
-    ) -> Result<RunResult, JournalError> {
-        let record = Record::Entry(Box::new(Entry {
+        summary: &RunSummary,
+        recorded: Option<&Recorded>,
+    ) -> Result<(), JournalError> {
+        self.write(&RecordRef::Entry(EntryRef {
             index,
-            scene: scene.to_string(),
+            scene,
             summary,
             recorded,
-        }));
-        self.write(&record)?;
-        let Record::Entry(e) = record else {
-            unreachable!("an entry")
-        };
-        Ok((e.summary, e.recorded))
+        }))
     }
 
     /// Flushes the journal to disk.

@@ -25,6 +25,7 @@
 pub mod exec;
 pub mod file;
 pub mod journal;
+pub mod results;
 pub mod shard;
 pub mod slurm;
 
@@ -307,6 +308,7 @@ impl Sweep {
     pub fn estimate(&self, threads: usize) -> Estimate {
         let mut e = Estimate::default();
         let mut largest = 0.0f64;
+        let mut series = 0.0;
         let fields = crate::summary::FIELDS.len() as f64;
         for s in &self.runs {
             let (nodes, steps) = nodes_and_steps(s);
@@ -325,17 +327,23 @@ impl Sweep {
                 } else {
                     steps
                 };
-                e.output_bytes += 8.0 * (scalars + 1.0) * samples;
+                series += 8.0 * (scalars + 1.0) * samples;
             }
             if out.wants(crate::scene::Series::Shape) && out.shape_interval > 0.0 {
-                e.output_bytes += 16.0 * nodes * (s.t_end / out.shape_interval + 1.0);
+                series += 16.0 * nodes * (s.t_end / out.shape_interval + 1.0);
             }
             if out.wants(crate::scene::Series::Collapse) {
-                e.output_bytes += 16.0 * 3.0 * n;
+                series += 16.0 * 3.0 * n;
             }
         }
-        // About 450 bytes per node of step buffers, plus the stored summaries.
-        e.memory = threads as f64 * largest * 450.0 + self.runs.len() as f64 * 2048.0;
+        e.output_bytes += series;
+        // About 450 bytes per node of step buffers; per run its scene, its digest and the
+        // columns of the stored fields (results::Results); the series, held until written.
+        let per_run = std::mem::size_of::<Scene>()
+            + 16
+            + results::Results::new(0, results::stored_fields(self), false).bytes_per_run();
+        e.memory =
+            threads as f64 * largest * 450.0 + self.runs.len() as f64 * per_run as f64 + series;
         e
     }
 }
@@ -380,8 +388,8 @@ pub struct Estimate {
 pub const CONFIRM_NODE_STEPS: f64 = 1e11;
 /// Memory (bytes) beyond which a sweep needs confirming.
 pub const CONFIRM_MEMORY: f64 = 4.0 * 1024.0 * 1024.0 * 1024.0;
-/// Output size (bytes) beyond which a sweep needs confirming (the file is rewritten at every
-/// checkpoint).
+/// Output size (bytes) beyond which a sweep needs confirming (a snapshot rewrites the whole
+/// file; the snapshots are spaced to take at most a twentieth of the sweep's time).
 pub const CONFIRM_OUTPUT: f64 = 1024.0 * 1024.0 * 1024.0;
 
 impl Estimate {
@@ -403,7 +411,7 @@ impl Estimate {
         }
         if self.output_bytes > CONFIRM_OUTPUT {
             why.push(format!(
-                "an output of {:.0} MiB rewritten at every checkpoint (above {:.0})",
+                "an output of {:.0} MiB (above {:.0})",
                 self.output_bytes / MIB,
                 CONFIRM_OUTPUT / MIB
             ));

@@ -6,6 +6,7 @@
 //! once, then writes the file the single-process sweep writes.
 
 use super::journal::Identity;
+use super::results::Results;
 use super::{Sweep, run_cost};
 use crate::events::series::Recorded;
 use crate::store::read::{H5, ReadError};
@@ -130,11 +131,7 @@ pub struct Entry {
 
 /// The `/shard` group of a shard's file: which shard of which sweep and engine build, and its
 /// finished runs.
-pub fn shard_group(
-    shard: &Shard,
-    id: &Identity,
-    results: &[Option<super::file::RunResult>],
-) -> Group {
+pub fn shard_group(shard: &Shard, id: &Identity, results: &Results) -> Group {
     let mut g = Group::new("shard");
     g.attr("index", Attr::U64(shard.index as u64));
     g.attr("count", Attr::U64(shard.count as u64));
@@ -143,19 +140,10 @@ pub fn shard_group(
     g.attr("engine_version", Attr::Text(id.engine_version.clone()));
     g.attr("git_commit", Attr::Text(id.git_commit.clone()));
     let entries: Vec<String> = results
-        .iter()
-        .enumerate()
-        .filter_map(|(index, r)| {
-            r.as_ref().map(|(summary, recorded)| {
-                // Borrowed: the same JSON as an owned Entry.
-                serde_json::to_string(&EntryRef {
-                    index,
-                    summary,
-                    recorded: recorded.as_ref(),
-                })
-                .expect("a run serialises")
-            })
-        })
+        .entries()
+        .expect("a shard's results keep their entries")
+        .values()
+        .cloned()
         .collect();
     g.texts(
         "entries",
@@ -164,6 +152,17 @@ pub fn shard_group(
         "each finished run of this shard as JSON (index, summary, recorded), for atwood merge",
     );
     g
+}
+
+/// The JSON of run `index` as `/shard/entries` holds it (an [`Entry`]).
+pub fn entry_json(index: usize, summary: &RunSummary, recorded: Option<&Recorded>) -> String {
+    // Borrowed: the same JSON as an owned Entry.
+    serde_json::to_string(&EntryRef {
+        index,
+        summary,
+        recorded,
+    })
+    .expect("a run serialises")
 }
 
 /// [`Entry`], borrowed.
@@ -303,14 +302,16 @@ fn read_shard(path: &Path) -> Result<ShardFile, MergeError> {
     })
 }
 
-/// The finished runs a shard's file at `out` holds for the shard `id` is of (`None`: there
-/// is no file there). A file of another sweep, build or shard is an error that says which.
+/// Gives `each` the finished runs a shard's file at `out` holds for the shard `id` is of
+/// (none where there is no file there). A file of another sweep, build or shard is an error
+/// that says which.
 pub fn results_in(
     out: &Path,
     id: &Identity,
-) -> Result<Option<Vec<Option<super::file::RunResult>>>, String> {
+    each: &mut dyn FnMut(usize, RunSummary, Option<Recorded>),
+) -> Result<(), String> {
     if !out.exists() {
-        return Ok(None);
+        return Ok(());
     }
     let f =
         read_shard(out).map_err(|e| format!("{e}; resume it with its journal or pass --force"))?;
@@ -333,13 +334,12 @@ pub fn results_in(
             shard.count
         ));
     }
-    let mut results: Vec<Option<super::file::RunResult>> = (0..id.runs).map(|_| None).collect();
     for e in f.entries {
         if e.index < id.runs {
-            results[e.index] = Some((e.summary, e.recorded));
+            each(e.index, e.summary, e.recorded);
         }
     }
-    Ok(Some(results))
+    Ok(())
 }
 
 /// What a merge made.
@@ -358,14 +358,46 @@ pub struct Merged {
 pub fn merge(out: &Path, shards: &[PathBuf], force: bool) -> Result<Merged, MergeError> {
     let inputs: Vec<&Path> = shards.iter().map(|p| p.as_path()).collect();
     crate::store::check_target(out, force, &inputs)?;
-    let files = shards
-        .iter()
-        .map(|p| read_shard(p))
-        .collect::<Result<Vec<_>, _>>()?;
-    let Some(first) = files.first() else {
+    let Some(first_path) = shards.first() else {
         return Err(MergeError::Sweep("no shard files given".into()));
     };
-    for f in &files[1..] {
+    // One shard's entries in memory at a time: each goes into the columns as it is read.
+    let mut first = read_shard(first_path)?;
+    let sweep = Sweep::from_text(&first.path, &first.sweep_text)
+        .map_err(|e| MergeError::Sweep(format!("the shards' sweep: {e}")))?;
+    let id = Identity::of(&sweep);
+    if id.sweep_hash != first.sweep_hash {
+        return Err(MergeError::Sweep(format!(
+            "the shards' sweep resolves to other scenes with this engine ({} against {}): merge with the build that ran them ({})",
+            id.sweep_hash, first.sweep_hash, first.build
+        )));
+    }
+    let n = first.runs as usize;
+    let mut results = Results::of(&sweep, false);
+    let mut from: Vec<Option<usize>> = vec![None; n];
+    let mut take = |k: usize, f: &mut ShardFile| -> Result<(), MergeError> {
+        for e in std::mem::take(&mut f.entries) {
+            if e.index >= n {
+                return Err(MergeError::NotAShard {
+                    path: f.path.clone(),
+                    why: format!("run {} of a sweep of {n} runs", e.index),
+                });
+            }
+            if let Some(j) = from[e.index] {
+                return Err(MergeError::Duplicated {
+                    run: e.index,
+                    a: shards[j].clone(),
+                    b: f.path.clone(),
+                });
+            }
+            from[e.index] = Some(k);
+            results.insert(e.index, &e.summary, e.recorded);
+        }
+        Ok(())
+    };
+    take(0, &mut first)?;
+    for (k, path) in shards.iter().enumerate().skip(1) {
+        let mut f = read_shard(path)?;
         let foreign = |what, theirs: String, ours: String| MergeError::Foreign {
             path: f.path.clone(),
             first: first.path.clone(),
@@ -394,52 +426,21 @@ pub fn merge(out: &Path, shards: &[PathBuf], force: bool) -> Result<Merged, Merg
                 format!("{} shards", first.count),
             ));
         }
+        take(k, &mut f)?;
     }
-    let n = first.runs as usize;
-    let mut results: Vec<Option<super::file::RunResult>> = (0..n).map(|_| None).collect();
-    let mut from: Vec<Option<usize>> = vec![None; n];
-    let mut files = files;
-    for (k, f) in files.iter_mut().enumerate() {
-        for e in std::mem::take(&mut f.entries) {
-            if e.index >= n {
-                return Err(MergeError::NotAShard {
-                    path: f.path.clone(),
-                    why: format!("run {} of a sweep of {n} runs", e.index),
-                });
-            }
-            if let Some(j) = from[e.index] {
-                return Err(MergeError::Duplicated {
-                    run: e.index,
-                    a: shards[j].clone(),
-                    b: f.path.clone(),
-                });
-            }
-            from[e.index] = Some(k);
-            results[e.index] = Some((e.summary, e.recorded));
-        }
-    }
-    let missing: Vec<usize> = (0..n).filter(|&r| results[r].is_none()).collect();
+    let missing: Vec<usize> = (0..n).filter(|&r| from[r].is_none()).collect();
     if !missing.is_empty() {
         return Err(MergeError::Missing { missing, runs: n });
-    }
-    let first = &files[0];
-    let sweep = Sweep::from_text(&first.path, &first.sweep_text)
-        .map_err(|e| MergeError::Sweep(format!("the shards' sweep: {e}")))?;
-    let id = Identity::of(&sweep);
-    if id.sweep_hash != first.sweep_hash {
-        return Err(MergeError::Sweep(format!(
-            "the shards' sweep resolves to other scenes with this engine ({} against {}): merge with the build that ran them ({})",
-            id.sweep_hash, first.sweep_hash, first.build
-        )));
     }
     let prov = Provenance {
         backend: first.backend.clone(),
         adapter: first.adapter.clone(),
     };
-    let bytes = super::file::sweep_file(&sweep, &results, &prov)?;
-    crate::store::write_atomic(out, &bytes)?;
+    let tree = super::file::sweep_group(&sweep, &results, &prov);
+    drop(results);
+    crate::store::write_tree(out, tree)?;
     Ok(Merged {
         runs: n,
-        shards: files.len(),
+        shards: shards.len(),
     })
 }

@@ -102,3 +102,88 @@ print("checked", n, "summary keys,", m, "samples")
         assert!(header.contains("DATASET \"kappa_over_kbar\""), "{header}");
     }
 }
+
+/// A tree with datasets above `DEFERRED_DATASET_BYTES` is written in two parts (the small
+/// datasets at once, then each large one in its own commit): h5py reads from it exactly what
+/// it reads from the same tree encoded whole, and h5dump reads all of it without an error.
+#[test]
+fn a_large_tree_written_a_dataset_at_a_time_reads_as_the_whole_tree() {
+    use atwood::store::{
+        Attr, DEFERRED_DATASET_BYTES, Group, Provenance, encode, root, write_atomic, write_tree,
+    };
+    use std::sync::Arc;
+    let tmp = common::tmp();
+    let dir = tmp.path();
+    let n = 3 * DEFERRED_DATASET_BYTES / 8;
+    let mut r = root("sweep", "[chain]\npi2 = 0.1\n", &Provenance::default());
+    r.attr("shape", Attr::U64s(vec![n as u64 / 4, 4]));
+    let col = Arc::new(
+        (0..n)
+            .map(|i| (i as f64).sqrt() - 7.0)
+            .collect::<Vec<f64>>(),
+    );
+    let mut runs = Group::new("runs");
+    runs.column("small", vec![1.0, f64::NAN, 3.0], "1", "a small column");
+    runs.shared_numbers("big", col.clone(), &[n as u64], "T", "a large column");
+    let pairs: Vec<f64> = (0..2 * n).map(|i| i as f64 * 0.5).collect();
+    runs.numbers(
+        "pairs",
+        pairs,
+        &[n as u64, 2],
+        "T",
+        "a large [n, 2] dataset",
+    );
+    let codes: Vec<u32> = (0..n as u32).map(|i| i % 3).collect();
+    let table = vec![
+        "not_run".into(),
+        "snapped".into(),
+        "compressed, at t = 0.25".into(),
+    ];
+    runs.coded_texts(
+        "status",
+        Arc::new(codes),
+        Arc::new(table),
+        "",
+        "texts by code",
+    );
+    let mut grid = Group::new("grid");
+    grid.shared_numbers(
+        "big",
+        col,
+        &[n as u64 / 4, 4],
+        "T",
+        "the large column on a grid",
+    );
+    r.add(runs);
+    r.add(grid);
+    write_atomic(&dir.join("whole.h5"), &encode(&r).unwrap()).unwrap();
+    write_tree(&dir.join("parts.h5"), r).unwrap();
+    if !common::have_h5py() {
+        return;
+    }
+    common::assert_same_sweep_files(dir, "whole.h5", "parts.h5");
+    common::python(
+        dir,
+        &format!(
+            r#"
+import h5py
+f = h5py.File("parts.h5", "r")
+assert f["runs/big"].shape == ({n},) and f["grid/big"].shape == ({n} // 4, 4)
+assert list(f["runs/status"].asstr()[:4]) == ["not_run", "snapped", "compressed, at t = 0.25", "not_run"]
+assert f["runs/big"].attrs["units"] == "T"
+"#
+        ),
+    );
+    if common::tool_available("h5dump", &["--version"]) {
+        let dump = std::process::Command::new("h5dump")
+            .arg("parts.h5")
+            .current_dir(dir)
+            .output()
+            .unwrap();
+        assert!(
+            dump.status.success() && dump.stderr.is_empty(),
+            "{}",
+            String::from_utf8_lossy(&dump.stderr)
+        );
+    }
+}

@@ -34,7 +34,7 @@ fn interrupted(dir: &Path, text: &str, done: &[usize]) -> Sweep {
     let mut j = Journal::start(&journal_path(&dir.join("s.h5")), &id, false).unwrap();
     for &i in done {
         let (s, rec) = run_scene_recorded(&sweep.runs[i]);
-        j.append(i, &id.scenes[i], s, rec).unwrap();
+        j.append(i, &id.scene(i), &s, rec.as_ref()).unwrap();
     }
     sweep
 }

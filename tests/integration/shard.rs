@@ -173,3 +173,59 @@ print("ok")
     );
     assert!(e.contains("--force"), "{e}");
 }
+
+/// A sweep of 12000 cheap runs: its columns are above the size at which the file's datasets
+/// are added one at a time (`store::DEFERRED_DATASET_BYTES`), in the whole file, in the
+/// shards' (whose `/shard/entries` hold about 6000 texts each) and in the merge. The merge equals the
+/// single-process file, h5py reads each run's axis values where they belong, and h5dump reads
+/// the whole file without an error.
+#[test]
+fn a_sweep_of_twelve_thousand_runs_shards_and_merges_as_a_small_one() {
+    let dir = common::tmp();
+    let d = dir.path();
+    let runs = 12_000;
+    assert!(8 * runs > atwood::store::DEFERRED_DATASET_BYTES);
+    let text = "[chain]\npi2 = 0.15915494309189535\n\n[numerics]\nsegments_per_length = 10\n\
+                t_end = 0.05\n\n[[sweep.axis]]\nkey = \"chain.pi2\"\nlog = [0.1, 1.0]\nn = 3\n\n\
+                [[sweep.axis]]\nkey = \"chain.pi3\"\nlin = [0.0, 1.0]\nn = 4000\n";
+    std::fs::write(d.join("big.toml"), text).unwrap();
+    ok(d, &["sweep", "big.toml", "--quiet", "--out", "whole.h5"]);
+    for i in 0..2 {
+        ok(
+            d,
+            &["sweep", "big.toml", "--quiet", "--shard", &format!("{i}/2")],
+        );
+    }
+    let said = ok(
+        d,
+        &["merge", "merged.h5", "big.shard0of2.h5", "big.shard1of2.h5"],
+    );
+    assert!(said.contains("12000 runs from 2 shards"), "{said}");
+    common::assert_same_sweep_files(d, "whole.h5", "merged.h5");
+    common::python(
+        d,
+        r#"
+import h5py, numpy as np
+f = h5py.File("merged.h5", "r")
+assert f["runs/done"][()].sum() == 12000
+pi3 = f["runs/pi3"][()]
+assert np.allclose(pi3.reshape(3, 4000), np.linspace(0, 1, 4000), rtol=0, atol=1e-12)
+assert f["grid/t_lo"].shape == (3, 4000)
+assert set(f["runs/status"].asstr()[()]) <= {"completed", "under_resolved"}
+entries = [len(h5py.File(f"big.shard{i}of2.h5", "r")["shard/entries"]) for i in range(2)]
+assert sum(entries) == 12000 and min(entries) > 0, entries
+"#,
+    );
+    if common::tool_available("h5dump", &["--version"]) {
+        let dump = std::process::Command::new("h5dump")
+            .arg("merged.h5")
+            .current_dir(d)
+            .output()
+            .unwrap();
+        assert!(
+            dump.status.success() && dump.stderr.is_empty(),
+            "{}",
+            String::from_utf8_lossy(&dump.stderr)
+        );
+    }
+}

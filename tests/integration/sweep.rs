@@ -37,7 +37,6 @@ fn results_do_not_depend_on_the_thread_count() {
     let sweep = Sweep::load(&quick()).unwrap();
     let tmp = common::tmp();
     let dir = tmp.path();
-    let mut all = Vec::new();
     for threads in [1, 2, 8] {
         let opts = SweepOptions {
             engine: Engine::cpu(Some(threads)).unwrap(),
@@ -50,15 +49,10 @@ fn results_do_not_depend_on_the_thread_count() {
         };
         let out = run_sweep(&sweep, &opts, &AtomicBool::new(false)).unwrap();
         assert!(!out.stopped);
-        let mut summaries: Vec<_> = out.results.into_iter().map(|r| r.unwrap().0).collect();
-        for s in summaries.iter_mut() {
-            s.wall_s = 0.0;
-        }
-        all.push(summaries);
     }
-    // Bitwise: PartialEq on f64 fields.
-    assert_eq!(all[0], all[1]);
-    assert_eq!(all[0], all[2]);
+    // Bitwise, every dataset and attribute but the wall times.
+    common::assert_same_sweep_files(dir, "t1.h5", "t2.h5");
+    common::assert_same_sweep_files(dir, "t1.h5", "t8.h5");
 }
 
 #[test]
