@@ -55,6 +55,8 @@ pub enum Data {
     },
     /// Texts (a 1-D dataset of variable-length strings).
     Text(Vec<String>),
+    /// Texts shared with their owner (written without a copy).
+    SharedText(Vec<Arc<str>>),
     /// Texts given as codes into a table of distinct texts (the same dataset as
     /// [`Data::Text`] of `table[codes[i]]`, without a string per row in memory).
     Coded {
@@ -149,6 +151,22 @@ impl Group {
         self.datasets.push(Dataset {
             name: name.to_string(),
             data: Data::Text(values),
+            units: units.to_string(),
+            description: description.to_string(),
+        });
+    }
+
+    /// Adds a 1-D dataset of texts shared with their owner ([`Data::SharedText`]).
+    pub fn shared_texts(
+        &mut self,
+        name: &str,
+        values: Vec<Arc<str>>,
+        units: &str,
+        description: &str,
+    ) {
+        self.datasets.push(Dataset {
+            name: name.to_string(),
+            data: Data::SharedText(values),
             units: units.to_string(),
             description: description.to_string(),
         });
@@ -291,6 +309,7 @@ impl Data {
         match self {
             Data::F64 { values, .. } => 8 * values.len(),
             Data::Text(t) => t.iter().map(|s| s.len() + 16).sum(),
+            Data::SharedText(t) => t.iter().map(|s| s.len() + 16).sum(),
             Data::Coded { codes, .. } => 16 * codes.len(),
         }
     }
@@ -307,6 +326,10 @@ fn stage(ds: &mut hdf5_pure::DatasetBuilder, d: Dataset) {
             let refs: Vec<&str> = texts.iter().map(String::as_str).collect();
             ds.with_vlen_strings(&refs);
         }
+        Data::SharedText(texts) => {
+            let refs: Vec<&str> = texts.iter().map(|t| &**t).collect();
+            ds.with_vlen_strings(&refs);
+        }
         Data::Coded { codes, table } => {
             let refs: Vec<&str> = codes.iter().map(|&c| table[c as usize].as_str()).collect();
             ds.with_vlen_strings(&refs);
@@ -318,7 +341,10 @@ fn stage(ds: &mut hdf5_pure::DatasetBuilder, d: Dataset) {
 
 /// Writes the HDF5 file of the tree `root` to `path` atomically, as [`write_atomic`] does,
 /// streaming it to disk: the tree's values are held once (by the encoder), never also as the
-/// file's bytes. The same bytes as [`encode`] gives.
+/// file's bytes. The datasets above [`DEFERRED_DATASET_BYTES`] are added after the rest, one
+/// commit each, so a reader finds the same groups, datasets, values and attributes as in
+/// [`encode`]'s file, though not the same bytes, nor the same creation order of the links.
+/// An encoding error comes back as the temporary file's I/O error, naming it.
 pub fn write_tree(path: &Path, mut root: Group) -> Result<(), StoreError> {
     let mut big = Vec::new();
     take_big(&mut root, "", &mut big);

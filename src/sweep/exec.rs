@@ -157,17 +157,17 @@ fn take_outputs(
             // A shard without a journal (a Slurm task started, or sent again after it was
             // done): it starts from what its file holds, or from nothing.
             Err(JournalError::NothingToResume(_)) if opts.shard.is_some() => {
-                // The file's runs go into the new journal: a later resume reads the journal.
+                // The file is checked before a journal is created: a file of another sweep
+                // leaves nothing behind. Its runs then go into the new journal (a later resume
+                // reads the journal).
+                let mut found = Vec::new();
+                shard::results_in(&opts.out, &id, &mut |i, s, rec| found.push((i, s, rec)))
+                    .map_err(SweepRunError::Shard)?;
                 let mut j = Journal::start(&journal, &id, true)?;
-                let mut appended = Ok(());
-                shard::results_in(&opts.out, &id, &mut |i, s, rec| {
-                    if appended.is_ok() {
-                        appended = j.append(i, &id.scene(i), &s, rec.as_ref());
-                    }
+                for (i, s, rec) in found {
+                    j.append(i, &id.scene(i), &s, rec.as_ref())?;
                     results.insert(i, &s, rec);
-                })
-                .map_err(SweepRunError::Shard)?;
-                appended?;
+                }
                 (j, Resumed::default(), id)
             }
             Err(e) => return Err(e.into()),
@@ -194,14 +194,16 @@ impl Snapshots {
         self.last.elapsed().as_secs_f64() >= wait
     }
 
-    /// Writes a snapshot and times it.
+    /// Writes a snapshot at the checkpoint of instant `at` and times it. The next is counted
+    /// from `at`, so that a cheap file is written at every checkpoint interval.
     fn write(
         &mut self,
+        at: Instant,
         write: impl FnOnce() -> Result<(), SweepRunError>,
     ) -> Result<(), SweepRunError> {
         let start = Instant::now();
         let written = write();
-        self.last = Instant::now();
+        self.last = at;
         self.cost = start.elapsed();
         written
     }
@@ -256,7 +258,9 @@ pub fn run_sweep(
                 last_checkpoint = Instant::now();
                 let mut saved = journal.sync().map_err(SweepRunError::from);
                 if saved.is_ok() && snapshots.due() {
-                    saved = snapshots.write(|| write_file(sweep, &results, opts, &id, &prov));
+                    saved = snapshots.write(last_checkpoint, || {
+                        write_file(sweep, &results, opts, &id, &prov)
+                    });
                 }
                 if let Err(e) = saved {
                     outcome_err.get_or_insert(e);
@@ -435,9 +439,23 @@ mod tests {
     }
 
     #[test]
+    fn a_cheap_snapshot_comes_at_every_checkpoint() {
+        // Counted from the checkpoint that wrote it, not from the end of its write: the next
+        // checkpoint, CHECKPOINT_SECONDS later, finds the next one due.
+        let at = Instant::now() - Duration::from_secs_f64(CHECKPOINT_SECONDS);
+        let mut s = after(100.0, 0.0);
+        s.write(at, || {
+            std::thread::sleep(Duration::from_millis(20));
+            Ok(())
+        })
+        .unwrap();
+        assert!(s.due());
+    }
+
+    #[test]
     fn a_snapshot_is_timed_even_when_it_fails() {
         let mut s = after(100.0, 0.0);
-        let r = s.write(|| {
+        let r = s.write(Instant::now(), || {
             std::thread::sleep(Duration::from_millis(20));
             Err(SweepRunError::Shard("refused".into()))
         });

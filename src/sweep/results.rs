@@ -48,8 +48,9 @@ pub struct Results {
     /// The stored fields, in the file's order, each with its column.
     columns: Vec<(&'static Field, Column)>,
     series: BTreeMap<usize, Recorded>,
-    /// A shard's entries (index -> JSON), `None` outside a shard.
-    entries: Option<BTreeMap<usize, String>>,
+    /// A shard's entries (index -> JSON), `None` outside a shard; shared with the file's
+    /// tree while it is written.
+    entries: Option<BTreeMap<usize, Arc<str>>>,
     independence: Independence,
 }
 
@@ -119,10 +120,14 @@ impl Results {
     }
 
     /// Keeps the finished run `i`: its stored fields, its series, its entry in a shard. A run
-    /// kept twice keeps its last result.
+    /// is kept once: a second result of it (a journal holding it twice) is ignored.
     pub fn insert(&mut self, i: usize, summary: &RunSummary, recorded: Option<Recorded>) {
+        if self.done[i] {
+            return;
+        }
         if let Some(entries) = &mut self.entries {
-            entries.insert(i, super::shard::entry_json(i, summary, recorded.as_ref()));
+            let json = super::shard::entry_json(i, summary, recorded.as_ref());
+            entries.insert(i, Arc::from(json));
         }
         self.done[i] = true;
         self.statuses[i] = Some(summary.status);
@@ -210,7 +215,7 @@ impl Results {
     }
 
     /// A shard's entries (run -> JSON; `None` outside a shard).
-    pub fn entries(&self) -> Option<&BTreeMap<usize, String>> {
+    pub fn entries(&self) -> Option<&BTreeMap<usize, Arc<str>>> {
         self.entries.as_ref()
     }
 
@@ -298,11 +303,12 @@ mod tests {
     }
 
     #[test]
-    fn a_run_kept_again_keeps_its_last_result() {
+    fn a_run_is_kept_once() {
         let mut r = Results::new(1, vec![field("t_lo").unwrap()], true);
         r.insert(0, &summary(Some(0.5), "a"), None);
         r.insert(0, &summary(Some(0.7), "a"), None);
-        assert_eq!(r.column("t_lo").unwrap().number(0), Some(0.7));
+        assert_eq!(r.column("t_lo").unwrap().number(0), Some(0.5));
+        assert_eq!(r.counts().values().sum::<usize>(), 1);
         assert_eq!(r.entries().unwrap().len(), 1);
         assert_eq!(r.bytes_per_run(), 10);
     }

@@ -139,13 +139,13 @@ pub fn shard_group(shard: &Shard, id: &Identity, results: &Results) -> Group {
     g.attr("sweep_hash", Attr::Text(id.sweep_hash.clone()));
     g.attr("engine_version", Attr::Text(id.engine_version.clone()));
     g.attr("git_commit", Attr::Text(id.git_commit.clone()));
-    let entries: Vec<String> = results
+    let entries: Vec<std::sync::Arc<str>> = results
         .entries()
         .expect("a shard's results keep their entries")
         .values()
         .cloned()
         .collect();
-    g.texts(
+    g.shared_texts(
         "entries",
         entries,
         "",
@@ -254,7 +254,8 @@ struct ShardFile {
     entries: Vec<Entry>,
 }
 
-fn read_shard(path: &Path) -> Result<ShardFile, MergeError> {
+/// Reads the shard file at `path`: its identity, and its entries where `entries` is set.
+fn read_shard(path: &Path, entries: bool) -> Result<ShardFile, MergeError> {
     let h5 = H5::open(path)?;
     let not = |why: String| MergeError::NotAShard {
         path: path.to_path_buf(),
@@ -280,14 +281,18 @@ fn read_shard(path: &Path) -> Result<ShardFile, MergeError> {
     let root = |k: &str| -> Result<String, MergeError> {
         Ok(h5.root_texts(k)?.into_iter().next().unwrap_or_default())
     };
-    let entries = h5
-        .texts("/shard/entries")?
-        .iter()
-        .enumerate()
-        .map(|(k, t)| {
-            serde_json::from_str::<Entry>(t).map_err(|e| not(format!("/shard/entries[{k}]: {e}")))
-        })
-        .collect::<Result<Vec<_>, _>>()?;
+    let entries = if entries {
+        h5.texts("/shard/entries")?
+            .iter()
+            .enumerate()
+            .map(|(k, t)| {
+                serde_json::from_str::<Entry>(t)
+                    .map_err(|e| not(format!("/shard/entries[{k}]: {e}")))
+            })
+            .collect::<Result<Vec<_>, _>>()?
+    } else {
+        Vec::new()
+    };
     Ok(ShardFile {
         path: path.to_path_buf(),
         index: num("index")?,
@@ -313,8 +318,8 @@ pub fn results_in(
     if !out.exists() {
         return Ok(());
     }
-    let f =
-        read_shard(out).map_err(|e| format!("{e}; resume it with its journal or pass --force"))?;
+    let f = read_shard(out, true)
+        .map_err(|e| format!("{e}; resume it with its journal or pass --force"))?;
     let shard = id.shard.expect("a shard's identity");
     if f.sweep_hash != id.sweep_hash || f.runs as usize != id.runs || f.build != id.build() {
         return Err(format!(
@@ -358,46 +363,17 @@ pub struct Merged {
 pub fn merge(out: &Path, shards: &[PathBuf], force: bool) -> Result<Merged, MergeError> {
     let inputs: Vec<&Path> = shards.iter().map(|p| p.as_path()).collect();
     crate::store::check_target(out, force, &inputs)?;
-    let Some(first_path) = shards.first() else {
+    if shards.is_empty() {
         return Err(MergeError::Sweep("no shard files given".into()));
-    };
-    // One shard's entries in memory at a time: each goes into the columns as it is read.
-    let mut first = read_shard(first_path)?;
-    let sweep = Sweep::from_text(&first.path, &first.sweep_text)
-        .map_err(|e| MergeError::Sweep(format!("the shards' sweep: {e}")))?;
-    let id = Identity::of(&sweep);
-    if id.sweep_hash != first.sweep_hash {
-        return Err(MergeError::Sweep(format!(
-            "the shards' sweep resolves to other scenes with this engine ({} against {}): merge with the build that ran them ({})",
-            id.sweep_hash, first.sweep_hash, first.build
-        )));
     }
-    let n = first.runs as usize;
-    let mut results = Results::of(&sweep, false);
-    let mut from: Vec<Option<usize>> = vec![None; n];
-    let mut take = |k: usize, f: &mut ShardFile| -> Result<(), MergeError> {
-        for e in std::mem::take(&mut f.entries) {
-            if e.index >= n {
-                return Err(MergeError::NotAShard {
-                    path: f.path.clone(),
-                    why: format!("run {} of a sweep of {n} runs", e.index),
-                });
-            }
-            if let Some(j) = from[e.index] {
-                return Err(MergeError::Duplicated {
-                    run: e.index,
-                    a: shards[j].clone(),
-                    b: f.path.clone(),
-                });
-            }
-            from[e.index] = Some(k);
-            results.insert(e.index, &e.summary, e.recorded);
-        }
-        Ok(())
-    };
-    take(0, &mut first)?;
-    for (k, path) in shards.iter().enumerate().skip(1) {
-        let mut f = read_shard(path)?;
+    // First every shard's identity (no entries): a file that is no shard, or of another
+    // sweep, build or split, is named before any run is read.
+    let heads = shards
+        .iter()
+        .map(|p| read_shard(p, false))
+        .collect::<Result<Vec<_>, _>>()?;
+    let first = &heads[0];
+    for f in &heads[1..] {
         let foreign = |what, theirs: String, ours: String| MergeError::Foreign {
             path: f.path.clone(),
             first: first.path.clone(),
@@ -426,7 +402,39 @@ pub fn merge(out: &Path, shards: &[PathBuf], force: bool) -> Result<Merged, Merg
                 format!("{} shards", first.count),
             ));
         }
-        take(k, &mut f)?;
+    }
+    let sweep = Sweep::from_text(&first.path, &first.sweep_text)
+        .map_err(|e| MergeError::Sweep(format!("the shards' sweep: {e}")))?;
+    let id = Identity::of(&sweep);
+    if id.sweep_hash != first.sweep_hash {
+        return Err(MergeError::Sweep(format!(
+            "the shards' sweep resolves to other scenes with this engine ({} against {}): merge with the build that ran them ({})",
+            id.sweep_hash, first.sweep_hash, first.build
+        )));
+    }
+    // Then the runs, one shard's entries in memory at a time, each into the columns.
+    let n = first.runs as usize;
+    let mut results = Results::of(&sweep, false);
+    let mut from: Vec<Option<usize>> = vec![None; n];
+    for (k, path) in shards.iter().enumerate() {
+        let f = read_shard(path, true)?;
+        for e in f.entries {
+            if e.index >= n {
+                return Err(MergeError::NotAShard {
+                    path: f.path.clone(),
+                    why: format!("run {} of a sweep of {n} runs", e.index),
+                });
+            }
+            if let Some(j) = from[e.index] {
+                return Err(MergeError::Duplicated {
+                    run: e.index,
+                    a: shards[j].clone(),
+                    b: f.path.clone(),
+                });
+            }
+            from[e.index] = Some(k);
+            results.insert(e.index, &e.summary, e.recorded);
+        }
     }
     let missing: Vec<usize> = (0..n).filter(|&r| from[r].is_none()).collect();
     if !missing.is_empty() {

@@ -172,6 +172,26 @@ print("ok")
         ],
     );
     assert!(e.contains("--force"), "{e}");
+    // A shard resumed without its journal over another sweep's shard file refuses, and leaves
+    // neither a journal nor a changed file.
+    let sub = d.join("sub");
+    std::fs::create_dir(&sub).unwrap();
+    std::fs::write(sub.join("s.toml"), text).unwrap();
+    std::fs::copy(d.join("other.shard1of3.h5"), sub.join("s.shard1of3.h5")).unwrap();
+    let before = std::fs::read(sub.join("s.shard1of3.h5")).unwrap();
+    let e = fails(
+        &sub,
+        &["sweep", "s.toml", "--quiet", "--shard", "1/3", "--resume"],
+    );
+    assert!(
+        e.contains("a shard of another sweep or engine build"),
+        "{e}"
+    );
+    assert!(
+        !sub.join("s.shard1of3.h5.journal").exists(),
+        "no journal left"
+    );
+    assert_eq!(std::fs::read(sub.join("s.shard1of3.h5")).unwrap(), before);
 }
 
 /// A sweep of 12000 cheap runs: its columns are above the size at which the file's datasets
