@@ -854,7 +854,7 @@ pub fn converge_file(text: &str, c: &Converged) -> Result<Vec<u8>, StoreError> {
     }
     g.add(rg);
     file.add(g);
-    encode(&file)
+    encode(file)
 }
 
 /// Units and description of each of [`VALUES`], in order.

@@ -279,8 +279,8 @@ fn builder(root: Group) -> FileBuilder {
 }
 
 /// The bytes of the HDF5 file whose root group is `root` (root datasets are not used).
-pub fn encode(root: &Group) -> Result<Vec<u8>, StoreError> {
-    builder(root.clone())
+pub fn encode(root: Group) -> Result<Vec<u8>, StoreError> {
+    builder(root)
         .finish()
         .map_err(|e| StoreError::Encode(e.to_string()))
 }
@@ -379,18 +379,7 @@ pub fn write_tree(path: &Path, mut root: Group) -> Result<(), StoreError> {
 /// Writes `bytes` to `path` atomically: a temporary file beside it, flushed to disk, then
 /// renamed over the target. On any error the temporary file is removed.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
-    write_atomic_with(path, |f| f.write_all(bytes))
-}
-
-/// [`write_atomic`] of what `write` puts in the temporary file.
-fn write_atomic_with(
-    path: &Path,
-    write: impl FnOnce(&mut std::fs::File) -> std::io::Result<()>,
-) -> Result<(), StoreError> {
-    write_atomic_at(path, |tmp| {
-        let mut f = std::fs::File::create(tmp)?;
-        write(&mut f)
-    })
+    write_atomic_at(path, |tmp| std::fs::File::create(tmp)?.write_all(bytes))
 }
 
 /// [`write_atomic`] of what `write` puts at the temporary path it is given.

@@ -89,7 +89,7 @@ pub fn run_file(
 ) -> Result<Vec<u8>, StoreError> {
     let mut r = root("scene", scene_text, &Provenance::default());
     r.add(run_group("run0000", Some(summary), recorded));
-    encode(&r)
+    encode(r)
 }
 
 /// The groups `series`, `shape` and `collapse` of a recording (each only where recorded).

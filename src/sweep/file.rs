@@ -14,13 +14,9 @@
 
 use super::results::{Column, Results};
 use super::{Sweep, axis_name, grid_point};
-use crate::events::series::Recorded;
 use crate::store::run::run_group;
 use crate::store::{Attr, Group, Provenance, root};
-use crate::summary::{RunSummary, Store, field};
-
-/// One run's result in a sweep: its summary and the series it recorded.
-pub type RunResult = (RunSummary, Option<Recorded>);
+use crate::summary::{Store, field};
 
 /// Units of an axis: those of the summary field of its name, else dimensionless.
 fn axis_units(name: &str) -> &'static str {

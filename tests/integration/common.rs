@@ -168,6 +168,24 @@ for k in a.attrs:
     );
 }
 
+/// `h5dump file` in `dir` reads all of it: it succeeds and says nothing on stderr (nothing
+/// checked if h5dump is missing, off CI).
+pub fn assert_h5dump_reads_all(dir: &Path, file: &str) {
+    if !tool_available("h5dump", &["--version"]) {
+        return;
+    }
+    let dump = Command::new("h5dump")
+        .arg(file)
+        .current_dir(dir)
+        .output()
+        .unwrap();
+    assert!(
+        dump.status.success() && dump.stderr.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&dump.stderr)
+    );
+}
+
 /// `h5dump -H file` in `dir` succeeds; returns its output (`None` if h5dump is missing, off CI).
 pub fn h5dump_header(dir: &Path, file: &str) -> Option<String> {
     if !tool_available("h5dump", &["--version"]) {

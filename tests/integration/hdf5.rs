@@ -156,7 +156,7 @@ fn a_large_tree_written_a_dataset_at_a_time_reads_as_the_whole_tree() {
     );
     r.add(runs);
     r.add(grid);
-    write_atomic(&dir.join("whole.h5"), &encode(&r).unwrap()).unwrap();
+    write_atomic(&dir.join("whole.h5"), &encode(r.clone()).unwrap()).unwrap();
     write_tree(&dir.join("parts.h5"), r).unwrap();
     if !common::have_h5py() {
         return;
@@ -174,16 +174,5 @@ assert f["runs/big"].attrs["units"] == "T"
 "#
         ),
     );
-    if common::tool_available("h5dump", &["--version"]) {
-        let dump = std::process::Command::new("h5dump")
-            .arg("parts.h5")
-            .current_dir(dir)
-            .output()
-            .unwrap();
-        assert!(
-            dump.status.success() && dump.stderr.is_empty(),
-            "{}",
-            String::from_utf8_lossy(&dump.stderr)
-        );
-    }
+    common::assert_h5dump_reads_all(dir, "parts.h5");
 }

@@ -236,16 +236,5 @@ entries = [len(h5py.File(f"big.shard{i}of2.h5", "r")["shard/entries"]) for i in 
 assert sum(entries) == 12000 and min(entries) > 0, entries
 "#,
     );
-    if common::tool_available("h5dump", &["--version"]) {
-        let dump = std::process::Command::new("h5dump")
-            .arg("merged.h5")
-            .current_dir(d)
-            .output()
-            .unwrap();
-        assert!(
-            dump.status.success() && dump.stderr.is_empty(),
-            "{}",
-            String::from_utf8_lossy(&dump.stderr)
-        );
-    }
+    common::assert_h5dump_reads_all(d, "merged.h5");
 }
