@@ -8,6 +8,7 @@
 
 pub mod read;
 pub mod run;
+pub mod scales;
 
 use hdf5_pure::{AttrValue, FileBuilder, GroupBuilder};
 use std::io::Write;
@@ -41,6 +42,11 @@ pub enum Attr {
     U64(u64),
     /// A list of unsigned integers.
     U64s(Vec<u64>),
+    /// A fixed-width, null-terminated ASCII text (as the HDF5 library writes `CLASS` and
+    /// `NAME` on a dimension scale).
+    Ascii(String),
+    /// A value as the encoder takes it (the dimension scales' placeholders).
+    Encoded(AttrValue),
 }
 
 /// What a dataset holds.
@@ -67,7 +73,8 @@ pub enum Data {
     },
 }
 
-/// One dataset with its `units` and `description`.
+/// One dataset with its `units` and `description` (also written as `long_name`, which
+/// xarray puts on a plot's axes).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Dataset {
     /// Its name in the group.
@@ -78,6 +85,40 @@ pub struct Dataset {
     pub units: String,
     /// What it holds.
     pub description: String,
+    /// The name of the dimension of each axis (empty: none named). Each names a scale of
+    /// the same group: a dataset whose dimensions are its own name alone (a coordinate), or
+    /// a [`Group::dimension`].
+    pub dims: Vec<String>,
+    /// Further attributes (a `long_name` here replaces the description as `long_name`).
+    pub attrs: Vec<(String, Attr)>,
+}
+
+impl Dataset {
+    fn new(name: &str, data: Data, units: &str, description: &str) -> Dataset {
+        Dataset {
+            name: name.to_string(),
+            data,
+            units: units.to_string(),
+            description: description.to_string(),
+            dims: Vec::new(),
+            attrs: Vec::new(),
+        }
+    }
+
+    /// Its shape.
+    pub fn shape(&self) -> Vec<u64> {
+        match &self.data {
+            Data::F64 { shape, .. } => shape.clone(),
+            Data::Text(t) => vec![t.len() as u64],
+            Data::SharedText(t) => vec![t.len() as u64],
+            Data::Coded { codes, .. } => vec![codes.len() as u64],
+        }
+    }
+
+    /// Whether it is the coordinate of its own dimension (a dimension scale).
+    pub fn is_coordinate(&self) -> bool {
+        self.dims.len() == 1 && self.dims[0] == self.name
+    }
 }
 
 /// A group: attributes, datasets and subgroups, in the order they were added.
@@ -91,6 +132,8 @@ pub struct Group {
     pub datasets: Vec<Dataset>,
     /// Its subgroups.
     pub groups: Vec<Group>,
+    /// Its dimensions without coordinate values: name and size.
+    pub dimensions: Vec<(String, u64)>,
 }
 
 impl Group {
@@ -129,15 +172,12 @@ impl Group {
         description: &str,
     ) {
         debug_assert_eq!(values.len() as u64, shape.iter().product::<u64>(), "{name}");
-        self.datasets.push(Dataset {
-            name: name.to_string(),
-            data: Data::F64 {
-                values,
-                shape: shape.to_vec(),
-            },
-            units: units.to_string(),
-            description: description.to_string(),
-        });
+        let data = Data::F64 {
+            values,
+            shape: shape.to_vec(),
+        };
+        self.datasets
+            .push(Dataset::new(name, data, units, description));
     }
 
     /// Adds a 1-D dataset of numbers.
@@ -148,12 +188,8 @@ impl Group {
 
     /// Adds a 1-D dataset of texts.
     pub fn texts(&mut self, name: &str, values: Vec<String>, units: &str, description: &str) {
-        self.datasets.push(Dataset {
-            name: name.to_string(),
-            data: Data::Text(values),
-            units: units.to_string(),
-            description: description.to_string(),
-        });
+        self.datasets
+            .push(Dataset::new(name, Data::Text(values), units, description));
     }
 
     /// Adds a 1-D dataset of texts shared with their owner ([`Data::SharedText`]).
@@ -164,12 +200,12 @@ impl Group {
         units: &str,
         description: &str,
     ) {
-        self.datasets.push(Dataset {
-            name: name.to_string(),
-            data: Data::SharedText(values),
-            units: units.to_string(),
-            description: description.to_string(),
-        });
+        self.datasets.push(Dataset::new(
+            name,
+            Data::SharedText(values),
+            units,
+            description,
+        ));
     }
 
     /// Adds a 1-D dataset of texts given as codes into `table` ([`Data::Coded`]).
@@ -181,18 +217,120 @@ impl Group {
         units: &str,
         description: &str,
     ) {
-        self.datasets.push(Dataset {
-            name: name.to_string(),
-            data: Data::Coded { codes, table },
-            units: units.to_string(),
-            description: description.to_string(),
-        });
+        self.datasets.push(Dataset::new(
+            name,
+            Data::Coded { codes, table },
+            units,
+            description,
+        ));
     }
 
     /// Adds a subgroup.
     pub fn add(&mut self, group: Group) {
         self.groups.push(group);
     }
+
+    /// Adds a dimension of `size` without coordinate values (netCDF's dimension that is not
+    /// a variable: a dataset of the indices `0..size` that netCDF readers do not list).
+    pub fn dimension(&mut self, name: &str, size: u64) {
+        self.dimensions.push((name.to_string(), size));
+    }
+
+    /// Names the dimensions of each dataset of the group: `dims` gives them for a dataset,
+    /// one per axis (none: leave it without).
+    pub fn name_dims(&mut self, dims: impl Fn(&Dataset) -> Vec<String>) {
+        for d in &mut self.datasets {
+            d.dims = dims(d);
+        }
+    }
+
+    /// The dataset `name`.
+    pub fn dataset_mut(&mut self, name: &str) -> Option<&mut Dataset> {
+        self.datasets.iter_mut().find(|d| d.name == name)
+    }
+}
+
+/// Turns the dimensions named in the tree under `g` (at `path`, `""` for the root or
+/// `name/` below) into the dimension scales' attributes and their placeholders
+/// ([`scales`]), recording in `plan` what [`scales::attach`] fills in once the file is
+/// written.
+fn prepare(g: &mut Group, path: &str, plan: &mut scales::Plan) -> Result<(), StoreError> {
+    let bad = |what: String| StoreError::Encode(format!("/{path}: {what}"));
+    for (name, size) in std::mem::take(&mut g.dimensions) {
+        let mut d = Dataset::new(
+            &name,
+            Data::F64 {
+                values: Arc::new((0..size).map(|i| i as f64).collect()),
+                shape: vec![size],
+            },
+            "1",
+            &format!("index along the dimension {name}"),
+        );
+        d.dims = vec![name.clone()];
+        let label = format!("{}{size:10}", scales::DIMENSION_ONLY_NAME);
+        d.attrs.push(("NAME".into(), Attr::Ascii(label)));
+        g.datasets.push(d);
+    }
+    let sizes: std::collections::HashMap<String, u64> = g
+        .datasets
+        .iter()
+        .filter(|d| d.is_coordinate())
+        .map(|d| (d.name.clone(), d.shape()[0]))
+        .collect();
+    for d in g.datasets.iter_mut() {
+        if d.dims.is_empty() || d.is_coordinate() {
+            continue;
+        }
+        let shape = d.shape();
+        if shape.len() != d.dims.len() {
+            return Err(bad(format!(
+                "{}: {} dimensions for rank {}",
+                d.name,
+                d.dims.len(),
+                shape.len()
+            )));
+        }
+        for (dim, n) in d.dims.iter().zip(&shape) {
+            match sizes.get(dim) {
+                Some(m) if m == n => {}
+                Some(m) => {
+                    return Err(bad(format!(
+                        "{}: dimension {dim} of {m}, axis of {n}",
+                        d.name
+                    )));
+                }
+                None => return Err(bad(format!("{}: no scale {dim} in the group", d.name))),
+            }
+        }
+        let tokens = plan.add(
+            &format!("{path}{}", d.name),
+            d.dims.iter().map(|s| format!("{path}{s}")).collect(),
+        );
+        d.attrs.push((
+            "DIMENSION_LIST".into(),
+            Attr::Encoded(AttrValue::VarLenAsciiCharArray(tokens)),
+        ));
+    }
+    for d in g.datasets.iter_mut().filter(|d| d.is_coordinate()) {
+        plan.scale(&format!("{path}{}", d.name));
+        d.attrs
+            .insert(0, ("CLASS".into(), Attr::Ascii(scales::SCALE_CLASS.into())));
+        if !d.attrs.iter().any(|(k, _)| k == "NAME") {
+            d.attrs.push(("NAME".into(), Attr::Ascii(d.name.clone())));
+        }
+        let uses = plan.uses(&format!("{path}{}", d.name));
+        if uses > 0 {
+            d.attrs.push((
+                "REFERENCE_LIST".into(),
+                Attr::Encoded(AttrValue::U8Array(scales::reference_list_placeholder(uses))),
+            ));
+        }
+    }
+    for sub in &mut g.groups {
+        let p = format!("{path}{}/", sub.name);
+        prepare(sub, &p, plan)?;
+    }
+    Ok(())
 }
 
 /// Which path computed a file's runs: `backend` is `cpu` or `gpu`, `adapter` names the
@@ -245,6 +383,9 @@ fn attr_value(a: &Attr) -> AttrValue {
         Attr::Texts(t) => AttrValue::VarLenStringArray(t.clone()),
         Attr::U64(v) => AttrValue::U64(*v),
         Attr::U64s(v) => AttrValue::U64Array(v.clone()),
+        Attr::Ascii(t) => AttrValue::ascii_string_sized(t, t.len() as u32 + 1)
+            .expect("a width one above the text's length holds it"),
+        Attr::Encoded(v) => v.clone(),
     }
 }
 
@@ -279,10 +420,14 @@ fn builder(root: Group) -> FileBuilder {
 }
 
 /// The bytes of the HDF5 file whose root group is `root` (root datasets are not used).
-pub fn encode(root: Group) -> Result<Vec<u8>, StoreError> {
-    builder(root)
+pub fn encode(mut root: Group) -> Result<Vec<u8>, StoreError> {
+    let mut plan = scales::Plan::default();
+    prepare(&mut root, "", &mut plan)?;
+    let mut bytes = builder(root)
         .finish()
-        .map_err(|e| StoreError::Encode(e.to_string()))
+        .map_err(|e| StoreError::Encode(e.to_string()))?;
+    scales::attach(&mut bytes, &plan).map_err(|e| StoreError::Encode(e.to_string()))?;
+    Ok(bytes)
 }
 
 /// Datasets above this size (bytes of values) are added to a file one at a time after the
@@ -335,7 +480,13 @@ fn stage(ds: &mut hdf5_pure::DatasetBuilder, d: Dataset) {
             ds.with_vlen_strings(&refs);
         }
     }
+    for (k, v) in &d.attrs {
+        ds.set_attr(k, attr_value(v));
+    }
     ds.set_attr("units", AttrValue::VarLenString(d.units));
+    if !d.attrs.iter().any(|(k, _)| k == "long_name") {
+        ds.set_attr("long_name", AttrValue::VarLenString(d.description.clone()));
+    }
     ds.set_attr("description", AttrValue::VarLenString(d.description));
 }
 
@@ -346,6 +497,8 @@ fn stage(ds: &mut hdf5_pure::DatasetBuilder, d: Dataset) {
 /// [`encode`]'s file, though not the same bytes, nor the same creation order of the links.
 /// An encoding error comes back as the temporary file's I/O error, naming it.
 pub fn write_tree(path: &Path, mut root: Group) -> Result<(), StoreError> {
+    let mut plan = scales::Plan::default();
+    prepare(&mut root, "", &mut plan)?;
     let mut big = Vec::new();
     take_big(&mut root, "", &mut big);
     let fb = builder(root);
@@ -353,10 +506,20 @@ pub fn write_tree(path: &Path, mut root: Group) -> Result<(), StoreError> {
         hdf5_pure::Error::Io(io) => io,
         other => std::io::Error::other(format!("HDF5 encoding: {other}")),
     };
+    let attach = |tmp: &Path| -> std::io::Result<()> {
+        let mut file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .open(tmp)?;
+        scales::attach(&mut file, &plan).map_err(|e| match e {
+            scales::ScaleError::Io(io) => io,
+            other => std::io::Error::other(other.to_string()),
+        })
+    };
     write_atomic_at(path, |tmp| {
         fb.write(tmp).map_err(h5)?;
         if big.is_empty() {
-            return Ok(());
+            return attach(tmp);
         }
         // The temporary file is this process's alone: no lock (which some cluster file
         // systems refuse), no fsync per commit (the file goes to disk once, before the rename),
@@ -372,7 +535,8 @@ pub fn write_tree(path: &Path, mut root: Group) -> Result<(), StoreError> {
                 .map_err(h5)?;
             file.commit().map_err(h5)?;
         }
-        file.close().map_err(h5)
+        file.close().map_err(h5)?;
+        attach(tmp)
     })
 }
 
@@ -525,5 +689,79 @@ pub fn check_target(path: &Path, force: bool, inputs: &[&Path]) -> Result<(), Ta
         Ok(m) if inputs.iter().any(|i| same_file(&m, i)) => Err(TargetError::IsInput(show())),
         Ok(_) if !force => Err(TargetError::Exists(show())),
         Ok(_) => Ok(()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A group `g` with a coordinate `t` [3], a dimension `xy` [2] and `v` [3, 2] over both.
+    fn tree(dims: &[&str]) -> Group {
+        let mut r = Group::new("/");
+        let mut g = Group::new("g");
+        g.column("t", vec![0.0, 0.5, 1.0], "s", "time");
+        g.numbers("v", vec![1.0; 6], &[3, 2], "1", "values");
+        g.dimension("xy", 2);
+        g.dataset_mut("t").unwrap().dims = vec!["t".into()];
+        g.dataset_mut("v").unwrap().dims = dims.iter().map(|d| d.to_string()).collect();
+        r.add(g);
+        r
+    }
+
+    #[test]
+    fn a_tree_with_dimensions_encodes_and_reads_back() {
+        let bytes = encode(tree(&["t", "xy"])).unwrap();
+        let f = hdf5_pure::File::from_bytes(bytes).unwrap();
+        assert_eq!(f.dataset("g/v").unwrap().read_f64().unwrap(), vec![1.0; 6]);
+        assert_eq!(
+            f.dataset("g/xy").unwrap().read_f64().unwrap(),
+            vec![0.0, 1.0]
+        );
+    }
+
+    #[test]
+    fn dimensions_that_do_not_fit_are_refused_with_the_dataset() {
+        let e = |dims: &[&str]| encode(tree(dims)).unwrap_err().to_string();
+        assert!(
+            e(&["t"]).contains("/g/: v: 1 dimensions for rank 2"),
+            "{}",
+            e(&["t"])
+        );
+        assert!(
+            e(&["xy", "t"]).contains("v: dimension xy of 2, axis of 3"),
+            "{}",
+            e(&["xy", "t"])
+        );
+        assert!(
+            e(&["t", "node"]).contains("v: no scale node in the group"),
+            "{}",
+            e(&["t", "node"])
+        );
+    }
+
+    #[test]
+    fn attach_refuses_a_placeholder_it_did_not_write() {
+        let mut root = tree(&["t", "xy"]);
+        let mut plan = scales::Plan::default();
+        prepare(&mut root, "", &mut plan).unwrap();
+        let mut bytes = builder(root).finish().unwrap();
+        let mut other = plan.clone();
+        other.datasets[0].tokens[1] = "99999999".into();
+        let e = scales::attach(&mut bytes.clone(), &other).unwrap_err();
+        assert!(
+            e.to_string().contains("/g/v: axis 1's placeholder text"),
+            "{e}"
+        );
+        // A flipped byte in a header fails its checksum before anything is written.
+        let at = bytes
+            .windows(14)
+            .position(|w| w == b"DIMENSION_LIST")
+            .unwrap();
+        let mut broken = bytes.clone();
+        broken[at] ^= 1;
+        let e = scales::attach(&mut broken, &plan).unwrap_err();
+        assert!(e.to_string().contains("checksum"), "{e}");
+        scales::attach(&mut bytes, &plan).unwrap();
     }
 }

@@ -11,6 +11,11 @@
 //! /run0000/shape/t       snapshot times [m]; /run0000/shape/x node positions [m, n_nodes, 2]
 //! /run0000/collapse/...  t, kbar, s_mean [k]; stilde, kappa_over_kbar [k, n]
 //! ```
+//!
+//! Every dataset names its dimensions as dimension scales (`super::scales`): in `summary`,
+//! `run` (one run), `bound` (a pair's two ends) and `KEY_row` (a field's rows); in
+//! `series`, `t`; in `shape`, `t`, `node` (indices, 0 the free end) and `xy`; in `collapse`,
+//! `t` and `node` (indices over the free side).
 
 use super::{Attr, Group, Provenance, StoreError, encode, root};
 use crate::events::series::{CollapseProfile, Recorded};
@@ -61,6 +66,22 @@ pub fn summary_group(s: &RunSummary) -> Group {
             ),
         }
     }
+    let mut rows = Vec::new();
+    g.name_dims(|d| match d.shape().as_slice() {
+        [1] => vec!["run".into()],
+        [_] => vec!["bound".into()],
+        _ => vec![format!("{}_row", d.name), "bound".into()],
+    });
+    for d in &g.datasets {
+        if d.dims.len() == 2 {
+            rows.push((d.dims[0].clone(), d.shape()[0]));
+        }
+    }
+    g.dimension("run", 1);
+    g.dimension("bound", 2);
+    for (name, n) in rows {
+        g.dimension(&name, n);
+    }
     g
 }
 
@@ -102,6 +123,7 @@ pub fn recorded_groups(rec: &Recorded) -> Vec<Group> {
             let (u, d) = series_meta(*series);
             g.column(series.name(), values.clone(), u, d);
         }
+        g.name_dims(|_| vec!["t".into()]);
         out.push(g);
     }
     if !rec.shape_t.is_empty() {
@@ -116,6 +138,17 @@ pub fn recorded_groups(rec: &Recorded) -> Vec<Group> {
             "L",
             "node positions [snapshot, node, (x, y)], node 0 the free end, pulley centre at 0",
         );
+        g.column(
+            "node",
+            (0..nodes).map(|i| i as f64).collect(),
+            "1",
+            "node index, 0 the free end",
+        );
+        g.name_dims(|d| match d.name.as_str() {
+            "x" => vec!["t".into(), "node".into(), "xy".into()],
+            name => vec![name.into()],
+        });
+        g.dimension("xy", 2);
         out.push(g);
     }
     if !rec.collapse.is_empty() {
@@ -144,6 +177,17 @@ pub fn recorded_groups(rec: &Recorded) -> Vec<Group> {
             "1",
             "|kappabar| / Kbar per node of the free side",
         );
+        g.column(
+            "node",
+            (0..n).map(|i| i as f64).collect(),
+            "1",
+            "node index of the profiles, 0 the free end",
+        );
+        g.name_dims(|d| match d.shape().len() {
+            2 => vec!["t".into(), "node".into()],
+            _ if d.name == "node" => vec!["node".into()],
+            _ => vec!["t".into()],
+        });
         out.push(g);
     }
     out

@@ -8,9 +8,16 @@
 //!                   not run); /runs/done (1 where the run finished); texts as strings
 //!                   (`not_run` where not run); windows as [n, 2]
 //! /runs/AXIS        the axis value of each run (chain.pi2 -> pi2, ...)
+//! /runs/run         the run index (the dimension `run`); /runs/bound: the dimension of a
+//!                   window's two ends
 //! /grid/KEY         the grid fields (`Store::Grid`) reshaped to the grid, for pcolormesh
+//! /grid/AXIS        the axis values again, as the grid's coordinates
 //! /runNNNNNN/...    series of run NNNNNN, only when the scene asks for series
 //! ```
+//!
+//! Every dataset names its dimensions as dimension scales (`crate::store::scales`): the
+//! axes in `/axes` and `/grid`, `run` (and `bound`) in `/runs`, whose datasets also list the
+//! axis columns in `coordinates` (the netCDF convention for coordinates along `run`).
 
 use super::results::{Column, Results};
 use super::{Sweep, axis_name, grid_point};
@@ -21,6 +28,27 @@ use crate::summary::{Store, field};
 /// Units of an axis: those of the summary field of its name, else dimensionless.
 fn axis_units(name: &str) -> &'static str {
     field(name).map_or("1", |f| f.units)
+}
+
+/// The `long_name` of an axis's coordinates (a plot's axis label): the description of the
+/// summary field of its name, else its key.
+fn axis_long_name(key: &str) -> String {
+    field(axis_name(key)).map_or(key.to_string(), |f| f.description.to_string())
+}
+
+/// Adds the axis `a` to `g` as the coordinates of its dimension.
+fn add_axis(g: &mut Group, a: &super::Axis) {
+    let name = axis_name(&a.key);
+    g.column(
+        name,
+        a.values.clone(),
+        axis_units(name),
+        &format!("values of the axis {}", a.key),
+    );
+    let d = g.dataset_mut(name).expect("just added");
+    d.dims = vec![name.to_string()];
+    d.attrs
+        .push(("long_name".into(), Attr::Text(axis_long_name(&a.key))));
 }
 
 /// The tree of the sweep file of `sweep` with `results`; a shard adds its `/shard` group
@@ -36,13 +64,7 @@ pub fn sweep_group(sweep: &Sweep, results: &Results, prov: &Provenance) -> Group
 
     let mut axes = Group::new("axes");
     for a in &sweep.axes {
-        let name = axis_name(&a.key);
-        axes.column(
-            name,
-            a.values.clone(),
-            axis_units(name),
-            &format!("values of the axis {}", a.key),
-        );
+        add_axis(&mut axes, a);
     }
     r.add(axes);
 
@@ -89,6 +111,36 @@ pub fn sweep_group(sweep: &Sweep, results: &Results, prov: &Provenance) -> Group
                 let shape = [n as u64];
                 runs.shared_numbers(f.name, col.clone(), &shape, f.units, f.description);
             }
+        }
+    }
+    runs.column(
+        "run",
+        (0..n).map(|i| i as f64).collect(),
+        "1",
+        "run index (the group runNNNNNN of a run's series)",
+    );
+    runs.dimension("bound", 2);
+    let axis_names: Vec<&str> = sweep.axes.iter().map(|a| axis_name(&a.key)).collect();
+    runs.name_dims(|d| match d.shape().len() {
+        1 => vec!["run".to_string()],
+        _ => vec!["run".to_string(), "bound".to_string()],
+    });
+    let coordinates = axis_names.join(" ");
+    for d in &mut runs.datasets {
+        if !axis_names.contains(&d.name.as_str()) && d.name != "run" && !coordinates.is_empty() {
+            d.attrs
+                .push(("coordinates".into(), Attr::Text(coordinates.clone())));
+        }
+    }
+    // The grid's coordinates: each axis's values, unless a grid field has its name.
+    let named = !sweep.axes.is_empty()
+        && axis_names
+            .iter()
+            .all(|a| !grid.datasets.iter().any(|d| d.name == *a));
+    if named {
+        grid.name_dims(|_| axis_names.iter().map(|a| a.to_string()).collect());
+        for a in &sweep.axes {
+            add_axis(&mut grid, a);
         }
     }
     r.add(runs);

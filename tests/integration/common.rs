@@ -116,6 +116,11 @@ pub fn have_h5py() -> bool {
     tool_available("python3", &["-c", "import h5py"])
 }
 
+/// Whether xarray and h5netcdf import (see [`tool_available`]).
+pub fn have_xarray() -> bool {
+    tool_available("python3", &["-c", "import xarray, h5netcdf"])
+}
+
 /// Runs a Python check in `dir` and fails with its output.
 pub fn python(dir: &Path, script: &str) {
     let py = Command::new("python3")
@@ -159,7 +164,12 @@ for k in da:
         assert np.array_equal(x.view(np.uint64), y.view(np.uint64)), k
     else:
         assert np.array_equal(x, y), k
-    assert dict(da[k].attrs) == dict(db[k].attrs), k
+    refs = ("DIMENSION_LIST", "REFERENCE_LIST")
+    plain = lambda d: {{n: v for n, v in d.attrs.items() if n not in refs}}
+    assert plain(da[k]) == plain(db[k]), k
+    # Dimension scales are compared by what they name, not by address.
+    scales = lambda d: [[s.name for s in dim.values()] for dim in d.dims]
+    assert scales(da[k]) == scales(db[k]), k
 for k in a.attrs:
     if k != "created_unix_s":
         assert np.array_equal(a.attrs[k], b.attrs[k]), k

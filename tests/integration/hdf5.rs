@@ -105,7 +105,8 @@ print("checked", n, "summary keys,", m, "samples")
 
 /// A tree with datasets above `DEFERRED_DATASET_BYTES` is written in two parts (the small
 /// datasets at once, then each large one in its own commit): h5py reads from it exactly what
-/// it reads from the same tree encoded whole, and h5dump reads all of it without an error.
+/// it reads from the same tree encoded whole, its dimension scales included (filled in after
+/// the last commit), and h5dump reads all of it without an error.
 #[test]
 fn a_large_tree_written_a_dataset_at_a_time_reads_as_the_whole_tree() {
     use atwood::store::{
@@ -146,6 +147,13 @@ fn a_large_tree_written_a_dataset_at_a_time_reads_as_the_whole_tree() {
         "",
         "texts by code",
     );
+    runs.column("run", (0..n).map(|i| i as f64).collect(), "1", "run index");
+    runs.dimension("bound", 2);
+    runs.name_dims(|d| match (d.name.as_str(), d.shape().len()) {
+        ("small", _) => vec![],
+        (_, 1) => vec!["run".into()],
+        _ => vec!["run".into(), "bound".into()],
+    });
     let mut grid = Group::new("grid");
     grid.shared_numbers(
         "big",
@@ -154,6 +162,17 @@ fn a_large_tree_written_a_dataset_at_a_time_reads_as_the_whole_tree() {
         "T",
         "the large column on a grid",
     );
+    grid.column(
+        "a",
+        (0..n / 4).map(|i| i as f64).collect(),
+        "1",
+        "first axis",
+    );
+    grid.column("b", vec![1.0, 2.0, 3.0, 4.0], "1", "second axis");
+    grid.name_dims(|d| match d.name.as_str() {
+        "big" => vec!["a".into(), "b".into()],
+        axis => vec![axis.into()],
+    });
     r.add(runs);
     r.add(grid);
     write_atomic(&dir.join("whole.h5"), &encode(r.clone()).unwrap()).unwrap();
@@ -171,6 +190,10 @@ f = h5py.File("parts.h5", "r")
 assert f["runs/big"].shape == ({n},) and f["grid/big"].shape == ({n} // 4, 4)
 assert list(f["runs/status"].asstr()[:4]) == ["not_run", "snapped", "compressed, at t = 0.25", "not_run"]
 assert f["runs/big"].attrs["units"] == "T"
+names = lambda d: [[s.name for s in dim.values()] for dim in d.dims]
+assert names(f["runs/big"]) == [["/runs/run"]] and names(f["runs/pairs"]) == [["/runs/run"], ["/runs/bound"]]
+assert names(f["grid/big"]) == [["/grid/a"], ["/grid/b"]] and names(f["runs/small"]) == [[]]
+assert len(f["runs/run"].attrs["REFERENCE_LIST"]) == 3
 "#
         ),
     );

@@ -24,3 +24,4 @@ mod snap;
 mod statuses;
 mod stop;
 mod sweep;
+mod xarray;
