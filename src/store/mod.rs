@@ -721,6 +721,24 @@ mod tests {
     }
 
     #[test]
+    fn an_empty_dimension_encodes() {
+        let mut r = Group::new("/");
+        let mut g = Group::new("g");
+        g.texts("entries", vec![], "", "none");
+        g.name_dims(|_| vec!["entry".into()]);
+        g.dimension("entry", 0);
+        r.add(g);
+        let f = hdf5_pure::File::from_bytes(encode(r).unwrap()).unwrap();
+        assert!(
+            f.dataset("g/entries")
+                .unwrap()
+                .read_string()
+                .unwrap()
+                .is_empty()
+        );
+    }
+
+    #[test]
     fn dimensions_that_do_not_fit_are_refused_with_the_dataset() {
         let e = |dims: &[&str]| encode(tree(dims)).unwrap_err().to_string();
         assert!(

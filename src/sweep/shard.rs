@@ -151,6 +151,9 @@ pub fn shard_group(shard: &Shard, id: &Identity, results: &Results) -> Group {
         "",
         "each finished run of this shard as JSON (index, summary, recorded), for atwood merge",
     );
+    let n = g.datasets[0].shape()[0];
+    g.name_dims(|_| vec!["entry".into()]);
+    g.dimension("entry", n);
     g
 }
 
