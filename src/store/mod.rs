@@ -45,6 +45,10 @@ pub enum Attr {
     /// A fixed-width, null-terminated ASCII text (as the HDF5 library writes `CLASS` and
     /// `NAME` on a dimension scale).
     Ascii(String),
+    /// A fixed-width UTF-8 text. Unlike [`Attr::Text`] it needs no global heap collection
+    /// (4 KiB each in this encoder), but h5py reads it as `bytes` (xarray as `str`): for the
+    /// attributes xarray reads, `long_name` and `coordinates`.
+    Fixed(String),
     /// A value as the encoder takes it (the dimension scales' placeholders).
     Encoded(AttrValue),
 }
@@ -257,6 +261,9 @@ impl Group {
 fn prepare(g: &mut Group, path: &str, plan: &mut scales::Plan) -> Result<(), StoreError> {
     let bad = |what: String| StoreError::Encode(format!("/{path}: {what}"));
     for (name, size) in std::mem::take(&mut g.dimensions) {
+        if g.datasets.iter().any(|d| d.name == name) {
+            return Err(bad(format!("dimension {name}: a dataset has its name")));
+        }
         let mut d = Dataset::new(
             &name,
             Data::F64 {
@@ -275,8 +282,14 @@ fn prepare(g: &mut Group, path: &str, plan: &mut scales::Plan) -> Result<(), Sto
         .datasets
         .iter()
         .filter(|d| d.is_coordinate())
-        .map(|d| (d.name.clone(), d.shape()[0]))
-        .collect();
+        .map(|d| (d.name.clone(), d.shape()))
+        .collect::<Vec<_>>()
+        .into_iter()
+        .map(|(name, shape)| match shape[..] {
+            [n] => Ok((name, n)),
+            _ => Err(bad(format!("{name}: a coordinate of rank {}", shape.len()))),
+        })
+        .collect::<Result<_, _>>()?;
     for d in g.datasets.iter_mut() {
         if d.dims.is_empty() || d.is_coordinate() {
             continue;
@@ -385,6 +398,7 @@ fn attr_value(a: &Attr) -> AttrValue {
         Attr::U64s(v) => AttrValue::U64Array(v.clone()),
         Attr::Ascii(t) => AttrValue::ascii_string_sized(t, t.len() as u32 + 1)
             .expect("a width one above the text's length holds it"),
+        Attr::Fixed(t) => AttrValue::String(t.clone()),
         Attr::Encoded(v) => v.clone(),
     }
 }
@@ -485,7 +499,7 @@ fn stage(ds: &mut hdf5_pure::DatasetBuilder, d: Dataset) {
     }
     ds.set_attr("units", AttrValue::VarLenString(d.units));
     if !d.attrs.iter().any(|(k, _)| k == "long_name") {
-        ds.set_attr("long_name", AttrValue::VarLenString(d.description.clone()));
+        ds.set_attr("long_name", AttrValue::String(d.description.clone()));
     }
     ds.set_attr("description", AttrValue::VarLenString(d.description));
 }
@@ -751,6 +765,13 @@ mod tests {
             "{}",
             e(&["xy", "t"])
         );
+        let mut t = tree(&["t", "xy"]);
+        t.groups[0].dimension("v", 3);
+        let named = encode(t).unwrap_err().to_string();
+        assert!(
+            named.contains("dimension v: a dataset has its name"),
+            "{named}"
+        );
         assert!(
             e(&["t", "node"]).contains("v: no scale node in the group"),
             "{}",
@@ -778,8 +799,10 @@ mod tests {
             .unwrap();
         let mut broken = bytes.clone();
         broken[at] ^= 1;
+        let before = broken.clone();
         let e = scales::attach(&mut broken, &plan).unwrap_err();
         assert!(e.to_string().contains("checksum"), "{e}");
+        assert!(broken == before, "nothing written");
         scales::attach(&mut bytes, &plan).unwrap();
     }
 }

@@ -13,7 +13,8 @@
 //! ```
 //!
 //! Every dataset names its dimensions as dimension scales (`super::scales`): in `summary`,
-//! `run` (one run), `bound` (a pair's two ends) and `KEY_row` (a field's rows); in
+//! `run` (one run), `bound` (a window's two ends), and `KEY_row` by `KEY_column` (a field's
+//! rows, such as `alpha_local`'s `[t* - t, exponent]`); in
 //! `series`, `t`; in `shape`, `t`, `node` (indices, 0 the free end) and `xy`; in `collapse`,
 //! `t` and `node` (indices over the free side).
 
@@ -70,11 +71,12 @@ pub fn summary_group(s: &RunSummary) -> Group {
     g.name_dims(|d| match d.shape().as_slice() {
         [1] => vec!["run".into()],
         [_] => vec!["bound".into()],
-        _ => vec![format!("{}_row", d.name), "bound".into()],
+        _ => vec![format!("{}_row", d.name), format!("{}_column", d.name)],
     });
     for d in &g.datasets {
         if d.dims.len() == 2 {
             rows.push((d.dims[0].clone(), d.shape()[0]));
+            rows.push((d.dims[1].clone(), d.shape()[1]));
         }
     }
     g.dimension("run", 1);

@@ -15,7 +15,8 @@
 //! axis (the same layout: a variable-length sequence per axis, its elements in a global heap
 //! collection), `REFERENCE_LIST` as bytes. Once the file is complete, and every object is at
 //! its final address, [`attach`] finds each placeholder by walking the file from its
-//! superblock, checks that it is the one written, and writes the real attribute over it:
+//! superblock, checks its header's checksum and that it is the placeholder written, and only
+//! then writes the real attribute over it:
 //! the datatype, the sequence lengths, the heap objects (now the scales' addresses) and the
 //! header chunk's checksum. No byte moves and the file does not grow. The same pass marks
 //! the scales' `CLASS` and `NAME` (fixed-width strings one byte longer than their text,
@@ -66,6 +67,8 @@ pub struct Plan {
     pub scales: Vec<(String, Vec<(String, u32)>)>,
     /// Every scale, used or not: its `CLASS` and `NAME` are made null-terminated.
     pub all_scales: Vec<String>,
+    /// Where each scale is in `scales` (a sweep with series has several per run).
+    index: HashMap<String, usize>,
     next_token: u64,
 }
 
@@ -81,13 +84,10 @@ impl Plan {
             })
             .collect();
         for (axis, s) in scales.iter().enumerate() {
-            let at = match self.scales.iter().position(|(p, _)| p == s) {
-                Some(k) => k,
-                None => {
-                    self.scales.push((s.clone(), Vec::new()));
-                    self.scales.len() - 1
-                }
-            };
+            let at = *self.index.entry(s.clone()).or_insert_with(|| {
+                self.scales.push((s.clone(), Vec::new()));
+                self.scales.len() - 1
+            });
             self.scales[at].1.push((path.to_string(), axis as u32));
         }
         self.datasets.push(Attachment {
@@ -106,10 +106,7 @@ impl Plan {
 
     /// How many (dataset, axis) pairs use the scale `path`.
     pub fn uses(&self, path: &str) -> usize {
-        self.scales
-            .iter()
-            .find(|(p, _)| p == path)
-            .map_or(0, |(_, u)| u.len())
+        self.index.get(path).map_or(0, |&k| self.scales[k].1.len())
     }
 }
 
@@ -383,8 +380,9 @@ impl Header {
             }
             let b = self.body(m);
             let a = AttrLayout::of(b)?;
-            (&b[a.name..a.name + name.len()] == name.as_bytes() && a.name_len == name.len() + 1)
-                .then_some((i, a))
+            (a.name_len == name.len() + 1
+                && b.get(a.name..a.name + name.len()) == Some(name.as_bytes()))
+            .then_some((i, a))
         })
     }
 

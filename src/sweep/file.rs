@@ -48,7 +48,7 @@ fn add_axis(g: &mut Group, a: &super::Axis) {
     let d = g.dataset_mut(name).expect("just added");
     d.dims = vec![name.to_string()];
     d.attrs
-        .push(("long_name".into(), Attr::Text(axis_long_name(&a.key))));
+        .push(("long_name".into(), Attr::Fixed(axis_long_name(&a.key))));
 }
 
 /// The tree of the sweep file of `sweep` with `results`; a shard adds its `/shard` group
@@ -129,7 +129,7 @@ pub fn sweep_group(sweep: &Sweep, results: &Results, prov: &Provenance) -> Group
     for d in &mut runs.datasets {
         if !axis_names.contains(&d.name.as_str()) && d.name != "run" && !coordinates.is_empty() {
             d.attrs
-                .push(("coordinates".into(), Attr::Text(coordinates.clone())));
+                .push(("coordinates".into(), Attr::Fixed(coordinates.clone())));
         }
     }
     // The grid's coordinates: each axis's values, unless a grid field has its name.

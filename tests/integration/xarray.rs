@@ -24,6 +24,12 @@ def same_as_h5py(file, group):
         assert "units" in v.attrs and v.attrs["long_name"], (group, name)
         # h5py names the same scales: the dimensions' own datasets in the group.
         scales = [[s.name.split("/")[-1] for s in dim.values()] for dim in h.dims]
+        # Attached both ways: DIMENSION_LIST names the scale, REFERENCE_LIST the axis.
+        for axis, dim in enumerate(h.dims):
+            for s in dim.values():
+                assert h5py.h5ds.is_attached(h.id, s.id, axis), (group, name, axis)
+                users = [(g.file[r].name, int(a)) for r, a in s.attrs["REFERENCE_LIST"]]
+                assert (h.name, axis) in users, (group, name, axis, users)
         assert scales == [[d] for d in v.dims] or list(v.dims) == [name], (group, name, scales)
     return ds
 "#;
@@ -104,7 +110,7 @@ c = same_as_h5py("r.h5", "run0000/collapse")
 assert c.stilde.dims == ("t", "node") and c.kbar.dims == ("t",)
 sm = same_as_h5py("r.h5", "run0000/summary")
 assert sm.t_lo.dims == ("run",) and sm.t_lo_window.dims == ("bound",)
-assert sm.alpha_local.dims == ("alpha_local_row", "bound"), sm.alpha_local.dims
+assert sm.alpha_local.dims == ("alpha_local_row", "alpha_local_column"), sm.alpha_local.dims
 print("ok")
 "#
         ),
