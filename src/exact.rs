@@ -84,6 +84,127 @@ impl Exact {
     }
 }
 
+/// The exact pre-lift-off motion with a finite pulled mass `M` (issue 20's
+/// `drive.mass_ratio = pi1 = rho L / M`): the pulled end carries `M`, on which the constant
+/// force `M a` acts (its weight when `a = g`, the experiments' `pi3 = 1`), instead of being
+/// moved at the acceleration `a`. Units as [`Exact`]; `pulled` is the pulled-side length at
+/// rest (units of `L`), so the chain is `L_end = 1 + pi pi2 + pulled` long.
+///
+/// While the chain keeps contact it still moves as one body along itself, now with the mass:
+/// if `x(t)` is the length pulled over the pulley, `s_C = 1 - x` and the pulled side is
+/// `pulled + x`. Along the path, gravity pulls the pulled side forward and the free side
+/// back (the arc's ends are at the same height, so it adds nothing), and the pressure does
+/// no work:
+///
+/// ```text
+/// (1/pi1 + L_end) x'' = 1/pi1 + g (pulled - 1) + 2 g x
+/// x'' = A + k^2 x,   A = (1 + pi1 g (pulled - 1)) / (1 + pi1 L_end),   k^2 = 2 pi1 g / (1 + pi1 L_end)
+/// x = (A / k^2)(cosh(k t) - 1),   v = x' = (A / k) sinh(k t),   x'' = A cosh(k t)
+/// ```
+///
+/// (`A t^2 / 2`, `A t` and `A` as `k -> 0`, computed without cancellation). The tension is
+/// [`Exact::tension`]'s with the acceleration `x''` in place of 1, and the pressure at C is
+/// `(T_C - v^2) / R = ((x'' + g) s_C - v^2) / R`, the smallest on the arc while `x'' >= 0`.
+/// It vanishes at the lift-off time, the first root of `(x'' + g)(1 - x) = v^2`. For `g = 0`:
+/// `t_LO = sqrt(2 (1 + pi1 L_end) / 3)` with `s_C = 2/3`, as without the mass; a heavier
+/// chain only slows the clock.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FallingMass {
+    /// Chain mass over pulled mass `rho L / M` (0: the prescribed drive, [`Exact`]).
+    pub pi1: f64,
+    /// Pulley radius `R / L`.
+    pub pi2: f64,
+    /// Gravity over the pull's acceleration `g / a`.
+    pub pi3: f64,
+    /// Pulled-side length at rest / `L`.
+    pub pulled: f64,
+}
+
+impl FallingMass {
+    /// Length of the chain, `1 + pi pi2 + pulled`.
+    pub fn l_end(&self) -> f64 {
+        1.0 + PI * self.pi2 + self.pulled
+    }
+
+    /// `A` and `k` of the motion `x'' = A + k^2 x`.
+    fn a_k(&self) -> (f64, f64) {
+        let d = 1.0 + self.pi1 * self.l_end();
+        let a = (1.0 + self.pi1 * self.pi3 * (self.pulled - 1.0)) / d;
+        (a, (2.0 * self.pi1 * self.pi3 / d).sqrt())
+    }
+
+    /// Length pulled over the pulley by time `t`, `x(t)`.
+    pub fn pulled_in(&self, t: f64) -> f64 {
+        let (a, k) = self.a_k();
+        let u = 0.5 * k * t;
+        let shape = if u == 0.0 { 1.0 } else { u.sinh() / u };
+        0.5 * a * t * t * shape * shape
+    }
+
+    /// Common sliding speed of every point, `x'(t)` (units of `sqrt(a L)`).
+    pub fn speed(&self, t: f64) -> f64 {
+        let (a, k) = self.a_k();
+        let u = k * t;
+        a * t * if u == 0.0 { 1.0 } else { u.sinh() / u }
+    }
+
+    /// Acceleration of the pulled end (and of every point along the chain), `x''(t)` (units
+    /// of `a`): the drive's acceleration history before lift-off.
+    pub fn acceleration(&self, t: f64) -> f64 {
+        let (a, k) = self.a_k();
+        a * (k * t).cosh()
+    }
+
+    /// Arc length of the first contact point C, `1 - x(t)`.
+    pub fn s_c(&self, t: f64) -> f64 {
+        1.0 - self.pulled_in(t)
+    }
+
+    /// Tension at arc length `s` (units of `rho a L`): free side, arc, then pulled side.
+    pub fn tension(&self, s: f64, t: f64) -> f64 {
+        let (r, g, acc) = (self.pi2, self.pi3, self.acceleration(t));
+        let sc = self.s_c(t);
+        if s <= sc {
+            (acc + g) * s
+        } else if s <= sc + PI * r {
+            acc * s + g * r * ((s - sc) / r).sin() + g * sc
+        } else {
+            acc * s + g * sc - g * (s - sc - PI * r)
+        }
+    }
+
+    /// Contact pressure at C, `((x'' + g) s_C - v^2) / R` (units of `rho a`).
+    pub fn pressure_min(&self, t: f64) -> f64 {
+        let v = self.speed(t);
+        ((self.acceleration(t) + self.pi3) * self.s_c(t) - v * v) / self.pi2
+    }
+
+    /// Lift-off time: the first zero of [`FallingMass::pressure_min`], by bisection to the
+    /// last bit (the pressure falls from `(A + g) / R > 0` at rest and is negative once C
+    /// would reach the free end).
+    pub fn t_lo(&self) -> f64 {
+        let f = |t: f64| self.pressure_min(t);
+        let mut hi = 1.0;
+        while f(hi) > 0.0 {
+            hi *= 2.0;
+        }
+        let mut lo = 0.0;
+        while hi - lo > f64::EPSILON * hi {
+            let mid = 0.5 * (lo + hi);
+            if mid <= lo || mid >= hi {
+                break;
+            }
+            if f(mid) > 0.0 { lo = mid } else { hi = mid }
+        }
+        0.5 * (lo + hi)
+    }
+
+    /// Hanging free-side length at lift-off, `s_C(t_LO)` (units of `L`).
+    pub fn s_c_lo(&self) -> f64 {
+        self.s_c(self.t_lo())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -119,6 +240,140 @@ mod tests {
         }
         assert!((Exact { pi2: 0.3, pi3: 0.0 }.t_lo() - (2.0f64 / 3.0).sqrt()).abs() < 1e-15);
         assert!((Exact { pi2: 0.3, pi3: 1.0 }.t_lo() - 1.0).abs() < 1e-15);
+    }
+
+    /// Cases of [`FallingMass`]: light and heavy chains, with and without gravity, the
+    /// default and a longer pulled side.
+    const FALLING: [(f64, f64, f64, f64); 6] = [
+        (0.05, 0.1592, 1.0, 1.0),
+        (0.3, 0.1592, 1.0, 1.0),
+        (0.3, 0.5, 0.0, 1.0),
+        (0.1, 0.0928, 2.5, 1.0),
+        (0.2, 0.3, 1.0, 2.0),
+        (1e-9, 0.2, 1.0, 1.0),
+    ];
+
+    #[test]
+    fn without_the_mass_the_falling_mass_is_the_prescribed_drive() {
+        for (pi2, pi3, pulled) in [(0.1592, 0.0, 1.0), (0.5, 1.0, 1.0), (0.1, 2.5, 1.5)] {
+            let (e, m) = (
+                Exact { pi2, pi3 },
+                FallingMass {
+                    pi1: 0.0,
+                    pi2,
+                    pi3,
+                    pulled,
+                },
+            );
+            assert!(
+                (m.t_lo() - e.t_lo()).abs() < 4.0 * f64::EPSILON,
+                "{pi2} {pi3}"
+            );
+            assert!((m.s_c_lo() - e.s_c_lo()).abs() < 1e-15);
+            for t in [0.0, 0.3, 0.7] {
+                assert_eq!(m.speed(t), e.speed(t));
+                assert!((m.s_c(t) - e.s_c(t)).abs() < 1e-15);
+                for s in [0.1, 0.9, 1.0 + pi2, 1.5 + PI * pi2] {
+                    let d = m.tension(s, t) - e.tension(s, t);
+                    assert!(d.abs() < 1e-14, "{s} {t}: {d}");
+                }
+            }
+        }
+        // A vanishing mass ratio tends to it smoothly.
+        let m = FallingMass {
+            pi1: 1e-9,
+            pi2: 0.2,
+            pi3: 1.0,
+            pulled: 1.0,
+        };
+        assert!((m.t_lo() - 1.0).abs() < 1e-8);
+    }
+
+    #[test]
+    fn the_falling_mass_solves_its_equation_of_motion() {
+        // x'' = A + k^2 x from rest, by RK4 with 2^14 steps, against the closed form.
+        for (pi1, pi2, pi3, pulled) in FALLING {
+            let m = FallingMass {
+                pi1,
+                pi2,
+                pi3,
+                pulled,
+            };
+            let (a, k) = m.a_k();
+            let t_end = m.t_lo();
+            let n = 1 << 14;
+            let h = t_end / n as f64;
+            let (mut x, mut v) = (0.0f64, 0.0f64);
+            let f = |x: f64| a + k * k * x;
+            for _ in 0..n {
+                let (k1x, k1v) = (v, f(x));
+                let (k2x, k2v) = (v + 0.5 * h * k1v, f(x + 0.5 * h * k1x));
+                let (k3x, k3v) = (v + 0.5 * h * k2v, f(x + 0.5 * h * k2x));
+                let (k4x, k4v) = (v + h * k3v, f(x + h * k3x));
+                x += h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x);
+                v += h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v);
+            }
+            assert!((x - m.pulled_in(t_end)).abs() < 1e-12, "{pi1} {pi3}: x");
+            assert!((v - m.speed(t_end)).abs() < 1e-12, "{pi1} {pi3}: v");
+            // The derivatives agree with each other (central differences).
+            let (t, dt) = (0.5 * t_end, 1e-5);
+            let dx = (m.pulled_in(t + dt) - m.pulled_in(t - dt)) / (2.0 * dt);
+            let dv = (m.speed(t + dt) - m.speed(t - dt)) / (2.0 * dt);
+            assert!((dx - m.speed(t)).abs() < 1e-9 && (dv - m.acceleration(t)).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn the_chains_tension_at_the_pulled_end_is_what_accelerates_the_mass() {
+        // Two routes to T_end: the chain's tension at s = L_end, and the mass's own
+        // equation M x'' = M a - T_end, i.e. T_end = (1 - x'') / pi1.
+        for (pi1, pi2, pi3, pulled) in FALLING {
+            let m = FallingMass {
+                pi1,
+                pi2,
+                pi3,
+                pulled,
+            };
+            for t in [0.0, 0.4 * m.t_lo(), m.t_lo()] {
+                let chain = m.tension(m.l_end(), t);
+                let mass = (1.0 - m.acceleration(t)) / pi1;
+                assert!(
+                    (chain - mass).abs() < 1e-6 * mass.abs().max(1.0),
+                    "{pi1} {t}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_falling_mass_lifts_off_where_the_pressure_at_c_vanishes() {
+        for (pi1, pi2, pi3, pulled) in FALLING {
+            let m = FallingMass {
+                pi1,
+                pi2,
+                pi3,
+                pulled,
+            };
+            let t = m.t_lo();
+            assert!(m.pressure_min(t).abs() < 1e-12, "{pi1} {pi3}");
+            assert!(m.pressure_min(0.999 * t) > 0.0 && m.pressure_min(1.001 * t) < 0.0);
+            // Tension continuous across the arc's ends.
+            let sc = m.s_c(0.5 * t);
+            for s in [sc, sc + PI * pi2] {
+                let jump = m.tension(s + 1e-9, 0.5 * t) - m.tension(s - 1e-9, 0.5 * t);
+                assert!(jump.abs() < 1e-7);
+            }
+        }
+        // Without gravity the closed form: t_LO = sqrt(2 (1 + pi1 L_end) / 3), s_C = 2/3.
+        let m = FallingMass {
+            pi1: 0.3,
+            pi2: 0.5,
+            pi3: 0.0,
+            pulled: 1.0,
+        };
+        let closed = (2.0 * (1.0 + 0.3 * m.l_end()) / 3.0).sqrt();
+        assert!((m.t_lo() - closed).abs() < 4.0 * f64::EPSILON * closed);
+        assert!((m.s_c_lo() - 2.0 / 3.0).abs() < 1e-15);
     }
 
     #[test]
