@@ -244,14 +244,23 @@ mod tests {
 
     /// Cases of [`FallingMass`]: light and heavy chains, with and without gravity, the
     /// default and a longer pulled side.
-    const FALLING: [(f64, f64, f64, f64); 6] = [
-        (0.05, 0.1592, 1.0, 1.0),
-        (0.3, 0.1592, 1.0, 1.0),
-        (0.3, 0.5, 0.0, 1.0),
-        (0.1, 0.0928, 2.5, 1.0),
-        (0.2, 0.3, 1.0, 2.0),
-        (1e-9, 0.2, 1.0, 1.0),
-    ];
+    fn falling() -> impl Iterator<Item = FallingMass> {
+        [
+            (0.05, 0.1592, 1.0, 1.0),
+            (0.3, 0.1592, 1.0, 1.0),
+            (0.3, 0.5, 0.0, 1.0),
+            (0.1, 0.0928, 2.5, 1.0),
+            (0.2, 0.3, 1.0, 2.0),
+            (1e-9, 0.2, 1.0, 1.0),
+        ]
+        .into_iter()
+        .map(|(pi1, pi2, pi3, pulled)| FallingMass {
+            pi1,
+            pi2,
+            pi3,
+            pulled,
+        })
+    }
 
     #[test]
     fn without_the_mass_the_falling_mass_is_the_prescribed_drive() {
@@ -292,13 +301,7 @@ mod tests {
     #[test]
     fn the_falling_mass_solves_its_equation_of_motion() {
         // x'' = A + k^2 x from rest, by RK4 with 2^14 steps, against the closed form.
-        for (pi1, pi2, pi3, pulled) in FALLING {
-            let m = FallingMass {
-                pi1,
-                pi2,
-                pi3,
-                pulled,
-            };
+        for m in falling() {
             let (a, k) = m.a_k();
             let t_end = m.t_lo();
             let n = 1 << 14;
@@ -313,8 +316,8 @@ mod tests {
                 x += h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x);
                 v += h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v);
             }
-            assert!((x - m.pulled_in(t_end)).abs() < 1e-12, "{pi1} {pi3}: x");
-            assert!((v - m.speed(t_end)).abs() < 1e-12, "{pi1} {pi3}: v");
+            assert!((x - m.pulled_in(t_end)).abs() < 1e-12, "{m:?}: x");
+            assert!((v - m.speed(t_end)).abs() < 1e-12, "{m:?}: v");
             // The derivatives agree with each other (central differences).
             let (t, dt) = (0.5 * t_end, 1e-5);
             let dx = (m.pulled_in(t + dt) - m.pulled_in(t - dt)) / (2.0 * dt);
@@ -327,19 +330,13 @@ mod tests {
     fn the_chains_tension_at_the_pulled_end_is_what_accelerates_the_mass() {
         // Two routes to T_end: the chain's tension at s = L_end, and the mass's own
         // equation M x'' = M a - T_end, i.e. T_end = (1 - x'') / pi1.
-        for (pi1, pi2, pi3, pulled) in FALLING {
-            let m = FallingMass {
-                pi1,
-                pi2,
-                pi3,
-                pulled,
-            };
+        for m in falling() {
             for t in [0.0, 0.4 * m.t_lo(), m.t_lo()] {
                 let chain = m.tension(m.l_end(), t);
-                let mass = (1.0 - m.acceleration(t)) / pi1;
+                let mass = (1.0 - m.acceleration(t)) / m.pi1;
                 assert!(
                     (chain - mass).abs() < 1e-6 * mass.abs().max(1.0),
-                    "{pi1} {t}"
+                    "{m:?} {t}"
                 );
             }
         }
@@ -347,19 +344,13 @@ mod tests {
 
     #[test]
     fn the_falling_mass_lifts_off_where_the_pressure_at_c_vanishes() {
-        for (pi1, pi2, pi3, pulled) in FALLING {
-            let m = FallingMass {
-                pi1,
-                pi2,
-                pi3,
-                pulled,
-            };
+        for m in falling() {
             let t = m.t_lo();
-            assert!(m.pressure_min(t).abs() < 1e-12, "{pi1} {pi3}");
+            assert!(m.pressure_min(t).abs() < 1e-12, "{m:?}");
             assert!(m.pressure_min(0.999 * t) > 0.0 && m.pressure_min(1.001 * t) < 0.0);
             // Tension continuous across the arc's ends.
             let sc = m.s_c(0.5 * t);
-            for s in [sc, sc + PI * pi2] {
+            for s in [sc, sc + PI * m.pi2] {
                 let jump = m.tension(s + 1e-9, 0.5 * t) - m.tension(s - 1e-9, 0.5 * t);
                 assert!(jump.abs() < 1e-7);
             }

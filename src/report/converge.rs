@@ -840,12 +840,7 @@ pub fn converge_file(text: &str, c: &Converged) -> Result<Vec<u8>, StoreError> {
             &format!("{d} (NaN: not measured)"),
         );
     }
-    g.column(
-        "row",
-        (0..rows.len()).map(|i| i as f64).collect(),
-        "1",
-        "row index: one run of the study",
-    );
+    g.indices("row", rows.len() as u64, "row index: one run of the study");
     g.name_dims(|_| vec!["row".into()]);
     let reference = &c.reference;
     let mut rg = Group::new("reference");

@@ -229,6 +229,12 @@ impl Group {
         ));
     }
 
+    /// Adds a 1-D dataset of the indices `0..n` (dimensionless): a dimension's coordinate
+    /// where its only values are positions (a run, a node, a row).
+    pub fn indices(&mut self, name: &str, n: u64, description: &str) {
+        self.column(name, (0..n).map(|i| i as f64).collect(), "1", description);
+    }
+
     /// Adds a subgroup.
     pub fn add(&mut self, group: Group) {
         self.groups.push(group);
@@ -264,30 +270,23 @@ fn prepare(g: &mut Group, path: &str, plan: &mut scales::Plan) -> Result<(), Sto
         if g.datasets.iter().any(|d| d.name == name) {
             return Err(bad(format!("dimension {name}: a dataset has its name")));
         }
-        let mut d = Dataset::new(
-            &name,
-            Data::F64 {
-                values: Arc::new((0..size).map(|i| i as f64).collect()),
-                shape: vec![size],
-            },
-            "1",
-            &format!("index along the dimension {name}"),
-        );
+        g.indices(&name, size, &format!("index along the dimension {name}"));
+        let d = g.datasets.last_mut().expect("just added");
         d.dims = vec![name.clone()];
         let label = format!("{}{size:10}", scales::DIMENSION_ONLY_NAME);
         d.attrs.push(("NAME".into(), Attr::Ascii(label)));
-        g.datasets.push(d);
     }
     let sizes: std::collections::HashMap<String, u64> = g
         .datasets
         .iter()
         .filter(|d| d.is_coordinate())
-        .map(|d| (d.name.clone(), d.shape()))
-        .collect::<Vec<_>>()
-        .into_iter()
-        .map(|(name, shape)| match shape[..] {
-            [n] => Ok((name, n)),
-            _ => Err(bad(format!("{name}: a coordinate of rank {}", shape.len()))),
+        .map(|d| match d.shape()[..] {
+            [n] => Ok((d.name.clone(), n)),
+            ref shape => Err(bad(format!(
+                "{}: a coordinate of rank {}",
+                d.name,
+                shape.len()
+            ))),
         })
         .collect::<Result<_, _>>()?;
     for d in g.datasets.iter_mut() {

@@ -140,12 +140,7 @@ pub fn recorded_groups(rec: &Recorded) -> Vec<Group> {
             "L",
             "node positions [snapshot, node, (x, y)], node 0 the free end, pulley centre at 0",
         );
-        g.column(
-            "node",
-            (0..nodes).map(|i| i as f64).collect(),
-            "1",
-            "node index, 0 the free end",
-        );
+        g.indices("node", nodes, "node index, 0 the free end");
         g.name_dims(|d| match d.name.as_str() {
             "x" => vec!["t".into(), "node".into(), "xy".into()],
             name => vec![name.into()],
@@ -179,12 +174,7 @@ pub fn recorded_groups(rec: &Recorded) -> Vec<Group> {
             "1",
             "|kappabar| / Kbar per node of the free side",
         );
-        g.column(
-            "node",
-            (0..n).map(|i| i as f64).collect(),
-            "1",
-            "node index of the profiles, 0 the free end",
-        );
+        g.indices("node", n, "node index of the profiles, 0 the free end");
         g.name_dims(|d| match d.shape().len() {
             2 => vec!["t".into(), "node".into()],
             _ if d.name == "node" => vec!["node".into()],

@@ -104,9 +104,14 @@ impl Plan {
         self.all_scales.push(path.to_string());
     }
 
+    /// The (dataset, axis) pairs that use the scale `path`.
+    pub fn users(&self, path: &str) -> &[(String, u32)] {
+        self.index.get(path).map_or(&[], |&k| &self.scales[k].1)
+    }
+
     /// How many (dataset, axis) pairs use the scale `path`.
     pub fn uses(&self, path: &str) -> usize {
-        self.index.get(path).map_or(0, |&k| self.scales[k].1.len())
+        self.users(path).len()
     }
 }
 
@@ -547,98 +552,123 @@ pub fn attach(img: &mut impl Image, plan: &Plan) -> Result<(), ScaleError> {
     let mut tree = Tree::open(img)?;
     let mut heaps: HashMap<u64, Vec<(u16, u64, usize)>> = HashMap::new();
     for d in &plan.datasets {
-        let what = format!("/{}", d.path);
-        let at = tree.address(img, &d.path)?;
-        let mut header = Header::read(img, at, &what)?;
-        let (i, a) = header
-            .attribute("DIMENSION_LIST")
-            .ok_or_else(|| layout(format!("{what}: no DIMENSION_LIST placeholder")))?;
-        let old = header.body(&header.messages[i]).to_vec();
-        let elements = &old[a.data..];
-        if elements.len() != 16 * d.scales.len() {
-            return Err(layout(format!("{what}: DIMENSION_LIST of another size")));
-        }
-        let mut data = Vec::with_capacity(elements.len());
-        for (axis, scale) in d.scales.iter().enumerate() {
-            let e = &elements[16 * axis..16 * axis + 16];
-            let (len, coll, index) = (u32_at(e, 0), u64_at(e, 4), u32_at(e, 12));
-            if len as usize != REF_BYTES {
-                return Err(layout(format!("{what}: axis {axis}'s placeholder length")));
-            }
-            if let std::collections::hash_map::Entry::Vacant(v) = heaps.entry(coll) {
-                v.insert(heap_objects(img, coll)?);
-            }
-            let &(_, obj, size) = heaps[&coll]
-                .iter()
-                .find(|(k, _, _)| u32::from(*k) == index)
-                .ok_or_else(|| layout(format!("{what}: axis {axis}'s heap object")))?;
-            if size != REF_BYTES || img.read_at(obj, REF_BYTES)? != d.tokens[axis].as_bytes() {
-                return Err(layout(format!("{what}: axis {axis}'s placeholder text")));
-            }
-            let target = tree.address(img, scale)?;
-            img.write_at(obj, &target.to_le_bytes())?;
-            data.extend_from_slice(&1u32.to_le_bytes());
-            data.extend_from_slice(&e[4..]);
-        }
-        let body = attribute_body(&old, &a, &vlen_reference_datatype(), &data);
-        if body.len() != old.len() {
-            return Err(layout(format!("{what}: DIMENSION_LIST's size changed")));
-        }
-        header.rewrite(img, i, &body)?;
+        dimension_list(img, &mut tree, &mut heaps, d)?;
     }
-    for (scale, uses) in &plan.scales {
-        let what = format!("/{scale}");
-        let at = tree.address(img, scale)?;
-        let mut header = Header::read(img, at, &what)?;
-        let (i, a) = header
-            .attribute("REFERENCE_LIST")
-            .ok_or_else(|| layout(format!("{what}: no REFERENCE_LIST placeholder")))?;
-        let old = header.body(&header.messages[i]).to_vec();
-        let expected = reference_list_placeholder(uses.len());
-        if old[a.data..] != expected[..] {
-            return Err(layout(format!("{what}: REFERENCE_LIST placeholder")));
-        }
-        let mut data = Vec::with_capacity(uses.len() * REFERENCE_LIST_ELEMENT);
-        for (path, axis) in uses {
-            data.extend_from_slice(&tree.address(img, path)?.to_le_bytes());
-            data.extend_from_slice(&axis.to_le_bytes());
-        }
-        // The dataspace counts the elements: one per use.
-        let mut old = old;
-        let rank = old[a.dataspace + 1];
-        if old[a.dataspace] != 2 || rank != 1 {
-            return Err(layout(format!("{what}: REFERENCE_LIST placeholder's rank")));
-        }
-        let dims_at = a.dataspace + 4;
-        old[dims_at..dims_at + 8].copy_from_slice(&(uses.len() as u64).to_le_bytes());
-        if old[a.dataspace + 2] & 1 != 0 {
-            old[dims_at + 8..dims_at + 16].copy_from_slice(&(uses.len() as u64).to_le_bytes());
-        }
-        let body = attribute_body(&old, &a, &compound_datatype(), &data);
-        if body.len() != old.len() {
-            return Err(layout(format!("{what}: REFERENCE_LIST's size changed")));
-        }
-        header.rewrite(img, i, &body)?;
-    }
+    // Each scale's header is read once for both of its attributes' kinds.
     for scale in &plan.all_scales {
         let what = format!("/{scale}");
         let at = tree.address(img, scale)?;
         let mut header = Header::read(img, at, &what)?;
-        for name in ["CLASS", "NAME"] {
-            let (i, a) = header
-                .attribute(name)
-                .ok_or_else(|| layout(format!("{what}: no {name}")))?;
-            let mut body = header.body(&header.messages[i]).to_vec();
-            // A fixed-width string (version 1, class 3) padded with nulls, its last byte a
-            // null: the same bytes, null-terminated.
-            let (class, bits) = (body[a.datatype], body[a.datatype + 1]);
-            let width = u32_at(&body, a.datatype + 4) as usize;
-            if class != 0x13 || bits & 0x0F != 1 || body.last() != Some(&0) || width == 0 {
-                return Err(layout(format!("{what}: {name} is not a null-padded text")));
-            }
-            body[a.datatype + 1] = bits & 0xF0;
-            header.rewrite(img, i, &body)?;
+        let users = plan.users(scale);
+        if !users.is_empty() {
+            reference_list(img, &mut tree, &mut header, &what, users)?;
         }
+        null_terminate(img, &mut header, &what)?;
+    }
+    Ok(())
+}
+
+/// Writes the dataset `d`'s `DIMENSION_LIST` over its placeholder: each axis's heap object
+/// becomes its scale's address, the datatype a variable length of references.
+fn dimension_list(
+    img: &mut impl Image,
+    tree: &mut Tree,
+    heaps: &mut HashMap<u64, Vec<(u16, u64, usize)>>,
+    d: &Attachment,
+) -> Result<(), ScaleError> {
+    let what = format!("/{}", d.path);
+    let at = tree.address(img, &d.path)?;
+    let mut header = Header::read(img, at, &what)?;
+    let (i, a) = header
+        .attribute("DIMENSION_LIST")
+        .ok_or_else(|| layout(format!("{what}: no DIMENSION_LIST placeholder")))?;
+    let old = header.body(&header.messages[i]).to_vec();
+    let elements = &old[a.data..];
+    if elements.len() != 16 * d.scales.len() {
+        return Err(layout(format!("{what}: DIMENSION_LIST of another size")));
+    }
+    let mut data = Vec::with_capacity(elements.len());
+    for (axis, scale) in d.scales.iter().enumerate() {
+        let e = &elements[16 * axis..16 * axis + 16];
+        let (len, coll, index) = (u32_at(e, 0), u64_at(e, 4), u32_at(e, 12));
+        if len as usize != REF_BYTES {
+            return Err(layout(format!("{what}: axis {axis}'s placeholder length")));
+        }
+        if let std::collections::hash_map::Entry::Vacant(v) = heaps.entry(coll) {
+            v.insert(heap_objects(img, coll)?);
+        }
+        let &(_, obj, size) = heaps[&coll]
+            .iter()
+            .find(|(k, _, _)| u32::from(*k) == index)
+            .ok_or_else(|| layout(format!("{what}: axis {axis}'s heap object")))?;
+        if size != REF_BYTES || img.read_at(obj, REF_BYTES)? != d.tokens[axis].as_bytes() {
+            return Err(layout(format!("{what}: axis {axis}'s placeholder text")));
+        }
+        let target = tree.address(img, scale)?;
+        img.write_at(obj, &target.to_le_bytes())?;
+        data.extend_from_slice(&1u32.to_le_bytes());
+        data.extend_from_slice(&e[4..]);
+    }
+    let body = attribute_body(&old, &a, &vlen_reference_datatype(), &data);
+    if body.len() != old.len() {
+        return Err(layout(format!("{what}: DIMENSION_LIST's size changed")));
+    }
+    header.rewrite(img, i, &body)
+}
+
+/// Writes a scale's `REFERENCE_LIST` over its placeholder in `header`: one (dataset, axis)
+/// element per use.
+fn reference_list(
+    img: &mut impl Image,
+    tree: &mut Tree,
+    header: &mut Header,
+    what: &str,
+    users: &[(String, u32)],
+) -> Result<(), ScaleError> {
+    let (i, a) = header
+        .attribute("REFERENCE_LIST")
+        .ok_or_else(|| layout(format!("{what}: no REFERENCE_LIST placeholder")))?;
+    let mut old = header.body(&header.messages[i]).to_vec();
+    if old[a.data..] != reference_list_placeholder(users.len())[..] {
+        return Err(layout(format!("{what}: REFERENCE_LIST placeholder")));
+    }
+    let mut data = Vec::with_capacity(users.len() * REFERENCE_LIST_ELEMENT);
+    for (path, axis) in users {
+        data.extend_from_slice(&tree.address(img, path)?.to_le_bytes());
+        data.extend_from_slice(&axis.to_le_bytes());
+    }
+    // The dataspace counts the elements: one per use.
+    if old[a.dataspace] != 2 || old[a.dataspace + 1] != 1 {
+        return Err(layout(format!("{what}: REFERENCE_LIST placeholder's rank")));
+    }
+    let dims_at = a.dataspace + 4;
+    let count = (users.len() as u64).to_le_bytes();
+    old[dims_at..dims_at + 8].copy_from_slice(&count);
+    if old[a.dataspace + 2] & 1 != 0 {
+        old[dims_at + 8..dims_at + 16].copy_from_slice(&count);
+    }
+    let body = attribute_body(&old, &a, &compound_datatype(), &data);
+    if body.len() != old.len() {
+        return Err(layout(format!("{what}: REFERENCE_LIST's size changed")));
+    }
+    header.rewrite(img, i, &body)
+}
+
+/// Marks a scale's `CLASS` and `NAME` in `header` as null-terminated: fixed-width strings
+/// (version 1, class 3) padded with nulls whose last byte is a null, so the same bytes.
+fn null_terminate(img: &mut impl Image, header: &mut Header, what: &str) -> Result<(), ScaleError> {
+    for name in ["CLASS", "NAME"] {
+        let (i, a) = header
+            .attribute(name)
+            .ok_or_else(|| layout(format!("{what}: no {name}")))?;
+        let mut body = header.body(&header.messages[i]).to_vec();
+        let (class, bits) = (body[a.datatype], body[a.datatype + 1]);
+        let width = u32_at(&body, a.datatype + 4) as usize;
+        if class != 0x13 || bits & 0x0F != 1 || body.last() != Some(&0) || width == 0 {
+            return Err(layout(format!("{what}: {name} is not a null-padded text")));
+        }
+        body[a.datatype + 1] = bits & 0xF0;
+        header.rewrite(img, i, &body)?;
     }
     Ok(())
 }

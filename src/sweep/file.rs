@@ -113,10 +113,9 @@ pub fn sweep_group(sweep: &Sweep, results: &Results, prov: &Provenance) -> Group
             }
         }
     }
-    runs.column(
+    runs.indices(
         "run",
-        (0..n).map(|i| i as f64).collect(),
-        "1",
+        n as u64,
         "run index (the group runNNNNNN of a run's series)",
     );
     runs.dimension("bound", 2);
