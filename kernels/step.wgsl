@@ -49,6 +49,8 @@ const ENERGY_GAIN_RTOL: f64 = 0.02lf;
 const ENERGY_CHECK_INTERVAL: u32 = 8u;
 const LO_WINDOW: f64 = 0.5lf;
 const MIN_LO_FIT_SAMPLES: u32 = 8u;
+const SINHC_SERIES_BELOW: f64 = 0.1lf;
+const CLOCK_NEWTON_ITERS: u32 = 4u;
 const SERIES_BELOW: f64 = 0.05lf;
 const STRAIGHT_FRACTION: f64 = 0.1lf;
 const MIN_EXTRA_FIT_NODES: u32 = 2u;
@@ -155,7 +157,7 @@ fn traffic_flush(lid: u32, r: u32) {
     }
 }
 
-// Mirrors `StepParams` in src/gpu/step.rs (192 bytes).
+// Mirrors `StepParams` in src/gpu/step.rs (208 bytes).
 struct StepParams {
     x_end0: vec2<f64>,
     ds: f64,
@@ -191,6 +193,8 @@ struct StepParams {
     dt_fixed: f64,
     scheme: u32,
     _pad_scheme: u32,
+    mass_ratio: f64,
+    lo_clock: f64,
 }
 
 // Mirrors `RunState` in src/gpu/step.rs (64 bytes).
@@ -256,6 +260,8 @@ struct Book {
     fc_max: f64,
     fc_max_t: f64,
     fc_over: f64,
+    drive_t: f64,
+    drive_v: f64,
     traffic: array<f64, 24>,
 }
 
@@ -263,7 +269,8 @@ struct Book {
 // and the records of the series buffer (f64 words, read back as they fill; twin of
 // `SeriesRecorder::observe`, src/events/series.rs). A record starts with its tag:
 // SER_SCALAR + 16 (1 where the arch was found): t, sum w kappa^6, sum w kappa^6 sbar, v_hang,
-// v_free_end, Delta s, theta*, Delta L, T_max (10 words; unrequested values 0);
+// v_free_end, Delta s, theta*, Delta L, T_max, the drive's acceleration (11 words; unrequested
+// values 0);
 // SER_SHAPE: t, then x, y of every node (2 + 2 n_nodes words);
 // SER_COLLAPSE: t, sum w kappa^6, sum w kappa^6 sbar, then |theta_i| of the free side's nodes
 // (4 + n_free words). The host turns sums into Kbar and <sbar> as the CPU path does.
@@ -277,12 +284,13 @@ const SERIES_DELTA_L: u32 = 64u;
 const SERIES_TENSION_MAX: u32 = 128u;
 const SERIES_SHAPE: u32 = 256u;
 const SERIES_COLLAPSE: u32 = 512u;
-const SERIES_SCALARS: u32 = 255u;
+const SERIES_DRIVE_ACCEL: u32 = 1024u;
+const SERIES_SCALARS: u32 = 1279u;
 const SERIES_CURVATURE: u32 = 519u;
 const SER_SCALAR: u32 = 1u;
 const SER_SHAPE: u32 = 2u;
 const SER_COLLAPSE: u32 = 3u;
-const SER_SCALAR_WORDS: u32 = 10u;
+const SER_SCALAR_WORDS: u32 = 11u;
 
 // The nodes and the block rows in structure-of-arrays form: one plane of `stride` values per
 // field component (`stride`: the batch's node count), so that the invocations of a node loop,
@@ -606,10 +614,33 @@ fn reduce_sums(lid: u32, m: u32) {
     }
 }
 
-// Twin of `Stepper::inv_mass` (src/cpu/step.rs): 1 / node_mass, 0 at the pulled end (node n).
+// The pulled end's inverse mass and free downward acceleration (`end_node` of the run's
+// params, set at the top of `step`): 0 and 1 for the prescribed drive.
+var<private> end_w: f64;
+var<private> end_a: f64;
+
+// Twin of `end_node` (src/cpu/step.rs): the pulled end with a falling mass pi1 = mass_ratio,
+// as (inverse mass 1 / (1/pi1 + ds/2), free downward acceleration (1/pi1 + g ds/2) / (1/pi1 +
+// ds/2)); (0, 1) for the prescribed drive (mass_ratio = 0).
+fn end_node(mass_ratio: f64, ds: f64, gravity: f64) -> vec2<f64> {
+    var out = vec2<f64>(0.0lf, 1.0lf);
+    if mass_ratio > 0.0lf {
+        let half = 0.5lf * ds * mass_ratio;
+        out = vec2<f64>(mass_ratio / (1.0lf + half), (1.0lf + gravity * half) / (1.0lf + half));
+    }
+    return out;
+}
+
+// Whether the pulled end carries a falling mass (twin of `Stepper::end_is_free`).
+fn end_is_free(p: StepParams) -> bool {
+    return p.mass_ratio > 0.0lf;
+}
+
+// Twin of `Stepper::inv_mass` (src/cpu/step.rs): 1 / node_mass, the end's (`end_w`: 0 when
+// prescribed) at the pulled end (node n).
 fn inv_mass(i: u32, n: u32, ds: f64) -> f64 {
     let w = select(1.0lf / ds, 1.0lf / (0.5lf * ds), i == 0u);
-    return select(w, 0.0lf, i == n);
+    return select(w, end_w, i == n);
 }
 
 // Twin of `node_mass` (src/cpu/step.rs): ds, half of it at the free end (node 0).
@@ -1029,7 +1060,12 @@ fn warm_start(lid: u32, p: StepParams, st0: RunState, h: f64, t1: f64) -> f64 {
     if st0.h_prev > 0.0lf {
         ratio = h / st0.h_prev;
     }
-    var x2_loc = dot(x_end, x_end);
+    // The pulled end: prescribed at t1, or its free update (held in x_tilde[n]).
+    var x_end_t = x_end;
+    if end_is_free(p) {
+        x_end_t = node2(N_X, o + n) + h * node2(N_V, o + n) + 0.5lf * h * h * vec2<f64>(0.0lf, -end_a);
+    }
+    var x2_loc = dot(x_end_t, x_end_t);
     for (var i = lid; i < n; i += WG) {
         count_trip();
         let x = node2(N_X, o + i);
@@ -1050,7 +1086,11 @@ fn warm_start(lid: u32, p: StepParams, st0: RunState, h: f64, t1: f64) -> f64 {
     }
     let x_scale = max(sqrt(reduce_max2(lid, vec2<f64>(x2_loc, 0.0lf)).x), p.radius);
     if lid == 0u {
-        set_node2(N_X_NEW, o + n, x_end);
+        if end_is_free(p) {
+            set_node2(N_X_TILDE, o + n, x_end_t);
+        } else {
+            set_node2(N_X_NEW, o + n, x_end);
+        }
     }
     sync();
     return x_scale;
@@ -1080,6 +1120,12 @@ fn from_multipliers(lid: u32, p: StepParams, at_old: bool) {
         }
         let moved = node2(N_X_TILDE, o + i) + inv_mass(i, n, p.ds) * (f_len + f_con - f_prev);
         set_node2(select(N_V_NEW, N_X_NEW, at_old), o + i, moved);
+    }
+    // A falling mass at the pulled end: only the last segment's tension acts on it.
+    if end_is_free(p) && lid == 0u {
+        let e_last = node2(select(N_E_NEW, N_E_OLD, at_old), o + n - 1u);
+        let moved = node2(N_X_TILDE, o + n) - end_w * node_y(N_MULT, o + n - 1u) * e_last;
+        set_node2(select(N_V_NEW, N_X_NEW, at_old), o + n, moved);
     }
 }
 
@@ -1234,10 +1280,11 @@ fn position_stage(lid: u32, p: StepParams, st0: RunState, h: f64, t1: f64) -> Po
 }
 
 // Twin of `Stepper::velocities_from_multipliers` (src/cpu/step.rs): velocities v_new from
-// mult = h/2 Lambda, starting from v_tilde (held in x_tilde); the pulled end's is `v_end`.
+// mult = h/2 Lambda, starting from v_tilde (held in x_tilde); the pulled end's is `v_end`, or
+// with a falling mass its own (`from_multipliers`).
 fn velocities_from_multipliers(lid: u32, p: StepParams, v_end: vec2<f64>) {
     from_multipliers(lid, p, false);
-    if lid == 0u {
+    if lid == 0u && !end_is_free(p) {
         set_node2(N_V_NEW, p.offset + p.n_nodes - 1u, v_end);
     }
 }
@@ -1262,16 +1309,22 @@ fn velocity_stage(lid: u32, p: StepParams, h: f64, t1: f64) -> u32 {
         }
         set_node2(N_X_TILDE, o + i, vt);
     }
+    // The pulled end's v_tilde: its prescribed velocity, or its own with its free acceleration.
+    if lid == 0u {
+        var vt_end = v_end;
+        if end_is_free(p) {
+            vt_end = (node2(N_X_NEW, o + n) - node2(N_X, o + n)) * (1.0lf / h)
+                + 0.5lf * h * vec2<f64>(0.0lf, -end_a);
+        }
+        set_node2(N_X_TILDE, o + n, vt_end);
+    }
     sync();
     for (var vpass = 0u; vpass < MAX_VELOCITY_PASSES; vpass++) {
         count_trip();
         for (var i = lid; i < n; i += WG) {
             count_trip();
             let vt = node2(N_X_TILDE, o + i);
-            var v_next = v_end;
-            if i + 1u < n {
-                v_next = node2(N_X_TILDE, o + i + 1u);
-            }
+            let v_next = node2(N_X_TILDE, o + i + 1u);
             var r_con = 0.0lf;
             if flag(F_ACTIVE, o + i) != 0u {
                 r_con = dot(node2(N_N_NEW, o + i), vt);
@@ -1323,7 +1376,10 @@ fn fast_projection(lid: u32, p: StepParams, h: f64, t1: f64) -> PositionStage {
     let o = p.offset;
     let n = p.n_nodes - 1u;
     let gvec = vec2<f64>(0.0lf, -p.gravity);
-    let x_end = x_end_at(p, t1);
+    var x_end = x_end_at(p, t1);
+    if end_is_free(p) {
+        x_end = node2(N_X, o + n) + h * (node2(N_V, o + n) + h * vec2<f64>(0.0lf, -end_a));
+    }
     phase = PH_WARM_START;
     var x2_loc = dot(x_end, x_end);
     for (var i = lid; i < n; i += WG) {
@@ -1388,7 +1444,11 @@ fn fast_projection(lid: u32, p: StepParams, h: f64, t1: f64) -> PositionStage {
             set_flag(F_CONTACT_NEW, o + i, flag(F_ACTIVE, o + i));
         }
         if lid == 0u {
-            set_node2(N_V_NEW, o + n, v_end_at(t1));
+            if end_is_free(p) {
+                set_node2(N_V_NEW, o + n, (node2(N_X_NEW, o + n) - node2(N_X, o + n)) * inv_h);
+            } else {
+                set_node2(N_V_NEW, o + n, v_end_at(t1));
+            }
         }
     }
     sync();
@@ -1425,6 +1485,11 @@ fn projection_move(lid: u32, p: StepParams) {
         }
         set_node2(N_X_NEW, o + i, x);
         add_to_mult(o + i, dl, on);
+    }
+    // A falling mass at the pulled end: moved by the last segment's increment alone.
+    if end_is_free(p) && lid == 0u {
+        let f_prev = row2(R_RHS, o + n - 1u).y * node2(N_E_NEW, o + n - 1u);
+        set_node2(N_X_NEW, o + n, node2(N_X_NEW, o + n) - end_w * f_prev);
     }
 }
 
@@ -1526,7 +1591,7 @@ fn acceleration_forces(lid: u32, p: StepParams) -> u32 {
     if WITH_GRAVITY {
         g = vec2<f64>(0.0lf, -p.gravity);
     }
-    let a_end = vec2<f64>(0.0lf, -1.0lf);
+    let a_end = vec2<f64>(0.0lf, -end_a);
     var outcome = RUNNING;
     for (var apass = 0u; apass < MAX_VELOCITY_PASSES; apass++) {
         count_trip();
@@ -1605,7 +1670,7 @@ fn step_failed(r: u32, p: StepParams, written: u32, t0: f64, h: f64, outcome: u3
 }
 
 // Twin of `energy_of` (src/cpu/run.rs): the kinetic and gravitational energy of the dynamic nodes at
-// the observation. The same loop marks in wg_index the first segment j (from the free end) with
+// the observation (the pulled end is the drive's, prescribed or the falling mass). The same loop marks in wg_index the first segment j (from the free end) with
 // y_j < 0 <= y_{j+1}, the crossing `hanging_length` and `arch` start from (0xffffffff: none).
 fn energy_of(lid: u32, p: StepParams) -> f64 {
     let o = p.offset;
@@ -2072,7 +2137,17 @@ fn record_series(
         }
         if lid == 0u {
             let base = p.series_offset + state[r].series_len;
-            series[base] = f64(SER_SCALAR + 16u * u32(arch.w));
+            // The pulled end's mean downward acceleration since the previous sample (tag bit 32:
+            // there was one), as `SeriesRecorder::observe` takes it.
+            let v_down = -node_y(N_V, o + n);
+            let had = books[r].drive_t >= 0.0lf;
+            var a_drive = 0.0lf;
+            if had {
+                a_drive = (v_down - books[r].drive_v) / (t0 - books[r].drive_t);
+            }
+            books[r].drive_t = t0;
+            books[r].drive_v = v_down;
+            series[base] = f64(SER_SCALAR + 16u * u32(arch.w) + 32u * u32(had));
             series[base + 1u] = t0;
             series[base + 2u] = curv.sum6;
             series[base + 3u] = curv.sum_s;
@@ -2082,6 +2157,7 @@ fn record_series(
             series[base + 7u] = arch.y;
             series[base + 8u] = arch.z;
             series[base + 9u] = tension_max;
+            series[base + 10u] = a_drive;
             state[r].series_len += SER_SCALAR_WORDS;
             books[r].next_sample = t0 + p.interval;
         }
@@ -2118,7 +2194,9 @@ fn step_sample(
     sm.t_min = window.x;
     sm.t_max = window.y;
     sm.energy = energy;
-    sm.power = node_y(N_F_WORK, o + n - 1u) * dot(e, v_end_at(t0));
+    // Twin of `power_of` (src/cpu/run.rs): the last segment's tension times the pulled end's
+    // speed along it (prescribed, or the falling mass's).
+    sm.power = node_y(N_F_WORK, o + n - 1u) * dot(e, node2(N_V, o + n));
     sm.length_residual = pos.length_residual;
     sm.sum6 = curv.sum6;
     sm.sum8 = curv.sum8;
@@ -2297,6 +2375,50 @@ fn quadratic_root_near_zero(c0: f64, c1: f64, c2: f64) -> vec2<f64> {
     return out;
 }
 
+// Twin of `sinhc` (src/events/liftoff.rs): sinh(z) / z, by its series below SINHC_SERIES_BELOW.
+fn sinhc(z: f64) -> f64 {
+    var out = 0.0lf;
+    if abs(z) < SINHC_SERIES_BELOW {
+        let z2 = z * z;
+        out = (((z2 * (1.0lf / 362880.0lf) + 1.0lf / 5040.0lf) * z2 + 1.0lf / 120.0lf) * z2 + 1.0lf / 6.0lf) * z2 + 1.0lf;
+    } else {
+        let e = exp_f64(z);
+        out = 0.5lf * (e - 1.0lf / e) / z;
+    }
+    return out;
+}
+
+// Twin of `pulled_clock` (src/events/liftoff.rs): the falling mass's clock u(t) = (cosh(k t) -
+// 1) / k^2, the lift-off fit's variable with a falling mass.
+fn pulled_clock(t: f64, k: f64) -> f64 {
+    let s = sinhc(0.5lf * k * t);
+    return 0.5lf * t * t * s * s;
+}
+
+// Twin of `pulled_clock_rate`: du/dt = sinh(k t) / k.
+fn pulled_clock_rate(t: f64, k: f64) -> f64 {
+    return t * sinhc(k * t);
+}
+
+// Twin of `pulled_clock_inverse`: the time at which u(t) = u, by Newton from t0.
+fn pulled_clock_inverse(u: f64, k: f64, t0: f64) -> f64 {
+    var t = t0;
+    for (var i = 0u; i < CLOCK_NEWTON_ITERS; i++) {
+        count_trip();
+        t -= (pulled_clock(t, k) - u) / pulled_clock_rate(t, k);
+    }
+    return t;
+}
+
+// The lift-off fit's clock at t: t itself, or with a falling mass `pulled_clock`.
+fn fit_clock(p: StepParams, t: f64) -> f64 {
+    var c = t;
+    if end_is_free(p) {
+        c = pulled_clock(t, p.lo_clock);
+    }
+    return c;
+}
+
 // Twin of `LiftOffDetector::root_near` and `interpolate_s_c` (src/events/liftoff.rs), at the
 // step whose P_C first went negative (at `tx`): the quadratic least-squares fit of P_C(t) over
 // the history's lift-off entries in [tx (1 - LO_WINDOW), tx], its root nearest tx, and s_C
@@ -2304,6 +2426,7 @@ fn quadratic_root_near_zero(c0: f64, c1: f64, c2: f64) -> vec2<f64> {
 // goes to `books[r]` (invocation 0).
 fn lift_off_fit(lid: u32, r: u32, p: StepParams, tx: f64, n_hist: u32) {
     let ta = tx * (1.0lf - LO_WINDOW);
+    let cx = fit_clock(p, tx);
     var s0 = 0.0lf;
     var s1 = 0.0lf;
     var s2 = 0.0lf;
@@ -2319,8 +2442,8 @@ fn lift_off_fit(lid: u32, r: u32, p: StepParams, tx: f64, n_hist: u32) {
         if e.kind == HIST_LO {
             n_lo += 1.0lf;
             if e.t >= ta && e.t <= tx {
-                // Centred and scaled time, as on the CPU.
-                let u = (e.t - tx) / tx;
+                // Centred and scaled time (or clock), as on the CPU.
+                let u = (fit_clock(p, e.t) - cx) / cx;
                 s0 += 1.0lf;
                 s1 += u;
                 s2 += u * u;
@@ -2355,9 +2478,14 @@ fn lift_off_fit(lid: u32, r: u32, p: StepParams, tx: f64, n_hist: u32) {
                 let root = quadratic_root_near_zero(c.x[0], c.x[1], c.x[2]);
                 if root.y != 0.0lf {
                     let u = root.x;
+                    let dp_du = (c.x[1] + 2.0lf * c.x[2] * u) / cx;
                     found = vec2<f64>(tx + u * tx, 1.0lf);
+                    books[r].lo_dp_dt = dp_du;
+                    if end_is_free(p) {
+                        found.x = pulled_clock_inverse(cx + u * cx, p.lo_clock, tx);
+                        books[r].lo_dp_dt = dp_du * pulled_clock_rate(found.x, p.lo_clock);
+                    }
                     books[r].lo_t = found.x;
-                    books[r].lo_dp_dt = (c.x[1] + 2.0lf * c.x[2] * u) / tx;
                     books[r].lo_window0 = ta;
                     books[r].lo_window1 = tx;
                 }
@@ -2463,6 +2591,9 @@ fn step(
     let r = wid.x;
     let p = params[r];
     stride = arrayLength(&node_flags) / FLAG_PLANES;
+    let end = end_node(p.mass_ratio, p.ds, p.gravity);
+    end_w = end.x;
+    end_a = end.y;
     var written = 0u;
     loop {
         count_trip();

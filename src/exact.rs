@@ -126,6 +126,13 @@ impl FallingMass {
         1.0 + PI * self.pi2 + self.pulled
     }
 
+    /// The rate `k` of the motion `x'' = A + k^2 x`, `sqrt(2 pi1 g / (1 + pi1 L_end))` (units
+    /// of `1 / sqrt(L/a)`): the lift-off rule's clock
+    /// ([`crate::events::liftoff::pulled_clock`]).
+    pub fn clock_rate(&self) -> f64 {
+        self.a_k().1
+    }
+
     /// `A` and `k` of the motion `x'' = A + k^2 x`.
     fn a_k(&self) -> (f64, f64) {
         let d = 1.0 + self.pi1 * self.l_end();
@@ -173,6 +180,15 @@ impl FallingMass {
         }
     }
 
+    /// Contact pressure on the arc at arc length `s` in `[s_c, s_c + pi R]` (units of `rho
+    /// a`): `(T - v^2) / R + g sin(phi)`, `phi = (s - s_C) / R`, the tension's form on the arc.
+    pub fn pressure(&self, s: f64, t: f64) -> f64 {
+        let (r, g) = (self.pi2, self.pi3);
+        let (sc, v) = (self.s_c(t), self.speed(t));
+        let phi = (s - sc) / r;
+        (self.acceleration(t) * s + g * sc - v * v) / r + 2.0 * g * phi.sin()
+    }
+
     /// Contact pressure at C, `((x'' + g) s_C - v^2) / R` (units of `rho a`).
     pub fn pressure_min(&self, t: f64) -> f64 {
         let v = self.speed(t);
@@ -204,6 +220,41 @@ impl FallingMass {
         self.s_c(self.t_lo())
     }
 }
+
+/// The exact pre-lift-off state of either drive, as the verification against it reads it
+/// ([`crate::report::verify`]): the contact point, the common speed, and the tension and arc
+/// pressure at arc length `s` from the free end, at time `t`.
+pub trait PreLiftOff {
+    /// Arc length of C (units of `L`).
+    fn s_c(&self, t: f64) -> f64;
+    /// Common sliding speed (units of `sqrt(a L)`).
+    fn speed(&self, t: f64) -> f64;
+    /// Tension (units of `rho a L`).
+    fn tension(&self, s: f64, t: f64) -> f64;
+    /// Contact pressure on the arc (units of `rho a`).
+    fn pressure(&self, s: f64, t: f64) -> f64;
+}
+
+macro_rules! pre_lift_off {
+    ($t:ty) => {
+        impl PreLiftOff for $t {
+            fn s_c(&self, t: f64) -> f64 {
+                <$t>::s_c(self, t)
+            }
+            fn speed(&self, t: f64) -> f64 {
+                <$t>::speed(self, t)
+            }
+            fn tension(&self, s: f64, t: f64) -> f64 {
+                <$t>::tension(self, s, t)
+            }
+            fn pressure(&self, s: f64, t: f64) -> f64 {
+                <$t>::pressure(self, s, t)
+            }
+        }
+    };
+}
+pre_lift_off!(Exact);
+pre_lift_off!(FallingMass);
 
 #[cfg(test)]
 mod tests {
@@ -282,6 +333,14 @@ mod tests {
             for t in [0.0, 0.3, 0.7] {
                 assert_eq!(m.speed(t), e.speed(t));
                 assert!((m.s_c(t) - e.s_c(t)).abs() < 1e-15);
+                for phi in [0.0, 0.4, 2.0, PI] {
+                    let s = e.s_c(t) + phi * pi2;
+                    let d = m.pressure(s, t) - e.pressure(s, t);
+                    assert!(
+                        d.abs() < 1e-13 * e.pressure(s, t).abs().max(1.0),
+                        "{phi}: {d}"
+                    );
+                }
                 for s in [0.1, 0.9, 1.0 + pi2, 1.5 + PI * pi2] {
                     let d = m.tension(s, t) - e.tension(s, t);
                     assert!(d.abs() < 1e-14, "{s} {t}: {d}");
@@ -348,6 +407,12 @@ mod tests {
             let t = m.t_lo();
             assert!(m.pressure_min(t).abs() < 1e-12, "{m:?}");
             assert!(m.pressure_min(0.999 * t) > 0.0 && m.pressure_min(1.001 * t) < 0.0);
+            // The arc's pressure at C is the pressure at C, and the smallest on the arc.
+            let tm = 0.5 * t;
+            assert!((m.pressure(m.s_c(tm), tm) - m.pressure_min(tm)).abs() < 1e-12);
+            for phi in [0.3, 1.5, 3.0] {
+                assert!(m.pressure(m.s_c(tm) + phi * m.pi2, tm) > m.pressure_min(tm));
+            }
             // Tension continuous across the arc's ends.
             let sc = m.s_c(0.5 * t);
             for s in [sc, sc + PI * m.pi2] {

@@ -119,8 +119,7 @@ fn run_scene_inner(
     let start = Instant::now();
     let chain = initial_chain(scene.pi2, scene.pulled_length, scene.segments_per_length)
         .expect("Scene::validate keeps ds below the pulley diameter");
-    let mut st = Stepper::new(chain.x.clone(), chain.ds, scene.pi2, scene.pi3);
-    st.scheme = scene.scheme;
+    let mut st = Stepper::for_scene(scene, &chain);
     st.profile = profile;
     let mut rec = RunRecord::new(scene, rule, &chain);
     let mut recorder = SeriesRecorder::new(scene.output);
@@ -195,7 +194,8 @@ fn run_scene_inner(
         st.profile.take(),
     )
 }
-/// Kinetic plus gravitational energy of the dynamic nodes at the observation.
+/// Kinetic plus gravitational energy of the chain's nodes but the pulled end at the
+/// observation (the end is the drive's: prescribed, or the falling mass).
 fn energy_of(st: &Stepper) -> f64 {
     let n = st.n_segments();
     let mut e = 0.0;
@@ -204,10 +204,12 @@ fn energy_of(st: &Stepper) -> f64 {
     }
     e
 }
-/// Power of the pulled end at the observation: the last segment's tension times the end's
-/// speed along it.
+/// Power of the pulled end on the rest of the chain at the observation: the last segment's
+/// tension times the end's speed along it. The end's velocity is the prescribed one, or the
+/// falling mass's: the ledger books the work done on the chain either way, so that its check
+/// is as sensitive with a heavy mass as without one.
 fn power_of(st: &Stepper) -> f64 {
     let n = st.n_segments();
     let e: Vec2 = (st.x_obs[n] - st.x_obs[n - 1]) / st.ds;
-    st.force_work[n - 1].y * e.dot(&st.v_end(st.t_obs))
+    st.force_work[n - 1].y * e.dot(&st.v_obs[n])
 }

@@ -11,6 +11,13 @@
 //!   end. Segment `k` joins nodes `k` and `k + 1` and has length `ds`. Lumped masses:
 //!   `ds` for interior nodes, `ds / 2` for the free end; the pulled end is prescribed
 //!   (inverse mass 0) and follows `x_end(t) = x_end(0) - t^2 / 2 e_y` exactly.
+//! - With a falling mass (`drive.mass_ratio = pi1 > 0`) the pulled end is a dynamic node of
+//!   mass `1/pi1 + ds/2` (the mass `M` and the chain's half segment) under the constant
+//!   force `M a` and gravity on its `ds/2` of chain: its free acceleration is
+//!   [`Stepper::end_accel`] downward, and the last segment's tension acts on it through its
+//!   inverse mass in the same block rows (no row is added: the end has no contact). The
+//!   prescribed drive is the limit `pi1 -> 0`, and with `pi1 = 0` the code path is the
+//!   prescribed one.
 //! - Block row `i` (one per dynamic node `i = 0..n_segments`) holds `(mu_i, lambda_i)`:
 //!   `mu_i >= 0` pushes node `i` out along the disk normal (contact force, units `rho a L`),
 //!   `lambda_i` is the tension of segment `i` (units `rho a L`).
@@ -119,8 +126,15 @@ pub struct Stepper {
     pub scheme: Scheme,
     /// Lumped node masses (units of `rho L`); the prescribed end's entry is unused.
     pub mass: Vec<f64>,
-    /// Inverse masses; 0 for the prescribed pulled end.
+    /// Inverse masses; 0 for the prescribed pulled end, `1 / (1/pi1 + ds/2)` with a falling
+    /// mass.
     pub inv_mass: Vec<f64>,
+    /// `pi1 = rho L / M` of the falling mass at the pulled end; 0: the end is prescribed.
+    pub mass_ratio: f64,
+    /// Downward acceleration of the pulled end's free motion (units of `a`): 1 for the
+    /// prescribed drive (its acceleration), `(1/pi1 + g ds/2) / (1/pi1 + ds/2)` with a
+    /// falling mass (the force `M a` and the weight of its half segment over its mass).
+    pub end_accel: f64,
     /// Initial position of the pulled end.
     pub x_end0: Vec2,
     /// Size of the coordinates at the last step (the largest `|x|`), for the round-off floor
@@ -212,6 +226,24 @@ pub fn node_mass(i: usize, ds: f64) -> f64 {
     if i == 0 { 0.5 * ds } else { ds }
 }
 
+/// The pulled end as a node, for a falling mass `pi1 = mass_ratio` under gravity `g`: its mass
+/// `1/pi1 + ds/2` (units of `rho L`), inverse mass and free downward acceleration `(1/pi1 + g
+/// ds/2) / (1/pi1 + ds/2)` (units of `a`), written with `pi1` in the numerators so that they
+/// are finite for every `pi1 > 0`. With `mass_ratio = 0`: `(infinity, 0, 1)`, the prescribed
+/// drive. Twin of `end_node` in kernels/step.wgsl.
+pub fn end_node(mass_ratio: f64, ds: f64, gravity: f64) -> (f64, f64, f64) {
+    if mass_ratio > 0.0 {
+        let half = 0.5 * ds * mass_ratio;
+        (
+            (1.0 + half) / mass_ratio,
+            mass_ratio / (1.0 + half),
+            (1.0 + gravity * half) / (1.0 + half),
+        )
+    } else {
+        (f64::INFINITY, 0.0, 1.0)
+    }
+}
+
 /// Whether a node of the chain at rest lies on the circle of radius `radius` (to round-off)
 /// and so starts in contact.
 pub fn starts_on_disk(p: Vec2, radius: f64, ds: f64) -> bool {
@@ -233,14 +265,48 @@ fn unit(d: Vec2) -> Vec2 {
 
 impl Stepper {
     /// A run at rest in configuration `x` (node 0 the free end, the last node the pulled end),
-    /// segments of length `ds`; nodes on the circle (to round-off) start in contact.
+    /// segments of length `ds`; nodes on the circle (to round-off) start in contact. The
+    /// pulled end is prescribed.
     pub fn new(x: Vec<Vec2>, ds: f64, radius: f64, gravity: f64) -> Self {
+        Self::with_mass_ratio(x, ds, radius, gravity, 0.0)
+    }
+
+    /// The run of `scene` at rest on its chain `chain` (`initial_chain` of the scene): its
+    /// pulley, gravity, drive and scheme.
+    pub fn for_scene(
+        scene: &crate::scene::Scene,
+        chain: &crate::scene::chain::InitialChain,
+    ) -> Self {
+        let mut st = Self::with_mass_ratio(
+            chain.x.clone(),
+            chain.ds,
+            scene.pi2,
+            scene.pi3,
+            scene.mass_ratio,
+        );
+        st.scheme = scene.scheme;
+        st
+    }
+
+    /// [`Stepper::new`] with a falling mass `M` at the pulled end, `mass_ratio = pi1 = rho L /
+    /// M` (0: the prescribed end).
+    pub fn with_mass_ratio(
+        x: Vec<Vec2>,
+        ds: f64,
+        radius: f64,
+        gravity: f64,
+        mass_ratio: f64,
+    ) -> Self {
         let n_nodes = x.len();
         assert!(n_nodes >= 3, "a chain needs at least two segments");
         let n_dyn = n_nodes - 1;
-        let mass: Vec<f64> = (0..n_nodes).map(|i| node_mass(i, ds)).collect();
+        let mut mass: Vec<f64> = (0..n_nodes).map(|i| node_mass(i, ds)).collect();
         let mut inv_mass: Vec<f64> = mass.iter().map(|m| 1.0 / m).collect();
-        inv_mass[n_nodes - 1] = 0.0;
+        let (end_mass, end_inv_mass, end_accel) = end_node(mass_ratio, ds, gravity);
+        if mass_ratio > 0.0 {
+            mass[n_nodes - 1] = end_mass;
+        }
+        inv_mass[n_nodes - 1] = end_inv_mass;
         let contact: Vec<bool> = x[..n_dyn]
             .iter()
             .map(|&p| starts_on_disk(p, radius, ds))
@@ -255,6 +321,8 @@ impl Stepper {
             scheme: Scheme::Shake,
             mass,
             inv_mass,
+            mass_ratio,
+            end_accel,
             x_end0: x[n_nodes - 1],
             x_scale,
             t: 0.0,
@@ -322,6 +390,12 @@ impl Stepper {
     /// Number of segments (= dynamic nodes = block rows).
     pub fn n_segments(&self) -> usize {
         self.x.len() - 1
+    }
+
+    /// Whether the pulled end carries a falling mass (a dynamic node) rather than being
+    /// prescribed.
+    pub fn end_is_free(&self) -> bool {
+        self.mass_ratio > 0.0
     }
 
     /// Prescribed position of the pulled end at time `t`.
@@ -439,7 +513,7 @@ impl Stepper {
         let n = self.n_segments();
         let (inv_ds, inv_r) = (1.0 / self.ds, 1.0 / self.radius);
         let g = Vec2::new(0.0, -self.gravity);
-        let a_end = Vec2::new(0.0, -1.0);
+        let a_end = Vec2::new(0.0, -self.end_accel);
         let (x, v, e) = if new {
             (&self.x_new, &self.v_new, &self.e_new)
         } else {
@@ -519,11 +593,13 @@ impl Stepper {
         &self.force_now
     }
 
-    /// Velocities `v_new` from `mult = h/2 Lambda`, starting from `v_tilde` (held in `x_tilde`).
-    fn velocities_from_multipliers(&mut self, v_end: Vec2) {
+    /// Velocities `v_new` from `mult = h/2 Lambda`, starting from `v_tilde` (held in `x_tilde`;
+    /// the pulled end's, `v_tilde[n]`, is its prescribed velocity or its free one).
+    fn velocities_from_multipliers(&mut self) {
         let n = self.n_segments();
-        let (mult, w) = (&self.mult[..n], &self.inv_mass[..n]);
-        let (e, nrm, v_tilde) = (&self.e_new[..n], &self.n_new[..n], &self.x_tilde[..n]);
+        let free_end = self.end_is_free();
+        let (mult, w) = (&self.mult[..n], &self.inv_mass[..n + 1]);
+        let (e, nrm, v_tilde) = (&self.e_new[..n], &self.n_new[..n], &self.x_tilde[..n + 1]);
         let v_new = &mut self.v_new[..n + 1];
         let mut f_prev = Vec2::zeros();
         for i in 0..n {
@@ -531,7 +607,11 @@ impl Stepper {
             v_new[i] = v_tilde[i] + w[i] * (f_len + mult[i].x * nrm[i] - f_prev);
             f_prev = f_len;
         }
-        v_new[n] = v_end;
+        v_new[n] = if free_end {
+            v_tilde[n] - w[n] * f_prev
+        } else {
+            v_tilde[n]
+        };
     }
 
     /// SHAKE: Newton on the position constraints. Returns the iterations and the largest
@@ -547,7 +627,13 @@ impl Stepper {
         } else {
             0.0
         };
-        let mut x2_max = self.x_end(t1).norm_squared();
+        // The pulled end: prescribed at t1, or its free update (held in x_tilde[n]).
+        self.x_tilde[n] = if self.end_is_free() {
+            free_update_node(self.x[n], self.v[n], h, self.end_accel)
+        } else {
+            self.x_end(t1)
+        };
+        let mut x2_max = self.x_tilde[n].norm_squared();
         for i in 0..n {
             self.x_tilde[i] = free_update_node(self.x[i], self.v[i], h, self.gravity);
             x2_max = max_of(x2_max, self.x_tilde[i].norm_squared());
@@ -565,7 +651,7 @@ impl Stepper {
             self.mult[i] = m;
         }
         self.mark(Phase::FreeUpdate);
-        let x_end = self.x_end(t1);
+        let free_end = self.end_is_free();
         self.x_scale = x2_max.sqrt().max(self.radius);
         let tol = NEWTON_EPS_FACTOR * f64::EPSILON * self.x_scale / self.ds;
         let (inv_ds, inv_r) = (1.0 / self.ds, 1.0 / self.radius);
@@ -581,8 +667,8 @@ impl Stepper {
             let (mut res_len, mut res_con, mut nan_probe) = (0.0f64, 0.0f64, 0.0f64);
             // Local slices of one length let the compiler drop the bounds checks.
             let x_new = &mut self.x_new[..n + 1];
-            let (x_old, x_tilde) = (&self.x[..n], &self.x_tilde[..n]);
-            let (mult, mass, w) = (&self.mult[..n], &self.mass[..n], &self.inv_mass[..n]);
+            let (x_old, x_tilde) = (&self.x[..n], &self.x_tilde[..n + 1]);
+            let (mult, mass, w) = (&self.mult[..n], &self.mass[..n], &self.inv_mass[..n + 1]);
             let active = &mut self.active[..n];
             let (e_old, n_old, n_new) =
                 (&self.e_old[..n], &mut self.n_old[..n], &mut self.n_new[..n]);
@@ -599,8 +685,11 @@ impl Stepper {
                         x_tilde[i + 1] + w[i + 1] * (f_next + mult[i + 1].x * n_old[i + 1] - f_len);
                     f_len = f_next;
                     x
+                } else if free_end {
+                    // The falling mass: only the last segment's tension acts on it.
+                    x_tilde[n] - w[n] * f_len
                 } else {
-                    x_end
+                    x_tilde[n]
                 };
                 x_new[i + 1] = x_next;
                 let rho2 = xi.norm_squared();
@@ -699,7 +788,13 @@ impl Stepper {
         let n = self.n_segments();
         let (r, r2) = (self.radius, self.radius * self.radius);
         let g = Vec2::new(0.0, -self.gravity);
-        let x_end = self.x_end(t1);
+        let free_end = self.end_is_free();
+        let x_end = if free_end {
+            let a_end = Vec2::new(0.0, -self.end_accel);
+            self.x[n] + h * (self.v[n] + h * a_end)
+        } else {
+            self.x_end(t1)
+        };
         let mut x2_max = x_end.norm_squared();
         for i in 0..n {
             // Symplectic Euler: the velocity first, then the position with it.
@@ -781,6 +876,9 @@ impl Stepper {
                 f_prev = f_len;
                 self.mult[i] += dl;
             }
+            if free_end {
+                self.x_new[n] -= self.inv_mass[n] * f_prev;
+            }
         }
         let Some(report) = done else {
             return Err(StepError::NewtonStalled { residual });
@@ -791,7 +889,11 @@ impl Stepper {
         for i in 0..n {
             self.v_new[i] = (self.x_new[i] - self.x[i]) * inv_h;
         }
-        self.v_new[n] = self.v_end(t1);
+        self.v_new[n] = if free_end {
+            (self.x_new[n] - self.x[n]) * inv_h
+        } else {
+            self.v_end(t1)
+        };
         self.contact_new.copy_from_slice(&self.active);
         let mut t_max_now = 0.0f64;
         let mut finite = true;
@@ -817,24 +919,34 @@ impl Stepper {
     fn velocity_stage(&mut self, h: f64, t1: f64) -> Result<(), StepError> {
         let n = self.n_segments();
         let gvec = Vec2::new(0.0, -self.gravity);
-        let v_end = self.v_end(t1);
-        // v_tilde = (x_new - x)/h + h/2 g, kept in x_tilde (no longer needed).
+        // v_tilde = (x_new - x)/h + h/2 g, kept in x_tilde (no longer needed); the pulled
+        // end's is its prescribed velocity, or its own with its free acceleration.
         let inv_h = 1.0 / h;
+        let (free_end, a_end, v_end) = (
+            self.end_is_free(),
+            Vec2::new(0.0, -self.end_accel),
+            self.v_end(t1),
+        );
         {
-            let (x_new, x) = (&self.x_new[..n], &self.x[..n]);
-            let v_tilde = &mut self.x_tilde[..n];
+            let (x_new, x) = (&self.x_new[..n + 1], &self.x[..n + 1]);
+            let v_tilde = &mut self.x_tilde[..n + 1];
             for i in 0..n {
                 v_tilde[i] = (x_new[i] - x[i]) * inv_h + 0.5 * h * gvec;
             }
+            v_tilde[n] = if free_end {
+                (x_new[n] - x[n]) * inv_h + 0.5 * h * a_end
+            } else {
+                v_end
+            };
         }
         // Candidates for velocity contact: the nodes on the disk after the position stage.
         // `mult.x` carries nothing over between passes; the set does.
         for pass in 0..MAX_VELOCITY_PASSES {
-            let v_tilde = &self.x_tilde[..n];
+            let v_tilde = &self.x_tilde[..n + 1];
             let (e, nrm, active) = (&self.e_new[..n], &self.n_new[..n], &self.active[..n]);
             let rhs = &mut self.sys.rhs[..n];
             for i in 0..n {
-                let v_next = if i + 1 < n { v_tilde[i + 1] } else { v_end };
+                let v_next = v_tilde[i + 1];
                 let r_con = if active[i] {
                     nrm[i].dot(&v_tilde[i])
                 } else {
@@ -845,7 +957,7 @@ impl Stepper {
             self.mark(Phase::VelocityStage);
             self.solve_at_new()?;
             std::mem::swap(&mut self.mult, &mut self.sys.rhs);
-            self.velocities_from_multipliers(v_end);
+            self.velocities_from_multipliers();
             if pass + 1 == MAX_VELOCITY_PASSES {
                 break;
             }

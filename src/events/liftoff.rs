@@ -21,6 +21,14 @@
 //!    `[t_x (1 - LO_WINDOW), t_x]` (the exact `P_C` is quadratic in `t` before lift-off) has
 //!    its root nearest `t_x` taken as `t_lo`.
 //!
+//!    With a falling mass the chain slides as one body with `x'' = A + k^2 x`, and
+//!    `P_C = ((x'' + g)(1 - x) - v^2) / R` is quadratic in the length pulled in, `x = A u(t)`
+//!    with `u(t) = (cosh(k t) - 1) / k^2` ([`pulled_clock`]; docs/model.md), not in `t`: a
+//!    quadratic in `t` over the window misses the root by 0.19 % at `pi1 = 0.3`, at every
+//!    mesh (measured 0.25 % to 0.20 % from 100 to 800 per L). So the fit is quadratic in
+//!    `u(t)`, with the scene's `k` ([`LiftOffDetector::with_clock`]), and its root is taken
+//!    back to `t`. `u` is `t^2 / 2` for the prescribed drive, whose fit stays in `t`.
+//!
 //! The hanging length `s_C(t)` is the material coordinate where the free side crosses
 //! `y = 0`, linearly interpolated between nodes (exact for the straight vertical free side);
 //! `s_c_lo` is its linear interpolation in time at `t_lo`.
@@ -101,6 +109,53 @@ pub struct LiftOffDetector {
     done: bool,
     /// Node index where the free side last crossed `y = 0` (search hint).
     hint: usize,
+    /// With a falling mass, the rate `k` of its one-body motion: the fit of `P_C` is then in
+    /// [`pulled_clock`] (module docs).
+    clock: Option<f64>,
+}
+
+/// Terms of the Taylor series of `sinh(z) / z` kept below [`SINHC_SERIES_BELOW`].
+const SINHC_TERMS: [f64; 5] = [1.0, 1.0 / 6.0, 1.0 / 120.0, 1.0 / 5040.0, 1.0 / 362_880.0];
+/// Below this `|z|` `sinh(z) / z` is its series (the next term, `z^10 / 11!`, is under
+/// 3e-18): `(e^z - e^-z) / 2z` would lose `eps / z^2` to cancellation.
+pub const SINHC_SERIES_BELOW: f64 = 0.1;
+/// Newton iterations that take the root of the `P_C` fit in [`pulled_clock`] back to time,
+/// from `t_x` (a step or so away): the error squares at each, from about 1e-3, so 4 reach
+/// round-off with room.
+pub const CLOCK_NEWTON_ITERS: usize = 4;
+
+/// `sinh(z) / z`, without cancellation near 0. Twin of `sinhc` in kernels/step.wgsl.
+pub fn sinhc(z: f64) -> f64 {
+    if z.abs() < SINHC_SERIES_BELOW {
+        let z2 = z * z;
+        SINHC_TERMS.iter().rev().fold(0.0, |acc, c| acc * z2 + c)
+    } else {
+        let e = z.exp();
+        0.5 * (e - 1.0 / e) / z
+    }
+}
+
+/// The clock of a falling mass's one-body motion, `u(t) = (cosh(k t) - 1) / k^2 = (t^2 / 2)
+/// (sinh(k t / 2) / (k t / 2))^2` (units of `t^2`; `t^2 / 2` at `k = 0`): the length pulled in
+/// is `A u(t)` (docs/model.md, "With a falling mass"). Twin of `pulled_clock` in
+/// kernels/step.wgsl.
+pub fn pulled_clock(t: f64, k: f64) -> f64 {
+    let s = sinhc(0.5 * k * t);
+    0.5 * t * t * s * s
+}
+
+/// `du / dt` of [`pulled_clock`], `sinh(k t) / k`.
+pub fn pulled_clock_rate(t: f64, k: f64) -> f64 {
+    t * sinhc(k * t)
+}
+
+/// The time at which [`pulled_clock`] reaches `u`, by Newton from `t0` (near it).
+pub fn pulled_clock_inverse(u: f64, k: f64, t0: f64) -> f64 {
+    let mut t = t0;
+    for _ in 0..CLOCK_NEWTON_ITERS {
+        t -= (pulled_clock(t, k) - u) / pulled_clock_rate(t, k);
+    }
+    t
 }
 
 impl LiftOffDetector {
@@ -128,7 +183,15 @@ impl LiftOffDetector {
             result: None,
             done: false,
             hint: i_contact,
+            clock: None,
         }
+    }
+
+    /// The detector for a falling mass whose one-body motion has the rate `k`
+    /// ([`crate::exact::FallingMass::clock_rate`]): `P_C` is fitted in [`pulled_clock`].
+    pub fn with_clock(mut self, k: f64) -> Self {
+        self.clock = Some(k);
+        self
     }
 
     /// Whether the detector has finished (found lift-off or given up).
@@ -263,14 +326,18 @@ impl LiftOffDetector {
         (j as f64 + frac) * self.ds
     }
 
-    /// Root of a quadratic fit of `P_C(t)` over the window around `tx`.
+    /// Root of a quadratic fit of `P_C(t)` (with a falling mass, of `P_C(u(t))`) over the
+    /// window around `tx`.
     fn root_near(&self, tx: f64) -> Option<LiftOff> {
         let (ta, tb) = (tx * (1.0 - self.rule.window), tx);
+        // The fit's clock: time, or the falling mass's u(t).
+        let clock = |t: f64| self.clock.map_or(t, |k| pulled_clock(t, k));
+        let cx = clock(tx);
         let mut ne = NormalEquations::new(3);
         let mut n = 0;
         for s in self.samples.iter().filter(|s| s.t >= ta && s.t <= tb) {
             // Centred and scaled time keeps the normal equations well conditioned.
-            let u = (s.t - tx) / tx;
+            let u = (clock(s.t) - cx) / cx;
             ne.add(&[1.0, u, u * u], s.p_c);
             n += 1;
         }
@@ -279,8 +346,14 @@ impl LiftOffDetector {
         }
         let c = ne.solve()?;
         let u = quadratic_root_near_zero(c[0], c[1], c[2])?;
-        let t_lo = tx + u * tx;
-        let dp_dt = (c[1] + 2.0 * c[2] * u) / tx;
+        let dp_du = (c[1] + 2.0 * c[2] * u) / cx;
+        let (t_lo, dp_dt) = match self.clock {
+            None => (tx + u * tx, dp_du),
+            Some(k) => {
+                let t_lo = pulled_clock_inverse(cx + u * cx, k, tx);
+                (t_lo, dp_du * pulled_clock_rate(t_lo, k))
+            }
+        };
         let s_c_lo = self.interpolate_s_c(t_lo)?;
         Some(LiftOff {
             t_lo,
@@ -376,6 +449,39 @@ mod tests {
         }
         assert!(worst <= ANGLE_ADDITION_TOL, "largest difference {worst:e}");
         assert!(worst > 0.0, "the two ways round differently somewhere");
+    }
+
+    /// The falling mass's clock: `sinhc` against `sinh(z) / z` on both sides of the series'
+    /// switch, `u(t) -> t^2 / 2` as `k -> 0`, `u` against `(cosh(k t) - 1) / k^2`, and the
+    /// inverse taking `u` back to `t` from a start a few steps away.
+    #[test]
+    fn the_pulled_clock_and_its_inverse() {
+        for z in [1e-8, 1e-3, 0.05, 0.099, 0.1, 0.5, 2.0, -0.7] {
+            let want = f64::sinh(z) / z;
+            assert!((sinhc(z) - want).abs() <= 4.0 * f64::EPSILON * want, "{z}");
+        }
+        assert_eq!(sinhc(0.0), 1.0);
+        for t in [0.3, 1.0, 1.4] {
+            assert_eq!(pulled_clock(t, 0.0), 0.5 * t * t);
+            for k in [1e-6, 0.2, 0.59, 1.5] {
+                let u = pulled_clock(t, k);
+                let direct = ((k * t).cosh() - 1.0) / (k * k);
+                // The direct form loses eps / (k t)^2 to cancellation; compare where it can.
+                if k * t > 0.1 {
+                    assert!((u - direct).abs() <= 1e-14 * u, "{t} {k}");
+                }
+                // Newton stops at the rounding of u (a handful of operations), over u's
+                // relative rate t u' / u >= 2: measured 2.7e-16 at t = 0.3, k = 1.5.
+                let back = pulled_clock_inverse(u, k, 1.01 * t);
+                assert!(
+                    (back - t).abs() <= 8.0 * f64::EPSILON * t,
+                    "{t} {k}: {back}"
+                );
+                let h = 1e-6;
+                let rate = (pulled_clock(t + h, k) - pulled_clock(t - h, k)) / (2.0 * h);
+                assert!((rate - pulled_clock_rate(t, k)).abs() <= 1e-8 * rate);
+            }
+        }
     }
 
     #[test]

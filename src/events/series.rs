@@ -93,6 +93,8 @@ pub struct SeriesRecorder {
     next_sample: f64,
     next_shape: f64,
     next_collapse: usize,
+    /// The previous scalar sample's time and the pulled end's downward speed then.
+    drive_last: Option<(f64, f64)>,
     data: Recorded,
 }
 
@@ -104,6 +106,7 @@ impl SeriesRecorder {
             next_sample: 0.0,
             next_shape: 0.0,
             next_collapse: 0,
+            drive_last: None,
             data: Recorded::empty(&output),
         })
     }
@@ -155,6 +158,11 @@ impl SeriesRecorder {
         }
         self.next_sample = t + self.output.interval;
         self.data.t.push(t);
+        // The pulled end's mean downward acceleration since the previous sample, from its
+        // velocities (NaN at the first): what the drive did, the impacts of the arrivals
+        // included, which the constraint forces of one state miss (docs/output.md).
+        let v_down = -st.v_obs[st.n_segments()].y;
+        let drive = self.drive_last.replace((t, v_down));
         let nan = f64::NAN;
         let a = if self.output.wants(Series::DeltaS)
             || self.output.wants(Series::ThetaStar)
@@ -178,6 +186,7 @@ impl SeriesRecorder {
                 Series::ThetaStar => a.map_or(nan, |a| a.theta_star),
                 Series::DeltaL => a.map_or(nan, |a| a.delta_l),
                 Series::TensionMax => st.tension_range_obs.1,
+                Series::DriveAccel => drive.map_or(nan, |(t0, v0)| (v_down - v0) / (t - t0)),
                 Series::Shape | Series::Collapse => unreachable!("not scalar series"),
             };
             values.push(v);

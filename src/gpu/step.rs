@@ -43,7 +43,7 @@ use crate::math::Vec2;
 use crate::scene::chain::{InitialChain, initial_chain};
 use crate::scene::{Output, Scene, Scheme, Series, Stop};
 use crate::summary::RunSummary;
-use crate::summary::record::{RunRecord, Totals, rest_energy};
+use crate::summary::record::{RunRecord, Totals, falling_mass, rest_energy};
 use bytemuck::{Pod, Zeroable};
 use std::sync::atomic::Ordering::Relaxed;
 use std::time::Instant;
@@ -350,8 +350,14 @@ pub struct StepParams {
     pub scheme: u32,
     /// Padding to the WGSL struct's 16-byte alignment.
     pub _pad_scheme: u32,
+    /// `pi1 = rho L / M` of a falling mass at the pulled end (`drive.mass_ratio`); 0: the end
+    /// is prescribed.
+    pub mass_ratio: f64,
+    /// With a falling mass, the rate `k` of its one-body motion, the clock of the lift-off fit
+    /// ([`crate::exact::FallingMass::clock_rate`]); unused otherwise.
+    pub lo_clock: f64,
 }
-const _: () = assert!(std::mem::size_of::<StepParams>() == 192);
+const _: () = assert!(std::mem::size_of::<StepParams>() == 208);
 
 impl StepParams {
     /// Sets `worst_trips` from the run's rows, partition and history at `wg` invocations
@@ -498,12 +504,16 @@ pub struct Book {
     pub fc_max_t: f64,
     /// When `c dt / ds` first passed [`crate::scene::CFL_STABLE_MAX`] (-1: it has not).
     pub fc_over: f64,
+    /// The previous scalar series sample's time (-1: none yet), for `drive_accel`.
+    pub drive_t: f64,
+    /// The pulled end's downward speed then.
+    pub drive_v: f64,
     /// Bytes read and written by the node and row planes in each phase ([`traffic`]), summed
     /// over the steps; zero unless the pipeline counts them
     /// ([`crate::gpu::GpuContext::set_traffic_counting`]).
     pub traffic: [f64; 2 * traffic::PHASES.len()],
 }
-const _: () = assert!(std::mem::size_of::<Book>() == 480);
+const _: () = assert!(std::mem::size_of::<Book>() == 496);
 
 /// The phases of a step that the traffic count (`COUNT_TRAFFIC` in kernels/step.wgsl) books
 /// bytes to: `Book::traffic[2 k]` is read and `[2 k + 1]` written in phase `PHASES[k]`.
@@ -563,6 +573,7 @@ impl Book {
             cmp_t: -1.0,
             fc_max_t: -1.0,
             fc_over: -1.0,
+            drive_t: -1.0,
             ..Book::zeroed()
         }
     }
@@ -600,7 +611,7 @@ pub struct HistRecord {
 }
 const _: () = assert!(std::mem::size_of::<HistRecord>() == 64);
 /// Words of a scalar series record (tag, t, 8 values).
-pub const SER_SCALAR_WORDS: u32 = 10;
+pub const SER_SCALAR_WORDS: u32 = 11;
 /// Series record tags (the low 4 bits of the tag word).
 pub const SER_SCALAR: u32 = 1;
 /// A shape snapshot.
@@ -812,7 +823,7 @@ pub fn setup(
     let n = n_nodes - 1;
     let dtheta = 2.0 * (ds / (2.0 * radius)).asin();
     // The constraint forces at rest, as the CPU path starts with them.
-    let at_rest = crate::cpu::step::Stepper::new(x.clone(), ds, radius, scene.pi3);
+    let at_rest = crate::cpu::step::Stepper::for_scene(scene, &chain);
     let mut nodes = vec![GpuNode::zeroed(); n_nodes];
     for (j, nd) in nodes.iter_mut().enumerate() {
         nd.vec[field::X] = [x[j].x, x[j].y];
@@ -871,6 +882,8 @@ pub fn setup(
             Scheme::FastProjection => scheme::FAST_PROJECTION,
         },
         _pad_scheme: 0,
+        mass_ratio: scene.mass_ratio,
+        lo_clock: falling_mass(scene, chain.pulled_length).map_or(0.0, |f| f.clock_rate()),
     };
     params.bound_trips(WORKGROUP_SIZE);
     RunSetup {
@@ -962,6 +975,13 @@ pub fn parse_series(words: &[f64], n_nodes: usize, n_free: usize, ds: f64, rec: 
                         Series::ThetaStar => arch(v[5]),
                         Series::DeltaL => arch(v[6]),
                         Series::TensionMax => v[7],
+                        Series::DriveAccel => {
+                            if tag >> 5 & 1 != 0 {
+                                v[8]
+                            } else {
+                                f64::NAN
+                            }
+                        }
                         Series::Shape | Series::Collapse => unreachable!("not scalar series"),
                     });
                 }

@@ -1,6 +1,7 @@
 //! Verification against the exact pre-lift-off solution (docs/model.md): at chosen times the
 //! simulated tension profile, contact pressure on the arc, contact point `s_C(t)` and speed
-//! are compared with [`crate::exact::Exact`].
+//! are compared with [`crate::exact::Exact`] (with a falling mass, with
+//! [`crate::exact::FallingMass`]).
 //!
 //! Tension and pressure are compared two ways. A *snapshot* takes the first observation at
 //! or after the requested time. Its error is dominated by the step-scale noise of the nodes
@@ -12,8 +13,10 @@
 use crate::cpu::run::run_scene_observed;
 use crate::cpu::step::Stepper;
 use crate::events::liftoff::{ARC_END_SKIP, LiftOffRule, main_arc_interior};
-use crate::exact::Exact;
+use crate::exact::{Exact, PreLiftOff};
 use crate::scene::Scene;
+use crate::scene::chain::initial_chain;
+use crate::summary::record::falling_mass;
 use serde::Serialize;
 
 /// Half-width of the averaging window (units of `sqrt(L/a)`). It must hold several arrival
@@ -40,9 +43,10 @@ pub struct SnapshotErrors {
     pub pressure_mean_rel_l2: f64,
     /// Snapshot: `|s_C / s_C_exact - 1|`, `s_C` where the free side crosses `y = 0`.
     pub s_c_rel_err: f64,
-    /// Snapshot: `| |v_free_end| / (a t) - 1 |`.
+    /// Snapshot: `| |v_free_end| / v - 1 |`, `v` the exact speed (`a t` for the prescribed
+    /// drive).
     pub speed_rel_err: f64,
-    /// Window mean of `|v_free_end| / (a t) - 1`, in absolute value.
+    /// Window mean of `|v_free_end| / v - 1`, in absolute value.
     pub speed_mean_rel_err: f64,
 }
 
@@ -60,10 +64,16 @@ struct Window {
 /// Runs `scene` (its `t_end` is cut to just past the last window) and compares with the
 /// exact solution at `times`, which must lie before lift-off.
 pub fn pre_liftoff_errors(scene: &Scene, times: &[f64]) -> Vec<SnapshotErrors> {
-    let exact = Exact {
-        pi2: scene.pi2,
-        pi3: scene.pi3,
+    let chain = initial_chain(scene.pi2, scene.pulled_length, scene.segments_per_length)
+        .expect("a valid scene has a chain");
+    let exact: Box<dyn PreLiftOff> = match falling_mass(scene, chain.pulled_length) {
+        Some(f) => Box::new(f),
+        None => Box::new(Exact {
+            pi2: scene.pi2,
+            pi3: scene.pi3,
+        }),
     };
+    let exact = exact.as_ref();
     let mut s = *scene;
     s.t_end = times.iter().cloned().fold(0.0, f64::max) + 1.01 * AVERAGING_HALF_WIDTH;
     let mut windows: Vec<Window> = times
@@ -81,10 +91,10 @@ pub fn pre_liftoff_errors(scene: &Scene, times: &[f64]) -> Vec<SnapshotErrors> {
     run_scene_observed(&s, LiftOffRule::default(), &mut |st: &Stepper| {
         for w in windows.iter_mut() {
             if (st.t_obs - w.t).abs() <= AVERAGING_HALF_WIDTH {
-                accumulate(w, st, &exact);
+                accumulate(w, st, exact);
             }
             if w.snapshot.is_none() && st.t_obs >= w.t {
-                w.snapshot = Some(snapshot(st, &exact, w.t));
+                w.snapshot = Some(snapshot(st, exact, w.t));
             }
         }
     });
@@ -115,7 +125,7 @@ fn scene_ds(scene: &Scene) -> f64 {
     1.0 / scene.segments_per_length as f64
 }
 
-fn accumulate(w: &mut Window, st: &Stepper, exact: &Exact) {
+fn accumulate(w: &mut Window, st: &Stepper, exact: &dyn PreLiftOff) {
     let (t, ds, n) = (st.t_obs, st.ds, st.n_segments());
     if w.d_tension.is_empty() {
         w.d_tension = vec![0.0; n];
@@ -144,7 +154,7 @@ fn rel_l2(pairs: impl Iterator<Item = (f64, f64)>) -> f64 {
     (num / den).sqrt()
 }
 
-fn snapshot(st: &Stepper, exact: &Exact, t_requested: f64) -> SnapshotErrors {
+fn snapshot(st: &Stepper, exact: &dyn PreLiftOff, t_requested: f64) -> SnapshotErrors {
     let t = st.t_obs;
     let ds = st.ds;
     let n = st.n_segments();

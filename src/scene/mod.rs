@@ -6,6 +6,10 @@
 //! pi3 = 0.0                   # g / a, >= 0
 //! pulled_length = 1.0         # pulled-side length / L (default 1)
 //!
+//! [drive]
+//! mass_ratio = 0.0            # pi1 = rho L / M of a falling mass at the pulled end, in [0, 1];
+//!                             # 0 (the default): the end is moved at the acceleration a
+//!
 //! [numerics]
 //! segments_per_length = 400   # segments per L
 //! scheme = "shake"            # "shake" (second order, default) or "fast_projection"
@@ -58,6 +62,10 @@ pub struct Scene {
     pub pi3: f64,
     /// Pulled-side hanging length at rest (units of `L`).
     pub pulled_length: f64,
+    /// Chain mass per `L` over the pulled mass, `pi1 = rho L / M` (`drive.mass_ratio`): the
+    /// pulled end carries a mass `M` on which the constant force `M a` acts. 0: the end is
+    /// moved at the acceleration `a` (the prescribed drive, the limit `M -> infinity`).
+    pub mass_ratio: f64,
     /// Segments per `L`.
     pub segments_per_length: u32,
     /// CFL number `c dt / ds`, `c = sqrt(max T / rho)` (the step follows the tension; unused
@@ -222,11 +230,14 @@ pub enum Series {
     Shape,
     /// `kappabar / Kbar` against `stilde = (sbar - <sbar>) Kbar` near `t*`.
     Collapse,
+    /// Mean downward acceleration of the pulled end since the previous sample: 1 for the
+    /// prescribed drive, the falling mass's own with `drive.mass_ratio`.
+    DriveAccel,
 }
 
 impl Series {
     /// Every series, in the order of the docs.
-    pub const ALL: [Series; 10] = [
+    pub const ALL: [Series; 11] = [
         Series::Kbar,
         Series::SMean,
         Series::VHang,
@@ -237,6 +248,7 @@ impl Series {
         Series::TensionMax,
         Series::Shape,
         Series::Collapse,
+        Series::DriveAccel,
     ];
 
     /// The name used in scene files and HDF5.
@@ -252,6 +264,7 @@ impl Series {
             Series::TensionMax => "tension_max",
             Series::Shape => "shape",
             Series::Collapse => "collapse",
+            Series::DriveAccel => "drive_accel",
         }
     }
 }
@@ -306,6 +319,7 @@ impl Scene {
             pi2,
             pi3,
             pulled_length: 1.0,
+            mass_ratio: 0.0,
             segments_per_length,
             cfl: DEFAULT_CFL,
             t_end: DEFAULT_T_END,

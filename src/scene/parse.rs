@@ -125,6 +125,7 @@ pub enum SceneError {
 #[serde(deny_unknown_fields)]
 struct RawScene {
     chain: Option<RawChain>,
+    drive: Option<RawDrive>,
     numerics: Option<RawNumerics>,
     output: Option<RawOutput>,
     /// A sweep file is a scene file with a `[sweep]` section (read by [`crate::sweep`]).
@@ -150,6 +151,12 @@ struct RawChain {
     pi2: Option<Spanned<f64>>,
     pi3: Option<Spanned<f64>>,
     pulled_length: Option<Spanned<f64>>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawDrive {
+    mass_ratio: Option<Spanned<f64>>,
 }
 
 #[derive(Debug, Default, Deserialize)]
@@ -260,6 +267,7 @@ struct SceneKeys {
     pi2: Option<Sourced<f64>>,
     pi3: Option<Sourced<f64>>,
     pulled_length: Option<Sourced<f64>>,
+    mass_ratio: Option<Sourced<f64>>,
     segments_per_length: Option<Sourced<i64>>,
     cfl: Option<Sourced<f64>>,
     t_end: Option<Sourced<f64>>,
@@ -291,6 +299,8 @@ impl SceneKeys {
         put(&mut self.pi2, chain.pi2, src);
         put(&mut self.pi3, chain.pi3, src);
         put(&mut self.pulled_length, chain.pulled_length, src);
+        let drive = raw.drive.unwrap_or_default();
+        put(&mut self.mass_ratio, drive.mass_ratio, src);
         let num = raw.numerics.unwrap_or_default();
         put(&mut self.segments_per_length, num.segments_per_length, src);
         // The CFL rule and a fixed step are one choice: a later source giving one of them
@@ -391,6 +401,10 @@ const PI2_RANGE: Range = Range::above(0.0, 10.0);
 const PI3_RANGE: Range = Range::within(0.0, 100.0);
 /// Allowed range of `chain.pulled_length`.
 const PULLED_RANGE: Range = Range::above(0.0, 100.0);
+/// Allowed range of `drive.mass_ratio` (`pi1 = rho L / M`): a pulled mass of at least the
+/// mass of a length `L` of chain. The studies reach 0.3; above 1 the chain is no longer
+/// the light part of the system the model and its tests were built for.
+const MASS_RATIO_RANGE: Range = Range::within(0.0, 1.0);
 /// Allowed range of `numerics.segments_per_length`.
 const SEGMENTS_RANGE: Range = Range::within(4.0, 100_000.0);
 /// Allowed range of `numerics.cfl`: up to [`CFL_STABLE_MAX`], the largest CFL number the engine
@@ -550,6 +564,13 @@ impl Scene {
             PULLED_RANGE,
             Some(1.0),
         )?;
+        let (mass_ratio, _) = checked(
+            keys.mass_ratio.clone(),
+            "drive.mass_ratio",
+            MASS_RATIO_RANGE,
+            Some(0.0),
+        )?;
+        drive_pulls(mass_ratio, pi3, pulled_length, keys.mass_ratio.as_ref())?;
         let segs = keys.segments_per_length.map(|s| Sourced {
             value: s.value as f64,
             origin: s.origin,
@@ -648,6 +669,7 @@ impl Scene {
             pi2,
             pi3,
             pulled_length,
+            mass_ratio,
             segments_per_length,
             cfl,
             t_end,
@@ -662,6 +684,35 @@ impl Scene {
             error_estimate,
         })
     }
+}
+
+/// Refuses a falling mass that does not pull the chain at rest: with `pi1 = mass_ratio` the
+/// chain starts to slide towards the mass at `x''(0) = (1 + pi1 g (l_p - 1)) / (1 + pi1
+/// L_end)` (docs/model.md, "With a falling mass"), which is not positive where a long free
+/// side outweighs a light mass (`pi1 g (1 - l_p) >= 1`): the chain would slide back and the
+/// mass rise, a motion the lift-off and snap measurements do not describe.
+fn drive_pulls(
+    mass_ratio: f64,
+    pi3: f64,
+    pulled_length: f64,
+    given: Option<&Sourced<f64>>,
+) -> Result<(), SceneError> {
+    let deficit = mass_ratio * pi3 * (1.0 - pulled_length);
+    if deficit < 1.0 {
+        return Ok(());
+    }
+    let given = given.expect("a nonzero mass ratio was given");
+    Err(SceneError::OutOfRange {
+        origin: given.origin.clone(),
+        key: "drive.mass_ratio",
+        value: number(mass_ratio),
+        allowed: format!(
+            "[0, {}) with chain.pi3 = {} and chain.pulled_length = {}: the free side outweighs the mass's pull (mass_ratio pi3 (1 - pulled_length) must be below 1)",
+            number(1.0 / (pi3 * (1.0 - pulled_length))),
+            number(pi3),
+            number(pulled_length)
+        ),
+    })
 }
 
 /// `numerics.cfl`: in `(0, CFL_STABLE_MAX]`, the error above the limit saying why.

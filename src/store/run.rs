@@ -40,6 +40,10 @@ pub fn series_meta(series: Series) -> (&'static str, &'static str) {
         Series::ThetaStar => ("rad", "angle between C and C* at the pulley centre"),
         Series::DeltaL => ("L", "excess length delta_s - R theta_star"),
         Series::TensionMax => ("rho a L", "largest tension"),
+        Series::DriveAccel => (
+            "a",
+            "mean downward acceleration of the pulled end since the previous sample (1: the prescribed drive)",
+        ),
         Series::Shape => ("L", "node positions"),
         Series::Collapse => ("1", "collapse profiles"),
     }

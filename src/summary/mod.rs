@@ -323,6 +323,8 @@ macro_rules! summary_fields {
 summary_fields! {
     pi2: f64 = ("1", "pulley radius over free-side length, R/L", Column),
     pi3: f64 = ("1", "gravity over pull acceleration, g/a", Column),
+    mass_ratio: f64 = (
+        "1", "chain mass per L over the falling mass, pi1 = rho L/M (0: the end moved at a)", Column),
     pulled_length: f64 = ("L", "pulled-side length at rest, as discretised", Column),
     segments_per_length: u32 = ("1/L", "segments per L (resolution)", Column),
     segments: usize = ("1", "segments of the whole chain", Column),
@@ -348,13 +350,18 @@ summary_fields! {
     newton_iters_max: usize = ("1", "largest Newton iteration count of one step", Column),
     newton_iters_mean: f64 = ("1", "mean Newton iterations per step", Column),
     t_lo: Option<f64> = (TIME, "measured lift-off time", Grid),
-    t_lo_theory: f64 = (TIME, "exact lift-off time sqrt(2 (1 + pi3) / (3 + pi3))", Column),
+    t_lo_theory: f64 = (
+        TIME,
+        "exact lift-off time sqrt(2 (1 + pi3) / (3 + pi3)); with a falling mass, of chain and mass",
+        Column
+    ),
     t_lo_rel_err: Option<f64> = ("1", "t_lo / t_lo_theory - 1", Grid),
     t_lo_err: Option<f64> = (
         TIME, "error bar of t_lo from the run at half the resolution (error_estimate)", Grid),
     s_c_lo: Option<f64> = ("L", "hanging length at lift-off", Grid),
     s_c_lo_err: Option<f64> = ("L", "error bar of s_c_lo (error_estimate)", Column),
-    s_c_lo_theory: f64 = ("L", "exact hanging length at lift-off 2 / (3 + pi3)", Column),
+    s_c_lo_theory: f64 = (
+        "L", "exact hanging length at lift-off 2 / (3 + pi3); with a falling mass, its own", Column),
     s_c_lo_rel_err: Option<f64> = ("1", "s_c_lo / s_c_lo_theory - 1", Column),
     t_lo_window: Option<[f64; 2]> = (TIME, "time window of the P_C(t) fit giving t_lo", Pair),
     max_length_residual: f64 = ("1", "largest | |dx| - ds | / ds of the run", Column),

@@ -7,7 +7,7 @@ use super::{Health, Regime, RunSummary, Status};
 use crate::cpu::step::{StepError, node_mass};
 use crate::events::liftoff::{LiftOffDetector, LiftOffRule};
 use crate::events::snap::{SnapDetector, SnapEnd, SnapWatch};
-use crate::exact::Exact;
+use crate::exact::{Exact, FallingMass};
 use crate::math::Vec2;
 use crate::scene::chain::InitialChain;
 use crate::scene::{CFL_STABLE_MAX, Scene, Stop};
@@ -74,6 +74,17 @@ pub fn rest_energy(chain: &InitialChain, pi3: f64) -> f64 {
         .fold(0.0, |e, x| e + x)
 }
 
+/// The exact one-body motion of a scene with a falling mass (`None`: the prescribed drive), on
+/// the pulled side as discretised (`pulled_length`).
+pub fn falling_mass(scene: &Scene, pulled_length: f64) -> Option<FallingMass> {
+    (scene.mass_ratio > 0.0).then_some(FallingMass {
+        pi1: scene.mass_ratio,
+        pi2: scene.pi2,
+        pi3: scene.pi3,
+        pulled: pulled_length,
+    })
+}
+
 /// Kinetic plus gravitational energy of one node of mass `m`, velocity `v`, height `y`.
 #[inline]
 pub fn node_energy(m: f64, v: Vec2, y: f64, gravity: f64) -> f64 {
@@ -129,14 +140,13 @@ impl RunRecord {
     /// A record for a run of `scene` on `chain`.
     pub fn new(scene: &Scene, rule: LiftOffRule, chain: &InitialChain) -> Self {
         let n_seg = chain.x.len() - 1;
+        let lo =
+            LiftOffDetector::with_rule(rule, scene.pi2, chain.ds, scene.pi3 > 0.0, chain.i_contact);
         Self {
-            lo: LiftOffDetector::with_rule(
-                rule,
-                scene.pi2,
-                chain.ds,
-                scene.pi3 > 0.0,
-                chain.i_contact,
-            ),
+            lo: match falling_mass(scene, chain.pulled_length) {
+                Some(f) => lo.with_clock(f.clock_rate()),
+                None => lo,
+            },
             snap: SnapDetector::new(chain.ds, scene.segments_per_length as usize),
             energy: EnergyLedger::new(rest_energy(chain, scene.pi3)),
             status: Status::Completed,
@@ -489,12 +499,17 @@ impl RunRecord {
             _ if !resolved || snap_short.is_some() => Health::UnderResolved,
             _ => Health::Resolved,
         };
-        let t_lo_theory = exact.t_lo();
-        let s_c_lo_theory = exact.s_c_lo();
+        // With a falling mass the exact solution is the chain and mass as one body, on the
+        // pulled side as discretised.
+        let (t_lo_theory, s_c_lo_theory) = match falling_mass(scene, self.pulled_length) {
+            Some(f) => (f.t_lo(), f.s_c_lo()),
+            None => (exact.t_lo(), exact.s_c_lo()),
+        };
         let steps = self.steps;
         RunSummary {
             pi2: scene.pi2,
             pi3: scene.pi3,
+            mass_ratio: scene.mass_ratio,
             pulled_length: self.pulled_length,
             segments_per_length: scene.segments_per_length,
             segments: self.n_seg,

@@ -36,10 +36,11 @@ use std::path::{Path, PathBuf};
 use toml::Spanned;
 
 /// Scene keys an axis may sweep (the numeric ones).
-pub const SWEEPABLE_KEYS: [&str; 8] = [
+pub const SWEEPABLE_KEYS: [&str; 9] = [
     "chain.pi2",
     "chain.pi3",
     "chain.pulled_length",
+    "drive.mass_ratio",
     "numerics.segments_per_length",
     "numerics.cfl",
     "numerics.t_end",

@@ -14,18 +14,33 @@ fn scene(pi2: f64, pi3: f64, n: u32) -> Scene {
     }
 }
 
+/// With a falling mass `pi1 = mass_ratio` at the pulled end (its exact solution:
+/// `atwood::exact::FallingMass`).
+fn with_mass(pi2: f64, pi3: f64, pi1: f64, n: u32) -> Scene {
+    Scene {
+        mass_ratio: pi1,
+        ..scene(pi2, pi3, n)
+    }
+}
+
 const TIMES: [f64; 3] = [0.2, 0.4, 0.6];
 
 #[test]
 fn pre_lift_off_state_converges_to_the_exact_solution() {
-    for (pi2, pi3) in [(0.5 / PI, 0.0), (0.5, 1.0)] {
-        let coarse = pre_liftoff_errors(&scene(pi2, pi3, 100), &TIMES);
-        let fine = pre_liftoff_errors(&scene(pi2, pi3, 800), &TIMES);
+    // The prescribed drive, and a falling mass (a heavy one with gravity, a light one without).
+    for (pi2, pi3, pi1) in [
+        (0.5 / PI, 0.0, 0.0),
+        (0.5, 1.0, 0.0),
+        (0.5 / PI, 1.0, 0.3),
+        (0.5, 0.0, 0.05),
+    ] {
+        let coarse = pre_liftoff_errors(&with_mass(pi2, pi3, pi1, 100), &TIMES);
+        let fine = pre_liftoff_errors(&with_mass(pi2, pi3, pi1, 800), &TIMES);
         assert_eq!(coarse.len(), TIMES.len());
         assert_eq!(fine.len(), TIMES.len());
         for (c, f) in coarse.iter().zip(&fine) {
             eprintln!(
-                "pi2 {pi2:.3} pi3 {pi3} t {:.2}: coarse {c:?}\n  fine {f:?}",
+                "pi2 {pi2:.3} pi3 {pi3} pi1 {pi1} t {:.2}: coarse {c:?}\n  fine {f:?}",
                 f.t
             );
             // Eight times finer. The window means (signed differences averaged over

@@ -117,7 +117,8 @@ fn step_structs_match_the_wgsl_structs() {
                 e0, offset, n_nodes, n_chunks, chunk_rows, n_free, tip_nodes, arc_skip,
                 with_gravity, sample_offset, steps_per_dispatch, trip_budget, worst_trips,
                 hist_offset, hist_cap, trace, events, interval, shape_interval, series,
-                series_offset, series_cap, series_step_words, dt_fixed, scheme, _pad_scheme),
+                series_offset, series_cap, series_step_words, dt_fixed, scheme, _pad_scheme,
+                mass_ratio, lo_clock),
             std::mem::size_of::<StepParams>(),
         ),
         (
@@ -133,7 +134,7 @@ fn step_structs_match_the_wgsl_structs() {
                 lo_dp_dt, newton_total, newton_max, have_power, have_balance, lo_found, _pad,
                 next_sample, next_shape, next_collapse, _pad2, sw_t_first, sw_t_end,
                 sw_sum6_end, sw_tip_sign, sw_not_before, sw_n, sw_i_end, sw_flags, _pad3, cmp_t,
-                cmp_min, w_dur, fc_max, fc_max_t, fc_over, traffic),
+                cmp_min, w_dur, fc_max, fc_max_t, fc_over, drive_t, drive_v, traffic),
             std::mem::size_of::<Book>(),
         ),
         (
@@ -328,6 +329,14 @@ fn step_constants_match_the_cpu_path() {
             "MIN_LO_FIT_SAMPLES",
             atwood::events::liftoff::MIN_FIT_SAMPLES as f64,
         ),
+        (
+            "SINHC_SERIES_BELOW",
+            atwood::events::liftoff::SINHC_SERIES_BELOW,
+        ),
+        (
+            "CLOCK_NEWTON_ITERS",
+            atwood::events::liftoff::CLOCK_NEWTON_ITERS as f64,
+        ),
         ("STRAIGHT_FRACTION", STRAIGHT_FRACTION),
         ("PI", std::f64::consts::PI),
         // Codes the host decodes.
@@ -361,6 +370,21 @@ fn step_constants_match_the_cpu_path() {
     ] {
         assert_eq!(value(name), cpu, "{name}");
     }
+    // The series bits (`Output::mask`), the scalar ones together, and the scalar record.
+    use atwood::scene::{Output, Series};
+    let mut scalars = Output::default();
+    for (k, s) in Series::ALL.into_iter().enumerate() {
+        let name = format!("SERIES_{}", s.name().to_uppercase());
+        assert_eq!(value(&name), (1u32 << k) as f64, "{name}");
+    }
+    for s in atwood::events::series::scalar_series() {
+        scalars.request(s);
+    }
+    assert_eq!(value("SERIES_SCALARS"), scalars.mask() as f64);
+    assert_eq!(
+        value("SER_SCALAR_WORDS"),
+        atwood::gpu::step::SER_SCALAR_WORDS as f64
+    );
 }
 
 /// The workgroup-size rule (docs/gpu.md, "Choosing the workgroup size"): the largest size
@@ -608,37 +632,91 @@ fn the_node_comparison_fails_on_a_nan() {
 fn step_kernel_matches_the_cpu_stepper_node_by_node() {
     let Some(ctx) = context() else { return };
     for scene in scenes(40, 2.0) {
-        let run = ctx.step_run(&scene, NODE_STEPS).unwrap();
-        let (nodes, st, samples) = (run.nodes, run.state, run.samples);
-        assert_eq!(st.steps, NODE_STEPS, "{scene:?}: {st:?}");
-        assert_eq!(samples.len(), NODE_STEPS as usize);
-        let chain =
-            initial_chain(scene.pi2, scene.pulled_length, scene.segments_per_length).unwrap();
-        let mut cpu = Stepper::new(chain.x.clone(), chain.ds, scene.pi2, scene.pi3);
-        let bound = (1.0 + scene.pi3) * (chain.x.len() - 1) as f64 * chain.ds;
-        let mut prev = None;
-        for (k, s) in samples.iter().enumerate() {
-            // The step-size rule reads the forces, which agree to NODE_FORCE_RTOL; the CPU then
-            // takes the kernel's step, so that the states compare the steps themselves.
-            let h = next_dt(&cpu, &scene, bound, prev);
-            assert!(
-                (s.h - h).abs() <= NODE_FORCE_RTOL * h,
-                "step {k}: h {} vs {h}",
-                s.h
-            );
-            cpu.step(s.h).unwrap();
-            prev = Some(s.h);
-        }
-        let [dx, dv, df] = node_differences(&nodes, &cpu);
-        eprintln!(
-            "pi2 {:.4} pi3 {}: t = {:.4}, max |dx| {dx:.1e}, |dv| {dv:.1e}, |dF|/T_max {df:.1e}",
-            scene.pi2, scene.pi3, cpu.t
-        );
-        assert_eq!(st.t, cpu.t, "the same steps give the same time");
-        assert!(dx <= NODE_POSITION_ATOL, "positions differ by {dx:e}");
-        assert!(dv <= NODE_VELOCITY_ATOL, "velocities differ by {dv:e}");
-        assert!(df <= NODE_FORCE_RTOL, "forces differ by {df:e} of T_max");
+        compare_node_by_node(&ctx, &scene);
     }
+}
+
+/// [`NODE_STEPS`] steps of `scene` on the device and on the CPU stepper (taking the device's
+/// steps), then every node compared.
+fn compare_node_by_node(ctx: &atwood::gpu::GpuContext, scene: &Scene) {
+    let run = ctx.step_run(scene, NODE_STEPS).unwrap();
+    let (nodes, st, samples) = (run.nodes, run.state, run.samples);
+    assert_eq!(st.steps, NODE_STEPS, "{scene:?}: {st:?}");
+    assert_eq!(samples.len(), NODE_STEPS as usize);
+    let chain = initial_chain(scene.pi2, scene.pulled_length, scene.segments_per_length).unwrap();
+    let mut cpu = Stepper::for_scene(scene, &chain);
+    let bound = (1.0 + scene.pi3) * (chain.x.len() - 1) as f64 * chain.ds;
+    let mut prev = None;
+    for (k, s) in samples.iter().enumerate() {
+        // The step-size rule reads the forces, which agree to NODE_FORCE_RTOL; the CPU then
+        // takes the kernel's step, so that the states compare the steps themselves.
+        let h = next_dt(&cpu, scene, bound, prev);
+        assert!(
+            (s.h - h).abs() <= NODE_FORCE_RTOL * h,
+            "step {k}: h {} vs {h}",
+            s.h
+        );
+        cpu.step(s.h).unwrap();
+        prev = Some(s.h);
+    }
+    let [dx, dv, df] = node_differences(&nodes, &cpu);
+    eprintln!(
+        "pi2 {:.4} pi3 {} pi1 {}: t = {:.4}, max |dx| {dx:.1e}, |dv| {dv:.1e}, |dF|/T_max {df:.1e}",
+        scene.pi2, scene.pi3, scene.mass_ratio, cpu.t
+    );
+    assert_eq!(st.t, cpu.t, "the same steps give the same time");
+    assert!(dx <= NODE_POSITION_ATOL, "positions differ by {dx:e}");
+    assert!(dv <= NODE_VELOCITY_ATOL, "velocities differ by {dv:e}");
+    assert!(df <= NODE_FORCE_RTOL, "forces differ by {df:e} of T_max");
+}
+
+/// A falling mass at the pulled end (`drive.mass_ratio`) on the device: node by node after
+/// [`NODE_STEPS`] steps, the pulled end included, at the node tolerances; and whole runs of both
+/// schemes, to the snap where they snap, at the device check's tolerances, their lift-off
+/// fitted in the mass's clock on both sides.
+#[test]
+fn a_falling_mass_on_the_gpu_matches_the_cpu() {
+    use atwood::scene::Scheme;
+    let Some(ctx) = context() else { return };
+    for (i, pi1) in [0.05, 0.3].into_iter().enumerate() {
+        let scene = Scene {
+            mass_ratio: pi1,
+            ..scenes(40, 2.0)[i + 1]
+        };
+        compare_node_by_node(&ctx, &scene);
+    }
+    let mut runs = Vec::new();
+    for scheme in [Scheme::Shake, Scheme::FastProjection] {
+        for (pi3, pi1) in [(0.0, 0.05), (1.0, 0.3)] {
+            runs.push(Scene {
+                scheme,
+                mass_ratio: pi1,
+                ..Scene::with_defaults(1.0 / (2.0 * PI), pi3, 60)
+            });
+        }
+    }
+    let gpu = summaries_on(&ctx, &runs);
+    let mut snapped = 0;
+    for (scene, (g, _)) in runs.iter().zip(gpu) {
+        let c = run_scene(scene);
+        eprintln!(
+            "{:?} pi3 {} pi1 {}: {} / {}, t_lo {:?} / {:?} (exact {})",
+            scene.scheme,
+            scene.pi3,
+            scene.mass_ratio,
+            c.status_reason,
+            g.status_reason,
+            c.t_lo,
+            g.t_lo,
+            c.t_lo_theory
+        );
+        let d = atwood::report::gpu_check::run_differences(&c, &g);
+        assert!(d.is_empty(), "{scene:?}: {d:#?}");
+        assert_eq!(g.mass_ratio, scene.mass_ratio);
+        assert!(c.t_lo_rel_err.expect("the runs lift off").abs() < 1e-2);
+        snapped += c.t_star.is_some() as usize;
+    }
+    assert!(snapped >= 1, "no run snapped");
 }
 
 /// The device's bookkeeping (`book_step`) is the twin of `RunRecord`'s per-step calls: fed
@@ -1067,6 +1145,11 @@ fn gpu_series_match_cpu_series() {
     use atwood::scene::Series;
     let Some(ctx) = context() else { return };
     let mut scenes = scenes(40, 1.6);
+    // And a falling mass, whose drive_accel is its own.
+    scenes.push(Scene {
+        mass_ratio: 0.3,
+        ..scenes[1]
+    });
     for s in &mut scenes {
         for x in Series::ALL {
             s.output.request(x);

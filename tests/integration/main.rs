@@ -9,6 +9,7 @@ mod converge;
 mod docs;
 mod error_bars;
 mod exact_solution;
+mod falling_mass;
 mod forces;
 mod gpu;
 mod hdf5;
