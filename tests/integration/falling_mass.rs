@@ -278,3 +278,17 @@ fn the_drive_acceleration_series_is_the_mass_s_history() {
     // at least first order and the fine mesh within 5e-3.
     assert!(errs[1] * 4.0 <= errs[0] && errs[1] < 5e-3, "{errs:?}");
 }
+
+/// The shipped study (`sweeps/falling-mass.toml`, docs/results.md) sweeps `drive.mass_ratio`
+/// over `[0, 0.3]` as an axis named `mass_ratio`, with and without gravity.
+#[test]
+fn the_falling_mass_study_sweeps_the_mass_ratio() {
+    let sweep =
+        atwood::sweep::Sweep::load(&crate::common::sweep_file("falling-mass.toml")).unwrap();
+    assert_eq!(sweep.runs.len(), 14);
+    assert_eq!(atwood::sweep::axis_name(&sweep.axes[1].key), "mass_ratio");
+    let ratios: Vec<f64> = sweep.runs[..7].iter().map(|s| s.mass_ratio).collect();
+    assert_eq!(ratios, [0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3]);
+    assert!(sweep.runs.iter().all(|s| s.error_estimate));
+    assert!(sweep.fields.iter().any(|f| f == "mass_ratio"));
+}
