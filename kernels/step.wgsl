@@ -68,6 +68,10 @@ const LAVAPIPE_LOOP_LIMIT: u32 = 65535u;
 // Fixed loop trips of a step after its loop-limit check (see `trips_left`), at 64 invocations,
 // and the trips its sums' folds add per further block of 64 (`reduce_sums`).
 const STEP_TAIL_TRIPS: u32 = 240u;
+// With a falling mass the lift-off fit's clock (`fit_clock`) costs CLOCK_TRIPS per history entry
+// and CLOCK_FIT_TRIPS in all besides (src/gpu/step.rs says how they are counted).
+const CLOCK_TRIPS: u32 = 11u;
+const CLOCK_FIT_TRIPS: u32 = 128u;
 const TAIL_FOLD_TRIPS: u32 = 24u;
 
 // `StepParams.scheme` (src/gpu/step.rs, `scheme`): RATTLE with SHAKE, or fast projection.
@@ -213,7 +217,7 @@ struct RunState {
     series_len: u32,
 }
 
-// Mirrors `Book` in src/gpu/step.rs (480 bytes): the run's bookkeeping, twin of the per-step
+// Mirrors `Book` in src/gpu/step.rs (496 bytes): the run's bookkeeping, twin of the per-step
 // part of `RunRecord` (src/summary/record.rs), and the lift-off measured on the device (`lo_found`: 0 not
 // measured here, 1 P_C crossed zero at `lo_tx` but gave no root, 2 a root `lo_t`). Read back
 // after every dispatch.
@@ -2036,14 +2040,17 @@ fn measure(lid: u32, p: StepParams) -> Curvature {
 // of 104 and 13 trips, the 41-trip solve) and the shift (cs + 1), with 32 to spare; past 64
 // invocations the three reductions' folds, 19 trips per block of 64 (TAIL_FOLD_TRIPS keeps 5
 // to spare): STEP_TAIL_TRIPS + TAIL_FOLD_TRIPS (WG / 64 - 1) + 4 cs + 2 hist_cap / WG in all
-// (`worst_step_trips`, host). Uniform.
+// (`worst_step_trips`, host); with a falling mass the clock's trips besides. Uniform.
 fn loop_limit_reached(lid: u32, r: u32, p: StepParams, written: u32, t0: f64, h: f64) -> bool {
     var reached = false;
     if COUNT_TRIPS {
         let cs = (p.n_nodes - 1u + WG - 1u) / WG;
         let trips_now = u32(reduce_max2(lid, vec2<f64>(f64(n_trips), 0.0lf)).x);
         let folds = TAIL_FOLD_TRIPS * (WG / SUM_ROWS - 1u);
-        let trips_left = STEP_TAIL_TRIPS + folds + 4u * cs + 2u * (p.hist_cap / WG);
+        var trips_left = STEP_TAIL_TRIPS + folds + 4u * cs + 2u * (p.hist_cap / WG);
+        if end_is_free(p) {
+            trips_left += CLOCK_FIT_TRIPS + CLOCK_TRIPS * (p.hist_cap / WG + 1u);
+        }
         reached = decide(lid, select(0u, 1u, trips_now + trips_left >= p.trip_budget)) != 0u;
     }
     if reached && lid == 0u {

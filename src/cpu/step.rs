@@ -501,7 +501,7 @@ impl Stepper {
     /// `G M^-1 G^T Lambda = -(G a0 + (dG/dt) v)`: for the length constraints
     /// `e_k . (a_{k+1} - a_k) = -(|dv_k|^2 - (e_k . dv_k)^2) / ds`, for the active contacts
     /// `n_i . a_i = -(|v_i|^2 - (n_i . v_i)^2) / R`, with `a0` gravity on the dynamic nodes
-    /// and the prescribed acceleration of the pulled end. Their error is the round-off of one
+    /// and the pulled end's free acceleration (prescribed, or the falling mass's). Their error is the round-off of one
     /// linear solve whatever the step, where multipliers recovered from positions carry the
     /// Newton tolerance amplified by `1 / h^2` (module docs). The matrix is the velocity
     /// stage's (rows and columns at that state), whose factorisation is reused with `reuse`;

@@ -117,7 +117,7 @@ pub struct LiftOffDetector {
 /// Terms of the Taylor series of `sinh(z) / z` kept below [`SINHC_SERIES_BELOW`].
 const SINHC_TERMS: [f64; 5] = [1.0, 1.0 / 6.0, 1.0 / 120.0, 1.0 / 5040.0, 1.0 / 362_880.0];
 /// Below this `|z|` `sinh(z) / z` is its series (the next term, `z^10 / 11!`, is under
-/// 3e-18): `(e^z - e^-z) / 2z` would lose `eps / z^2` to cancellation.
+/// 3e-18): `(e^z - e^-z) / 2z` would lose about `eps / z` to cancellation.
 pub const SINHC_SERIES_BELOW: f64 = 0.1;
 /// Newton iterations that take the root of the `P_C` fit in [`pulled_clock`] back to time,
 /// from `t_x` (a step or so away): the error squares at each, from about 1e-3, so 4 reach

@@ -255,8 +255,23 @@ pub fn worst_step_trips(n_rows: usize, hist_cap: u32, wg: u32) -> u32 {
     worst_step_trips_for(n_rows, nc, b, hist_cap, wg)
 }
 
-/// [`worst_step_trips`] for a solve partitioned into `nc` chunks of `b` rows.
+/// [`worst_step_trips`] for a solve partitioned into `nc` chunks of `b` rows, of the
+/// prescribed drive; [`worst_step_trips_with`] for a falling mass.
 pub fn worst_step_trips_for(n_rows: usize, nc: u32, b: u32, hist_cap: u32, wg: u32) -> u32 {
+    worst_step_trips_with(n_rows, nc, b, hist_cap, wg, false)
+}
+
+/// [`worst_step_trips_for`], with `clock` where the lift-off fit is in a falling mass's clock:
+/// then the tail adds [`CLOCK_FIT_TRIPS`] and [`CLOCK_TRIPS`] per history entry of an
+/// invocation (the kernel's `trips_left`).
+pub fn worst_step_trips_with(
+    n_rows: usize,
+    nc: u32,
+    b: u32,
+    hist_cap: u32,
+    wg: u32,
+    clock: bool,
+) -> u32 {
     let wg = wg as u64;
     let l = (n_rows as u64).div_ceil(wg);
     // The reductions' trees: 20 trips a pass at 64 invocations, 4 more per doubling.
@@ -264,10 +279,13 @@ pub fn worst_step_trips_for(n_rows: usize, nc: u32, b: u32, hist_cap: u32, wg: u
     let per_pass = 5 * l + 3 * b as u64 + 2 * nc as u64 + trees;
     let blocks = wg / 64 - 1;
     let bound = (40 + 6 + 6) * per_pass + 14 * l + 336 + (wg - 64) + blocks * (36 + 8);
-    let tail = STEP_TAIL_TRIPS as u64
+    let mut tail = STEP_TAIL_TRIPS as u64
         + TAIL_FOLD_TRIPS as u64 * blocks
         + 4 * l
         + 2 * (hist_cap as u64 / wg);
+    if clock {
+        tail += CLOCK_FIT_TRIPS as u64 + CLOCK_TRIPS as u64 * (hist_cap as u64 / wg + 1);
+    }
     (bound + bound / 4 + tail).min(u32::MAX as u64) as u32
 }
 
@@ -276,6 +294,13 @@ pub fn worst_step_trips_for(n_rows: usize, nc: u32, b: u32, hist_cap: u32, wg: u
 pub const STEP_TAIL_TRIPS: u32 = 240;
 /// The trips the tail's sums add per further block of 64 invocations (`TAIL_FOLD_TRIPS`).
 pub const TAIL_FOLD_TRIPS: u32 = 24;
+/// The trips of one falling-mass clock (`pulled_clock` through `exp_f64`'s 11-trip power loop)
+/// at one history entry of the lift-off fit (`CLOCK_TRIPS` in the kernel).
+pub const CLOCK_TRIPS: u32 = 11;
+/// The fixed trips the clock adds to the lift-off fit: `fit_clock(tx)`, the 4 Newton steps of
+/// `pulled_clock_inverse` (each 1 + 2 x 11) and `pulled_clock_rate`, 114, with 14 to spare
+/// (`CLOCK_FIT_TRIPS` in the kernel).
+pub const CLOCK_FIT_TRIPS: u32 = 128;
 
 /// Per-run constants. Mirrors `struct StepParams` in kernels/step.wgsl.
 #[repr(C)]
@@ -363,12 +388,13 @@ impl StepParams {
     /// Sets `worst_trips` from the run's rows, partition and history at `wg` invocations
     /// ([`worst_step_trips_for`]), at most `trip_budget`.
     pub fn bound_trips(&mut self, wg: u32) {
-        self.worst_trips = worst_step_trips_for(
+        self.worst_trips = worst_step_trips_with(
             self.n_nodes as usize - 1,
             self.n_chunks,
             self.chunk_rows,
             self.hist_cap,
             wg,
+            self.mass_ratio > 0.0,
         )
         .min(self.trip_budget);
     }
@@ -610,7 +636,7 @@ pub struct HistRecord {
     pub kind: u32,
 }
 const _: () = assert!(std::mem::size_of::<HistRecord>() == 64);
-/// Words of a scalar series record (tag, t, 8 values).
+/// Words of a scalar series record (tag, t, 9 values).
 pub const SER_SCALAR_WORDS: u32 = 11;
 /// Series record tags (the low 4 bits of the tag word).
 pub const SER_SCALAR: u32 = 1;

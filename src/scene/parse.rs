@@ -570,7 +570,6 @@ impl Scene {
             MASS_RATIO_RANGE,
             Some(0.0),
         )?;
-        drive_pulls(mass_ratio, pi3, pulled_length, keys.mass_ratio.as_ref())?;
         let segs = keys.segments_per_length.map(|s| Sourced {
             value: s.value as f64,
             origin: s.origin,
@@ -657,6 +656,14 @@ impl Scene {
             segments_per_length
         };
         check_resolution(pi2, pulled_length, coarsest, pulled_origin, seg_origin)?;
+        // The mass must pull the chain as discretised (the pulled side is whole segments), at
+        // every resolution the scene runs.
+        let as_built = |n: u32| {
+            super::chain::initial_chain(pi2, pulled_length, n)
+                .map_or(pulled_length, |c| c.pulled_length)
+        };
+        let shortest = as_built(segments_per_length).min(as_built(coarsest));
+        drive_pulls(mass_ratio, pi3, shortest, keys.mass_ratio.as_ref())?;
         let dt = dt_of(
             dt_given,
             scheme,
@@ -686,7 +693,8 @@ impl Scene {
     }
 }
 
-/// Refuses a falling mass that does not pull the chain at rest: with `pi1 = mass_ratio` the
+/// Refuses a falling mass that does not pull the chain at rest (`pulled_length` as discretised,
+/// whole segments): with `pi1 = mass_ratio` the
 /// chain starts to slide towards the mass at `x''(0) = (1 + pi1 g (l_p - 1)) / (1 + pi1
 /// L_end)` (docs/model.md, "With a falling mass"), which is not positive where a long free
 /// side outweighs a light mass (`pi1 g (1 - l_p) >= 1`): the chain would slide back and the
@@ -707,7 +715,7 @@ fn drive_pulls(
         key: "drive.mass_ratio",
         value: number(mass_ratio),
         allowed: format!(
-            "[0, {}) with chain.pi3 = {} and chain.pulled_length = {}: the free side outweighs the mass's pull (mass_ratio pi3 (1 - pulled_length) must be below 1)",
+            "[0, {}) with chain.pi3 = {} and chain.pulled_length = {} (as discretised): the free side outweighs the mass's pull (mass_ratio pi3 (1 - pulled_length) must be below 1)",
             number(1.0 / (pi3 * (1.0 - pulled_length))),
             number(pi3),
             number(pulled_length)

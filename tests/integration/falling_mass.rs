@@ -206,13 +206,18 @@ fn the_mass_ratio_is_validated() {
         e.starts_with("scene.toml:6: drive.mass_ratio = -0.1"),
         "{e}"
     );
-    // pi1 pi3 (1 - l_p) = 0.9 * 2.5 * 0.5 > 1: the free side outweighs the mass's pull.
+    // pi1 pi3 (1 - l_p) = 0.9 * 2.5 * 0.5 > 1: the free side outweighs the mass's pull. The
+    // bound is that of the pulled side as discretised (whole segments past the arc's end).
     let e = Scene::from_text(path, &text("0.9", "2.5", "0.5"), &[])
         .unwrap_err()
         .to_string();
+    let l_p = initial_chain(0.2, 0.5, 200).unwrap().pulled_length;
+    let bound = atwood::scene::parse::number(1.0 / (2.5 * (1.0 - l_p)));
     assert!(
-        e.starts_with("scene.toml:6: drive.mass_ratio = 0.9 is out of range: allowed [0, 0.8)")
-            && e.contains("outweighs"),
+        e.starts_with(&format!(
+            "scene.toml:6: drive.mass_ratio = 0.9 is out of range: allowed [0, {bound})"
+        )) && e.contains("outweighs")
+            && e.contains("(as discretised)"),
         "{e}"
     );
     let e = Scene::from_text(path, &text("0", "1", "1"), &["drive.mass_ratio=2".into()])

@@ -366,6 +366,8 @@ fn step_constants_match_the_cpu_path() {
         ("HIST_SNAP", HIST_SNAP as f64),
         ("STEP_TAIL_TRIPS", atwood::gpu::step::STEP_TAIL_TRIPS as f64),
         ("TAIL_FOLD_TRIPS", atwood::gpu::step::TAIL_FOLD_TRIPS as f64),
+        ("CLOCK_TRIPS", atwood::gpu::step::CLOCK_TRIPS as f64),
+        ("CLOCK_FIT_TRIPS", atwood::gpu::step::CLOCK_FIT_TRIPS as f64),
         ("MAX_CHUNKS", atwood::gpu::step::MAX_CHUNKS as f64),
     ] {
         assert_eq!(value(name), cpu, "{name}");
