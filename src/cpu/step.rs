@@ -124,7 +124,8 @@ pub struct Stepper {
     pub gravity: f64,
     /// The time-stepping scheme (SHAKE unless set).
     pub scheme: Scheme,
-    /// Lumped node masses (units of `rho L`); the prescribed end's entry is unused.
+    /// Lumped node masses (units of `rho L`); the pulled end's entry is unused (its inverse
+    /// mass is [`end_node`]'s).
     pub mass: Vec<f64>,
     /// Inverse masses; 0 for the prescribed pulled end, `1 / (1/pi1 + ds/2)` with a falling
     /// mass.
@@ -226,21 +227,20 @@ pub fn node_mass(i: usize, ds: f64) -> f64 {
     if i == 0 { 0.5 * ds } else { ds }
 }
 
-/// The pulled end as a node, for a falling mass `pi1 = mass_ratio` under gravity `g`: its mass
-/// `1/pi1 + ds/2` (units of `rho L`), inverse mass and free downward acceleration `(1/pi1 + g
-/// ds/2) / (1/pi1 + ds/2)` (units of `a`), written with `pi1` in the numerators so that they
-/// are finite for every `pi1 > 0`. With `mass_ratio = 0`: `(infinity, 0, 1)`, the prescribed
+/// The pulled end as a node, for a falling mass `pi1 = mass_ratio` (of mass `1/pi1 + ds/2`,
+/// units of `rho L`) under gravity `g`: its inverse mass and its free downward acceleration
+/// `(1/pi1 + g ds/2) / (1/pi1 + ds/2)` (units of `a`), written with `pi1` in the numerators so
+/// that they are finite for every `pi1 > 0`. With `mass_ratio = 0`: `(0, 1)`, the prescribed
 /// drive. Twin of `end_node` in kernels/step.wgsl.
-pub fn end_node(mass_ratio: f64, ds: f64, gravity: f64) -> (f64, f64, f64) {
+pub fn end_node(mass_ratio: f64, ds: f64, gravity: f64) -> (f64, f64) {
     if mass_ratio > 0.0 {
         let half = 0.5 * ds * mass_ratio;
         (
-            (1.0 + half) / mass_ratio,
             mass_ratio / (1.0 + half),
             (1.0 + gravity * half) / (1.0 + half),
         )
     } else {
-        (f64::INFINITY, 0.0, 1.0)
+        (0.0, 1.0)
     }
 }
 
@@ -300,12 +300,9 @@ impl Stepper {
         let n_nodes = x.len();
         assert!(n_nodes >= 3, "a chain needs at least two segments");
         let n_dyn = n_nodes - 1;
-        let mut mass: Vec<f64> = (0..n_nodes).map(|i| node_mass(i, ds)).collect();
+        let mass: Vec<f64> = (0..n_nodes).map(|i| node_mass(i, ds)).collect();
         let mut inv_mass: Vec<f64> = mass.iter().map(|m| 1.0 / m).collect();
-        let (end_mass, end_inv_mass, end_accel) = end_node(mass_ratio, ds, gravity);
-        if mass_ratio > 0.0 {
-            mass[n_nodes - 1] = end_mass;
-        }
+        let (end_inv_mass, end_accel) = end_node(mass_ratio, ds, gravity);
         inv_mass[n_nodes - 1] = end_inv_mass;
         let contact: Vec<bool> = x[..n_dyn]
             .iter()

@@ -249,22 +249,16 @@ pub const LAVAPIPE_LOOP_LIMIT: u32 = 65535;
 /// combine's longer loop and the sums' folds (`reduce_sums`: 36 sums a step, once per block of
 /// 64); with a margin of 25 %; then the tail the kernel allows after its loop-limit check
 /// (`trips_left`: [`STEP_TAIL_TRIPS`], 4 strided loops, two passes over a history of
-/// `hist_cap` entries).
+/// `hist_cap` entries). For the prescribed drive (no falling mass's clock).
 pub fn worst_step_trips(n_rows: usize, hist_cap: u32, wg: u32) -> u32 {
     let (nc, b) = partition(n_rows);
-    worst_step_trips_for(n_rows, nc, b, hist_cap, wg)
+    worst_step_trips_for(n_rows, nc, b, hist_cap, wg, false)
 }
 
-/// [`worst_step_trips`] for a solve partitioned into `nc` chunks of `b` rows, of the
-/// prescribed drive; [`worst_step_trips_with`] for a falling mass.
-pub fn worst_step_trips_for(n_rows: usize, nc: u32, b: u32, hist_cap: u32, wg: u32) -> u32 {
-    worst_step_trips_with(n_rows, nc, b, hist_cap, wg, false)
-}
-
-/// [`worst_step_trips_for`], with `clock` where the lift-off fit is in a falling mass's clock:
-/// then the tail adds [`CLOCK_FIT_TRIPS`] and [`CLOCK_TRIPS`] per history entry of an
-/// invocation (the kernel's `trips_left`).
-pub fn worst_step_trips_with(
+/// [`worst_step_trips`] for a solve partitioned into `nc` chunks of `b` rows; with `clock`
+/// where the lift-off fit is in a falling mass's clock, the tail adds [`CLOCK_FIT_TRIPS`] and
+/// [`CLOCK_TRIPS`] per history entry of an invocation (the kernel's `trips_left`).
+pub fn worst_step_trips_for(
     n_rows: usize,
     nc: u32,
     b: u32,
@@ -388,7 +382,7 @@ impl StepParams {
     /// Sets `worst_trips` from the run's rows, partition and history at `wg` invocations
     /// ([`worst_step_trips_for`]), at most `trip_budget`.
     pub fn bound_trips(&mut self, wg: u32) {
-        self.worst_trips = worst_step_trips_with(
+        self.worst_trips = worst_step_trips_for(
             self.n_nodes as usize - 1,
             self.n_chunks,
             self.chunk_rows,

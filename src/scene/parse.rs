@@ -656,14 +656,17 @@ impl Scene {
             segments_per_length
         };
         check_resolution(pi2, pulled_length, coarsest, pulled_origin, seg_origin)?;
-        // The mass must pull the chain as discretised (the pulled side is whole segments), at
-        // every resolution the scene runs.
-        let as_built = |n: u32| {
-            super::chain::initial_chain(pi2, pulled_length, n)
-                .map_or(pulled_length, |c| c.pulled_length)
-        };
-        let shortest = as_built(segments_per_length).min(as_built(coarsest));
-        drive_pulls(mass_ratio, pi3, shortest, keys.mass_ratio.as_ref())?;
+        // A mass must pull the chain as discretised (the pulled side is whole segments), at
+        // every resolution the scene runs. The chains are built only where a mass is given:
+        // a scene without one pays nothing here.
+        if mass_ratio > 0.0 {
+            let as_built = |n: u32| {
+                super::chain::initial_chain(pi2, pulled_length, n)
+                    .map_or(pulled_length, |c| c.pulled_length)
+            };
+            let shortest = as_built(segments_per_length).min(as_built(coarsest));
+            drive_pulls(mass_ratio, pi3, shortest, keys.mass_ratio.as_ref())?;
+        }
         let dt = dt_of(
             dt_given,
             scheme,
@@ -705,6 +708,7 @@ fn drive_pulls(
     pulled_length: f64,
     given: Option<&Sourced<f64>>,
 ) -> Result<(), SceneError> {
+    debug_assert!(mass_ratio > 0.0, "asked only where a mass is given");
     let deficit = mass_ratio * pi3 * (1.0 - pulled_length);
     if deficit < 1.0 {
         return Ok(());
