@@ -114,6 +114,8 @@ const LO_GAVE_UP: u32 = 2u;
 override WITH_GRAVITY: bool = true;
 override WITH_SERIES: bool = true;
 override WITH_SNAP: bool = true;
+// Pipelines for batches without bending (`chain.bending = 0`) leave the bending forces out.
+override WITH_BENDING: bool = true;
 
 // The traffic count (`atwood bench --gpu --traffic`; the model in docs/gpu.md): a pipeline
 // compiled with COUNT_TRAFFIC adds the bytes each node and row plane accessor reads and writes
@@ -161,7 +163,7 @@ fn traffic_flush(lid: u32, r: u32) {
     }
 }
 
-// Mirrors `StepParams` in src/gpu/step.rs (208 bytes).
+// Mirrors `StepParams` in src/gpu/step.rs (224 bytes).
 struct StepParams {
     x_end0: vec2<f64>,
     ds: f64,
@@ -199,6 +201,8 @@ struct StepParams {
     _pad_scheme: u32,
     mass_ratio: f64,
     lo_clock: f64,
+    bending: f64,
+    _pad_bending: f64,
 }
 
 // Mirrors `RunState` in src/gpu/step.rs (64 bytes).
@@ -652,6 +656,89 @@ fn node_mass(i: u32, ds: f64) -> f64 {
     return select(ds, 0.5lf * ds, i == 0u);
 }
 
+// Whether the run has bending stiffness (`Stepper::bending > 0`, src/cpu/step.rs).
+fn bent(p: StepParams) -> bool {
+    return WITH_BENDING && p.bending > 0.0lf;
+}
+
+// Twin of `angle_gradient` (src/cpu/bending.rs): the discrete curvature k = 2 (a x b) / (ds^2 +
+// a . b) of the angle between segments a and b, and dk/da, dk/db. Where the chain folds back
+// (ds^2 + a . b <= 0) the CPU step fails non-finite; here the curvature is made infinite
+// (1 / 0 at run time), so that the positions it moves are, and the step fails the same way.
+struct AngleGradient {
+    k: f64,
+    dk_da: vec2<f64>,
+    dk_db: vec2<f64>,
+}
+
+fn angle_gradient(a: vec2<f64>, b: vec2<f64>, ds2: f64) -> AngleGradient {
+    let den = ds2 + dot(a, b);
+    var inv = 2.0lf / den;
+    if !(den > 0.0lf) {
+        inv = 1.0lf / (den - den);
+    }
+    let k = cross2(a, b) * inv;
+    let half_k = 0.5lf * k;
+    return AngleGradient(
+        k,
+        inv * (vec2<f64>(b.y, -b.x) - half_k * b),
+        inv * (vec2<f64>(-a.y, a.x) - half_k * a),
+    );
+}
+
+// The angle at node j (joining segments j-1 and j) of the configuration in node field f.
+fn angle_at(f: u32, o: u32, j: u32, ds2: f64) -> AngleGradient {
+    let x0 = node2(f, o + j);
+    return angle_gradient(x0 - node2(f, o + j - 1u), node2(f, o + j + 1u) - x0, ds2);
+}
+
+// Twin of `bending_forces` (src/cpu/bending.rs) for node i (0..=n, n the pulled end) of the
+// configuration in node field f: the CPU's pass over the angles adds each angle's three terms to
+// its nodes; here a node gathers the terms of its three angles (j = i - 1, i, i + 1, those that
+// exist: 1 <= j <= n - 1), in the CPU's order, so that the sums are the same.
+fn bending_force(f: u32, o: u32, i: u32, n: u32, p: StepParams) -> vec2<f64> {
+    let ds2 = p.ds * p.ds;
+    let c = p.bending / p.ds;
+    var force = vec2<f64>(0.0lf, 0.0lf);
+    if i >= 2u {
+        let g = angle_at(f, o, i - 1u, ds2);
+        force -= (c * g.k) * g.dk_db;
+    }
+    if i >= 1u && i + 1u <= n {
+        let g = angle_at(f, o, i, ds2);
+        force -= (c * g.k) * (g.dk_da - g.dk_db);
+    }
+    if i + 2u <= n {
+        let g = angle_at(f, o, i + 1u, ds2);
+        force += (c * g.k) * g.dk_da;
+    }
+    return force;
+}
+
+// Twin of one term of `bending_energy` (src/cpu/bending.rs): B / (2 ds) k_j^2 of the angle at
+// node j (1..n-1) of the configuration in node field f (infinite where it folds back).
+fn bending_energy_at(f: u32, o: u32, j: u32, p: StepParams) -> f64 {
+    let x0 = node2(f, o + j);
+    let a = x0 - node2(f, o + j - 1u);
+    let b = node2(f, o + j + 1u) - x0;
+    let den = p.ds * p.ds + dot(a, b);
+    var k = 2.0lf * cross2(a, b) / den;
+    if !(den > 0.0lf) {
+        k = 1.0lf / (den - den);
+    }
+    return 0.5lf * p.bending / p.ds * (k * k);
+}
+
+// Twin of `wave_speed_squared` (src/cpu/bending.rs): the step rule's squared wave speed, the
+// tension t_max plus the bending wave's 4 B / ds^2 (t_max exactly without bending).
+fn wave_speed_squared(t_max: f64, p: StepParams) -> f64 {
+    var c2 = t_max;
+    if bent(p) {
+        c2 = t_max + 4.0lf * p.bending / (p.ds * p.ds);
+    }
+    return c2;
+}
+
 // One block row of the constraint system, as `assemble_row` builds it.
 struct BlockRow {
     lower: mat2x2<f64>,
@@ -1003,7 +1090,7 @@ fn next_dt(lid: u32, p: StepParams, st0: RunState) -> f64 {
         t_max = st0.tension_max_vel;
     }
     t_max = max(t_max, 1e-300lf);
-    var h = p.cfl * ds / sqrt(t_max);
+    var h = p.cfl * ds / sqrt(wave_speed_squared(t_max, p));
     if w_max > 0.0lf {
         h = min(h, MAX_ROTATION_PER_STEP / w_max);
     }
@@ -1030,7 +1117,7 @@ fn book_fixed_step(r: u32, p: StepParams, st0: RunState, h: f64) {
     if st0.have_force_vel != 0u {
         t_max = st0.tension_max_vel;
     }
-    let c = h * sqrt(max(t_max, 0.0lf)) / p.ds;
+    let c = h * sqrt(wave_speed_squared(max(t_max, 0.0lf), p)) / p.ds;
     if books[r].fc_max_t < 0.0lf || c > books[r].fc_max {
         books[r].fc_max = c;
         books[r].fc_max_t = st0.t;
@@ -1070,12 +1157,21 @@ fn warm_start(lid: u32, p: StepParams, st0: RunState, h: f64, t1: f64) -> f64 {
         x_end_t = node2(N_X, o + n) + h * node2(N_V, o + n) + 0.5lf * h * h * vec2<f64>(0.0lf, -end_a);
     }
     var x2_loc = dot(x_end_t, x_end_t);
+    // With bending, x_tilde += h^2/2 M^-1 F_bend(x_n) (`Stepper::add_bending`).
+    if bent(p) && end_is_free(p) {
+        x_end_t += (scale * end_w) * bending_force(N_X, o, n, n, p);
+        x2_loc = max(x2_loc, dot(x_end_t, x_end_t));
+    }
     for (var i = lid; i < n; i += WG) {
         count_trip();
         let x = node2(N_X, o + i);
-        let xt = free_update(x, node2(N_V, o + i), h, gvec);
-        set_node2(N_X_TILDE, o + i, xt);
+        var xt = free_update(x, node2(N_V, o + i), h, gvec);
         x2_loc = max(x2_loc, dot(xt, xt));
+        if bent(p) {
+            xt += (scale * inv_mass(i, n, p.ds)) * bending_force(N_X, o, i, n, p);
+            x2_loc = max(x2_loc, dot(xt, xt));
+        }
+        set_node2(N_X_TILDE, o + i, xt);
         let f = node2(N_F_POS, o + i);
         var m = scale * (f + ratio * (f - node2(N_F_POS_PREV, o + i)));
         set_node2(N_F_POS_PREV, o + i, f);
@@ -1311,6 +1407,10 @@ fn velocity_stage(lid: u32, p: StepParams, h: f64, t1: f64) -> u32 {
         if WITH_GRAVITY {
             vt += 0.5lf * h * gvec;
         }
+        // With bending, v_tilde += h/2 M^-1 F_bend(x_{n+1}).
+        if bent(p) {
+            vt += (0.5lf * h * inv_mass(i, n, p.ds)) * bending_force(N_X_NEW, o, i, n, p);
+        }
         set_node2(N_X_TILDE, o + i, vt);
     }
     // The pulled end's v_tilde: its prescribed velocity, or its own with its free acceleration.
@@ -1319,6 +1419,9 @@ fn velocity_stage(lid: u32, p: StepParams, h: f64, t1: f64) -> u32 {
         if end_is_free(p) {
             vt_end = (node2(N_X_NEW, o + n) - node2(N_X, o + n)) * (1.0lf / h)
                 + 0.5lf * h * vec2<f64>(0.0lf, -end_a);
+            if bent(p) {
+                vt_end += (0.5lf * h * end_w) * bending_force(N_X_NEW, o, n, n, p);
+            }
         }
         set_node2(N_X_TILDE, o + n, vt_end);
     }
@@ -1386,6 +1489,11 @@ fn fast_projection(lid: u32, p: StepParams, h: f64, t1: f64) -> PositionStage {
     }
     phase = PH_WARM_START;
     var x2_loc = dot(x_end, x_end);
+    // With bending, x* += h^2 M^-1 F_bend(x_n) (`Stepper::add_bending`).
+    if bent(p) && end_is_free(p) {
+        x_end += (h * h * end_w) * bending_force(N_X, o, n, n, p);
+        x2_loc = max(x2_loc, dot(x_end, x_end));
+    }
     for (var i = lid; i < n; i += WG) {
         count_trip();
         // Symplectic Euler: the velocity first, then the position with it.
@@ -1393,9 +1501,13 @@ fn fast_projection(lid: u32, p: StepParams, h: f64, t1: f64) -> PositionStage {
         if WITH_GRAVITY {
             vs += h * gvec;
         }
-        let xs = node2(N_X, o + i) + h * vs;
-        set_node2(N_X_NEW, o + i, xs);
+        var xs = node2(N_X, o + i) + h * vs;
         x2_loc = max(x2_loc, dot(xs, xs));
+        if bent(p) {
+            xs += (h * h * inv_mass(i, n, p.ds)) * bending_force(N_X, o, i, n, p);
+            x2_loc = max(x2_loc, dot(xs, xs));
+        }
+        set_node2(N_X_NEW, o + i, xs);
         set_node2(N_MULT, o + i, vec2<f64>(0.0lf, 0.0lf));
         set_node2(N_X_TILDE, o + i, vec2<f64>(0.0lf, 0.0lf));
         set_flag(F_ACTIVE, o + i, flag(F_CONTACT, o + i));
@@ -1614,7 +1726,19 @@ fn acceleration_forces(lid: u32, p: StepParams) -> u32 {
                 let n_v = dot(nrm, v);
                 r_con = (dot(v, v) - n_v * n_v) * inv_r + dot(nrm, g);
             }
-            set_row2(R_RHS, o + i, -vec2<f64>(r_con, r_len));
+            var rhs = -vec2<f64>(r_con, r_len);
+            // The bending accelerations M^-1 F_bend join a0 (the prescribed end's inverse mass
+            // is 0).
+            if bent(p) {
+                let a_here = inv_mass(i, n, p.ds) * bending_force(N_X_NEW, o, i, n, p);
+                let a_next = inv_mass(i + 1u, n, p.ds) * bending_force(N_X_NEW, o, i + 1u, n, p);
+                var con = 0.0lf;
+                if flag(F_ACTIVE, o + i) != 0u {
+                    con = dot(node2(N_N_NEW, o + i), a_here);
+                }
+                rhs -= vec2<f64>(con, dot(e, a_next - a_here));
+            }
+            set_row2(R_RHS, o + i, rhs);
         }
         sync();
         if lid == 0u {
@@ -1693,6 +1817,10 @@ fn energy_of(lid: u32, p: StepParams) -> f64 {
             e += p.gravity * y;
         }
         energy += node_mass(i, p.ds) * e;
+        // With bending, the bending energy of the angle at node i.
+        if bent(p) && i >= 1u {
+            energy += bending_energy_at(N_X, o, i, p);
+        }
         if y < 0.0lf && node_y(N_X, o + i + 1u) >= 0.0lf {
             atomicMin(&wg_index, i);
         }
@@ -2204,6 +2332,10 @@ fn step_sample(
     // Twin of `power_of` (src/cpu/run.rs): the last segment's tension times the pulled end's
     // speed along it (prescribed, or the falling mass's).
     sm.power = node_y(N_F_WORK, o + n - 1u) * dot(e, node2(N_V, o + n));
+    // With bending, minus the end's bending force times its velocity.
+    if bent(p) {
+        sm.power -= dot(bending_force(N_X, o, n, n, p), node2(N_V, o + n));
+    }
     sm.length_residual = pos.length_residual;
     sm.sum6 = curv.sum6;
     sm.sum8 = curv.sum8;
@@ -2320,7 +2452,10 @@ fn book_step(r: u32, p: StepParams, sm: StepSample, lo_watching: bool, t_end_rea
     b.t_min = min(b.t_min, sm.t_min);
     let goes_on = (sm.flags & SAMPLE_CURVATURE) != 0u;
     let slack = closed && sm.t_min < -COMPRESSION_RTOL * abs(sm.t_max);
-    if slack && b.cmp_t < 0.0lf && !goes_on {
+    // With bending the chain is a rod that may carry compression: booked (its first time),
+    // never a stop, and the largest tension always booked (`RunRecord::tension`).
+    let rod = p.bending > 0.0lf;
+    if slack && b.cmp_t < 0.0lf && !goes_on && !rod {
         status = STOPPED_COMPRESSED;
         b.event_time = sm.t;
         b.event_value = sm.t_min;
@@ -2329,7 +2464,7 @@ fn book_step(r: u32, p: StepParams, sm: StepSample, lo_watching: bool, t_end_rea
             b.cmp_t = sm.t;
             b.cmp_min = sm.t_min;
         }
-        if closed && b.cmp_t < 0.0lf {
+        if closed && (b.cmp_t < 0.0lf || rod) {
             b.t_max = max(b.t_max, sm.t_max);
         }
         // Energy ledger: the trapezoidal work of the pull, the gain every

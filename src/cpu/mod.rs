@@ -2,6 +2,7 @@
 //! twin of kernels/step.wgsl's step, `solve.rs` of its banded solve, `run.rs` of its loop over
 //! steps.
 
+pub mod bending;
 pub mod lanes;
 pub mod lockstep;
 pub mod profile;

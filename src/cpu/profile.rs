@@ -36,11 +36,13 @@ pub enum Phase {
     Curvature,
     /// The step size, the series, the tension and energy checks, the step statistics.
     Bookkeeping,
+    /// The bending forces and their passes (`chain.bending` only).
+    Bending,
 }
 
 impl Phase {
     /// Every phase, in the order of a step.
-    pub const ALL: [Phase; 11] = [
+    pub const ALL: [Phase; 12] = [
         Phase::FreeUpdate,
         Phase::PositionPass,
         Phase::Assembly,
@@ -52,6 +54,7 @@ impl Phase {
         Phase::LiftOff,
         Phase::Curvature,
         Phase::Bookkeeping,
+        Phase::Bending,
     ];
 
     /// The phase's name in the breakdown.
@@ -68,6 +71,7 @@ impl Phase {
             Phase::LiftOff => "lift-off observation",
             Phase::Curvature => "curvature sums",
             Phase::Bookkeeping => "step size, checks, statistics",
+            Phase::Bending => "bending forces and passes",
         }
     }
 }

@@ -4,6 +4,7 @@
 //! kernel's loop over steps (kernels/step.wgsl, `step`): the step size, the step, the
 //! observation, the bookkeeping, in that order.
 
+use crate::cpu::bending::{bending_energy, wave_speed_squared};
 use crate::cpu::profile::{Phase, Profile};
 use crate::cpu::step::Stepper;
 use crate::events::liftoff::LiftOffRule;
@@ -52,7 +53,9 @@ pub fn step_size(
         Some(dt) => dt,
         None => {
             let t_max = tension_latest.unwrap_or(tension_bound).max(1e-300);
-            let mut h = scene.cfl * ds / t_max.sqrt();
+            // With bending the bending wave's term joins the tension's.
+            let c2 = wave_speed_squared(t_max, scene.bending, ds);
+            let mut h = scene.cfl * ds / c2.sqrt();
             let w = rotation_rate();
             if w > 0.0 {
                 h = h.min(MAX_ROTATION_PER_STEP / w);
@@ -132,7 +135,8 @@ fn run_scene_inner(
         if scene.dt.is_some() {
             // A fixed step: how far past the CFL number the tension takes it.
             let t_max = st.tension_max_latest().unwrap_or(rec.tension_bound);
-            rec.fixed_step_cfl(st.t, h * t_max.max(0.0).sqrt() / st.ds);
+            let c2 = wave_speed_squared(t_max.max(0.0), scene.bending, st.ds);
+            rec.fixed_step_cfl(st.t, h * c2.sqrt() / st.ds);
         }
         st.mark(Phase::Bookkeeping);
         match st.step(h) {
@@ -195,12 +199,16 @@ fn run_scene_inner(
     )
 }
 /// Kinetic plus gravitational energy of the chain's nodes but the pulled end at the
-/// observation (the end is the drive's: prescribed, or the falling mass).
+/// observation (the end is the drive's: prescribed, or the falling mass), and with bending the
+/// bending energy of the whole chain.
 fn energy_of(st: &Stepper) -> f64 {
     let n = st.n_segments();
     let mut e = 0.0;
     for i in 0..n {
         e += node_energy(st.mass[i], st.v_obs[i], st.x_obs[i].y, st.gravity);
+    }
+    if st.bending > 0.0 {
+        e += bending_energy(&st.x_obs, st.ds, st.bending);
     }
     e
 }
@@ -208,8 +216,16 @@ fn energy_of(st: &Stepper) -> f64 {
 /// tension times the end's speed along it. The end's velocity is the prescribed one, or the
 /// falling mass's: the ledger books the work done on the chain either way, so that its check
 /// is as sensitive with a heavy mass as without one.
+///
+/// With bending the end also moves against the bending force on it, `-F_bend,end . v_end`:
+/// the bending energy counts the last angle, which the end's motion changes.
 fn power_of(st: &Stepper) -> f64 {
     let n = st.n_segments();
     let e: Vec2 = (st.x_obs[n] - st.x_obs[n - 1]) / st.ds;
-    st.force_work[n - 1].y * e.dot(&st.v_obs[n])
+    let p = st.force_work[n - 1].y * e.dot(&st.v_obs[n]);
+    if st.bending > 0.0 {
+        p - st.bend_end_obs.dot(&st.v_obs[n])
+    } else {
+        p
+    }
 }

@@ -57,6 +57,7 @@
 //! level; the summed multipliers over `h^2` are the forces the step applied (first order, at
 //! `t_{n+1}`: the pull's work is booked with the previous step's at `t_n`).
 
+use super::bending::bending_forces;
 use super::profile::{Phase, Profile};
 use super::solve::{BlockTridiagonal, SingularBlock};
 use crate::math::{Mat2, Vec2, max_of, min_of};
@@ -136,6 +137,17 @@ pub struct Stepper {
     /// prescribed drive (its acceleration), `(1/pi1 + g ds/2) / (1/pi1 + ds/2)` with a
     /// falling mass (the force `M a` and the weight of its half segment over its mass).
     pub end_accel: f64,
+    /// Bending stiffness `B / (rho a L^3)` (`chain.bending`); 0: the ideal string, whose
+    /// steps take none of the bending passes.
+    pub bending: f64,
+    /// Bending forces (units of `rho a L`, [`crate::cpu::bending`]) of the current state `x`,
+    /// one per node; empty without bending.
+    pub(crate) bend: Vec<Vec2>,
+    /// Bending forces of the state a step has reached (`x_new`); empty without bending.
+    pub(crate) bend_new: Vec<Vec2>,
+    /// The bending force on the pulled end at `t_obs` (the drive's work through it enters
+    /// the energy ledger; zero without bending).
+    pub bend_end_obs: Vec2,
     /// Initial position of the pulled end.
     pub x_end0: Vec2,
     /// Size of the coordinates at the last step (the largest `|x|`), for the round-off floor
@@ -250,6 +262,15 @@ pub fn starts_on_disk(p: Vec2, radius: f64, ds: f64) -> bool {
     p.norm() - radius <= 1e-12 * radius.max(ds)
 }
 
+/// Which scratch positions [`Stepper::add_bending`] adds to.
+#[derive(Debug, Clone, Copy)]
+enum Scratch {
+    /// `x_tilde`: the SHAKE free update, or RATTLE's `v_tilde`.
+    XTilde,
+    /// `x_new`: the fast projection's free step.
+    XNew,
+}
+
 /// [`Stepper::mark`] on the profile field alone, for code that holds other fields borrowed.
 #[inline]
 fn mark_in(profile: &mut Option<Box<Profile>>, phase: Phase) {
@@ -268,7 +289,7 @@ impl Stepper {
     /// segments of length `ds`; nodes on the circle (to round-off) start in contact. The
     /// pulled end is prescribed.
     pub fn new(x: Vec<Vec2>, ds: f64, radius: f64, gravity: f64) -> Self {
-        Self::with_mass_ratio(x, ds, radius, gravity, 0.0)
+        Self::with_terms(x, ds, radius, gravity, 0.0, 0.0)
     }
 
     /// The run of `scene` at rest on its chain `chain` (`initial_chain` of the scene): its
@@ -277,12 +298,13 @@ impl Stepper {
         scene: &crate::scene::Scene,
         chain: &crate::scene::chain::InitialChain,
     ) -> Self {
-        let mut st = Self::with_mass_ratio(
+        let mut st = Self::with_terms(
             chain.x.clone(),
             chain.ds,
             scene.pi2,
             scene.pi3,
             scene.mass_ratio,
+            scene.bending,
         );
         st.scheme = scene.scheme;
         st
@@ -296,6 +318,19 @@ impl Stepper {
         radius: f64,
         gravity: f64,
         mass_ratio: f64,
+    ) -> Self {
+        Self::with_terms(x, ds, radius, gravity, mass_ratio, 0.0)
+    }
+
+    /// [`Stepper::with_mass_ratio`] with bending stiffness `bending = B / (rho a L^3)` (0: the
+    /// ideal string).
+    pub fn with_terms(
+        x: Vec<Vec2>,
+        ds: f64,
+        radius: f64,
+        gravity: f64,
+        mass_ratio: f64,
+        bending: f64,
     ) -> Self {
         let n_nodes = x.len();
         assert!(n_nodes >= 3, "a chain needs at least two segments");
@@ -311,6 +346,13 @@ impl Stepper {
         let x_scale = x.iter().map(|p| p.norm()).fold(radius, f64::max);
         let e_old: Vec<Vec2> = (0..n_dyn).map(|k| unit(x[k + 1] - x[k])).collect();
         let zeros = vec![Vec2::zeros(); n_nodes];
+        // The bending forces only where the scene asks for bending.
+        let bend_len = if bending > 0.0 { n_nodes } else { 0 };
+        let mut bend = vec![Vec2::zeros(); bend_len];
+        if bending > 0.0 {
+            // A chain at rest does not fold back; were it to, its first step fails.
+            bending_forces(&x, ds, bending, &mut bend);
+        }
         let mut st = Self {
             ds,
             radius,
@@ -320,6 +362,10 @@ impl Stepper {
             inv_mass,
             mass_ratio,
             end_accel,
+            bending,
+            bend_end_obs: bend.last().copied().unwrap_or_else(Vec2::zeros),
+            bend_new: vec![Vec2::zeros(); bend_len],
+            bend,
             x_end0: x[n_nodes - 1],
             x_scale,
             t: 0.0,
@@ -429,13 +475,18 @@ impl Stepper {
         let (newton_iters, length_residual) = match self.scheme {
             Scheme::Shake => {
                 let r = self.position_stage(h, t1)?;
+                self.bending_new()?;
                 // The position stage's active set is the geometric contact at t_{n+1}; the
                 // velocity stage works on its own copy.
                 self.contact_new.copy_from_slice(&self.active);
                 self.velocity_stage(h, t1)?;
                 r
             }
-            Scheme::FastProjection => self.fast_projection(h, t1)?,
+            Scheme::FastProjection => {
+                let r = self.fast_projection(h, t1)?;
+                self.bending_new()?;
+                r
+            }
         };
         self.tension_window(h);
         self.mark(Phase::Window);
@@ -453,6 +504,10 @@ impl Stepper {
         std::mem::swap(&mut self.contact_obs, &mut self.contact);
         std::mem::swap(&mut self.contact, &mut self.contact_new);
         std::mem::swap(&mut self.e_old, &mut self.e_new);
+        if self.bending > 0.0 {
+            self.bend_end_obs = self.bend[self.n_segments()];
+            std::mem::swap(&mut self.bend, &mut self.bend_new);
+        }
         self.t_obs = self.t;
         self.t = t1;
         self.h_prev = h;
@@ -466,6 +521,39 @@ impl Stepper {
             newton_iters,
             length_residual,
         })
+    }
+
+    /// The bending forces of the state a step has reached (`x_new`, into `bend_new`), with
+    /// bending; a chain folded back at a node is a non-finite step.
+    fn bending_new(&mut self) -> Result<(), StepError> {
+        if self.bending > 0.0 {
+            if !bending_forces(&self.x_new, self.ds, self.bending, &mut self.bend_new) {
+                return Err(StepError::NonFinite);
+            }
+            self.mark(Phase::Bending);
+        }
+        Ok(())
+    }
+
+    /// Adds `c M^-1 F_bend` to `out` node by node (the pulled end's only where it is free), for
+    /// the bending forces of the current state (`new`: of `x_new`), and returns the largest
+    /// `|out|^2` of the nodes changed. A pass taken only with bending: twin of `add_bending`
+    /// in kernels/step.wgsl.
+    fn add_bending(&mut self, new: bool, c: f64, which: Scratch) -> f64 {
+        let n = self.n_segments();
+        let last = if self.end_is_free() { n + 1 } else { n };
+        let bend = if new { &self.bend_new } else { &self.bend };
+        let out = match which {
+            Scratch::XTilde => &mut self.x_tilde,
+            Scratch::XNew => &mut self.x_new,
+        };
+        let mut x2_max = 0.0f64;
+        for i in 0..last {
+            out[i] += (c * self.inv_mass[i]) * bend[i];
+            x2_max = max_of(x2_max, out[i].norm_squared());
+        }
+        self.mark(Phase::Bending);
+        x2_max
     }
 
     /// Books the forces the steps applied at `t_n` over the step `h` into the tension window,
@@ -533,6 +621,21 @@ impl Stepper {
                     0.0
                 };
                 rhs[i] = -Vec2::new(r_con, r_len);
+            }
+            if self.bending > 0.0 {
+                // The bending accelerations M^-1 F_bend join a0: in the length rows'
+                // e . (a0_{i+1} - a0_i) and the contact rows' n . a0_i (the prescribed end's
+                // inverse mass is 0).
+                let bend = if new { &self.bend_new } else { &self.bend };
+                let w = &self.inv_mass[..n + 1];
+                let mut a_here = w[0] * bend[0];
+                for i in 0..n {
+                    let a_next = w[i + 1] * bend[i + 1];
+                    let con = if active[i] { nrm[i].dot(&a_here) } else { 0.0 };
+                    rhs[i] -= Vec2::new(con, e[i].dot(&(a_next - a_here)));
+                    a_here = a_next;
+                }
+                mark_in(&mut self.profile, Phase::Bending);
             }
             mark_in(&mut self.profile, Phase::AccelerationForces);
             if pass == 0 && reuse {
@@ -648,6 +751,10 @@ impl Stepper {
             self.mult[i] = m;
         }
         self.mark(Phase::FreeUpdate);
+        if self.bending > 0.0 {
+            // x_tilde += h^2/2 M^-1 F_bend(x_n).
+            x2_max = max_of(x2_max, self.add_bending(false, scale, Scratch::XTilde));
+        }
         let free_end = self.end_is_free();
         self.x_scale = x2_max.sqrt().max(self.radius);
         let tol = NEWTON_EPS_FACTOR * f64::EPSILON * self.x_scale / self.ds;
@@ -803,6 +910,10 @@ impl Stepper {
             self.active[i] = self.contact[i];
         }
         self.x_new[n] = x_end;
+        if self.bending > 0.0 {
+            // x* += h^2 M^-1 F_bend(x_n): the bending force in the symplectic Euler step.
+            x2_max = max_of(x2_max, self.add_bending(false, h * h, Scratch::XNew));
+        }
         self.x_scale = x2_max.sqrt().max(r);
         let tol = NEWTON_EPS_FACTOR * f64::EPSILON * self.x_scale / self.ds;
         let (inv_ds, inv_r) = (1.0 / self.ds, 1.0 / r);
@@ -935,6 +1046,10 @@ impl Stepper {
             } else {
                 v_end
             };
+        }
+        if self.bending > 0.0 {
+            // v_tilde += h/2 M^-1 F_bend(x_{n+1}).
+            self.add_bending(true, 0.5 * h, Scratch::XTilde);
         }
         // Candidates for velocity contact: the nodes on the disk after the position stage.
         // `mult.x` carries nothing over between passes; the set does.

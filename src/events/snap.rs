@@ -45,6 +45,15 @@ pub const WINDOW_K_RATIO: f64 = 4.0;
 pub const STRAIGHT_FRACTION: f64 = 0.1;
 /// Material length (units of `L`) of the tip region whose signed turning defines the reversal.
 pub const TIP_LENGTH: f64 = 0.02;
+/// How far (units of `L`) the curvature-weighted position `<sbar>` of a chain with bending must
+/// come back from its closest approach to the free end for the peak's arrival to be over
+/// ([`SnapDetector::finish`] with bending): a tenth of the free side, ten times the
+/// fluctuation of `<sbar>` seen on its way in at 1000 per L (0.01 to 0.03).
+pub const PEAK_RETURN: f64 = 0.1;
+/// Smallest `t_kpeak - t` of a regularised peak's local exponents, in sample spacings
+/// ([`SnapDetector::finish`] with bending): 5 spacings give the smoothing's half-width
+/// `0.2 (t* - t)` at least one spacing.
+pub const PEAK_TAU_SAMPLES: f64 = 5.0;
 /// Half-width of the smoothing of `d ln Kbar / dt` (first pass), relative to the fit
 /// window's length.
 pub const DERIVATIVE_SPAN: f64 = 1.0 / 16.0;
@@ -144,6 +153,9 @@ pub struct SnapDetector {
     measured: Option<(SnapReport, f64)>,
     /// The end of the event, watched sample by sample.
     watch: SnapWatch,
+    /// A chain with bending stiffness: its peak may stay resolved ([`SnapDetector::finish`]'s
+    /// regularised peak). `false` unless set.
+    regularised: bool,
 }
 
 /// Signed turning angle between the segments `a` and `b` (radians, counter-clockwise > 0).
@@ -185,7 +197,15 @@ impl SnapDetector {
             theta_abs: vec![0.0; segments_per_length],
             measured: None,
             watch: SnapWatch::default(),
+            regularised: false,
         }
+    }
+
+    /// The detector for a chain with bending (`regularised`): [`SnapDetector::finish`] then
+    /// reports a resolved peak too.
+    pub fn regularised(mut self, regularised: bool) -> Self {
+        self.regularised = regularised;
+        self
     }
 
     /// Whether the last recorded configuration turned by at least [`PEAK_FORMING_THETA`]
@@ -281,6 +301,9 @@ impl SnapDetector {
         let s = &self.samples;
         let mut out = SnapReport::default();
         let Some(i_end) = s.iter().position(|x| x.theta_max >= THETA_RESOLVED) else {
+            if self.regularised {
+                return self.regularised_peak();
+            }
             return out;
         };
         if i_end < 3 {
@@ -329,6 +352,57 @@ impl SnapDetector {
             out.alpha_local = local_exponents(s, i_end, fit.t_star);
             out.beta = fit_power(s, i_start, i_end, fit.t_star, |x| x.l_straight);
         }
+        out
+    }
+}
+
+impl SnapDetector {
+    /// The snap of a chain with bending whose curvature peak stays resolved (no sample turns
+    /// by [`THETA_RESOLVED`]): there is no blow-up to fit, and the snap is the peak's first
+    /// arrival at the free end. The arrival ends at the first sample whose curvature-weighted
+    /// position `<sbar>` has come back by [`PEAK_RETURN`] from its running minimum (the peak
+    /// has left the tip); `t_kpeak` and `kbar_peak` are the largest `Kbar_6` up to there
+    /// (refined by the parabola through its neighbours, as for the string), not a later whip of
+    /// the free chain. Without such a return (the peak still approaching at the end) nothing is
+    /// reported. The reversal is searched from the peak as for the string; the local exponents
+    /// are read against `t_kpeak` up to the peak, from `t_kpeak - t` no smaller than
+    /// [`PEAK_TAU_SAMPLES`] sample spacings (the derivative's smoothing over `0.2 (t* - t)` then
+    /// spans at least one spacing on either side). The fits (`t*`, `alpha`, `beta`) and the
+    /// window stay unset.
+    fn regularised_peak(&self) -> SnapReport {
+        let s = &self.samples;
+        let mut out = SnapReport::default();
+        let mut s_min = f64::INFINITY;
+        let Some(i_back) = s.iter().position(|x| {
+            s_min = s_min.min(x.s_mean);
+            x.s_mean > s_min + PEAK_RETURN
+        }) else {
+            return out;
+        };
+        let i_max = (0..i_back)
+            .max_by(|&a, &b| s[a].k6.total_cmp(&s[b].k6))
+            .unwrap_or(0);
+        if i_max < 3 || i_max + 1 >= s.len() {
+            return out;
+        }
+        let (t, k) = parabola_vertex(
+            [s[i_max - 1].t, s[i_max].t, s[i_max + 1].t],
+            [s[i_max - 1].k6, s[i_max].k6, s[i_max + 1].k6],
+        );
+        out.t_kpeak = Some(t);
+        out.kbar_peak = Some(k);
+        if let Some(i_tip) = (i_max..s.len()).find(|&i| s[i].i_peak <= self.tip_nodes) {
+            let sign = s[i_tip].tip_turn.signum();
+            if let Some(i_rev) = (i_tip..s.len()).find(|&i| s[i].tip_turn * sign < 0.0) {
+                out.t_reversal = Some(s[i_rev].t);
+            }
+        }
+        let spacing = s[i_max].t - s[i_max - 1].t;
+        let i_end = s[..i_max]
+            .iter()
+            .rposition(|x| t - x.t >= PEAK_TAU_SAMPLES * spacing)
+            .unwrap_or(0);
+        out.alpha_local = local_exponents(s, i_end, t);
         out
     }
 }

@@ -142,9 +142,9 @@ pub mod events {
 }
 
 /// The specialisation of the step kernel a batch runs: its pipeline-overridable constants
-/// `WITH_GRAVITY`, `WITH_SERIES` and `WITH_SNAP` (kernels/step.wgsl). A pipeline without one
-/// leaves that code out (the gravity terms, the series' measurements and records, the
-/// curvature history after lift-off); the run's own constants ([`StepParams`]) still choose
+/// `WITH_GRAVITY`, `WITH_SERIES`, `WITH_SNAP` and `WITH_BENDING` (kernels/step.wgsl). A
+/// pipeline without one leaves that code out (the gravity terms, the series' measurements and
+/// records, the curvature history after lift-off, the bending forces); the run's own constants ([`StepParams`]) still choose
 /// within it, so a pipeline with more than a run needs computes the same numbers, bit for bit
 /// (tests/integration/gpu.rs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Default)]
@@ -155,6 +155,8 @@ pub struct StepVariant {
     pub series: bool,
     /// Some run asks for the snap (its curvature history after lift-off).
     pub snap: bool,
+    /// Some run has bending stiffness (`chain.bending > 0`).
+    pub bending: bool,
 }
 
 impl StepVariant {
@@ -163,6 +165,7 @@ impl StepVariant {
         gravity: true,
         series: true,
         snap: true,
+        bending: true,
     };
 
     /// What a run with constants `p` needs.
@@ -171,6 +174,7 @@ impl StepVariant {
             gravity: p.with_gravity != 0,
             series: p.series != 0,
             snap: p.events & events::SNAP != 0,
+            bending: p.bending > 0.0,
         }
     }
 
@@ -180,6 +184,7 @@ impl StepVariant {
             gravity: scene.pi3 > 0.0,
             series: scene.output.any(),
             snap: scene.events.snap,
+            bending: scene.bending > 0.0,
         }
     }
 
@@ -189,6 +194,7 @@ impl StepVariant {
             gravity: self.gravity || o.gravity,
             series: self.series || o.series,
             snap: self.snap || o.snap,
+            bending: self.bending || o.bending,
         }
     }
 
@@ -199,13 +205,14 @@ impl StepVariant {
         count_trips: bool,
         count_traffic: bool,
         wg: u32,
-    ) -> [(&'static str, f64); 6] {
+    ) -> [(&'static str, f64); 7] {
         let b = |x: bool| if x { 1.0 } else { 0.0 };
         [
             ("WG", wg as f64),
             ("WITH_GRAVITY", b(self.gravity)),
             ("WITH_SERIES", b(self.series)),
             ("WITH_SNAP", b(self.snap)),
+            ("WITH_BENDING", b(self.bending)),
             ("COUNT_TRIPS", b(count_trips)),
             ("COUNT_TRAFFIC", b(count_traffic)),
         ]
@@ -375,8 +382,12 @@ pub struct StepParams {
     /// With a falling mass, the rate `k` of its one-body motion, the clock of the lift-off fit
     /// ([`crate::exact::FallingMass::clock_rate`]); unused otherwise.
     pub lo_clock: f64,
+    /// Bending stiffness `B / (rho a L^3)` (`chain.bending`); 0: the ideal string.
+    pub bending: f64,
+    /// Padding to the WGSL struct's 16-byte alignment.
+    pub _pad_bending: f64,
 }
-const _: () = assert!(std::mem::size_of::<StepParams>() == 208);
+const _: () = assert!(std::mem::size_of::<StepParams>() == 224);
 
 impl StepParams {
     /// Sets `worst_trips` from the run's rows, partition and history at `wg` invocations
@@ -870,7 +881,7 @@ pub fn setup(
         t_end: scene.t_end,
         tension_bound: (1.0 + scene.pi3) * n as f64 * ds,
         dtheta,
-        e0: rest_energy(&chain, scene.pi3),
+        e0: rest_energy(&chain, scene.pi3, scene.bending),
         offset: 0,
         n_nodes: n_nodes as u32,
         n_chunks,
@@ -904,6 +915,8 @@ pub fn setup(
         _pad_scheme: 0,
         mass_ratio: scene.mass_ratio,
         lo_clock: falling_mass(scene, chain.pulled_length).map_or(0.0, |f| f.clock_rate()),
+        bending: scene.bending,
+        _pad_bending: 0.0,
     };
     params.bound_trips(WORKGROUP_SIZE);
     RunSetup {
@@ -1548,9 +1561,11 @@ impl Batch {
         ended: &[bool],
     ) -> Result<DeviceFits, GpuError> {
         let m = st.len();
-        let on_device: Vec<usize> = (0..m)
+        // With bending the regularised peak is the host's (`SnapDetector::finish`; the fit
+        // kernel has the string's blow-up only): such runs' histories are read back.
+        let (on_device, on_host): (Vec<usize>, Vec<usize>) = (0..m)
             .filter(|&r| ended[r] && st[r].drained == 0 && ended_book(books, r).lo_found != 0)
-            .collect();
+            .partition(|&r| self.params[r].bending == 0.0);
         let fit_params: Vec<FitParams> = on_device
             .iter()
             .scan(0u32, |at, &r| {
@@ -1572,6 +1587,9 @@ impl Batch {
             fitted: vec![false; m],
             left_to_host: vec![false; m],
         };
+        for r in on_host {
+            out.left_to_host[r] = true;
+        }
         for (&r, fit) in on_device
             .iter()
             .zip(ctx.snap_fits(&self.bufs.hist, &fit_params)?)

@@ -196,7 +196,8 @@ impl Suite {
 /// - No number of the summary is NaN or infinite (a value not measured is missing instead).
 /// - Where the run keeps a `t_lo` (it holds it valid), is not `under_resolved` and has at least
 ///   [`MIN_SEGMENTS_PER_RADIUS`] segments across the radius (where the envelope was measured),
-///   the lift-off time lies within the envelope `LIFT_OFF_ERROR_COEFF / (R / ds)`.
+///   the lift-off time lies within the envelope `LIFT_OFF_ERROR_COEFF / (R / ds)`, for a string
+///   (with bending the lift-off moves with the stiffness, and `t_lo_theory` is the string's).
 pub fn promises(s: &RunSummary) -> Vec<String> {
     let mut out = Vec::new();
     let mut finite = |name: &str, v: f64| {
@@ -224,6 +225,7 @@ pub fn promises(s: &RunSummary) -> Vec<String> {
     // A run keeps a t_lo only where it holds it valid (before any slack or blow-up), and the
     // envelope was measured from MIN_SEGMENTS_PER_RADIUS segments across the radius on.
     if s.status != Status::UnderResolved
+        && s.bending == 0.0
         && s.segments_per_radius >= MIN_SEGMENTS_PER_RADIUS
         && let Some(e) = s.t_lo_rel_err
     {

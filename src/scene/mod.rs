@@ -5,6 +5,7 @@
 //! pi2 = 0.15915494309189535   # R / L, > 0
 //! pi3 = 0.0                   # g / a, >= 0
 //! pulled_length = 1.0         # pulled-side length / L (default 1)
+//! bending = 0.0               # bending stiffness B / (rho a L^3), in [0, 1] (default 0: a string)
 //!
 //! [drive]
 //! mass_ratio = 0.0            # pi1 = rho L / M of a falling mass at the pulled end, in [0, 1];
@@ -66,6 +67,9 @@ pub struct Scene {
     /// pulled end carries a mass `M` on which the constant force `M a` acts. 0: the end is
     /// moved at the acceleration `a` (the prescribed drive, the limit `M -> infinity`).
     pub mass_ratio: f64,
+    /// Bending stiffness over `rho a L^3`, `B / (rho a L^3)` (`chain.bending`; 0: the ideal
+    /// string). Discrete-elastic-rod forces on the turning angles ([`crate::cpu::bending`]).
+    pub bending: f64,
     /// Segments per `L`.
     pub segments_per_length: u32,
     /// CFL number `c dt / ds`, `c = sqrt(max T / rho)` (the step follows the tension; unused
@@ -320,6 +324,7 @@ impl Scene {
             pi3,
             pulled_length: 1.0,
             mass_ratio: 0.0,
+            bending: 0.0,
             segments_per_length,
             cfl: DEFAULT_CFL,
             t_end: DEFAULT_T_END,
@@ -368,14 +373,24 @@ pub fn dt_stable_max(scene: &Scene) -> f64 {
         scene.pi2,
         scene.pi3,
         scene.pulled_length,
+        scene.bending,
         scene.segments_per_length,
     )
     .0
 }
 
-/// [`dt_stable_max`] of a chain, and the wave speed `c = sqrt(max T)` it comes from.
-fn dt_bound(pi2: f64, pi3: f64, pulled_length: f64, segments_per_length: u32) -> (f64, f64) {
-    let c = tension_max_before_lift_off(pi2, pi3, pulled_length).sqrt();
+/// [`dt_stable_max`] of a chain, and the wave speed `c = sqrt(max T + 4 B / ds^2)` it comes
+/// from (the bending wave's term only with bending: [`crate::cpu::bending::wave_speed_squared`]).
+fn dt_bound(
+    pi2: f64,
+    pi3: f64,
+    pulled_length: f64,
+    bending: f64,
+    segments_per_length: u32,
+) -> (f64, f64) {
+    let ds = 1.0 / segments_per_length as f64;
+    let t_max = tension_max_before_lift_off(pi2, pi3, pulled_length);
+    let c = crate::cpu::bending::wave_speed_squared(t_max, bending, ds).sqrt();
     (CFL_STABLE_MAX / segments_per_length as f64 / c, c)
 }
 

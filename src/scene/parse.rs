@@ -151,6 +151,7 @@ struct RawChain {
     pi2: Option<Spanned<f64>>,
     pi3: Option<Spanned<f64>>,
     pulled_length: Option<Spanned<f64>>,
+    bending: Option<Spanned<f64>>,
 }
 
 #[derive(Debug, Default, Deserialize)]
@@ -267,6 +268,7 @@ struct SceneKeys {
     pi2: Option<Sourced<f64>>,
     pi3: Option<Sourced<f64>>,
     pulled_length: Option<Sourced<f64>>,
+    bending: Option<Sourced<f64>>,
     mass_ratio: Option<Sourced<f64>>,
     segments_per_length: Option<Sourced<i64>>,
     cfl: Option<Sourced<f64>>,
@@ -299,6 +301,7 @@ impl SceneKeys {
         put(&mut self.pi2, chain.pi2, src);
         put(&mut self.pi3, chain.pi3, src);
         put(&mut self.pulled_length, chain.pulled_length, src);
+        put(&mut self.bending, chain.bending, src);
         let drive = raw.drive.unwrap_or_default();
         put(&mut self.mass_ratio, drive.mass_ratio, src);
         let num = raw.numerics.unwrap_or_default();
@@ -401,6 +404,11 @@ const PI2_RANGE: Range = Range::above(0.0, 10.0);
 const PI3_RANGE: Range = Range::within(0.0, 100.0);
 /// Allowed range of `chain.pulled_length`.
 const PULLED_RANGE: Range = Range::above(0.0, 100.0);
+/// Allowed range of `chain.bending` (`B / (rho a L^3)`): up to a bending length
+/// `sqrt(B / T)` of the order of the chain (at `T ~ rho a L`). The step follows the bending
+/// wave (`dt ~ ds^2 / sqrt(B)`), so the upper end costs `sqrt(B) / ds` times the steps of
+/// the string: a stiff scene is slow, never unstable.
+const BENDING_RANGE: Range = Range::within(0.0, 1.0);
 /// Allowed range of `drive.mass_ratio` (`pi1 = rho L / M`): a pulled mass of at least the
 /// mass of a length `L` of chain. The studies reach 0.3; above 1 the chain is no longer
 /// the light part of the system the model and its tests were built for.
@@ -564,6 +572,7 @@ impl Scene {
             PULLED_RANGE,
             Some(1.0),
         )?;
+        let (bending, _) = checked(keys.bending, "chain.bending", BENDING_RANGE, Some(0.0))?;
         let (mass_ratio, _) = checked(
             keys.mass_ratio.clone(),
             "drive.mass_ratio",
@@ -673,6 +682,7 @@ impl Scene {
             pi2,
             pi3,
             pulled_length,
+            bending,
             segments_per_length,
         )?;
         Ok(Scene {
@@ -680,6 +690,7 @@ impl Scene {
             pi3,
             pulled_length,
             mass_ratio,
+            bending,
             segments_per_length,
             cfl,
             t_end,
@@ -869,27 +880,30 @@ fn check_resolution(
 }
 
 /// `numerics.dt`, where given: in `(0, 1]`, and for `shake` within the bound known before
-/// lift-off ([`dt_stable_max`]).
+/// lift-off ([`dt_stable_max`]), as for either scheme with bending (whose wave's limit
+/// holds for both).
 fn dt_of(
     dt: Option<Sourced<f64>>,
     scheme: Scheme,
     pi2: f64,
     pi3: f64,
     pulled_length: f64,
+    bending: f64,
     segments_per_length: u32,
 ) -> Result<Option<f64>, SceneError> {
     Ok(match dt {
         None => None,
         Some(d) => {
             let (v, origin) = checked(Some(d), "numerics.dt", DT_RANGE, None)?;
-            let (bound, c) = dt_bound(pi2, pi3, pulled_length, segments_per_length);
-            if scheme == Scheme::Shake && v > bound {
+            let (bound, c) = dt_bound(pi2, pi3, pulled_length, bending, segments_per_length);
+            if (scheme == Scheme::Shake || bending > 0.0) && v > bound {
                 return Err(SceneError::OutOfRange {
                     origin,
                     key: "numerics.dt",
                     value: number(v),
                     allowed: format!(
-                        "(0, {bound:.4e}] at {segments_per_length} segments per L: c dt/ds <= {CFL_STABLE_MAX} (the stability limit of scheme \"shake\") with c = sqrt(max T) = {c:.4} before lift-off (exact solution)"
+                        "(0, {bound:.4e}] at {segments_per_length} segments per L: c dt/ds <= {CFL_STABLE_MAX} (the stability limit of scheme \"shake\") with c = sqrt(max T + 4 bending/ds^2) = {c:.4} before lift-off (exact solution; chain.bending = {})",
+                        number(bending)
                     ),
                 });
             }

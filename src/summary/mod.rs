@@ -325,6 +325,8 @@ summary_fields! {
     pi3: f64 = ("1", "gravity over pull acceleration, g/a", Column),
     mass_ratio: f64 = (
         "1", "chain mass per L over the falling mass, pi1 = rho L/M (0: the end moved at a)", Column),
+    bending: f64 = (
+        "1", "bending stiffness over rho a L^3, B/(rho a L^3) (0: the ideal string)", Column),
     pulled_length: f64 = ("L", "pulled-side length at rest, as discretised", Column),
     segments_per_length: u32 = ("1/L", "segments per L (resolution)", Column),
     segments: usize = ("1", "segments of the whole chain", Column),
@@ -383,6 +385,8 @@ summary_fields! {
     t_kpeak_err: Option<f64> = (TIME, "error bar of t_kpeak (error_estimate)", Column),
     t_reversal: Option<f64> = (
         TIME, "time the curvature near the free end changed sign", Grid),
+    alpha_tau: Option<f64> = (
+        "1", "local exponent at t* - t = 1/8 (from alpha_local; t* = t_kpeak with bending)", Column),
     alpha_local: Vec<[f64; 2]> = (
         "sqrt(L/a), 1", "rows [t* - t, -d ln Kbar_6 / d ln(t* - t)]", Rows),
     alpha_local_err: Vec<[f64; 2]> = (

@@ -12,6 +12,11 @@ use crate::math::Vec2;
 use crate::scene::chain::InitialChain;
 use crate::scene::{CFL_STABLE_MAX, Scene, Stop};
 
+/// The `t* - t` (units of `sqrt(L/a)`) of the summary's one local exponent, `alpha_tau`: the
+/// smallest power of two at which the reference scene's local exponent at 1000 per L had an
+/// error bar (from 500 per L, `numerics.error_estimate`) below 0.1 (0.094; at 1/16 it was
+/// 0.18, at 1/32 0.25), so that runs compared at it compare converged values.
+pub const ALPHA_TAU: f64 = 0.125;
 /// The chain is `compressed` once its minimum tension is below `-COMPRESSION_RTOL * max T`.
 /// The multipliers' round-off is about `eps * cond ~ 1e-16 * n^2`, far below this; a
 /// chain that really goes slack reaches `O(1)` negative tensions within a few steps.
@@ -66,12 +71,18 @@ pub fn snap_segments_per_length(pi2: f64, t_star_rtol: f64) -> f64 {
         .max(SNAP_MIN_SEGMENTS_PER_RADIUS / pi2)
 }
 
-/// The energy of `chain` at rest under gravity `pi3`, as `energy_of` reads it from a stepper
-/// at rest.
-pub fn rest_energy(chain: &InitialChain, pi3: f64) -> f64 {
-    (0..chain.x.len() - 1)
+/// The energy of `chain` at rest under gravity `pi3` with bending stiffness `bending`, as
+/// `energy_of` reads it from a stepper at rest (the bending energy of the arc's curvature
+/// added only with bending).
+pub fn rest_energy(chain: &InitialChain, pi3: f64, bending: f64) -> f64 {
+    let e = (0..chain.x.len() - 1)
         .map(|i| node_energy(node_mass(i, chain.ds), Vec2::zeros(), chain.x[i].y, pi3))
-        .fold(0.0, |e, x| e + x)
+        .fold(0.0, |e, x| e + x);
+    if bending > 0.0 {
+        e + crate::cpu::bending::bending_energy(&chain.x, chain.ds, bending)
+    } else {
+        e
+    }
 }
 
 /// The exact one-body motion of a scene with a falling mass (`None`: the prescribed drive), on
@@ -130,6 +141,11 @@ pub struct RunRecord {
     /// tension)`: booked, and the run went on ([`RunRecord::tension`]); [`RunRecord::finish`]
     /// decides whether it was the snap's.
     booked_compression: Option<(f64, f64)>,
+    /// With bending: the chain is a rod that may carry compression (it bends, it does not go
+    /// slack), so a negative tension neither ends the run nor sets the status; its first time
+    /// is `t_compress`.
+    rod: bool,
+    rod_compression: Option<f64>,
     /// With a fixed step: the largest `c dt / ds` and when it was reached.
     fixed_cfl_max: Option<(f64, f64)>,
     /// With a fixed step: when `c dt / ds` first passed [`CFL_STABLE_MAX`].
@@ -147,8 +163,9 @@ impl RunRecord {
                 Some(f) => lo.with_clock(f.clock_rate()),
                 None => lo,
             },
-            snap: SnapDetector::new(chain.ds, scene.segments_per_length as usize),
-            energy: EnergyLedger::new(rest_energy(chain, scene.pi3)),
+            snap: SnapDetector::new(chain.ds, scene.segments_per_length as usize)
+                .regularised(scene.bending > 0.0),
+            energy: EnergyLedger::new(rest_energy(chain, scene.pi3, scene.bending)),
             status: Status::Completed,
             status_reason: String::from("reached t_end"),
             status_time: None,
@@ -169,6 +186,8 @@ impl RunRecord {
             events_not_before: f64::NEG_INFINITY,
             events_declined: false,
             booked_compression: None,
+            rod: scene.bending > 0.0,
+            rod_compression: None,
             fixed_cfl_max: None,
             fixed_cfl_over: None,
         }
@@ -290,6 +309,13 @@ impl RunRecord {
     pub fn tension(&mut self, t_obs: f64, (tmin, tmax): (f64, f64), goes_on: bool) -> bool {
         self.t_min = self.t_min.min(tmin);
         let slack = tmin < -COMPRESSION_RTOL * tmax.abs();
+        if self.rod {
+            if slack && self.rod_compression.is_none() {
+                self.rod_compression = Some(t_obs);
+            }
+            self.t_max = self.t_max.max(tmax);
+            return false;
+        }
         if slack && self.booked_compression.is_none() {
             if !goes_on {
                 self.compressed(t_obs, tmin);
@@ -330,7 +356,12 @@ impl RunRecord {
         self.t_min = t.min_tension;
         self.t_max = t.max_tension;
         self.energy.balance = t.energy_balance;
-        self.booked_compression = t.booked_compression;
+        // A rod's compression is its first time only (`RunRecord::tension`).
+        if self.rod {
+            self.rod_compression = t.booked_compression.map(|(t, _)| t);
+        } else {
+            self.booked_compression = t.booked_compression;
+        }
         self.fixed_cfl_max = t.fixed_cfl_max;
         self.fixed_cfl_over = t.fixed_cfl_over;
     }
@@ -372,8 +403,20 @@ impl RunRecord {
             (None, Some([_, tp]), Some(tr)) => Some(format!(
                 "curvature peak at t = {tp:.6} and tip reversal at t = {tr:.6}; no exponent fit"
             )),
+            // A rod whose peak stayed resolved (`SnapDetector::finish`'s regularised peak):
+            // the peak's arrival at the free end and the reversal after it.
+            (None, None, Some(tr)) if self.rod && snap.t_kpeak.is_some() => Some(format!(
+                "resolved curvature peak (bending) at t = {:.6} and tip reversal at t = {tr:.6}",
+                snap.t_kpeak.unwrap_or(f64::NAN)
+            )),
             _ => None,
         };
+        // The time after which a failure leaves the snap valid: the fit window's end, or a
+        // rod's resolved peak.
+        let peak_end = snap
+            .window
+            .map(|w| w[1])
+            .or(snap.t_kpeak.filter(|_| self.rod));
         // A compression is the snap's if it came at or after the snap itself: the earliest of
         // the fitted t*, the curvature peak and the tip's reversal.
         let snap_time = [snap.fit_p6.map(|f| f.t_star), snap.t_kpeak, snap.t_reversal]
@@ -381,10 +424,8 @@ impl RunRecord {
             .flatten()
             .fold(f64::INFINITY, f64::min);
         let before_snap = self.booked_compression.is_some_and(|(t, _)| t < snap_time);
-        let snapped = match (seen, snap.window) {
-            (Some(what), Some(window))
-                if status_time.is_none_or(|t| t > window[1]) && !before_snap =>
-            {
+        let snapped = match (seen, peak_end) {
+            (Some(what), Some(end)) if status_time.is_none_or(|t| t > end) && !before_snap => {
                 status_reason = match status {
                     Status::Completed => what,
                     _ => format!("{what}; then {} ({status_reason})", status.as_str()),
@@ -510,6 +551,7 @@ impl RunRecord {
             pi2: scene.pi2,
             pi3: scene.pi3,
             mass_ratio: scene.mass_ratio,
+            bending: scene.bending,
             pulled_length: self.pulled_length,
             segments_per_length: scene.segments_per_length,
             segments: self.n_seg,
@@ -519,7 +561,7 @@ impl RunRecord {
             status_time,
             regime,
             health,
-            t_compress: compressed_at,
+            t_compress: compressed_at.or(self.rod_compression),
             t_end: scene.t_end,
             t_final,
             steps,
@@ -556,6 +598,11 @@ impl RunRecord {
             t_kpeak: snap.t_kpeak,
             kbar_peak: snap.kbar_peak,
             t_reversal: snap.t_reversal,
+            alpha_tau: snap
+                .alpha_local
+                .iter()
+                .find(|r| r[0] == ALPHA_TAU)
+                .map(|r| r[1]),
             alpha_local: snap.alpha_local,
             beta: snap.beta,
             // Set by `error::with_error_bars` where the scene asks for them.

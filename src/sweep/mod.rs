@@ -36,10 +36,11 @@ use std::path::{Path, PathBuf};
 use toml::Spanned;
 
 /// Scene keys an axis may sweep (the numeric ones).
-pub const SWEEPABLE_KEYS: [&str; 9] = [
+pub const SWEEPABLE_KEYS: [&str; 10] = [
     "chain.pi2",
     "chain.pi3",
     "chain.pulled_length",
+    "chain.bending",
     "drive.mass_ratio",
     "numerics.segments_per_length",
     "numerics.cfl",
@@ -366,9 +367,11 @@ pub fn nodes_and_steps(s: &Scene) -> (f64, f64) {
     let l_end = 1.0 + std::f64::consts::PI * s.pi2 + s.pulled_length;
     let nodes = n * l_end + 2.0;
     let tension = 1.6 * (1.0 + s.pi3) * l_end;
+    // With bending the step follows the bending wave too (`cpu::bending::wave_speed_squared`).
+    let c2 = crate::cpu::bending::wave_speed_squared(tension, s.bending, 1.0 / n);
     let steps = match s.dt {
         Some(dt) => s.t_end / dt,
-        None => s.t_end * tension.sqrt() / (s.cfl / n),
+        None => s.t_end * c2.sqrt() / (s.cfl / n),
     };
     (nodes, steps)
 }

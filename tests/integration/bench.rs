@@ -29,6 +29,8 @@ fn a_profiled_run_is_the_same_run_and_books_every_step() {
         let t: u64 = prof.banks.iter().map(|b| b.ticks[p as usize]).sum();
         if p == Phase::AccelerationForces {
             assert_eq!(t, 0, "a plain run computed the forces of its states");
+        } else if p == Phase::Bending {
+            assert_eq!(t, 0, "a string took bending passes");
         } else {
             assert!(t > 0, "no time in {}", p.name());
         }

@@ -118,7 +118,7 @@ fn step_structs_match_the_wgsl_structs() {
                 with_gravity, sample_offset, steps_per_dispatch, trip_budget, worst_trips,
                 hist_offset, hist_cap, trace, events, interval, shape_interval, series,
                 series_offset, series_cap, series_step_words, dt_fixed, scheme, _pad_scheme,
-                mass_ratio, lo_clock),
+                mass_ratio, lo_clock, bending, _pad_bending),
             std::mem::size_of::<StepParams>(),
         ),
         (
@@ -721,6 +721,59 @@ fn a_falling_mass_on_the_gpu_matches_the_cpu() {
     assert!(snapped >= 1, "no run snapped");
 }
 
+/// Bending stiffness (`chain.bending`) on the device: node by node after [`NODE_STEPS`]
+/// steps at the node tolerances (with a falling mass too, whose end feels the bending force);
+/// and whole runs of both schemes, with and without gravity, at the device check's
+/// tolerances: the step rule's bending wave, the energy ledger's bending terms, a rod's
+/// compression and its regularised peak (fitted on the host from the device's history).
+#[test]
+fn a_rod_with_bending_on_the_gpu_matches_the_cpu() {
+    use atwood::scene::Scheme;
+    let Some(ctx) = context() else { return };
+    for (i, (b, pi1)) in [(1e-4, 0.0), (1e-3, 0.1)].into_iter().enumerate() {
+        let scene = Scene {
+            bending: b,
+            mass_ratio: pi1,
+            ..scenes(40, 2.0)[i + 1]
+        };
+        compare_node_by_node(&ctx, &scene);
+    }
+    let mut runs = Vec::new();
+    for scheme in [Scheme::Shake, Scheme::FastProjection] {
+        for (pi3, b) in [(0.0, 1e-4), (1.0, 1e-3)] {
+            runs.push(Scene {
+                scheme,
+                bending: b,
+                t_end: 1.6,
+                ..Scene::with_defaults(1.0 / (2.0 * PI), pi3, 60)
+            });
+        }
+    }
+    let gpu = summaries_on(&ctx, &runs);
+    let mut peaks = 0;
+    for (scene, (g, _)) in runs.iter().zip(gpu) {
+        let c = run_scene(scene);
+        eprintln!(
+            "{:?} pi3 {} B {}: {} / {}, t_kpeak {:?} / {:?}, E {:?} / {:?}",
+            scene.scheme,
+            scene.pi3,
+            scene.bending,
+            c.status_reason,
+            g.status_reason,
+            c.t_kpeak,
+            g.t_kpeak,
+            c.energy_balance,
+            g.energy_balance
+        );
+        let d = atwood::report::gpu_check::run_differences(&c, &g);
+        assert!(d.is_empty(), "{scene:?}: {d:#?}");
+        assert_eq!(g.bending, scene.bending);
+        assert_eq!(g.t_compress.is_some(), c.t_compress.is_some());
+        peaks += c.kbar_peak.is_some() as usize;
+    }
+    assert!(peaks >= 1, "no run found its peak");
+}
+
 /// The device's bookkeeping (`book_step`) is the twin of `RunRecord`'s per-step calls: fed
 /// the same per-step values (the trace), the host's ledger gives the same totals. Same
 /// numbers added in the same order, so equal up to fused multiply-adds on the device.
@@ -742,7 +795,7 @@ fn the_device_books_each_step_as_the_cpu_record_does() {
     let Some(ctx) = context() else { return };
     let scene = &scenes(40, 2.0)[3];
     let chain = initial_chain(scene.pi2, scene.pulled_length, scene.segments_per_length).unwrap();
-    let e0 = rest_energy(&chain, scene.pi3);
+    let e0 = rest_energy(&chain, scene.pi3, scene.bending);
     // The energy at rest lowered by `shift`: a shift of 1 makes the first check a large gain.
     for shift in [0.0, 1.0] {
         let run = ctx

@@ -2,6 +2,7 @@
 //! module tests one part of the engine as a user or a caller of the library meets it.
 
 mod bench;
+mod bending;
 mod check;
 mod cli;
 mod common;

@@ -31,6 +31,7 @@ fn assert_finite(s: &RunSummary) {
                     "t_star_err",
                     "alpha_err",
                     "t_kpeak_err",
+                    "alpha_tau",
                     "beta_err",
                     "t_lo",
                     "t_lo_rel_err",
