@@ -729,14 +729,38 @@ fn bending_energy_at(f: u32, o: u32, j: u32, p: StepParams) -> f64 {
     return 0.5lf * p.bending / p.ds * (k * k);
 }
 
+// Twin of `stiffening` (src/cpu/bending.rs): (1 + k^2/4) (1 + 3 k^2/4), how much stiffer an
+// angle of curvature k is than a straight one.
+fn stiffening(k: f64) -> f64 {
+    let k2 = k * k;
+    return (1.0lf + 0.25lf * k2) * (1.0lf + 0.75lf * k2);
+}
+
 // Twin of `wave_speed_squared` (src/cpu/bending.rs): the step rule's squared wave speed, the
-// tension t_max plus the bending wave's 4 B / ds^2 (t_max exactly without bending).
-fn wave_speed_squared(t_max: f64, p: StepParams) -> f64 {
+// tension t_max plus the bending wave's 4 B S / ds^2 with S the state's largest stiffening
+// (t_max exactly without bending).
+fn wave_speed_squared(t_max: f64, p: StepParams, s: f64) -> f64 {
     var c2 = t_max;
     if bent(p) {
-        c2 = t_max + 4.0lf * p.bending / (p.ds * p.ds);
+        c2 = t_max + 4.0lf * p.bending * s / (p.ds * p.ds);
     }
     return c2;
+}
+
+// The largest stiffening of the angles of the configuration in node field f (1 without
+// bending; `Stepper::bend_stiffening`, which the CPU keeps from the bending pass of the state).
+// The same value on every invocation.
+fn stiffening_max(lid: u32, p: StepParams, f: u32) -> f64 {
+    let o = p.offset;
+    let n = p.n_nodes - 1u;
+    var s_loc = 1.0lf;
+    if bent(p) {
+        for (var j = lid + 1u; j < n; j += WG) {
+            count_trip();
+            s_loc = max(s_loc, stiffening(angle_at(f, o, j, p.ds * p.ds).k));
+        }
+    }
+    return reduce_max2(lid, vec2<f64>(s_loc, 0.0lf)).x;
 }
 
 // One block row of the constraint system, as `assemble_row` builds it.
@@ -1073,7 +1097,7 @@ fn may_step(lid: u32, r: u32, p: StepParams, written: u32) -> bool {
 // Twin of `next_dt` (src/cpu/run.rs), with `Stepper::rotation_rate_max` (src/cpu/step.rs): the
 // tension-following CFL step, the rotation limit, the growth limit, and no sliver of a last step
 // before t_end. `st0`: the run's state at the step's start. The same value on every invocation.
-fn next_dt(lid: u32, p: StepParams, st0: RunState) -> f64 {
+fn next_dt(lid: u32, p: StepParams, st0: RunState, s: f64) -> f64 {
     let o = p.offset;
     let n = p.n_nodes - 1u;
     let ds = p.ds;
@@ -1090,7 +1114,7 @@ fn next_dt(lid: u32, p: StepParams, st0: RunState) -> f64 {
         t_max = st0.tension_max_vel;
     }
     t_max = max(t_max, 1e-300lf);
-    var h = p.cfl * ds / sqrt(wave_speed_squared(t_max, p));
+    var h = p.cfl * ds / sqrt(wave_speed_squared(t_max, p, s));
     if w_max > 0.0lf {
         h = min(h, MAX_ROTATION_PER_STEP / w_max);
     }
@@ -1112,12 +1136,12 @@ fn next_dt(lid: u32, p: StepParams, st0: RunState) -> f64 {
 // Twin of `RunRecord::fixed_step_cfl` (src/summary/record.rs), as `run_scene_full` calls it
 // before a fixed step `h` from t0: the CFL number c h / ds with the latest largest tension (the
 // bound before the first step), its largest value and when it first passed CFL_STABLE_MAX.
-fn book_fixed_step(r: u32, p: StepParams, st0: RunState, h: f64) {
+fn book_fixed_step(r: u32, p: StepParams, st0: RunState, h: f64, s: f64) {
     var t_max = p.tension_bound;
     if st0.have_force_vel != 0u {
         t_max = st0.tension_max_vel;
     }
-    let c = h * sqrt(wave_speed_squared(max(t_max, 0.0lf), p)) / p.ds;
+    let c = h * sqrt(wave_speed_squared(max(t_max, 0.0lf), p, s)) / p.ds;
     if books[r].fc_max_t < 0.0lf || c > books[r].fc_max {
         books[r].fc_max = c;
         books[r].fc_max_t = st0.t;
@@ -2746,9 +2770,11 @@ fn step(
         let st0 = state[r];
         let t0 = st0.t;
         phase = PH_STEP_SIZE;
-        let h = next_dt(lid, p, st0);
+        // The largest stiffening of the state's angles (with bending; 1 without).
+        let s_bend = stiffening_max(lid, p, N_X);
+        let h = next_dt(lid, p, st0, s_bend);
         if p.dt_fixed > 0.0lf && lid == 0u {
-            book_fixed_step(r, p, st0, h);
+            book_fixed_step(r, p, st0, h, s_bend);
         }
         let t1 = t0 + h;
         let fast = p.scheme == SCHEME_FAST_PROJECTION;

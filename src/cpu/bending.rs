@@ -20,8 +20,11 @@
 //!
 //! The stiffest mode of the linearised operator, `ds y'' = -(B / ds^3) D^T D y` with `D` the
 //! second difference (`|D^T D| <= 16`, the half mass of the free end included), has
-//! `omega_max^2 <= 16 B / ds^4`, next to the tension's `4 T / ds^2`: the step rule's wave speed
-//! is `sqrt(T + 4 B / ds^2)` ([`wave_speed_squared`]).
+//! `omega_max^2 <= 16 B / ds^4`, next to the tension's `4 T / ds^2`. Away from straight the
+//! stiffness of an angle grows: `d^2 E_i / d theta_i^2 = (B / ds) (1 + k^2/4) (1 + 3 k^2/4)`
+//! ([`stiffening`], 2.7 at `theta = 1.05`). The step rule's wave speed is
+//! `sqrt(T + 4 B S / ds^2)` with `S` the largest stiffening of the state
+//! ([`wave_speed_squared`]).
 
 use crate::math::Vec2;
 
@@ -32,16 +35,25 @@ fn cross(a: Vec2, b: Vec2) -> f64 {
 }
 
 /// The squared wave speed of the step rule (units of `a L`): the tension `t_max` (units of
-/// `rho a L`) plus the bending term `4 B / ds^2`, so that `cfl ds / sqrt(..)` bounds
-/// `h omega_max` by `2 cfl` for both waves together (module docs). With `bending = 0` it is
-/// `t_max` exactly.
+/// `rho a L`) plus the bending term `4 B S / ds^2`, `S` the largest [`stiffening`] of the
+/// state's angles, so that `cfl ds / sqrt(..)` bounds `h omega_max` by `2 cfl` for both waves
+/// together (module docs). With `bending = 0` it is `t_max` exactly.
 #[inline]
-pub fn wave_speed_squared(t_max: f64, bending: f64, ds: f64) -> f64 {
+pub fn wave_speed_squared(t_max: f64, bending: f64, ds: f64, stiffening: f64) -> f64 {
     if bending > 0.0 {
-        t_max + 4.0 * bending / (ds * ds)
+        t_max + 4.0 * bending * stiffening / (ds * ds)
     } else {
         t_max
     }
+}
+
+/// How much stiffer an angle of curvature `k = 2 tan(theta / 2)` is than a straight one:
+/// `(d^2 E / d theta^2) / (B / ds) = (1 + k^2/4) (1 + 3 k^2/4)` (with `dk/dtheta = 1 + k^2/4`).
+/// Twin of `stiffening` in kernels/step.wgsl.
+#[inline]
+pub fn stiffening(k: f64) -> f64 {
+    let k2 = k * k;
+    (1.0 + 0.25 * k2) * (1.0 + 0.75 * k2)
 }
 
 /// The discrete curvature `k = 2 (a x b) / (ds^2 + a . b)` of the angle between segments `a`
@@ -63,21 +75,24 @@ fn angle_gradient(a: Vec2, b: Vec2, ds2: f64) -> Option<(f64, Vec2, Vec2)> {
 }
 
 /// The bending forces `-grad E` (units of `rho a L`) of configuration `x` into `force` (one
-/// per node, the pulled end's last), for stiffness `bending`. Returns false where the chain
-/// folds back at some node (the forces are then not finite). One pass over the angles, each
-/// adding to its three nodes.
-pub fn bending_forces(x: &[Vec2], ds: f64, bending: f64, force: &mut [Vec2]) -> bool {
+/// per node, the pulled end's last), for stiffness `bending`, and the largest [`stiffening`]
+/// of its angles (at least 1). `None` where the chain folds back at some node (the forces are
+/// then left not finite). One pass over the angles, each adding to its three nodes.
+pub fn bending_forces(x: &[Vec2], ds: f64, bending: f64, force: &mut [Vec2]) -> Option<f64> {
     let n = x.len() - 1;
     let force = &mut force[..n + 1];
     force.fill(Vec2::zeros());
     let ds2 = ds * ds;
     let c = bending / ds;
     let mut a = x[1] - x[0];
+    let mut s_max = 1.0f64;
     for i in 1..n {
         let b = x[i + 1] - x[i];
         let Some((k, dk_da, dk_db)) = angle_gradient(a, b, ds2) else {
-            return false;
+            force.fill(Vec2::new(f64::NAN, f64::NAN));
+            return None;
         };
+        s_max = s_max.max(stiffening(k));
         // dE/dk = (B / ds) k; a = x_i - x_{i-1}, b = x_{i+1} - x_i.
         let s = c * k;
         force[i - 1] += s * dk_da;
@@ -85,7 +100,7 @@ pub fn bending_forces(x: &[Vec2], ds: f64, bending: f64, force: &mut [Vec2]) -> 
         force[i + 1] -= s * dk_db;
         a = b;
     }
-    true
+    Some(s_max)
 }
 
 /// The bending energy `E = sum_i B / (2 ds) k_i^2` of configuration `x` (units of
@@ -146,7 +161,7 @@ mod tests {
         let mut x = chain(9, ds, |i| 0.3 * (i as f64).sin());
         x[4] += Vec2::new(1e-3, -2e-3);
         let mut f = vec![Vec2::zeros(); x.len()];
-        assert!(bending_forces(&x, ds, b, &mut f));
+        assert!(bending_forces(&x, ds, b, &mut f).is_some());
         let step = 1e-6;
         let scale = f.iter().map(|v| v.norm()).fold(0.0, f64::max);
         for j in 0..x.len() {
@@ -174,7 +189,7 @@ mod tests {
         let ds = 0.1;
         let x = chain(5, ds, |_| 0.0);
         let mut f = vec![Vec2::new(1.0, 1.0); x.len()];
-        assert!(bending_forces(&x, ds, 1.0, &mut f));
+        assert_eq!(bending_forces(&x, ds, 1.0, &mut f), Some(1.0));
         // Round-off of the coordinates (1e-17) over ds^3 (the force's scale B / ds^3 = 1e3).
         assert!(f.iter().all(|v| v.norm() < 1e-11), "{f:?}");
         // Segments 0 and 1 exactly opposite: ds^2 + a . b = 0.
@@ -184,9 +199,28 @@ mod tests {
             Vec2::new(0.0, 0.0),
             Vec2::new(0.0, ds),
         ];
-        assert!(!bending_forces(&folded, ds, 1.0, &mut f));
+        assert!(bending_forces(&folded, ds, 1.0, &mut f).is_none());
+        assert!(f[..folded.len()].iter().all(|v| v.x.is_nan()));
         assert_eq!(bending_energy(&folded, ds, 1.0), f64::INFINITY);
-        assert_eq!(wave_speed_squared(2.5, 0.0, ds), 2.5);
-        assert!((wave_speed_squared(2.5, 1e-3, ds) - 2.9).abs() < 1e-14);
+        assert_eq!(wave_speed_squared(2.5, 0.0, ds, 3.0), 2.5);
+        assert!((wave_speed_squared(2.5, 1e-3, ds, 2.0) - 3.3).abs() < 1e-14);
+    }
+
+    #[test]
+    fn the_stiffening_is_the_angle_energys_second_derivative() {
+        // d^2/dtheta^2 of k^2 / 2 with k = 2 tan(theta / 2), by central differences.
+        let e = |t: f64| 0.5 * (2.0 * (0.5 * t).tan()).powi(2);
+        for theta in [0.0, 0.3, 1.05, -2.0] {
+            let h = 1e-4;
+            let d2 = (e(theta + h) - 2.0 * e(theta) + e(theta - h)) / (h * h);
+            let s = stiffening(2.0 * (0.5 * theta).tan());
+            assert!((d2 - s).abs() < 1e-6 * s, "theta {theta}: {d2} against {s}");
+        }
+        // The largest of a chain's angles.
+        let ds = 0.1;
+        let x = chain(4, ds, |i| if i == 2 { 1.05 } else { 0.1 });
+        let mut f = vec![Vec2::zeros(); x.len()];
+        let s = bending_forces(&x, ds, 1.0, &mut f).unwrap();
+        assert!((s - stiffening(2.0 * 0.525f64.tan())).abs() < 1e-12);
     }
 }

@@ -844,9 +844,10 @@ pub fn run_group(
                 &s.scene,
                 g.ds,
                 g.t[l],
-                g.tension_max_latest(l),
+                g.tension_max_latest(l).unwrap_or(s.rec.tension_bound),
+                // No bending in the lanes (`lanes_take`).
+                1.0,
                 || w[l],
-                s.rec.tension_bound,
                 s.rec.dt_prev,
             );
             if s.scene.dt.is_some() {

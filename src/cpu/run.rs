@@ -29,32 +29,33 @@ pub fn next_dt(st: &Stepper, scene: &Scene, tension_bound: f64, dt_prev: Option<
         scene,
         st.ds,
         st.t,
-        st.tension_max_latest(),
+        st.tension_max_latest().unwrap_or(tension_bound),
+        st.bend_stiffening,
         || st.rotation_rate_max(),
-        tension_bound,
         dt_prev,
     )
 }
 
 /// [`next_dt`] from its inputs: the segment length `ds`, the time `t`, the latest largest
-/// tension (`None` before the first step: `tension_bound`) and the largest rotation rate
+/// tension (before the first step: the run's tension bound), the largest stiffening of the
+/// state's angles (with bending: [`crate::cpu::bending::stiffening`]) and the largest rotation rate
 /// (asked for only without a fixed `dt`). The lanes of [`crate::cpu::lockstep`] choose each
 /// lane's step with it.
 pub fn step_size(
     scene: &Scene,
     ds: f64,
     t: f64,
-    tension_latest: Option<f64>,
+    tension: f64,
+    stiffening: f64,
     rotation_rate: impl FnOnce() -> f64,
-    tension_bound: f64,
     dt_prev: Option<f64>,
 ) -> f64 {
     let mut h = match scene.dt {
         Some(dt) => dt,
         None => {
-            let t_max = tension_latest.unwrap_or(tension_bound).max(1e-300);
+            let t_max = tension.max(1e-300);
             // With bending the bending wave's term joins the tension's.
-            let c2 = wave_speed_squared(t_max, scene.bending, ds);
+            let c2 = wave_speed_squared(t_max, scene.bending, ds, stiffening);
             let mut h = scene.cfl * ds / c2.sqrt();
             let w = rotation_rate();
             if w > 0.0 {
@@ -135,7 +136,7 @@ fn run_scene_inner(
         if scene.dt.is_some() {
             // A fixed step: how far past the CFL number the tension takes it.
             let t_max = st.tension_max_latest().unwrap_or(rec.tension_bound);
-            let c2 = wave_speed_squared(t_max.max(0.0), scene.bending, st.ds);
+            let c2 = wave_speed_squared(t_max.max(0.0), scene.bending, st.ds, st.bend_stiffening);
             rec.fixed_step_cfl(st.t, h * c2.sqrt() / st.ds);
         }
         st.mark(Phase::Bookkeeping);

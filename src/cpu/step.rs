@@ -145,6 +145,10 @@ pub struct Stepper {
     pub(crate) bend: Vec<Vec2>,
     /// Bending forces of the state a step has reached (`x_new`); empty without bending.
     pub(crate) bend_new: Vec<Vec2>,
+    /// The largest [`crate::cpu::bending::stiffening`] of the angles of `x` (the step rule's;
+    /// 1 without bending).
+    pub bend_stiffening: f64,
+    bend_stiffening_new: f64,
     /// The bending force on the pulled end at `t_obs` (the drive's work through it enters
     /// the energy ledger; zero without bending).
     pub bend_end_obs: Vec2,
@@ -349,9 +353,11 @@ impl Stepper {
         // The bending forces only where the scene asks for bending.
         let bend_len = if bending > 0.0 { n_nodes } else { 0 };
         let mut bend = vec![Vec2::zeros(); bend_len];
+        let mut bend_stiffening = 1.0;
         if bending > 0.0 {
-            // A chain at rest does not fold back; were it to, its first step fails.
-            bending_forces(&x, ds, bending, &mut bend);
+            // A chain at rest does not fold back; were it to, its forces are NaN and its first
+            // step fails non-finite.
+            bend_stiffening = bending_forces(&x, ds, bending, &mut bend).unwrap_or(1.0);
         }
         let mut st = Self {
             ds,
@@ -366,6 +372,8 @@ impl Stepper {
             bend_end_obs: bend.last().copied().unwrap_or_else(Vec2::zeros),
             bend_new: vec![Vec2::zeros(); bend_len],
             bend,
+            bend_stiffening,
+            bend_stiffening_new: 1.0,
             x_end0: x[n_nodes - 1],
             x_scale,
             t: 0.0,
@@ -507,6 +515,7 @@ impl Stepper {
         if self.bending > 0.0 {
             self.bend_end_obs = self.bend[self.n_segments()];
             std::mem::swap(&mut self.bend, &mut self.bend_new);
+            self.bend_stiffening = self.bend_stiffening_new;
         }
         self.t_obs = self.t;
         self.t = t1;
@@ -527,9 +536,13 @@ impl Stepper {
     /// bending; a chain folded back at a node is a non-finite step.
     fn bending_new(&mut self) -> Result<(), StepError> {
         if self.bending > 0.0 {
-            if !bending_forces(&self.x_new, self.ds, self.bending, &mut self.bend_new) {
+            // The tail of the stage before (fast projection's velocities and forces).
+            self.mark(Phase::VelocityStage);
+            let Some(s) = bending_forces(&self.x_new, self.ds, self.bending, &mut self.bend_new)
+            else {
                 return Err(StepError::NonFinite);
-            }
+            };
+            self.bend_stiffening_new = s;
             self.mark(Phase::Bending);
         }
         Ok(())
@@ -623,6 +636,7 @@ impl Stepper {
                 rhs[i] = -Vec2::new(r_con, r_len);
             }
             if self.bending > 0.0 {
+                mark_in(&mut self.profile, Phase::AccelerationForces);
                 // The bending accelerations M^-1 F_bend join a0: in the length rows'
                 // e . (a0_{i+1} - a0_i) and the contact rows' n . a0_i (the prescribed end's
                 // inverse mass is 0).
@@ -911,6 +925,7 @@ impl Stepper {
         }
         self.x_new[n] = x_end;
         if self.bending > 0.0 {
+            self.mark(Phase::PositionPass);
             // x* += h^2 M^-1 F_bend(x_n): the bending force in the symplectic Euler step.
             x2_max = max_of(x2_max, self.add_bending(false, h * h, Scratch::XNew));
         }
@@ -1048,6 +1063,7 @@ impl Stepper {
             };
         }
         if self.bending > 0.0 {
+            self.mark(Phase::VelocityStage);
             // v_tilde += h/2 M^-1 F_bend(x_{n+1}).
             self.add_bending(true, 0.5 * h, Scratch::XTilde);
         }

@@ -300,7 +300,17 @@ impl SnapDetector {
         }
         let s = &self.samples;
         let mut out = SnapReport::default();
-        let Some(i_end) = s.iter().position(|x| x.theta_max >= THETA_RESOLVED) else {
+        // With bending only the peak's first arrival at the free end counts: a later whip
+        // that turns by THETA_RESOLVED is not the snap.
+        let arrival = if self.regularised {
+            self.peak_return().unwrap_or(s.len())
+        } else {
+            s.len()
+        };
+        let Some(i_end) = s[..arrival]
+            .iter()
+            .position(|x| x.theta_max >= THETA_RESOLVED)
+        else {
             if self.regularised {
                 return self.regularised_peak();
             }
@@ -357,8 +367,19 @@ impl SnapDetector {
 }
 
 impl SnapDetector {
-    /// The snap of a chain with bending whose curvature peak stays resolved (no sample turns
-    /// by [`THETA_RESOLVED`]): there is no blow-up to fit, and the snap is the peak's first
+    /// The first sample whose curvature-weighted position `<sbar>` has come back by
+    /// [`PEAK_RETURN`] from its running minimum: the end of the peak's first arrival at the free
+    /// end (`None`: still approaching).
+    fn peak_return(&self) -> Option<usize> {
+        let mut s_min = f64::INFINITY;
+        self.samples.iter().position(|x| {
+            s_min = s_min.min(x.s_mean);
+            x.s_mean > s_min + PEAK_RETURN
+        })
+    }
+
+    /// The snap of a chain with bending whose curvature peak stays resolved (no sample of its
+    /// arrival turns by [`THETA_RESOLVED`]): there is no blow-up to fit, and the snap is the peak's first
     /// arrival at the free end. The arrival ends at the first sample whose curvature-weighted
     /// position `<sbar>` has come back by [`PEAK_RETURN`] from its running minimum (the peak
     /// has left the tip); `t_kpeak` and `kbar_peak` are the largest `Kbar_6` up to there
@@ -372,11 +393,7 @@ impl SnapDetector {
     fn regularised_peak(&self) -> SnapReport {
         let s = &self.samples;
         let mut out = SnapReport::default();
-        let mut s_min = f64::INFINITY;
-        let Some(i_back) = s.iter().position(|x| {
-            s_min = s_min.min(x.s_mean);
-            x.s_mean > s_min + PEAK_RETURN
-        }) else {
+        let Some(i_back) = self.peak_return() else {
             return out;
         };
         let i_max = (0..i_back)
@@ -655,6 +672,67 @@ mod tests {
             t += dt;
         }
         d
+    }
+
+    /// A rod's history: `Kbar_6 = 3 ((t* - t)^2 + eps^2)^(-alpha/2)`, a peak of `3 eps^-alpha`
+    /// at `t*` that stays resolved (turning angles below THETA_RESOLVED), the peak's position
+    /// `<sbar>` reaching the free end at `t*` and coming back after it (four times as fast as it
+    /// came), the tip reversing
+    /// `0.002` after `t*`; then, from `t* + 0.1`, a whip that curves the chain more and does turn
+    /// by THETA_RESOLVED.
+    fn rod_history(t_star: f64, alpha: f64, eps: f64, t_last: f64) -> SnapDetector {
+        let mut d = SnapDetector::new(1e-3, 1000).regularised(true);
+        let dt = 1e-4;
+        let mut t = 0.5;
+        while t < t_last {
+            let tau = t_star - t;
+            let whip = t > t_star + 0.1;
+            let k = if whip {
+                10.0 * eps.powf(-alpha)
+            } else {
+                (tau * tau + eps * eps).powf(-0.5 * alpha)
+            };
+            d.samples.push(Sample {
+                t,
+                k6: 3.0 * k,
+                k8: 5.0 * k,
+                theta_max: if whip { THETA_RESOLVED } else { 0.05 },
+                i_peak: if tau.abs() < 0.01 { 5 } else { 500 },
+                s_mean: if tau > 0.0 { 0.5 * tau } else { -2.0 * tau },
+                l_straight: 0.1,
+                tip_turn: if t < t_star + 0.002 { 1.0 } else { -1.0 },
+            });
+            t += dt;
+        }
+        d
+    }
+
+    #[test]
+    fn a_rods_resolved_peak_is_its_snap() {
+        let (t_star, alpha, eps) = (1.4, 0.7, 1e-3);
+        let r = rod_history(t_star, alpha, eps, 1.7).finish();
+        // The peak's arrival ends where <sbar> is back by PEAK_RETURN (at t* + 0.05, before the
+        // whip, which curves the chain more but is not the snap).
+        let (tk, kp) = (r.t_kpeak.unwrap(), r.kbar_peak.unwrap());
+        assert!((tk - t_star).abs() < 1e-4, "t_kpeak {tk}");
+        assert!(
+            (kp / (3.0 * eps.powf(-alpha)) - 1.0).abs() < 1e-2,
+            "kbar_peak {kp}"
+        );
+        assert!(r.window.is_none() && r.fit_p6.is_none() && r.beta.is_none());
+        let tr = r.t_reversal.unwrap();
+        assert!((tr - (t_star + 0.002)).abs() < 2e-4, "t_reversal {tr}");
+        // Far from the peak the local exponent is alpha (at tau = 1/8, (tau/eps)^2 = 1.6e4).
+        let a = r.alpha_local.iter().find(|p| p[0] == 0.125).unwrap()[1];
+        assert!((a / alpha - 1.0).abs() < 2e-3, "alpha_local {a}");
+        // The string's detector has no resolved peak: it looks only for a blow-up, ending at
+        // the whip's turning, and finds none before it.
+        let mut string = rod_history(t_star, alpha, eps, 1.7);
+        string.regularised = false;
+        assert!(string.finish().t_kpeak.is_none());
+        // A history that ends before the peak has come back reports nothing.
+        let short = rod_history(t_star, alpha, eps, t_star + 0.02).finish();
+        assert_eq!(short, SnapReport::default());
     }
 
     /// The smoothed derivative's relative error for a power law is about

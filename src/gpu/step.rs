@@ -259,12 +259,13 @@ pub const LAVAPIPE_LOOP_LIMIT: u32 = 65535;
 /// `hist_cap` entries). For the prescribed drive (no falling mass's clock).
 pub fn worst_step_trips(n_rows: usize, hist_cap: u32, wg: u32) -> u32 {
     let (nc, b) = partition(n_rows);
-    worst_step_trips_for(n_rows, nc, b, hist_cap, wg, false)
+    worst_step_trips_for(n_rows, nc, b, hist_cap, wg, false, false)
 }
 
 /// [`worst_step_trips`] for a solve partitioned into `nc` chunks of `b` rows; with `clock`
 /// where the lift-off fit is in a falling mass's clock, the tail adds [`CLOCK_FIT_TRIPS`] and
-/// [`CLOCK_TRIPS`] per history entry of an invocation (the kernel's `trips_left`).
+/// [`CLOCK_TRIPS`] per history entry of an invocation (the kernel's `trips_left`); with
+/// `bending` the step's start adds one strided loop and a reduction (`stiffening_max`).
 pub fn worst_step_trips_for(
     n_rows: usize,
     nc: u32,
@@ -272,6 +273,7 @@ pub fn worst_step_trips_for(
     hist_cap: u32,
     wg: u32,
     clock: bool,
+    bending: bool,
 ) -> u32 {
     let wg = wg as u64;
     let l = (n_rows as u64).div_ceil(wg);
@@ -279,7 +281,10 @@ pub fn worst_step_trips_for(
     let trees = 20 + 4 * (wg.ilog2() as u64 - 6);
     let per_pass = 5 * l + 3 * b as u64 + 2 * nc as u64 + trees;
     let blocks = wg / 64 - 1;
-    let bound = (40 + 6 + 6) * per_pass + 14 * l + 336 + (wg - 64) + blocks * (36 + 8);
+    let mut bound = (40 + 6 + 6) * per_pass + 14 * l + 336 + (wg - 64) + blocks * (36 + 8);
+    if bending {
+        bound += l + trees;
+    }
     let mut tail = STEP_TAIL_TRIPS as u64
         + TAIL_FOLD_TRIPS as u64 * blocks
         + 4 * l
@@ -400,6 +405,7 @@ impl StepParams {
             self.hist_cap,
             wg,
             self.mass_ratio > 0.0,
+            self.bending > 0.0,
         )
         .min(self.trip_budget);
     }

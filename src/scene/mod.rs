@@ -379,8 +379,9 @@ pub fn dt_stable_max(scene: &Scene) -> f64 {
     .0
 }
 
-/// [`dt_stable_max`] of a chain, and the wave speed `c = sqrt(max T + 4 B / ds^2)` it comes
-/// from (the bending wave's term only with bending: [`crate::cpu::bending::wave_speed_squared`]).
+/// [`dt_stable_max`] of a chain, and the wave speed `c = sqrt(max T + 4 B S / ds^2)` it comes
+/// from (the bending wave's term only with bending: [`crate::cpu::bending::wave_speed_squared`],
+/// with `S` the stiffening of the arc's turning `2 asin(ds / 2R)` at rest).
 fn dt_bound(
     pi2: f64,
     pi3: f64,
@@ -390,7 +391,10 @@ fn dt_bound(
 ) -> (f64, f64) {
     let ds = 1.0 / segments_per_length as f64;
     let t_max = tension_max_before_lift_off(pi2, pi3, pulled_length);
-    let c = crate::cpu::bending::wave_speed_squared(t_max, bending, ds).sqrt();
+    // k = 2 tan(dtheta / 2) with dtheta = 2 asin(ds / 2R).
+    let arc_k = 2.0 * (ds / (2.0 * pi2)).min(1.0).asin().tan();
+    let s = crate::cpu::bending::stiffening(arc_k);
+    let c = crate::cpu::bending::wave_speed_squared(t_max, bending, ds, s).sqrt();
     (CFL_STABLE_MAX / segments_per_length as f64 / c, c)
 }
 

@@ -901,10 +901,16 @@ fn dt_of(
                     origin,
                     key: "numerics.dt",
                     value: number(v),
-                    allowed: format!(
-                        "(0, {bound:.4e}] at {segments_per_length} segments per L: c dt/ds <= {CFL_STABLE_MAX} (the stability limit of scheme \"shake\") with c = sqrt(max T + 4 bending/ds^2) = {c:.4} before lift-off (exact solution; chain.bending = {})",
-                        number(bending)
-                    ),
+                    allowed: if bending > 0.0 {
+                        format!(
+                            "(0, {bound:.4e}] at {segments_per_length} segments per L: c dt/ds <= {CFL_STABLE_MAX} (the stability limit measured for scheme \"shake\", and with bending for both schemes) with c = sqrt(max T + 4 bending S/ds^2) = {c:.4} before lift-off (exact solution; chain.bending = {}, S the stiffening of the arc's angles)",
+                            number(bending)
+                        )
+                    } else {
+                        format!(
+                            "(0, {bound:.4e}] at {segments_per_length} segments per L: c dt/ds <= {CFL_STABLE_MAX} (the stability limit of scheme \"shake\") with c = sqrt(max T) = {c:.4} before lift-off (exact solution)"
+                        )
+                    },
                 });
             }
             Some(v)

@@ -386,7 +386,7 @@ summary_fields! {
     t_reversal: Option<f64> = (
         TIME, "time the curvature near the free end changed sign", Grid),
     alpha_tau: Option<f64> = (
-        "1", "local exponent at t* - t = 1/8 (from alpha_local; t* = t_kpeak with bending)", Column),
+        "1", "local exponent at t* - t = 1/8 (from alpha_local; t* = t_kpeak for a rod's resolved peak)", Column),
     alpha_local: Vec<[f64; 2]> = (
         "sqrt(L/a), 1", "rows [t* - t, -d ln Kbar_6 / d ln(t* - t)]", Rows),
     alpha_local_err: Vec<[f64; 2]> = (

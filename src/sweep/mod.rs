@@ -368,7 +368,7 @@ pub fn nodes_and_steps(s: &Scene) -> (f64, f64) {
     let nodes = n * l_end + 2.0;
     let tension = 1.6 * (1.0 + s.pi3) * l_end;
     // With bending the step follows the bending wave too (`cpu::bending::wave_speed_squared`).
-    let c2 = crate::cpu::bending::wave_speed_squared(tension, s.bending, 1.0 / n);
+    let c2 = crate::cpu::bending::wave_speed_squared(tension, s.bending, 1.0 / n, 1.0);
     let steps = match s.dt {
         Some(dt) => s.t_end / dt,
         None => s.t_end * c2.sqrt() / (s.cfl / n),

@@ -1,7 +1,9 @@
 //! Bending stiffness (`chain.bending = B / (rho a L^3)`): the known solution (a pinned-free
 //! rod's first flexural mode), the energy balance with bending, the step rule and the
-//! validation, the string's path untouched at `bending = 0`, and where such runs go (the
-//! single-run CPU path; the GPU engine hands them to the CPU path and says so).
+//! validation, a scene with `bending = 0` the string's, and the scheduler keeping rods out of
+//! the SIMD lanes. (The GPU path's rods: tests/integration/gpu.rs; that `bending = 0` gives the
+//! results of the engine before bending, bit for bit, was checked against that build by hand:
+//! docs/numerics.md.)
 
 use atwood::cpu::lockstep::lanes_take;
 use atwood::cpu::run::run_scene;
@@ -134,8 +136,8 @@ fn a_rod_conserves_energy_and_follows_its_bending_wave() {
 
 #[test]
 fn without_bending_the_string_runs_as_before() {
-    // `bending = 0` set explicitly is the default scene: the same summary, bit for bit, and
-    // the lanes take it; with bending the single-run path does.
+    // `bending = 0` set explicitly is the default scene, and the same run; the lanes take it,
+    // and with bending the single-run path does.
     let text =
         "[chain]\npi2 = 0.15915494309189535\n[numerics]\nsegments_per_length = 60\nt_end = 1.5\n";
     let plain = Scene::from_text(Path::new("s.toml"), text, &[]).unwrap();
@@ -182,7 +184,7 @@ fn bending_is_validated_with_its_key_and_range() {
             .unwrap_err()
             .to_string();
         assert!(
-            e.contains("numerics.dt") && e.contains("4 bending/ds^2") && e.contains("rod.toml:7"),
+            e.contains("numerics.dt") && e.contains("4 bending S/ds^2") && e.contains("rod.toml:7"),
             "{e}"
         );
         let ok = Scene::from_text(Path::new("rod.toml"), &text.replace("5e-4", "1e-4"), &[]);

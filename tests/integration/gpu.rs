@@ -721,11 +721,16 @@ fn a_falling_mass_on_the_gpu_matches_the_cpu() {
     assert!(snapped >= 1, "no run snapped");
 }
 
+/// The lift-off of the stiffest rod of [`a_rod_with_bending_on_the_gpu_matches_the_cpu`],
+/// whose fit is ill-conditioned (see there): 40 times the measured 2.7e-8.
+const STIFF_ROD_LO_RTOL: f64 = 1e-6;
+
 /// Bending stiffness (`chain.bending`) on the device: node by node after [`NODE_STEPS`]
 /// steps at the node tolerances (with a falling mass too, whose end feels the bending force);
 /// and whole runs of both schemes, with and without gravity, at the device check's
 /// tolerances: the step rule's bending wave, the energy ledger's bending terms, a rod's
-/// compression and its regularised peak (fitted on the host from the device's history).
+/// compression and, for the stiffest (`1e-2`), its resolved peak (no fit window: the
+/// regularised peak, found on the host from the device's history).
 #[test]
 fn a_rod_with_bending_on_the_gpu_matches_the_cpu() {
     use atwood::scene::Scheme;
@@ -749,8 +754,13 @@ fn a_rod_with_bending_on_the_gpu_matches_the_cpu() {
             });
         }
     }
+    runs.push(Scene {
+        bending: 1e-2,
+        t_end: 1.6,
+        ..Scene::with_defaults(1.0 / (2.0 * PI), 0.0, 60)
+    });
     let gpu = summaries_on(&ctx, &runs);
-    let mut peaks = 0;
+    let mut resolved = 0;
     for (scene, (g, _)) in runs.iter().zip(gpu) {
         let c = run_scene(scene);
         eprintln!(
@@ -765,13 +775,30 @@ fn a_rod_with_bending_on_the_gpu_matches_the_cpu() {
             c.energy_balance,
             g.energy_balance
         );
-        let d = atwood::report::gpu_check::run_differences(&c, &g);
+        let mut d = atwood::report::gpu_check::run_differences(&c, &g);
+        if scene.bending >= 1e-2 {
+            // The stiff rod's pressure at C is far from the string's quadratic in t (its
+            // lift-off, 0.949, is not the string's 0.816): the rule's fit is ill-conditioned
+            // there and turns the node-level differences (1e-9 of the forces) into 2.7e-8 of
+            // t_lo, 5.9e-9 of s_c_lo. Those two are compared at STIFF_ROD_LO_RTOL instead.
+            d.retain(|l| !(l.starts_with("t_lo:") || l.starts_with("s_c_lo:")));
+            for (a, b) in [(c.t_lo, g.t_lo), (c.s_c_lo, g.s_c_lo)] {
+                let (a, b) = (a.expect("measured"), b.expect("measured"));
+                assert!(
+                    (a - b).abs() <= STIFF_ROD_LO_RTOL * a.abs(),
+                    "{a} against {b}"
+                );
+            }
+        }
         assert!(d.is_empty(), "{scene:?}: {d:#?}");
         assert_eq!(g.bending, scene.bending);
         assert_eq!(g.t_compress.is_some(), c.t_compress.is_some());
-        peaks += c.kbar_peak.is_some() as usize;
+        if c.alpha_window.is_none() && c.t_kpeak.is_some() {
+            assert!(g.alpha_window.is_none() && g.t_kpeak.is_some(), "{g:?}");
+            resolved += 1;
+        }
     }
-    assert!(peaks >= 1, "no run found its peak");
+    assert!(resolved >= 1, "no run found a resolved peak");
 }
 
 /// The device's bookkeeping (`book_step`) is the twin of `RunRecord`'s per-step calls: fed
