@@ -342,21 +342,12 @@ impl SnapDetector {
             i += 1;
         }
         if i_max > 0 && i_max + 1 < s.len() && i < s.len() {
-            let (t, k) = parabola_vertex(
-                [s[i_max - 1].t, s[i_max].t, s[i_max + 1].t],
-                [s[i_max - 1].k6, s[i_max].k6, s[i_max + 1].k6],
-            );
+            let (t, k) = peak_vertex(s, i_max);
             out.t_kpeak = Some(t);
             out.kbar_peak = Some(k);
         }
 
-        // Reversal: sign of the tip's turning once the peak is inside the tip region.
-        if let Some(i_tip) = (i_end..s.len()).find(|&i| s[i].i_peak <= self.tip_nodes) {
-            let sign = s[i_tip].tip_turn.signum();
-            if let Some(i_rev) = (i_tip..s.len()).find(|&i| s[i].tip_turn * sign < 0.0) {
-                out.t_reversal = Some(s[i_rev].t);
-            }
-        }
+        out.t_reversal = self.reversal_from(i_end);
 
         if let Some(fit) = out.fit_p6 {
             out.alpha_local = local_exponents(s, i_end, fit.t_star);
@@ -367,6 +358,17 @@ impl SnapDetector {
 }
 
 impl SnapDetector {
+    /// The tip's reversal searched from sample `i0`: the first time the tip's signed turning
+    /// has the opposite sign to the one it had once the peak was inside the tip region.
+    fn reversal_from(&self, i0: usize) -> Option<f64> {
+        let s = &self.samples;
+        let i_tip = (i0..s.len()).find(|&i| s[i].i_peak <= self.tip_nodes)?;
+        let sign = s[i_tip].tip_turn.signum();
+        (i_tip..s.len())
+            .find(|&i| s[i].tip_turn * sign < 0.0)
+            .map(|i| s[i].t)
+    }
+
     /// The first sample whose curvature-weighted position `<sbar>` has come back by
     /// [`PEAK_RETURN`] from its running minimum: the end of the peak's first arrival at the free
     /// end (`None`: still approaching).
@@ -402,18 +404,10 @@ impl SnapDetector {
         if i_max < 3 || i_max + 1 >= s.len() {
             return out;
         }
-        let (t, k) = parabola_vertex(
-            [s[i_max - 1].t, s[i_max].t, s[i_max + 1].t],
-            [s[i_max - 1].k6, s[i_max].k6, s[i_max + 1].k6],
-        );
+        let (t, k) = peak_vertex(s, i_max);
         out.t_kpeak = Some(t);
         out.kbar_peak = Some(k);
-        if let Some(i_tip) = (i_max..s.len()).find(|&i| s[i].i_peak <= self.tip_nodes) {
-            let sign = s[i_tip].tip_turn.signum();
-            if let Some(i_rev) = (i_tip..s.len()).find(|&i| s[i].tip_turn * sign < 0.0) {
-                out.t_reversal = Some(s[i_rev].t);
-            }
-        }
+        out.t_reversal = self.reversal_from(i_max);
         let spacing = s[i_max].t - s[i_max - 1].t;
         let i_end = s[..i_max]
             .iter()
@@ -607,6 +601,15 @@ fn parabola_vertex(t: [f64; 3], k: [f64; 3]) -> (f64, f64) {
     let slope1 = s1 + c * d1;
     let dt = (-slope1 / (2.0 * c)).clamp(-d1, d2);
     (t[1] + dt, k[1] + slope1 * dt + c * dt * dt)
+}
+
+/// The time and `Kbar_6` of the parabola through samples `i - 1`, `i`, `i + 1` (a maximum at
+/// sample `i`, refined between the samples).
+fn peak_vertex(s: &[Sample], i: usize) -> (f64, f64) {
+    parabola_vertex(
+        [s[i - 1].t, s[i].t, s[i + 1].t],
+        [s[i - 1].k6, s[i].k6, s[i + 1].k6],
+    )
 }
 
 /// Local exponents at `t* - t = tau_0 2^-k` for the recorded history up to `i_end`.
