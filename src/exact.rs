@@ -199,26 +199,32 @@ impl FallingMass {
     /// last bit (the pressure falls from `(A + g) / R > 0` at rest and is negative once C
     /// would reach the free end).
     pub fn t_lo(&self) -> f64 {
-        let f = |t: f64| self.pressure_min(t);
-        let mut hi = 1.0;
-        while f(hi) > 0.0 {
-            hi *= 2.0;
-        }
-        let mut lo = 0.0;
-        while hi - lo > f64::EPSILON * hi {
-            let mid = 0.5 * (lo + hi);
-            if mid <= lo || mid >= hi {
-                break;
-            }
-            if f(mid) > 0.0 { lo = mid } else { hi = mid }
-        }
-        0.5 * (lo + hi)
+        first_zero(|t| self.pressure_min(t), 1.0)
     }
 
     /// Hanging free-side length at lift-off, `s_C(t_LO)` (units of `L`).
     pub fn s_c_lo(&self) -> f64 {
         self.s_c(self.t_lo())
     }
+}
+
+/// The first zero of a pressure `f(t)` that is positive at rest and negative once C would reach
+/// the free end: doubling from `t = 1` to a negative value, then bisection down to `ulps` units
+/// in the last place (or until the midpoint repeats).
+fn first_zero(f: impl Fn(f64) -> f64, ulps: f64) -> f64 {
+    let mut hi = 1.0;
+    while f(hi) > 0.0 {
+        hi *= 2.0;
+    }
+    let mut lo = 0.0;
+    while hi - lo > ulps * f64::EPSILON * hi {
+        let mid = 0.5 * (lo + hi);
+        if mid <= lo || mid >= hi {
+            break;
+        }
+        if f(mid) > 0.0 { lo = mid } else { hi = mid }
+    }
+    0.5 * (lo + hi)
 }
 
 /// The exact pre-lift-off state of either drive, as the verification against it reads it
@@ -255,10 +261,335 @@ macro_rules! pre_lift_off {
 }
 pre_lift_off!(Exact);
 pre_lift_off!(FallingMass);
+pre_lift_off!(Friction);
+
+/// RK4 steps per unit time of [`Friction`]'s one-body motion with a falling mass: its
+/// truncation error, `O(h^4)` with `h = 1/8192` on a motion of rates of order 1, is below 1e-14
+/// (checked against the frictionless closed form [`FallingMass`] in the tests).
+pub const FRICTION_RK4_STEPS_PER_TIME: f64 = 8192.0;
+
+/// `expm1(z) / z`, 1 at `z = 0` (no cancellation: `expm1` is exact near 0).
+fn expm1c(z: f64) -> f64 {
+    if z == 0.0 { 1.0 } else { z.exp_m1() / z }
+}
+
+/// The exact pre-lift-off motion with Coulomb friction `mu` on the pulley (issue 20's
+/// `contact.friction`), for the prescribed drive (`pi1 = 0`) or a falling mass. Units as
+/// [`Exact`].
+///
+/// While the chain slides over the whole half circle every point moves along it with the
+/// common speed `v` and acceleration `A` (1 for the prescribed drive), and the friction
+/// `mu P` per length opposes the slide. Along the arc, at the tangent's angle `phi` from C,
+/// the tangential and normal balances are `dT/ds = A + g cos(phi) + mu P` and
+/// `P = T/R + g sin(phi) - v^2/R`, so that `dT/dphi - mu T = R (A + g cos phi) + mu (g R sin
+/// phi - v^2)`, with `T(0) = T_1 = (A + g) s_C` from the free side:
+///
+/// ```text
+/// T(phi) = e^(mu phi) T_1 + (R A - mu v^2) (e^(mu phi) - 1) / mu
+///          + g R [(1 - mu^2) sin phi - 2 mu cos phi + 2 mu e^(mu phi)] / (1 + mu^2)
+/// ```
+///
+/// (the frictionless `T_1 + R A phi + g R sin phi` at `mu = 0`; at rest and without the arc's
+/// weight the capstan `T(pi) = e^(mu pi) T_1`). The pressure at C is `(T_1 - v^2)/R`, as
+/// without friction, and the smallest on the arc (friction only raises `T` along it): **for
+/// the prescribed drive lift-off does not depend on `mu`**. With a falling mass, `M A = M a -
+/// T_end` and `T_end = T(pi) + (A - g) l_p` (the pulled side `l_p = pulled + x`) give, with
+/// `x` the length pulled in (`s_C = 1 - x`), `e = e^(mu pi)`, `E = (e - 1)/mu` and
+/// `G = 2 mu (1 + e) / (1 + mu^2)`:
+///
+/// ```text
+/// A = [1 + pi1 (g l_p - e g s_C - g R G + mu E v^2)] / [1 + pi1 (e s_C + R E + l_p)]
+/// ```
+///
+/// a one-body ODE `x'' = A(x, x')` with no closed form (the friction's `v^2` term), integrated
+/// here by RK4 ([`FRICTION_RK4_STEPS_PER_TIME`]). At rest the slide starts only if `A(0, 0) > 0`:
+/// `1/pi1 + g pulled > e g + g R G`, the capstan bound with the arc's weight. Otherwise the
+/// friction holds the chain ([`Friction::holds`]) and nothing moves.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Friction {
+    /// Chain mass over pulled mass `rho L / M` (0: the prescribed drive).
+    pub pi1: f64,
+    /// Pulley radius `R / L`.
+    pub pi2: f64,
+    /// Gravity over the pull's acceleration `g / a`.
+    pub pi3: f64,
+    /// Pulled-side length at rest / `L`.
+    pub pulled: f64,
+    /// Coulomb coefficient `mu`.
+    pub mu: f64,
+}
+
+impl Friction {
+    /// `(e^(mu pi), (e^(mu pi) - 1) / mu, 2 mu (1 + e^(mu pi)) / (1 + mu^2))`.
+    fn factors(&self) -> (f64, f64, f64) {
+        let mu = self.mu;
+        let e = (mu * PI).exp();
+        (
+            e,
+            PI * expm1c(mu * PI),
+            2.0 * mu * (1.0 + e) / (1.0 + mu * mu),
+        )
+    }
+
+    /// The common acceleration `A` with `x` pulled in at speed `v` (units of `a`).
+    fn accel(&self, x: f64, v: f64) -> f64 {
+        if self.pi1 == 0.0 {
+            return 1.0;
+        }
+        let (g, r, p1) = (self.pi3, self.pi2, self.pi1);
+        let (e, big_e, big_g) = self.factors();
+        let (sc, lp) = (1.0 - x, self.pulled + x);
+        let num = 1.0 + p1 * (g * lp - e * g * sc - g * r * big_g + self.mu * big_e * v * v);
+        let den = 1.0 + p1 * (e * sc + r * big_e + lp);
+        num / den
+    }
+
+    /// Whether the friction holds the chain at rest: a falling mass that cannot start the
+    /// slide, `A(0, 0) <= 0` (the prescribed drive always slides).
+    pub fn holds(&self) -> bool {
+        self.pi1 > 0.0 && self.accel(0.0, 0.0) <= 0.0
+    }
+
+    /// `(x, v, A)` at `t`: the length pulled in, the speed and the acceleration. With a
+    /// falling mass each call integrates from rest; the last result is kept per thread, as the
+    /// verification asks for every node at one time.
+    pub fn motion(&self, t: f64) -> (f64, f64, f64) {
+        type Last = std::cell::Cell<Option<(Friction, f64, (f64, f64, f64))>>;
+        thread_local! { static LAST: Last = const { std::cell::Cell::new(None) }; }
+        if self.pi1 == 0.0 {
+            return (0.5 * t * t, t, 1.0);
+        }
+        if self.holds() {
+            return (0.0, 0.0, 0.0);
+        }
+        if let Some((f, t_last, m)) = LAST.get()
+            && f == *self
+            && t_last == t
+        {
+            return m;
+        }
+        let m = self.integrate(t);
+        LAST.set(Some((*self, t, m)));
+        m
+    }
+
+    /// [`Friction::motion`] by RK4 from rest.
+    fn integrate(&self, t: f64) -> (f64, f64, f64) {
+        let steps = (t * FRICTION_RK4_STEPS_PER_TIME).ceil().max(1.0) as usize;
+        let h = t / steps as f64;
+        let f = |x: f64, v: f64| (v, self.accel(x, v));
+        let (mut x, mut v) = (0.0, 0.0);
+        for _ in 0..steps {
+            let (k1x, k1v) = f(x, v);
+            let (k2x, k2v) = f(x + 0.5 * h * k1x, v + 0.5 * h * k1v);
+            let (k3x, k3v) = f(x + 0.5 * h * k2x, v + 0.5 * h * k2v);
+            let (k4x, k4v) = f(x + h * k3x, v + h * k3v);
+            x += h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x);
+            v += h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v);
+        }
+        (x, v, self.accel(x, v))
+    }
+
+    /// Arc length of C, `1 - x(t)`.
+    pub fn s_c(&self, t: f64) -> f64 {
+        1.0 - self.motion(t).0
+    }
+
+    /// Common sliding speed (units of `sqrt(a L)`).
+    pub fn speed(&self, t: f64) -> f64 {
+        self.motion(t).1
+    }
+
+    /// Acceleration of every point along the chain (units of `a`).
+    pub fn acceleration(&self, t: f64) -> f64 {
+        self.motion(t).2
+    }
+
+    /// The tension on the arc at the angle `phi` from C (type docs), in the state `(x, v, A)`.
+    fn arc_tension(&self, phi: f64, (x, v, acc): (f64, f64, f64)) -> f64 {
+        let (g, r, mu) = (self.pi3, self.pi2, self.mu);
+        let t1 = (acc + g) * (1.0 - x);
+        let em = (mu * phi).exp();
+        em * t1
+            + (r * acc - mu * v * v) * phi * expm1c(mu * phi)
+            + g * r * ((1.0 - mu * mu) * phi.sin() - 2.0 * mu * phi.cos() + 2.0 * mu * em)
+                / (1.0 + mu * mu)
+    }
+
+    /// Tension at arc length `s` (units of `rho a L`): free side, arc, then pulled side.
+    pub fn tension(&self, s: f64, t: f64) -> f64 {
+        let m = self.motion(t);
+        let (g, r, acc) = (self.pi3, self.pi2, m.2);
+        let sc = 1.0 - m.0;
+        if s <= sc {
+            (acc + g) * s
+        } else if s <= sc + PI * r {
+            self.arc_tension((s - sc) / r, m)
+        } else {
+            self.arc_tension(PI, m) + (acc - g) * (s - sc - PI * r)
+        }
+    }
+
+    /// Contact pressure on the arc at arc length `s` in `[s_c, s_c + pi R]` (units of `rho a`).
+    pub fn pressure(&self, s: f64, t: f64) -> f64 {
+        let m = self.motion(t);
+        let phi = (s - (1.0 - m.0)) / self.pi2;
+        (self.arc_tension(phi, m) - m.1 * m.1) / self.pi2 + self.pi3 * phi.sin()
+    }
+
+    /// Contact pressure at C, `((A + g) s_C - v^2) / R` (units of `rho a`).
+    pub fn pressure_min(&self, t: f64) -> f64 {
+        let (x, v, acc) = self.motion(t);
+        ((acc + self.pi3) * (1.0 - x) - v * v) / self.pi2
+    }
+
+    /// Lift-off time: the first zero of [`Friction::pressure_min`] by bisection (NaN where
+    /// the friction holds the chain: it never lifts off).
+    pub fn t_lo(&self) -> f64 {
+        if self.holds() {
+            return f64::NAN;
+        }
+        first_zero(|t| self.pressure_min(t), 4.0)
+    }
+
+    /// Hanging free-side length at lift-off (NaN where the chain is held).
+    pub fn s_c_lo(&self) -> f64 {
+        let t = self.t_lo();
+        if t.is_nan() { t } else { self.s_c(t) }
+    }
+}
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn friction_zero_is_the_frictionless_solution() {
+        for (pi1, pi2, pi3, pulled) in [
+            (0.0, 0.2, 1.0, 1.0),
+            (0.1, 0.1592, 1.0, 1.0),
+            (0.3, 0.3, 2.0, 1.5),
+        ] {
+            let f = Friction {
+                pi1,
+                pi2,
+                pi3,
+                pulled,
+                mu: 0.0,
+            };
+            let m = FallingMass {
+                pi1,
+                pi2,
+                pi3,
+                pulled,
+            };
+            let e = Exact { pi2, pi3 };
+            for t in [0.1, 0.5, 0.8] {
+                let (sc, v) = if pi1 > 0.0 {
+                    (m.s_c(t), m.speed(t))
+                } else {
+                    (e.s_c(t), e.speed(t))
+                };
+                assert!((f.s_c(t) - sc).abs() < 1e-13, "{pi1} {t}");
+                assert!((f.speed(t) - v).abs() < 1e-13);
+                for s in [0.3 * sc, sc + 0.5 * PI * pi2, sc + PI * pi2 + 0.3] {
+                    let want = if pi1 > 0.0 {
+                        m.tension(s, t)
+                    } else {
+                        e.tension(s, t)
+                    };
+                    assert!((f.tension(s, t) - want).abs() < 1e-12, "{pi1} {t} {s}");
+                }
+            }
+            let want = if pi1 > 0.0 { m.t_lo() } else { e.t_lo() };
+            assert!(
+                (f.t_lo() - want).abs() < 1e-12,
+                "{pi1}: {} {want}",
+                f.t_lo()
+            );
+        }
+    }
+
+    #[test]
+    fn the_friction_tension_solves_its_balance() {
+        // dT/dphi = mu T + R (A + g cos phi) + mu (g R sin phi - v^2), by central differences.
+        let f = Friction {
+            pi1: 0.2,
+            pi2: 0.15,
+            pi3: 1.0,
+            pulled: 1.0,
+            mu: 0.3,
+        };
+        let t = 0.6;
+        let m = f.motion(t);
+        let (r, g, mu) = (f.pi2, f.pi3, f.mu);
+        for phi in [0.3, 1.5, 2.9] {
+            let d = 1e-5;
+            let dt = (f.arc_tension(phi + d, m) - f.arc_tension(phi - d, m)) / (2.0 * d);
+            let rhs = mu * f.arc_tension(phi, m)
+                + r * (m.2 + g * phi.cos())
+                + mu * (g * r * phi.sin() - m.1 * m.1);
+            assert!((dt - rhs).abs() < 1e-8, "{phi}: {dt} {rhs}");
+        }
+        // The tension at the pulled end is what accelerates the mass: M (a - A) = T_end.
+        let l_end = 1.0 + PI * f.pi2 + f.pulled;
+        let t_end = f.tension(l_end, t);
+        assert!(((1.0 - m.2) / f.pi1 - t_end).abs() < 1e-12, "{t_end}");
+        // The prescribed drive's lift-off is the frictionless one, for any mu.
+        for mu in [0.1, 0.3, 1.0] {
+            let p = Friction {
+                pi1: 0.0,
+                pi2: 0.2,
+                pi3: 1.0,
+                pulled: 1.0,
+                mu,
+            };
+            assert!((p.t_lo() - 1.0).abs() < 1e-13);
+        }
+        // A falling mass: friction slows the slide and delays lift-off.
+        let slow = |mu| {
+            Friction {
+                pi1: 0.1,
+                pi2: 0.2,
+                pi3: 1.0,
+                pulled: 1.0,
+                mu,
+            }
+            .t_lo()
+        };
+        assert!(slow(0.1) > slow(0.0) && slow(0.3) > slow(0.1));
+    }
+
+    #[test]
+    fn a_mass_is_held_below_the_capstan_bound() {
+        // At rest, held iff 1/pi1 + g pulled <= e^(mu pi) g + g R G; as R -> 0 this is the
+        // capstan T2 = T1 e^(mu pi) with T1 = g (the free side) and T2 = 1/pi1 + g.
+        let held = |mu: f64, pi2: f64| {
+            Friction {
+                pi1: 0.3,
+                pi2,
+                pi3: 1.0,
+                pulled: 1.0,
+                mu,
+            }
+            .holds()
+        };
+        let capstan = ((1.0 / 0.3 + 1.0f64).ln()) / PI;
+        assert!(held(1.0001 * capstan, 1e-9) && !held(0.9999 * capstan, 1e-9));
+        // The arc's weight helps hold it.
+        assert!(held(0.98 * capstan, 0.1));
+        assert!(
+            Friction {
+                pi1: 0.3,
+                pi2: 0.1,
+                pi3: 1.0,
+                pulled: 1.0,
+                mu: 0.6
+            }
+            .t_lo()
+            .is_nan()
+        );
+    }
 
     #[test]
     fn the_pulled_end_goes_slack_at_t_compress() {

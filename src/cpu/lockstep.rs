@@ -53,12 +53,14 @@ pub fn lanes_pay() -> bool {
 /// Whether a scene can be stepped in lanes: the SHAKE scheme, no series (the lanes keep no
 /// per-step recorder; such runs take the single-run path), the prescribed drive (the lanes
 /// share the chain's masses, and a falling mass is the end's; such runs take the single-run
-/// path too), no bending (the lanes have no bending passes) and a run that takes a step.
+/// path too), no bending (the lanes have no bending passes), no friction (nor friction's) and a
+/// run that takes a step.
 pub fn lanes_take(scene: &Scene) -> bool {
     scene.scheme == Scheme::Shake
         && !scene.output.any()
         && scene.mass_ratio == 0.0
         && scene.bending == 0.0
+        && scene.friction == 0.0
         && scene.t_end > 0.0
 }
 

@@ -38,11 +38,13 @@ pub enum Phase {
     Bookkeeping,
     /// The bending forces and their passes (`chain.bending` only).
     Bending,
+    /// The friction's sliding checks and its passes (`contact.friction` only).
+    Friction,
 }
 
 impl Phase {
     /// Every phase, in the order of a step.
-    pub const ALL: [Phase; 12] = [
+    pub const ALL: [Phase; 13] = [
         Phase::FreeUpdate,
         Phase::PositionPass,
         Phase::Assembly,
@@ -55,6 +57,7 @@ impl Phase {
         Phase::Curvature,
         Phase::Bookkeeping,
         Phase::Bending,
+        Phase::Friction,
     ];
 
     /// The phase's name in the breakdown.
@@ -72,6 +75,7 @@ impl Phase {
             Phase::Curvature => "curvature sums",
             Phase::Bookkeeping => "step size, checks, statistics",
             Phase::Bending => "bending forces and passes",
+            Phase::Friction => "friction checks and passes",
         }
     }
 }

@@ -179,6 +179,9 @@ fn run_scene_inner(
         }
         // A run that may end at its events has its energy checked there too.
         let candidate = rec.events_candidate(t_obs);
+        if st.friction > 0.0 {
+            rec.energy.book_friction(t_obs, st.friction_power_obs);
+        }
         let due = rec.energy_due(t_obs, power_of(&st));
         if (due || candidate) && rec.energy_check(t_obs, energy_of(&st)) {
             break;

@@ -152,6 +152,29 @@ pub struct Stepper {
     /// The bending force on the pulled end at `t_obs` (the drive's work through it enters
     /// the energy ledger; zero without bending).
     pub bend_end_obs: Vec2,
+    /// Coulomb friction coefficient of the pulley, `mu` (`contact.friction`); 0: frictionless,
+    /// whose steps take none of the friction passes (module docs, "Friction").
+    pub friction: f64,
+    /// With friction: each node's friction factor `-mu s_i` along the disk's tangent
+    /// [`tangent`] for this step (`s_i = +1`: sliding toward the pulled end), so that its
+    /// contact force acts along `n + fric t` ([`contact_column`]); empty without friction.
+    pub(crate) fric: Vec<f64>,
+    /// Nodes stuck to the pulley in this step (held where they are: inverse mass 0, no contact
+    /// row); all false without friction.
+    pub pinned: Vec<bool>,
+    /// With friction: how each node's sliding direction is chosen ([`Slip`]); empty without.
+    slip: Vec<Slip>,
+    /// With friction: the inverse masses of the step, 0 where a node is stuck; empty without.
+    w_eff: Vec<f64>,
+    /// With friction: the contact force directions `n + fric t` at the state a stage solves
+    /// at (the velocity stage's and the constraint accelerations'); empty without.
+    n_col: Vec<Vec2>,
+    /// With friction: the warm start's previous forces, kept for a step solved again with
+    /// other sliding directions; empty without.
+    fp_save: Vec<Vec2>,
+    /// Power of the friction forces on the chain at `t_obs` (units of `rho a^(3/2) L^(1/2)`;
+    /// never positive where every slide opposes its motion; 0 without friction).
+    pub friction_power_obs: f64,
     /// Initial position of the pulled end.
     pub x_end0: Vec2,
     /// Size of the coordinates at the last step (the largest `|x|`), for the round-off floor
@@ -266,6 +289,67 @@ pub fn starts_on_disk(p: Vec2, radius: f64, ds: f64) -> bool {
     p.norm() - radius <= 1e-12 * radius.max(ds)
 }
 
+/// The disk's unit tangent at the unit normal `n`, turned clockwise: `(n_y, -n_x)`, the
+/// direction in which the chain slides from the free side over the top to the pulled side.
+/// Twin-to-be of `tangent` in kernels/step.wgsl (friction runs take the CPU path today).
+#[inline]
+pub fn tangent(n: Vec2) -> Vec2 {
+    Vec2::new(n.y, -n.x)
+}
+
+/// The direction of node `x`'s contact force per unit normal force: the normal `x / |x|`,
+/// and with friction (`fric = Some(-mu s)`) the Coulomb force `-mu s` along the tangent.
+#[inline]
+fn contact_column(x: Vec2, fric: Option<&f64>) -> Vec2 {
+    let n = unit(x);
+    match fric {
+        Some(&f) => n + f * tangent(n),
+        None => n,
+    }
+}
+
+/// How a node's friction is decided in a step (`Stepper::position_stage_friction`): its
+/// sliding direction from its velocity, a trial of either direction for a node stuck at the
+/// step's start, or stuck.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Slip {
+    /// Sliding the way its tangential velocity points (forward where it is 0).
+    Motion,
+    /// A stuck node tried as sliding forward (toward the pulled end).
+    Forward,
+    /// A stuck node tried as sliding backward.
+    Backward,
+    /// Stuck: neither direction is consistent, the friction holds it.
+    Stuck,
+}
+
+impl Slip {
+    /// The sliding direction `s` (0 when stuck).
+    fn sign(self, v_t: f64) -> f64 {
+        match self {
+            Slip::Motion => {
+                if v_t < 0.0 {
+                    -1.0
+                } else {
+                    1.0
+                }
+            }
+            Slip::Forward => 1.0,
+            Slip::Backward => -1.0,
+            Slip::Stuck => 0.0,
+        }
+    }
+
+    /// What a node tries next once its slide ran against its friction: a slide from motion
+    /// has stopped within the step (stuck); a stuck node tries the other way, then sticks.
+    fn next(self) -> Slip {
+        match self {
+            Slip::Motion | Slip::Backward | Slip::Stuck => Slip::Stuck,
+            Slip::Forward => Slip::Backward,
+        }
+    }
+}
+
 /// Which scratch positions [`Stepper::add_bending`] adds to.
 #[derive(Debug, Clone, Copy)]
 enum Scratch {
@@ -293,7 +377,7 @@ impl Stepper {
     /// segments of length `ds`; nodes on the circle (to round-off) start in contact. The
     /// pulled end is prescribed.
     pub fn new(x: Vec<Vec2>, ds: f64, radius: f64, gravity: f64) -> Self {
-        Self::with_terms(x, ds, radius, gravity, 0.0, 0.0)
+        Self::with_terms(x, ds, radius, gravity, 0.0, 0.0, 0.0)
     }
 
     /// The run of `scene` at rest on its chain `chain` (`initial_chain` of the scene): its
@@ -309,6 +393,7 @@ impl Stepper {
             scene.pi3,
             scene.mass_ratio,
             scene.bending,
+            scene.friction,
         );
         st.scheme = scene.scheme;
         st
@@ -323,11 +408,12 @@ impl Stepper {
         gravity: f64,
         mass_ratio: f64,
     ) -> Self {
-        Self::with_terms(x, ds, radius, gravity, mass_ratio, 0.0)
+        Self::with_terms(x, ds, radius, gravity, mass_ratio, 0.0, 0.0)
     }
 
     /// [`Stepper::with_mass_ratio`] with bending stiffness `bending = B / (rho a L^3)` (0: the
-    /// ideal string).
+    /// ideal string) and the pulley's friction coefficient `friction = mu` (0: frictionless;
+    /// SHAKE only).
     pub fn with_terms(
         x: Vec<Vec2>,
         ds: f64,
@@ -335,6 +421,7 @@ impl Stepper {
         gravity: f64,
         mass_ratio: f64,
         bending: f64,
+        friction: f64,
     ) -> Self {
         let n_nodes = x.len();
         assert!(n_nodes >= 3, "a chain needs at least two segments");
@@ -359,7 +446,21 @@ impl Stepper {
             // step fails non-finite.
             bend_stiffening = bending_forces(&x, ds, bending, &mut bend).unwrap_or(1.0);
         }
+        // The friction arrays only where the scene asks for friction.
+        let fric_len = if friction > 0.0 { n_dyn } else { 0 };
         let mut st = Self {
+            friction,
+            fric: vec![0.0; fric_len],
+            pinned: vec![false; n_dyn],
+            slip: vec![Slip::Motion; fric_len],
+            w_eff: if friction > 0.0 {
+                inv_mass.clone()
+            } else {
+                Vec::new()
+            },
+            n_col: vec![Vec2::zeros(); fric_len],
+            fp_save: vec![Vec2::zeros(); fric_len],
+            friction_power_obs: 0.0,
             ds,
             radius,
             gravity,
@@ -423,6 +524,18 @@ impl Stepper {
             st.tension_range_now = st.tension_range_next;
             st.tension_range_obs = st.tension_range_next;
         }
+        if friction > 0.0 {
+            // At rest a contact sticks: its first step tries either way before it slides. The
+            // forces at rest (the frictionless ones: friction at rest is indeterminate) start
+            // the warm start, and hold the tension of a stretch that stays stuck.
+            for i in 0..n_dyn {
+                if st.contact[i] {
+                    st.slip[i] = Slip::Stuck;
+                }
+            }
+            st.force_pos.copy_from_slice(&st.force_next);
+            st.force_pos_prev.copy_from_slice(&st.force_next);
+        }
         st
     }
 
@@ -482,11 +595,21 @@ impl Stepper {
         let t1 = self.t + h;
         let (newton_iters, length_residual) = match self.scheme {
             Scheme::Shake => {
-                let r = self.position_stage(h, t1)?;
+                let r = if self.friction > 0.0 {
+                    self.position_stage_friction(h, t1)?
+                } else {
+                    self.position_stage(h, t1)?
+                };
                 self.bending_new()?;
                 // The position stage's active set is the geometric contact at t_{n+1}; the
-                // velocity stage works on its own copy.
+                // velocity stage works on its own copy. A stuck node is in contact, outside
+                // the active set (it has no contact row).
                 self.contact_new.copy_from_slice(&self.active);
+                if self.friction > 0.0 {
+                    for (c, &p) in self.contact_new.iter_mut().zip(&self.pinned) {
+                        *c |= p;
+                    }
+                }
                 self.velocity_stage(h, t1)?;
                 r
             }
@@ -498,6 +621,9 @@ impl Stepper {
         };
         self.tension_window(h);
         self.mark(Phase::Window);
+        if self.friction > 0.0 {
+            self.friction_power_obs = self.friction_power();
+        }
         // The forces of the new state, where they are read. SHAKE's last velocity pass has
         // factorised their matrix, with its active set.
         if self.forces_wanted {
@@ -530,6 +656,102 @@ impl Stepper {
             newton_iters,
             length_residual,
         })
+    }
+
+    /// The power of the friction forces the step applied at `t_n` on the chain,
+    /// `sum_i mu_i fric_i (v_i . t_i)` over the sliding contacts (`mu_i` of
+    /// [`Stepper::force_work`]): never positive where each slide opposes its motion, which the
+    /// position stage checks; stuck nodes do not move.
+    fn friction_power(&self) -> f64 {
+        let n = self.n_segments();
+        let mut p = 0.0;
+        for i in 0..n {
+            if self.contact[i] && !self.pinned[i] {
+                let t = tangent(unit(self.x[i]));
+                p += self.force_work[i].x * self.fric[i] * self.v[i].dot(&t);
+            }
+        }
+        p
+    }
+
+    /// The friction of this step's nodes from their [`Slip`]: the factor `-mu s` of the
+    /// sliding ones, with `s` from the tangential velocity at `x_n` where it is the motion's,
+    /// and the stuck ones pinned (inverse mass 0).
+    fn friction_modes(&mut self) {
+        let n = self.n_segments();
+        for i in 0..n {
+            let v_t = self.v[i].dot(&tangent(unit(self.x[i])));
+            let slip = self.slip[i];
+            self.fric[i] = -self.friction * slip.sign(v_t);
+            self.pinned[i] = slip == Slip::Stuck;
+            self.w_eff[i] = if self.pinned[i] {
+                0.0
+            } else {
+                self.inv_mass[i]
+            };
+        }
+        self.w_eff[n] = self.inv_mass[n];
+    }
+
+    /// SHAKE's position stage with Coulomb friction on the pulley (module docs, "Friction").
+    /// Each contact slides with its friction opposing its assumed direction, or sticks. After
+    /// each solve a sliding contact that was on the disk at `x_n` is checked: its displacement
+    /// along the tangent must not oppose its direction (the friction would have reversed the
+    /// slide it opposes). Where it does, the node's [`Slip`] moves on (a slide from motion
+    /// sticks, a stuck node's forward trial turns backward, then sticks) and the stage is
+    /// solved again from the same warm start. A node stuck at the step's start tries forward,
+    /// then backward: it stays stuck only where neither slide is consistent, which is where the
+    /// friction bound holds it (for the chain's one sliding motion, the capstan bound). Nodes
+    /// arriving on the disk within the step slide the way they move. At most four solves: each
+    /// node's slip moves on at most twice.
+    fn position_stage_friction(&mut self, h: f64, t1: f64) -> Result<(usize, f64), StepError> {
+        let n = self.n_segments();
+        for i in 0..n {
+            self.slip[i] = match (self.contact[i], self.slip[i]) {
+                (true, Slip::Stuck) => Slip::Forward,
+                _ => Slip::Motion,
+            };
+        }
+        self.fp_save.copy_from_slice(&self.force_pos_prev);
+        let mut report = (0, 0.0);
+        for attempt in 0..4 {
+            if attempt > 0 {
+                // The same warm start: position_stage moved force_pos into force_pos_prev.
+                self.force_pos.copy_from_slice(&self.force_pos_prev);
+                self.force_pos_prev.copy_from_slice(&self.fp_save);
+            }
+            self.friction_modes();
+            report = self.position_stage(h, t1)?;
+            let mut again = false;
+            for i in 0..n {
+                if !self.contact[i] || !self.active[i] || self.pinned[i] {
+                    continue;
+                }
+                let t = tangent(unit(self.x[i]));
+                let along = (self.x_new[i] - self.x[i]).dot(&t);
+                // fric = -mu s: a slide in direction s moves along s.
+                if self.fric[i] * along > 0.0 {
+                    self.slip[i] = self.slip[i].next();
+                    again = true;
+                }
+            }
+            if !again {
+                break;
+            }
+        }
+        self.mark(Phase::Friction);
+        Ok(report)
+    }
+
+    /// The reaction on stuck node `i` that holds it at rest against the tensions `forces`
+    /// (`.y`, of the segments on either side) and gravity, along its normal: its contact force.
+    fn stuck_reaction(&self, i: usize, forces: &[Vec2], e: &[Vec2], x: &[Vec2]) -> f64 {
+        let mut f = forces[i].y * e[i];
+        if i > 0 {
+            f -= forces[i - 1].y * e[i - 1];
+        }
+        let weight = Vec2::new(0.0, -self.gravity * self.mass[i]);
+        -unit(x[i]).dot(&(f + weight))
     }
 
     /// The bending forces of the state a step has reached (`x_new`, into `bend_new`), with
@@ -651,20 +873,34 @@ impl Stepper {
                 }
                 mark_in(&mut self.profile, Phase::Bending);
             }
+            if self.friction > 0.0 {
+                mark_in(&mut self.profile, Phase::AccelerationForces);
+                // A stuck node does not accelerate: its a0 is 0, not g (the rows above took g),
+                // and its segments' rows see that. The contact columns at this state.
+                for i in 0..n {
+                    if self.pinned[i] {
+                        rhs[i].y -= e[i].dot(&g);
+                        if i > 0 {
+                            rhs[i - 1].y += e[i - 1].dot(&g);
+                        }
+                    }
+                    if active[i] {
+                        self.n_col[i] = nrm[i] + self.fric[i] * tangent(nrm[i]);
+                    }
+                }
+                mark_in(&mut self.profile, Phase::Friction);
+            }
             mark_in(&mut self.profile, Phase::AccelerationForces);
             if pass == 0 && reuse {
                 self.sys.solve_again(&self.active);
                 mark_in(&mut self.profile, Phase::Substitution);
             } else {
-                assemble(
-                    &mut self.sys,
-                    e,
-                    &self.n_new,
-                    e,
-                    &self.n_new,
-                    &self.inv_mass,
-                    &self.active,
-                );
+                let (n_col, w) = if self.friction > 0.0 {
+                    (&self.n_col, &self.w_eff)
+                } else {
+                    (&self.n_new, &self.inv_mass)
+                };
+                assemble(&mut self.sys, e, &self.n_new, e, n_col, w, &self.active);
                 mark_in(&mut self.profile, Phase::Assembly);
                 self.sys.solve(&self.active).map_err(StepError::Singular)?;
                 mark_in(&mut self.profile, Phase::Factorisation);
@@ -696,6 +932,20 @@ impl Stepper {
         if !finite {
             return Err(StepError::NonFinite);
         }
+        if self.friction > 0.0 {
+            // A stuck stretch's tensions, and a stuck node's contact force: the reaction.
+            stuck_stretch_tensions(&mut self.force_next[..n], &self.pinned);
+            for i in 0..n {
+                if self.pinned[i] {
+                    self.force_next[i].x = self.stuck_reaction(i, &self.force_next, e, x);
+                }
+            }
+            (t_min, t_max) = (f64::INFINITY, f64::NEG_INFINITY);
+            for f in &self.force_next[..n] {
+                t_min = min_of(t_min, f.y);
+                t_max = max_of(t_max, f.y);
+            }
+        }
         self.tension_range_next = (t_min, t_max);
         mark_in(&mut self.profile, Phase::AccelerationForces);
         Ok(())
@@ -712,8 +962,14 @@ impl Stepper {
     fn velocities_from_multipliers(&mut self) {
         let n = self.n_segments();
         let free_end = self.end_is_free();
-        let (mult, w) = (&self.mult[..n], &self.inv_mass[..n + 1]);
-        let (e, nrm, v_tilde) = (&self.e_new[..n], &self.n_new[..n], &self.x_tilde[..n + 1]);
+        // With friction: the contact columns and the step's inverse masses.
+        let (n_col, w_all) = if self.friction > 0.0 {
+            (&self.n_col, &self.w_eff)
+        } else {
+            (&self.n_new, &self.inv_mass)
+        };
+        let (mult, w) = (&self.mult[..n], &w_all[..n + 1]);
+        let (e, nrm, v_tilde) = (&self.e_new[..n], &n_col[..n], &self.x_tilde[..n + 1]);
         let v_new = &mut self.v_new[..n + 1];
         let mut f_prev = Vec2::zeros();
         for i in 0..n {
@@ -756,15 +1012,25 @@ impl Stepper {
             let f = self.force_pos[i];
             let mut m = scale * (f + ratio * (f - self.force_pos_prev[i]));
             self.force_pos_prev[i] = f;
-            self.active[i] = self.contact[i];
+            // A stuck node has no contact row (all false without friction).
+            self.active[i] = self.contact[i] && !self.pinned[i];
             if self.active[i] {
-                self.n_old[i] = unit(self.x[i]);
+                self.n_old[i] = contact_column(self.x[i], self.fric.get(i));
             } else {
                 m.x = 0.0;
             }
             self.mult[i] = m;
         }
         self.mark(Phase::FreeUpdate);
+        if self.friction > 0.0 {
+            // A stuck node stays where it is.
+            for i in 0..n {
+                if self.pinned[i] {
+                    self.x_tilde[i] = self.x[i];
+                }
+            }
+            self.mark(Phase::Friction);
+        }
         if self.bending > 0.0 {
             // x_tilde += h^2/2 M^-1 F_bend(x_n).
             x2_max = max_of(x2_max, self.add_bending(false, scale, Scratch::XTilde));
@@ -786,7 +1052,14 @@ impl Stepper {
             // Local slices of one length let the compiler drop the bounds checks.
             let x_new = &mut self.x_new[..n + 1];
             let (x_old, x_tilde) = (&self.x[..n], &self.x_tilde[..n + 1]);
-            let (mult, mass, w) = (&self.mult[..n], &self.mass[..n], &self.inv_mass[..n + 1]);
+            // The step's inverse masses: 0 where a node is stuck (friction only).
+            let w_all = if self.friction > 0.0 {
+                &self.w_eff
+            } else {
+                &self.inv_mass
+            };
+            let (mult, mass, w) = (&self.mult[..n], &self.mass[..n], &w_all[..n + 1]);
+            let (pinned, fric) = (&self.pinned[..n], &self.fric[..]);
             let active = &mut self.active[..n];
             let (e_old, n_old, n_new) =
                 (&self.e_old[..n], &mut self.n_old[..n], &mut self.n_new[..n]);
@@ -814,13 +1087,14 @@ impl Stepper {
                 // An inactive node (q_mu = 0) turns active only inside the disk: no sqrt for
                 // the test, and none for the many nodes far from the disk.
                 let mut con_res = mult[i].x;
-                if active[i] || rho2 < r2 {
+                // A stuck node is held on the disk, outside the active set.
+                if active[i] || (rho2 < r2 && !pinned[i]) {
                     let rho = rho2.sqrt();
                     let gap = rho - r;
                     let want = mult[i].x - mass[i] * gap > 0.0;
                     if !freeze && want != active[i] {
                         if want {
-                            n_old[i] = unit(x_old[i]);
+                            n_old[i] = contact_column(x_old[i], fric.get(i));
                         }
                         active[i] = want;
                         changed = true;
@@ -855,6 +1129,17 @@ impl Stepper {
                 for i in 0..n {
                     self.force_pos[i] = self.mult[i] / scale;
                 }
+                if self.friction > 0.0 {
+                    // A stuck stretch's tensions, and a stuck node's contact force: the
+                    // reaction that holds it.
+                    stuck_stretch_tensions(&mut self.force_pos[..n], &self.pinned);
+                    for i in 0..n {
+                        if self.pinned[i] {
+                            self.force_pos[i].x =
+                                self.stuck_reaction(i, &self.force_pos, &self.e_old, &self.x);
+                        }
+                    }
+                }
                 return Ok((iter, res_len * inv_ds));
             }
             if factorised && !changed {
@@ -867,7 +1152,11 @@ impl Stepper {
                     &self.n_new,
                     &self.e_old,
                     &self.n_old,
-                    &self.inv_mass,
+                    if self.friction > 0.0 {
+                        &self.w_eff
+                    } else {
+                        &self.inv_mass
+                    },
                     &self.active,
                 );
                 self.mark(Phase::Assembly);
@@ -884,14 +1173,20 @@ impl Stepper {
 
     /// Assembles the constraint system with rows and columns at the new configuration
     /// (`e_new`, `n_new`: the velocity stage, and the projection's iterate) and solves it.
+    /// With friction the contact columns are `n_col` and the inverse masses the step's.
     fn solve_at_new(&mut self) -> Result<(), StepError> {
+        let (n_col, w) = if self.friction > 0.0 {
+            (&self.n_col, &self.w_eff)
+        } else {
+            (&self.n_new, &self.inv_mass)
+        };
         assemble(
             &mut self.sys,
             &self.e_new,
             &self.n_new,
             &self.e_new,
-            &self.n_new,
-            &self.inv_mass,
+            n_col,
+            w,
             &self.active,
         );
         self.mark(Phase::Assembly);
@@ -1067,6 +1362,18 @@ impl Stepper {
             // v_tilde += h/2 M^-1 F_bend(x_{n+1}).
             self.add_bending(true, 0.5 * h, Scratch::XTilde);
         }
+        if self.friction > 0.0 {
+            self.mark(Phase::VelocityStage);
+            // A stuck node is at rest; the contact columns at x_{n+1}.
+            for i in 0..n {
+                if self.pinned[i] {
+                    self.x_tilde[i] = Vec2::zeros();
+                }
+                let nrm = self.n_new[i];
+                self.n_col[i] = nrm + self.fric[i] * tangent(nrm);
+            }
+            self.mark(Phase::Friction);
+        }
         // Candidates for velocity contact: the nodes on the disk after the position stage.
         // `mult.x` carries nothing over between passes; the set does.
         for pass in 0..MAX_VELOCITY_PASSES {
@@ -1124,10 +1431,55 @@ impl Stepper {
         if !finite {
             return Err(StepError::NonFinite);
         }
+        if self.friction > 0.0 {
+            // A stuck stretch's tensions; a stuck node's contact force is its reaction.
+            stuck_stretch_tensions(&mut self.force_vel[..n], &self.pinned);
+            for i in 0..n {
+                if self.pinned[i] {
+                    self.force_vel[i].x =
+                        self.stuck_reaction(i, &self.force_vel, &self.e_new, &self.x_new);
+                }
+            }
+        }
         self.tension_max_vel = t_max_vel;
         self.have_force_vel = true;
         self.mark(Phase::VelocityStage);
         Ok(())
+    }
+}
+
+/// Sets the tensions of the segments between two stuck nodes in `forces` (`.y`). A stuck
+/// stretch's tension is statically indeterminate (any distribution within the friction
+/// bounds holds it) and moves nothing (its nodes are held), so its rows in the solve are
+/// placeholders (`lambda = rhs`, [`assemble`]). The engine reports the distribution that
+/// mobilises the same share of the friction at each node: geometric between the tensions of
+/// the segments that bound the stretch (linear where one of them is not positive). It is the
+/// warm start of the slide that may follow.
+fn stuck_stretch_tensions(forces: &mut [Vec2], pinned: &[bool]) {
+    let n = forces.len();
+    let mut i0 = 0;
+    while i0 < n {
+        if !pinned[i0] {
+            i0 += 1;
+            continue;
+        }
+        let mut i1 = i0;
+        while i1 + 1 < n && pinned[i1 + 1] {
+            i1 += 1;
+        }
+        // Segments i0..i1 join two stuck nodes; i0 - 1 and i1 bound the stretch.
+        let left = if i0 > 0 { forces[i0 - 1].y } else { 0.0 };
+        let right = forces[i1].y;
+        let m = (i1 - i0 + 1) as f64;
+        for k in i0..i1 {
+            let u = (k - i0 + 1) as f64 / m;
+            forces[k].y = if left > 0.0 && right > 0.0 {
+                left * (right / left).powf(u)
+            } else {
+                left + (right - left) * u
+            };
+        }
+        i0 = i1 + 1;
     }
 }
 
@@ -1159,7 +1511,12 @@ fn assemble(
         // Row 1: length of segment i; its coupling to mu_{i+1} only if that contact acts
         // (an inactive contact's column is left out: its mu is 0 once set).
         let l11 = w * er.dot(&e_prev);
-        let d11 = -(w + w1) * er.dot(&e_col[i]);
+        // Both ends held (two stuck nodes, friction only): the row is `lambda_i = rhs`.
+        let d11 = if w + w1 == 0.0 {
+            1.0
+        } else {
+            -(w + w1) * er.dot(&e_col[i])
+        };
         let (u10, u11) = if i + 1 < n {
             (
                 if active[i + 1] {

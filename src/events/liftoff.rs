@@ -13,7 +13,8 @@
 //!    before and after lift-off; it is the structure of contact on a circle, not a fit to the
 //!    answer. Least squares over the arc's nodes, leaving out [`ARC_END_SKIP`] nodes at each
 //!    end (the node that just arrived and the one about to leave carry half a segment and
-//!    the impact), gives the arc's pressure extrapolated to `psi = 0`: `P_C(t)`.
+//!    the impact), gives the arc's pressure extrapolated to `psi = 0`: `P_C(t)`. With friction
+//!    `mu` the term in `psi` is `(e^(mu psi) - 1) / mu` ([`LiftOffDetector::with_friction`]).
 //!    The nodes of the arc are `dtheta = 2 asin(ds / 2R)` apart in angle (chords of length
 //!    `ds` on the circle), so one `atan2` per observation places them all.
 //! 3. **Root in time.** `P_C(t)` carries the step-scale noise of the arrivals; once it first
@@ -112,6 +113,9 @@ pub struct LiftOffDetector {
     /// With a falling mass, the rate `k` of its one-body motion: the fit of `P_C` is then in
     /// [`pulled_clock`] (module docs).
     clock: Option<f64>,
+    /// The pulley's friction coefficient `mu`: the arc's pressure law then grows as
+    /// `e^(mu psi)` (module docs, step 2).
+    friction: f64,
 }
 
 /// Terms of the Taylor series of `sinh(z) / z` kept below [`SINHC_SERIES_BELOW`].
@@ -184,7 +188,18 @@ impl LiftOffDetector {
             done: false,
             hint: i_contact,
             clock: None,
+            friction: 0.0,
         }
+    }
+
+    /// The detector for a pulley with Coulomb friction `mu` (`contact.friction`): along the
+    /// sliding arc the tension solves `dT/dpsi = mu T + ...` (`crate::exact::Friction`), so the
+    /// pressure law's `psi` becomes `(e^(mu psi) - 1) / mu` (its limit at `mu = 0`). Measured
+    /// at 100 per L with the frictionless law, `t_lo` came 0.8 %, 3 % and 69 % early at `mu =
+    /// 0.5, 0.7, 1`: the law's extrapolation to C missed the exponential.
+    pub fn with_friction(mut self, mu: f64) -> Self {
+        self.friction = mu;
+        self
     }
 
     /// The detector for a falling mass whose one-body motion has the rate `k`
@@ -283,7 +298,15 @@ impl LiftOffDetector {
         };
         let mut ne = NormalEquations::new(basis);
         for i in lo..hi {
-            let psi = psi0 + (i - lo) as f64 * self.dtheta;
+            let mut psi = psi0 + (i - lo) as f64 * self.dtheta;
+            if self.friction > 0.0 {
+                let z = self.friction * psi;
+                psi = if z == 0.0 {
+                    psi
+                } else {
+                    z.exp_m1() / self.friction
+                };
+            }
             let p = force[i].x / self.ds;
             if self.with_gravity {
                 // sin and cos of psi0 + k dtheta: within a few ulp of `psi.sin()` and

@@ -1172,6 +1172,12 @@ impl GpuContext {
         let binding = self.binding_limit();
         let hist_bytes = hist_cap.max(2) as u64 * std::mem::size_of::<HistRecord>() as u64;
         for sc in scenes {
+            if sc.friction > 0.0 {
+                return Err(GpuError::Setting(format!(
+                    "contact.friction = {} runs on the CPU path only (the kernels have no friction yet): use --backend cpu",
+                    sc.friction
+                )));
+            }
             let n_nodes = node_count(sc);
             let node_bytes = (n_nodes * plane::NODE_PLANE_BYTES) as u64;
             let run_series = 8 * series_cap(series_step_words(

@@ -16,7 +16,7 @@ use crate::events::liftoff::{ARC_END_SKIP, LiftOffRule, main_arc_interior};
 use crate::exact::{Exact, PreLiftOff};
 use crate::scene::Scene;
 use crate::scene::chain::initial_chain;
-use crate::summary::record::falling_mass;
+use crate::summary::record::{falling_mass, with_friction};
 use serde::Serialize;
 
 /// Half-width of the averaging window (units of `sqrt(L/a)`). It must hold several arrival
@@ -67,6 +67,7 @@ pub fn pre_liftoff_errors(scene: &Scene, times: &[f64]) -> Vec<SnapshotErrors> {
     let chain = initial_chain(scene.pi2, scene.pulled_length, scene.segments_per_length)
         .expect("a valid scene has a chain");
     let exact: Box<dyn PreLiftOff> = match falling_mass(scene, chain.pulled_length) {
+        _ if scene.friction > 0.0 => Box::new(with_friction(scene, chain.pulled_length)),
         Some(f) => Box::new(f),
         None => Box::new(Exact {
             pi2: scene.pi2,

@@ -11,6 +11,10 @@
 //! mass_ratio = 0.0            # pi1 = rho L / M of a falling mass at the pulled end, in [0, 1];
 //!                             # 0 (the default): the end is moved at the acceleration a
 //!
+//! [contact]
+//! friction = 0.0              # Coulomb coefficient mu of the pulley, in [0, 1] (default 0);
+//!                             # needs scheme = "shake"
+//!
 //! [numerics]
 //! segments_per_length = 400   # segments per L
 //! scheme = "shake"            # "shake" (second order, default) or "fast_projection"
@@ -70,6 +74,9 @@ pub struct Scene {
     /// Bending stiffness over `rho a L^3`, `B / (rho a L^3)` (`chain.bending`; 0: the ideal
     /// string). Discrete-elastic-rod forces on the turning angles ([`crate::cpu::bending`]).
     pub bending: f64,
+    /// Coulomb friction coefficient of the pulley, `mu` (`contact.friction`; 0: frictionless).
+    /// Sliding and sticking in the contact's active set ([`crate::cpu::step`]); CPU path, SHAKE.
+    pub friction: f64,
     /// Segments per `L`.
     pub segments_per_length: u32,
     /// CFL number `c dt / ds`, `c = sqrt(max T / rho)` (the step follows the tension; unused
@@ -325,6 +332,7 @@ impl Scene {
             pulled_length: 1.0,
             mass_ratio: 0.0,
             bending: 0.0,
+            friction: 0.0,
             segments_per_length,
             cfl: DEFAULT_CFL,
             t_end: DEFAULT_T_END,

@@ -126,6 +126,7 @@ pub enum SceneError {
 struct RawScene {
     chain: Option<RawChain>,
     drive: Option<RawDrive>,
+    contact: Option<RawContact>,
     numerics: Option<RawNumerics>,
     output: Option<RawOutput>,
     /// A sweep file is a scene file with a `[sweep]` section (read by [`crate::sweep`]).
@@ -158,6 +159,12 @@ struct RawChain {
 #[serde(deny_unknown_fields)]
 struct RawDrive {
     mass_ratio: Option<Spanned<f64>>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawContact {
+    friction: Option<Spanned<f64>>,
 }
 
 #[derive(Debug, Default, Deserialize)]
@@ -270,6 +277,7 @@ struct SceneKeys {
     pulled_length: Option<Sourced<f64>>,
     bending: Option<Sourced<f64>>,
     mass_ratio: Option<Sourced<f64>>,
+    friction: Option<Sourced<f64>>,
     segments_per_length: Option<Sourced<i64>>,
     cfl: Option<Sourced<f64>>,
     t_end: Option<Sourced<f64>>,
@@ -304,6 +312,8 @@ impl SceneKeys {
         put(&mut self.bending, chain.bending, src);
         let drive = raw.drive.unwrap_or_default();
         put(&mut self.mass_ratio, drive.mass_ratio, src);
+        let contact = raw.contact.unwrap_or_default();
+        put(&mut self.friction, contact.friction, src);
         let num = raw.numerics.unwrap_or_default();
         put(&mut self.segments_per_length, num.segments_per_length, src);
         // The CFL rule and a fixed step are one choice: a later source giving one of them
@@ -413,6 +423,11 @@ const BENDING_RANGE: Range = Range::within(0.0, 1.0);
 /// mass of a length `L` of chain. The studies reach 0.3; above 1 the chain is no longer
 /// the light part of the system the model and its tests were built for.
 const MASS_RATIO_RANGE: Range = Range::within(0.0, 1.0);
+/// Allowed range of `contact.friction` (the pulley's Coulomb coefficient `mu`): the issue's
+/// study reaches 0.3, and 1 holds a mass of several chain lengths (the capstan factor
+/// `exp(mu pi)` is 23 there). Beyond, the friction column `n - mu s t` of a contact outweighs
+/// its normal and the banded solve, which does not pivot, loses its diagonal dominance.
+const FRICTION_RANGE: Range = Range::within(0.0, 1.0);
 /// Allowed range of `numerics.segments_per_length`.
 const SEGMENTS_RANGE: Range = Range::within(4.0, 100_000.0);
 /// Allowed range of `numerics.cfl`: up to [`CFL_STABLE_MAX`], the largest CFL number the engine
@@ -579,6 +594,12 @@ impl Scene {
             MASS_RATIO_RANGE,
             Some(0.0),
         )?;
+        let (friction, _) = checked(
+            keys.friction.clone(),
+            "contact.friction",
+            FRICTION_RANGE,
+            Some(0.0),
+        )?;
         let segs = keys.segments_per_length.map(|s| Sourced {
             value: s.value as f64,
             origin: s.origin,
@@ -639,6 +660,20 @@ impl Scene {
             Scheme::named,
             "\"shake\" (second order, the default), \"fast_projection\" (first order)",
         )?;
+        // Friction's sliding and sticking are decided on SHAKE's position stage
+        // (`Stepper::position_stage_friction`); the projection has no such stage.
+        if friction > 0.0
+            && scheme == Scheme::FastProjection
+            && let Some(f) = &keys.friction
+        {
+            return Err(SceneError::Conflict {
+                origin: f.origin.clone(),
+                message: format!(
+                    "contact.friction = {} needs numerics.scheme = \"shake\": the fast projection has no friction (set contact.friction = 0 or drop numerics.scheme)",
+                    number(friction)
+                ),
+            });
+        }
         let (t_end, _) = checked(
             keys.t_end,
             "numerics.t_end",
@@ -691,6 +726,7 @@ impl Scene {
             pulled_length,
             mass_ratio,
             bending,
+            friction,
             segments_per_length,
             cfl,
             t_end,

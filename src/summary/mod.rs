@@ -327,6 +327,7 @@ summary_fields! {
         "1", "chain mass per L over the falling mass, pi1 = rho L/M (0: the end moved at a)", Column),
     bending: f64 = (
         "1", "bending stiffness over rho a L^3, B/(rho a L^3) (0: the ideal string)", Column),
+    friction: f64 = ("1", "Coulomb friction coefficient of the pulley, mu (0: frictionless)", Column),
     pulled_length: f64 = ("L", "pulled-side length at rest, as discretised", Column),
     segments_per_length: u32 = ("1/L", "segments per L (resolution)", Column),
     segments: usize = ("1", "segments of the whole chain", Column),
@@ -354,7 +355,7 @@ summary_fields! {
     t_lo: Option<f64> = (TIME, "measured lift-off time", Grid),
     t_lo_theory: f64 = (
         TIME,
-        "exact lift-off time sqrt(2 (1 + pi3) / (3 + pi3)); with a falling mass, of chain and mass",
+        "exact lift-off time sqrt(2 (1 + pi3) / (3 + pi3)); with a falling mass, of chain and mass; with friction, its own (NaN: the friction holds the chain)",
         Column
     ),
     t_lo_rel_err: Option<f64> = ("1", "t_lo / t_lo_theory - 1", Grid),
@@ -363,14 +364,17 @@ summary_fields! {
     s_c_lo: Option<f64> = ("L", "hanging length at lift-off", Grid),
     s_c_lo_err: Option<f64> = ("L", "error bar of s_c_lo (error_estimate)", Column),
     s_c_lo_theory: f64 = (
-        "L", "exact hanging length at lift-off 2 / (3 + pi3); with a falling mass, its own", Column),
+        "L", "exact hanging length at lift-off 2 / (3 + pi3); with a falling mass or friction, its own", Column),
     s_c_lo_rel_err: Option<f64> = ("1", "s_c_lo / s_c_lo_theory - 1", Column),
     t_lo_window: Option<[f64; 2]> = (TIME, "time window of the P_C(t) fit giving t_lo", Pair),
     max_length_residual: f64 = ("1", "largest | |dx| - ds | / ds of the run", Column),
     min_tension: f64 = (
         "rho a L", "smallest tension of the run, a compression's included", Grid),
     max_tension: f64 = ("rho a L", "largest tension over the valid part of the run", Grid),
-    energy_balance: Option<f64> = ("1", "(E - E0 - W_in) / W_in at the end", Column),
+    energy_balance: Option<f64> = (
+        "1", "(E - E0 - W_in - W_fric) / W_in at the end (W_fric: the friction's work, <= 0)", Column),
+    friction_loss: Option<f64> = (
+        "1", "-W_fric / W_in: the share of the pull's work the pulley's friction took (NaN: frictionless)", Column),
     t_star: Option<f64> = (TIME, "snapping time from the fit of (d ln Kbar_6/dt)^-1", Grid),
     alpha: Option<f64> = (
         "1", "exponent of Kbar_6 ~ (t* - t)^-alpha from the same fit", Grid),

@@ -25,6 +25,12 @@ pub const COMPRESSION_RTOL: f64 = 1e-6;
 /// pulled end) exceeds this fraction of `W_in`. Contact impacts only dissipate, so a
 /// healthy run stays at or below zero up to the O(dt^2) error of the work integral.
 pub const ENERGY_GAIN_RTOL: f64 = 0.02;
+/// With friction, the energy balance is relative to at least this fraction of the chain's
+/// energy scale `(1 + pi3) L_end` (units `rho a L^2`): a chain the friction holds at rest takes
+/// almost no work (its hanging sides only settle, measured 5e-7 by `t = 0.02`), and the
+/// balance over so little work is the work integral's round-off, not a gain. A blow-up grows
+/// past the floor within a few checks.
+pub const ENERGY_FLOOR_RTOL: f64 = 1e-6;
 /// Steps between two energy checks (an energy is a pass over all nodes; a blow-up grows over
 /// many steps).
 pub const ENERGY_CHECK_INTERVAL: u64 = 8;
@@ -96,6 +102,18 @@ pub fn falling_mass(scene: &Scene, pulled_length: f64) -> Option<FallingMass> {
     })
 }
 
+/// The exact pre-lift-off motion of a scene with the pulley's friction (either drive), on the
+/// pulled side as discretised.
+pub fn with_friction(scene: &Scene, pulled_length: f64) -> crate::exact::Friction {
+    crate::exact::Friction {
+        pi1: scene.mass_ratio,
+        pi2: scene.pi2,
+        pi3: scene.pi3,
+        pulled: pulled_length,
+        mu: scene.friction,
+    }
+}
+
 /// Kinetic plus gravitational energy of one node of mass `m`, velocity `v`, height `y`.
 #[inline]
 pub fn node_energy(m: f64, v: Vec2, y: f64, gravity: f64) -> f64 {
@@ -162,10 +180,17 @@ impl RunRecord {
             lo: match falling_mass(scene, chain.pulled_length) {
                 Some(f) => lo.with_clock(f.clock_rate()),
                 None => lo,
-            },
+            }
+            .with_friction(scene.friction),
             snap: SnapDetector::new(chain.ds, scene.segments_per_length as usize)
                 .regularised(scene.bending > 0.0),
-            energy: EnergyLedger::new(rest_energy(chain, scene.pi3, scene.bending)),
+            energy: EnergyLedger::new(rest_energy(chain, scene.pi3, scene.bending)).with_floor(
+                if scene.friction > 0.0 {
+                    ENERGY_FLOOR_RTOL * (1.0 + scene.pi3) * chain.ds * n_seg as f64
+                } else {
+                    0.0
+                },
+            ),
             status: Status::Completed,
             status_reason: String::from("reached t_end"),
             status_time: None,
@@ -543,6 +568,10 @@ impl RunRecord {
         // With a falling mass the exact solution is the chain and mass as one body, on the
         // pulled side as discretised.
         let (t_lo_theory, s_c_lo_theory) = match falling_mass(scene, self.pulled_length) {
+            _ if scene.friction > 0.0 => {
+                let f = with_friction(scene, self.pulled_length);
+                (f.t_lo(), f.s_c_lo())
+            }
             Some(f) => (f.t_lo(), f.s_c_lo()),
             None => (exact.t_lo(), exact.s_c_lo()),
         };
@@ -552,6 +581,7 @@ impl RunRecord {
             pi3: scene.pi3,
             mass_ratio: scene.mass_ratio,
             bending: scene.bending,
+            friction: scene.friction,
             pulled_length: self.pulled_length,
             segments_per_length: scene.segments_per_length,
             segments: self.n_seg,
@@ -589,6 +619,8 @@ impl RunRecord {
                 0.0
             },
             energy_balance: self.energy.balance,
+            friction_loss: (scene.friction > 0.0 && self.energy.work_in() > 0.0)
+                .then(|| -self.energy.friction_work() / self.energy.work_in()),
             t_star: snap.fit_p6.map(|f| f.t_star),
             alpha: snap.fit_p6.map(|f| f.alpha),
             alpha_window: snap.window,
@@ -641,13 +673,17 @@ pub struct Totals {
     pub fixed_cfl_over: Option<f64>,
 }
 
-/// Energy of the dynamic nodes against the work done by the pulled end.
+/// Energy of the dynamic nodes against the work done by the pulled end, and by the pulley's
+/// friction where it has any.
 #[derive(Debug, Clone, Default)]
 pub struct EnergyLedger {
     e0: f64,
     work_in: f64,
     last: Option<(f64, f64)>,
     balance: Option<f64>,
+    friction_work: f64,
+    friction_last: Option<(f64, f64)>,
+    floor: f64,
 }
 
 impl EnergyLedger {
@@ -669,6 +705,25 @@ impl EnergyLedger {
         self.balance
     }
 
+    /// The ledger with a floor under the work the balance is relative to (see
+    /// [`ENERGY_FLOOR_RTOL`]).
+    pub fn with_floor(self, floor: f64) -> Self {
+        Self { floor, ..self }
+    }
+
+    /// Work done by the pulley's friction on the chain so far (never positive).
+    pub fn friction_work(&self) -> f64 {
+        self.friction_work
+    }
+
+    /// Books the friction's power on the chain at `t` (trapezoidal, as the pull's).
+    pub fn book_friction(&mut self, t: f64, power: f64) {
+        if let Some((t_prev, p_prev)) = self.friction_last {
+            self.friction_work += 0.5 * (power + p_prev) * (t - t_prev);
+        }
+        self.friction_last = Some((t, power));
+    }
+
     /// Books the pull's power at `t` (trapezoidal work integral).
     pub fn book_power(&mut self, t: f64, power: f64) {
         if let Some((t_prev, p_prev)) = self.last {
@@ -682,7 +737,7 @@ impl EnergyLedger {
         if self.work_in <= 0.0 {
             return None;
         }
-        let gain = (e - self.e0 - self.work_in) / self.work_in;
+        let gain = (e - self.e0 - self.work_in - self.friction_work) / self.work_in.max(self.floor);
         self.balance = Some(gain);
         (gain > ENERGY_GAIN_RTOL).then_some(gain)
     }

@@ -36,12 +36,13 @@ use std::path::{Path, PathBuf};
 use toml::Spanned;
 
 /// Scene keys an axis may sweep (the numeric ones).
-pub const SWEEPABLE_KEYS: [&str; 10] = [
+pub const SWEEPABLE_KEYS: [&str; 11] = [
     "chain.pi2",
     "chain.pi3",
     "chain.pulled_length",
     "chain.bending",
     "drive.mass_ratio",
+    "contact.friction",
     "numerics.segments_per_length",
     "numerics.cfl",
     "numerics.t_end",

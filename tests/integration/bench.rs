@@ -31,6 +31,8 @@ fn a_profiled_run_is_the_same_run_and_books_every_step() {
             assert_eq!(t, 0, "a plain run computed the forces of its states");
         } else if p == Phase::Bending {
             assert_eq!(t, 0, "a string took bending passes");
+        } else if p == Phase::Friction {
+            assert_eq!(t, 0, "a frictionless run took friction passes");
         } else {
             assert!(t > 0, "no time in {}", p.name());
         }

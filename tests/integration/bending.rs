@@ -48,7 +48,7 @@ fn frequency_error(n: usize, b: f64, eps: f64) -> f64 {
         let theta = slope.atan();
         x[i] = x[i + 1] + ds * Vec2::new(-theta.cos(), theta.sin());
     }
-    let mut st = Stepper::with_terms(x, ds, 0.1, 1.0, 0.0, b);
+    let mut st = Stepper::with_terms(x, ds, 0.1, 1.0, 0.0, b, 0.0);
     let omega = PINNED_FREE_BETA_L.powi(2) * b.sqrt();
     let period = 2.0 * std::f64::consts::PI / omega;
     // A tenth of the stability limit ds^2 / (2 sqrt(B)): the time error of mode 1,

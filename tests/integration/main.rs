@@ -12,6 +12,7 @@ mod error_bars;
 mod exact_solution;
 mod falling_mass;
 mod forces;
+mod friction;
 mod gpu;
 mod hdf5;
 mod lanes;

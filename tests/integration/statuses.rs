@@ -32,6 +32,7 @@ fn assert_finite(s: &RunSummary) {
                     "alpha_err",
                     "t_kpeak_err",
                     "alpha_tau",
+                    "friction_loss",
                     "beta_err",
                     "t_lo",
                     "t_lo_rel_err",
