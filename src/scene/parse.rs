@@ -711,15 +711,15 @@ impl Scene {
             let shortest = as_built(segments_per_length).min(as_built(coarsest));
             drive_pulls(mass_ratio, pi3, shortest, keys.mass_ratio.as_ref())?;
         }
-        let dt = dt_of(
-            dt_given,
-            scheme,
+        let terms = super::StepTerms {
             pi2,
             pi3,
             pulled_length,
+            mass_ratio,
             bending,
-            segments_per_length,
-        )?;
+            friction,
+        };
+        let dt = dt_of(dt_given, scheme, terms, segments_per_length)?;
         Ok(Scene {
             pi2,
             pi3,
@@ -921,17 +921,15 @@ fn check_resolution(
 fn dt_of(
     dt: Option<Sourced<f64>>,
     scheme: Scheme,
-    pi2: f64,
-    pi3: f64,
-    pulled_length: f64,
-    bending: f64,
+    terms: super::StepTerms,
     segments_per_length: u32,
 ) -> Result<Option<f64>, SceneError> {
+    let bending = terms.bending;
     Ok(match dt {
         None => None,
         Some(d) => {
             let (v, origin) = checked(Some(d), "numerics.dt", DT_RANGE, None)?;
-            let (bound, c) = dt_bound(pi2, pi3, pulled_length, bending, segments_per_length);
+            let (bound, c) = dt_bound(terms, segments_per_length);
             if (scheme == Scheme::Shake || bending > 0.0) && v > bound {
                 return Err(SceneError::OutOfRange {
                     origin,

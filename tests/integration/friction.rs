@@ -278,6 +278,17 @@ fn the_friction_is_validated_and_kept_to_its_path() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("mu"), "{e}");
+    // A fixed step's bound counts the friction's tension: on a sliding arc it grows by up to
+    // e^(mu pi), 23 times at mu = 1, so a step the frictionless chain takes is refused.
+    let dt = "[numerics]\nsegments_per_length = 100\ndt = 2e-3\n";
+    assert!(Scene::from_text(path, &text("0", dt), &[]).is_ok());
+    let e = Scene::from_text(path, &text("1", dt), &[])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.starts_with("scene.toml:8: numerics.dt = 0.002 is out of range"),
+        "{e}"
+    );
     if let Some(gpu) = super::common::gpu_context() {
         let e = gpu.check_scenes(&[ok], 64).unwrap_err().to_string();
         assert!(
