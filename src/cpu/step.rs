@@ -702,8 +702,9 @@ impl Stepper {
     /// solved again from the same warm start. A node stuck at the step's start tries forward,
     /// then backward: it stays stuck only where neither slide is consistent, which is where the
     /// friction bound holds it (for the chain's one sliding motion, the capstan bound). Nodes
-    /// arriving on the disk within the step slide the way they move. At most four solves: each
-    /// node's slip moves on at most twice.
+    /// arriving on the disk within the step slide the way they move. Each solve again moves at
+    /// least one node's slip on, and each node's at most twice: at most `2 n + 1` solves, and the
+    /// last is consistent.
     fn position_stage_friction(&mut self, h: f64, t1: f64) -> Result<(usize, f64), StepError> {
         let n = self.n_segments();
         for i in 0..n {
@@ -714,7 +715,9 @@ impl Stepper {
         }
         self.fp_save.copy_from_slice(&self.force_pos_prev);
         let mut report = (0, 0.0);
-        for attempt in 0..4 {
+        // Each solve again moves at least one node's slip on, and a node's slip moves on at
+        // most twice: at most 2 n + 1 solves (one in practice; three for a chain held at rest).
+        for attempt in 0..=2 * n {
             if attempt > 0 {
                 // The same warm start: position_stage moved force_pos into force_pos_prev.
                 self.force_pos.copy_from_slice(&self.force_pos_prev);
@@ -744,11 +747,21 @@ impl Stepper {
     }
 
     /// The reaction on stuck node `i` that holds it at rest against the tensions `forces`
-    /// (`.y`, of the segments on either side) and gravity, along its normal: its contact force.
-    fn stuck_reaction(&self, i: usize, forces: &[Vec2], e: &[Vec2], x: &[Vec2]) -> f64 {
+    /// (`.y`, of the segments on either side), gravity and, with bending, the bending force of
+    /// the state (`new`: of `x_new`), along its normal: its contact force.
+    fn stuck_reaction(
+        &self,
+        i: usize,
+        forces: &[Vec2],
+        (e, x): (&[Vec2], &[Vec2]),
+        new: bool,
+    ) -> f64 {
         let mut f = forces[i].y * e[i];
         if i > 0 {
             f -= forces[i - 1].y * e[i - 1];
+        }
+        if self.bending > 0.0 {
+            f += if new { self.bend_new[i] } else { self.bend[i] };
         }
         let weight = Vec2::new(0.0, -self.gravity * self.mass[i]);
         -unit(x[i]).dot(&(f + weight))
@@ -863,7 +876,13 @@ impl Stepper {
                 // e . (a0_{i+1} - a0_i) and the contact rows' n . a0_i (the prescribed end's
                 // inverse mass is 0).
                 let bend = if new { &self.bend_new } else { &self.bend };
-                let w = &self.inv_mass[..n + 1];
+                // A stuck node does not accelerate (friction: the step's inverse masses).
+                let w_all = if self.friction > 0.0 {
+                    &self.w_eff
+                } else {
+                    &self.inv_mass
+                };
+                let w = &w_all[..n + 1];
                 let mut a_here = w[0] * bend[0];
                 for i in 0..n {
                     let a_next = w[i + 1] * bend[i + 1];
@@ -937,7 +956,7 @@ impl Stepper {
             stuck_stretch_tensions(&mut self.force_next[..n], &self.pinned);
             for i in 0..n {
                 if self.pinned[i] {
-                    self.force_next[i].x = self.stuck_reaction(i, &self.force_next, e, x);
+                    self.force_next[i].x = self.stuck_reaction(i, &self.force_next, (e, x), new);
                 }
             }
             (t_min, t_max) = (f64::INFINITY, f64::NEG_INFINITY);
@@ -1022,18 +1041,18 @@ impl Stepper {
             self.mult[i] = m;
         }
         self.mark(Phase::FreeUpdate);
+        if self.bending > 0.0 {
+            // x_tilde += h^2/2 M^-1 F_bend(x_n).
+            x2_max = max_of(x2_max, self.add_bending(false, scale, Scratch::XTilde));
+        }
         if self.friction > 0.0 {
-            // A stuck node stays where it is.
+            // A stuck node stays where it is (after every force of the free update).
             for i in 0..n {
                 if self.pinned[i] {
                     self.x_tilde[i] = self.x[i];
                 }
             }
             self.mark(Phase::Friction);
-        }
-        if self.bending > 0.0 {
-            // x_tilde += h^2/2 M^-1 F_bend(x_n).
-            x2_max = max_of(x2_max, self.add_bending(false, scale, Scratch::XTilde));
         }
         let free_end = self.end_is_free();
         self.x_scale = x2_max.sqrt().max(self.radius);
@@ -1135,8 +1154,12 @@ impl Stepper {
                     stuck_stretch_tensions(&mut self.force_pos[..n], &self.pinned);
                     for i in 0..n {
                         if self.pinned[i] {
-                            self.force_pos[i].x =
-                                self.stuck_reaction(i, &self.force_pos, &self.e_old, &self.x);
+                            self.force_pos[i].x = self.stuck_reaction(
+                                i,
+                                &self.force_pos,
+                                (&self.e_old, &self.x),
+                                false,
+                            );
                         }
                     }
                 }
@@ -1437,7 +1460,7 @@ impl Stepper {
             for i in 0..n {
                 if self.pinned[i] {
                     self.force_vel[i].x =
-                        self.stuck_reaction(i, &self.force_vel, &self.e_new, &self.x_new);
+                        self.stuck_reaction(i, &self.force_vel, (&self.e_new, &self.x_new), true);
                 }
             }
         }
@@ -1452,7 +1475,8 @@ impl Stepper {
 /// stretch's tension is statically indeterminate (any distribution within the friction
 /// bounds holds it) and moves nothing (its nodes are held), so its rows in the solve are
 /// placeholders (`lambda = rhs`, [`assemble`]). The engine reports the distribution that
-/// mobilises the same share of the friction at each node: geometric between the tensions of
+/// would mobilise the same share of the friction at each node of a weightless arc: geometric
+/// between the tensions of
 /// the segments that bound the stretch (linear where one of them is not positive). It is the
 /// warm start of the slide that may follow.
 fn stuck_stretch_tensions(forces: &mut [Vec2], pinned: &[bool]) {

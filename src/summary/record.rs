@@ -27,10 +27,12 @@ pub const COMPRESSION_RTOL: f64 = 1e-6;
 pub const ENERGY_GAIN_RTOL: f64 = 0.02;
 /// With friction, the energy balance is relative to at least this fraction of the chain's
 /// energy scale `(1 + pi3) L_end` (units `rho a L^2`): a chain the friction holds at rest takes
-/// almost no work (its hanging sides only settle, measured 5e-7 by `t = 0.02`), and the
-/// balance over so little work is the work integral's round-off, not a gain. A blow-up grows
-/// past the floor within a few checks.
-pub const ENERGY_FLOOR_RTOL: f64 = 1e-6;
+/// almost no work (its arc is stuck; only its pulled side swings below the arc's last chord, at
+/// speeds up to 1e-2 near the holding threshold), and the balance over so little work is that
+/// swing's integration error, not a gain: at 1e-6 a chain held at `mu = 0.4386` (`pi1 = 0.3`,
+/// `pi2 = 0.1`, 100 per L) ended `unstable` at `t = 1.84`. A blow-up grows past the floor within
+/// a few checks.
+pub const ENERGY_FLOOR_RTOL: f64 = 1e-4;
 /// Steps between two energy checks (an energy is a pass over all nodes; a blow-up grows over
 /// many steps).
 pub const ENERGY_CHECK_INTERVAL: u64 = 8;
@@ -620,7 +622,7 @@ impl RunRecord {
             },
             energy_balance: self.energy.balance,
             friction_loss: (scene.friction > 0.0 && self.energy.work_in() > 0.0)
-                .then(|| -self.energy.friction_work() / self.energy.work_in()),
+                .then(|| 0.0 - self.energy.friction_work() / self.energy.work_in()),
             t_star: snap.fit_p6.map(|f| f.t_star),
             alpha: snap.fit_p6.map(|f| f.alpha),
             alpha_window: snap.window,

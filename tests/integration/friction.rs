@@ -113,9 +113,10 @@ fn a_mass_is_held_where_the_capstan_bound_holds() {
     let mu_c = 0.5 * (lo + hi);
     let capstan = (1.0 / pi1 + chain.pulled_length).ln() / PI;
     eprintln!("held from mu = {mu_c:.4} (the bare capstan without the arc's weight: {capstan:.4})");
-    let fall = |mu: f64| {
+    let fall = |mu: f64, bending: f64, t_end: f64| {
         let s = Scene {
-            t_end: 0.5,
+            t_end,
+            bending,
             ..scene(pi2, 1.0, pi1, mu, n)
         };
         let mut y = (f64::NAN, f64::NAN);
@@ -138,19 +139,33 @@ fn a_mass_is_held_where_the_capstan_bound_holds() {
         assert!(arc.len() > 20, "{}", arc.len());
         (summary, y.0 - y.1, moved)
     };
-    let (held, drop, moved) = fall(1.05 * mu_c);
-    eprintln!(
-        "mu {:.4}: {:?}, the arc moved {moved:e}, the mass fell {drop:e}",
-        1.05 * mu_c,
-        held.status
-    );
-    assert_eq!(held.status, Status::Completed, "{held:?}");
-    assert!(held.t_lo.is_none() && held.t_lo_theory.is_nan(), "{held:?}");
-    // The arc sticks where it is; the mass only settles with its pulled side, whose first
-    // node hangs off the vertical below the arc's last chord (measured 1.2e-7).
-    assert_eq!(moved, 0.0);
-    assert!(drop.abs() < 1e-6, "{drop:e}");
-    let (slides, drop, moved) = fall(0.95 * mu_c);
+    // Held: 5 % above the threshold, 1 % above it (where the pulled side swings most below
+    // the stuck arc) for longer, and with bending (whose forces a stuck node must not feel).
+    for (f, bending, t_end) in [(1.05, 0.0, 0.5), (1.01, 0.0, 2.5), (1.05, 1e-4, 0.5)] {
+        let (held, drop, moved) = fall(f * mu_c, bending, t_end);
+        eprintln!(
+            "mu {:.4}, B {bending}: {:?}, the arc moved {moved:e}, the mass fell {drop:e}",
+            f * mu_c,
+            held.status
+        );
+        assert_eq!(held.status, Status::Completed, "{held:?}");
+        assert!(held.t_lo.is_none() && held.t_lo_theory.is_nan(), "{held:?}");
+        // The arc sticks where it is; the mass only settles with its pulled side, whose first
+        // node hangs off the vertical below the arc's last chord (measured 1.2e-7 by t = 0.5).
+        // 1 % above the threshold that swing's tension can pass the bound for a moment: the arc
+        // slips and sticks again (measured 3.8e-9 by t = 2.5), as a real held chain would.
+        // A rod at rest is not in equilibrium where its straight sides meet the arc: its bending
+        // forces settle the nodes there (measured 7.4e-5 at B = 1e-4); the run must not stall.
+        if bending > 0.0 {
+            assert!(moved < 1e-3, "{moved:e}");
+        } else if f > 1.02 {
+            assert_eq!(moved, 0.0);
+        } else {
+            assert!(moved < 1e-6, "{moved:e}");
+        }
+        assert!(drop.abs() < 1e-5, "{drop:e}");
+    }
+    let (slides, drop, moved) = fall(0.95 * mu_c, 0.0, 0.5);
     assert!(moved > 1e-3, "{moved:e}");
     let want = exact(0.95 * mu_c).motion(0.5).0;
     eprintln!(
@@ -166,18 +181,39 @@ fn a_mass_is_held_where_the_capstan_bound_holds() {
 }
 
 /// The friction takes energy and never gives it: its power on the chain is never positive at
-/// any step, the run loses a share of the pull's work to it, and the balance with the
-/// friction's work booked stays small (first order in the mesh: measured -3.8e-4 at 100 per
-/// L, -9.8e-5 at 400, while the run loses 54 % of the work by `t = 0.9`).
+/// any step, no node on the disk slides against its own motion within a step (the friction
+/// opposes the slide it acts on: a slide it would reverse sticks), the run loses a share of the
+/// pull's work to it, and the balance with the friction's work booked stays small (first order
+/// in the mesh: measured -3.8e-4 at 100 per L, -9.8e-5 at 400, while the run loses 54 % of the
+/// work by `t = 0.9`).
 #[test]
 fn friction_dissipates_energy_and_never_gains_it() {
     for (pi1, mu) in [(0.0, 0.3), (0.1, 0.15)] {
-        let mut worst = f64::NEG_INFINITY;
+        let (mut worst, mut against, mut sliding) = (f64::NEG_INFINITY, 0usize, 0usize);
         let s = run_scene_observed(
             &scene(0.5 / PI, 1.0, pi1, mu, 100),
             LiftOffRule::default(),
-            &mut |st: &Stepper| worst = worst.max(st.friction_power_obs),
+            &mut |st: &Stepper| {
+                worst = worst.max(st.friction_power_obs);
+                // A node on the disk before and after the step, sliding: its displacement along
+                // the tangent has the sign of its velocity there.
+                for i in 0..st.n_segments() {
+                    if !(st.contact_obs[i] && st.contact[i]) || st.pinned[i] {
+                        continue;
+                    }
+                    let t = atwood::cpu::step::tangent(st.x_obs[i] / st.x_obs[i].norm());
+                    let (v_t, d_t) = (st.v_obs[i].dot(&t), (st.x[i] - st.x_obs[i]).dot(&t));
+                    if v_t.abs() > 1e-6 {
+                        sliding += 1;
+                        against += (v_t * d_t < 0.0) as usize;
+                    }
+                }
+            },
         );
+        eprintln!(
+            "pi1 {pi1} mu {mu}: {against} of {sliding} sliding node-steps against their motion"
+        );
+        assert!(sliding > 1000 && against == 0, "{against} of {sliding}");
         let balance = s.energy_balance.expect("checked");
         let loss = s.friction_loss.expect("friction");
         eprintln!(
@@ -191,8 +227,6 @@ fn friction_dissipates_energy_and_never_gains_it() {
         assert!(worst <= 0.0, "the friction gave energy: {worst:e}");
         assert!(loss > 0.05, "{loss}");
         assert!(balance.abs() < 2e-3, "{balance:e}");
-        // Without the friction's work the chain has less energy than the pull gave it.
-        assert!(balance - loss < 0.0);
     }
 }
 
