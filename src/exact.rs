@@ -320,6 +320,18 @@ pub struct Friction {
 }
 
 impl Friction {
+    /// The exact motion of `scene` (either drive, its friction) on a pulled side of length
+    /// `pulled` (the discretised one, where a run compares with it).
+    pub fn of(scene: &crate::scene::Scene, pulled: f64) -> Self {
+        Self {
+            pi1: scene.mass_ratio,
+            pi2: scene.pi2,
+            pi3: scene.pi3,
+            pulled,
+            mu: scene.friction,
+        }
+    }
+
     /// `(e^(mu pi), (e^(mu pi) - 1) / mu, 2 mu (1 + e^(mu pi)) / (1 + mu^2))`.
     fn factors(&self) -> (f64, f64, f64) {
         let mu = self.mu;

@@ -746,6 +746,20 @@ impl Stepper {
         Ok(report)
     }
 
+    /// The forces of the stuck nodes in `forces` (rows `0..n`), solved at the state `(e, x)`
+    /// (`new`: `x_new`'s bending forces): each stuck stretch's tensions
+    /// ([`stuck_stretch_tensions`]), then each stuck node's contact force, the reaction that
+    /// holds it ([`Stepper::stuck_reaction`]). The position stage, the velocity stage and the
+    /// constraint accelerations each call it on their forces.
+    fn hold_stuck(&self, forces: &mut [Vec2], (e, x): (&[Vec2], &[Vec2]), new: bool) {
+        stuck_stretch_tensions(forces, &self.pinned);
+        for i in 0..forces.len() {
+            if self.pinned[i] {
+                forces[i].x = self.stuck_reaction(i, forces, (e, x), new);
+            }
+        }
+    }
+
     /// The reaction on stuck node `i` that holds it at rest against the tensions `forces`
     /// (`.y`, of the segments on either side), gravity and, with bending, the bending force of
     /// the state (`new`: of `x_new`), along its normal: its contact force.
@@ -952,13 +966,9 @@ impl Stepper {
             return Err(StepError::NonFinite);
         }
         if self.friction > 0.0 {
-            // A stuck stretch's tensions, and a stuck node's contact force: the reaction.
-            stuck_stretch_tensions(&mut self.force_next[..n], &self.pinned);
-            for i in 0..n {
-                if self.pinned[i] {
-                    self.force_next[i].x = self.stuck_reaction(i, &self.force_next, (e, x), new);
-                }
-            }
+            let mut forces = std::mem::take(&mut self.force_next);
+            self.hold_stuck(&mut forces[..n], (e, x), new);
+            self.force_next = forces;
             (t_min, t_max) = (f64::INFINITY, f64::NEG_INFINITY);
             for f in &self.force_next[..n] {
                 t_min = min_of(t_min, f.y);
@@ -1149,19 +1159,9 @@ impl Stepper {
                     self.force_pos[i] = self.mult[i] / scale;
                 }
                 if self.friction > 0.0 {
-                    // A stuck stretch's tensions, and a stuck node's contact force: the
-                    // reaction that holds it.
-                    stuck_stretch_tensions(&mut self.force_pos[..n], &self.pinned);
-                    for i in 0..n {
-                        if self.pinned[i] {
-                            self.force_pos[i].x = self.stuck_reaction(
-                                i,
-                                &self.force_pos,
-                                (&self.e_old, &self.x),
-                                false,
-                            );
-                        }
-                    }
+                    let mut forces = std::mem::take(&mut self.force_pos);
+                    self.hold_stuck(&mut forces[..n], (&self.e_old, &self.x), false);
+                    self.force_pos = forces;
                 }
                 return Ok((iter, res_len * inv_ds));
             }
@@ -1455,14 +1455,9 @@ impl Stepper {
             return Err(StepError::NonFinite);
         }
         if self.friction > 0.0 {
-            // A stuck stretch's tensions; a stuck node's contact force is its reaction.
-            stuck_stretch_tensions(&mut self.force_vel[..n], &self.pinned);
-            for i in 0..n {
-                if self.pinned[i] {
-                    self.force_vel[i].x =
-                        self.stuck_reaction(i, &self.force_vel, (&self.e_new, &self.x_new), true);
-                }
-            }
+            let mut forces = std::mem::take(&mut self.force_vel);
+            self.hold_stuck(&mut forces[..n], (&self.e_new, &self.x_new), true);
+            self.force_vel = forces;
         }
         self.tension_max_vel = t_max_vel;
         self.have_force_vel = true;

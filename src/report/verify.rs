@@ -13,10 +13,10 @@
 use crate::cpu::run::run_scene_observed;
 use crate::cpu::step::Stepper;
 use crate::events::liftoff::{ARC_END_SKIP, LiftOffRule, main_arc_interior};
-use crate::exact::{Exact, PreLiftOff};
+use crate::exact::{Exact, Friction, PreLiftOff};
 use crate::scene::Scene;
 use crate::scene::chain::initial_chain;
-use crate::summary::record::{falling_mass, with_friction};
+use crate::summary::record::falling_mass;
 use serde::Serialize;
 
 /// Half-width of the averaging window (units of `sqrt(L/a)`). It must hold several arrival
@@ -67,7 +67,7 @@ pub fn pre_liftoff_errors(scene: &Scene, times: &[f64]) -> Vec<SnapshotErrors> {
     let chain = initial_chain(scene.pi2, scene.pulled_length, scene.segments_per_length)
         .expect("a valid scene has a chain");
     let exact: Box<dyn PreLiftOff> = match falling_mass(scene, chain.pulled_length) {
-        _ if scene.friction > 0.0 => Box::new(with_friction(scene, chain.pulled_length)),
+        _ if scene.friction > 0.0 => Box::new(Friction::of(scene, chain.pulled_length)),
         Some(f) => Box::new(f),
         None => Box::new(Exact {
             pi2: scene.pi2,

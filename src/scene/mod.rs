@@ -371,67 +371,37 @@ pub fn tension_max_before_lift_off(pi2: f64, pi3: f64, pulled_length: f64) -> f6
         .fold(0.0, f64::max)
 }
 
-/// The terms of a scene that its fixed-step bound reads ([`dt_bound`]).
-#[derive(Debug, Clone, Copy)]
-pub(crate) struct StepTerms {
-    pub pi2: f64,
-    pub pi3: f64,
-    pub pulled_length: f64,
-    pub mass_ratio: f64,
-    pub bending: f64,
-    pub friction: f64,
-}
-
 /// Times and arc points sampled for the largest tension of a falling mass or a pulley with
 /// friction before lift-off: the tension is then not largest at rest everywhere (the mass's
 /// pull changes as it speeds up), and 32 times by 16 arc angles and the pulled end bound it to
 /// a fraction of a per cent on the scenes, well inside the margin of `CFL_STABLE_MAX`.
 const TENSION_MAX_SAMPLES: (usize, usize) = (32, 16);
 
-impl StepTerms {
-    pub(crate) fn of(scene: &Scene) -> Self {
-        Self {
-            pi2: scene.pi2,
-            pi3: scene.pi3,
-            pulled_length: scene.pulled_length,
-            mass_ratio: scene.mass_ratio,
-            bending: scene.bending,
-            friction: scene.friction,
-        }
+/// The largest tension before lift-off: [`tension_max_before_lift_off`] for the
+/// prescribed drive without friction; with a falling mass or friction, the largest of the
+/// exact solution ([`crate::exact::Friction`], which is the falling mass's at `mu = 0`) over
+/// [`TENSION_MAX_SAMPLES`] (at rest only, for a chain the friction holds).
+fn tension_max_of(scene: &Scene) -> f64 {
+    if scene.mass_ratio == 0.0 && scene.friction == 0.0 {
+        return tension_max_before_lift_off(scene.pi2, scene.pi3, scene.pulled_length);
     }
-
-    /// The largest tension before lift-off: [`tension_max_before_lift_off`] for the
-    /// prescribed drive without friction; with a falling mass or friction, the largest of the
-    /// exact solution ([`crate::exact::Friction`], which is the falling mass's at `mu = 0`) over
-    /// [`TENSION_MAX_SAMPLES`] (at rest only, for a chain the friction holds).
-    fn tension_max(&self) -> f64 {
-        if self.mass_ratio == 0.0 && self.friction == 0.0 {
-            return tension_max_before_lift_off(self.pi2, self.pi3, self.pulled_length);
+    let exact = crate::exact::Friction::of(scene, scene.pulled_length);
+    let t_lo = exact.t_lo();
+    let t_top = if t_lo.is_nan() { 0.0 } else { t_lo };
+    let (n_t, n_phi) = TENSION_MAX_SAMPLES;
+    let pi = std::f64::consts::PI;
+    let l_end = 1.0 + pi * scene.pi2 + scene.pulled_length;
+    let mut t_max = 0.0f64;
+    for k in 0..=n_t {
+        let t = t_top * k as f64 / n_t as f64;
+        let s_c = exact.s_c(t);
+        for j in 0..=n_phi {
+            let s = s_c + pi * scene.pi2 * j as f64 / n_phi as f64;
+            t_max = t_max.max(exact.tension(s, t));
         }
-        let exact = crate::exact::Friction {
-            pi1: self.mass_ratio,
-            pi2: self.pi2,
-            pi3: self.pi3,
-            pulled: self.pulled_length,
-            mu: self.friction,
-        };
-        let t_lo = exact.t_lo();
-        let t_top = if t_lo.is_nan() { 0.0 } else { t_lo };
-        let (n_t, n_phi) = TENSION_MAX_SAMPLES;
-        let pi = std::f64::consts::PI;
-        let l_end = 1.0 + pi * self.pi2 + self.pulled_length;
-        let mut t_max = 0.0f64;
-        for k in 0..=n_t {
-            let t = t_top * k as f64 / n_t as f64;
-            let s_c = exact.s_c(t);
-            for j in 0..=n_phi {
-                let s = s_c + pi * self.pi2 * j as f64 / n_phi as f64;
-                t_max = t_max.max(exact.tension(s, t));
-            }
-            t_max = t_max.max(exact.tension(l_end, t));
-        }
-        t_max
+        t_max = t_max.max(exact.tension(l_end, t));
     }
+    t_max
 }
 
 /// The largest fixed step the engine knows to be stable for a scene: `CFL_STABLE_MAX ds /
@@ -440,16 +410,16 @@ impl StepTerms {
 /// step within this bound may still be too large there: that part of the bound is only
 /// empirical ([`Scene::warnings`]).
 pub fn dt_stable_max(scene: &Scene) -> f64 {
-    dt_bound(StepTerms::of(scene), scene.segments_per_length).0
+    dt_bound(scene).0
 }
 
 /// [`dt_stable_max`] of a chain, and the wave speed `c = sqrt(max T + 4 B S / ds^2)` it comes
 /// from (the bending wave's term only with bending: [`crate::cpu::bending::wave_speed_squared`],
 /// with `S` the stiffening of the arc's turning `2 asin(ds / 2R)` at rest).
-fn dt_bound(terms: StepTerms, segments_per_length: u32) -> (f64, f64) {
-    let StepTerms { pi2, bending, .. } = terms;
+fn dt_bound(scene: &Scene) -> (f64, f64) {
+    let (pi2, bending, segments_per_length) = (scene.pi2, scene.bending, scene.segments_per_length);
     let ds = 1.0 / segments_per_length as f64;
-    let t_max = terms.tension_max();
+    let t_max = tension_max_of(scene);
     // k = 2 tan(dtheta / 2) with dtheta = 2 asin(ds / 2R).
     let arc_k = 2.0 * (ds / (2.0 * pi2)).min(1.0).asin().tan();
     let s = crate::cpu::bending::stiffening(arc_k);

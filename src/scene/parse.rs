@@ -711,16 +711,7 @@ impl Scene {
             let shortest = as_built(segments_per_length).min(as_built(coarsest));
             drive_pulls(mass_ratio, pi3, shortest, keys.mass_ratio.as_ref())?;
         }
-        let terms = super::StepTerms {
-            pi2,
-            pi3,
-            pulled_length,
-            mass_ratio,
-            bending,
-            friction,
-        };
-        let dt = dt_of(dt_given, scheme, terms, segments_per_length)?;
-        Ok(Scene {
+        let mut scene = Scene {
             pi2,
             pi3,
             pulled_length,
@@ -735,11 +726,14 @@ impl Scene {
             output,
             events,
             stop,
-            dt,
+            dt: None,
             scheme,
             resolution,
             error_estimate,
-        })
+        };
+        // The fixed step's bound reads the scene it belongs to.
+        scene.dt = dt_of(dt_given, &scene)?;
+        Ok(scene)
     }
 }
 
@@ -918,18 +912,14 @@ fn check_resolution(
 /// `numerics.dt`, where given: in `(0, 1]`, and for `shake` within the bound known before
 /// lift-off ([`dt_stable_max`]), as for either scheme with bending (whose wave's limit
 /// holds for both).
-fn dt_of(
-    dt: Option<Sourced<f64>>,
-    scheme: Scheme,
-    terms: super::StepTerms,
-    segments_per_length: u32,
-) -> Result<Option<f64>, SceneError> {
-    let bending = terms.bending;
+fn dt_of(dt: Option<Sourced<f64>>, scene: &Scene) -> Result<Option<f64>, SceneError> {
+    let (scheme, bending, segments_per_length) =
+        (scene.scheme, scene.bending, scene.segments_per_length);
     Ok(match dt {
         None => None,
         Some(d) => {
             let (v, origin) = checked(Some(d), "numerics.dt", DT_RANGE, None)?;
-            let (bound, c) = dt_bound(terms, segments_per_length);
+            let (bound, c) = dt_bound(scene);
             if (scheme == Scheme::Shake || bending > 0.0) && v > bound {
                 return Err(SceneError::OutOfRange {
                     origin,

@@ -104,18 +104,6 @@ pub fn falling_mass(scene: &Scene, pulled_length: f64) -> Option<FallingMass> {
     })
 }
 
-/// The exact pre-lift-off motion of a scene with the pulley's friction (either drive), on the
-/// pulled side as discretised.
-pub fn with_friction(scene: &Scene, pulled_length: f64) -> crate::exact::Friction {
-    crate::exact::Friction {
-        pi1: scene.mass_ratio,
-        pi2: scene.pi2,
-        pi3: scene.pi3,
-        pulled: pulled_length,
-        mu: scene.friction,
-    }
-}
-
 /// Kinetic plus gravitational energy of one node of mass `m`, velocity `v`, height `y`.
 #[inline]
 pub fn node_energy(m: f64, v: Vec2, y: f64, gravity: f64) -> f64 {
@@ -571,7 +559,7 @@ impl RunRecord {
         // pulled side as discretised.
         let (t_lo_theory, s_c_lo_theory) = match falling_mass(scene, self.pulled_length) {
             _ if scene.friction > 0.0 => {
-                let f = with_friction(scene, self.pulled_length);
+                let f = crate::exact::Friction::of(scene, self.pulled_length);
                 (f.t_lo(), f.s_c_lo())
             }
             Some(f) => (f.t_lo(), f.s_c_lo()),

@@ -13,7 +13,6 @@ use atwood::report::verify::pre_liftoff_errors;
 use atwood::scene::chain::initial_chain;
 use atwood::scene::{Scene, Scheme};
 use atwood::summary::Status;
-use atwood::summary::record::with_friction;
 use std::f64::consts::PI;
 
 fn scene(pi2: f64, pi3: f64, pi1: f64, mu: f64, n: u32) -> Scene {
@@ -256,7 +255,7 @@ fn vanishing_friction_is_the_frictionless_run() {
         assert!((a - b).abs() <= 1e-8 * a.abs(), "{what}: {a} {b}");
     }
     assert!(free.friction_loss.is_none() && tiny.friction_loss.unwrap() < 1e-9);
-    let exact = with_friction(&base, free.pulled_length);
+    let exact = Friction::of(&base, free.pulled_length);
     assert!((exact.t_lo() - free.t_lo_theory).abs() < 1e-12);
 }
 
