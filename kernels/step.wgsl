@@ -78,6 +78,10 @@ const TAIL_FOLD_TRIPS: u32 = 24u;
 const SCHEME_SHAKE: u32 = 0u;
 const SCHEME_FAST_PROJECTION: u32 = 1u;
 
+// A step put back: with friction, a further solve of its position stage might not fit the
+// dispatch's loop budget; the dispatch ends before the step, which the next one takes from its
+// start (`position_stage_friction`). Never a run's status.
+const STEP_DEFERRED: u32 = 100u;
 // Step outcome codes (`RunState.status`, `StepSample.error`); mirrored in src/gpu/step.rs.
 const RUNNING: u32 = 0u;
 const REACHED_T_END: u32 = 1u;
@@ -116,6 +120,8 @@ override WITH_SERIES: bool = true;
 override WITH_SNAP: bool = true;
 // Pipelines for batches without bending (`chain.bending = 0`) leave the bending forces out.
 override WITH_BENDING: bool = true;
+// Pipelines for batches without pulley friction (`contact.friction = 0`) leave it out.
+override WITH_FRICTION: bool = true;
 
 // The traffic count (`atwood bench --gpu --traffic`; the model in docs/gpu.md): a pipeline
 // compiled with COUNT_TRAFFIC adds the bytes each node and row plane accessor reads and writes
@@ -163,7 +169,7 @@ fn traffic_flush(lid: u32, r: u32) {
     }
 }
 
-// Mirrors `StepParams` in src/gpu/step.rs (224 bytes).
+// Mirrors `StepParams` in src/gpu/step.rs (240 bytes).
 struct StepParams {
     x_end0: vec2<f64>,
     ds: f64,
@@ -202,7 +208,9 @@ struct StepParams {
     mass_ratio: f64,
     lo_clock: f64,
     bending: f64,
-    _pad_bending: f64,
+    friction: f64,
+    energy_floor: f64,
+    _pad_friction: f64,
 }
 
 // Mirrors `RunState` in src/gpu/step.rs (64 bytes).
@@ -221,7 +229,7 @@ struct RunState {
     series_len: u32,
 }
 
-// Mirrors `Book` in src/gpu/step.rs (496 bytes): the run's bookkeeping, twin of the per-step
+// Mirrors `Book` in src/gpu/step.rs (512 bytes): the run's bookkeeping, twin of the per-step
 // part of `RunRecord` (src/summary/record.rs), and the lift-off measured on the device (`lo_found`: 0 not
 // measured here, 1 P_C crossed zero at `lo_tx` but gave no root, 2 a root `lo_t`). Read back
 // after every dispatch.
@@ -271,6 +279,8 @@ struct Book {
     drive_t: f64,
     drive_v: f64,
     traffic: array<f64, 24>,
+    fric_work: f64,
+    fric_last: f64,
 }
 
 // The series a scene asks for (`StepParams.series`: bit k for `Series::ALL[k]`, src/scene/mod.rs)
@@ -342,7 +352,20 @@ const NODE_PLANES: u32 = 36u;
 const F_CONTACT: u32 = 0u;
 const F_ACTIVE: u32 = 1u;
 const F_CONTACT_NEW: u32 = 2u;
-const FLAG_PLANES: u32 = 3u;
+// With friction: how the node's friction is decided in this step (`Slip`, src/cpu/step.rs;
+// SLIP_*); 0 (SLIP_MOTION) and never read without friction.
+const F_SLIP: u32 = 3u;
+const FLAG_PLANES: u32 = 4u;
+// `F_SLIP` values, mirrored in src/cpu/step.rs (`Slip`): sliding the way it moves, a stuck node
+// tried forward, then backward, and stuck.
+const SLIP_MOTION: u32 = 0u;
+const SLIP_FORWARD: u32 = 1u;
+const SLIP_BACKWARD: u32 = 2u;
+const SLIP_STUCK: u32 = 3u;
+// Bit of `F_SLIP` beside its SLIP_* value while a step runs: the node was stuck at the step's
+// start (so that a step put back for the next dispatch starts again from the same slips: see
+// `position_stage_friction`); cleared by `shift`.
+const SLIP_HELD_AT_START: u32 = 4u;
 // Row blocks (four planes each) and vectors (two each): the partitioned factorisation of the
 // constraint system (f, g, d), the spikes of each chunk's first and last rows (sf, sg, sd: see
 // `solve_partitioned`), and the right-hand side (rhs in, solution out). The system's own blocks
@@ -439,7 +462,7 @@ fn set_row2(v: u32, k: u32, a: vec2<f64>) {
     rows[q + stride] = a.y;
 }
 
-// Mirrors `StepSample` in src/gpu/step.rs (144 bytes): what one step observed at t_obs.
+// Mirrors `StepSample` in src/gpu/step.rs (152 bytes): what one step observed at t_obs.
 struct StepSample {
     t: f64,
     h: f64,
@@ -449,6 +472,7 @@ struct StepSample {
     t_max: f64,
     energy: f64,
     power: f64,
+    fric_power: f64,
     length_residual: f64,
     sum6: f64,
     sum8: f64,
@@ -763,6 +787,130 @@ fn stiffening_max(lid: u32, p: StepParams, f: u32) -> f64 {
     return reduce_max2(lid, vec2<f64>(s_loc, 0.0lf)).x;
 }
 
+// The run's pulley friction mu (`StepParams.friction`; 0 in pipelines without friction), set at
+// the top of `step`.
+var<private> mu_run: f64;
+
+// Whether the run has pulley friction (`Stepper::friction > 0`, src/cpu/step.rs).
+fn rubbing() -> bool {
+    return WITH_FRICTION && mu_run > 0.0lf;
+}
+
+// Twin of `tangent` (src/cpu/step.rs): the disk's unit tangent at the unit normal n, turned
+// clockwise (the slide from the free side over the top to the pulled side).
+fn tangent(nrm: vec2<f64>) -> vec2<f64> {
+    return vec2<f64>(nrm.y, -nrm.x);
+}
+
+// Twin of `Slip::sign`: the sliding direction s of a node's slip (0 when stuck), from its
+// tangential velocity v_t where it slides the way it moves.
+fn slip_sign(slip: u32, v_t: f64) -> f64 {
+    var s = 0.0lf;
+    if slip == SLIP_MOTION {
+        s = select(1.0lf, -1.0lf, v_t < 0.0lf);
+    } else if slip == SLIP_FORWARD {
+        s = 1.0lf;
+    } else if slip == SLIP_BACKWARD {
+        s = -1.0lf;
+    }
+    return s;
+}
+
+// Twin of `Slip::next`: a slide from motion that ran against its friction sticks; a stuck
+// node's forward trial turns backward, then sticks.
+fn slip_next(slip: u32) -> u32 {
+    return select(SLIP_STUCK, SLIP_BACKWARD, slip == SLIP_FORWARD);
+}
+
+// Twin of `Stepper::pinned` of batch node k (not the pulled end): stuck to the pulley in this
+// step, held where it is (inverse mass 0, no contact row). False without friction.
+fn pinned(k: u32) -> bool {
+    return rubbing() && slip_of(k) == SLIP_STUCK;
+}
+
+// The SLIP_* value of batch node k (without SLIP_HELD_AT_START).
+fn slip_of(k: u32) -> u32 {
+    return flag(F_SLIP, k) & 3u;
+}
+
+// Sets it, keeping SLIP_HELD_AT_START.
+fn set_slip(k: u32, slip: u32) {
+    set_flag(F_SLIP, k, (flag(F_SLIP, k) & SLIP_HELD_AT_START) | slip);
+}
+
+// Twin of `Stepper::fric` of batch node k, as `Stepper::friction_modes` sets it: the factor
+// -mu s of its Coulomb force along the tangent, s from its slip and its tangential velocity at
+// x_n (computed where it is read: x and v stay x_n's through the step). 0 without friction.
+fn fric_of(k: u32) -> f64 {
+    var f = 0.0lf;
+    if rubbing() {
+        let v_t = dot(node2(N_V, k), tangent(unit(node2(N_X, k))));
+        f = -mu_run * slip_sign(slip_of(k), v_t);
+    }
+    return f;
+}
+
+// Twin of `contact_column` (src/cpu/step.rs): the direction of node x's contact force per unit
+// normal force, the normal x / |x| and with friction the Coulomb part `fric` along the tangent.
+fn contact_column(x: vec2<f64>, fric: f64) -> vec2<f64> {
+    let nrm = unit(x);
+    var c = nrm;
+    if rubbing() {
+        c = nrm + fric * tangent(nrm);
+    }
+    return c;
+}
+
+// The contact column of batch node k at x_new, from its row direction n_new (`Stepper::n_col`
+// of the velocity stage and the constraint accelerations): n_new itself without friction.
+fn n_col_new(k: u32) -> vec2<f64> {
+    let nrm = node2(N_N_NEW, k);
+    var c = nrm;
+    if rubbing() {
+        c = nrm + fric_of(k) * tangent(nrm);
+    }
+    return c;
+}
+
+// Twin of `Stepper::w_eff`: the step's inverse mass of node i of the run at offset o, 0 where
+// the node is stuck (`inv_mass` without friction).
+fn w_step(o: u32, i: u32, n: u32, ds: f64) -> f64 {
+    var w = inv_mass(i, n, ds);
+    if i < n && pinned(o + i) {
+        w = 0.0lf;
+    }
+    return w;
+}
+
+// e^z - 1 (Rust's `exp_m1`), the friction's term in the arc's pressure law: below ln(2) / 2 in
+// magnitude by `exp_f64`'s series without its leading 1 (no cancellation: within a few ulp),
+// elsewhere exp_f64(z) - 1.
+fn expm1_f64(z: f64) -> f64 {
+    var out = 0.0lf;
+    if abs(z) < 0.5lf * LN2 {
+        var s = 1.0lf + z / 17.0lf;
+        s = 1.0lf + z / 16.0lf * s;
+        s = 1.0lf + z / 15.0lf * s;
+        s = 1.0lf + z / 14.0lf * s;
+        s = 1.0lf + z / 13.0lf * s;
+        s = 1.0lf + z / 12.0lf * s;
+        s = 1.0lf + z / 11.0lf * s;
+        s = 1.0lf + z / 10.0lf * s;
+        s = 1.0lf + z / 9.0lf * s;
+        s = 1.0lf + z / 8.0lf * s;
+        s = 1.0lf + z / 7.0lf * s;
+        s = 1.0lf + z / 6.0lf * s;
+        s = 1.0lf + z / 5.0lf * s;
+        s = 1.0lf + z / 4.0lf * s;
+        s = 1.0lf + z / 3.0lf * s;
+        s = 1.0lf + z / 2.0lf * s;
+        out = z * s;
+    } else {
+        out = exp_f64(z) - 1.0lf;
+    }
+    return out;
+}
+
 // One block row of the constraint system, as `assemble_row` builds it.
 struct BlockRow {
     lower: mat2x2<f64>,
@@ -787,7 +935,13 @@ fn cols_of(o: u32, k: u32, n: u32, cols_old: bool) -> Cols {
         c.e = col_e(o, k, cols_old);
         c.on = flag(F_ACTIVE, o + k) != 0u;
         if c.on {
-            c.nrm = node2(select(N_N_NEW, N_N_OLD, cols_old), o + k);
+            // SHAKE's columns at x_n carry their friction from the warm start (n_old); at
+            // x_new it joins the normal here.
+            if cols_old {
+                c.nrm = node2(N_N_OLD, o + k);
+            } else {
+                c.nrm = n_col_new(o + k);
+            }
         }
     }
     phase = outer;
@@ -814,21 +968,26 @@ fn col_e(o: u32, k: u32, cols_old: bool) -> vec2<f64> {
 fn assemble_row(o: u32, i: u32, n: u32, ds: f64, cols_old: bool, e_prev: vec2<f64>, here: Cols, next: Cols) -> BlockRow {
     let outer = phase;
     phase = PH_ASSEMBLY;
-    let w = inv_mass(i, n, ds);
-    let w1 = inv_mass(i + 1u, n, ds);
+    let w = w_step(o, i, n, ds);
+    let w1 = w_step(o, i + 1u, n, ds);
     var er = here.e;
     var nr = here.nrm;
     if cols_old {
         er = node2(N_E_NEW, o + i);
-        // The normal row only where the contact is active.
-        if here.on {
-            nr = node2(N_N_NEW, o + i);
-        }
+    }
+    // The normal row only where the contact is active (with friction the column at x_new is
+    // not the row).
+    if (cols_old || rubbing()) && here.on {
+        nr = node2(N_N_NEW, o + i);
     }
     let e_col_i = here.e;
     let n_col_i = here.nrm;
     let l11 = w * dot(er, e_prev);
-    let d11 = -(w + w1) * dot(er, e_col_i);
+    // Both ends held (two stuck nodes, friction only): the row is `lambda_i = rhs`.
+    var d11 = -(w + w1) * dot(er, e_col_i);
+    if w + w1 == 0.0lf {
+        d11 = 1.0lf;
+    }
     var u10 = 0.0lf;
     var u11 = 0.0lf;
     if i + 1u < n {
@@ -1195,14 +1354,24 @@ fn warm_start(lid: u32, p: StepParams, st0: RunState, h: f64, t1: f64) -> f64 {
             xt += (scale * inv_mass(i, n, p.ds)) * bending_force(N_X, o, i, n, p);
             x2_loc = max(x2_loc, dot(xt, xt));
         }
+        // A stuck node stays where it is (after every force of the free update), and has no
+        // contact row.
+        let held = pinned(o + i);
+        if held {
+            xt = x;
+        }
         set_node2(N_X_TILDE, o + i, xt);
         let f = node2(N_F_POS, o + i);
         var m = scale * (f + ratio * (f - node2(N_F_POS_PREV, o + i)));
-        set_node2(N_F_POS_PREV, o + i, f);
-        let contact = flag(F_CONTACT, o + i);
-        set_flag(F_ACTIVE, o + i, contact);
-        if contact != 0u {
-            set_node2(N_N_OLD, o + i, unit(x));
+        // With friction the stage may be solved again from the same warm start: the forces
+        // move on once it is consistent (`position_stage_friction`).
+        if !rubbing() {
+            set_node2(N_F_POS_PREV, o + i, f);
+        }
+        let act = select(flag(F_CONTACT, o + i), 0u, held);
+        set_flag(F_ACTIVE, o + i, act);
+        if act != 0u {
+            set_node2(N_N_OLD, o + i, contact_column(x, fric_of(o + i)));
         } else {
             m.x = 0.0lf;
         }
@@ -1235,14 +1404,18 @@ fn from_multipliers(lid: u32, p: StepParams, at_old: bool) {
         // mu n only where the contact is active (mu = 0 elsewhere).
         var f_con = vec2<f64>(0.0lf, 0.0lf);
         if flag(F_ACTIVE, o + i) != 0u {
-            f_con = mult.x * node2(select(N_N_NEW, N_N_OLD, at_old), o + i);
+            if at_old {
+                f_con = mult.x * node2(N_N_OLD, o + i);
+            } else {
+                f_con = mult.x * n_col_new(o + i);
+            }
         }
         var f_prev = vec2<f64>(0.0lf, 0.0lf);
         if i > 0u {
             let e_prev = node2(select(N_E_NEW, N_E_OLD, at_old), o + i - 1u);
             f_prev = node_y(N_MULT, o + i - 1u) * e_prev;
         }
-        let moved = node2(N_X_TILDE, o + i) + inv_mass(i, n, p.ds) * (f_len + f_con - f_prev);
+        let moved = node2(N_X_TILDE, o + i) + w_step(o, i, n, p.ds) * (f_len + f_con - f_prev);
         set_node2(select(N_V_NEW, N_X_NEW, at_old), o + i, moved);
     }
     // A falling mass at the pulled end: only the last segment's tension acts on it.
@@ -1284,7 +1457,8 @@ fn newton_pass(lid: u32, p: StepParams, freeze: bool, projection: bool) -> vec2<
         // followed its release set it to 0): only nodes in or near contact read it.
         var con_res = 0.0lf;
         var act = flag(F_ACTIVE, o + i);
-        if act != 0u || rho2 < r2 {
+        // A stuck node is held on the disk, outside the active set.
+        if act != 0u || (rho2 < r2 && !pinned(o + i)) {
             let mu = node_x(N_MULT, o + i);
             con_res = mu;
             let rho = sqrt(rho2);
@@ -1295,7 +1469,7 @@ fn newton_pass(lid: u32, p: StepParams, freeze: bool, projection: bool) -> vec2<
             if (!freeze || (projection && !want)) && want != (act != 0u) {
                 // SHAKE's columns are at x_n: a contact taken on gets its normal there.
                 if want && !projection {
-                    set_node2(N_N_OLD, o + i, unit(node2(N_X, o + i)));
+                    set_node2(N_N_OLD, o + i, contact_column(node2(N_X, o + i), fric_of(o + i)));
                 }
                 act = select(0u, 1u, want);
                 set_flag(F_ACTIVE, o + i, act);
@@ -1378,10 +1552,14 @@ fn position_stage(lid: u32, p: StepParams, st0: RunState, h: f64, t1: f64) -> Po
         if dec == 2u {
             out.iters = iter;
             out.length_residual = res.x * inv_ds;
-            phase = PH_MULT;
-            for (var i = lid; i < n; i += WG) {
-                count_trip();
-                set_node2(N_F_POS, o + i, node2(N_MULT, o + i) / scale);
+            // With friction the forces wait for the stage to be consistent
+            // (`position_stage_friction`).
+            if !rubbing() {
+                phase = PH_MULT;
+                for (var i = lid; i < n; i += WG) {
+                    count_trip();
+                    set_node2(N_F_POS, o + i, node2(N_MULT, o + i) / scale);
+                }
             }
             break;
         }
@@ -1400,6 +1578,239 @@ fn position_stage(lid: u32, p: StepParams, st0: RunState, h: f64, t1: f64) -> Po
             out.outcome = ERR_NEWTON_STALLED;
         }
     }
+    return out;
+}
+
+// Twin of `Stepper::position_stage_friction` (src/cpu/step.rs): SHAKE's position stage with
+// Coulomb friction on the pulley. Each contact slides with its friction opposing its assumed
+// direction, or sticks; after each solve a sliding contact that was on the disk at x_n and whose
+// displacement along the tangent opposes its direction moves its slip on (`slip_next`), and the
+// stage is solved again from the same warm start. At most 2 n + 1 solves (each moves at least one
+// node's slip on, and each node's at most twice); the last is consistent. Then the forces move on
+// (f_pos_prev from f_pos, f_pos from the multipliers, the stuck nodes' from `hold_stuck`).
+//
+// On a software adapter the host bounds a step's loop trips for one solve (`TripTerms`): a further
+// solve is taken where the dispatch still has room for a whole worst-case step, or where the step
+// is the dispatch's first; otherwise the step is put back (STEP_DEFERRED, its slips as they were
+// at its start) and the next dispatch takes it from its start: the same step, the same numbers.
+fn position_stage_friction(lid: u32, p: StepParams, st0: RunState, h: f64, t1: f64, written: u32) -> PositionStage {
+    let o = p.offset;
+    let n = p.n_nodes - 1u;
+    // A node stuck at the step's start tries forward; the others slide the way they move.
+    for (var i = lid; i < n; i += WG) {
+        count_trip();
+        let stuck = flag(F_CONTACT, o + i) != 0u && slip_of(o + i) == SLIP_STUCK;
+        set_flag(F_SLIP, o + i, select(SLIP_MOTION, SLIP_FORWARD | SLIP_HELD_AT_START, stuck));
+    }
+    sync();
+    var out = PositionStage(RUNNING, 0u, 0.0lf, BIG);
+    for (var attempt = 0u; attempt <= 2u * n; attempt++) {
+        count_trip();
+        if COUNT_TRIPS && attempt > 0u && written > 0u {
+            let trips = u32(reduce_max2(lid, vec2<f64>(f64(n_trips), 0.0lf)).x);
+            if trips > p.trip_budget - p.worst_trips {
+                out.outcome = STEP_DEFERRED;
+                for (var i = lid; i < n; i += WG) {
+                    count_trip();
+                    let held = (flag(F_SLIP, o + i) & SLIP_HELD_AT_START) != 0u;
+                    set_flag(F_SLIP, o + i, select(SLIP_MOTION, SLIP_STUCK, held));
+                }
+                sync();
+                break;
+            }
+        }
+        lock_islands(lid, p);
+        out = position_stage(lid, p, st0, h, t1);
+        if out.outcome != RUNNING {
+            break;
+        }
+        phase = PH_NEWTON_PASS;
+        sync();
+        if lid == 0u {
+            atomicStore(&wg_flags, 0u);
+        }
+        sync();
+        for (var i = lid; i < n; i += WG) {
+            count_trip();
+            let k = o + i;
+            if flag(F_CONTACT, k) != 0u && flag(F_ACTIVE, k) != 0u && !pinned(k) {
+                let x = node2(N_X, k);
+                let along = dot(node2(N_X_NEW, k) - x, tangent(unit(x)));
+                // fric = -mu s: a slide in direction s moves along s.
+                if fric_of(k) * along > 0.0lf {
+                    set_slip(k, slip_next(slip_of(k)));
+                    atomicOr(&wg_flags, FLAG_CHANGED);
+                }
+            }
+        }
+        sync();
+        if decide(lid, atomicLoad(&wg_flags) & FLAG_CHANGED) == 0u {
+            break;
+        }
+    }
+    if out.outcome == RUNNING {
+        phase = PH_MULT;
+        let scale = 0.5lf * h * h;
+        for (var i = lid; i < n; i += WG) {
+            count_trip();
+            set_node2(N_F_POS_PREV, o + i, node2(N_F_POS, o + i));
+            set_node2(N_F_POS, o + i, node2(N_MULT, o + i) / scale);
+        }
+        sync();
+        hold_stuck(lid, p, N_F_POS, false);
+    }
+    return out;
+}
+
+// Twin of `lock_islands` (src/cpu/step.rs), as `Stepper::friction_modes` calls it before each
+// solve: every stretch of sliding contacts held at both ends by stuck nodes sticks (its nodes on
+// the disk are bound by one constraint more than their coordinates). On invocation 0 over the
+// span of the nodes on the disk, at most last - first + 1 loop trips.
+fn lock_islands(lid: u32, p: StepParams) {
+    let o = p.offset;
+    let n = p.n_nodes - 1u;
+    var first = BIG;
+    var last = -BIG;
+    for (var i = lid; i < n; i += WG) {
+        count_trip();
+        if flag(F_CONTACT, o + i) != 0u {
+            first = min(first, f64(i));
+            last = max(last, f64(i));
+        }
+    }
+    let span = reduce_max2(lid, vec2<f64>(-first, last));
+    if lid == 0u && span.y >= 0.0lf {
+        // The start of the current stretch of sliding contacts, and whether a stuck node
+        // precedes it.
+        var start = 0u;
+        var held_left = false;
+        for (var i = u32(-span.x); i <= u32(span.y) + 1u && i <= n; i++) {
+            count_trip();
+            var sliding = false;
+            var stuck = false;
+            if i < n && flag(F_CONTACT, o + i) != 0u {
+                stuck = slip_of(o + i) == SLIP_STUCK;
+                sliding = !stuck;
+            }
+            let before = i > 0u && flag(F_CONTACT, o + i - 1u) != 0u
+                && slip_of(o + i - 1u) != SLIP_STUCK;
+            if sliding && !before {
+                start = i;
+                held_left = i > 0u && slip_of(o + i - 1u) == SLIP_STUCK;
+            }
+            // A stretch start..i ends here: stuck on both sides, it sticks.
+            if !sliding && before && stuck && held_left {
+                for (var k = start; k < i; k++) {
+                    count_trip();
+                    set_slip(o + k, SLIP_STUCK);
+                }
+            }
+        }
+    }
+    sync();
+}
+
+// Twin of `Stepper::hold_stuck` (src/cpu/step.rs): the forces of the stuck nodes in node field f
+// (rows 0..n), at x_n with the tangents e_old (`at_new`: at x_new with e_new): each stuck
+// stretch's tensions (`stuck_stretch_tensions`, on invocation 0 over the range the stuck nodes
+// span), then each stuck node's contact force, the reaction that holds it (`stuck_reaction`).
+fn hold_stuck(lid: u32, p: StepParams, f: u32, at_new: bool) {
+    let o = p.offset;
+    let n = p.n_nodes - 1u;
+    var first = BIG;
+    var last = -BIG;
+    for (var i = lid; i < n; i += WG) {
+        count_trip();
+        if pinned(o + i) {
+            first = min(first, f64(i));
+            last = max(last, f64(i));
+        }
+    }
+    let span = reduce_max2(lid, vec2<f64>(-first, last));
+    if lid == 0u && span.y >= 0.0lf {
+        stuck_stretch_tensions(o, f, u32(-span.x), u32(span.y), n);
+    }
+    sync();
+    for (var i = lid; i < n; i += WG) {
+        count_trip();
+        if pinned(o + i) {
+            set_node1(2u * f, o + i, stuck_reaction(p, f, i, n, at_new));
+        }
+    }
+    sync();
+}
+
+// Twin of `stuck_stretch_tensions` (src/cpu/step.rs) over the stuck nodes first..=last of the run
+// at offset o: the tensions (`.y` of node field f) of the segments between two stuck nodes,
+// geometric between the tensions of the segments that bound the stretch (linear where one is not
+// positive). Invocation 0; at most 2 (last - first + 1) loop trips.
+fn stuck_stretch_tensions(o: u32, f: u32, first: u32, last: u32, n: u32) {
+    var i0 = first;
+    for (var i = first; i <= last; i++) {
+        count_trip();
+        let here = pinned(o + i);
+        if here && (i == first || !pinned(o + i - 1u)) {
+            i0 = i;
+        }
+        // Segments i0..i join two stuck nodes; i0 - 1 and i bound the stretch.
+        if here && (i + 1u >= n || !pinned(o + i + 1u)) {
+            var left = 0.0lf;
+            if i0 > 0u {
+                left = node_y(f, o + i0 - 1u);
+            }
+            let right = node_y(f, o + i);
+            let m = f64(i - i0 + 1u);
+            for (var k = i0; k < i; k++) {
+                count_trip();
+                let u = f64(k - i0 + 1u) / m;
+                var t = left + (right - left) * u;
+                if left > 0.0lf && right > 0.0lf {
+                    t = left * exp_f64(u * ln_f64(right / left));
+                }
+                set_node1(2u * f + 1u, o + k, t);
+            }
+        }
+    }
+}
+
+// Twin of `Stepper::stuck_reaction` (src/cpu/step.rs): the reaction on stuck node i (of the run
+// at offset p.offset) that holds it at rest against the tensions in node field f on either side,
+// gravity and, with bending, the bending force of the state (`at_new`: of x_new), along its
+// normal: its contact force.
+fn stuck_reaction(p: StepParams, f: u32, i: u32, n: u32, at_new: bool) -> f64 {
+    let o = p.offset;
+    let e_f = select(N_E_OLD, N_E_NEW, at_new);
+    let x_f = select(N_X, N_X_NEW, at_new);
+    var force = node_y(f, o + i) * node2(e_f, o + i);
+    if i > 0u {
+        force -= node_y(f, o + i - 1u) * node2(e_f, o + i - 1u);
+    }
+    if bent(p) {
+        force += bending_force(x_f, o, i, n, p);
+    }
+    let weight = vec2<f64>(0.0lf, -p.gravity * node_mass(i, p.ds));
+    return -dot(unit(node2(x_f, o + i)), force + weight);
+}
+
+// Twin of `Stepper::friction_power` (src/cpu/step.rs): the power of the friction forces the step
+// applied at t_n on the chain, sum_i mu_i fric_i (v_i . t_i) over the sliding contacts (mu_i of
+// f_work). The same value on every invocation (a tree sum: the CPU's sum in another order).
+fn friction_power(lid: u32, p: StepParams) -> f64 {
+    let o = p.offset;
+    let n = p.n_nodes - 1u;
+    var pw = 0.0lf;
+    for (var i = lid; i < n; i += WG) {
+        count_trip();
+        let k = o + i;
+        if flag(F_CONTACT, k) != 0u && !pinned(k) {
+            let t = tangent(unit(node2(N_X, k)));
+            pw += node_x(N_F_WORK, k) * fric_of(k) * dot(node2(N_V, k), t);
+        }
+    }
+    sums[0] = pw;
+    reduce_sums(lid, 1u);
+    let out = red_sum[0][0];
+    wbar();
     return out;
 }
 
@@ -1426,7 +1837,9 @@ fn velocity_stage(lid: u32, p: StepParams, h: f64, t1: f64) -> u32 {
     var outcome = RUNNING;
     for (var i = lid; i < n; i += WG) {
         count_trip();
-        set_flag(F_CONTACT_NEW, o + i, flag(F_ACTIVE, o + i));
+        // A stuck node is in contact, outside the active set.
+        let held = pinned(o + i);
+        set_flag(F_CONTACT_NEW, o + i, select(flag(F_ACTIVE, o + i), 1u, held));
         var vt = (node2(N_X_NEW, o + i) - node2(N_X, o + i)) * (1.0lf / h);
         if WITH_GRAVITY {
             vt += 0.5lf * h * gvec;
@@ -1434,6 +1847,10 @@ fn velocity_stage(lid: u32, p: StepParams, h: f64, t1: f64) -> u32 {
         // With bending, v_tilde += h/2 M^-1 F_bend(x_{n+1}).
         if bent(p) {
             vt += (0.5lf * h * inv_mass(i, n, p.ds)) * bending_force(N_X_NEW, o, i, n, p);
+        }
+        // A stuck node is at rest.
+        if held {
+            vt = vec2<f64>(0.0lf, 0.0lf);
         }
         set_node2(N_X_TILDE, o + i, vt);
     }
@@ -1681,6 +2098,9 @@ fn forces_at_t_n(lid: u32, p: StepParams, st0: RunState, h: f64) -> Forces {
         out.outcome = ERR_NON_FINITE;
     }
     sync();
+    if rubbing() && out.outcome == RUNNING {
+        hold_stuck(lid, p, N_F_VEL, true);
+    }
     return out;
 }
 
@@ -1752,15 +2172,24 @@ fn acceleration_forces(lid: u32, p: StepParams) -> u32 {
             }
             var rhs = -vec2<f64>(r_con, r_len);
             // The bending accelerations M^-1 F_bend join a0 (the prescribed end's inverse mass
-            // is 0).
+            // is 0; a stuck node's is 0 too).
             if bent(p) {
-                let a_here = inv_mass(i, n, p.ds) * bending_force(N_X_NEW, o, i, n, p);
-                let a_next = inv_mass(i + 1u, n, p.ds) * bending_force(N_X_NEW, o, i + 1u, n, p);
+                let a_here = w_step(o, i, n, p.ds) * bending_force(N_X_NEW, o, i, n, p);
+                let a_next = w_step(o, i + 1u, n, p.ds) * bending_force(N_X_NEW, o, i + 1u, n, p);
                 var con = 0.0lf;
                 if flag(F_ACTIVE, o + i) != 0u {
                     con = dot(node2(N_N_NEW, o + i), a_here);
                 }
                 rhs -= vec2<f64>(con, dot(e, a_next - a_here));
+            }
+            // A stuck node does not accelerate: its a0 is 0, not g (the rows above took g).
+            if rubbing() {
+                if pinned(o + i) {
+                    rhs.y -= dot(e, g);
+                }
+                if i + 1u < n && pinned(o + i + 1u) {
+                    rhs.y += dot(e, g);
+                }
             }
             set_row2(R_RHS, o + i, rhs);
         }
@@ -1802,6 +2231,9 @@ fn acceleration_forces(lid: u32, p: StepParams) -> u32 {
         }
     }
     sync();
+    if rubbing() && outcome == RUNNING {
+        hold_stuck(lid, p, N_F_NEXT, true);
+    }
     return outcome;
 }
 
@@ -1989,7 +2421,14 @@ fn pressure_at_c(lid: u32, p: StepParams, arc: vec2<u32>) -> PressureAtC {
             count_trip();
             let k = i - arc.x;
             let rot = node2(N_ROT, o + k);
-            let psi = psi0 + f64(k) * p.dtheta;
+            var psi = psi0 + f64(k) * p.dtheta;
+            // With friction the term in psi is (e^(mu psi) - 1) / mu.
+            if rubbing() {
+                let z = mu_run * psi;
+                if z != 0.0lf {
+                    psi = expm1_f64(z) / mu_run;
+                }
+            }
             let sn = s0 * rot.x + c0 * rot.y;
             let cn = c0 * rot.x - s0 * rot.y;
             let b = node_x(N_F_WORK, o + i) / ds;
@@ -2340,6 +2779,7 @@ fn step_sample(
     s_c: f64,
     curv: Curvature,
     window: vec3<f64>,
+    fric_power: f64,
     flags: u32,
 ) -> StepSample {
     let o = p.offset;
@@ -2360,6 +2800,7 @@ fn step_sample(
     if bent(p) {
         sm.power -= dot(bending_force(N_X, o, n, n, p), node2(N_V, o + n));
     }
+    sm.fric_power = fric_power;
     sm.length_residual = pos.length_residual;
     sm.sum6 = curv.sum6;
     sm.sum8 = curv.sum8;
@@ -2493,17 +2934,20 @@ fn book_step(r: u32, p: StepParams, sm: StepSample, lo_watching: bool, t_end_rea
         }
         // Energy ledger: the trapezoidal work of the pull, the gain every
         // ENERGY_CHECK_INTERVAL steps (counted with this one) and at t_end.
+        // With friction, its work on the chain too (`EnergyLedger::book_friction`).
         if b.have_power != 0u {
             b.work_in += 0.5lf * (sm.power + b.p_last) * (sm.t - b.p_last_t);
+            b.fric_work += 0.5lf * (sm.fric_power + b.fric_last) * (sm.t - b.p_last_t);
         }
         b.p_last_t = sm.t;
         b.p_last = sm.power;
+        b.fric_last = sm.fric_power;
         b.have_power = 1u;
         let steps = state[r].steps + 1u;
         // Whether the run may end at its events here: its energy is checked here too.
         let candidate = events_candidate(r, p, b, sm.t);
         if b.work_in > 0.0lf && (steps % ENERGY_CHECK_INTERVAL == 0u || t_end_reached || candidate) {
-            let gain = (sm.energy - p.e0 - b.work_in) / b.work_in;
+            let gain = (sm.energy - p.e0 - b.work_in - b.fric_work) / max(b.work_in, p.energy_floor);
             b.balance = gain;
             b.have_balance = 1u;
             if gain > ENERGY_GAIN_RTOL {
@@ -2727,6 +3171,9 @@ fn shift(lid: u32, r: u32, p: StepParams, t1: f64, h: f64, t_max_vel: f64, ended
         set_node2(N_V, o + i, node2(N_V_NEW, o + i));
         if i < n {
             set_flag(F_CONTACT, o + i, flag(F_CONTACT_NEW, o + i));
+            if rubbing() {
+                set_flag(F_SLIP, o + i, slip_of(o + i));
+            }
             set_node2(N_E_OLD, o + i, node2(N_E_NEW, o + i));
             set_node2(N_F_OBS, o + i, node2(N_F_NEXT, o + i));
         }
@@ -2760,6 +3207,7 @@ fn step(
     let end = end_node(p.mass_ratio, p.ds, p.gravity);
     end_w = end.x;
     end_a = end.y;
+    mu_run = select(0.0lf, p.friction, WITH_FRICTION);
     var written = 0u;
     loop {
         count_trip();
@@ -2781,10 +3229,16 @@ fn step(
         var pos: PositionStage;
         if fast {
             pos = fast_projection(lid, p, h, t1);
+        } else if rubbing() {
+            pos = position_stage_friction(lid, p, st0, h, t1, written);
         } else {
             pos = position_stage(lid, p, st0, h, t1);
         }
         var outcome = pos.outcome;
+        // Put back for the next dispatch: nothing of it is kept.
+        if outcome == STEP_DEFERRED {
+            break;
+        }
         if !fast && outcome == RUNNING {
             phase = PH_VELOCITY;
             outcome = velocity_stage(lid, p, h, t1);
@@ -2796,8 +3250,12 @@ fn step(
             outcome = forces.outcome;
         }
         var window = vec3<f64>(BIG, -BIG, 0.0lf);
+        var fric_power = 0.0lf;
         if outcome == RUNNING {
             window = tension_window(lid, r, p, h);
+            if rubbing() {
+                fric_power = friction_power(lid, p);
+            }
             phase = PH_ACCEL;
             outcome = acceleration_forces(lid, p);
         }
@@ -2859,7 +3317,7 @@ fn step(
             if window.z > 0.0lf {
                 flags |= SAMPLE_WINDOW;
             }
-            let sm = step_sample(p, t0, h, pos, forces, energy, pc.p_c, s_c, curv, window, flags);
+            let sm = step_sample(p, t0, h, pos, forces, energy, pc.p_c, s_c, curv, window, fric_power, flags);
             if p.trace != 0u {
                 samples[p.sample_offset + written] = sm;
             }

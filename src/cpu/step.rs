@@ -291,7 +291,7 @@ pub fn starts_on_disk(p: Vec2, radius: f64, ds: f64) -> bool {
 
 /// The disk's unit tangent at the unit normal `n`, turned clockwise: `(n_y, -n_x)`, the
 /// direction in which the chain slides from the free side over the top to the pulled side.
-/// Twin-to-be of `tangent` in kernels/step.wgsl (friction runs take the CPU path today).
+/// Twin of `tangent` in kernels/step.wgsl.
 #[inline]
 pub fn tangent(n: Vec2) -> Vec2 {
     Vec2::new(n.y, -n.x)
@@ -311,16 +311,18 @@ fn contact_column(x: Vec2, fric: Option<&f64>) -> Vec2 {
 /// How a node's friction is decided in a step (`Stepper::position_stage_friction`): its
 /// sliding direction from its velocity, a trial of either direction for a node stuck at the
 /// step's start, or stuck.
+/// The kernel keeps it in a flag plane as its `SLIP_*` codes (`Slip as u32`).
 #[derive(Debug, Clone, Copy, PartialEq)]
-enum Slip {
+#[repr(u32)]
+pub enum Slip {
     /// Sliding the way its tangential velocity points (forward where it is 0).
-    Motion,
+    Motion = 0,
     /// A stuck node tried as sliding forward (toward the pulled end).
-    Forward,
+    Forward = 1,
     /// A stuck node tried as sliding backward.
-    Backward,
+    Backward = 2,
     /// Stuck: neither direction is consistent, the friction holds it.
-    Stuck,
+    Stuck = 3,
 }
 
 impl Slip {
@@ -539,6 +541,11 @@ impl Stepper {
         st
     }
 
+    /// With friction, how node `i`'s friction is decided ([`Slip`]; `Motion` without friction).
+    pub fn slip(&self, i: usize) -> Slip {
+        self.slip.get(i).copied().unwrap_or(Slip::Motion)
+    }
+
     /// Books the time since the last mark to `phase` where a profile is kept (a no-op
     /// otherwise: one branch).
     #[inline]
@@ -679,6 +686,7 @@ impl Stepper {
     /// and the stuck ones pinned (inverse mass 0).
     fn friction_modes(&mut self) {
         let n = self.n_segments();
+        lock_islands(&mut self.slip[..n], &self.contact[..n]);
         for i in 0..n {
             let v_t = self.v[i].dot(&tangent(unit(self.x[i])));
             let slip = self.slip[i];
@@ -1463,6 +1471,32 @@ impl Stepper {
         self.have_force_vel = true;
         self.mark(Phase::VelocityStage);
         Ok(())
+    }
+}
+
+/// Sticks every stretch of sliding contacts held at both ends by stuck nodes (`slip`,
+/// `contact`: the nodes on the disk at the step's start). Such a stretch cannot slide: its `m`
+/// nodes on the disk between two held ones are bound by `m + 1` lengths and `m` contacts, one
+/// more constraint than their `2 m` coordinates, and the stage's system is singular (measured:
+/// a falling mass held at `mu = 0.5` at 50 per L failed its second step so, two nodes sliding
+/// back between stuck ones). It is at rest, as a stuck stretch is. Twin of `lock_islands` in
+/// kernels/step.wgsl.
+fn lock_islands(slip: &mut [Slip], contact: &[bool]) {
+    let n = slip.len();
+    let mut i = 0;
+    while i < n {
+        if !contact[i] || slip[i] == Slip::Stuck {
+            i += 1;
+            continue;
+        }
+        let start = i;
+        while i < n && contact[i] && slip[i] != Slip::Stuck {
+            i += 1;
+        }
+        // Sliding contacts start..i; a stuck node is on the disk.
+        if start > 0 && slip[start - 1] == Slip::Stuck && i < n && slip[i] == Slip::Stuck {
+            slip[start..i].fill(Slip::Stuck);
+        }
     }
 }
 

@@ -43,7 +43,7 @@ use crate::math::Vec2;
 use crate::scene::chain::{InitialChain, initial_chain};
 use crate::scene::{Output, Scene, Scheme, Series, Stop};
 use crate::summary::RunSummary;
-use crate::summary::record::{RunRecord, Totals, falling_mass, rest_energy};
+use crate::summary::record::{RunRecord, Totals, energy_floor, falling_mass, rest_energy};
 use bytemuck::{Pod, Zeroable};
 use std::sync::atomic::Ordering::Relaxed;
 use std::time::Instant;
@@ -142,9 +142,10 @@ pub mod events {
 }
 
 /// The specialisation of the step kernel a batch runs: its pipeline-overridable constants
-/// `WITH_GRAVITY`, `WITH_SERIES`, `WITH_SNAP` and `WITH_BENDING` (kernels/step.wgsl). A
-/// pipeline without one leaves that code out (the gravity terms, the series' measurements and
-/// records, the curvature history after lift-off, the bending forces); the run's own constants ([`StepParams`]) still choose
+/// `WITH_GRAVITY`, `WITH_SERIES`, `WITH_SNAP`, `WITH_BENDING` and `WITH_FRICTION`
+/// (kernels/step.wgsl). A pipeline without one leaves that code out (the gravity terms, the
+/// series' measurements and records, the curvature history after lift-off, the bending forces,
+/// the pulley's friction); the run's own constants ([`StepParams`]) still choose
 /// within it, so a pipeline with more than a run needs computes the same numbers, bit for bit
 /// (tests/integration/gpu.rs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Default)]
@@ -157,6 +158,8 @@ pub struct StepVariant {
     pub snap: bool,
     /// Some run has bending stiffness (`chain.bending > 0`).
     pub bending: bool,
+    /// Some run has pulley friction (`contact.friction > 0`).
+    pub friction: bool,
 }
 
 impl StepVariant {
@@ -166,6 +169,7 @@ impl StepVariant {
         series: true,
         snap: true,
         bending: true,
+        friction: true,
     };
 
     /// What a run with constants `p` needs.
@@ -175,6 +179,7 @@ impl StepVariant {
             series: p.series != 0,
             snap: p.events & events::SNAP != 0,
             bending: p.bending > 0.0,
+            friction: p.friction > 0.0,
         }
     }
 
@@ -185,6 +190,7 @@ impl StepVariant {
             series: scene.output.any(),
             snap: scene.events.snap,
             bending: scene.bending > 0.0,
+            friction: scene.friction > 0.0,
         }
     }
 
@@ -195,6 +201,7 @@ impl StepVariant {
             series: self.series || o.series,
             snap: self.snap || o.snap,
             bending: self.bending || o.bending,
+            friction: self.friction || o.friction,
         }
     }
 
@@ -205,7 +212,7 @@ impl StepVariant {
         count_trips: bool,
         count_traffic: bool,
         wg: u32,
-    ) -> [(&'static str, f64); 7] {
+    ) -> [(&'static str, f64); 8] {
         let b = |x: bool| if x { 1.0 } else { 0.0 };
         [
             ("WG", wg as f64),
@@ -213,6 +220,7 @@ impl StepVariant {
             ("WITH_SERIES", b(self.series)),
             ("WITH_SNAP", b(self.snap)),
             ("WITH_BENDING", b(self.bending)),
+            ("WITH_FRICTION", b(self.friction)),
             ("COUNT_TRIPS", b(count_trips)),
             ("COUNT_TRAFFIC", b(count_traffic)),
         ]
@@ -259,21 +267,38 @@ pub const LAVAPIPE_LOOP_LIMIT: u32 = 65535;
 /// `hist_cap` entries). For the prescribed drive (no falling mass's clock).
 pub fn worst_step_trips(n_rows: usize, hist_cap: u32, wg: u32) -> u32 {
     let (nc, b) = partition(n_rows);
-    worst_step_trips_for(n_rows, nc, b, hist_cap, wg, false, false)
+    worst_step_trips_for(n_rows, nc, b, hist_cap, wg, TripTerms::default())
 }
 
-/// [`worst_step_trips`] for a solve partitioned into `nc` chunks of `b` rows; with `clock`
-/// where the lift-off fit is in a falling mass's clock, the tail adds [`CLOCK_FIT_TRIPS`] and
-/// [`CLOCK_TRIPS`] per history entry of an invocation (the kernel's `trips_left`); with
-/// `bending` the step's start adds one strided loop and a reduction (`stiffening_max`).
+/// The terms of a run that add loop trips to its steps ([`worst_step_trips_for`]).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct TripTerms {
+    /// The lift-off fit is in a falling mass's clock.
+    pub clock: bool,
+    /// Bending stiffness.
+    pub bending: bool,
+    /// Pulley friction.
+    pub friction: bool,
+}
+
+/// [`worst_step_trips`] for a solve partitioned into `nc` chunks of `b` rows, with the trips of
+/// `terms`: with `clock` the tail adds [`CLOCK_FIT_TRIPS`] and [`CLOCK_TRIPS`] per history entry
+/// of an invocation (the kernel's `trips_left`); with `bending` the step's start adds one
+/// strided loop and a reduction (`stiffening_max`); with `friction` the position stage is
+/// bounded for one solve (the kernel takes a further one only where the dispatch has room for
+/// a whole worst-case step, and otherwise puts the step back for the next dispatch:
+/// `position_stage_friction`), with its strided check and its locked stretches (`lock_islands`:
+/// a strided loop, a reduction and a serial pass of at most `2 n` trips); each of the three
+/// forces holds its stuck nodes (two strided loops, a reduction and the serial pass over the
+/// stuck stretches, at most `2 n` trips), the friction's power is a strided loop and a sum, and
+/// the pressure fit takes `expm1_f64` (11 trips) per arc node.
 pub fn worst_step_trips_for(
     n_rows: usize,
     nc: u32,
     b: u32,
     hist_cap: u32,
     wg: u32,
-    clock: bool,
-    bending: bool,
+    terms: TripTerms,
 ) -> u32 {
     let wg = wg as u64;
     let l = (n_rows as u64).div_ceil(wg);
@@ -282,14 +307,20 @@ pub fn worst_step_trips_for(
     let per_pass = 5 * l + 3 * b as u64 + 2 * nc as u64 + trees;
     let blocks = wg / 64 - 1;
     let mut bound = (40 + 6 + 6) * per_pass + 14 * l + 336 + (wg - 64) + blocks * (36 + 8);
-    if bending {
+    if terms.bending {
         bound += l + trees;
+    }
+    if terms.friction {
+        let n = n_rows as u64;
+        // One solve, with its check and its locked stretches.
+        bound += 2 * l + 2 * trees + 2 * n + l + trees;
+        bound += 3 * (2 * l + trees + 2 * n) + l + trees + 2 * l + 12 * l;
     }
     let mut tail = STEP_TAIL_TRIPS as u64
         + TAIL_FOLD_TRIPS as u64 * blocks
         + 4 * l
         + 2 * (hist_cap as u64 / wg);
-    if clock {
+    if terms.clock {
         tail += CLOCK_FIT_TRIPS as u64 + CLOCK_TRIPS as u64 * (hist_cap as u64 / wg + 1);
     }
     (bound + bound / 4 + tail).min(u32::MAX as u64) as u32
@@ -389,10 +420,15 @@ pub struct StepParams {
     pub lo_clock: f64,
     /// Bending stiffness `B / (rho a L^3)` (`chain.bending`); 0: the ideal string.
     pub bending: f64,
+    /// Coulomb friction coefficient of the pulley `mu` (`contact.friction`); 0: frictionless.
+    pub friction: f64,
+    /// The floor under the work the energy balance is relative to (units of `rho a L^2`;
+    /// [`crate::summary::record::ENERGY_FLOOR_RTOL`], 0 without friction).
+    pub energy_floor: f64,
     /// Padding to the WGSL struct's 16-byte alignment.
-    pub _pad_bending: f64,
+    pub _pad_friction: f64,
 }
-const _: () = assert!(std::mem::size_of::<StepParams>() == 224);
+const _: () = assert!(std::mem::size_of::<StepParams>() == 240);
 
 impl StepParams {
     /// Sets `worst_trips` from the run's rows, partition and history at `wg` invocations
@@ -404,8 +440,11 @@ impl StepParams {
             self.chunk_rows,
             self.hist_cap,
             wg,
-            self.mass_ratio > 0.0,
-            self.bending > 0.0,
+            TripTerms {
+                clock: self.mass_ratio > 0.0,
+                bending: self.bending > 0.0,
+                friction: self.friction > 0.0,
+            },
         )
         .min(self.trip_budget);
     }
@@ -549,8 +588,12 @@ pub struct Book {
     /// over the steps; zero unless the pipeline counts them
     /// ([`crate::gpu::GpuContext::set_traffic_counting`]).
     pub traffic: [f64; 2 * traffic::PHASES.len()],
+    /// Work done by the pulley's friction on the chain (trapezoidal; never positive).
+    pub fric_work: f64,
+    /// The friction's power at `p_last_t`.
+    pub fric_last: f64,
 }
-const _: () = assert!(std::mem::size_of::<Book>() == 496);
+const _: () = assert!(std::mem::size_of::<Book>() == 512);
 
 /// The phases of a step that the traffic count (`COUNT_TRAFFIC` in kernels/step.wgsl) books
 /// bytes to: `Book::traffic[2 k]` is read and `[2 k + 1]` written in phase `PHASES[k]`.
@@ -675,7 +718,8 @@ pub struct GpuNode {
     pub vec: [[f64; 2]; 17],
     /// Turning angle (scratch), `h f_work.y` summed over the open tension window.
     pub scal: [f64; 2],
-    /// Contact, active, new contact, padding.
+    /// Contact, active, new contact, slip (with friction: `Slip` of src/cpu/step.rs as the
+    /// kernel's `SLIP_*`).
     pub flags: [u32; 4],
 }
 const _: () = assert!(std::mem::size_of::<GpuNode>() == 304);
@@ -691,8 +735,8 @@ pub mod plane {
     pub const THETA_ABS: usize = 34;
     /// The tension window's sum's plane.
     pub const W_ACC: usize = 35;
-    /// u32 planes: contact, active, new contact.
-    pub const FLAG_PLANES: usize = 3;
+    /// u32 planes: contact, active, new contact, slip (friction).
+    pub const FLAG_PLANES: usize = 4;
     /// f64 planes of the block rows: the factors f, g and the spikes' F, G (four each), d,
     /// rhs and the spikes' D (two each).
     pub const ROW_PLANES: usize = 22;
@@ -752,6 +796,10 @@ pub mod field {
     pub const V: usize = 1;
     /// Old tangent.
     pub const E_OLD: usize = 4;
+    /// The position stage's forces.
+    pub const F_POS: usize = 9;
+    /// The position stage's forces of the step before.
+    pub const F_POS_PREV: usize = 10;
     /// The forces the steps applied at t_n, `(mu, lambda)` ([`crate::cpu::step::Stepper::force_work`]).
     pub const F_WORK: usize = 12;
     /// `(cos, sin)(j dtheta)`.
@@ -780,6 +828,8 @@ pub struct StepSample {
     pub energy: f64,
     /// Power of the pull.
     pub power: f64,
+    /// Power of the pulley's friction on the chain (0 without friction).
+    pub fric_power: f64,
     /// Largest relative length residual.
     pub length_residual: f64,
     /// `sum w kappa^6`.
@@ -805,7 +855,7 @@ pub struct StepSample {
     /// A [`code`] of a failed step, 0 otherwise.
     pub error: u32,
 }
-const _: () = assert!(std::mem::size_of::<StepSample>() == 144);
+const _: () = assert!(std::mem::size_of::<StepSample>() == 152);
 /// `p_c` holds a fitted pressure.
 pub const SAMPLE_PC_VALID: u32 = 1;
 /// The curvature fields were measured.
@@ -875,6 +925,14 @@ pub fn setup(
             let e = d / d.norm();
             nd.vec[field::E_OLD] = [e.x, e.y];
             nd.flags[0] = starts_on_disk(x[j], radius, ds) as u32;
+            // With friction a contact starts stuck, and the warm start from the forces at rest.
+            if scene.friction > 0.0 {
+                nd.flags[3] = at_rest.slip(j) as u32;
+                let f = at_rest.force_pos[j];
+                nd.vec[field::F_POS] = [f.x, f.y];
+                let f = at_rest.force_pos_prev[j];
+                nd.vec[field::F_POS_PREV] = [f.x, f.y];
+            }
         }
     }
     let (n_chunks, chunk_rows) = partition(n);
@@ -922,7 +980,9 @@ pub fn setup(
         mass_ratio: scene.mass_ratio,
         lo_clock: falling_mass(scene, chain.pulled_length).map_or(0.0, |f| f.clock_rate()),
         bending: scene.bending,
-        _pad_bending: 0.0,
+        friction: scene.friction,
+        energy_floor: energy_floor(scene, &chain),
+        _pad_friction: 0.0,
     };
     params.bound_trips(WORKGROUP_SIZE);
     RunSetup {
@@ -1075,6 +1135,7 @@ impl Live {
             min_tension: b.t_min,
             max_tension: b.t_max,
             energy_balance: (b.have_balance != 0).then_some(b.balance),
+            work: (b.work_in, b.fric_work),
             booked_compression: (b.cmp_t >= 0.0).then_some((b.cmp_t, b.cmp_min)),
             fixed_cfl_max: (b.fc_max_t >= 0.0).then_some((b.fc_max, b.fc_max_t)),
             fixed_cfl_over: (b.fc_over >= 0.0).then_some(b.fc_over),
@@ -1172,12 +1233,6 @@ impl GpuContext {
         let binding = self.binding_limit();
         let hist_bytes = hist_cap.max(2) as u64 * std::mem::size_of::<HistRecord>() as u64;
         for sc in scenes {
-            if sc.friction > 0.0 {
-                return Err(GpuError::Setting(format!(
-                    "contact.friction = {} runs on the CPU path only (the kernels have no friction yet): use --backend cpu",
-                    sc.friction
-                )));
-            }
             let n_nodes = node_count(sc);
             let node_bytes = (n_nodes * plane::NODE_PLANE_BYTES) as u64;
             let run_series = 8 * series_cap(series_step_words(

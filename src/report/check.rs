@@ -304,35 +304,18 @@ impl Case {
 }
 
 /// Runs the cases of `suite` that are not refused on `engine` (all at once) and judges every
-/// case, in the suite's order. On the GPU path the cases with pulley friction, which the
-/// kernels do not have, run on the CPU path.
+/// case, in the suite's order.
 pub fn run(suite: &Suite, engine: &Engine) -> Result<Vec<Outcome>, EngineError> {
-    let on_cpu = |s: &Scene| engine.gpu().is_some() && s.friction > 0.0;
+    let runnable: Vec<usize> = (0..suite.cases.len())
+        .filter(|&i| suite.cases[i].scene.is_ok())
+        .collect();
+    let scenes: Vec<Scene> = runnable
+        .iter()
+        .map(|&i| *suite.cases[i].scene.as_ref().expect("runnable"))
+        .collect();
     let mut summaries: Vec<Option<RunSummary>> = vec![None; suite.cases.len()];
-    for cpu in [false, true] {
-        let runnable: Vec<usize> = (0..suite.cases.len())
-            .filter(|&i| {
-                suite.cases[i]
-                    .scene
-                    .as_ref()
-                    .is_ok_and(|s| on_cpu(s) == cpu)
-            })
-            .collect();
-        if runnable.is_empty() {
-            continue;
-        }
-        let scenes: Vec<Scene> = runnable
-            .iter()
-            .map(|&i| *suite.cases[i].scene.as_ref().expect("runnable"))
-            .collect();
-        let results = if cpu {
-            Engine::cpu(Some(engine.threads()))?.run_all(&scenes)?
-        } else {
-            engine.run_all(&scenes)?
-        };
-        for (&i, (s, _)) in runnable.iter().zip(results) {
-            summaries[i] = Some(s);
-        }
+    for (&i, (s, _)) in runnable.iter().zip(engine.run_all(&scenes)?) {
+        summaries[i] = Some(s);
     }
     Ok(suite
         .cases

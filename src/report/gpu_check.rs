@@ -26,8 +26,9 @@ pub const RUN_ALPHA_RTOL: f64 = 1e-6;
 /// follow the forces, which the Newton stop on the lengths leaves further apart than the
 /// positions (measured 3e-10 to 1.1e-8 after 200 steps at 40 per L).
 pub const RUN_FORCE_RTOL: f64 = 1e-6;
-/// The energy balance `(E - E0 - W) / W`, absolute: with `E` and `W` of order 1 it moves by
-/// about `|v| |dv|` where the velocities differ by `dv` (1.9e-11 measured at 60 per L).
+/// The energy balance `(E - E0 - W) / W` and the friction's share of the work, absolute: with
+/// `E` and `W` of order 1 they move by about `|v| |dv|` where the velocities differ by `dv`
+/// (1.9e-11 measured at 60 per L).
 pub const RUN_ENERGY_ATOL: f64 = 1e-8;
 
 /// What differs between a run's CPU summary `c` and GPU summary `g` beyond the tolerances
@@ -91,12 +92,18 @@ pub fn run_differences(c: &RunSummary, g: &RunSummary) -> Vec<String> {
             c.min_tension, g.min_tension, c.max_tension
         ));
     }
-    match (c.energy_balance, g.energy_balance) {
-        (Some(a), Some(b)) if (a - b).abs() <= RUN_ENERGY_ATOL => {}
-        (None, None) => {}
-        (a, b) => out.push(format!(
-            "energy_balance: cpu {a:?} gpu {b:?} (tolerance {RUN_ENERGY_ATOL:.0e})"
-        )),
+    // The friction's share of the work is a ratio of the same integrals as the balance.
+    for (what, a, b) in [
+        ("energy_balance", c.energy_balance, g.energy_balance),
+        ("friction_loss", c.friction_loss, g.friction_loss),
+    ] {
+        match (a, b) {
+            (Some(a), Some(b)) if (a - b).abs() <= RUN_ENERGY_ATOL => {}
+            (None, None) => {}
+            (a, b) => out.push(format!(
+                "{what}: cpu {a:?} gpu {b:?} (tolerance {RUN_ENERGY_ATOL:.0e})"
+            )),
+        }
     }
     out
 }

@@ -174,13 +174,8 @@ impl RunRecord {
             .with_friction(scene.friction),
             snap: SnapDetector::new(chain.ds, scene.segments_per_length as usize)
                 .regularised(scene.bending > 0.0),
-            energy: EnergyLedger::new(rest_energy(chain, scene.pi3, scene.bending)).with_floor(
-                if scene.friction > 0.0 {
-                    ENERGY_FLOOR_RTOL * (1.0 + scene.pi3) * chain.ds * n_seg as f64
-                } else {
-                    0.0
-                },
-            ),
+            energy: EnergyLedger::new(rest_energy(chain, scene.pi3, scene.bending))
+                .with_floor(energy_floor(scene, chain)),
             status: Status::Completed,
             status_reason: String::from("reached t_end"),
             status_time: None,
@@ -371,6 +366,7 @@ impl RunRecord {
         self.t_min = t.min_tension;
         self.t_max = t.max_tension;
         self.energy.balance = t.energy_balance;
+        (self.energy.work_in, self.energy.friction_work) = t.work;
         // A rod's compression is its first time only (`RunRecord::tension`).
         if self.rod {
             self.rod_compression = t.booked_compression.map(|(t, _)| t);
@@ -655,12 +651,26 @@ pub struct Totals {
     pub max_tension: f64,
     /// Last energy balance checked.
     pub energy_balance: Option<f64>,
+    /// Work done by the pull and by the pulley's friction (units of `rho a L^2`).
+    pub work: (f64, f64),
     /// The first compression booked instead of ending the run: `(time, minimum tension)`.
     pub booked_compression: Option<(f64, f64)>,
     /// With a fixed step: the largest `c dt / ds` and its time ([`RunRecord::fixed_step_cfl`]).
     pub fixed_cfl_max: Option<(f64, f64)>,
     /// With a fixed step: when `c dt / ds` first passed [`CFL_STABLE_MAX`].
     pub fixed_cfl_over: Option<f64>,
+}
+
+/// The floor under the work the energy balance of a run of `scene` on `chain` is relative to
+/// (units of `rho a L^2`): [`ENERGY_FLOOR_RTOL`] of the chain's energy scale with friction, 0
+/// without.
+pub fn energy_floor(scene: &Scene, chain: &InitialChain) -> f64 {
+    if scene.friction > 0.0 {
+        let n_seg = chain.x.len() - 1;
+        ENERGY_FLOOR_RTOL * (1.0 + scene.pi3) * chain.ds * n_seg as f64
+    } else {
+        0.0
+    }
 }
 
 /// Energy of the dynamic nodes against the work done by the pulled end, and by the pulley's

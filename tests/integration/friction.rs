@@ -2,7 +2,8 @@
 //! as the exact solution with friction (`atwood::exact::Friction`) says, a prescribed pull's
 //! lift-off does not move with `mu` while a falling mass's does, a mass is held exactly where
 //! the capstan bound holds it, the friction only takes energy, `mu -> 0` is the frictionless
-//! run, and the key is validated and kept to the paths that have it.
+//! run, a stretch sliding between two stuck nodes sticks, and the key is validated and kept to
+//! the paths that have it.
 
 use atwood::cpu::lockstep::lanes_take;
 use atwood::cpu::run::{run_scene, run_scene_observed};
@@ -229,6 +230,49 @@ fn friction_dissipates_energy_and_never_gains_it() {
     }
 }
 
+/// A stretch of sliding contacts held at both ends by stuck nodes cannot slide (its nodes on the
+/// disk have one constraint more than coordinates: a singular system) and sticks: a falling mass
+/// held at `mu = 0.5` on a coarse mesh (50 per L), whose second step failed so (two nodes sliding
+/// back between stuck ones), steps on to `t = 0.5`, and after no step is such a stretch left.
+#[test]
+fn a_stretch_held_at_both_ends_sticks() {
+    use atwood::cpu::step::Slip;
+    let s = Scene {
+        t_end: 0.5,
+        ..scene(0.1, 1.0, 0.3, 0.5, 50)
+    };
+    let chain = initial_chain(s.pi2, s.pulled_length, s.segments_per_length).unwrap();
+    let mut st = Stepper::for_scene(&s, &chain);
+    let bound = (1.0 + s.pi3) * (chain.x.len() - 1) as f64 * chain.ds;
+    let (mut prev, mut steps, mut held) = (None, 0, 0);
+    while st.t < s.t_end {
+        let h = atwood::cpu::run::next_dt(&st, &s, bound, prev);
+        prev = Some(h);
+        st.step(h).unwrap_or_else(|e| panic!("step {steps}: {e:?}"));
+        steps += 1;
+        // The step's contacts (at its start) as runs of sliding nodes between stuck ones.
+        let n = st.n_segments();
+        let stuck = |i: usize| st.slip(i) == Slip::Stuck;
+        held += (0..n).filter(|&i| stuck(i)).count();
+        let mut i = 0;
+        while i < n {
+            if !st.contact_obs[i] || stuck(i) {
+                i += 1;
+                continue;
+            }
+            let start = i;
+            while i < n && st.contact_obs[i] && !stuck(i) {
+                i += 1;
+            }
+            assert!(
+                !(start > 0 && stuck(start - 1) && i < n && stuck(i)),
+                "step {steps}: nodes {start}..{i} slide between stuck nodes"
+            );
+        }
+    }
+    assert!(held > 0, "no node stuck");
+}
+
 /// `mu -> 0` is the frictionless run: the friction path (its slides, trials and columns) gives
 /// the frictionless results to round-off, and `mu = 0` is the frictionless code path.
 #[test]
@@ -260,7 +304,7 @@ fn vanishing_friction_is_the_frictionless_run() {
 }
 
 /// `contact.friction` is validated as every key is, is refused with the fast projection, and
-/// its runs take the single-run CPU path (not the lanes; the GPU path refuses them).
+/// its runs take the single-run CPU path on the CPU (not the lanes) and run on the GPU path.
 #[test]
 fn the_friction_is_validated_and_kept_to_its_path() {
     use std::path::Path;
@@ -322,11 +366,8 @@ fn the_friction_is_validated_and_kept_to_its_path() {
         e.starts_with("scene.toml:8: numerics.dt = 0.002 is out of range"),
         "{e}"
     );
+    // The GPU path runs it (tests/integration/gpu.rs compares it with the CPU path).
     if let Some(gpu) = super::common::gpu_context() {
-        let e = gpu.check_scenes(&[ok], 64).unwrap_err().to_string();
-        assert!(
-            e.contains("contact.friction") && e.contains("--backend cpu"),
-            "{e}"
-        );
+        assert!(gpu.check_scenes(&[ok], 64).is_ok());
     }
 }

@@ -6,7 +6,7 @@
 //! `ATWOOD_REQUIRE_GPU=1` (CI, on lavapipe), where they fail.
 
 use atwood::cpu::run::{next_dt, run_scene};
-use atwood::cpu::step::Stepper;
+use atwood::cpu::step::{Slip, Stepper};
 use atwood::gpu::KERNELS;
 use atwood::gpu::step::{
     Book, GpuNode, HistRecord, RunState, StepParams, StepSample, StepVariant, code, field,
@@ -118,7 +118,7 @@ fn step_structs_match_the_wgsl_structs() {
                 with_gravity, sample_offset, steps_per_dispatch, trip_budget, worst_trips,
                 hist_offset, hist_cap, trace, events, interval, shape_interval, series,
                 series_offset, series_cap, series_step_words, dt_fixed, scheme, _pad_scheme,
-                mass_ratio, lo_clock, bending, _pad_bending),
+                mass_ratio, lo_clock, bending, friction, energy_floor, _pad_friction),
             std::mem::size_of::<StepParams>(),
         ),
         (
@@ -134,7 +134,8 @@ fn step_structs_match_the_wgsl_structs() {
                 lo_dp_dt, newton_total, newton_max, have_power, have_balance, lo_found, _pad,
                 next_sample, next_shape, next_collapse, _pad2, sw_t_first, sw_t_end,
                 sw_sum6_end, sw_tip_sign, sw_not_before, sw_n, sw_i_end, sw_flags, _pad3, cmp_t,
-                cmp_min, w_dur, fc_max, fc_max_t, fc_over, drive_t, drive_v, traffic),
+                cmp_min, w_dur, fc_max, fc_max_t, fc_over, drive_t, drive_v, traffic, fric_work,
+                fric_last),
             std::mem::size_of::<Book>(),
         ),
         (
@@ -144,7 +145,7 @@ fn step_structs_match_the_wgsl_structs() {
         ),
         (
             "StepSample",
-            offsets!(StepSample; t, h, p_c, s_c, t_min, t_max, energy, power, length_residual,
+            offsets!(StepSample; t, h, p_c, s_c, t_min, t_max, energy, power, fric_power, length_residual,
                 sum6, sum8, sum_s, theta_max, l_straight, tip_turn, fail_residual, newton_iters,
                 i_peak, flags, error),
             std::mem::size_of::<StepSample>(),
@@ -169,6 +170,11 @@ fn step_structs_match_the_wgsl_structs() {
         ("S_W_ACC", plane::W_ACC),
         ("NODE_PLANES", plane::NODE_PLANES),
         ("FLAG_PLANES", plane::FLAG_PLANES),
+        ("F_SLIP", 3),
+        ("SLIP_MOTION", Slip::Motion as usize),
+        ("SLIP_FORWARD", Slip::Forward as usize),
+        ("SLIP_BACKWARD", Slip::Backward as usize),
+        ("SLIP_STUCK", Slip::Stuck as usize),
         ("ROW_PLANES", plane::ROW_PLANES),
         ("R_SD", plane::ROW_PLANES / 2 - 1),
         ("SCHEME_SHAKE", atwood::gpu::step::scheme::SHAKE as usize),
@@ -182,7 +188,7 @@ fn step_structs_match_the_wgsl_structs() {
     let nd: GpuNode = bytemuck::Zeroable::zeroed();
     assert_eq!(2 * nd.vec.len() + nd.scal.len(), plane::NODE_PLANES);
     assert_eq!(plane::THETA_ABS, 2 * nd.vec.len());
-    assert!(plane::FLAG_PLANES < nd.flags.len());
+    assert!(plane::FLAG_PLANES <= nd.flags.len());
     assert_eq!(
         wgsl_const(src, "N_PHASES") as usize,
         atwood::gpu::step::traffic::PHASES.len()
@@ -595,6 +601,7 @@ fn node_differences(nodes: &[GpuNode], cpu: &Stepper) -> [f64; 3] {
             d[2] = worse(d[2], (g(field::F_OBS) - cpu.forces_now()[i]).norm() / t_max);
             d[2] = worse(d[2], (g(field::F_WORK) - cpu.force_work[i]).norm() / t_max);
             assert_eq!(nd.flags[0] != 0, cpu.contact[i], "contact of node {i}");
+            assert_eq!(nd.flags[3], cpu.slip(i) as u32, "slip of node {i}");
         }
     }
     d
@@ -799,6 +806,64 @@ fn a_rod_with_bending_on_the_gpu_matches_the_cpu() {
         }
     }
     assert!(resolved >= 1, "no run found a resolved peak");
+}
+
+/// Coulomb friction on the pulley (`contact.friction`) on the device: node by node after
+/// [`NODE_STEPS`] steps at the node tolerances, each node's slip the CPU's (a prescribed pull,
+/// and a falling mass that the friction holds at rest: its arc stuck from the first step, with
+/// bending too); and whole runs at the device check's tolerances (the friction's share of the
+/// work with the energy balance): sliding to the snap, a falling mass that slides, and one held.
+#[test]
+fn a_pulley_with_friction_on_the_gpu_matches_the_cpu() {
+    let Some(ctx) = context() else { return };
+    let held = |bending: f64| Scene {
+        mass_ratio: 0.3,
+        friction: 0.5,
+        bending,
+        t_end: 2.0,
+        ..Scene::with_defaults(0.1, 1.0, 80)
+    };
+    for scene in [
+        Scene {
+            friction: 0.1,
+            ..scenes(40, 2.0)[3]
+        },
+        held(0.0),
+        held(1e-4),
+    ] {
+        compare_node_by_node(&ctx, &scene);
+    }
+    let runs = [(0.0, 0.1, 1.6), (0.1, 0.15, 1.6), (0.3, 0.5, 0.6)].map(|(pi1, mu, t_end)| Scene {
+        mass_ratio: pi1,
+        friction: mu,
+        t_end,
+        ..Scene::with_defaults(if pi1 > 0.2 { 0.1 } else { 1.0 / (2.0 * PI) }, 1.0, 60)
+    });
+    let gpu = summaries_on(&ctx, &runs);
+    let mut stuck = 0;
+    for (scene, (g, _)) in runs.iter().zip(gpu) {
+        let c = run_scene(scene);
+        eprintln!(
+            "pi1 {} mu {}: {} / {}, t_lo {:?} / {:?}, loss {:?} / {:?}",
+            scene.mass_ratio,
+            scene.friction,
+            c.status_reason,
+            g.status_reason,
+            c.t_lo,
+            g.t_lo,
+            c.friction_loss,
+            g.friction_loss
+        );
+        let d = atwood::report::gpu_check::run_differences(&c, &g);
+        assert!(d.is_empty(), "{scene:?}: {d:#?}");
+        assert_eq!(g.friction, scene.friction);
+        if c.t_lo_theory.is_nan() {
+            stuck += 1;
+        } else {
+            assert!(g.friction_loss.is_some_and(|l| l > 0.0), "{g:?}");
+        }
+    }
+    assert_eq!(stuck, 1, "the held chain");
 }
 
 /// The device's bookkeeping (`book_step`) is the twin of `RunRecord`'s per-step calls: fed
