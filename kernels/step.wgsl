@@ -791,7 +791,14 @@ fn stiffening_max(lid: u32, p: StepParams, f: u32) -> f64 {
 // the top of `step`.
 var<private> mu_run: f64;
 
-// Whether the run has pulley friction (`Stepper::friction > 0`, src/cpu/step.rs).
+// Whether the run has pulley friction (`Stepper::friction > 0`, src/cpu/step.rs), for a branch
+// around a barrier: from the run's params, uniform in WGSL's analysis.
+fn friction_on(p: StepParams) -> bool {
+    return WITH_FRICTION && p.friction > 0.0lf;
+}
+
+// The same, from the private copy, for the node helpers that take no params (never a branch
+// around a barrier: WGSL counts a private load as non-uniform).
 fn rubbing() -> bool {
     return WITH_FRICTION && mu_run > 0.0lf;
 }
@@ -1608,7 +1615,7 @@ fn position_stage_friction(lid: u32, p: StepParams, st0: RunState, h: f64, t1: f
         count_trip();
         if COUNT_TRIPS && attempt > 0u && written > 0u {
             let trips = u32(reduce_max2(lid, vec2<f64>(f64(n_trips), 0.0lf)).x);
-            if trips > p.trip_budget - p.worst_trips {
+            if decide(lid, select(0u, 1u, trips > p.trip_budget - p.worst_trips)) != 0u {
                 out.outcome = STEP_DEFERRED;
                 for (var i = lid; i < n; i += WG) {
                     count_trip();
@@ -1665,7 +1672,7 @@ fn position_stage_friction(lid: u32, p: StepParams, st0: RunState, h: f64, t1: f
 // Twin of `lock_islands` (src/cpu/step.rs), as `Stepper::friction_modes` calls it before each
 // solve: every stretch of sliding contacts held at both ends by stuck nodes sticks (its nodes on
 // the disk are bound by one constraint more than their coordinates). On invocation 0 over the
-// span of the nodes on the disk, at most last - first + 1 loop trips.
+// span of the nodes on the disk, at most 2 (last - first + 1) + 1 loop trips.
 fn lock_islands(lid: u32, p: StepParams) {
     let o = p.offset;
     let n = p.n_nodes - 1u;
@@ -1712,8 +1719,9 @@ fn lock_islands(lid: u32, p: StepParams) {
 
 // Twin of `Stepper::hold_stuck` (src/cpu/step.rs): the forces of the stuck nodes in node field f
 // (rows 0..n), at x_n with the tangents e_old (`at_new`: at x_new with e_new): each stuck
-// stretch's tensions (`stuck_stretch_tensions`, on invocation 0 over the range the stuck nodes
-// span), then each stuck node's contact force, the reaction that holds it (`stuck_reaction`).
+// stretch's tensions (`stuck_stretch_tensions`: its ends marked on invocation 0 over the span the
+// stuck nodes take, `mark_stuck_stretches`; then each segment's tension, `stuck_stretch_tension`),
+// then each stuck node's contact force, the reaction that holds it (`stuck_reaction`).
 fn hold_stuck(lid: u32, p: StepParams, f: u32, at_new: bool) {
     let o = p.offset;
     let n = p.n_nodes - 1u;
@@ -1728,7 +1736,14 @@ fn hold_stuck(lid: u32, p: StepParams, f: u32, at_new: bool) {
     }
     let span = reduce_max2(lid, vec2<f64>(-first, last));
     if lid == 0u && span.y >= 0.0lf {
-        stuck_stretch_tensions(o, f, u32(-span.x), u32(span.y), n);
+        mark_stuck_stretches(o, u32(-span.x), u32(span.y), n);
+    }
+    sync();
+    for (var k = lid; k + 1u < n; k += WG) {
+        count_trip();
+        if pinned(o + k) && pinned(o + k + 1u) {
+            set_node1(2u * f + 1u, o + k, stuck_stretch_tension(o, f, k));
+        }
     }
     sync();
     for (var i = lid; i < n; i += WG) {
@@ -1740,11 +1755,11 @@ fn hold_stuck(lid: u32, p: StepParams, f: u32, at_new: bool) {
     sync();
 }
 
-// Twin of `stuck_stretch_tensions` (src/cpu/step.rs) over the stuck nodes first..=last of the run
-// at offset o: the tensions (`.y` of node field f) of the segments between two stuck nodes,
-// geometric between the tensions of the segments that bound the stretch (linear where one is not
-// positive). Invocation 0; at most 2 (last - first + 1) loop trips.
-fn stuck_stretch_tensions(o: u32, f: u32, first: u32, last: u32, n: u32) {
+// The stretches of `stuck_stretch_tensions` (src/cpu/step.rs) among the stuck nodes first..=last
+// of the run at offset o: each segment between two stuck nodes gets the first and last stuck
+// node of its stretch (in x_tilde, which no stage reads after its forces). Invocation 0; at most
+// 2 (last - first + 1) loop trips.
+fn mark_stuck_stretches(o: u32, first: u32, last: u32, n: u32) {
     var i0 = first;
     for (var i = first; i <= last; i++) {
         count_trip();
@@ -1754,23 +1769,35 @@ fn stuck_stretch_tensions(o: u32, f: u32, first: u32, last: u32, n: u32) {
         }
         // Segments i0..i join two stuck nodes; i0 - 1 and i bound the stretch.
         if here && (i + 1u >= n || !pinned(o + i + 1u)) {
-            var left = 0.0lf;
-            if i0 > 0u {
-                left = node_y(f, o + i0 - 1u);
-            }
-            let right = node_y(f, o + i);
-            let m = f64(i - i0 + 1u);
             for (var k = i0; k < i; k++) {
                 count_trip();
-                let u = f64(k - i0 + 1u) / m;
-                var t = left + (right - left) * u;
-                if left > 0.0lf && right > 0.0lf {
-                    t = left * exp_f64(u * ln_f64(right / left));
-                }
-                set_node1(2u * f + 1u, o + k, t);
+                set_node2(N_X_TILDE, o + k, vec2<f64>(f64(i0), f64(i)));
             }
         }
     }
+}
+
+// Twin of one segment of `stuck_stretch_tensions` (src/cpu/step.rs): the tension (`.y` of node
+// field f) of segment k between two stuck nodes, geometric between the tensions of the segments
+// that bound its stretch (`mark_stuck_stretches`), linear where one is not positive; `exp_f64` and
+// `ln_f64` for the CPU's `powf`. The bounding segments are not in a stretch: no segment reads
+// another's result.
+fn stuck_stretch_tension(o: u32, f: u32, k: u32) -> f64 {
+    let ends = node2(N_X_TILDE, o + k);
+    let i0 = u32(ends.x);
+    let i1 = u32(ends.y);
+    var left = 0.0lf;
+    if i0 > 0u {
+        left = node_y(f, o + i0 - 1u);
+    }
+    let right = node_y(f, o + i1);
+    let m = f64(i1 - i0 + 1u);
+    let u = f64(k - i0 + 1u) / m;
+    var t = left + (right - left) * u;
+    if left > 0.0lf && right > 0.0lf {
+        t = left * exp_f64(u * ln_f64(right / left));
+    }
+    return t;
 }
 
 // Twin of `Stepper::stuck_reaction` (src/cpu/step.rs): the reaction on stuck node i (of the run
@@ -2098,7 +2125,7 @@ fn forces_at_t_n(lid: u32, p: StepParams, st0: RunState, h: f64) -> Forces {
         out.outcome = ERR_NON_FINITE;
     }
     sync();
-    if rubbing() && out.outcome == RUNNING {
+    if friction_on(p) && out.outcome == RUNNING {
         hold_stuck(lid, p, N_F_VEL, true);
     }
     return out;
@@ -2231,7 +2258,7 @@ fn acceleration_forces(lid: u32, p: StepParams) -> u32 {
         }
     }
     sync();
-    if rubbing() && outcome == RUNNING {
+    if friction_on(p) && outcome == RUNNING {
         hold_stuck(lid, p, N_F_NEXT, true);
     }
     return outcome;
@@ -3229,14 +3256,16 @@ fn step(
         var pos: PositionStage;
         if fast {
             pos = fast_projection(lid, p, h, t1);
-        } else if rubbing() {
+        } else if friction_on(p) {
             pos = position_stage_friction(lid, p, st0, h, t1, written);
         } else {
             pos = position_stage(lid, p, st0, h, t1);
         }
         var outcome = pos.outcome;
-        // Put back for the next dispatch: nothing of it is kept.
+        // Put back for the next dispatch: nothing of it is kept (the bytes it moved are
+        // counted).
         if outcome == STEP_DEFERRED {
+            traffic_flush(lid, r);
             break;
         }
         if !fast && outcome == RUNNING {
@@ -3253,7 +3282,7 @@ fn step(
         var fric_power = 0.0lf;
         if outcome == RUNNING {
             window = tension_window(lid, r, p, h);
-            if rubbing() {
+            if friction_on(p) {
                 fric_power = friction_power(lid, p);
             }
             phase = PH_ACCEL;

@@ -288,10 +288,11 @@ pub struct TripTerms {
 /// bounded for one solve (the kernel takes a further one only where the dispatch has room for
 /// a whole worst-case step, and otherwise puts the step back for the next dispatch:
 /// `position_stage_friction`), with its strided check and its locked stretches (`lock_islands`:
-/// a strided loop, a reduction and a serial pass of at most `2 n` trips); each of the three
-/// forces holds its stuck nodes (two strided loops, a reduction and the serial pass over the
-/// stuck stretches, at most `2 n` trips), the friction's power is a strided loop and a sum, and
-/// the pressure fit takes `expm1_f64` (11 trips) per arc node.
+/// a strided loop, a reduction and a serial pass of at most `2 n + 1` trips); each of the three
+/// forces holds its stuck nodes (three strided loops, one of them with `exp_f64` and `ln_f64`
+/// per segment, at most 30 trips each; a reduction; and the serial pass that marks the stuck
+/// stretches, at most `2 n` trips), the friction's power is a strided loop and a sum, and the
+/// pressure fit takes `expm1_f64` (11 trips) per arc node.
 pub fn worst_step_trips_for(
     n_rows: usize,
     nc: u32,
@@ -313,8 +314,8 @@ pub fn worst_step_trips_for(
     if terms.friction {
         let n = n_rows as u64;
         // One solve, with its check and its locked stretches.
-        bound += 2 * l + 2 * trees + 2 * n + l + trees;
-        bound += 3 * (2 * l + trees + 2 * n) + l + trees + 2 * l + 12 * l;
+        bound += 2 * l + 2 * trees + 2 * n + 1 + l + trees;
+        bound += 3 * (2 * n + 32 * l + trees) + l + trees + 2 * l + 12 * l;
     }
     let mut tail = STEP_TAIL_TRIPS as u64
         + TAIL_FOLD_TRIPS as u64 * blocks
