@@ -174,14 +174,10 @@ fn ln_f64(x: f64) -> f64 {
     return e * LN2_HI + (e * LN2_LO + 2.0lf * z * s);
 }
 
-// e^y for |y| < 700: y = k ln 2 + r, |r| <= ln(2) / 2, e^r by its Taylor series through r^17
-// (truncation below 1e-24), times 2^k by squaring.
-fn exp_f64(y: f64) -> f64 {
-    // Below -745 the CPU's value is 0; this gives the smallest subnormal or 0.
-    let q = clamp(y, -745.0lf, 709.0lf) / LN2;
-    let k = i32(q + select(-0.5lf, 0.5lf, q >= 0.0lf));
-    let kf = f64(k);
-    let r = (clamp(y, -745.0lf, 709.0lf) - kf * LN2_HI) - kf * LN2_LO;
+// e^r - 1 for |r| <= ln(2) / 2 by the Taylor series of e^r through r^17 without its leading 1
+// (truncation below 1e-24; no cancellation): `exp_f64`'s series, and `expm1_f64`'s
+// (kernels/step.wgsl) for small arguments.
+fn exp_series_m1(r: f64) -> f64 {
     var s = 1.0lf + r / 17.0lf;
     s = 1.0lf + r / 16.0lf * s;
     s = 1.0lf + r / 15.0lf * s;
@@ -198,7 +194,18 @@ fn exp_f64(y: f64) -> f64 {
     s = 1.0lf + r / 4.0lf * s;
     s = 1.0lf + r / 3.0lf * s;
     s = 1.0lf + r / 2.0lf * s;
-    s = 1.0lf + r * s;
+    return r * s;
+}
+
+// e^y for |y| < 700: y = k ln 2 + r, |r| <= ln(2) / 2, e^r by its Taylor series through r^17
+// (`exp_series_m1`), times 2^k by squaring.
+fn exp_f64(y: f64) -> f64 {
+    // Below -745 the CPU's value is 0; this gives the smallest subnormal or 0.
+    let q = clamp(y, -745.0lf, 709.0lf) / LN2;
+    let k = i32(q + select(-0.5lf, 0.5lf, q >= 0.0lf));
+    let kf = f64(k);
+    let r = (clamp(y, -745.0lf, 709.0lf) - kf * LN2_HI) - kf * LN2_LO;
+    var s = 1.0lf + exp_series_m1(r);
     var kk = u32(abs(k));
     var pw = select(0.5lf, 2.0lf, k > 0);
     for (var b = 0u; b < 11u; b++) {

@@ -860,7 +860,12 @@ fn fric_of(k: u32) -> f64 {
 // Twin of `contact_column` (src/cpu/step.rs): the direction of node x's contact force per unit
 // normal force, the normal x / |x| and with friction the Coulomb part `fric` along the tangent.
 fn contact_column(x: vec2<f64>, fric: f64) -> vec2<f64> {
-    let nrm = unit(x);
+    return column_at(unit(x), fric);
+}
+
+// Twin of `column_at` (src/cpu/step.rs): the contact column at the unit normal nrm, nrm + fric t
+// with friction (nrm without).
+fn column_at(nrm: vec2<f64>, fric: f64) -> vec2<f64> {
     var c = nrm;
     if rubbing() {
         c = nrm + fric * tangent(nrm);
@@ -871,12 +876,7 @@ fn contact_column(x: vec2<f64>, fric: f64) -> vec2<f64> {
 // The contact column of batch node k at x_new, from its row direction n_new (`Stepper::n_col`
 // of the velocity stage and the constraint accelerations): n_new itself without friction.
 fn n_col_new(k: u32) -> vec2<f64> {
-    let nrm = node2(N_N_NEW, k);
-    var c = nrm;
-    if rubbing() {
-        c = nrm + fric_of(k) * tangent(nrm);
-    }
-    return c;
+    return column_at(node2(N_N_NEW, k), fric_of(k));
 }
 
 // Twin of `Stepper::w_eff`: the step's inverse mass of node i of the run at offset o, 0 where
@@ -890,28 +890,12 @@ fn w_step(o: u32, i: u32, n: u32, ds: f64) -> f64 {
 }
 
 // e^z - 1 (Rust's `exp_m1`), the friction's term in the arc's pressure law: below ln(2) / 2 in
-// magnitude by `exp_f64`'s series without its leading 1 (no cancellation: within a few ulp),
-// elsewhere exp_f64(z) - 1.
+// magnitude by `exp_f64`'s series without its leading 1 (`exp_series_m1`: no cancellation,
+// within a few ulp), elsewhere exp_f64(z) - 1.
 fn expm1_f64(z: f64) -> f64 {
     var out = 0.0lf;
     if abs(z) < 0.5lf * LN2 {
-        var s = 1.0lf + z / 17.0lf;
-        s = 1.0lf + z / 16.0lf * s;
-        s = 1.0lf + z / 15.0lf * s;
-        s = 1.0lf + z / 14.0lf * s;
-        s = 1.0lf + z / 13.0lf * s;
-        s = 1.0lf + z / 12.0lf * s;
-        s = 1.0lf + z / 11.0lf * s;
-        s = 1.0lf + z / 10.0lf * s;
-        s = 1.0lf + z / 9.0lf * s;
-        s = 1.0lf + z / 8.0lf * s;
-        s = 1.0lf + z / 7.0lf * s;
-        s = 1.0lf + z / 6.0lf * s;
-        s = 1.0lf + z / 5.0lf * s;
-        s = 1.0lf + z / 4.0lf * s;
-        s = 1.0lf + z / 3.0lf * s;
-        s = 1.0lf + z / 2.0lf * s;
-        out = z * s;
+        out = exp_series_m1(z);
     } else {
         out = exp_f64(z) - 1.0lf;
     }
@@ -1676,22 +1660,13 @@ fn position_stage_friction(lid: u32, p: StepParams, st0: RunState, h: f64, t1: f
 fn lock_islands(lid: u32, p: StepParams) {
     let o = p.offset;
     let n = p.n_nodes - 1u;
-    var first = BIG;
-    var last = -BIG;
-    for (var i = lid; i < n; i += WG) {
-        count_trip();
-        if flag(F_CONTACT, o + i) != 0u {
-            first = min(first, f64(i));
-            last = max(last, f64(i));
-        }
-    }
-    let span = reduce_max2(lid, vec2<f64>(-first, last));
+    let span = span_of(lid, p, false);
     if lid == 0u && span.y >= 0.0lf {
         // The start of the current stretch of sliding contacts, and whether a stuck node
         // precedes it.
         var start = 0u;
         var held_left = false;
-        for (var i = u32(-span.x); i <= u32(span.y) + 1u && i <= n; i++) {
+        for (var i = u32(span.x); i <= u32(span.y) + 1u && i <= n; i++) {
             count_trip();
             var sliding = false;
             var stuck = false;
@@ -1717,6 +1692,31 @@ fn lock_islands(lid: u32, p: StepParams) {
     sync();
 }
 
+// The first and last of the run's nodes 0..n that are on the disk at x_n (`stuck`: that are
+// stuck in this step), as (first, last); last < 0 where there is none. The same on every
+// invocation.
+fn span_of(lid: u32, p: StepParams, stuck: bool) -> vec2<f64> {
+    let o = p.offset;
+    let n = p.n_nodes - 1u;
+    var first = BIG;
+    var last = -BIG;
+    for (var i = lid; i < n; i += WG) {
+        count_trip();
+        var here = false;
+        if stuck {
+            here = pinned(o + i);
+        } else {
+            here = flag(F_CONTACT, o + i) != 0u;
+        }
+        if here {
+            first = min(first, f64(i));
+            last = max(last, f64(i));
+        }
+    }
+    let span = reduce_max2(lid, vec2<f64>(-first, last));
+    return vec2<f64>(-span.x, span.y);
+}
+
 // Twin of `Stepper::hold_stuck` (src/cpu/step.rs): the forces of the stuck nodes in node field f
 // (rows 0..n), at x_n with the tangents e_old (`at_new`: at x_new with e_new): each stuck
 // stretch's tensions (`stuck_stretch_tensions`: its ends marked on invocation 0 over the span the
@@ -1725,18 +1725,9 @@ fn lock_islands(lid: u32, p: StepParams) {
 fn hold_stuck(lid: u32, p: StepParams, f: u32, at_new: bool) {
     let o = p.offset;
     let n = p.n_nodes - 1u;
-    var first = BIG;
-    var last = -BIG;
-    for (var i = lid; i < n; i += WG) {
-        count_trip();
-        if pinned(o + i) {
-            first = min(first, f64(i));
-            last = max(last, f64(i));
-        }
-    }
-    let span = reduce_max2(lid, vec2<f64>(-first, last));
+    let span = span_of(lid, p, true);
     if lid == 0u && span.y >= 0.0lf {
-        mark_stuck_stretches(o, u32(-span.x), u32(span.y), n);
+        mark_stuck_stretches(o, u32(span.x), u32(span.y), n);
     }
     sync();
     for (var k = lid; k + 1u < n; k += WG) {

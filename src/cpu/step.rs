@@ -303,9 +303,16 @@ pub fn tangent(n: Vec2) -> Vec2 {
 fn contact_column(x: Vec2, fric: Option<&f64>) -> Vec2 {
     let n = unit(x);
     match fric {
-        Some(&f) => n + f * tangent(n),
+        Some(&f) => column_at(n, f),
         None => n,
     }
+}
+
+/// The contact column at the unit normal `n` of a node whose friction factor is `fric`
+/// (`-mu s`): `n + fric t`. Twin of `column_at` in kernels/step.wgsl.
+#[inline]
+fn column_at(n: Vec2, fric: f64) -> Vec2 {
+    n + fric * tangent(n)
 }
 
 /// How a node's friction is decided in a step (`Stepper::position_stage_friction`): its
@@ -926,7 +933,7 @@ impl Stepper {
                         }
                     }
                     if active[i] {
-                        self.n_col[i] = nrm[i] + self.fric[i] * tangent(nrm[i]);
+                        self.n_col[i] = column_at(nrm[i], self.fric[i]);
                     }
                 }
                 mark_in(&mut self.profile, Phase::Friction);
@@ -1401,7 +1408,7 @@ impl Stepper {
                     self.x_tilde[i] = Vec2::zeros();
                 }
                 let nrm = self.n_new[i];
-                self.n_col[i] = nrm + self.fric[i] * tangent(nrm);
+                self.n_col[i] = column_at(nrm, self.fric[i]);
             }
             self.mark(Phase::Friction);
         }
