@@ -80,9 +80,10 @@ pub fn run_scene(scene: &Scene) -> RunSummary {
     run_scene_with(scene, LiftOffRule::default())
 }
 
-/// Runs one scene on the CPU with a non-default lift-off rule.
+/// Runs one scene on the CPU with a non-default lift-off rule. No observer: the constraint
+/// forces of each state, which only an observer or a series reads, are not computed.
 pub fn run_scene_with(scene: &Scene, rule: LiftOffRule) -> RunSummary {
-    run_scene_observed(scene, rule, &mut |_| {})
+    run_scene_inner(scene, rule, None, None).0
 }
 
 /// Runs one scene on the CPU; `observer` reads the stepper after every step (its
