@@ -1048,22 +1048,34 @@ impl Stepper {
             self.x_end(t1)
         };
         let mut x2_max = self.x_tilde[n].norm_squared();
-        for i in 0..n {
-            self.x_tilde[i] = free_update_node(self.x[i], self.v[i], h, self.gravity);
-            x2_max = max_of(x2_max, self.x_tilde[i].norm_squared());
-            // Warm start from the previous steps' forces, extrapolated linearly in time, and
-            // the previous active set; contact forces only where contact is active.
-            let f = self.force_pos[i];
-            let mut m = scale * (f + ratio * (f - self.force_pos_prev[i]));
-            self.force_pos_prev[i] = f;
-            // A stuck node has no contact row (all false without friction).
-            self.active[i] = self.contact[i] && !self.pinned[i];
-            if self.active[i] {
-                self.n_old[i] = contact_column(self.x[i], self.fric.get(i));
-            } else {
-                m.x = 0.0;
+        {
+            // Local slices of one length let the compiler drop the bounds checks and keep
+            // the buffers' addresses in registers.
+            let gravity = self.gravity;
+            let (x, v, x_tilde) = (&self.x[..n], &self.v[..n], &mut self.x_tilde[..n]);
+            let (force_pos, force_pos_prev) = (&self.force_pos[..n], &mut self.force_pos_prev[..n]);
+            let (contact, pinned, active) =
+                (&self.contact[..n], &self.pinned[..n], &mut self.active[..n]);
+            let (n_old, mult, fric) = (&mut self.n_old[..n], &mut self.mult[..n], &self.fric[..]);
+            for i in 0..n {
+                let xt = free_update_node(x[i], v[i], h, gravity);
+                x_tilde[i] = xt;
+                x2_max = max_of(x2_max, xt.norm_squared());
+                // Warm start from the previous steps' forces, extrapolated linearly in time,
+                // and the previous active set; contact forces only where contact is active.
+                let f = force_pos[i];
+                let mut m = scale * (f + ratio * (f - force_pos_prev[i]));
+                force_pos_prev[i] = f;
+                // A stuck node has no contact row (all false without friction).
+                let on = contact[i] && !pinned[i];
+                active[i] = on;
+                if on {
+                    n_old[i] = contact_column(x[i], fric.get(i));
+                } else {
+                    m.x = 0.0;
+                }
+                mult[i] = m;
             }
-            self.mult[i] = m;
         }
         self.mark(Phase::FreeUpdate);
         if self.bending > 0.0 {
@@ -1086,6 +1098,9 @@ impl Stepper {
         let mut residual = f64::INFINITY;
         // Chord iterations reuse the factorisation while the active set stays as it was.
         let mut factorised = false;
+        // The last solve's Newton correction (in sys.rhs), added to the multipliers as the
+        // next pass reads them: one pass over them fewer per iterate, the same sums.
+        let mut correct = false;
         for iter in 0..MAX_NEWTON_ITERS {
             // One pass: positions from the multipliers (the SHAKE map), primal-dual active
             // set (active while q_mu - m gap > 0), residuals, and the row directions of the
@@ -1102,22 +1117,29 @@ impl Stepper {
             } else {
                 &self.inv_mass
             };
-            let (mult, mass, w) = (&self.mult[..n], &self.mass[..n], &w_all[..n + 1]);
+            let (mult, mass, w) = (&mut self.mult[..n], &self.mass[..n], &w_all[..n + 1]);
             let (pinned, fric) = (&self.pinned[..n], &self.fric[..]);
             let active = &mut self.active[..n];
             let (e_old, n_old, n_new) =
                 (&self.e_old[..n], &mut self.n_old[..n], &mut self.n_new[..n]);
             let e_new = &mut self.e_new[..n];
             let rhs = &mut self.sys.rhs[..n];
+            // Row i + 1's correction is read before the pass overwrites it with its residual.
+            if correct {
+                mult[0] += rhs[0];
+            }
             // x_i = x_tilde_i + w_i (lambda_i e_i - lambda_{i-1} e_{i-1} + mu_i n_i), scaled.
             let mut f_len = mult[0].y * e_old[0];
             let mut xi = x_tilde[0] + w[0] * (f_len + mult[0].x * n_old[0]);
             x_new[0] = xi;
             for i in 0..n {
                 let x_next = if i + 1 < n {
-                    let f_next = mult[i + 1].y * e_old[i + 1];
-                    let x =
-                        x_tilde[i + 1] + w[i + 1] * (f_next + mult[i + 1].x * n_old[i + 1] - f_len);
+                    if correct {
+                        mult[i + 1] += rhs[i + 1];
+                    }
+                    let m1 = mult[i + 1];
+                    let f_next = m1.y * e_old[i + 1];
+                    let x = x_tilde[i + 1] + w[i + 1] * (f_next + m1.x * n_old[i + 1] - f_len);
                     f_len = f_next;
                     x
                 } else if free_end {
@@ -1170,8 +1192,8 @@ impl Stepper {
                 return Err(StepError::NonFinite);
             }
             if !changed && residual <= tol {
-                for i in 0..n {
-                    self.force_pos[i] = self.mult[i] / scale;
+                for (f, &m) in self.force_pos[..n].iter_mut().zip(&self.mult[..n]) {
+                    *f = m / scale;
                 }
                 if self.friction > 0.0 {
                     let mut forces = std::mem::take(&mut self.force_pos);
@@ -1202,9 +1224,7 @@ impl Stepper {
                 self.mark(Phase::Factorisation);
                 factorised = true;
             }
-            for i in 0..n {
-                self.mult[i] += self.sys.rhs[i];
-            }
+            correct = true;
         }
         Err(StepError::NewtonStalled { residual })
     }
@@ -1437,9 +1457,9 @@ impl Stepper {
             // A contact may only push: release pulling ones. Nodes on the disk moving
             // inwards are caught by the next position stage.
             let mut changed = false;
-            for i in 0..n {
-                if self.active[i] && self.mult[i].x < 0.0 {
-                    self.active[i] = false;
+            for (a, m) in self.active[..n].iter_mut().zip(&self.mult[..n]) {
+                if *a && m.x < 0.0 {
+                    *a = false;
                     changed = true;
                 }
             }
