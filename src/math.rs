@@ -42,10 +42,24 @@ impl NormalEquations {
 
     /// Adds the observation `y` with basis values `row` (`m` of them).
     pub fn add(&mut self, row: &[f64], y: f64) {
-        let m = self.m;
+        let take = |m: usize| &row[..m];
+        match self.m {
+            1 => self.add_fixed::<1>(take(1).try_into().unwrap(), y),
+            2 => self.add_fixed::<2>(take(2).try_into().unwrap(), y),
+            3 => self.add_fixed::<3>(take(3).try_into().unwrap(), y),
+            _ => self.add_fixed::<4>(take(4).try_into().unwrap(), y),
+        }
+    }
+
+    /// [`Self::add`] for a basis of `M` values known at compile time: the same sums in the
+    /// same order, unrolled, so that a fit's accumulators can stay in registers (the lift-off
+    /// fit adds one row per node on the arc, every step).
+    #[inline(always)]
+    pub fn add_fixed<const M: usize>(&mut self, row: &[f64; M], y: f64) {
+        debug_assert_eq!(self.m, M);
         let mut k = 0;
-        for r in 0..m {
-            for c in r..m {
+        for r in 0..M {
+            for c in r..M {
                 self.packed[k] += row[r] * row[c];
                 k += 1;
             }

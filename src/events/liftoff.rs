@@ -312,9 +312,9 @@ impl LiftOffDetector {
                 // sin and cos of psi0 + k dtheta: within a few ulp of `psi.sin()` and
                 // `psi.cos()` (tested), for a tenth of their cost.
                 let (sin, cos) = turned((sin0, cos0), self.turn[i - lo]);
-                ne.add(&[1.0, psi, sin, cos], p);
+                ne.add_fixed(&[1.0, psi, sin, cos], p);
             } else {
-                ne.add(&[1.0, psi], p);
+                ne.add_fixed(&[1.0, psi], p);
             }
         }
         let c = ne.solve()?;
