@@ -238,6 +238,8 @@ pub struct Stepper {
     pub(crate) e_new: Vec<Vec2>,
     pub(crate) n_new: Vec<Vec2>,
     pub(crate) x_tilde: Vec<Vec2>,
+    /// Scratch: each segment's squared length at the position stage's iterate.
+    len2: Vec<f64>,
     pub(crate) x_new: Vec<Vec2>,
     pub(crate) v_new: Vec<Vec2>,
     pub(crate) mult: Vec<Vec2>,
@@ -515,6 +517,7 @@ impl Stepper {
             e_new: vec![Vec2::zeros(); n_dyn],
             n_new: (0..n_dyn).map(|i| x[i] / radius).collect(),
             x_tilde: zeros.clone(),
+            len2: vec![0.0; n_dyn],
             x_new: zeros.clone(),
             v_new: zeros,
             mult: vec![Vec2::zeros(); n_dyn],
@@ -1107,7 +1110,7 @@ impl Stepper {
             // Jacobian at this iterate.
             let freeze = iter >= FREEZE_ACTIVE_SET_AFTER;
             let mut changed = false;
-            let (mut res_len, mut res_con, mut nan_probe) = (0.0f64, 0.0f64, 0.0f64);
+            let (mut res_con, mut nan_probe) = (0.0f64, 0.0f64);
             // Local slices of one length let the compiler drop the bounds checks.
             let x_new = &mut self.x_new[..n + 1];
             let (x_old, x_tilde) = (&self.x[..n], &self.x_tilde[..n + 1]);
@@ -1122,7 +1125,7 @@ impl Stepper {
             let active = &mut self.active[..n];
             let (e_old, n_old, n_new) =
                 (&self.e_old[..n], &mut self.n_old[..n], &mut self.n_new[..n]);
-            let e_new = &mut self.e_new[..n];
+            let (e_new, len2) = (&mut self.e_new[..n], &mut self.len2[..n]);
             let rhs = &mut self.sys.rhs[..n];
             // Row i + 1's correction is read before the pass overwrites it with its residual.
             if correct {
@@ -1174,18 +1177,19 @@ impl Stepper {
                 }
                 let d = x_next - xi;
                 xi = x_next;
-                let len = d.norm();
+                // The lengths' square roots are taken by `length_residuals`, below.
+                len2[i] = d.norm_squared();
                 // d / ds rather than d / |d|: unit up to the length residual (round-off once
                 // converged; 1e-5 at the first iterate, where it only perturbs the Jacobian
                 // as little as a chord step would), and it spares the divider, which bounds
                 // this loop.
                 e_new[i] = d * inv_ds;
-                let len_res = len - self.ds;
-                res_len = max_of(res_len, len_res.abs());
                 // f64::max drops NaN: a running sum keeps it, for the check below.
-                nan_probe += len_res + con_res;
-                rhs[i] = -Vec2::new(con_res, len_res);
+                nan_probe += con_res;
+                rhs[i].x = -con_res;
             }
+            let (res_len, len_sum) = length_residuals(len2, self.ds, rhs);
+            nan_probe += len_sum;
             residual = res_len.max(res_con) * inv_ds;
             self.mark(Phase::PositionPass);
             if !(residual.is_finite() && nan_probe.is_finite()) {
@@ -1499,6 +1503,47 @@ impl Stepper {
         self.mark(Phase::VelocityStage);
         Ok(())
     }
+}
+
+/// The length residuals `|d_i| - ds` of the segments whose squared lengths are `len2`, into
+/// `rhs[i].y` (negated, as the Newton step's right-hand side), with their largest magnitude
+/// and their sum (for the NaN check). Four segments at a time: the square roots, which bound
+/// the position pass on a core whose scalar square root is slow, are taken side by side
+/// (the same roots: IEEE square roots are exact to the rounding, one lane or four). The
+/// maximum is exact in any order; the sum only tells whether every residual is finite.
+#[inline(always)]
+fn length_residuals(len2: &[f64], ds: f64, rhs: &mut [Vec2]) -> (f64, f64) {
+    const W: usize = 4;
+    let n = len2.len();
+    let rhs = &mut rhs[..n];
+    let (mut max, mut sum) = ([0.0f64; W], [0.0f64; W]);
+    let body = n - n % W;
+    for (l2, r) in len2[..body]
+        .chunks_exact(W)
+        .zip(rhs[..body].chunks_exact_mut(W))
+    {
+        let mut res = [0.0; W];
+        for j in 0..W {
+            res[j] = l2[j].sqrt() - ds;
+        }
+        for j in 0..W {
+            max[j] = max_of(max[j], res[j].abs());
+            sum[j] += res[j];
+            r[j].y = -res[j];
+        }
+    }
+    let (mut max_all, mut sum_all) = (0.0f64, 0.0f64);
+    for j in 0..W {
+        max_all = max_of(max_all, max[j]);
+        sum_all += sum[j];
+    }
+    for i in body..n {
+        let res = len2[i].sqrt() - ds;
+        max_all = max_of(max_all, res.abs());
+        sum_all += res;
+        rhs[i].y = -res;
+    }
+    (max_all, sum_all)
 }
 
 /// Sticks every stretch of sliding contacts held at both ends by stuck nodes (`slip`,
