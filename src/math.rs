@@ -42,12 +42,11 @@ impl NormalEquations {
 
     /// Adds the observation `y` with basis values `row` (`m` of them).
     pub fn add(&mut self, row: &[f64], y: f64) {
-        let take = |m: usize| &row[..m];
         match self.m {
-            1 => self.add_fixed::<1>(take(1).try_into().unwrap(), y),
-            2 => self.add_fixed::<2>(take(2).try_into().unwrap(), y),
-            3 => self.add_fixed::<3>(take(3).try_into().unwrap(), y),
-            _ => self.add_fixed::<4>(take(4).try_into().unwrap(), y),
+            1 => self.add_fixed::<1>(row[..1].try_into().unwrap(), y),
+            2 => self.add_fixed::<2>(row[..2].try_into().unwrap(), y),
+            3 => self.add_fixed::<3>(row[..3].try_into().unwrap(), y),
+            _ => self.add_fixed::<4>(row[..4].try_into().unwrap(), y),
         }
     }
 

@@ -960,14 +960,7 @@ impl Stepper {
                 break;
             }
             // A contact may only push, here as in the velocity stage: release pulling ones.
-            let mut changed = false;
-            for i in 0..n {
-                if self.active[i] && self.sys.rhs[i].x < 0.0 {
-                    self.active[i] = false;
-                    changed = true;
-                }
-            }
-            if !changed {
+            if !release_pulling(&mut self.active[..n], &self.sys.rhs[..n]) {
                 break;
             }
         }
@@ -1460,14 +1453,7 @@ impl Stepper {
             }
             // A contact may only push: release pulling ones. Nodes on the disk moving
             // inwards are caught by the next position stage.
-            let mut changed = false;
-            for (a, m) in self.active[..n].iter_mut().zip(&self.mult[..n]) {
-                if *a && m.x < 0.0 {
-                    *a = false;
-                    changed = true;
-                }
-            }
-            if !changed {
+            if !release_pulling(&mut self.active[..n], &self.mult[..n]) {
                 break;
             }
         }
@@ -1503,6 +1489,20 @@ impl Stepper {
         self.mark(Phase::VelocityStage);
         Ok(())
     }
+}
+
+/// Releases the active contacts whose multiplier `mult[i].x` pulls (is negative); whether
+/// any was released. The velocity stage and the constraint accelerations call it after each
+/// solve.
+fn release_pulling(active: &mut [bool], mult: &[Vec2]) -> bool {
+    let mut changed = false;
+    for (a, m) in active.iter_mut().zip(mult) {
+        if *a && m.x < 0.0 {
+            *a = false;
+            changed = true;
+        }
+    }
+    changed
 }
 
 /// The length residuals `|d_i| - ds` of the segments whose squared lengths are `len2`, into
