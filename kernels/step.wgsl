@@ -1436,6 +1436,8 @@ fn newton_pass(lid: u32, p: StepParams, freeze: bool, projection: bool) -> vec2<
     let r2 = rad * rad;
     let inv_ds = 1.0lf / ds;
     let inv_r = 1.0lf / rad;
+    let ds2 = ds * ds;
+    let half_inv_ds = 0.5lf / ds;
     var res_len = 0.0lf;
     var res_con = 0.0lf;
     var finite = true;
@@ -1473,9 +1475,10 @@ fn newton_pass(lid: u32, p: StepParams, freeze: bool, projection: bool) -> vec2<
             }
         }
         let d = x_next - xi;
-        let len = length(d);
         set_node2(N_E_NEW, o + i, d * inv_ds);
-        let len_res = len - ds;
+        // The squared form (|d|^2 - ds^2) / (2 ds), whose gradient is the row d / ds: twin of
+        // `length_residual` (src/cpu/step.rs).
+        let len_res = (dot(d, d) - ds2) * half_inv_ds;
         res_len = max(res_len, abs(len_res));
         finite = finite && is_finite(len_res) && is_finite(con_res);
         set_row2(R_RHS, o + i, -vec2<f64>(con_res, len_res));

@@ -452,11 +452,13 @@ impl LaneStepper {
             tol[l] = NEWTON_EPS_FACTOR * f64::EPSILON * self.x_scale[l] / self.ds;
         }
         let (inv_ds, inv_r) = (F8::splat(1.0 / self.ds), F8::splat(1.0 / self.radius));
-        let ds = F8::splat(self.ds);
+        let (ds2, half_inv_ds) = (F8::splat(self.ds * self.ds), F8::splat(0.5 / self.ds));
         let mut out = [None; LANES];
         let mut residual = [f64::INFINITY; LANES];
         let mut iterating = live;
         let mut factorised = [false; LANES];
+        // The lanes that have converged.
+        let mut converged = [false; LANES];
         // The last solve's corrections, added to the multipliers of its lanes as the next
         // pass reads them (a pass of its own in cpu/step.rs: the same sums).
         let mut pending: Option<M8> = None;
@@ -521,9 +523,9 @@ impl LaneStepper {
                     mu
                 };
                 let d = x_next - xi;
-                let len = d.norm_squared().sqrt();
                 e_new[i] = d.scale(inv_ds);
-                let len_res = len - ds;
+                // `length_residual` of cpu/step.rs, lane by lane.
+                let len_res = (d.norm_squared() - ds2) * half_inv_ds;
                 res_len = res_len.max_of(len_res.abs());
                 nan_probe = nan_probe + (len_res + con_res);
                 rhs[i] = [(-con_res).0, (-len_res).0];
@@ -548,13 +550,8 @@ impl LaneStepper {
                     factor[l] = !factorised[l] || c;
                 }
             }
-            if any(&done_now) {
-                let (f_pos, mult) = (&mut self.force_pos[..n], &self.mult[..n]);
-                let d = M8::from_flags(&done_now);
-                for i in 0..n {
-                    let m = mult[i];
-                    f_pos[i] = V8::sel(d, m.over(scale), f_pos[i]);
-                }
+            for l in 0..LANES {
+                converged[l] |= done_now[l];
             }
             if !any(&iterating) {
                 break;
@@ -582,6 +579,16 @@ impl LaneStepper {
                 out[l] = Some(Err(StepError::NewtonStalled {
                     residual: residual[l],
                 }));
+            }
+        }
+        // The forces of the converged lanes, in one pass: a lane's multipliers stay as they
+        // were once it has converged (the corrections after it are masked off).
+        if any(&converged) {
+            let (f_pos, mult) = (&mut self.force_pos[..n], &self.mult[..n]);
+            let d = M8::from_flags(&converged);
+            for i in 0..n {
+                let m = mult[i];
+                f_pos[i] = V8::sel(d, m.over(scale), f_pos[i]);
             }
         }
         out

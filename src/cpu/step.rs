@@ -64,7 +64,8 @@ use crate::math::{Mat2, Vec2, max_of, min_of};
 use crate::scene::Scheme;
 
 /// Newton on the position constraints stops once every relative length residual
-/// `| |x_{k+1} - x_k| - ds | / ds` and contact gap over `ds` is below
+/// `| |x_{k+1} - x_k|^2 - ds^2 | / (2 ds^2)` ([`length_residual`] over `ds`) and contact gap
+/// over `ds` is below
 /// `NEWTON_EPS_FACTOR * eps * x_scale / ds`: the round-off floor of a length computed
 /// from coordinates of size `x_scale` (docs/model.md: a fixed absolute tolerance fails at fine
 /// meshes). 64 leaves room for the summation over a few terms per entry.
@@ -1170,7 +1171,7 @@ impl Stepper {
                 }
                 let d = x_next - xi;
                 xi = x_next;
-                // The lengths' square roots are taken by `length_residuals`, below.
+                // The length residuals are taken by `length_residuals`, below.
                 len2[i] = d.norm_squared();
                 // d / ds rather than d / |d|: unit up to the length residual (round-off once
                 // converged; 1e-5 at the first iterate, where it only perturbs the Jacobian
@@ -1282,6 +1283,7 @@ impl Stepper {
         self.x_scale = x2_max.sqrt().max(r);
         let tol = NEWTON_EPS_FACTOR * f64::EPSILON * self.x_scale / self.ds;
         let (inv_ds, inv_r) = (1.0 / self.ds, 1.0 / r);
+        let (ds2, half_inv_ds) = (self.ds * self.ds, 0.5 / self.ds);
         let mut done = None;
         let mut residual = f64::INFINITY;
         for iter in 0..MAX_NEWTON_ITERS {
@@ -1312,7 +1314,7 @@ impl Stepper {
                 }
                 let d = self.x_new[i + 1] - xi;
                 self.e_new[i] = d * inv_ds;
-                let len_res = d.norm() - self.ds;
+                let len_res = length_residual(d.norm_squared(), ds2, half_inv_ds);
                 res_len = max_of(res_len, len_res.abs());
                 nan_probe += len_res + con_res;
                 self.sys.rhs[i] = -Vec2::new(con_res, len_res);
@@ -1505,17 +1507,17 @@ fn release_pulling(active: &mut [bool], mult: &[Vec2]) -> bool {
     changed
 }
 
-/// The length residuals `|d_i| - ds` of the segments whose squared lengths are `len2`, into
-/// `rhs[i].y` (negated, as the Newton step's right-hand side), with their largest magnitude
-/// and their sum (for the NaN check). Four segments at a time: the square roots, which bound
-/// the position pass on a core whose scalar square root is slow, are taken side by side
-/// (the same roots: IEEE square roots are exact to the rounding, one lane or four). The
-/// maximum is exact in any order; the sum only tells whether every residual is finite.
+/// The length residuals of the segments whose squared lengths are `len2`, in the squared
+/// form [`length_residual`], into `rhs[i].y` (negated, as the Newton step's right-hand side),
+/// with their largest magnitude and their sum (for the NaN check). Four segments at a time,
+/// with partial maxima and sums: the maximum is exact in any order; the sum only tells whether
+/// every residual is finite.
 #[inline(always)]
 fn length_residuals(len2: &[f64], ds: f64, rhs: &mut [Vec2]) -> (f64, f64) {
     const W: usize = 4;
     let n = len2.len();
     let rhs = &mut rhs[..n];
+    let (ds2, half_inv_ds) = (ds * ds, 0.5 / ds);
     let (mut max, mut sum) = ([0.0f64; W], [0.0f64; W]);
     let body = n - n % W;
     for (l2, r) in len2[..body]
@@ -1524,7 +1526,7 @@ fn length_residuals(len2: &[f64], ds: f64, rhs: &mut [Vec2]) -> (f64, f64) {
     {
         let mut res = [0.0; W];
         for j in 0..W {
-            res[j] = l2[j].sqrt() - ds;
+            res[j] = length_residual(l2[j], ds2, half_inv_ds);
         }
         for j in 0..W {
             max[j] = max_of(max[j], res[j].abs());
@@ -1538,12 +1540,23 @@ fn length_residuals(len2: &[f64], ds: f64, rhs: &mut [Vec2]) -> (f64, f64) {
         sum_all += sum[j];
     }
     for i in body..n {
-        let res = len2[i].sqrt() - ds;
+        let res = length_residual(len2[i], ds2, half_inv_ds);
         max_all = max_of(max_all, res.abs());
         sum_all += res;
         rhs[i].y = -res;
     }
     (max_all, sum_all)
+}
+
+/// A segment's length residual in the squared form `(|d|^2 - ds^2) / (2 ds)`, from its squared
+/// length `len2` (`ds2 = ds^2`, `half_inv_ds = 1 / (2 ds)`). Its gradient in `d` is `d / ds`,
+/// the row direction the Jacobian takes, so Newton on it is exact (on `|d| - ds` those rows
+/// are exact only up to the residual); it equals `|d| - ds` up to a factor `1 + (|d| - ds) /
+/// (2 ds)`, one to round-off at convergence, and needs no square root. Twin of the length
+/// residual of `newton_pass` in kernels/step.wgsl.
+#[inline(always)]
+pub fn length_residual(len2: f64, ds2: f64, half_inv_ds: f64) -> f64 {
+    (len2 - ds2) * half_inv_ds
 }
 
 /// Sticks every stretch of sliding contacts held at both ends by stuck nodes (`slip`,

@@ -367,7 +367,7 @@ summary_fields! {
         "L", "exact hanging length at lift-off 2 / (3 + pi3); with a falling mass or friction, its own", Column),
     s_c_lo_rel_err: Option<f64> = ("1", "s_c_lo / s_c_lo_theory - 1", Column),
     t_lo_window: Option<[f64; 2]> = (TIME, "time window of the P_C(t) fit giving t_lo", Pair),
-    max_length_residual: f64 = ("1", "largest | |dx| - ds | / ds of the run", Column),
+    max_length_residual: f64 = ("1", "largest | |dx|^2 - ds^2 | / (2 ds^2) of the run (| |dx| - ds | / ds to round-off)", Column),
     min_tension: f64 = (
         "rho a L", "smallest tension of the run, a compression's included", Grid),
     max_tension: f64 = ("rho a L", "largest tension over the valid part of the run", Grid),
