@@ -457,8 +457,6 @@ impl LaneStepper {
         let mut residual = [f64::INFINITY; LANES];
         let mut iterating = live;
         let mut factorised = [false; LANES];
-        // The lanes that have converged.
-        let mut converged = [false; LANES];
         // The last solve's corrections, added to the multipliers of its lanes as the next
         // pass reads them (a pass of its own in cpu/step.rs: the same sums).
         let mut pending: Option<M8> = None;
@@ -531,7 +529,6 @@ impl LaneStepper {
                 rhs[i] = [(-con_res).0, (-len_res).0];
                 xi = x_next;
             }
-            let mut done_now = [false; LANES];
             let mut factor = [false; LANES];
             for l in 0..LANES {
                 if !iterating[l] {
@@ -545,13 +542,9 @@ impl LaneStepper {
                 } else if !c && residual[l] <= tol[l] {
                     out[l] = Some(Ok((iter, res_len.0[l] * inv_ds.0[l])));
                     iterating[l] = false;
-                    done_now[l] = true;
                 } else {
                     factor[l] = !factorised[l] || c;
                 }
-            }
-            for l in 0..LANES {
-                converged[l] |= done_now[l];
             }
             if !any(&iterating) {
                 break;
@@ -583,6 +576,7 @@ impl LaneStepper {
         }
         // The forces of the converged lanes, in one pass: a lane's multipliers stay as they
         // were once it has converged (the corrections after it are masked off).
+        let converged = out.map(|o| matches!(o, Some(Ok(_))));
         if any(&converged) {
             let (f_pos, mult) = (&mut self.force_pos[..n], &self.mult[..n]);
             let d = M8::from_flags(&converged);

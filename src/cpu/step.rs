@@ -1511,7 +1511,10 @@ fn release_pulling(active: &mut [bool], mult: &[Vec2]) -> bool {
 /// form [`length_residual`], into `rhs[i].y` (negated, as the Newton step's right-hand side),
 /// with their largest magnitude and their sum (for the NaN check). Four segments at a time,
 /// with partial maxima and sums: the maximum is exact in any order; the sum only tells whether
-/// every residual is finite.
+/// every residual is finite. Without a square root since the squared form, this loop apart
+/// still pays: the residuals taken inline in the pass, with one running maximum and sum carried
+/// from node to node, made the position pass 34.4 to 34.5 cycles per node-step against 31.0
+/// to 31.1 before the lift-off (`bench --breakdown`, two alternations).
 #[inline(always)]
 fn length_residuals(len2: &[f64], ds: f64, rhs: &mut [Vec2]) -> (f64, f64) {
     const W: usize = 4;
