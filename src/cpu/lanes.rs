@@ -30,21 +30,42 @@ pub type Mask = [bool; LANES];
 /// A flag per lane as a bit mask (all ones or all zeros), for selects.
 type Bits = [u64; LANES];
 
+/// A value on a 32-byte boundary: one lane value is one AVX2 register, and an unaligned
+/// register's load or store crosses a cache line every other time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(C, align(32))]
+pub struct Aligned<T>(pub T);
+
+impl<T> std::ops::Deref for Aligned<T> {
+    type Target = T;
+    #[inline(always)]
+    fn deref(&self) -> &T {
+        &self.0
+    }
+}
+
+impl<T> std::ops::DerefMut for Aligned<T> {
+    #[inline(always)]
+    fn deref_mut(&mut self) -> &mut T {
+        &mut self.0
+    }
+}
+
 /// `LANES` block-tridiagonal systems of `n_rows` rows, with storage for their factorisation.
 #[derive(Debug, Clone)]
 pub struct LaneSystem {
     /// Sub-diagonal blocks (`lower[0]` unused).
-    pub lower: Vec<LaneMat>,
+    pub lower: Vec<Aligned<LaneMat>>,
     /// Diagonal blocks.
-    pub diag: Vec<LaneMat>,
+    pub diag: Vec<Aligned<LaneMat>>,
     /// Super-diagonal blocks (`upper[n - 1]` unused).
-    pub upper: Vec<LaneMat>,
+    pub upper: Vec<Aligned<LaneMat>>,
     /// Right-hand sides on entry to [`LaneSystem::solve`], the solutions on exit.
-    pub rhs: Vec<LaneVec>,
+    pub rhs: Vec<Aligned<LaneVec>>,
     /// Factorisation, as in `BlockTridiagonal`: the eliminated off-diagonal blocks, the
     /// pivot blocks' inverses and the meeting block's inverse.
-    fac: Vec<LaneMat>,
-    pivot_inv: Vec<LaneMat>,
+    fac: Vec<Aligned<LaneMat>>,
+    pivot_inv: Vec<Aligned<LaneMat>>,
     meet_inv: LaneMat,
 }
 
@@ -122,12 +143,12 @@ impl LaneSystem {
         );
         let zm = [[0.0; LANES]; 4];
         Self {
-            lower: vec![zm; n_rows],
-            diag: vec![zm; n_rows],
-            upper: vec![zm; n_rows],
-            rhs: vec![[[0.0; LANES]; 2]; n_rows],
-            fac: vec![zm; n_rows],
-            pivot_inv: vec![zm; n_rows],
+            lower: vec![Aligned(zm); n_rows],
+            diag: vec![Aligned(zm); n_rows],
+            upper: vec![Aligned(zm); n_rows],
+            rhs: vec![Aligned([[0.0; LANES]; 2]); n_rows],
+            fac: vec![Aligned(zm); n_rows],
+            pivot_inv: vec![Aligned(zm); n_rows],
             meet_inv: zm,
         }
     }
@@ -327,16 +348,16 @@ impl LaneSystem {
             &vec_sub(&rhs[a], &mat_vec(&fac[a], &rhs[b])),
         );
         let ub = vec_sub(&rhs[b], &mat_vec(&fac[b], &ua));
-        (rhs[a], rhs[b]) = (ua, ub);
+        (*rhs[a], *rhs[b]) = (ua, ub);
         let mut next = ua;
         for i in (0..a).rev() {
             next = vec_sub(&rhs[i], &mat_vec(&fac[i], &next));
-            rhs[i] = next;
+            *rhs[i] = next;
         }
         let mut prev = ub;
         for j in b + 1..n {
             prev = vec_sub(&rhs[j], &mat_vec(&fac[j], &prev));
-            rhs[j] = prev;
+            *rhs[j] = prev;
         }
     }
 }
@@ -576,6 +597,33 @@ mod tests {
     /// as they are); then a second right-hand side where half the lanes are factorised anew
     /// (new blocks) and half substitute with the factorisation they kept, as `solve_again`.
     #[test]
+    fn lane_values_start_on_register_boundaries() {
+        // Every row's blocks, and every lane value of the stepper, start on a 32-byte
+        // boundary (one AVX2 register), whatever the allocator's own alignment.
+        let lanes = LaneSystem::new(37);
+        for v in [
+            &lanes.lower,
+            &lanes.diag,
+            &lanes.upper,
+            &lanes.fac,
+            &lanes.pivot_inv,
+        ] {
+            assert!(
+                v.iter()
+                    .all(|b| ((b as *const Aligned<LaneMat>) as usize).is_multiple_of(32))
+            );
+        }
+        assert!(
+            lanes
+                .rhs
+                .iter()
+                .all(|r| ((r as *const Aligned<LaneVec>) as usize).is_multiple_of(32))
+        );
+        assert_eq!(std::mem::align_of::<crate::cpu::simd::V8>(), 32);
+        assert_eq!(std::mem::size_of::<crate::cpu::simd::V8>(), 64);
+    }
+
+    #[test]
     fn each_lane_is_the_scalar_solve() {
         let n = 301;
         let mut rnd = lcg(99);
@@ -659,7 +707,7 @@ mod tests {
         let mut factor = [true; LANES];
         factor[3] = false;
         lanes.diag[1][3][3] = 0.0;
-        lanes.rhs.fill([[1.0; LANES], [0.0; LANES]]);
+        lanes.rhs.fill(Aligned([[1.0; LANES], [0.0; LANES]]));
         let failed = lanes.solve(&coupled, factor);
         for (l, f) in failed.iter().enumerate() {
             assert_eq!(*f, (l == 1 || l == 2).then_some(1), "lane {l}");

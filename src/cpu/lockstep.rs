@@ -20,7 +20,7 @@
 //! The group steps while any lane runs: a lane whose run ended is refilled with the next run
 //! of the group's queue ([`run_group`]), so lanes idle only at the queue's end.
 
-use super::lanes::{LANES, Lane, LaneSystem, Mask};
+use super::lanes::{Aligned, LANES, Lane, LaneMat, LaneSystem, Mask};
 use super::run::step_size;
 use super::simd::{F8, M8, V8};
 use super::solve::SingularBlock;
@@ -475,8 +475,16 @@ impl LaneStepper {
                 (&self.e_old[..n], &mut self.n_old[..n], &mut self.n_new[..n]);
             let e_new = &mut self.e_new[..n];
             let rhs = &mut self.sys.rhs[..n];
+            // Where every lane takes the correction, no select.
+            let correct = |it: M8, m: V8, c: &Aligned<[Lane; 2]>| {
+                if it.0 == [u64::MAX; LANES] {
+                    m + V8::of(c)
+                } else {
+                    V8::sel(it, m + V8::of(c), m)
+                }
+            };
             if let Some(it) = pending {
-                mult[0] = V8::sel(it, mult[0] + V8::of(&rhs[0]), mult[0]);
+                mult[0] = correct(it, mult[0], &rhs[0]);
             }
             let mut f_len = e_old[0].scale(mult[0].y);
             let mut xi = x_tilde[0] + (f_len + n_old[0].scale(mult[0].x)).scale(F8::splat(w[0]));
@@ -485,7 +493,7 @@ impl LaneStepper {
                 let x_next = if i + 1 < n {
                     if let Some(it) = pending {
                         // rhs[i + 1] is the solve's until this pass writes it at node i + 1.
-                        mult[i + 1] = V8::sel(it, mult[i + 1] + V8::of(&rhs[i + 1]), mult[i + 1]);
+                        mult[i + 1] = correct(it, mult[i + 1], &rhs[i + 1]);
                     }
                     let f_next = e_old[i + 1].scale(mult[i + 1].y);
                     let xn = x_tilde[i + 1]
@@ -526,7 +534,7 @@ impl LaneStepper {
                 let len_res = (d.norm_squared() - ds2) * half_inv_ds;
                 res_len = res_len.max_of(len_res.abs());
                 nan_probe = nan_probe + (len_res + con_res);
-                rhs[i] = [(-con_res).0, (-len_res).0];
+                *rhs[i] = [(-con_res).0, (-len_res).0];
                 xi = x_next;
             }
             let mut factor = [false; LANES];
@@ -553,8 +561,11 @@ impl LaneStepper {
                 let blocks = Blocks::of(factor);
                 let rows = (&self.e_new[..n], &self.n_new[..n]);
                 let cols = (&self.e_old[..n], &self.n_old[..n]);
+                let (inv_mass, active) = (&self.inv_mass[..n + 1], &self.active[..n]);
+                let sys = &mut self.sys;
+                let mut out = (&mut sys.lower[..n], &mut sys.diag[..n], &mut sys.upper[..n]);
                 for i in 0..n {
-                    blocks.row(&mut self.sys, i, rows, cols, &self.inv_mass, &self.active);
+                    blocks.row(&mut out, i, rows, cols, inv_mass, active);
                 }
             }
             let failed = self.sys.solve(&self.active, factor);
@@ -612,6 +623,8 @@ impl LaneStepper {
                 let (e, nrm, active) = (&self.e_new[..n], &self.n_new[..n], &self.active[..n]);
                 let inv_mass = &self.inv_mass[..n + 1];
                 let sys = &mut self.sys;
+                let rhs = &mut sys.rhs[..n];
+                let mut out = (&mut sys.lower[..n], &mut sys.diag[..n], &mut sys.upper[..n]);
                 let blocks = Blocks::of(passing);
                 if pass == 0 {
                     v_tilde[0] = (x_new[0] - x[0]).scale(inv_h) + g_step;
@@ -631,8 +644,8 @@ impl LaneStepper {
                     } else {
                         zero
                     };
-                    sys.rhs[i] = [(-r_con).0, (-e[i].dot(v_next - vt)).0];
-                    blocks.row(sys, i, (e, nrm), (e, nrm), inv_mass, active);
+                    *rhs[i] = [(-r_con).0, (-e[i].dot(v_next - vt)).0];
+                    blocks.row(&mut out, i, (e, nrm), (e, nrm), inv_mass, active);
                 }
             }
             let failed = self.sys.solve(&self.active, passing);
@@ -743,7 +756,7 @@ impl Blocks {
     #[inline(always)]
     fn row(
         &self,
-        sys: &mut LaneSystem,
+        (lower, diag, upper): &mut RowBlocks<'_>,
         i: usize,
         (e_row, n_row): (&[V8], &[V8]),
         (e_col, n_col): (&[V8], &[V8]),
@@ -769,7 +782,7 @@ impl Blocks {
         } else {
             (zero, zero)
         };
-        let (lower, diag, upper) = (&mut sys.lower[i], &mut sys.diag[i], &mut sys.upper[i]);
+        let (lower, diag, upper) = (&mut lower[i], &mut diag[i], &mut upper[i]);
         self.put(&mut lower[3], l11);
         self.put(&mut diag[3], d11);
         self.put(&mut upper[2], u10);
@@ -787,6 +800,14 @@ impl Blocks {
         self.put(&mut upper[1], zero);
     }
 }
+
+/// A system's `(lower, diag, upper)` blocks, each a slice of its rows (of one length, so that
+/// the row loops index them without bounds checks).
+type RowBlocks<'a> = (
+    &'a mut [Aligned<LaneMat>],
+    &'a mut [Aligned<LaneMat>],
+    &'a mut [Aligned<LaneMat>],
+);
 
 /// One lane's run: its scene, record and clock.
 struct Slot {

@@ -10,9 +10,12 @@
 use super::lanes::{LANES, Lane, Mask};
 use std::ops::{Add, BitAnd, BitOr, BitXor, Div, Mul, Neg, Not, Sub};
 
-/// One `f64` per lane (the name from the first, eight-lane version).
+/// One `f64` per lane (the name from the first, eight-lane version), on a 32-byte boundary:
+/// one AVX2 register, loaded and stored without crossing a cache line (the allocator's
+/// 16-byte alignment split every other register's access across two lines; about 3 to 5 % of
+/// a lane group's step, docs/benchmarks.md).
 #[derive(Debug, Clone, Copy, PartialEq)]
-#[repr(transparent)]
+#[repr(C, align(32))]
 pub struct F8(pub Lane);
 
 /// One flag per lane: all ones (set) or zero.

@@ -104,7 +104,7 @@ fn engine_node_steps(segments_per_length: u32, t_end: f64, repeat: u32) -> f64 {
 /// `n_rows` rows, on its general path (every row coupled): one system at a time, and
 /// [`crate::cpu::lanes::LANES`] systems side by side (per row and system). Best of `repeat`.
 pub fn solve_rows(n_rows: usize, repeat: u32, coupled_share: f64) -> (f64, f64) {
-    use crate::cpu::lanes::{LANES, LaneSystem};
+    use crate::cpu::lanes::{Aligned, LANES, LaneSystem};
     use crate::cpu::profile::Profile;
     use crate::cpu::solve::{lcg, random_dominant};
     use crate::math::Vec2;
@@ -125,7 +125,7 @@ pub fn solve_rows(n_rows: usize, repeat: u32, coupled_share: f64) -> (f64, f64) 
             one.solve(&coupled).expect("a regular system");
         }
         best_one = best_one.min(clock.lap());
-        lanes.rhs.fill([[1.0; LANES], [-1.0; LANES]]);
+        lanes.rhs.fill(Aligned([[1.0; LANES], [-1.0; LANES]]));
         assert_eq!(lanes.solve(&coupled_lanes, [true; LANES]), [None; LANES]);
         best_lanes = best_lanes.min(clock.lap());
     }
