@@ -28,7 +28,7 @@ use super::step::{
     FREEZE_ACTIVE_SET_AFTER, MAX_NEWTON_ITERS, MAX_VELOCITY_PASSES, NEWTON_EPS_FACTOR, StepError,
     StepReport, Stepper, TENSION_WINDOW,
 };
-use crate::events::liftoff::LiftOffRule;
+use crate::events::liftoff::{LiftOffRule, NodeView};
 use crate::math::Vec2;
 use crate::scene::chain::initial_chain;
 use crate::scene::{Scene, Scheme};
@@ -138,6 +138,7 @@ fn put_flags(dst: &mut [Mask], l: usize, src: &[bool]) {
     }
 }
 
+#[cfg(test)]
 fn get_vecs(src: &[V8], l: usize, dst: &mut Vec<Vec2>) {
     dst.clear();
     dst.extend(src.iter().map(|s| s.lane(l)));
@@ -277,17 +278,11 @@ impl LaneStepper {
         (w_max / F8::splat(self.ds * self.ds)).0
     }
 
-    /// Lane `l`'s observed positions, as [`Stepper::x_obs`].
-    pub fn positions(&self, l: usize, x: &mut Vec<Vec2>) {
-        get_vecs(&self.x_obs, l, x);
-    }
-
-    /// Lane `l`'s observed contact set and the forces the steps applied, as
-    /// [`Stepper::contact_obs`] and [`Stepper::force_work`].
-    pub fn contact_and_forces(&self, l: usize, contact: &mut Vec<bool>, force: &mut Vec<Vec2>) {
-        contact.clear();
-        contact.extend(self.contact_obs.iter().map(|m| m[l]));
-        get_vecs(&self.force_work, l, force);
+    /// Lane `l`'s observed state as the lift-off detector reads it, in place: the positions,
+    /// contact set and forces of [`Stepper::x_obs`], [`Stepper::contact_obs`] and
+    /// [`Stepper::force_work`].
+    pub fn observed(&self, l: usize) -> LaneNodes<'_> {
+        LaneNodes { g: self, l }
     }
 
     /// Lane `l`'s kinetic plus gravitational energy at the observation (`energy_of` of
@@ -809,6 +804,33 @@ type RowBlocks<'a> = (
     &'a mut [Aligned<LaneMat>],
 );
 
+/// One lane of a group's observed state, read in place ([`LaneStepper::observed`]).
+pub struct LaneNodes<'a> {
+    g: &'a LaneStepper,
+    l: usize,
+}
+
+impl NodeView for LaneNodes<'_> {
+    fn nodes(&self) -> usize {
+        self.g.x_obs.len()
+    }
+    fn contacts(&self) -> usize {
+        self.g.contact_obs.len()
+    }
+    #[inline]
+    fn x(&self, i: usize) -> Vec2 {
+        self.g.x_obs[i].lane(self.l)
+    }
+    #[inline]
+    fn contact(&self, i: usize) -> bool {
+        self.g.contact_obs[i][self.l]
+    }
+    #[inline]
+    fn force(&self, i: usize) -> Vec2 {
+        self.g.force_work[i].lane(self.l)
+    }
+}
+
 /// One lane's run: its scene, record and clock.
 struct Slot {
     index: usize,
@@ -832,7 +854,6 @@ pub fn run_group(
     let mut queue = order.iter().copied();
     let mut slots: [Option<Slot>; LANES] = Default::default();
     let mut lanes: Option<LaneStepper> = None;
-    let (mut x, mut contact, mut force) = (Vec::new(), Vec::new(), Vec::new());
     loop {
         // Fill the empty lanes.
         for (l, slot) in slots.iter_mut().enumerate() {
@@ -888,7 +909,7 @@ pub fn run_group(
             let ended = match result {
                 Ok(r) => {
                     s.rec.step_ok(h[l], r.newton_iters, r.length_residual);
-                    observe(g, l, s, &mut x, &mut contact, &mut force)
+                    observe(g, l, s)
                 }
                 Err(e) => {
                     s.rec.step_failed(t_before[l], e);
@@ -912,31 +933,19 @@ pub fn run_group(
 
 /// The events and checks of `run_scene`'s loop after a step, for lane `l`; the run's end
 /// time where they end it.
-fn observe(
-    g: &LaneStepper,
-    l: usize,
-    s: &mut Slot,
-    x: &mut Vec<Vec2>,
-    contact: &mut Vec<bool>,
-    force: &mut Vec<Vec2>,
-) -> Option<f64> {
+fn observe(g: &LaneStepper, l: usize, s: &mut Slot) -> Option<f64> {
     let rec = &mut s.rec;
     let t_obs = g.t_obs[l];
-    // Only what the detectors read is taken out of the lanes: all of it until the lift-off
-    // is decided, then the positions while the snap is watched.
-    let watching_lift_off = !rec.lo.is_done();
-    if watching_lift_off {
-        g.positions(l, x);
-        g.contact_and_forces(l, contact, force);
-        rec.lo.observe(t_obs, x, contact, force);
+    // The detectors read the lane in place (copying a lane's positions, contacts and forces
+    // out took about 4 % of a lane group's time).
+    if !rec.lo.is_done() {
+        rec.lo.observe_view(t_obs, &g.observed(l));
     }
     let lifted = rec.lifted();
     let watch_snap = lifted && s.scene.events.snap;
     if watch_snap {
-        if !watching_lift_off {
-            g.positions(l, x);
-        }
-        let c = rec.snap.measure(x);
+        let x_obs = &g.x_obs;
+        let c = rec.snap.measure_by(x_obs.len(), |i| x_obs[i].lane(l));
         rec.snap.record(t_obs, c);
     }
     if let Some(range) = g.tension_window_obs[l]

@@ -226,12 +226,18 @@ impl LiftOffDetector {
 
     /// Reads one observation: time, node positions, contact set and `(mu, lambda)` forces.
     pub fn observe(&mut self, t: f64, x: &[Vec2], contact: &[bool], force: &[Vec2]) {
+        self.observe_view(t, &Nodes { x, contact, force });
+    }
+
+    /// [`LiftOffDetector::observe`] of a state read where it is, node by node ([`NodeView`]:
+    /// a lane group's run is read in its lane, not copied out).
+    pub fn observe_view(&mut self, t: f64, v: &impl NodeView) {
         if self.done {
             return;
         }
-        let p_c = self.pressure_at_c(x, contact, force);
+        let p_c = self.pressure_at_c_view(v);
         let s_c = if p_c.is_some() {
-            self.hanging_length(x)
+            self.hanging_length(v)
         } else {
             0.0
         };
@@ -282,13 +288,20 @@ impl LiftOffDetector {
     /// Pressure of the main arc extrapolated to `psi = 0` (units of `rho a`), or `None`
     /// without enough nodes.
     pub fn pressure_at_c(&mut self, x: &[Vec2], contact: &[bool], force: &[Vec2]) -> Option<f64> {
-        let (lo, hi) = main_arc_interior(contact, self.rule.arc_end_skip);
+        self.pressure_at_c_view(&Nodes { x, contact, force })
+    }
+
+    /// [`LiftOffDetector::pressure_at_c`] of a [`NodeView`].
+    fn pressure_at_c_view(&mut self, v: &impl NodeView) -> Option<f64> {
+        let (a, b) = main_arc_by(v.contacts(), |i| v.contact(i));
+        let skip = self.rule.arc_end_skip;
+        let (lo, hi) = (a + skip, b.saturating_sub(skip));
         let basis = if self.with_gravity { 4 } else { 2 };
         if hi <= lo || hi - lo < basis + MIN_EXTRA_FIT_NODES {
             return None;
         }
         // Angle travelled from C of the first fitted node; the others follow by dtheta.
-        let p0 = x[lo];
+        let p0 = v.x(lo);
         let psi0 = PI - p0.y.atan2(p0.x).rem_euclid(2.0 * PI);
         let (sin0, cos0) = if self.with_gravity {
             self.turn_table(hi - lo);
@@ -307,7 +320,7 @@ impl LiftOffDetector {
                     z.exp_m1() / self.friction
                 };
             }
-            let p = force[i].x / self.ds;
+            let p = v.force(i).x / self.ds;
             if self.with_gravity {
                 // sin and cos of psi0 + k dtheta: within a few ulp of `psi.sin()` and
                 // `psi.cos()` (tested), for a tenth of their cost.
@@ -330,17 +343,18 @@ impl LiftOffDetector {
     }
 
     /// Material coordinate where the free side crosses `y = 0` (the hanging length).
-    fn hanging_length(&mut self, x: &[Vec2]) -> f64 {
-        let mut j = self.hint.min(x.len() - 2);
+    fn hanging_length(&mut self, v: &impl NodeView) -> f64 {
+        let nodes = v.nodes();
+        let mut j = self.hint.min(nodes - 2);
         // Move to the segment j -> j+1 with y_j < 0 <= y_{j+1}.
-        while j > 0 && x[j].y >= 0.0 {
+        while j > 0 && v.x(j).y >= 0.0 {
             j -= 1;
         }
-        while j + 2 < x.len() && x[j + 1].y < 0.0 {
+        while j + 2 < nodes && v.x(j + 1).y < 0.0 {
             j += 1;
         }
         self.hint = j;
-        let (ya, yb) = (x[j].y, x[j + 1].y);
+        let (ya, yb) = (v.x(j).y, v.x(j + 1).y);
         let frac = if yb > ya {
             (-ya / (yb - ya)).clamp(0.0, 1.0)
         } else {
@@ -402,12 +416,61 @@ impl LiftOffDetector {
     }
 }
 
+/// What the detector reads of a state, node by node: the observed positions, the contact set
+/// and the `(mu, lambda)` forces. Slices ([`Nodes`]), or a lane of a lane group read in place
+/// (`cpu::lockstep`).
+pub trait NodeView {
+    /// Nodes with a position.
+    fn nodes(&self) -> usize;
+    /// Nodes with a contact flag and a force (the dynamic nodes).
+    fn contacts(&self) -> usize;
+    /// Position of node `i` (units of `L`).
+    fn x(&self, i: usize) -> Vec2;
+    /// Whether dynamic node `i` is in contact.
+    fn contact(&self, i: usize) -> bool;
+    /// The `(mu, lambda)` forces of dynamic node `i`.
+    fn force(&self, i: usize) -> Vec2;
+}
+
+/// A state held in slices, as a [`NodeView`].
+pub struct Nodes<'a> {
+    /// Positions.
+    pub x: &'a [Vec2],
+    /// Contact set.
+    pub contact: &'a [bool],
+    /// `(mu, lambda)` forces.
+    pub force: &'a [Vec2],
+}
+
+impl NodeView for Nodes<'_> {
+    fn nodes(&self) -> usize {
+        self.x.len()
+    }
+    fn contacts(&self) -> usize {
+        self.contact.len()
+    }
+    fn x(&self, i: usize) -> Vec2 {
+        self.x[i]
+    }
+    fn contact(&self, i: usize) -> bool {
+        self.contact[i]
+    }
+    fn force(&self, i: usize) -> Vec2 {
+        self.force[i]
+    }
+}
+
 /// The main contact arc: the longest contiguous run of nodes in contact, as the node range
 /// `[start, end)` (the first such run on a tie; empty when no node is in contact).
 pub fn main_arc(contact: &[bool]) -> (usize, usize) {
+    main_arc_by(contact.len(), |i| contact[i])
+}
+
+/// [`main_arc`] of `len` nodes whose contact flags `contact` gives.
+fn main_arc_by(len: usize, contact: impl Fn(usize) -> bool) -> (usize, usize) {
     let (mut best, mut run_start) = ((0usize, 0usize), None);
-    for i in 0..=contact.len() {
-        let on = i < contact.len() && contact[i];
+    for i in 0..=len {
+        let on = i < len && contact(i);
         match (on, run_start) {
             (true, None) => run_start = Some(i),
             (false, Some(s)) => {

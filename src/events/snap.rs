@@ -249,18 +249,25 @@ impl SnapDetector {
 
     /// Measures the curvature of configuration `x` over the free side.
     pub fn measure(&mut self, x: &[Vec2]) -> Sample {
-        let n = self.n_free.min(x.len() - 2);
+        self.measure_by(x.len(), |i| x[i])
+    }
+
+    /// [`SnapDetector::measure`] of the `nodes` positions that `x` gives (a lane group's run
+    /// is read in its lane, not copied out).
+    #[inline]
+    pub fn measure_by(&mut self, nodes: usize, x: impl Fn(usize) -> Vec2) -> Sample {
+        let n = self.n_free.min(nodes - 2);
         let ds = self.ds;
         // Node i in 1..=n joins segments i-1 and i; curvature kappa_i = theta_i / ds,
         // trapezoid weights over [0, 1] (node 0, the free end, carries no curvature).
         let (mut sum6, mut sum8, mut sum_s) = (0.0, 0.0, 0.0);
         let (mut theta_max, mut i_peak) = (0.0f64, 1usize);
         let mut tip_turn = 0.0;
-        let mut prev = x[1] - x[0];
+        let mut prev = x(1) - x(0);
         self.theta_abs.resize(n, 0.0);
         let len2 = ds * ds;
         for i in 1..=n {
-            let next = x[i + 1] - x[i];
+            let next = x(i + 1) - x(i);
             let th = turning_angle_chain(prev, next, len2);
             prev = next;
             let w = if i == n { 0.5 * ds } else { ds };
