@@ -591,11 +591,6 @@ mod tests {
         }
     }
 
-    /// `LANES` different systems solved side by side give, lane by lane, the scalar solve's
-    /// solution bit for bit: every row coupled, and rows decoupled in runs and at random
-    /// (each lane its own pattern, the entries a decoupled row's path does not read left
-    /// as they are); then a second right-hand side where half the lanes are factorised anew
-    /// (new blocks) and half substitute with the factorisation they kept, as `solve_again`.
     #[test]
     fn lane_values_start_on_register_boundaries() {
         // Every row's blocks, and every lane value of the stepper, start on a 32-byte
@@ -623,6 +618,11 @@ mod tests {
         assert_eq!(std::mem::size_of::<crate::cpu::simd::V8>(), 64);
     }
 
+    /// `LANES` different systems solved side by side give, lane by lane, the scalar solve's
+    /// solution bit for bit: every row coupled, and rows decoupled in runs and at random
+    /// (each lane its own pattern, the entries a decoupled row's path does not read left
+    /// as they are); then a second right-hand side where half the lanes are factorised anew
+    /// (new blocks) and half substitute with the factorisation they kept, as `solve_again`.
     #[test]
     fn each_lane_is_the_scalar_solve() {
         let n = 301;

@@ -138,12 +138,6 @@ fn put_flags(dst: &mut [Mask], l: usize, src: &[bool]) {
     }
 }
 
-#[cfg(test)]
-fn get_vecs(src: &[V8], l: usize, dst: &mut Vec<Vec2>) {
-    dst.clear();
-    dst.extend(src.iter().map(|s| s.lane(l)));
-}
-
 impl LaneStepper {
     /// Lanes for runs on the chain of `template` (every lane empty until [`LaneStepper::load`]).
     pub fn new(template: &Stepper) -> Self {
@@ -278,8 +272,8 @@ impl LaneStepper {
         (w_max / F8::splat(self.ds * self.ds)).0
     }
 
-    /// Lane `l`'s observed state as the lift-off detector reads it, in place: the positions,
-    /// contact set and forces of [`Stepper::x_obs`], [`Stepper::contact_obs`] and
+    /// Lane `l`'s observed state as the detectors read it, in place: the positions, contact
+    /// set and forces of [`Stepper::x_obs`], [`Stepper::contact_obs`] and
     /// [`Stepper::force_work`].
     pub fn observed(&self, l: usize) -> LaneNodes<'_> {
         LaneNodes { g: self, l }
@@ -938,14 +932,14 @@ fn observe(g: &LaneStepper, l: usize, s: &mut Slot) -> Option<f64> {
     let t_obs = g.t_obs[l];
     // The detectors read the lane in place (copying a lane's positions, contacts and forces
     // out took about 4 % of a lane group's time).
+    let view = g.observed(l);
     if !rec.lo.is_done() {
-        rec.lo.observe_view(t_obs, &g.observed(l));
+        rec.lo.observe_view(t_obs, &view);
     }
     let lifted = rec.lifted();
     let watch_snap = lifted && s.scene.events.snap;
     if watch_snap {
-        let x_obs = &g.x_obs;
-        let c = rec.snap.measure_by(x_obs.len(), |i| x_obs[i].lane(l));
+        let c = rec.snap.measure_by(view.nodes(), |i| view.x(i));
         rec.snap.record(t_obs, c);
     }
     if let Some(range) = g.tension_window_obs[l]
@@ -970,9 +964,7 @@ mod tests {
     use crate::scene::chain::initial_chain;
 
     fn lane_of(v: &[V8], l: usize) -> Vec<Vec2> {
-        let mut o = Vec::new();
-        get_vecs(v, l, &mut o);
-        o
+        v.iter().map(|s| s.lane(l)).collect()
     }
 
     /// Lanes step as their scalar steppers do, bit for bit, step after step, each with its

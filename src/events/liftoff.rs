@@ -293,9 +293,8 @@ impl LiftOffDetector {
 
     /// [`LiftOffDetector::pressure_at_c`] of a [`NodeView`].
     fn pressure_at_c_view(&mut self, v: &impl NodeView) -> Option<f64> {
-        let (a, b) = main_arc_by(v.contacts(), |i| v.contact(i));
-        let skip = self.rule.arc_end_skip;
-        let (lo, hi) = (a + skip, b.saturating_sub(skip));
+        let arc = main_arc_by(v.contacts(), |i| v.contact(i));
+        let (lo, hi) = interior(arc, self.rule.arc_end_skip);
         let basis = if self.with_gravity { 4 } else { 2 };
         if hi <= lo || hi - lo < basis + MIN_EXTRA_FIT_NODES {
             return None;
@@ -487,7 +486,11 @@ fn main_arc_by(len: usize, contact: impl Fn(usize) -> bool) -> (usize, usize) {
 
 /// The main arc without `skip` nodes at each end, as `[lo, hi)` (possibly empty: `hi <= lo`).
 pub fn main_arc_interior(contact: &[bool], skip: usize) -> (usize, usize) {
-    let (a, b) = main_arc(contact);
+    interior(main_arc(contact), skip)
+}
+
+/// The arc `[a, b)` without `skip` nodes at each end.
+fn interior((a, b): (usize, usize), skip: usize) -> (usize, usize) {
     (a + skip, b.saturating_sub(skip))
 }
 
