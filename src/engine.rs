@@ -10,9 +10,8 @@
 //! (only `wall_s` does: in a group, the run's time in the group). On the GPU path runs
 //! are batched on the device and `wall_s` is the wall time of a run's batch up to its end.
 
-use crate::cpu::lanes::LANES;
-use crate::cpu::lockstep::{chain_key, lanes_pay, lanes_take, run_group};
 use crate::cpu::run::run_scene_recorded;
+use crate::cpu::wide::{Width, chain_key, lanes_take, run_group};
 use crate::events::series::Recorded;
 use crate::gpu::step::{DEFAULT_STEPS_PER_DISPATCH, StepVariant, default_hist_cap};
 use crate::gpu::{GpuContext, GpuError};
@@ -85,32 +84,32 @@ pub struct Engine {
     threads: usize,
     pool: Arc<rayon::ThreadPool>,
     gpu: GpuOptions,
-    lanes: bool,
+    lanes: Option<Width>,
 }
 
 /// A share of the CPU path's work: one run, or runs on one chain stepped side by side in
-/// SIMD lanes ([`crate::cpu::lockstep`]).
+/// SIMD lanes ([`crate::cpu::wide`]).
 #[derive(Debug, Clone, PartialEq)]
 pub enum CpuWork {
     /// One run on the single-run path.
     One(usize),
-    /// Runs on one chain geometry, in one lane group.
-    Lanes(Vec<usize>),
+    /// Runs on one chain geometry, in one lane group of this width.
+    Lanes(Width, Vec<usize>),
 }
 
-/// How the CPU path shares `scenes` among `threads` workers. With `lanes`, runs that
-/// [`lanes_take`] and that share a chain at rest ([`chain_key`]: the same `pi2`, pulled
-/// length and resolution) form lane groups, each stepping `LANES` runs at a time and taking
-/// its next run as one ends: a chain's runs are split into groups of at most
-/// `max(LANES, runs / (2 threads))`, balanced, so that every worker has groups to take. The
-/// other runs, and a chain's lone run, run alone. The shares come largest first, by the
+/// How the CPU path shares `scenes` among `threads` workers. With `lanes` (a width), runs
+/// that [`lanes_take`] and that share a chain at rest ([`chain_key`]: the same `pi2`, pulled
+/// length and resolution) form lane groups, each stepping its width's lanes at a time and
+/// taking its next run as one ends: a chain's runs are split into groups of at most
+/// `max(lanes, runs / (2 threads))`, balanced, so that every worker has groups to take. A
+/// group that a narrower width holds at once takes that width ([`Width::for_runs`]). The other runs, and a chain's lone run, run alone. The shares come largest first, by the
 /// estimated node-steps of their runs ([`crate::sweep::nodes_and_steps`]). The results do not
 /// depend on the shares (each lane is its run's single-run path bit for bit).
-pub fn plan_cpu_work(scenes: &[Scene], threads: usize, lanes: bool) -> Vec<CpuWork> {
+pub fn plan_cpu_work(scenes: &[Scene], threads: usize, lanes: Option<Width>) -> Vec<CpuWork> {
     let mut work = Vec::new();
     let mut buckets: Vec<((u64, u64, u32), Vec<usize>)> = Vec::new();
     for (i, s) in scenes.iter().enumerate() {
-        if !(lanes && lanes_take(s)) {
+        if !(lanes.is_some() && lanes_take(s)) {
             work.push(CpuWork::One(i));
             continue;
         }
@@ -127,22 +126,26 @@ pub fn plan_cpu_work(scenes: &[Scene], threads: usize, lanes: bool) -> Vec<CpuWo
         };
         match w {
             CpuWork::One(i) => of(i),
-            CpuWork::Lanes(runs) => runs.iter().map(of).sum(),
+            CpuWork::Lanes(_, runs) => runs.iter().map(of).sum(),
         }
     };
     for (_, runs) in buckets {
+        let Some(width) = lanes else { break };
         if runs.len() == 1 {
             work.push(CpuWork::One(runs[0]));
             continue;
         }
-        let size = LANES.max(runs.len().div_ceil(2 * threads.max(1)));
+        let size = width.lanes().max(runs.len().div_ceil(2 * threads.max(1)));
         let groups = runs.len().div_ceil(size);
         // Balanced: the first `len % groups` groups take one run more.
         let (base, extra) = (runs.len() / groups, runs.len() % groups);
         let mut at = 0;
         for g in 0..groups {
             let take = base + usize::from(g < extra);
-            work.push(CpuWork::Lanes(runs[at..at + take].to_vec()));
+            work.push(CpuWork::Lanes(
+                width.for_runs(take),
+                runs[at..at + take].to_vec(),
+            ));
             at += take;
         }
     }
@@ -171,7 +174,7 @@ impl Engine {
             threads,
             pool: Arc::new(pool),
             gpu: GpuOptions::default(),
-            lanes: lanes_pay(),
+            lanes: Width::best(),
         })
     }
 
@@ -206,10 +209,10 @@ impl Engine {
         self
     }
 
-    /// The same engine with the CPU path's lane groups on (the default where they pay,
-    /// [`lanes_pay`]) or off (every run on the single-run path: the benchmarks' comparison).
-    /// The results are the same.
-    pub fn with_lanes(mut self, lanes: bool) -> Engine {
+    /// The same engine with the CPU path's lane groups at a width (the default is the widest
+    /// this processor has the instructions for, [`Width::best`]) or off (`None`: every run on
+    /// the single-run path, the benchmarks' comparison). The results are the same.
+    pub fn with_lanes(mut self, lanes: Option<Width>) -> Engine {
         self.lanes = lanes;
         self
     }
@@ -364,11 +367,15 @@ impl Engine {
                                                 let (s, rec) = run_scene_recorded(&scenes[*i]);
                                                 let _ = tx.send((*i, s, rec));
                                             }
-                                            CpuWork::Lanes(runs) => {
-                                                run_group(scenes, runs, stop, &mut |i, s| {
+                                            CpuWork::Lanes(width, runs) => run_group(
+                                                *width,
+                                                scenes,
+                                                runs,
+                                                stop,
+                                                &mut |i, s| {
                                                     let _ = tx.send((i, s, None));
-                                                })
-                                            }
+                                                },
+                                            ),
                                         }
                                     }
                                 });

@@ -3,10 +3,8 @@
 //! steps.
 
 pub mod bending;
-pub mod lanes;
-pub mod lockstep;
 pub mod profile;
 pub mod run;
-pub mod simd;
 pub mod solve;
 pub mod step;
+pub mod wide;

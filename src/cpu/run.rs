@@ -39,7 +39,7 @@ pub fn next_dt(st: &Stepper, scene: &Scene, tension_bound: f64, dt_prev: Option<
 /// [`next_dt`] from its inputs: the segment length `ds`, the time `t`, the latest largest
 /// tension (before the first step: the run's tension bound), the largest stiffening of the
 /// state's angles (with bending: [`crate::cpu::bending::stiffening`]) and the largest rotation rate
-/// (asked for only without a fixed `dt`). The lanes of [`crate::cpu::lockstep`] choose each
+/// (asked for only without a fixed `dt`). The lanes of [`crate::cpu::wide`] choose each
 /// lane's step with it.
 pub fn step_size(
     scene: &Scene,

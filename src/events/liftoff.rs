@@ -417,7 +417,7 @@ impl LiftOffDetector {
 
 /// What the detector reads of a state, node by node: the observed positions, the contact set
 /// and the `(mu, lambda)` forces. Slices ([`Nodes`]), or a lane of a lane group read in place
-/// (`cpu::lockstep`).
+/// (`cpu::wide`).
 pub trait NodeView {
     /// Nodes with a position.
     fn nodes(&self) -> usize;

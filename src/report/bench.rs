@@ -3,6 +3,7 @@
 //! asks (docs/benchmarks.md).
 
 use crate::cpu::run::run_scene;
+use crate::cpu::wide::Width;
 use crate::engine::{Backend, Engine, GpuOptions};
 use crate::scene::Scene;
 use crate::summary::RunSummary;
@@ -101,36 +102,39 @@ fn engine_node_steps(segments_per_length: u32, t_end: f64, repeat: u32) -> f64 {
 }
 
 /// Cycles (TSC ticks on x86-64, else ns) per block row of the block-tridiagonal solve on
-/// `n_rows` rows, on its general path (every row coupled): one system at a time, and
-/// [`crate::cpu::lanes::LANES`] systems side by side (per row and system). Best of `repeat`.
-pub fn solve_rows(n_rows: usize, repeat: u32, coupled_share: f64) -> (f64, f64) {
-    use crate::cpu::lanes::{Aligned, LANES, LaneSystem};
+/// `n_rows` rows, the first `coupled_share` of them coupled (a contact arc): one system at a
+/// time, and `width.lanes()` systems side by side ([`crate::cpu::wide`], per row and system).
+/// Best of `repeat`.
+pub fn solve_rows(width: Width, n_rows: usize, repeat: u32, coupled_share: f64) -> (f64, f64) {
     use crate::cpu::profile::Profile;
     use crate::cpu::solve::{lcg, random_dominant};
     use crate::math::Vec2;
-    let mut one = random_dominant(n_rows, &mut lcg(7));
-    let mut lanes = LaneSystem::new(n_rows);
-    for l in 0..LANES {
-        lanes.set_lane(l, &one);
-    }
-    // The first `coupled_share` of the rows coupled (a contact arc), the others decoupled.
-    let n_coupled = (coupled_share * n_rows as f64).round() as usize;
-    let coupled: Vec<bool> = (0..n_rows).map(|i| i < n_coupled).collect();
-    let coupled_lanes: Vec<[bool; LANES]> = coupled.iter().map(|&c| [c; LANES]).collect();
-    let (mut best_one, mut best_lanes) = (u64::MAX, u64::MAX);
-    for _ in 0..repeat.max(1) {
-        let mut clock = Profile::new();
-        for _ in 0..LANES {
-            one.rhs.fill(Vec2::new(1.0, -1.0));
-            one.solve(&coupled).expect("a regular system");
+    crate::cpu::wide::with_width!(width, w => {
+        use w::LANES;
+        use w::lanes::{Aligned, LaneSystem};
+        let mut one = random_dominant(n_rows, &mut lcg(7));
+        let mut lanes = LaneSystem::new(n_rows);
+        for l in 0..LANES {
+            lanes.set_lane(l, &one);
         }
-        best_one = best_one.min(clock.lap());
-        lanes.rhs.fill(Aligned([[1.0; LANES], [-1.0; LANES]]));
-        assert_eq!(lanes.solve(&coupled_lanes, [true; LANES]), [None; LANES]);
-        best_lanes = best_lanes.min(clock.lap());
-    }
-    let per = (n_rows * LANES) as f64;
-    (best_one as f64 / per, best_lanes as f64 / per)
+        let n_coupled = (coupled_share * n_rows as f64).round() as usize;
+        let coupled: Vec<bool> = (0..n_rows).map(|i| i < n_coupled).collect();
+        let coupled_lanes: Vec<[bool; LANES]> = coupled.iter().map(|&c| [c; LANES]).collect();
+        let (mut best_one, mut best_lanes) = (u64::MAX, u64::MAX);
+        for _ in 0..repeat.max(1) {
+            let mut clock = Profile::new();
+            for _ in 0..LANES {
+                one.rhs.fill(Vec2::new(1.0, -1.0));
+                one.solve(&coupled).expect("a regular system");
+            }
+            best_one = best_one.min(clock.lap());
+            lanes.rhs.fill(Aligned([[1.0; LANES], [-1.0; LANES]]));
+            assert_eq!(lanes.solve(&coupled_lanes, [true; LANES]), [None; LANES]);
+            best_lanes = best_lanes.min(clock.lap());
+        }
+        let per = (n_rows * LANES) as f64;
+        (best_one as f64 / per, best_lanes as f64 / per)
+    })
 }
 
 /// Runs the reference scene `repeat` times with a [`crate::cpu::profile::Profile`] and prints
@@ -207,26 +211,30 @@ pub fn breakdown(segments_per_length: u32, t_end: f64, repeat: u32) -> anyhow::R
             per(bank.ticks[Phase::Substitution as usize], bank.substitutions),
         );
     }
-    for (share, what) in [
-        (1.0, "every row coupled"),
-        (0.2, "a fifth of the rows coupled"),
-    ] {
-        let (one, lanes) = solve_rows(s.segments, 20, share);
-        println!(
-            "solve, {what}, {} rows: {one:.1} {unit} per row one system at a time, {lanes:.1} per row and system with {} side by side ({:.2}x)",
-            s.segments,
-            crate::cpu::lanes::LANES,
-            one / lanes
-        );
+    // Each width this processor has the instructions for (the other runs in SSE2 registers).
+    for width in Width::ALL.into_iter().filter(|w| w.fits()) {
+        for (share, what) in [
+            (1.0, "every row coupled"),
+            (0.2, "a fifth of the rows coupled"),
+        ] {
+            let (one, lanes) = solve_rows(width, s.segments, 20, share);
+            println!(
+                "solve, {what}, {} rows: {one:.1} {unit} per row one system at a time, {lanes:.1} per row and system with {} side by side ({:.2}x)",
+                s.segments,
+                width.name(),
+                one / lanes
+            );
+        }
     }
     Ok(())
 }
 
 /// Runs the scenes of [`sweep_scenes`] (`runs` at `segments_per_length` to `t_end`) through
 /// the engine as a sweep runs them: on 1 thread with every run on the single-run path, then on
-/// 1 and on `threads` threads with the lane groups (runs on one chain stepped side by side,
-/// [`crate::cpu::lockstep`]); prints node-steps per second of each, the lanes' gain and the
-/// speed-up. With `reference`, also the independent reference script's one-core figure on the
+/// 1 thread with the lane groups at each width the processor has the instructions for (runs
+/// on one chain stepped side by side, [`crate::cpu::wide`]; four lanes where it has none), and
+/// on `threads` threads at the widest; prints node-steps per second of each, the lanes' gains
+/// and the speed-up. With `reference`, also the independent reference script's one-core figure on the
 /// reference scene at the same mesh, and each figure's ratio to it. Every variant's
 /// summaries are checked to be the same (the lanes change no result).
 pub fn sweep_speedup(
@@ -238,28 +246,33 @@ pub fn sweep_speedup(
     reference: Option<&std::path::Path>,
 ) -> anyhow::Result<()> {
     let scenes = sweep_scenes(runs, segments_per_length, t_end);
-    let variants = [(1, false), (1, true), (threads, true)];
-    let mut rates = [0.0f64; 3];
+    let mut widths: Vec<Width> = Width::ALL.into_iter().filter(|w| w.fits()).collect();
+    if widths.is_empty() {
+        widths.push(Width::X4);
+    }
+    let widest = *widths.last().expect("a width");
+    let mut variants: Vec<(usize, Option<Width>)> = vec![(1, None)];
+    variants.extend(widths.iter().map(|&w| (1, Some(w))));
+    variants.push((threads, Some(widest)));
+    let mut rates = vec![0.0f64; variants.len()];
     let mut first: Option<Vec<serde_json::Value>> = None;
     // The variants alternate, `repeat` rounds; each one's best round is reported (the VM's
     // noise only ever slows a round down).
     for round in 0..repeat.max(1) {
         for (k, &(t, lanes)) in variants.iter().enumerate() {
             let engine = Engine::cpu(Some(t))?.with_lanes(lanes);
+            let how = lanes.map_or("one run per worker".to_string(), |w| {
+                format!("lane groups of {}", w.name())
+            });
             let start = std::time::Instant::now();
             let done = engine.run_all(&scenes)?;
             let wall = start.elapsed().as_secs_f64();
             let node_steps: f64 = done.iter().map(|(s, _)| s.node_steps()).sum();
             let rate = node_steps / wall;
             println!(
-                "sweep bench, round {}: {} runs at {segments_per_length} per L to t = {t_end}, {t} thread(s), {}: {wall:.2} s, {node_steps:.3e} node-steps, {rate:.3e} node-steps/s",
+                "sweep bench, round {}: {} runs at {segments_per_length} per L to t = {t_end}, {t} thread(s), {how}: {wall:.2} s, {node_steps:.3e} node-steps, {rate:.3e} node-steps/s",
                 round + 1,
                 scenes.len(),
-                if lanes {
-                    "lane groups"
-                } else {
-                    "one run per worker"
-                }
             );
             let results: Vec<serde_json::Value> = done
                 .iter()
@@ -276,38 +289,60 @@ pub fn sweep_speedup(
             rates[k] = rates[k].max(rate);
         }
     }
+    let (last, one_thread_widest) = (rates.len() - 1, rates.len() - 2);
+    let per_width: Vec<String> = widths
+        .iter()
+        .zip(&rates[1..last])
+        .map(|(w, r)| format!("{r:.3e} with {}", w.name()))
+        .collect();
     println!(
-        "best of {} rounds: {:.3e} node-steps/s on 1 thread, one run per worker; {:.3e} with lane groups; {:.3e} on {threads} threads with lane groups",
+        "best of {} rounds: {:.3e} node-steps/s on 1 thread, one run per worker; {}; {:.3e} on {threads} threads with {}",
         repeat.max(1),
         rates[0],
-        rates[1],
-        rates[2]
+        per_width.join("; "),
+        rates[last],
+        widest.name()
     );
+    let gains: Vec<String> = widths
+        .iter()
+        .zip(&rates[1..last])
+        .map(|(w, r)| format!("{:.2}x with {}", r / rates[0], w.name()))
+        .collect();
     println!(
-        "lanes / one run per worker, 1 thread: {:.2}x; speed-up {threads} threads / 1 thread: {:.2}x",
-        rates[1] / rates[0],
-        rates[2] / rates[1]
+        "lanes / one run per worker, 1 thread: {}; speed-up {threads} threads / 1 thread: {:.2}x",
+        gains.join(", "),
+        rates[last] / rates[one_thread_widest]
     );
     if let Some(script) = reference {
         // The reference's fixed step is not made for the snap: it is timed to at most t = 1
         // (the one-run mode's default, past lift-off and before the snap).
         let theirs = reference_node_steps(script, segments_per_length, t_end.min(1.0), 3)?;
+        let with: Vec<String> = widths
+            .iter()
+            .zip(&rates[1..last])
+            .map(|(w, r)| format!("{:.2} on 1 thread with {}", r / theirs, w.name()))
+            .collect();
         println!(
-            "reference (numba, one core, {}): {theirs:.3e} node-steps/s; sweep / reference: {:.2} on 1 thread without lanes, {:.2} on 1 thread with lanes, {:.2} on {threads} threads with lanes",
+            "reference (numba, one core, {}): {theirs:.3e} node-steps/s; sweep / reference: {:.2} on 1 thread without lanes, {}, {:.2} on {threads} threads with {}",
             script.display(),
             rates[0] / theirs,
-            rates[1] / theirs,
-            rates[2] / theirs
+            with.join(", "),
+            rates[last] / theirs,
+            widest.name()
         );
     }
     Ok(())
 }
 
-/// `runs` scenes laid out as a phase-diagram sweep: rows of [`crate::cpu::lanes::LANES`] runs
-/// of one `pi2` (log-spaced over [0.1, 1] from row to row), `pi3` over [0, 1] along each row,
-/// at `segments_per_length`, to `t_end`.
+/// Runs per `pi2` in the sweep benchmark: the widest lane group's lanes, so that every width
+/// can fill its groups (the same scenes on every machine).
+pub const SWEEP_ROW: usize = 8;
+
+/// `runs` scenes laid out as a phase-diagram sweep: rows of [`SWEEP_ROW`] runs of one `pi2`
+/// (log-spaced over [0.1, 1] from row to row), `pi3` over [0, 1] along each row, at
+/// `segments_per_length`, to `t_end`.
 pub fn sweep_scenes(runs: usize, segments_per_length: u32, t_end: f64) -> Vec<Scene> {
-    let per_row = crate::cpu::lanes::LANES;
+    let per_row = SWEEP_ROW;
     let rows = runs.div_ceil(per_row).max(1);
     (0..runs)
         .map(|k| {

@@ -724,10 +724,7 @@ pub fn run(
         scenes.extend(ladder.rungs.iter().map(|r| r.scene));
     }
     scenes.push(ladder.reference);
-    let mut done = reference_engine
-        .clone()
-        .with_lanes(false)
-        .run_all(&scenes)?;
+    let mut done = reference_engine.clone().with_lanes(None).run_all(&scenes)?;
     let (reference, _) = done.pop().expect("the reference run");
     let mut rows = Vec::new();
     let mut provenance = Provenance::default();

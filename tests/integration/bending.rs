@@ -5,9 +5,9 @@
 //! results of the engine before bending, bit for bit, was checked against that build by hand:
 //! docs/numerics.md.)
 
-use atwood::cpu::lockstep::lanes_take;
 use atwood::cpu::run::run_scene;
 use atwood::cpu::step::Stepper;
+use atwood::cpu::wide::lanes_take;
 use atwood::math::Vec2;
 use atwood::scene::Scene;
 use atwood::summary::Status;

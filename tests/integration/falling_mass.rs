@@ -3,9 +3,9 @@
 //! balance holds with the drive's work, a vanishing mass is the prescribed drive, and the
 //! sweep scheduler runs such runs on the single-run path with the single-run results.
 
-use atwood::cpu::lockstep::lanes_take;
 use atwood::cpu::run::{run_scene, run_scene_observed};
 use atwood::cpu::step::Stepper;
+use atwood::cpu::wide::{Width, lanes_take};
 use atwood::engine::{CpuWork, plan_cpu_work};
 use atwood::events::liftoff::LiftOffRule;
 use atwood::scene::Scene;
@@ -168,13 +168,13 @@ fn the_sweep_runs_falling_masses_one_at_a_time() {
         scenes.iter().map(lanes_take).collect::<Vec<_>>(),
         [true, true, true, true, false, false, false, false]
     );
-    let plan = plan_cpu_work(&scenes, 1, true);
+    let plan = plan_cpu_work(&scenes, 1, Width::best().or(Some(Width::X4)));
     for i in 4..8 {
         assert!(plan.contains(&CpuWork::One(i)), "{plan:?}");
     }
     assert!(
         plan.iter()
-            .any(|w| matches!(w, CpuWork::Lanes(g) if g.len() == 4)),
+            .any(|w| matches!(w, CpuWork::Lanes(_, g) if g.len() == 4)),
         "{plan:?}"
     );
 }

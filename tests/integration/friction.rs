@@ -5,9 +5,9 @@
 //! run, a stretch sliding between two stuck nodes sticks, and the key is validated and kept to
 //! the paths that have it.
 
-use atwood::cpu::lockstep::lanes_take;
 use atwood::cpu::run::{run_scene, run_scene_observed};
 use atwood::cpu::step::Stepper;
+use atwood::cpu::wide::lanes_take;
 use atwood::events::liftoff::LiftOffRule;
 use atwood::exact::Friction;
 use atwood::report::verify::pre_liftoff_errors;

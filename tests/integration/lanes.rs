@@ -1,9 +1,9 @@
-//! Runs stepped side by side in SIMD lanes (`cpu/lockstep.rs`) give each run the single-run
-//! path's results bit for bit, whatever their statuses, and the sweep scheduler forms the
-//! lane groups itself.
+//! Runs stepped side by side in SIMD lanes (`cpu/wide/`, at four and at eight lanes) give
+//! each run the single-run path's results bit for bit, whatever their statuses, and the sweep
+//! scheduler forms the lane groups itself.
 
-use atwood::cpu::lockstep::{lanes_take, run_group};
 use atwood::cpu::run::run_scene;
+use atwood::cpu::wide::{Width, lanes_take, run_group};
 use atwood::engine::{CpuWork, Engine, plan_cpu_work};
 use atwood::scene::Scene;
 use atwood::summary::{RunSummary, Status};
@@ -26,8 +26,10 @@ fn strip(s: &RunSummary) -> serde_json::Value {
 
 /// One chain, eleven runs: more than the lanes, so lanes are refilled as runs end; runs that
 /// snap, one compressed before its lift-off, two that fail within steps (above the stability
-/// limit), one that ends before its lift-off, one on a fixed step. Each lane's summary is the
-/// single-run path's, every field bit for bit (`wall_s` aside), steps and status included.
+/// limit), one that ends before its lift-off, one on a fixed step. At either width, each
+/// lane's summary is the single-run path's, every field bit for bit (`wall_s` aside), steps
+/// and status included. (A width whose instructions this processor lacks runs the same code
+/// in SSE2 registers: the same results, slower.)
 #[test]
 fn each_lane_is_its_single_run_bit_for_bit() {
     let r = 0.5 / PI;
@@ -49,20 +51,33 @@ fn each_lane_is_its_single_run_bit_for_bit() {
     });
     assert!(scenes.iter().all(lanes_take));
     let order: Vec<usize> = (0..scenes.len()).collect();
-    let mut got: Vec<Option<RunSummary>> = vec![None; scenes.len()];
-    run_group(&scenes, &order, &AtomicBool::new(false), &mut |i, s| {
-        assert!(got[i].is_none(), "run {i} reported twice");
-        got[i] = Some(s);
-    });
-    let mut statuses = Vec::new();
-    for (i, sc) in scenes.iter().enumerate() {
-        let lane = got[i]
-            .as_ref()
-            .unwrap_or_else(|| panic!("run {i} not reported"));
-        let single = run_scene(sc);
-        assert_eq!(strip(lane), strip(&single), "run {i}: pi3 {}", sc.pi3);
-        statuses.push(single.status);
+    let singles: Vec<RunSummary> = scenes.iter().map(run_scene).collect();
+    for width in Width::ALL {
+        assert!(scenes.len() > width.lanes(), "the lanes are refilled");
+        let mut got: Vec<Option<RunSummary>> = vec![None; scenes.len()];
+        run_group(
+            width,
+            &scenes,
+            &order,
+            &AtomicBool::new(false),
+            &mut |i, s| {
+                assert!(got[i].is_none(), "run {i} reported twice");
+                got[i] = Some(s);
+            },
+        );
+        for (i, sc) in scenes.iter().enumerate() {
+            let lane = got[i]
+                .as_ref()
+                .unwrap_or_else(|| panic!("run {i} not reported ({width:?})"));
+            assert_eq!(
+                strip(lane),
+                strip(&singles[i]),
+                "run {i}: pi3 {}, {width:?}",
+                sc.pi3
+            );
+        }
     }
+    let statuses: Vec<Status> = singles.iter().map(|s| s.status).collect();
     for want in [
         Status::Snapped,
         Status::Compressed,
@@ -87,39 +102,48 @@ fn the_scheduler_groups_runs_by_chain_and_changes_no_result() {
         scheme: atwood::scene::Scheme::FastProjection,
         ..scene(0.5 / PI, 0.0, 0.5, 1.0)
     });
-    let plan = plan_cpu_work(&scenes, 2, true);
-    let groups: Vec<&Vec<usize>> = plan
-        .iter()
-        .filter_map(|w| match w {
-            CpuWork::Lanes(g) => Some(g),
-            CpuWork::One(_) => None,
-        })
-        .collect();
-    assert_eq!(groups.len(), 2, "{plan:?}");
-    for g in &groups {
-        assert_eq!(g.len(), 4);
-        assert!(g.iter().all(|&i| scenes[i].pi2 == scenes[g[0]].pi2));
+    for width in Width::ALL {
+        let plan = plan_cpu_work(&scenes, 2, Some(width));
+        let groups: Vec<(&Width, &Vec<usize>)> = plan
+            .iter()
+            .filter_map(|w| match w {
+                CpuWork::Lanes(w, g) => Some((w, g)),
+                CpuWork::One(_) => None,
+            })
+            .collect();
+        assert_eq!(groups.len(), 2, "{plan:?}");
+        for (w, g) in &groups {
+            assert_eq!(g.len(), 4);
+            assert!(g.iter().all(|&i| scenes[i].pi2 == scenes[g[0]].pi2));
+            // Four runs take four lanes where the processor has them, not eight.
+            assert_eq!(**w, width.for_runs(4));
+            assert!(w.lanes() <= width.lanes());
+        }
+        assert!(plan.contains(&CpuWork::One(8)));
     }
-    assert!(plan.contains(&CpuWork::One(8)));
     assert!(
-        plan_cpu_work(&scenes, 2, false)
+        plan_cpu_work(&scenes, 2, None)
             .iter()
             .all(|w| matches!(w, CpuWork::One(_)))
     );
     let off = Engine::cpu(Some(1))
         .unwrap()
-        .with_lanes(false)
+        .with_lanes(None)
         .run_all(&scenes)
         .unwrap();
-    for threads in [1, 2] {
-        // Lanes on even where they do not pay (lanes_pay): the results are the same.
+    for (threads, width) in [(1, Width::X4), (2, Width::X4), (2, Width::X8)] {
+        // Lanes on even where they do not pay (Width::best): the results are the same.
         let on = Engine::cpu(Some(threads))
             .unwrap()
-            .with_lanes(true)
+            .with_lanes(Some(width))
             .run_all(&scenes)
             .unwrap();
         for (i, (a, b)) in on.iter().zip(&off).enumerate() {
-            assert_eq!(strip(&a.0), strip(&b.0), "run {i}, {threads} threads");
+            assert_eq!(
+                strip(&a.0),
+                strip(&b.0),
+                "run {i}, {threads} threads, {width:?}"
+            );
         }
     }
     assert!(off.iter().any(|r| r.0.status == Status::UnderResolved));
@@ -131,15 +155,55 @@ fn large_chains_are_shared_among_the_workers() {
     let scenes: Vec<Scene> = (0..40)
         .map(|k| scene(0.2, 0.05 * k as f64, 0.5, 1.0))
         .collect();
-    let plan = plan_cpu_work(&scenes, 2, true);
-    assert_eq!(plan.len(), 4, "{plan:?}");
-    let mut all: Vec<usize> = plan
-        .iter()
-        .flat_map(|w| match w {
-            CpuWork::Lanes(g) => g.clone(),
-            CpuWork::One(i) => vec![*i],
-        })
-        .collect();
-    all.sort();
-    assert_eq!(all, (0..40).collect::<Vec<_>>());
+    for width in Width::ALL {
+        let plan = plan_cpu_work(&scenes, 2, Some(width));
+        assert_eq!(plan.len(), 4, "{plan:?}");
+        let mut all: Vec<usize> = plan
+            .iter()
+            .flat_map(|w| match w {
+                CpuWork::Lanes(w, g) => {
+                    // Ten runs a group: more than either width holds at once.
+                    assert_eq!(*w, width, "{plan:?}");
+                    g.clone()
+                }
+                CpuWork::One(i) => vec![*i],
+            })
+            .collect();
+        all.sort();
+        assert_eq!(all, (0..40).collect::<Vec<_>>());
+    }
+}
+
+/// A group takes the narrowest width that holds its runs at once, among the widths the
+/// processor has the instructions for and no wider than the one asked for; the widest width
+/// the processor has is the engine's default.
+#[test]
+fn a_group_takes_the_narrowest_width_that_holds_it() {
+    for width in Width::ALL {
+        for runs in 1..=20 {
+            let w = width.for_runs(runs);
+            assert!(w.lanes() <= width.lanes());
+            if w != width {
+                assert!(w.fits() && runs <= w.lanes(), "{width:?} {runs} -> {w:?}");
+            }
+            if runs > Width::X4.lanes() {
+                assert_eq!(w, width, "{runs} runs");
+            }
+        }
+    }
+    if Width::X4.fits() {
+        assert_eq!(Width::X8.for_runs(4), Width::X4);
+        assert_eq!(Width::X8.for_runs(5), Width::X8);
+    }
+    match Width::best() {
+        Some(b) => {
+            assert!(b.fits());
+            assert!(
+                Width::ALL
+                    .iter()
+                    .all(|w| !w.fits() || w.lanes() <= b.lanes())
+            );
+        }
+        None => assert!(Width::ALL.iter().all(|w| !w.fits())),
+    }
 }

@@ -7,8 +7,9 @@
 //!
 //! One run's step is a chain of dependent operations (docs/benchmarks.md, "Where the time
 //! goes"); several runs' steps are independent chains, which the processor overlaps and the
-//! compiler vectorises (each node's values are `[f64; LANES]`, one AVX2 register: the step is
-//! compiled a second time for AVX2 and chosen at run time). Each lane performs the IEEE
+//! compiler vectorises (each node's values are `[f64; LANES]`, one register: the step is
+//! compiled a second time for the width's instructions, AVX2 or AVX-512, and chosen at run
+//! time). Each lane performs the IEEE
 //! operations [`Stepper::step`] performs for its run, in the same order: a lane's results are
 //! the single-run path's bit for bit (tested). Where the scalar step branches on a node's
 //! contact, the lanes compute both sides and keep each lane's with a bit-mask select (and skip
@@ -20,18 +21,19 @@
 //! The group steps while any lane runs: a lane whose run ended is refilled with the next run
 //! of the group's queue ([`run_group`]), so lanes idle only at the queue's end.
 
-use super::lanes::{Aligned, LANES, Lane, LaneMat, LaneSystem, Mask};
-use super::run::step_size;
+use super::LANES;
+use super::lanes::{Aligned, Lane, LaneMat, LaneSystem, Mask};
 use super::simd::{F8, M8, V8};
-use super::solve::SingularBlock;
-use super::step::{
+use crate::cpu::run::step_size;
+use crate::cpu::solve::SingularBlock;
+use crate::cpu::step::{
     FREEZE_ACTIVE_SET_AFTER, MAX_NEWTON_ITERS, MAX_VELOCITY_PASSES, NEWTON_EPS_FACTOR, StepError,
     StepReport, Stepper, TENSION_WINDOW,
 };
 use crate::events::liftoff::{LiftOffRule, NodeView};
 use crate::math::Vec2;
+use crate::scene::Scene;
 use crate::scene::chain::initial_chain;
-use crate::scene::{Scene, Scheme};
 use crate::summary::record::{RunRecord, node_energy};
 use crate::summary::{RunSummary, Status};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -41,37 +43,6 @@ use std::time::Instant;
 #[inline(always)]
 fn any(m: &Mask) -> bool {
     m.iter().fold(false, |a, &b| a | b)
-}
-
-/// Whether this processor steps lanes faster than runs one at a time: with AVX2 (measured,
-/// docs/benchmarks.md); with SSE2 alone each lane value takes two registers and the lanes
-/// were slower than one run at a time.
-pub fn lanes_pay() -> bool {
-    super::simd::avx2()
-}
-
-/// Whether a scene can be stepped in lanes: the SHAKE scheme, no series (the lanes keep no
-/// per-step recorder; such runs take the single-run path), the prescribed drive (the lanes
-/// share the chain's masses, and a falling mass is the end's; such runs take the single-run
-/// path too), no bending (the lanes have no bending passes), no friction (nor friction's) and a
-/// run that takes a step.
-pub fn lanes_take(scene: &Scene) -> bool {
-    scene.scheme == Scheme::Shake
-        && !scene.output.any()
-        && scene.mass_ratio == 0.0
-        && scene.bending == 0.0
-        && scene.friction == 0.0
-        && scene.t_end > 0.0
-}
-
-/// The key of a scene's chain at rest: runs with equal keys share node count, segment length,
-/// masses and initial positions, and may share a lane group.
-pub fn chain_key(scene: &Scene) -> (u64, u64, u32) {
-    (
-        scene.pi2.to_bits(),
-        scene.pulled_length.to_bits(),
-        scene.segments_per_length,
-    )
 }
 
 /// The state of [`LANES`] runs on one chain geometry and the scratch of their step,
@@ -246,18 +217,18 @@ impl LaneStepper {
     pub fn rotation_rate_max(&self) -> Lane {
         #[cfg(target_arch = "x86_64")]
         {
-            if super::simd::avx2() {
-                // SAFETY: the processor has AVX2 (checked above).
-                return unsafe { self.rotation_rate_avx2() };
+            if super::isa() {
+                // SAFETY: the processor has the lanes' instructions (checked above).
+                return unsafe { self.rotation_rate_simd() };
             }
         }
         self.rotation_rate_portable()
     }
 
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn rotation_rate_avx2(&self) -> Lane {
-        self.rotation_rate_portable()
+    lane_isa! {
+        unsafe fn rotation_rate_simd(&self) -> Lane {
+            self.rotation_rate_portable()
+        }
     }
 
     #[inline(always)]
@@ -303,22 +274,22 @@ impl LaneStepper {
     pub fn step(&mut self, h: &Lane, live: Mask) -> [Option<Result<StepReport, StepError>>; LANES] {
         #[cfg(target_arch = "x86_64")]
         {
-            if super::simd::avx2() {
-                // SAFETY: the processor has AVX2 (checked above).
-                return unsafe { self.step_avx2(h, live) };
+            if super::isa() {
+                // SAFETY: the processor has the lanes' instructions (checked above).
+                return unsafe { self.step_simd(h, live) };
             }
         }
         self.step_portable(h, live)
     }
 
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn step_avx2(
-        &mut self,
-        h: &Lane,
-        live: Mask,
-    ) -> [Option<Result<StepReport, StepError>>; LANES] {
-        self.step_portable(h, live)
+    lane_isa! {
+        unsafe fn step_simd(
+            &mut self,
+            h: &Lane,
+            live: Mask,
+        ) -> [Option<Result<StepReport, StepError>>; LANES] {
+            self.step_portable(h, live)
+        }
     }
 
     #[inline(always)]
@@ -464,9 +435,11 @@ impl LaneStepper {
                 (&self.e_old[..n], &mut self.n_old[..n], &mut self.n_new[..n]);
             let e_new = &mut self.e_new[..n];
             let rhs = &mut self.sys.rhs[..n];
-            // Where every lane takes the correction, no select.
+            // Where every lane takes the correction, no select (decided once per pass: an
+            // array comparison in the loop became a `memcmp` call per node at eight lanes).
+            let every = pending.is_some_and(|it| it.all());
             let correct = |it: M8, m: V8, c: &Aligned<[Lane; 2]>| {
-                if it.0 == [u64::MAX; LANES] {
+                if every {
                     m + V8::of(c)
                 } else {
                     V8::sel(it, m + V8::of(c), m)
@@ -833,8 +806,8 @@ struct Slot {
     start: Instant,
 }
 
-/// Runs the scenes `order` of `scenes` (all on one chain geometry, [`chain_key`], and taken
-/// by [`lanes_take`]) in one lane group: [`LANES`] at a time, a lane refilled with the next
+/// Runs the scenes `order` of `scenes` (all on one chain geometry, [`crate::cpu::wide::chain_key`], and taken
+/// by [`crate::cpu::wide::lanes_take`]) in one lane group: [`LANES`] at a time, a lane refilled with the next
 /// run as its run ends. `emit` gets each run's index and summary as it ends, the summary of
 /// [`crate::cpu::run::run_scene`] for that scene (bit for bit but for `wall_s`, which is the
 /// run's time in the group). Once `stop` is set no new run is loaded.

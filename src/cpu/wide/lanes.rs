@@ -13,11 +13,7 @@
 //! singular pivot in one lane is reported for that lane; the other lanes' solutions stay
 //! valid.
 
-/// Lanes per batch: four `f64`, one AVX2 register. Measured on an AVX2 machine (AMD EPYC,
-/// 2026-12-18, docs/benchmarks.md): with eight lanes (two registers per value) the solve's
-/// live values spilled and eight side by side ran at 1.2 to 1.5 times one system at a time;
-/// with four, 2.3 to 2.4 times.
-pub const LANES: usize = 4;
+pub use super::LANES;
 
 /// One value per lane.
 pub type Lane = [f64; LANES];
@@ -30,11 +26,13 @@ pub type Mask = [bool; LANES];
 /// A flag per lane as a bit mask (all ones or all zeros), for selects.
 type Bits = [u64; LANES];
 
-/// A value on a 32-byte boundary: one lane value is one AVX2 register, and an unaligned
-/// register's load or store crosses a cache line every other time.
-#[derive(Debug, Clone, Copy, PartialEq)]
-#[repr(C, align(32))]
-pub struct Aligned<T>(pub T);
+lane_aligned! {
+    /// A value on a register's boundary (32 bytes for four lanes, 64 for eight): one lane
+    /// value is one register, and an unaligned register's load or store crosses a cache line
+    /// every other time.
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    pub struct Aligned<T>(pub T);
+}
 
 impl<T> std::ops::Deref for Aligned<T> {
     type Target = T;
@@ -193,18 +191,18 @@ impl LaneSystem {
     pub fn solve(&mut self, coupled: &[Mask], factor: Mask) -> [Option<usize>; LANES] {
         #[cfg(target_arch = "x86_64")]
         {
-            if super::simd::avx2() {
-                // SAFETY: the processor has AVX2 (checked above).
-                return unsafe { self.solve_avx2(coupled, factor) };
+            if super::isa() {
+                // SAFETY: the processor has the lanes' instructions (checked above).
+                return unsafe { self.solve_simd(coupled, factor) };
             }
         }
         self.solve_portable(coupled, factor)
     }
 
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn solve_avx2(&mut self, coupled: &[Mask], factor: Mask) -> [Option<usize>; LANES] {
-        self.solve_portable(coupled, factor)
+    lane_isa! {
+        unsafe fn solve_simd(&mut self, coupled: &[Mask], factor: Mask) -> [Option<usize>; LANES] {
+            self.solve_portable(coupled, factor)
+        }
     }
 
     #[inline(always)]
@@ -265,6 +263,7 @@ impl LaneSystem {
             self.meet_and_substitute_back(None);
             return failed;
         }
+        let lanes = Factorising::of(factor);
         // Row 0 and row n-1 have no eliminated neighbour. The two fronts are those of
         // `BlockTridiagonal::solve`, with the same operations row by row; the lanes give the
         // parallelism, so here they run one after the other (interleaved, their live blocks
@@ -274,7 +273,7 @@ impl LaneSystem {
             None,
             (&mut fac[0], &mut pinv[0], &mut rhs[0]),
             coupled[0],
-            factor,
+            &lanes,
             Front::Top,
             0,
             &mut failed,
@@ -285,7 +284,7 @@ impl LaneSystem {
                 Some(&top),
                 (&mut fac[i], &mut pinv[i], &mut rhs[i]),
                 coupled[i],
-                factor,
+                &lanes,
                 Front::Top,
                 i,
                 &mut failed,
@@ -297,7 +296,7 @@ impl LaneSystem {
             None,
             (&mut fac[last], &mut pinv[last], &mut rhs[last]),
             coupled[last],
-            factor,
+            &lanes,
             Front::Bottom,
             last,
             &mut failed,
@@ -308,7 +307,7 @@ impl LaneSystem {
                 Some(&bottom),
                 (&mut fac[j], &mut pinv[j], &mut rhs[j]),
                 coupled[j],
-                factor,
+                &lanes,
                 Front::Bottom,
                 j,
                 &mut failed,
@@ -374,6 +373,26 @@ struct Carry {
     keep11: Lane,
 }
 
+/// The lanes that factorise in a solve, as flags and bits, and whether that is every lane:
+/// computed once per solve, not once per row (at eight lanes the row's array comparison
+/// reloaded the bits from the stack and stalled).
+struct Factorising {
+    mask: Mask,
+    bits: Bits,
+    all: bool,
+}
+
+impl Factorising {
+    #[inline(always)]
+    fn of(mask: Mask) -> Factorising {
+        Factorising {
+            mask,
+            bits: bits(mask),
+            all: mask.iter().all(|&f| f),
+        }
+    }
+}
+
 /// Which way an elimination front runs.
 #[derive(Clone, Copy, PartialEq)]
 enum Front {
@@ -394,7 +413,7 @@ fn eliminate(
     neighbour: Option<&Carry>,
     store: (&mut LaneMat, &mut LaneMat, &mut LaneVec),
     coupled: Mask,
-    factor: Mask,
+    factor: &Factorising,
     front: Front,
     row: usize,
     failed: &mut [Option<usize>; LANES],
@@ -405,7 +424,7 @@ fn eliminate(
     // compiler vectorises (selects on `bool`s it compiled to branches per lane). A row that
     // no lane couples (a node off the pulley in every run, the common row) takes the
     // decoupled path alone: one division per row on the chain.
-    let (cm, fm) = (bits(coupled), bits(factor));
+    let (cm, fm) = (bits(coupled), factor.bits);
     let any_coupled = cm != [0; LANES];
     // The decoupled row's scalar pivot, and its blocks: `fac = [[0, 0], keep's row 1 / p]`,
     // `pinv = diag(1, 1/p)`.
@@ -463,11 +482,11 @@ fn eliminate(
         singular |= ((zero_det & cm[l]) | (zero_p & !cm[l])) & fm[l];
     }
     if singular != 0 {
-        note_singular(&det, &p, coupled, factor, row, failed);
+        note_singular(&det, &p, coupled, factor.mask, row, failed);
     }
     let (mut o_fac, mut o_pinv) = (new_fac, new_pinv);
     // Where every lane factorises, nothing is kept: the old blocks are not read.
-    if fm != [u64::MAX; LANES] {
+    if !factor.all {
         for k in 0..4 {
             o_fac[k] = select(&fm, &new_fac[k], &fac[k]);
             o_pinv[k] = select(&fm, &new_pinv[k], &pinv[k]);
@@ -593,8 +612,10 @@ mod tests {
 
     #[test]
     fn lane_values_start_on_register_boundaries() {
-        // Every row's blocks, and every lane value of the stepper, start on a 32-byte
-        // boundary (one AVX2 register), whatever the allocator's own alignment.
+        // Every row's blocks, and every lane value of the stepper, start on a register's
+        // boundary (one lane value: 32 bytes at four lanes, 64 at eight), whatever the
+        // allocator's own alignment.
+        let register = 8 * LANES;
         let lanes = LaneSystem::new(37);
         for v in [
             &lanes.lower,
@@ -605,17 +626,18 @@ mod tests {
         ] {
             assert!(
                 v.iter()
-                    .all(|b| ((b as *const Aligned<LaneMat>) as usize).is_multiple_of(32))
+                    .all(|b| ((b as *const Aligned<LaneMat>) as usize).is_multiple_of(register))
             );
         }
         assert!(
             lanes
                 .rhs
                 .iter()
-                .all(|r| ((r as *const Aligned<LaneVec>) as usize).is_multiple_of(32))
+                .all(|r| ((r as *const Aligned<LaneVec>) as usize).is_multiple_of(register))
         );
-        assert_eq!(std::mem::align_of::<crate::cpu::simd::V8>(), 32);
-        assert_eq!(std::mem::size_of::<crate::cpu::simd::V8>(), 64);
+        assert_eq!(std::mem::align_of::<super::super::simd::F8>(), register);
+        assert_eq!(std::mem::align_of::<super::super::simd::V8>(), register);
+        assert_eq!(std::mem::size_of::<super::super::simd::V8>(), 2 * register);
     }
 
     /// `LANES` different systems solved side by side give, lane by lane, the scalar solve's

@@ -1,22 +1,25 @@
-//! [`LANES`] `f64` lanes as one value, for the lane stepper (`cpu/lockstep.rs`): [`F8`], its
+//! [`LANES`] `f64` lanes as one value, for the lane stepper (`wide/lockstep.rs`): [`F8`], its
 //! mask [`M8`] and the 2-vector [`V8`]. Every operation is a plain loop over the lanes on
-//! local arrays, which the compiler turns into one vector instruction (one AVX2 register
-//! where the caller is compiled for it, `#[target_feature(enable = "avx2")]`, chosen at run
-//! time; two SSE2 registers otherwise). Each lane computes the IEEE operation the scalar code
-//! computes, so a lane's result is the scalar result bit for bit (no fused multiply-add:
-//! Rust does not contract). The `wide` crate chooses its registers at compile time, so the
-//! baseline x86-64 build would not use AVX2 through it; hence these few lines.
+//! local arrays, which the compiler turns into one vector instruction where the caller is
+//! compiled for the width's instructions (`lane_isa!`: AVX2 for four lanes, AVX-512 for
+//! eight, chosen at run time; SSE2 registers otherwise). Each lane computes the IEEE
+//! operation the scalar code computes, so a lane's result is the scalar result bit for bit
+//! (no fused multiply-add: Rust does not contract). The `wide` crate chooses its registers at
+//! compile time, so the baseline x86-64 build would not use AVX2 through it; hence these few
+//! lines.
 
-use super::lanes::{LANES, Lane, Mask};
+use super::LANES;
+use super::lanes::{Lane, Mask};
 use std::ops::{Add, BitAnd, BitOr, BitXor, Div, Mul, Neg, Not, Sub};
 
-/// One `f64` per lane (the name from the first, eight-lane version), on a 32-byte boundary:
-/// one AVX2 register, loaded and stored without crossing a cache line (the allocator's
-/// 16-byte alignment split every other register's access across two lines; about 3 to 5 % of
-/// a lane group's step, docs/benchmarks.md).
-#[derive(Debug, Clone, Copy, PartialEq)]
-#[repr(C, align(32))]
-pub struct F8(pub Lane);
+lane_aligned! {
+    /// One `f64` per lane (the name from the first, eight-lane version), on a register's
+    /// boundary: one register, loaded and stored without crossing a cache line (the
+    /// allocator's 16-byte alignment split every other register's access across two lines;
+    /// about 3 to 5 % of a lane group's step, docs/benchmarks.md).
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    pub struct F8(pub Lane);
+}
 
 /// One flag per lane: all ones (set) or zero.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -157,19 +160,6 @@ impl F8 {
     }
 }
 
-/// Whether this processor has AVX2, for which the lanes are compiled a second time (chosen
-/// at run time; the check is cached by `std`).
-pub fn avx2() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::arch::is_x86_feature_detected!("avx2")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
-}
-
 impl M8 {
     /// From flags.
     #[inline(always)]
@@ -193,6 +183,11 @@ impl M8 {
     #[inline(always)]
     pub fn splat(b: bool) -> M8 {
         M8([(b as u64).wrapping_neg(); LANES])
+    }
+    /// Whether every lane is set.
+    #[inline(always)]
+    pub fn all(self) -> bool {
+        self.0.iter().fold(u64::MAX, |a, m| a & m) == u64::MAX
     }
     /// Whether any lane is set.
     #[inline(always)]
