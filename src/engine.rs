@@ -101,8 +101,13 @@ pub enum CpuWork {
 /// that [`lanes_take`] and that share a chain at rest ([`chain_key`]: the same `pi2`, pulled
 /// length and resolution) form lane groups, each stepping its width's lanes at a time and
 /// taking its next run as one ends: a chain's runs are split into groups of at most
-/// `max(lanes, runs / (2 threads))`, balanced, so that every worker has groups to take. A
-/// group that a narrower width holds at once takes that width ([`Width::for_runs`]). The other runs, and a chain's lone run, run alone. The shares come largest first, by the
+/// `max(lanes, runs / (2 threads))`, balanced, so that every worker has groups to take. Then,
+/// on more than one thread, while there are fewer than two shares per worker or the costliest
+/// share is more than one worker's part of the whole, the costliest group that can be halved
+/// (at least twice the narrowest width's lanes) is halved: a few chains of unequal cost (a
+/// large pulley's runs take three times a small one's) would otherwise leave a worker idle
+/// while another steps the costly chain. A group that a narrower width holds at once takes
+/// that width ([`Width::for_runs`]). The other runs, and a chain's lone run, run alone. The shares come largest first, by the
 /// estimated node-steps of their runs ([`crate::sweep::nodes_and_steps`]). The results do not
 /// depend on the shares (each lane is its run's single-run path bit for bit).
 pub fn plan_cpu_work(scenes: &[Scene], threads: usize, lanes: Option<Width>) -> Vec<CpuWork> {
@@ -147,6 +152,26 @@ pub fn plan_cpu_work(scenes: &[Scene], threads: usize, lanes: Option<Width>) -> 
                 runs[at..at + take].to_vec(),
             ));
             at += take;
+        }
+    }
+    if let (Some(width), true) = (lanes, threads > 1) {
+        let halvable = 2 * Width::ALL[0].lanes();
+        loop {
+            let total: f64 = work.iter().map(cost).sum();
+            let costliest = (0..work.len())
+                .filter(|&k| matches!(&work[k], CpuWork::Lanes(_, r) if r.len() >= halvable))
+                .max_by(|&a, &b| cost(&work[a]).total_cmp(&cost(&work[b])));
+            let Some(k) = costliest else { break };
+            if work.len() >= 2 * threads && cost(&work[k]) <= total / threads as f64 {
+                break;
+            }
+            let CpuWork::Lanes(_, runs) = work.swap_remove(k) else {
+                unreachable!("only lane groups are halved")
+            };
+            let (a, b) = runs.split_at(runs.len().div_ceil(2));
+            for half in [a, b] {
+                work.push(CpuWork::Lanes(width.for_runs(half.len()), half.to_vec()));
+            }
         }
     }
     // Largest first (by the sweep's cost estimate), so that the last shares are small.

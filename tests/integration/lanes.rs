@@ -207,3 +207,48 @@ fn a_group_takes_the_narrowest_width_that_holds_it() {
         None => assert!(Width::ALL.iter().all(|w| !w.fits())),
     }
 }
+
+/// On more than one thread, costly lane groups are halved until every worker has two shares
+/// and no share is more than one worker's part: two chains of eight runs on two threads
+/// become four groups of four (a worker would otherwise step the large pulley's chain alone
+/// while the other idles). Chains that already give every worker its shares keep the groups
+/// of the first split (a width's lanes each, here), and one thread halves nothing.
+#[test]
+fn costly_groups_are_halved_until_every_worker_has_its_share() {
+    let eight = |pi2: f64| (0..8).map(move |k| scene(pi2, 0.125 * k as f64, 0.5, 1.0));
+    let two: Vec<Scene> = eight(0.1).chain(eight(1.0)).collect();
+    let groups = |plan: &[CpuWork]| -> Vec<(Width, Vec<usize>)> {
+        plan.iter()
+            .map(|w| match w {
+                CpuWork::Lanes(w, g) => (*w, g.clone()),
+                CpuWork::One(i) => panic!("run {i} alone in {plan:?}"),
+            })
+            .collect()
+    };
+    let same_chain =
+        |scenes: &[Scene], g: &[usize]| g.iter().all(|&i| scenes[i].pi2 == scenes[g[0]].pi2);
+    for width in Width::ALL {
+        let halved = groups(&plan_cpu_work(&two, 2, Some(width)));
+        assert_eq!(halved.len(), 4, "{halved:?}");
+        for (w, g) in &halved {
+            assert_eq!(g.len(), 4, "{halved:?}");
+            assert!(same_chain(&two, g));
+            assert_eq!(*w, width.for_runs(4));
+        }
+        let lanes = width.lanes();
+        let whole = groups(&plan_cpu_work(&two, 1, Some(width)));
+        assert_eq!(whole.len(), 16 / lanes, "one thread: {whole:?}");
+        assert!(whole.iter().all(|(w, g)| g.len() == lanes && *w == width));
+        // Four chains of nearly equal cost: four shares on two workers already.
+        let four: Vec<Scene> = [0.2, 0.21, 0.22, 0.23]
+            .into_iter()
+            .flat_map(eight)
+            .collect();
+        let kept = groups(&plan_cpu_work(&four, 2, Some(width)));
+        assert_eq!(kept.len(), 32 / lanes, "{kept:?}");
+        assert!(
+            kept.iter()
+                .all(|(w, g)| g.len() == lanes && *w == width && same_chain(&four, g))
+        );
+    }
+}
