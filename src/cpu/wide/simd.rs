@@ -264,6 +264,20 @@ impl V8 {
     pub fn unit(self) -> V8 {
         self.over(self.norm_squared().sqrt())
     }
+    /// The components of `v` as one slice of lane values: `x` of node 0, `y` of node 0, `x`
+    /// of node 1, ... (the same memory).
+    #[inline(always)]
+    pub fn components(v: &[V8]) -> &[F8] {
+        // SAFETY: `V8` is `repr(C)` of two `F8` and has no padding (`F8`'s size is a multiple
+        // of its alignment), so `v` is `2 v.len()` consecutive, aligned `F8`.
+        unsafe { std::slice::from_raw_parts(v.as_ptr().cast::<F8>(), 2 * v.len()) }
+    }
+    /// [`V8::components`], mutable.
+    #[inline(always)]
+    pub fn components_mut(v: &mut [V8]) -> &mut [F8] {
+        // SAFETY: as in `components`; the borrow of `v` is moved into the result.
+        unsafe { std::slice::from_raw_parts_mut(v.as_mut_ptr().cast::<F8>(), 2 * v.len()) }
+    }
     /// Lane `l` as a scalar vector.
     #[inline(always)]
     pub fn lane(&self, l: usize) -> crate::math::Vec2 {
