@@ -348,13 +348,17 @@ impl LaneSystem {
         );
         let ub = vec_sub(&rhs[b], &mat_vec(&fac[b], &ua));
         (*rhs[a], *rhs[b]) = (ua, ub);
-        let mut next = ua;
-        for i in (0..a).rev() {
-            next = vec_sub(&rhs[i], &mat_vec(&fac[i], &next));
-            *rhs[i] = next;
-        }
-        let mut prev = ub;
-        for j in b + 1..n {
+        // The two back substitutions, up from the meeting and down from it, are independent
+        // chains: one loop, as in `meet_and_back_substitute` of cpu/solve.rs, so that the
+        // processor overlaps them (each chain's operations are those of its own loop).
+        let (mut next, mut prev) = (ua, ub);
+        for k in 1..n - m {
+            if k <= a {
+                let i = a - k;
+                next = vec_sub(&rhs[i], &mat_vec(&fac[i], &next));
+                *rhs[i] = next;
+            }
+            let j = b + k;
             prev = vec_sub(&rhs[j], &mat_vec(&fac[j], &prev));
             *rhs[j] = prev;
         }
