@@ -107,9 +107,10 @@ pub enum CpuWork {
 /// (at least twice the narrowest width's lanes) is halved: a few chains of unequal cost (a
 /// large pulley's runs take three times a small one's) would otherwise leave a worker idle
 /// while another steps the costly chain. A group that a narrower width holds at once takes
-/// that width ([`Width::for_runs`]). The other runs, and a chain's lone run, run alone. The shares come largest first, by the
-/// estimated node-steps of their runs ([`crate::sweep::nodes_and_steps`]). The results do not
-/// depend on the shares (each lane is its run's single-run path bit for bit).
+/// that width ([`Width::for_runs`]). The other runs, and a chain's lone run, run alone. The
+/// shares come largest first, by the estimated node-steps of their runs
+/// ([`crate::sweep::nodes_and_steps`]). The results do not depend on the shares (each lane is
+/// its run's single-run path bit for bit).
 pub fn plan_cpu_work(scenes: &[Scene], threads: usize, lanes: Option<Width>) -> Vec<CpuWork> {
     let mut work = Vec::new();
     let mut buckets: Vec<((u64, u64, u32), Vec<usize>)> = Vec::new();
@@ -134,8 +135,9 @@ pub fn plan_cpu_work(scenes: &[Scene], threads: usize, lanes: Option<Width>) -> 
             CpuWork::Lanes(_, runs) => runs.iter().map(of).sum(),
         }
     };
+    // Buckets are filled only with lanes on.
+    let width = lanes.unwrap_or(Width::X4);
     for (_, runs) in buckets {
-        let Some(width) = lanes else { break };
         if runs.len() == 1 {
             work.push(CpuWork::One(runs[0]));
             continue;
@@ -154,7 +156,7 @@ pub fn plan_cpu_work(scenes: &[Scene], threads: usize, lanes: Option<Width>) -> 
             at += take;
         }
     }
-    if let (Some(width), true) = (lanes, threads > 1) {
+    if lanes.is_some() && threads > 1 {
         let halvable = 2 * Width::ALL[0].lanes();
         loop {
             let total: f64 = work.iter().map(cost).sum();

@@ -179,9 +179,10 @@ impl LaneSystem {
     /// its system bit for bit (tested). Returns, per lane of `factor`, the first row whose
     /// pivot was singular (that lane's `rhs` is then not a solution), or `None`.
     ///
-    /// Four lanes of `f64` are one AVX2 register; the baseline x86-64 build has only SSE2's
-    /// 2-lane registers (each value two of them: the loop spills). The solve is therefore
-    /// compiled a second time for AVX2 and chosen at run time where the processor has it (the
+    /// `LANES` lanes of `f64` are one register of the width's instructions (AVX2 for four,
+    /// AVX-512 for eight); the baseline x86-64 build has only SSE2's 2-lane registers (each
+    /// value two or four of them: the loop spills). The solve is therefore compiled a second
+    /// time for those instructions and chosen at run time where the processor has them (the
     /// same IEEE operations in the same order: the same results). A row that no lane
     /// couples takes the decoupled path alone, and a solve where no lane factorises only
     /// substitutes.
