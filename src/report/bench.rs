@@ -262,7 +262,7 @@ pub fn sweep_speedup(
         for (k, &(t, lanes)) in variants.iter().enumerate() {
             let engine = Engine::cpu(Some(t))?.with_lanes(lanes);
             let how = lanes.map_or("one run per worker".to_string(), |w| {
-                format!("lane groups of {}", w.name())
+                format!("lane groups of up to {}", w.name())
             });
             let start = std::time::Instant::now();
             let done = engine.run_all(&scenes)?;
@@ -293,10 +293,10 @@ pub fn sweep_speedup(
     let per_width: Vec<String> = widths
         .iter()
         .zip(&rates[1..last])
-        .map(|(w, r)| format!("{r:.3e} with {}", w.name()))
+        .map(|(w, r)| format!("{r:.3e} with up to {}", w.name()))
         .collect();
     println!(
-        "best of {} rounds: {:.3e} node-steps/s on 1 thread, one run per worker; {}; {:.3e} on {threads} threads with {}",
+        "best of {} rounds: {:.3e} node-steps/s on 1 thread, one run per worker; {}; {:.3e} on {threads} threads with up to {}",
         repeat.max(1),
         rates[0],
         per_width.join("; "),
@@ -306,7 +306,7 @@ pub fn sweep_speedup(
     let gains: Vec<String> = widths
         .iter()
         .zip(&rates[1..last])
-        .map(|(w, r)| format!("{:.2}x with {}", r / rates[0], w.name()))
+        .map(|(w, r)| format!("{:.2}x with up to {}", r / rates[0], w.name()))
         .collect();
     println!(
         "lanes / one run per worker, 1 thread: {}; speed-up {threads} threads / 1 thread: {:.2}x",
@@ -320,10 +320,10 @@ pub fn sweep_speedup(
         let with: Vec<String> = widths
             .iter()
             .zip(&rates[1..last])
-            .map(|(w, r)| format!("{:.2} on 1 thread with {}", r / theirs, w.name()))
+            .map(|(w, r)| format!("{:.2} on 1 thread with up to {}", r / theirs, w.name()))
             .collect();
         println!(
-            "reference (numba, one core, {}): {theirs:.3e} node-steps/s; sweep / reference: {:.2} on 1 thread without lanes, {}, {:.2} on {threads} threads with {}",
+            "reference (numba, one core, {}): {theirs:.3e} node-steps/s; sweep / reference: {:.2} on 1 thread without lanes, {}, {:.2} on {threads} threads with up to {}",
             script.display(),
             rates[0] / theirs,
             with.join(", "),

@@ -1,9 +1,11 @@
-//! `atwood bench --breakdown` and `--reference`: the profile changes no result and books every
-//! step; the ratio is read from the reference script's JSON line (docs/benchmarks.md).
+//! `atwood bench --breakdown`, `--reference` and `--sweep`: the profile changes no result and
+//! books every step; the ratio is read from the reference script's JSON line; the sweep bench
+//! times each lane width (docs/benchmarks.md).
 
 use crate::common::atwood;
 use atwood::cpu::profile::Phase;
 use atwood::cpu::run::{run_scene, run_scene_profiled};
+use atwood::cpu::wide::Width;
 use atwood::scene::Scene;
 
 /// A profiled run gives the run's results bit for bit, books each of its steps to one bank
@@ -232,4 +234,43 @@ fn the_device_check_writes_its_json_line() {
     assert_eq!(statuses, 2, "{last}");
     assert!(v["timing"]["node_steps_per_s"].as_f64().unwrap() > 0.0);
     assert!(!v["adapter"].as_str().unwrap().is_empty());
+}
+
+/// `--sweep THREADS` times one run per worker, each lane width the processor has and the
+/// threads, checks that all of them give the same summaries (it fails otherwise), and prints
+/// each width's figure and gain.
+#[test]
+fn the_sweep_bench_times_each_width_and_checks_the_results() {
+    let out = atwood(&[
+        "bench",
+        "--sweep",
+        "2",
+        "--runs",
+        "8",
+        "--segments-per-length",
+        "40",
+        "--t-end",
+        "0.5",
+        "--repeat",
+        "1",
+    ]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let best = text
+        .lines()
+        .find(|l| l.starts_with("best of 1 rounds"))
+        .unwrap_or_else(|| panic!("no summary line in {text}"));
+    let fitting: Vec<Width> = Width::ALL.into_iter().filter(|w| w.fits()).collect();
+    for w in &fitting {
+        assert!(best.contains(&format!("with up to {}", w.name())), "{best}");
+    }
+    if fitting.is_empty() {
+        assert!(best.contains(Width::X4.name()), "{best}");
+    }
+    assert!(best.contains("on 2 threads"), "{best}");
+    assert!(text.contains("lanes / one run per worker"), "{text}");
 }
