@@ -136,43 +136,48 @@ pub fn plan_cpu_work(scenes: &[Scene], threads: usize, lanes: Option<Width>) -> 
         }
     };
     // Buckets are filled only with lanes on.
-    let width = lanes.unwrap_or(Width::X4);
-    for (_, runs) in buckets {
-        if runs.len() == 1 {
-            work.push(CpuWork::One(runs[0]));
-            continue;
-        }
-        let size = width.lanes().max(runs.len().div_ceil(2 * threads.max(1)));
-        let groups = runs.len().div_ceil(size);
-        // Balanced: the first `len % groups` groups take one run more.
-        let (base, extra) = (runs.len() / groups, runs.len() % groups);
-        let mut at = 0;
-        for g in 0..groups {
-            let take = base + usize::from(g < extra);
-            work.push(CpuWork::Lanes(
-                width.for_runs(take),
-                runs[at..at + take].to_vec(),
-            ));
-            at += take;
-        }
-    }
-    if lanes.is_some() && threads > 1 {
-        let halvable = 2 * Width::ALL[0].lanes();
-        loop {
-            let total: f64 = work.iter().map(cost).sum();
-            let costliest = (0..work.len())
-                .filter(|&k| matches!(&work[k], CpuWork::Lanes(_, r) if r.len() >= halvable))
-                .max_by(|&a, &b| cost(&work[a]).total_cmp(&cost(&work[b])));
-            let Some(k) = costliest else { break };
-            if work.len() >= 2 * threads && cost(&work[k]) <= total / threads as f64 {
-                break;
+    if let Some(width) = lanes {
+        for (_, runs) in buckets {
+            if runs.len() == 1 {
+                work.push(CpuWork::One(runs[0]));
+                continue;
             }
-            let CpuWork::Lanes(_, runs) = work.swap_remove(k) else {
-                unreachable!("only lane groups are halved")
-            };
-            let (a, b) = runs.split_at(runs.len().div_ceil(2));
-            for half in [a, b] {
-                work.push(CpuWork::Lanes(width.for_runs(half.len()), half.to_vec()));
+            let size = width.lanes().max(runs.len().div_ceil(2 * threads.max(1)));
+            let groups = runs.len().div_ceil(size);
+            // Balanced: the first `len % groups` groups take one run more.
+            let (base, extra) = (runs.len() / groups, runs.len() % groups);
+            let mut at = 0;
+            for g in 0..groups {
+                let take = base + usize::from(g < extra);
+                work.push(CpuWork::Lanes(
+                    width.for_runs(take),
+                    runs[at..at + take].to_vec(),
+                ));
+                at += take;
+            }
+        }
+        if threads > 1 {
+            // Halving keeps the total.
+            let (total, halvable) = (
+                work.iter().map(cost).sum::<f64>(),
+                2 * Width::ALL[0].lanes(),
+            );
+            loop {
+                let costliest = (0..work.len())
+                    .filter(|&k| matches!(&work[k], CpuWork::Lanes(_, r) if r.len() >= halvable))
+                    .map(|k| (k, cost(&work[k])))
+                    .max_by(|a, b| a.1.total_cmp(&b.1));
+                let Some((k, c)) = costliest else { break };
+                if work.len() >= 2 * threads && c <= total / threads as f64 {
+                    break;
+                }
+                let CpuWork::Lanes(_, runs) = work.swap_remove(k) else {
+                    unreachable!("only lane groups are halved")
+                };
+                let (a, b) = runs.split_at(runs.len().div_ceil(2));
+                for half in [a, b] {
+                    work.push(CpuWork::Lanes(width.for_runs(half.len()), half.to_vec()));
+                }
             }
         }
     }

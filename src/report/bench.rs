@@ -212,7 +212,7 @@ pub fn breakdown(segments_per_length: u32, t_end: f64, repeat: u32) -> anyhow::R
         );
     }
     // Each width this processor has the instructions for (the other runs in SSE2 registers).
-    for width in Width::ALL.into_iter().filter(|w| w.fits()) {
+    for width in Width::fitting() {
         for (share, what) in [
             (1.0, "every row coupled"),
             (0.2, "a fifth of the rows coupled"),
@@ -246,7 +246,7 @@ pub fn sweep_speedup(
     reference: Option<&std::path::Path>,
 ) -> anyhow::Result<()> {
     let scenes = sweep_scenes(runs, segments_per_length, t_end);
-    let mut widths: Vec<Width> = Width::ALL.into_iter().filter(|w| w.fits()).collect();
+    let mut widths: Vec<Width> = Width::fitting().collect();
     if widths.is_empty() {
         widths.push(Width::X4);
     }

@@ -264,7 +264,7 @@ fn the_sweep_bench_times_each_width_and_checks_the_results() {
         .lines()
         .find(|l| l.starts_with("best of 1 rounds"))
         .unwrap_or_else(|| panic!("no summary line in {text}"));
-    let fitting: Vec<Width> = Width::ALL.into_iter().filter(|w| w.fits()).collect();
+    let fitting: Vec<Width> = Width::fitting().collect();
     for w in &fitting {
         assert!(best.contains(&format!("with up to {}", w.name())), "{best}");
     }

@@ -9,9 +9,8 @@
 //! goes"); several runs' steps are independent chains, which the processor overlaps and the
 //! compiler vectorises (each node's values are `[f64; LANES]`, one register: the step is
 //! compiled a second time for the width's instructions, AVX2 or AVX-512, and chosen at run
-//! time). Each lane performs the IEEE
-//! operations [`Stepper::step`] performs for its run, in the same order: a lane's results are
-//! the single-run path's bit for bit (tested). Where the scalar step branches on a node's
+//! time). Each lane performs the IEEE operations [`Stepper::step`] performs for its run, in
+//! the same order: a lane's results are the single-run path's bit for bit (tested). Where the scalar step branches on a node's
 //! contact, the lanes compute both sides and keep each lane's with a bit-mask select (and skip
 //! the contact part where no lane is near the disk); where it stops iterating, the lane's mask
 //! drops and its state is left as it was (a lane that has converged recomputes its last pass,
@@ -813,9 +812,9 @@ struct Slot {
     start: Instant,
 }
 
-/// Runs the scenes `order` of `scenes` (all on one chain geometry, [`crate::cpu::wide::chain_key`], and taken
-/// by [`crate::cpu::wide::lanes_take`]) in one lane group: [`LANES`] at a time, a lane refilled with the next
-/// run as its run ends. `emit` gets each run's index and summary as it ends, the summary of
+/// Runs the scenes `order` of `scenes` (all on one chain geometry,
+/// [`crate::cpu::wide::chain_key`], and taken by [`crate::cpu::wide::lanes_take`]) in one
+/// lane group: [`LANES`] at a time, a lane refilled with the next run as its run ends. `emit` gets each run's index and summary as it ends, the summary of
 /// [`crate::cpu::run::run_scene`] for that scene (bit for bit but for `wall_s`, which is the
 /// run's time in the group). Once `stop` is set no new run is loaded.
 pub fn run_group(

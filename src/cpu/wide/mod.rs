@@ -92,19 +92,23 @@ impl Width {
         }
     }
 
+    /// The widths this processor has the instructions for, narrowest first.
+    pub fn fitting() -> impl DoubleEndedIterator<Item = Width> {
+        Width::ALL.into_iter().filter(|w| w.fits())
+    }
+
     /// The widest width this processor has the instructions for: where lanes step faster
     /// than runs one at a time (measured, docs/benchmarks.md). `None` without AVX2: with
     /// SSE2 alone each lane value takes two registers and the lanes were slower.
     pub fn best() -> Option<Width> {
-        Width::ALL.into_iter().rev().find(|w| w.fits())
+        Width::fitting().next_back()
     }
 
     /// For a group of `runs` runs at most this wide: the narrowest width that holds them all
     /// at once where the processor has it (no lane idles for want of a run), else `self`.
     pub fn for_runs(self, runs: usize) -> Width {
-        Width::ALL
-            .into_iter()
-            .filter(|w| w.lanes() <= self.lanes() && w.fits())
+        Width::fitting()
+            .filter(|w| w.lanes() <= self.lanes())
             .find(|w| runs <= w.lanes())
             .unwrap_or(self)
     }

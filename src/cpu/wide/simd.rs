@@ -215,6 +215,9 @@ pub struct V8 {
     pub y: F8,
 }
 
+// `V8::components` reads a `V8` slice as twice as many `F8`: no padding between them.
+const _: () = assert!(std::mem::size_of::<V8>() == 2 * std::mem::size_of::<F8>());
+
 impl V8 {
     /// The zero vector in every lane.
     pub const ZERO: V8 = V8 {
