@@ -11,7 +11,7 @@
 //! are batched on the device and `wall_s` is the wall time of a run's batch up to its end.
 
 use crate::cpu::run::run_scene_recorded;
-use crate::cpu::wide::{Width, chain_key, lanes_take, run_group};
+use crate::cpu::wide::{MAX_PADDING, Width, lane_key, lanes_take, run_group};
 use crate::events::series::Recorded;
 use crate::gpu::step::{DEFAULT_STEPS_PER_DISPATCH, StepVariant, default_hist_cap};
 use crate::gpu::{GpuContext, GpuError};
@@ -98,62 +98,126 @@ pub enum CpuWork {
 }
 
 /// How the CPU path shares `scenes` among `threads` workers. With `lanes` (a width), runs
-/// that [`lanes_take`] and that share a chain at rest ([`chain_key`]: the same `pi2`, pulled
-/// length and resolution) form lane groups, each stepping its width's lanes at a time and
-/// taking its next run as one ends: a chain's runs are split into groups of at most
-/// `max(lanes, runs / (2 threads))`, balanced, so that every worker has groups to take. Then,
-/// on more than one thread, while there are fewer than two shares per worker or the costliest
-/// share is more than one worker's part of the whole, the costliest group that can be halved
-/// (at least twice the narrowest width's lanes) is halved: a few chains of unequal cost (a
-/// large pulley's runs take three times a small one's) would otherwise leave a worker idle
-/// while another steps the costly chain. A group that a narrower width holds at once takes
-/// that width ([`Width::for_runs`]). The other runs, and a chain's lone run, run alone. The
-/// shares come largest first, by the estimated node-steps of their runs
-/// ([`crate::sweep::nodes_and_steps`]). The results do not depend on the shares (each lane is
-/// its run's single-run path bit for bit).
+/// that [`lanes_take`] and that share a segment length ([`lane_key`]) form lane groups, each
+/// stepping its width's lanes at a time and taking its next run as one ends. In order of their
+/// chains' node counts, a key's runs are cut into spans whose longest chain has at most
+/// [`MAX_PADDING`] times the nodes of the shortest (a run whose chain is longer starts the
+/// next span), so that no group is padded by more; a span's runs into groups of at most
+/// `max(lanes, runs / (2 threads))`, balanced, so that every worker has groups to take. Runs on one chain are neighbours in that order, so a chain with
+/// enough runs fills its groups alone, and the few runs of many chains (a sweep over `pi2`)
+/// share groups with the chains nearest in length. Then, on more than one thread, while
+/// there are fewer than two shares per worker or the costliest share is more than one
+/// worker's part of the whole, the costliest group that can be halved (at least twice the
+/// narrowest width's lanes) is halved: a few chains of unequal cost (a large pulley's runs
+/// take three times a small one's) would otherwise leave a worker idle while another steps
+/// the costly chain. A group that a narrower width holds at once takes that width
+/// ([`Width::for_runs`]). The other runs, and a group's lone run, run alone. The shares come
+/// largest first, by the estimated node-steps of their runs
+/// ([`crate::sweep::nodes_and_steps`], a group's at its longest chain's nodes). The results
+/// do not depend on the shares (each lane is its run's single-run path bit for bit).
 pub fn plan_cpu_work(scenes: &[Scene], threads: usize, lanes: Option<Width>) -> Vec<CpuWork> {
     let mut work = Vec::new();
-    let mut buckets: Vec<((u64, u64, u32), Vec<usize>)> = Vec::new();
+    let mut buckets: Vec<(u32, Vec<usize>)> = Vec::new();
     for (i, s) in scenes.iter().enumerate() {
         if !(lanes.is_some() && lanes_take(s)) {
             work.push(CpuWork::One(i));
             continue;
         }
-        let key = chain_key(s);
+        let key = lane_key(s);
         match buckets.iter_mut().find(|(k, _)| *k == key) {
             Some((_, runs)) => runs.push(i),
             None => buckets.push((key, vec![i])),
         }
     }
+    let nodes = |i: usize| crate::sweep::nodes_and_steps(&scenes[i]).0;
     let cost = |w: &CpuWork| -> f64 {
-        let of = |i: &usize| {
-            let (nodes, steps) = crate::sweep::nodes_and_steps(&scenes[*i]);
-            nodes * steps
-        };
         match w {
-            CpuWork::One(i) => of(i),
-            CpuWork::Lanes(_, runs) => runs.iter().map(of).sum(),
+            CpuWork::One(i) => {
+                let (nodes, steps) = crate::sweep::nodes_and_steps(&scenes[*i]);
+                nodes * steps
+            }
+            CpuWork::Lanes(_, runs) => {
+                let most = runs.iter().map(|&i| nodes(i)).fold(0.0, f64::max);
+                let steps: f64 = runs
+                    .iter()
+                    .map(|&i| crate::sweep::nodes_and_steps(&scenes[i]).1)
+                    .sum();
+                most * steps
+            }
         }
+    };
+    // Whether `group` steps faster in lanes of `width` than alone, by the estimates: a group
+    // steps its longest chain in every lane, each lane one node `gain` times as fast as one
+    // run, for as many steps as its longest run or its share of all the runs' steps (lanes
+    // are refilled as runs end); alone, each run its own nodes and steps. Two runs in four
+    // lanes, for one, take longer than the two alone.
+    let lanes_pay = |w: Width, group: &[usize]| -> bool {
+        if group.len() < 2 {
+            return false;
+        }
+        let est: Vec<(f64, f64)> = group
+            .iter()
+            .map(|&i| crate::sweep::nodes_and_steps(&scenes[i]))
+            .collect();
+        let most = est.iter().map(|e| e.0).fold(0.0, f64::max);
+        let (longest, steps) = est
+            .iter()
+            .fold((0.0f64, 0.0), |(m, s), e| (m.max(e.1), s + e.1));
+        let lanes = w.lanes() as f64;
+        let in_lanes = lanes / w.gain() * most * longest.max(steps / lanes);
+        let alone: f64 = est.iter().map(|e| e.0 * e.1).sum();
+        in_lanes < alone
     };
     // Buckets are filled only with lanes on.
     if let Some(width) = lanes {
-        for (_, runs) in buckets {
-            if runs.len() == 1 {
-                work.push(CpuWork::One(runs[0]));
-                continue;
+        for (_, mut runs) in buckets {
+            // By node count, then chain (pi2, pulled length), then index: a chain's runs are
+            // neighbours, and the order does not depend on the scenes' order but for ties.
+            runs.sort_by(|&a, &b| {
+                let key = |i: usize| (nodes(i), scenes[i].pi2, scenes[i].pulled_length);
+                let (ka, kb) = (key(a), key(b));
+                ka.0.total_cmp(&kb.0)
+                    .then(ka.1.total_cmp(&kb.1))
+                    .then(ka.2.total_cmp(&kb.2))
+                    .then(a.cmp(&b))
+            });
+            // Runs of chains close enough in length to share groups.
+            let mut spans: Vec<Vec<usize>> = Vec::new();
+            for &i in &runs {
+                match spans.last_mut() {
+                    // Within a span the longest chain is at most MAX_PADDING times the
+                    // shortest, and so is any group's padding.
+                    Some(span) if nodes(i) <= MAX_PADDING * nodes(span[0]) => span.push(i),
+                    _ => spans.push(vec![i]),
+                }
             }
-            let size = width.lanes().max(runs.len().div_ceil(2 * threads.max(1)));
-            let groups = runs.len().div_ceil(size);
-            // Balanced: the first `len % groups` groups take one run more.
-            let (base, extra) = (runs.len() / groups, runs.len() % groups);
-            let mut at = 0;
-            for g in 0..groups {
-                let take = base + usize::from(g < extra);
-                work.push(CpuWork::Lanes(
-                    width.for_runs(take),
-                    runs[at..at + take].to_vec(),
-                ));
-                at += take;
+            for span in spans {
+                if span.len() == 1 {
+                    work.push(CpuWork::One(span[0]));
+                    continue;
+                }
+                let size = width.lanes().max(span.len().div_ceil(2 * threads.max(1)));
+                let groups = span.len().div_ceil(size);
+                // Balanced: the first `len % groups` groups take one run more.
+                let (base, extra) = (span.len() / groups, span.len() % groups);
+                let mut at = 0;
+                for g in 0..groups {
+                    let take = base + usize::from(g < extra);
+                    // A group whose lanes do not pay is halved, down to runs alone.
+                    let mut pending = vec![&span[at..at + take]];
+                    while let Some(group) = pending.pop() {
+                        let w = width.for_runs(group.len());
+                        if lanes_pay(w, group) {
+                            work.push(CpuWork::Lanes(w, group.to_vec()));
+                        } else if group.len() >= 4 {
+                            let (a, b) = group.split_at(group.len().div_ceil(2));
+                            pending.extend([b, a]);
+                        } else {
+                            work.extend(group.iter().map(|&i| CpuWork::One(i)));
+                        }
+                    }
+                    at += take;
+                }
             }
         }
         if threads > 1 {

@@ -88,13 +88,86 @@ fn each_lane_is_its_single_run_bit_for_bit() {
     }
 }
 
+/// Runs on different chains share a lane group: pulleys of six sizes and one longer pulled
+/// side (232 to 515 nodes at 100 per L, both parities), so that the shorter chains are padded
+/// at both ends; statuses mixed (snapped, compressed, unstable within steps, ended
+/// before the lift-off). More runs than lanes, in an order that refills lanes with other
+/// chains. At either width each lane's summary is its single-run path's, bit for bit.
+#[test]
+fn lanes_of_different_chains_are_their_single_runs_bit_for_bit() {
+    let mut scenes = vec![
+        scene(0.5 / PI, 0.0, 0.5, 1.5),
+        scene(0.1, 0.5, 0.5, 1.3),
+        scene(0.3, 8.0, 0.5, 1.5),
+        scene(0.2, 0.0, 4.0, 1.0),
+        scene(0.13, 1.0, 0.5, 1.5),
+        scene(0.3, 0.0, 0.5, 0.6),
+        scene(0.1, 2.0, 0.5, 1.5),
+        scene(0.5 / PI, 0.25, 0.5, 1.4),
+        scene(0.13, 0.75, 0.25, 1.2),
+        scene(1.0, 0.1, 0.5, 1.5),
+    ];
+    scenes.push(Scene {
+        pulled_length: 1.3,
+        ..scene(0.13, 0.0, 0.5, 1.2)
+    });
+    assert!(scenes.iter().all(lanes_take));
+    let nodes: Vec<usize> = scenes
+        .iter()
+        .map(|s| {
+            atwood::scene::chain::initial_chain(s.pi2, s.pulled_length, s.segments_per_length)
+                .unwrap()
+                .x
+                .len()
+        })
+        .collect();
+    assert!(nodes.iter().any(|n| n % 2 == 0) && nodes.iter().any(|n| n % 2 == 1));
+    let singles: Vec<RunSummary> = scenes.iter().map(run_scene).collect();
+    let order: Vec<usize> = (0..scenes.len()).collect();
+    for width in Width::ALL {
+        let mut got: Vec<Option<RunSummary>> = vec![None; scenes.len()];
+        run_group(
+            width,
+            &scenes,
+            &order,
+            &AtomicBool::new(false),
+            &mut |i, s| {
+                assert!(got[i].is_none(), "run {i} reported twice");
+                got[i] = Some(s);
+            },
+        );
+        for (i, sc) in scenes.iter().enumerate() {
+            let lane = got[i]
+                .as_ref()
+                .unwrap_or_else(|| panic!("run {i} not reported ({width:?})"));
+            assert_eq!(
+                strip(lane),
+                strip(&singles[i]),
+                "run {i}: pi2 {}, pi3 {}, {} nodes, {width:?}",
+                sc.pi2,
+                sc.pi3,
+                nodes[i]
+            );
+        }
+    }
+    let statuses: Vec<Status> = singles.iter().map(|s| s.status).collect();
+    for want in [
+        Status::Snapped,
+        Status::Compressed,
+        Status::Unstable,
+        Status::Completed,
+    ] {
+        assert!(statuses.contains(&want), "no {want:?} among {statuses:?}");
+    }
+}
+
 /// A sweep through the engine: the scheduler groups the runs by chain (two pulley sizes, one
 /// of them under-resolved; and a fast-projection run, which runs alone) and the results are
 /// those with the lanes off, on one thread and on two.
 #[test]
 fn the_scheduler_groups_runs_by_chain_and_changes_no_result() {
     let mut scenes = Vec::new();
-    for pi3 in [0.0, 0.5, 1.0, 8.0] {
+    for pi3 in [0.0, 0.25, 0.5, 0.75] {
         scenes.push(scene(0.5 / PI, pi3, 0.5, 1.5));
         scenes.push(scene(0.02, pi3, 0.5, 0.9));
     }
@@ -147,6 +220,100 @@ fn the_scheduler_groups_runs_by_chain_and_changes_no_result() {
         }
     }
     assert!(off.iter().any(|r| r.0.status == Status::UnderResolved));
+}
+
+/// The scheduler puts runs in lanes only where the estimates say the lanes pay, and mixes
+/// chains of different lengths in a group only up to `MAX_PADDING`:
+/// - two runs of a chain would leave half of four lanes idle: they run alone;
+/// - four runs of which one takes three times the others' steps (`pi3 = 8`) would leave three
+///   lanes idle for most of the group's steps: alone;
+/// - a dense sweep over `pi2` alone (every run its own chain, 232 to 295 nodes) forms groups
+///   of neighbouring chains, none padded by more than `MAX_PADDING`, and gives the results of
+///   the lanes off.
+#[test]
+fn lanes_are_formed_where_they_pay_and_pad_at_most_max_padding() {
+    use atwood::cpu::wide::MAX_PADDING;
+    use atwood::scene::chain::initial_chain;
+    let nodes = |s: &Scene| {
+        initial_chain(s.pi2, s.pulled_length, s.segments_per_length)
+            .unwrap()
+            .x
+            .len() as f64
+    };
+    for width in Width::ALL {
+        let two = vec![scene(0.2, 0.0, 0.5, 1.0), scene(0.2, 0.5, 0.5, 1.0)];
+        let plan = plan_cpu_work(&two, 1, Some(width));
+        assert!(
+            plan.iter().all(|w| matches!(w, CpuWork::One(_))),
+            "{plan:?}"
+        );
+        let uneven: Vec<Scene> = [0.0, 0.1, 0.2, 8.0]
+            .into_iter()
+            .map(|pi3| scene(0.2, pi3, 0.5, 1.0))
+            .collect();
+        let plan = plan_cpu_work(&uneven, 1, Some(width));
+        assert!(
+            plan.iter().all(|w| matches!(w, CpuWork::One(_))),
+            "{plan:?}"
+        );
+        let even: Vec<Scene> = [0.0, 0.1, 0.2, 0.3]
+            .into_iter()
+            .map(|pi3| scene(0.2, pi3, 0.5, 1.0))
+            .collect();
+        let plan = plan_cpu_work(&even, 1, Some(width));
+        assert!(
+            matches!(&plan[..], [CpuWork::Lanes(_, g)] if g.len() == 4),
+            "{plan:?}"
+        );
+    }
+    let sweep: Vec<Scene> = (0..24)
+        .map(|k| scene(0.1 + 0.2 * k as f64 / 23.0, 0.25, 0.5, 1.2))
+        .collect();
+    for width in Width::ALL {
+        let plan = plan_cpu_work(&sweep, 1, Some(width));
+        let mut seen: Vec<usize> = Vec::new();
+        let mut mixed = 0;
+        for w in &plan {
+            match w {
+                CpuWork::Lanes(_, g) => {
+                    let n: Vec<f64> = g.iter().map(|&i| nodes(&sweep[i])).collect();
+                    let (lo, hi) = (
+                        n.iter().cloned().fold(f64::INFINITY, f64::min),
+                        n.iter().cloned().fold(0.0, f64::max),
+                    );
+                    assert!(hi <= MAX_PADDING * lo + 2.0, "{n:?} in {plan:?}");
+                    mixed += usize::from(hi > lo);
+                    seen.extend(g);
+                }
+                CpuWork::One(i) => seen.push(*i),
+            }
+        }
+        assert!(
+            mixed >= 2,
+            "chains of different lengths share groups: {plan:?}"
+        );
+        seen.sort();
+        assert_eq!(seen, (0..sweep.len()).collect::<Vec<_>>());
+    }
+    let off = Engine::cpu(Some(1))
+        .unwrap()
+        .with_lanes(None)
+        .run_all(&sweep)
+        .unwrap();
+    for (threads, width) in [(1, Width::X8), (2, Width::X4)] {
+        let on = Engine::cpu(Some(threads))
+            .unwrap()
+            .with_lanes(Some(width))
+            .run_all(&sweep)
+            .unwrap();
+        for (i, (a, b)) in on.iter().zip(&off).enumerate() {
+            assert_eq!(
+                strip(&a.0),
+                strip(&b.0),
+                "run {i}, {threads} threads, {width:?}"
+            );
+        }
+    }
 }
 
 /// A chain of many runs is split so that every worker has groups to step.
@@ -212,7 +379,7 @@ fn a_group_takes_the_narrowest_width_that_holds_it() {
 /// and no share is more than one worker's part: two chains of eight runs on two threads
 /// become four groups of four (a worker would otherwise step the large pulley's chain alone
 /// while the other idles). Chains that already give every worker its shares keep the groups
-/// of the first split (a width's lanes each, here), and one thread halves nothing.
+/// of the first split, and one thread halves nothing.
 #[test]
 fn costly_groups_are_halved_until_every_worker_has_its_share() {
     let eight = |pi2: f64| (0..8).map(move |k| scene(pi2, 0.125 * k as f64, 0.5, 1.0));
@@ -239,16 +406,18 @@ fn costly_groups_are_halved_until_every_worker_has_its_share() {
         let whole = groups(&plan_cpu_work(&two, 1, Some(width)));
         assert_eq!(whole.len(), 16 / lanes, "one thread: {whole:?}");
         assert!(whole.iter().all(|(w, g)| g.len() == lanes && *w == width));
-        // Four chains of nearly equal cost: four shares on two workers already.
+        // Four chains of nearly equal length: one span of 32 runs, in groups of
+        // max(lanes, 32 / 4) = 8, four shares on two workers already; a chain's runs are
+        // neighbours in node order, so each group is one chain.
         let four: Vec<Scene> = [0.2, 0.21, 0.22, 0.23]
             .into_iter()
             .flat_map(eight)
             .collect();
         let kept = groups(&plan_cpu_work(&four, 2, Some(width)));
-        assert_eq!(kept.len(), 32 / lanes, "{kept:?}");
+        assert_eq!(kept.len(), 4, "{kept:?}");
         assert!(
             kept.iter()
-                .all(|(w, g)| g.len() == lanes && *w == width && same_chain(&four, g))
+                .all(|(w, g)| g.len() == 8 && *w == width && same_chain(&four, g))
         );
     }
 }

@@ -49,14 +49,22 @@ fn any(m: &Mask) -> bool {
 /// each node's value per lane.
 #[derive(Debug, Clone)]
 pub struct LaneStepper {
-    /// Segments (= block rows).
+    /// Block rows of the group: the most segments of its lanes' chains.
     n: usize,
-    /// Segment length `ds` (units of `L`).
+    /// Segment length `ds` (units of `L`), one for every lane.
     pub ds: f64,
-    /// Pulley radius `R = pi2` (units of `L`).
-    pub radius: f64,
-    mass: Vec<f64>,
-    inv_mass: Vec<f64>,
+    /// Pulley radius `R = pi2` per lane (units of `L`).
+    radius: F8,
+    /// Where each lane's chain lies among the group's rows.
+    pad: Padding,
+    /// Node masses and inverse masses per lane (zero on padding; the pulled end's inverse
+    /// mass zero).
+    mass: Vec<F8>,
+    inv_mass: Vec<F8>,
+    /// The same of a chain of the group's segments, one value for every lane: what the steps
+    /// read without padding (a broadcast rather than a lane value per node).
+    mass_one: Vec<f64>,
+    inv_mass_one: Vec<f64>,
     /// Gravity `g = pi3` per lane (units of `a`).
     pub gravity: Lane,
     x_end0: V8,
@@ -95,6 +103,95 @@ pub struct LaneStepper {
     sys: LaneSystem,
 }
 
+/// Where each lane's chain lies among a group's nodes: its node `i` is the group's node
+/// `from + i`, for `i` in `0..=segs` (the pulled end at `end = from + segs`). The other rows
+/// are padding: decoupled rows whose multipliers stay zero (module docs). Without padding in
+/// any lane (`on` false: every lane's chain is the group's) the masks are skipped.
+#[derive(Debug, Clone, Copy)]
+struct Padding {
+    on: bool,
+    from: [u64; LANES],
+    segs: [u64; LANES],
+    end: [u64; LANES],
+}
+
+/// Per-node values of a group: one per lane where the group is padded, else one for every
+/// lane.
+#[derive(Clone, Copy)]
+struct PerNode<'a> {
+    on: bool,
+    lanes: &'a [F8],
+    one: &'a [f64],
+}
+
+impl<'a> PerNode<'a> {
+    /// The first `k` nodes' values: `lanes` where `on`, else `one`.
+    #[inline(always)]
+    fn of(on: bool, lanes: &'a [F8], one: &'a [f64], k: usize) -> PerNode<'a> {
+        PerNode {
+            on,
+            lanes: &lanes[..k],
+            one: &one[..k],
+        }
+    }
+
+    #[inline(always)]
+    fn at(&self, i: usize) -> F8 {
+        if self.on {
+            self.lanes[i]
+        } else {
+            F8::splat(self.one[i])
+        }
+    }
+}
+
+impl Padding {
+    /// The same, with `on` the constant `PAD` of the step that reads it (the compiler drops
+    /// every mask of a step without padding). `PAD` must be `self.on`.
+    #[inline(always)]
+    fn with<const PAD: bool>(self) -> Padding {
+        debug_assert_eq!(PAD, self.on);
+        Padding { on: PAD, ..self }
+    }
+
+    /// `v` in the lanes where row (or dynamic node) `i` is the chain's, else `other`.
+    #[inline(always)]
+    fn keep(&self, i: usize, v: F8, other: F8) -> F8 {
+        if self.on {
+            M8::span(i, &self.from, &self.segs).sel(v, other)
+        } else {
+            v
+        }
+    }
+    /// [`Padding::keep`] for 2-vectors.
+    #[inline(always)]
+    fn keep_v(&self, i: usize, v: V8, other: V8) -> V8 {
+        if self.on {
+            V8::sel(M8::span(i, &self.from, &self.segs), v, other)
+        } else {
+            v
+        }
+    }
+    /// `m` in the lanes where row `i` is the chain's, else unset.
+    #[inline(always)]
+    fn and(&self, i: usize, m: M8) -> M8 {
+        if self.on {
+            m & M8::span(i, &self.from, &self.segs)
+        } else {
+            m
+        }
+    }
+    /// `end_v` in the lanes whose pulled end is node `i`, else `v`.
+    #[inline(always)]
+    fn at_end(&self, i: usize, end_v: V8, v: V8) -> V8 {
+        if self.on {
+            V8::sel(M8::at(i, &self.end), end_v, v)
+        } else {
+            v
+        }
+    }
+}
+
 fn put_vecs(dst: &mut [V8], l: usize, src: &[Vec2]) {
     for (d, s) in dst.iter_mut().zip(src) {
         d.x.0[l] = s.x;
@@ -111,16 +208,30 @@ fn put_flags(dst: &mut [Mask], l: usize, src: &[bool]) {
 impl LaneStepper {
     /// Lanes for runs on the chain of `template` (every lane empty until [`LaneStepper::load`]).
     pub fn new(template: &Stepper) -> Self {
-        let n = template.n_segments();
+        Self::with_rows(template.n_segments(), template.ds)
+    }
+
+    /// Lanes for runs of at most `n` segments of length `ds` (every lane empty until
+    /// [`LaneStepper::load`]).
+    pub fn with_rows(n: usize, ds: f64) -> Self {
+        assert!(n >= 2, "a chain needs at least two segments");
         let nodes = vec![V8::ZERO; n + 1];
         let rows = vec![V8::ZERO; n];
         let flags = vec![[false; LANES]; n];
         Self {
             n,
-            ds: template.ds,
-            radius: template.radius,
-            mass: template.mass.clone(),
-            inv_mass: template.inv_mass.clone(),
+            ds,
+            radius: F8::splat(1.0),
+            pad: Padding {
+                on: false,
+                from: [0; LANES],
+                segs: [n as u64; LANES],
+                end: [n as u64; LANES],
+            },
+            mass: vec![F8::splat(0.0); n + 1],
+            inv_mass: vec![F8::splat(0.0); n + 1],
+            mass_one: vec![0.0; n + 1],
+            inv_mass_one: vec![0.0; n + 1],
             gravity: [0.0; LANES],
             x_end0: V8::ZERO,
             x_scale: [0.0; LANES],
@@ -161,50 +272,137 @@ impl LaneStepper {
         self.n
     }
 
-    /// Puts the run `st` (on this chain geometry, SHAKE) in lane `l`, as it stands.
+    /// Where a chain of `segs` segments lies among `n` rows: its first node. The group's
+    /// solve meets its fronts at row `n / 2`, the run's solve alone at `segs / 2`: the chain
+    /// starts `n / 2 - segs / 2` rows in, so that each lane's fronts meet where its own
+    /// solve's do (and each lane's rows see the same operations in the same order).
+    pub fn offset(n: usize, segs: usize) -> usize {
+        n / 2 - segs / 2
+    }
+
+    /// Puts the run `st` (SHAKE, at most the group's segments, of its segment length) in lane
+    /// `l`, as it stands; the lane's other rows become padding.
     pub fn load(&mut self, l: usize, st: &Stepper) {
+        let (n, segs) = (self.n, st.n_segments());
         assert!(
-            st.n_segments() == self.n
-                && st.ds.to_bits() == self.ds.to_bits()
-                && st.radius.to_bits() == self.radius.to_bits()
-                && st.mass == self.mass
-                && st.inv_mass == self.inv_mass,
-            "a lane takes a run on the group's chain"
+            segs <= n && st.ds.to_bits() == self.ds.to_bits(),
+            "a lane takes a run of at most the group's segments, of its segment length"
         );
+        let from = Self::offset(n, segs);
+        let pad = &mut self.pad;
+        pad.from[l] = from as u64;
+        pad.segs[l] = segs as u64;
+        pad.end[l] = (from + segs) as u64;
+        pad.on = pad.segs.iter().any(|&k| k != n as u64);
+        self.radius.0[l] = st.radius;
+        let nodes = from..from + segs + 1;
+        let rows = from..from + segs;
+        let (first, last) = (st.x[0], st.x[segs]);
+        // Padding: nodes held at the chain's two ends (they are never near the disk, and
+        // every reduction over nodes or rows skips them), at rest, without mass.
+        let pad = |dst: &mut [V8], inner: std::ops::Range<usize>, before: Vec2, after: Vec2| {
+            for (i, d) in dst.iter_mut().enumerate() {
+                if !inner.contains(&i) {
+                    let p = if i < inner.start { before } else { after };
+                    d.x.0[l] = p.x;
+                    d.y.0[l] = p.y;
+                }
+            }
+        };
+        for v in [
+            &mut self.x,
+            &mut self.x_obs,
+            &mut self.x_tilde,
+            &mut self.x_new,
+        ] {
+            pad(v, nodes.clone(), first, last);
+        }
+        let zero = Vec2::zeros();
+        for v in [&mut self.v, &mut self.v_obs, &mut self.v_new] {
+            pad(v, nodes.clone(), zero, zero);
+        }
+        for v in [
+            &mut self.force_work,
+            &mut self.force_pos,
+            &mut self.force_pos_prev,
+            &mut self.force_vel,
+            &mut self.e_old,
+            &mut self.n_old,
+            &mut self.e_new,
+            &mut self.n_new,
+            &mut self.mult,
+        ] {
+            pad(v, rows.clone(), zero, zero);
+        }
+        for f in [
+            &mut self.contact,
+            &mut self.contact_obs,
+            &mut self.active,
+            &mut self.contact_new,
+        ] {
+            for (i, d) in f.iter_mut().enumerate() {
+                if !rows.contains(&i) {
+                    d[l] = false;
+                }
+            }
+        }
+        if segs == n {
+            self.mass_one.copy_from_slice(&st.mass);
+            self.inv_mass_one.copy_from_slice(&st.inv_mass);
+        }
+        for (i, (m, w)) in self.mass.iter_mut().zip(&mut self.inv_mass).enumerate() {
+            let (a, b) = if nodes.contains(&i) {
+                (st.mass[i - from], st.inv_mass[i - from])
+            } else {
+                (0.0, 0.0)
+            };
+            m.0[l] = a;
+            w.0[l] = b;
+        }
+        for (i, d) in self.w_acc.iter_mut().enumerate() {
+            d.0[l] = if rows.contains(&i) {
+                st.w_acc[i - from]
+            } else {
+                0.0
+            };
+        }
         self.gravity[l] = st.gravity;
         self.x_end0.x.0[l] = st.x_end0.x;
         self.x_end0.y.0[l] = st.x_end0.y;
         self.x_scale[l] = st.x_scale;
         self.t[l] = st.t;
         self.t_obs[l] = st.t_obs;
-        put_vecs(&mut self.x, l, &st.x);
-        put_vecs(&mut self.v, l, &st.v);
-        put_flags(&mut self.contact, l, &st.contact);
-        put_vecs(&mut self.x_obs, l, &st.x_obs);
-        put_vecs(&mut self.v_obs, l, &st.v_obs);
-        put_flags(&mut self.contact_obs, l, &st.contact_obs);
+        put_vecs(&mut self.x[nodes.clone()], l, &st.x);
+        put_vecs(&mut self.v[nodes.clone()], l, &st.v);
+        put_flags(&mut self.contact[rows.clone()], l, &st.contact);
+        put_vecs(&mut self.x_obs[nodes.clone()], l, &st.x_obs);
+        put_vecs(&mut self.v_obs[nodes.clone()], l, &st.v_obs);
+        put_flags(&mut self.contact_obs[rows.clone()], l, &st.contact_obs);
         self.tension_window_obs[l] = st.tension_window_obs;
-        for (d, s) in self.w_acc.iter_mut().zip(&st.w_acc) {
-            d.0[l] = *s;
-        }
         self.w_dur[l] = st.w_dur;
-        put_vecs(&mut self.force_work, l, &st.force_work);
+        put_vecs(&mut self.force_work[rows.clone()], l, &st.force_work);
         self.tension_max_vel[l] = st.tension_max_vel;
         self.have_force_vel[l] = st.have_force_vel;
-        put_vecs(&mut self.force_pos, l, &st.force_pos);
-        put_vecs(&mut self.force_pos_prev, l, &st.force_pos_prev);
+        put_vecs(&mut self.force_pos[rows.clone()], l, &st.force_pos);
+        put_vecs(&mut self.force_pos_prev[rows.clone()], l, &st.force_pos_prev);
         self.h_prev[l] = st.h_prev;
-        put_vecs(&mut self.force_vel, l, &st.force_vel);
-        put_vecs(&mut self.e_old, l, &st.e_old);
-        put_vecs(&mut self.n_old, l, &st.n_old);
-        put_vecs(&mut self.e_new, l, &st.e_new);
-        put_vecs(&mut self.n_new, l, &st.n_new);
-        put_vecs(&mut self.x_tilde, l, &st.x_tilde);
-        put_vecs(&mut self.x_new, l, &st.x_new);
-        put_vecs(&mut self.v_new, l, &st.v_new);
-        put_vecs(&mut self.mult, l, &st.mult);
-        put_flags(&mut self.active, l, &st.active);
-        put_flags(&mut self.contact_new, l, &st.contact_new);
+        put_vecs(&mut self.force_vel[rows.clone()], l, &st.force_vel);
+        put_vecs(&mut self.e_old[rows.clone()], l, &st.e_old);
+        put_vecs(&mut self.n_old[rows.clone()], l, &st.n_old);
+        put_vecs(&mut self.e_new[rows.clone()], l, &st.e_new);
+        put_vecs(&mut self.n_new[rows.clone()], l, &st.n_new);
+        put_vecs(&mut self.x_tilde[nodes.clone()], l, &st.x_tilde);
+        put_vecs(&mut self.x_new[nodes.clone()], l, &st.x_new);
+        put_vecs(&mut self.v_new[nodes.clone()], l, &st.v_new);
+        put_vecs(&mut self.mult[rows.clone()], l, &st.mult);
+        put_flags(&mut self.active[rows.clone()], l, &st.active);
+        put_flags(&mut self.contact_new[rows.clone()], l, &st.contact_new);
+    }
+
+    /// The rows (= dynamic nodes) of lane `l`'s chain among the group's.
+    fn rows_of(&self, l: usize) -> std::ops::Range<usize> {
+        let from = self.pad.from[l] as usize;
+        from..from + self.pad.segs[l] as usize
     }
 
     /// Lane `l`'s largest tension of its latest velocity stage ([`Stepper::tension_max_latest`]).
@@ -237,7 +435,9 @@ impl LaneStepper {
         for k in 0..self.n {
             let d = x[k + 1] - x[k];
             let dv = v[k + 1] - v[k];
-            w_max = w_max.max_of((d.x * dv.y - d.y * dv.x).abs());
+            let w = (d.x * dv.y - d.y * dv.x).abs();
+            // The padding's segments are not the chain's (a maximum with 0 changes nothing).
+            w_max = w_max.max_of(self.pad.keep(k, w, F8::splat(0.0)));
         }
         (w_max / F8::splat(self.ds * self.ds)).0
     }
@@ -246,23 +446,27 @@ impl LaneStepper {
     /// set and forces of [`Stepper::x_obs`], [`Stepper::contact_obs`] and
     /// [`Stepper::force_work`].
     pub fn observed(&self, l: usize) -> LaneNodes<'_> {
-        LaneNodes { g: self, l }
+        LaneNodes {
+            g: self,
+            l,
+            from: self.pad.from[l] as usize,
+        }
     }
 
     /// Lane `l`'s kinetic plus gravitational energy at the observation (`energy_of` of
     /// cpu/run.rs).
     pub fn energy(&self, l: usize) -> f64 {
         let mut e = 0.0;
-        for i in 0..self.n {
+        for i in self.rows_of(l) {
             let v = self.v_obs[i].lane(l);
-            e += node_energy(self.mass[i], v, self.x_obs[i].y.0[l], self.gravity[l]);
+            e += node_energy(self.mass[i].0[l], v, self.x_obs[i].y.0[l], self.gravity[l]);
         }
         e
     }
 
     /// Lane `l`'s power of the pulled end at the observation (`power_of` of cpu/run.rs).
     pub fn power(&self, l: usize) -> f64 {
-        let n = self.n;
+        let n = self.pad.end[l] as usize;
         let e: Vec2 = (self.x_obs[n].lane(l) - self.x_obs[n - 1].lane(l)) / self.ds;
         self.force_work[n - 1].y.0[l] * e.dot(&Vec2::new(0.0, -self.t_obs[l]))
     }
@@ -275,24 +479,36 @@ impl LaneStepper {
         {
             if super::isa() {
                 // SAFETY: the processor has the lanes' instructions (checked above).
-                return unsafe { self.step_simd(h, live) };
+                return unsafe {
+                    if self.pad.on {
+                        self.step_simd::<true>(h, live)
+                    } else {
+                        self.step_simd::<false>(h, live)
+                    }
+                };
             }
         }
-        self.step_portable(h, live)
+        if self.pad.on {
+            self.step_portable::<true>(h, live)
+        } else {
+            self.step_portable::<false>(h, live)
+        }
     }
 
     lane_isa! {
-        unsafe fn step_simd(
+        /// Compiled twice: with the padding's masks (`PAD`) and without, so that a group of
+        /// one chain steps as it did before padding existed.
+        unsafe fn step_simd<const PAD: bool>(
             &mut self,
             h: &Lane,
             live: Mask,
         ) -> [Option<Result<StepReport, StepError>>; LANES] {
-            self.step_portable(h, live)
+            self.step_portable::<PAD>(h, live)
         }
     }
 
     #[inline(always)]
-    fn step_portable(
+    fn step_portable<const PAD: bool>(
         &mut self,
         h: &Lane,
         live: Mask,
@@ -300,7 +516,7 @@ impl LaneStepper {
         let h = F8(*h);
         let t1 = F8(self.t) + h;
         let mut out = [None; LANES];
-        let pos = self.position_stage(h, t1, live);
+        let pos = self.position_stage::<PAD>(h, t1, live);
         let mut ok = [false; LANES];
         for l in 0..LANES {
             match pos[l] {
@@ -310,7 +526,7 @@ impl LaneStepper {
             }
         }
         self.contact_new.copy_from_slice(&self.active);
-        let vel = self.velocity_stage(h, t1, ok);
+        let vel = self.velocity_stage::<PAD>(h, t1, ok);
         for l in 0..LANES {
             if let (true, Some(Ok((newton_iters, length_residual)))) = (ok[l], pos[l]) {
                 out[l] = Some(match vel[l] {
@@ -322,7 +538,7 @@ impl LaneStepper {
                 });
             }
         }
-        self.tension_window(h);
+        self.tension_window::<PAD>(h);
         std::mem::swap(&mut self.x_obs, &mut self.x);
         std::mem::swap(&mut self.x, &mut self.x_new);
         std::mem::swap(&mut self.v_obs, &mut self.v);
@@ -338,8 +554,9 @@ impl LaneStepper {
 
     /// [`Stepper`]'s `tension_window`, lane by lane.
     #[inline(always)]
-    fn tension_window(&mut self, h: F8) {
+    fn tension_window<const PAD: bool>(&mut self, h: F8) {
         let n = self.n;
+        let pad = self.pad.with::<PAD>();
         let dur = F8(self.w_dur) + h;
         let close = dur.ge(F8::splat(TENSION_WINDOW * self.ds));
         let inv_dur = F8::splat(1.0) / dur;
@@ -348,8 +565,10 @@ impl LaneStepper {
         for i in 0..n {
             let a = acc[i] + h * work[i].y;
             let m = a * inv_dur;
-            t_min = close.sel(t_min.min_of(m), t_min);
-            t_max = close.sel(t_max.max_of(m), t_max);
+            // The padding's rows (zero forces) are not the chain's.
+            let on = pad.and(i, close);
+            t_min = on.sel(t_min.min_of(m), t_min);
+            t_max = on.sel(t_max.max_of(m), t_max);
             acc[i] = close.sel(F8::splat(0.0), a);
         }
         for l in 0..LANES {
@@ -362,14 +581,14 @@ impl LaneStepper {
     /// the Newton iterations and the largest relative length residual, or the failure.
     #[inline(always)]
     #[allow(clippy::type_complexity)]
-    fn position_stage(
+    fn position_stage<const PAD: bool>(
         &mut self,
         h: F8,
         t1: F8,
         live: Mask,
     ) -> [Option<Result<(usize, f64), StepError>>; LANES] {
         let n = self.n;
-        let (r, r2) = (F8::splat(self.radius), F8::splat(self.radius * self.radius));
+        let (r, r2) = (self.radius, self.radius * self.radius);
         let half = F8::splat(0.5);
         let zero = F8::splat(0.0);
         let scale = half * h * h;
@@ -384,6 +603,7 @@ impl LaneStepper {
         let ratio = F8(ratio);
         let x_end = V8::new(self.x_end0.x - zero, self.x_end0.y - half * t1 * t1);
         let mut x2_max = x_end.norm_squared();
+        let pad = self.pad.with::<PAD>();
         {
             let (x, v, x_tilde) = (&self.x[..n], &self.v[..n], &mut self.x_tilde[..n]);
             let (f_pos, f_prev) = (&self.force_pos[..n], &mut self.force_pos_prev[..n]);
@@ -393,7 +613,8 @@ impl LaneStepper {
             for i in 0..n {
                 let xt = x[i] + v[i].scale(h) + g.scale(scale);
                 x_tilde[i] = xt;
-                x2_max = x2_max.max_of(xt.norm_squared());
+                // The padding's nodes are not the chain's (a maximum with 0 changes nothing).
+                x2_max = x2_max.max_of(pad.keep(i, xt.norm_squared(), zero));
                 let f = f_pos[i];
                 let m = (f + (f - f_prev[i]).scale(ratio)).scale(scale);
                 f_prev[i] = f;
@@ -405,12 +626,21 @@ impl LaneStepper {
                 }
             }
         }
+        // A lane whose pulled end is not the group's last node: its end's free update is the
+        // prescribed position (its inverse mass is zero, so the pass keeps it there).
+        for l in 0..LANES {
+            let e = self.pad.end[l] as usize;
+            if e < n {
+                self.x_tilde[e].x.0[l] = x_end.x.0[l];
+                self.x_tilde[e].y.0[l] = x_end.y.0[l];
+            }
+        }
         let mut tol = [0.0; LANES];
         for l in 0..LANES {
-            self.x_scale[l] = x2_max.0[l].sqrt().max(self.radius);
+            self.x_scale[l] = x2_max.0[l].sqrt().max(self.radius.0[l]);
             tol[l] = NEWTON_EPS_FACTOR * f64::EPSILON * self.x_scale[l] / self.ds;
         }
-        let (inv_ds, inv_r) = (F8::splat(1.0 / self.ds), F8::splat(1.0 / self.radius));
+        let (inv_ds, inv_r) = (F8::splat(1.0 / self.ds), F8::splat(1.0) / self.radius);
         let (ds2, half_inv_ds) = (F8::splat(self.ds * self.ds), F8::splat(0.5 / self.ds));
         let mut out = [None; LANES];
         let mut residual = [f64::INFINITY; LANES];
@@ -428,7 +658,10 @@ impl LaneStepper {
             let (mut res_len, mut res_con, mut nan_probe) = (zero, zero, zero);
             let x_new = &mut self.x_new[..n + 1];
             let (x_old, x_tilde) = (&self.x[..n], &self.x_tilde[..n]);
-            let (mult, mass, w) = (&mut self.mult[..n], &self.mass[..n], &self.inv_mass[..n]);
+            let mult = &mut self.mult[..n];
+            let on = PAD;
+            let mass = PerNode::of(on, &self.mass, &self.mass_one, n);
+            let w = PerNode::of(on, &self.inv_mass, &self.inv_mass_one, n + 1);
             let active = &mut self.active[..n];
             let (e_old, n_old, n_new) =
                 (&self.e_old[..n], &mut self.n_old[..n], &mut self.n_new[..n]);
@@ -448,7 +681,7 @@ impl LaneStepper {
                 mult[0] = correct(it, mult[0], &rhs[0]);
             }
             let mut f_len = e_old[0].scale(mult[0].y);
-            let mut xi = x_tilde[0] + (f_len + n_old[0].scale(mult[0].x)).scale(F8::splat(w[0]));
+            let mut xi = x_tilde[0] + (f_len + n_old[0].scale(mult[0].x)).scale(w.at(0));
             x_new[0] = xi;
             for i in 0..n {
                 let x_next = if i + 1 < n {
@@ -458,8 +691,7 @@ impl LaneStepper {
                     }
                     let f_next = e_old[i + 1].scale(mult[i + 1].y);
                     let xn = x_tilde[i + 1]
-                        + (f_next + n_old[i + 1].scale(mult[i + 1].x) - f_len)
-                            .scale(F8::splat(w[i + 1]));
+                        + (f_next + n_old[i + 1].scale(mult[i + 1].x) - f_len).scale(w.at(i + 1));
                     f_len = f_next;
                     xn
                 } else {
@@ -469,12 +701,13 @@ impl LaneStepper {
                 let rho2 = xi.norm_squared();
                 let mu = mult[i].x;
                 let was = M8::from_flags(&active[i]);
-                let near = was | rho2.lt(r2);
+                // Padding: never near the disk, and its rows' residuals and directions zero.
+                let near = pad.and(i, was | rho2.lt(r2));
                 // Most nodes are far from the disk in every lane: for them the contact
                 // part leaves everything as it is (no lane is active or turns active).
                 let con_res = if near.any() {
                     let gap = rho2.sqrt() - r;
-                    let want = (mu - F8::splat(mass[i]) * gap).gt(zero);
+                    let want = (mu - mass.at(i) * gap).gt(zero);
                     let flip = near & keep & (want ^ was);
                     let act = was ^ flip;
                     if flip.any() {
@@ -494,9 +727,9 @@ impl LaneStepper {
                     mu
                 };
                 let d = x_next - xi;
-                e_new[i] = d.scale(inv_ds);
+                e_new[i] = pad.keep_v(i, d.scale(inv_ds), V8::ZERO);
                 // `length_residual` of cpu/step.rs, lane by lane.
-                let len_res = (d.norm_squared() - ds2) * half_inv_ds;
+                let len_res = pad.keep(i, (d.norm_squared() - ds2) * half_inv_ds, zero);
                 res_len = res_len.max_of(len_res.abs());
                 nan_probe = nan_probe + (len_res + con_res);
                 *rhs[i] = [(-con_res).0, (-len_res).0];
@@ -523,10 +756,11 @@ impl LaneStepper {
                 break;
             }
             if any(&factor) {
-                let blocks = Blocks::of(factor);
+                let blocks = Blocks::of(factor, pad);
                 let rows = (&self.e_new[..n], &self.n_new[..n]);
                 let cols = (&self.e_old[..n], &self.n_old[..n]);
-                let (inv_mass, active) = (&self.inv_mass[..n + 1], &self.active[..n]);
+                let inv_mass = PerNode::of(PAD, &self.inv_mass, &self.inv_mass_one, n + 1);
+                let active = &self.active[..n];
                 let sys = &mut self.sys;
                 let mut out = (&mut sys.lower[..n], &mut sys.diag[..n], &mut sys.upper[..n]);
                 for i in 0..n {
@@ -570,7 +804,13 @@ impl LaneStepper {
     /// [`Stepper`]'s RATTLE velocity stage for the lanes of `ok`: per lane, its failure or
     /// `None`.
     #[inline(always)]
-    fn velocity_stage(&mut self, h: F8, t1: F8, ok: Mask) -> [Option<StepError>; LANES] {
+    fn velocity_stage<const PAD: bool>(
+        &mut self,
+        h: F8,
+        t1: F8,
+        ok: Mask,
+    ) -> [Option<StepError>; LANES] {
+        let pad = self.pad.with::<PAD>();
         let n = self.n;
         let zero = F8::splat(0.0);
         let mut out = [None; LANES];
@@ -586,21 +826,26 @@ impl LaneStepper {
             // One pass: (the first time) v_tilde = (x_new - x)/h + h/2 g, kept in x_tilde;
             // the right-hand side; the blocks at the new configuration.
             {
+                let blocks = Blocks::of(passing, pad);
                 let (x_new, x) = (&self.x_new[..n], &self.x[..n]);
                 let v_tilde = &mut self.x_tilde[..n];
                 let (e, nrm, active) = (&self.e_new[..n], &self.n_new[..n], &self.active[..n]);
-                let inv_mass = &self.inv_mass[..n + 1];
+                let inv_mass = PerNode::of(PAD, &self.inv_mass, &self.inv_mass_one, n + 1);
                 let sys = &mut self.sys;
                 let rhs = &mut sys.rhs[..n];
                 let mut out = (&mut sys.lower[..n], &mut sys.diag[..n], &mut sys.upper[..n]);
-                let blocks = Blocks::of(passing);
                 if pass == 0 {
                     v_tilde[0] = (x_new[0] - x[0]).scale(inv_h) + g_step;
                 }
                 for i in 0..n {
                     let v_next = if i + 1 < n {
                         if pass == 0 {
-                            v_tilde[i + 1] = (x_new[i + 1] - x[i + 1]).scale(inv_h) + g_step;
+                            // A lane's pulled end inside the group moves as prescribed.
+                            v_tilde[i + 1] = pad.at_end(
+                                i + 1,
+                                v_end,
+                                (x_new[i + 1] - x[i + 1]).scale(inv_h) + g_step,
+                            );
                         }
                         v_tilde[i + 1]
                     } else {
@@ -632,15 +877,15 @@ impl LaneStepper {
             {
                 let (mult, rhs) = (&mut self.mult[..n], &self.sys.rhs[..n]);
                 let (e, nrm, v_tilde) = (&self.e_new[..n], &self.n_new[..n], &self.x_tilde[..n]);
-                let (w, active) = (&self.inv_mass[..n], &mut self.active[..n]);
+                let w = PerNode::of(PAD, &self.inv_mass, &self.inv_mass_one, n);
+                let active = &mut self.active[..n];
                 let v_new = &mut self.v_new[..n + 1];
                 let mut f_prev = V8::ZERO;
                 for i in 0..n {
                     let m = V8::sel(p, V8::of(&rhs[i]), mult[i]);
                     mult[i] = m;
                     let f_len = e[i].scale(m.y);
-                    v_new[i] =
-                        v_tilde[i] + (f_len + nrm[i].scale(m.x) - f_prev).scale(F8::splat(w[i]));
+                    v_new[i] = v_tilde[i] + (f_len + nrm[i].scale(m.x) - f_prev).scale(w.at(i));
                     f_prev = f_len;
                     if release_now {
                         let a = M8::from_flags(&active[i]);
@@ -696,15 +941,18 @@ impl LaneStepper {
 struct Blocks {
     keep: M8,
     all: bool,
+    /// The lanes' chains among the rows.
+    pad: Padding,
 }
 
 impl Blocks {
-    /// Blocks for the lanes of `factor`.
+    /// Blocks for the lanes of `factor`, their chains padded as `pad` says.
     #[inline(always)]
-    fn of(factor: Mask) -> Blocks {
+    fn of(factor: Mask, pad: Padding) -> Blocks {
         Blocks {
             keep: M8::from_flags(&factor),
             all: factor == [true; LANES],
+            pad,
         }
     }
 
@@ -720,7 +968,8 @@ impl Blocks {
     /// Row `i`'s blocks: rows are the constraints with gradients `(e_row, n_row)` at the
     /// current configuration, columns the force directions `(e_col, n_col)`; a row that no
     /// lane couples gets only the entries the solve reads (those `assemble` of cpu/step.rs
-    /// writes for a decoupled row; the others stay zero).
+    /// writes for a decoupled row; the others stay zero). A padding row is `lambda = rhs`
+    /// (its directions are zero, so its couplings are too).
     #[inline(always)]
     fn row(
         &self,
@@ -728,16 +977,16 @@ impl Blocks {
         i: usize,
         (e_row, n_row): (&[V8], &[V8]),
         (e_col, n_col): (&[V8], &[V8]),
-        inv_mass: &[f64],
+        inv_mass: PerNode<'_>,
         active: &[Mask],
     ) {
         let n = e_row.len();
         let zero = F8::splat(0.0);
-        let (w, w1) = (F8::splat(inv_mass[i]), F8::splat(inv_mass[i + 1]));
+        let (w, w1) = (inv_mass.at(i), inv_mass.at(i + 1));
         let (er, nr) = (e_row[i], n_row[i]);
         let e_prev = if i > 0 { e_col[i - 1] } else { V8::ZERO };
         let l11 = w * er.dot(e_prev);
-        let d11 = -(w + w1) * er.dot(e_col[i]);
+        let d11 = self.pad.keep(i, -(w + w1) * er.dot(e_col[i]), F8::splat(1.0));
         let (u10, u11) = if i + 1 < n {
             (
                 if any(&active[i + 1]) {
@@ -781,26 +1030,28 @@ type RowBlocks<'a> = (
 pub struct LaneNodes<'a> {
     g: &'a LaneStepper,
     l: usize,
+    /// The lane's first node among the group's.
+    from: usize,
 }
 
 impl NodeView for LaneNodes<'_> {
     fn nodes(&self) -> usize {
-        self.g.x_obs.len()
+        self.g.pad.segs[self.l] as usize + 1
     }
     fn contacts(&self) -> usize {
-        self.g.contact_obs.len()
+        self.g.pad.segs[self.l] as usize
     }
     #[inline]
     fn x(&self, i: usize) -> Vec2 {
-        self.g.x_obs[i].lane(self.l)
+        self.g.x_obs[self.from + i].lane(self.l)
     }
     #[inline]
     fn contact(&self, i: usize) -> bool {
-        self.g.contact_obs[i][self.l]
+        self.g.contact_obs[self.from + i][self.l]
     }
     #[inline]
     fn force(&self, i: usize) -> Vec2 {
-        self.g.force_work[i].lane(self.l)
+        self.g.force_work[self.from + i].lane(self.l)
     }
 }
 
@@ -826,6 +1077,18 @@ pub fn run_group(
     let rule = LiftOffRule::default();
     let mut queue = order.iter().copied();
     let mut slots: [Option<Slot>; LANES] = Default::default();
+    let chain_of = |s: &Scene| {
+        initial_chain(s.pi2, s.pulled_length, s.segments_per_length)
+            .expect("Scene::validate keeps ds below the pulley diameter")
+    };
+    // The group's rows: its longest chain's segments (shorter chains are padded).
+    let Some(rows) = order
+        .iter()
+        .map(|&i| chain_of(&scenes[i]).x.len() - 1)
+        .max()
+    else {
+        return;
+    };
     let mut lanes: Option<LaneStepper> = None;
     loop {
         // Fill the empty lanes.
@@ -833,13 +1096,11 @@ pub fn run_group(
             while slot.is_none() && !stop.load(Ordering::Relaxed) {
                 let Some(index) = queue.next() else { break };
                 let scene = scenes[index];
-                let chain =
-                    initial_chain(scene.pi2, scene.pulled_length, scene.segments_per_length)
-                        .expect("Scene::validate keeps ds below the pulley diameter");
+                let chain = chain_of(&scene);
                 let st = Stepper::new(chain.x.clone(), chain.ds, scene.pi2, scene.pi3);
                 let rec = RunRecord::new(&scene, rule, &chain);
                 let start = Instant::now();
-                let group = lanes.get_or_insert_with(|| LaneStepper::new(&st));
+                let group = lanes.get_or_insert_with(|| LaneStepper::with_rows(rows, st.ds));
                 group.load(l, &st);
                 *slot = Some(Slot {
                     index,

@@ -113,6 +113,17 @@ impl Width {
             .unwrap_or(self)
     }
 
+    /// How many times as fast as one run alone a full group of this width steps a node of
+    /// each of its runs: the low end of what `bench --sweep` measured on one core with the
+    /// instructions (docs/benchmarks.md: 1.32 to 1.78 at four lanes, 1.48 to 2.24 at eight),
+    /// so that the planner puts runs in lanes only where the lanes pay.
+    pub fn gain(self) -> f64 {
+        match self {
+            Width::X4 => 1.3,
+            Width::X8 => 1.5,
+        }
+    }
+
     /// Its name in benchmarks and notices.
     pub fn name(self) -> &'static str {
         match self {
@@ -124,9 +135,8 @@ impl Width {
 
 /// Whether a scene can be stepped in lanes: the SHAKE scheme, no series (the lanes keep no
 /// per-step recorder; such runs take the single-run path), the prescribed drive (the lanes
-/// share the chain's masses, and a falling mass is the end's; such runs take the single-run
-/// path too), no bending (the lanes have no bending passes), no friction (nor friction's) and a
-/// run that takes a step.
+/// prescribe the pulled end; a falling mass takes the single-run path too), no bending (the
+/// lanes have no bending passes), no friction (nor friction's) and a run that takes a step.
 pub fn lanes_take(scene: &Scene) -> bool {
     scene.scheme == Scheme::Shake
         && !scene.output.any()
@@ -136,19 +146,24 @@ pub fn lanes_take(scene: &Scene) -> bool {
         && scene.t_end > 0.0
 }
 
-/// The key of a scene's chain at rest: runs with equal keys share node count, segment length,
-/// masses and initial positions, and may share a lane group.
-pub fn chain_key(scene: &Scene) -> (u64, u64, u32) {
-    (
-        scene.pi2.to_bits(),
-        scene.pulled_length.to_bits(),
-        scene.segments_per_length,
-    )
+/// The key of the lane groups a scene's run may join: runs with equal keys have one segment
+/// length (`1 / segments_per_length`) and may share a group, whatever their chains' node
+/// counts (a shorter chain is padded with decoupled rows, [`x8::lockstep::LaneStepper::load`]).
+pub fn lane_key(scene: &Scene) -> u32 {
+    scene.segments_per_length
 }
 
+/// A lane group may pad its chains by at most this much: its longest chain has at most this
+/// many times the nodes of its shortest, so the node-steps it steps (the longest chain's nodes
+/// in every lane) are at most this many times its runs' own. The lanes step a
+/// node in 0.5 to 0.75 of the time one run alone takes (docs/benchmarks.md, "Chains of
+/// different lengths in one group"), so a group padded by a quarter keeps most of that gain;
+/// a run whose chain would pad the group more starts the next group.
+pub const MAX_PADDING: f64 = 1.25;
+
 /// The lockstep `run_group` of `width` ([`x4::lockstep::run_group`],
-/// [`x8::lockstep::run_group`]): the runs `order` of `scenes`, all on one chain and taken by
-/// [`lanes_take`], `width.lanes()` at a time.
+/// [`x8::lockstep::run_group`]): the runs `order` of `scenes`, all of one [`lane_key`] and
+/// taken by [`lanes_take`], `width.lanes()` at a time.
 pub fn run_group(
     width: Width,
     scenes: &[Scene],

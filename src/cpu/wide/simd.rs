@@ -179,6 +179,25 @@ impl M8 {
         }
         r
     }
+    /// Lanes whose span `from[l] .. from[l] + len[l]` holds `i` (one unsigned comparison per
+    /// lane: `i - from` wraps above every `len` where `i < from`).
+    #[inline(always)]
+    pub fn span(i: usize, from: &[u64; LANES], len: &[u64; LANES]) -> M8 {
+        let mut r = [0; LANES];
+        for l in 0..LANES {
+            r[l] = (((i as u64).wrapping_sub(from[l]) < len[l]) as u64).wrapping_neg();
+        }
+        M8(r)
+    }
+    /// Lanes where `at[l] == i`.
+    #[inline(always)]
+    pub fn at(i: usize, at: &[u64; LANES]) -> M8 {
+        let mut r = [0; LANES];
+        for l in 0..LANES {
+            r[l] = ((i as u64 == at[l]) as u64).wrapping_neg();
+        }
+        M8(r)
+    }
     /// All lanes set (`true`) or none.
     #[inline(always)]
     pub fn splat(b: bool) -> M8 {
