@@ -164,9 +164,13 @@ enum Command {
         #[arg(long)]
         gpu: bool,
         /// Runs of the --gpu ensemble (pi2 log-spaced over [0.1, 1], pi3 over [0, 1]; default
-        /// 64) and of --sweep (rows of 8 runs of one pi2, pi3 over [0, 1]; default 16).
+        /// 64) and of --sweep (rows of --row runs of one pi2, pi3 over [0, 1]; default 16).
         #[arg(long)]
         runs: Option<usize>,
+        /// With --sweep: runs per row of one pi2 (default 8; 1 makes a sweep over pi2 alone,
+        /// every run on its own chain).
+        #[arg(long, requires = "sweep", value_parser = clap::value_parser!(u32).range(1..=1024))]
+        row: Option<u32>,
         /// With --gpu: the same runs on the CPU path too, on all cores.
         #[arg(long)]
         cpu: bool,
@@ -506,6 +510,7 @@ fn main() -> Result<()> {
             t_end,
             gpu,
             runs,
+            row,
             cpu,
             repeat,
             sweep,
@@ -561,6 +566,7 @@ fn main() -> Result<()> {
                 (false, Some(threads)) => bench::sweep_speedup(
                     threads,
                     runs.unwrap_or(16),
+                    row.map_or(bench::SWEEP_ROW, |r| r as usize),
                     segments_per_length.unwrap_or(1000),
                     t_end.unwrap_or(1.0),
                     repeat,

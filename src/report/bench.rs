@@ -229,7 +229,8 @@ pub fn breakdown(segments_per_length: u32, t_end: f64, repeat: u32) -> anyhow::R
     Ok(())
 }
 
-/// Runs the scenes of [`sweep_scenes`] (`runs` at `segments_per_length` to `t_end`) through
+/// Runs the scenes of [`sweep_scenes`] (`runs` in rows of `per_row`, at `segments_per_length`
+/// to `t_end`) through
 /// the engine as a sweep runs them: on 1 thread with every run on the single-run path, then on
 /// 1 thread with the lane groups at each width the processor has the instructions for (runs
 /// on one chain stepped side by side, [`crate::cpu::wide`]; four lanes where it has none), and
@@ -237,15 +238,17 @@ pub fn breakdown(segments_per_length: u32, t_end: f64, repeat: u32) -> anyhow::R
 /// and the speed-up. With `reference`, also the independent reference script's one-core figure on the
 /// reference scene at the same mesh, and each figure's ratio to it. Every variant's
 /// summaries are checked to be the same (the lanes change no result).
+#[allow(clippy::too_many_arguments)]
 pub fn sweep_speedup(
     threads: usize,
     runs: usize,
+    per_row: usize,
     segments_per_length: u32,
     t_end: f64,
     repeat: u32,
     reference: Option<&std::path::Path>,
 ) -> anyhow::Result<()> {
-    let scenes = sweep_scenes(runs, segments_per_length, t_end);
+    let scenes = sweep_scenes(runs, per_row, segments_per_length, t_end);
     let mut widths: Vec<Width> = Width::fitting().collect();
     if widths.is_empty() {
         widths.push(Width::X4);
@@ -334,15 +337,20 @@ pub fn sweep_speedup(
     Ok(())
 }
 
-/// Runs per `pi2` in the sweep benchmark: the widest lane group's lanes, so that every width
-/// can fill its groups (the same scenes on every machine).
+/// Runs per `pi2` in the sweep benchmark by default: the widest lane group's lanes, so that
+/// every width can fill its groups with one chain (the same scenes on every machine).
 pub const SWEEP_ROW: usize = 8;
 
-/// `runs` scenes laid out as a phase-diagram sweep: rows of [`SWEEP_ROW`] runs of one `pi2`
-/// (log-spaced over [0.1, 1] from row to row), `pi3` over [0, 1] along each row, at
-/// `segments_per_length`, to `t_end`.
-pub fn sweep_scenes(runs: usize, segments_per_length: u32, t_end: f64) -> Vec<Scene> {
-    let per_row = SWEEP_ROW;
+/// `runs` scenes laid out as a phase-diagram sweep: rows of `per_row` runs of one `pi2`
+/// (log-spaced over [0.1, 1] from row to row), `pi3` over [0, 1] along each row (0 where a row
+/// has one run), at `segments_per_length`, to `t_end`.
+pub fn sweep_scenes(
+    runs: usize,
+    per_row: usize,
+    segments_per_length: u32,
+    t_end: f64,
+) -> Vec<Scene> {
+    let per_row = per_row.max(1);
     let rows = runs.div_ceil(per_row).max(1);
     (0..runs)
         .map(|k| {
@@ -352,7 +360,11 @@ pub fn sweep_scenes(runs: usize, segments_per_length: u32, t_end: f64) -> Vec<Sc
             } else {
                 0.0
             };
-            let pi3 = j as f64 / (per_row - 1) as f64;
+            let pi3 = if per_row > 1 {
+                j as f64 / (per_row - 1) as f64
+            } else {
+                0.0
+            };
             Scene {
                 t_end,
                 ..Scene::with_defaults(0.1 * 10f64.powf(f2), pi3, segments_per_length)
