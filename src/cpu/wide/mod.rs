@@ -115,8 +115,9 @@ impl Width {
 
     /// How many times as fast as one run alone a full group of this width steps a node of
     /// each of its runs: the low end of what `bench --sweep` measured on one core with the
-    /// instructions (docs/benchmarks.md: 1.32 to 1.78 at four lanes, 1.48 to 2.24 at eight),
-    /// so that the planner puts runs in lanes only where the lanes pay.
+    /// instructions (docs/benchmarks.md, "Eight lanes on AVX-512": 1.43 to 1.78 at four lanes,
+    /// 1.48 to 2.24 at eight, groups of one chain), so that the planner puts runs in lanes only
+    /// where the lanes pay.
     pub fn gain(self) -> f64 {
         match self {
             Width::X4 => 1.3,
