@@ -87,13 +87,13 @@ pub struct Engine {
     lanes: Option<Width>,
 }
 
-/// A share of the CPU path's work: one run, or runs on one chain stepped side by side in
-/// SIMD lanes ([`crate::cpu::wide`]).
+/// A share of the CPU path's work: one run, or runs of one segment length stepped side by side
+/// in SIMD lanes ([`crate::cpu::wide`]).
 #[derive(Debug, Clone, PartialEq)]
 pub enum CpuWork {
     /// One run on the single-run path.
     One(usize),
-    /// Runs on one chain geometry, in one lane group of this width.
+    /// Runs of one [`lane_key`], in one lane group of this width.
     Lanes(Width, Vec<usize>),
 }
 
@@ -103,7 +103,9 @@ pub enum CpuWork {
 /// chains' node counts, a key's runs are cut into spans whose longest chain has at most
 /// [`MAX_PADDING`] times the nodes of the shortest (a run whose chain is longer starts the
 /// next span), so that no group is padded by more; a span's runs into groups of at most
-/// `max(lanes, runs / (2 threads))`, balanced, so that every worker has groups to take. Runs on one chain are neighbours in that order, so a chain with
+/// `max(lanes, runs / (2 threads))`, balanced, so that every worker has groups to take, and
+/// a group is kept only where the estimates say its lanes pay (else halved, down to runs
+/// alone; [`Width::gain`]). Runs on one chain are neighbours in that order, so a chain with
 /// enough runs fills its groups alone, and the few runs of many chains (a sweep over `pi2`)
 /// share groups with the chains nearest in length. Then, on more than one thread, while
 /// there are fewer than two shares per worker or the costliest share is more than one

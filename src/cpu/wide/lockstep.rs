@@ -44,7 +44,7 @@ fn any(m: &Mask) -> bool {
     m.iter().fold(false, |a, &b| a | b)
 }
 
-/// The state of [`LANES`] runs on one chain geometry and the scratch of their step,
+/// The state of [`LANES`] runs of one segment length and the scratch of their step,
 /// allocated once: the fields of [`Stepper`] that a step without observed forces reads,
 /// each node's value per lane.
 #[derive(Debug, Clone)]
@@ -1063,9 +1063,11 @@ struct Slot {
     start: Instant,
 }
 
-/// Runs the scenes `order` of `scenes` (all on one chain geometry,
-/// [`crate::cpu::wide::chain_key`], and taken by [`crate::cpu::wide::lanes_take`]) in one
-/// lane group: [`LANES`] at a time, a lane refilled with the next run as its run ends. `emit` gets each run's index and summary as it ends, the summary of
+/// Runs the scenes `order` of `scenes` (all of one segment length,
+/// [`crate::cpu::wide::lane_key`], and taken by [`crate::cpu::wide::lanes_take`]) in one
+/// lane group of as many rows as its longest chain has segments: [`LANES`] at a time, a lane
+/// refilled with the next run as its run ends (a shorter chain padded,
+/// [`LaneStepper::load`]). `emit` gets each run's index and summary as it ends, the summary of
 /// [`crate::cpu::run::run_scene`] for that scene (bit for bit but for `wall_s`, which is the
 /// run's time in the group). Once `stop` is set no new run is loaded.
 pub fn run_group(
