@@ -2,7 +2,7 @@
 //! books every step; the ratio is read from the reference script's JSON line; the sweep bench
 //! times each lane width (docs/benchmarks.md).
 
-use crate::common::atwood;
+use crate::common::{atwood, atwood_ok};
 use atwood::cpu::profile::Phase;
 use atwood::cpu::run::{run_scene, run_scene_profiled};
 use atwood::cpu::wide::Width;
@@ -241,24 +241,21 @@ fn the_device_check_writes_its_json_line() {
 /// each width's figure and gain.
 #[test]
 fn the_sweep_bench_times_each_width_and_checks_the_results() {
-    let out = atwood(&[
-        "bench",
-        "--sweep",
-        "2",
-        "--runs",
-        "8",
-        "--segments-per-length",
-        "40",
-        "--t-end",
-        "0.5",
-        "--repeat",
-        "1",
-    ]);
-    let text = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{text}{}",
-        String::from_utf8_lossy(&out.stderr)
+    let text = atwood_ok(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")),
+        &[
+            "bench",
+            "--sweep",
+            "2",
+            "--runs",
+            "8",
+            "--segments-per-length",
+            "40",
+            "--t-end",
+            "0.5",
+            "--repeat",
+            "1",
+        ],
     );
     let best = text
         .lines()

@@ -24,6 +24,50 @@ fn strip(s: &RunSummary) -> serde_json::Value {
     v
 }
 
+/// Runs `scenes` in one lane group at each width (in their order, so lanes are refilled as
+/// runs end) and asserts that each run reports once, with its single-run path's summary bit
+/// for bit (`wall_s` aside); `what(i)` names run `i` in a failure. Then asserts that the
+/// single runs' statuses include snapped, compressed, unstable and completed.
+fn assert_lanes_are_single_runs(scenes: &[Scene], what: impl Fn(usize) -> String) {
+    assert!(scenes.iter().all(lanes_take));
+    let singles: Vec<RunSummary> = scenes.iter().map(run_scene).collect();
+    let order: Vec<usize> = (0..scenes.len()).collect();
+    for width in Width::ALL {
+        assert!(scenes.len() > width.lanes(), "the lanes are refilled");
+        let mut got: Vec<Option<RunSummary>> = vec![None; scenes.len()];
+        run_group(
+            width,
+            scenes,
+            &order,
+            &AtomicBool::new(false),
+            &mut |i, s| {
+                assert!(got[i].is_none(), "run {i} reported twice");
+                got[i] = Some(s);
+            },
+        );
+        for (i, lane) in got.iter().enumerate() {
+            let lane = lane
+                .as_ref()
+                .unwrap_or_else(|| panic!("run {i} not reported ({width:?})"));
+            assert_eq!(
+                strip(lane),
+                strip(&singles[i]),
+                "run {i}: {}, {width:?}",
+                what(i)
+            );
+        }
+    }
+    let statuses: Vec<Status> = singles.iter().map(|s| s.status).collect();
+    for want in [
+        Status::Snapped,
+        Status::Compressed,
+        Status::Unstable,
+        Status::Completed,
+    ] {
+        assert!(statuses.contains(&want), "no {want:?} among {statuses:?}");
+    }
+}
+
 /// One chain, eleven runs: more than the lanes, so lanes are refilled as runs end; runs that
 /// snap, one compressed before its lift-off, two that fail within steps (above the stability
 /// limit), one that ends before its lift-off, one on a fixed step. At either width, each
@@ -49,43 +93,7 @@ fn each_lane_is_its_single_run_bit_for_bit() {
         dt: Some(2e-4),
         ..scene(r, 0.1, 0.5, 1.2)
     });
-    assert!(scenes.iter().all(lanes_take));
-    let order: Vec<usize> = (0..scenes.len()).collect();
-    let singles: Vec<RunSummary> = scenes.iter().map(run_scene).collect();
-    for width in Width::ALL {
-        assert!(scenes.len() > width.lanes(), "the lanes are refilled");
-        let mut got: Vec<Option<RunSummary>> = vec![None; scenes.len()];
-        run_group(
-            width,
-            &scenes,
-            &order,
-            &AtomicBool::new(false),
-            &mut |i, s| {
-                assert!(got[i].is_none(), "run {i} reported twice");
-                got[i] = Some(s);
-            },
-        );
-        for (i, sc) in scenes.iter().enumerate() {
-            let lane = got[i]
-                .as_ref()
-                .unwrap_or_else(|| panic!("run {i} not reported ({width:?})"));
-            assert_eq!(
-                strip(lane),
-                strip(&singles[i]),
-                "run {i}: pi3 {}, {width:?}",
-                sc.pi3
-            );
-        }
-    }
-    let statuses: Vec<Status> = singles.iter().map(|s| s.status).collect();
-    for want in [
-        Status::Snapped,
-        Status::Compressed,
-        Status::Unstable,
-        Status::Completed,
-    ] {
-        assert!(statuses.contains(&want), "no {want:?} among {statuses:?}");
-    }
+    assert_lanes_are_single_runs(&scenes, |i| format!("pi3 {}", scenes[i].pi3));
 }
 
 /// Runs on different chains share a lane group: pulleys of six sizes and one longer pulled
@@ -111,7 +119,6 @@ fn lanes_of_different_chains_are_their_single_runs_bit_for_bit() {
         pulled_length: 1.3,
         ..scene(0.13, 0.0, 0.5, 1.2)
     });
-    assert!(scenes.iter().all(lanes_take));
     let nodes: Vec<usize> = scenes
         .iter()
         .map(|s| {
@@ -122,43 +129,10 @@ fn lanes_of_different_chains_are_their_single_runs_bit_for_bit() {
         })
         .collect();
     assert!(nodes.iter().any(|n| n % 2 == 0) && nodes.iter().any(|n| n % 2 == 1));
-    let singles: Vec<RunSummary> = scenes.iter().map(run_scene).collect();
-    let order: Vec<usize> = (0..scenes.len()).collect();
-    for width in Width::ALL {
-        let mut got: Vec<Option<RunSummary>> = vec![None; scenes.len()];
-        run_group(
-            width,
-            &scenes,
-            &order,
-            &AtomicBool::new(false),
-            &mut |i, s| {
-                assert!(got[i].is_none(), "run {i} reported twice");
-                got[i] = Some(s);
-            },
-        );
-        for (i, sc) in scenes.iter().enumerate() {
-            let lane = got[i]
-                .as_ref()
-                .unwrap_or_else(|| panic!("run {i} not reported ({width:?})"));
-            assert_eq!(
-                strip(lane),
-                strip(&singles[i]),
-                "run {i}: pi2 {}, pi3 {}, {} nodes, {width:?}",
-                sc.pi2,
-                sc.pi3,
-                nodes[i]
-            );
-        }
-    }
-    let statuses: Vec<Status> = singles.iter().map(|s| s.status).collect();
-    for want in [
-        Status::Snapped,
-        Status::Compressed,
-        Status::Unstable,
-        Status::Completed,
-    ] {
-        assert!(statuses.contains(&want), "no {want:?} among {statuses:?}");
-    }
+    assert_lanes_are_single_runs(&scenes, |i| {
+        let sc = &scenes[i];
+        format!("pi2 {}, pi3 {}, {} nodes", sc.pi2, sc.pi3, nodes[i])
+    });
 }
 
 /// A sweep through the engine: the scheduler groups the runs by chain (two pulley sizes, one
