@@ -192,16 +192,30 @@ impl Padding {
     }
 }
 
-fn put_vecs(dst: &mut [V8], l: usize, src: &[Vec2]) {
-    for (d, s) in dst.iter_mut().zip(src) {
-        d.x.0[l] = s.x;
-        d.y.0[l] = s.y;
+/// Lane `l` of `dst` set to `src` from row `from` on, `before` in the rows before it and
+/// `after` in those after it (a chain's values amid its padding, [`LaneStepper::load`]).
+fn put_vecs(dst: &mut [V8], l: usize, from: usize, src: &[Vec2], before: Vec2, after: Vec2) {
+    for (i, d) in dst.iter_mut().enumerate() {
+        let p = match i.checked_sub(from) {
+            None => before,
+            Some(k) => src.get(k).copied().unwrap_or(after),
+        };
+        d.x.0[l] = p.x;
+        d.y.0[l] = p.y;
     }
 }
 
-fn put_flags(dst: &mut [Mask], l: usize, src: &[bool]) {
-    for (d, s) in dst.iter_mut().zip(src) {
-        d[l] = *s;
+/// [`put_vecs`] for scalars, zero outside `src`.
+fn put_values(dst: &mut [F8], l: usize, from: usize, src: &[f64]) {
+    for (i, d) in dst.iter_mut().enumerate() {
+        d.0[l] = i.checked_sub(from).and_then(|k| src.get(k)).map_or(0.0, |v| *v);
+    }
+}
+
+/// [`put_vecs`] for flags, unset outside `src`.
+fn put_flags(dst: &mut [Mask], l: usize, from: usize, src: &[bool]) {
+    for (i, d) in dst.iter_mut().enumerate() {
+        d[l] = i.checked_sub(from).and_then(|k| src.get(k)).is_some_and(|f| *f);
     }
 }
 
@@ -295,108 +309,48 @@ impl LaneStepper {
         pad.end[l] = (from + segs) as u64;
         pad.on = pad.segs.iter().any(|&k| k != n as u64);
         self.radius.0[l] = st.radius;
-        let nodes = from..from + segs + 1;
-        let rows = from..from + segs;
-        let (first, last) = (st.x[0], st.x[segs]);
         // Padding: nodes held at the chain's two ends (they are never near the disk, and
-        // every reduction over nodes or rows skips them), at rest, without mass.
-        let pad = |dst: &mut [V8], inner: std::ops::Range<usize>, before: Vec2, after: Vec2| {
-            for (i, d) in dst.iter_mut().enumerate() {
-                if !inner.contains(&i) {
-                    let p = if i < inner.start { before } else { after };
-                    d.x.0[l] = p.x;
-                    d.y.0[l] = p.y;
-                }
-            }
-        };
-        for v in [
-            &mut self.x,
-            &mut self.x_obs,
-            &mut self.x_tilde,
-            &mut self.x_new,
-        ] {
-            pad(v, nodes.clone(), first, last);
-        }
-        let zero = Vec2::zeros();
-        for v in [&mut self.v, &mut self.v_obs, &mut self.v_new] {
-            pad(v, nodes.clone(), zero, zero);
-        }
-        for v in [
-            &mut self.force_work,
-            &mut self.force_pos,
-            &mut self.force_pos_prev,
-            &mut self.force_vel,
-            &mut self.e_old,
-            &mut self.n_old,
-            &mut self.e_new,
-            &mut self.n_new,
-            &mut self.mult,
-        ] {
-            pad(v, rows.clone(), zero, zero);
-        }
-        for f in [
-            &mut self.contact,
-            &mut self.contact_obs,
-            &mut self.active,
-            &mut self.contact_new,
-        ] {
-            for (i, d) in f.iter_mut().enumerate() {
-                if !rows.contains(&i) {
-                    d[l] = false;
-                }
-            }
-        }
+        // every reduction over nodes or rows skips them), at rest, without mass, no contact.
+        let (first, last, zero) = (st.x[0], st.x[segs], Vec2::zeros());
+        let f = from;
+        put_vecs(&mut self.x, l, f, &st.x, first, last);
+        put_vecs(&mut self.v, l, f, &st.v, zero, zero);
+        put_flags(&mut self.contact, l, f, &st.contact);
+        put_vecs(&mut self.x_obs, l, f, &st.x_obs, first, last);
+        put_vecs(&mut self.v_obs, l, f, &st.v_obs, zero, zero);
+        put_flags(&mut self.contact_obs, l, f, &st.contact_obs);
         if segs == n {
             self.mass_one.copy_from_slice(&st.mass);
             self.inv_mass_one.copy_from_slice(&st.inv_mass);
         }
-        for (i, (m, w)) in self.mass.iter_mut().zip(&mut self.inv_mass).enumerate() {
-            let (a, b) = if nodes.contains(&i) {
-                (st.mass[i - from], st.inv_mass[i - from])
-            } else {
-                (0.0, 0.0)
-            };
-            m.0[l] = a;
-            w.0[l] = b;
-        }
-        for (i, d) in self.w_acc.iter_mut().enumerate() {
-            d.0[l] = if rows.contains(&i) {
-                st.w_acc[i - from]
-            } else {
-                0.0
-            };
-        }
+        put_values(&mut self.mass, l, f, &st.mass);
+        put_values(&mut self.inv_mass, l, f, &st.inv_mass);
+        put_values(&mut self.w_acc, l, f, &st.w_acc);
         self.gravity[l] = st.gravity;
         self.x_end0.x.0[l] = st.x_end0.x;
         self.x_end0.y.0[l] = st.x_end0.y;
         self.x_scale[l] = st.x_scale;
         self.t[l] = st.t;
         self.t_obs[l] = st.t_obs;
-        put_vecs(&mut self.x[nodes.clone()], l, &st.x);
-        put_vecs(&mut self.v[nodes.clone()], l, &st.v);
-        put_flags(&mut self.contact[rows.clone()], l, &st.contact);
-        put_vecs(&mut self.x_obs[nodes.clone()], l, &st.x_obs);
-        put_vecs(&mut self.v_obs[nodes.clone()], l, &st.v_obs);
-        put_flags(&mut self.contact_obs[rows.clone()], l, &st.contact_obs);
         self.tension_window_obs[l] = st.tension_window_obs;
         self.w_dur[l] = st.w_dur;
-        put_vecs(&mut self.force_work[rows.clone()], l, &st.force_work);
+        put_vecs(&mut self.force_work, l, f, &st.force_work, zero, zero);
         self.tension_max_vel[l] = st.tension_max_vel;
         self.have_force_vel[l] = st.have_force_vel;
-        put_vecs(&mut self.force_pos[rows.clone()], l, &st.force_pos);
-        put_vecs(&mut self.force_pos_prev[rows.clone()], l, &st.force_pos_prev);
+        put_vecs(&mut self.force_pos, l, f, &st.force_pos, zero, zero);
+        put_vecs(&mut self.force_pos_prev, l, f, &st.force_pos_prev, zero, zero);
         self.h_prev[l] = st.h_prev;
-        put_vecs(&mut self.force_vel[rows.clone()], l, &st.force_vel);
-        put_vecs(&mut self.e_old[rows.clone()], l, &st.e_old);
-        put_vecs(&mut self.n_old[rows.clone()], l, &st.n_old);
-        put_vecs(&mut self.e_new[rows.clone()], l, &st.e_new);
-        put_vecs(&mut self.n_new[rows.clone()], l, &st.n_new);
-        put_vecs(&mut self.x_tilde[nodes.clone()], l, &st.x_tilde);
-        put_vecs(&mut self.x_new[nodes.clone()], l, &st.x_new);
-        put_vecs(&mut self.v_new[nodes.clone()], l, &st.v_new);
-        put_vecs(&mut self.mult[rows.clone()], l, &st.mult);
-        put_flags(&mut self.active[rows.clone()], l, &st.active);
-        put_flags(&mut self.contact_new[rows.clone()], l, &st.contact_new);
+        put_vecs(&mut self.force_vel, l, f, &st.force_vel, zero, zero);
+        put_vecs(&mut self.e_old, l, f, &st.e_old, zero, zero);
+        put_vecs(&mut self.n_old, l, f, &st.n_old, zero, zero);
+        put_vecs(&mut self.e_new, l, f, &st.e_new, zero, zero);
+        put_vecs(&mut self.n_new, l, f, &st.n_new, zero, zero);
+        put_vecs(&mut self.x_tilde, l, f, &st.x_tilde, first, last);
+        put_vecs(&mut self.x_new, l, f, &st.x_new, first, last);
+        put_vecs(&mut self.v_new, l, f, &st.v_new, zero, zero);
+        put_vecs(&mut self.mult, l, f, &st.mult, zero, zero);
+        put_flags(&mut self.active, l, f, &st.active);
+        put_flags(&mut self.contact_new, l, f, &st.contact_new);
     }
 
     /// The rows (= dynamic nodes) of lane `l`'s chain among the group's.
@@ -659,9 +613,8 @@ impl LaneStepper {
             let x_new = &mut self.x_new[..n + 1];
             let (x_old, x_tilde) = (&self.x[..n], &self.x_tilde[..n]);
             let mult = &mut self.mult[..n];
-            let on = PAD;
-            let mass = PerNode::of(on, &self.mass, &self.mass_one, n);
-            let w = PerNode::of(on, &self.inv_mass, &self.inv_mass_one, n + 1);
+            let mass = PerNode::of(PAD, &self.mass, &self.mass_one, n);
+            let w = PerNode::of(PAD, &self.inv_mass, &self.inv_mass_one, n + 1);
             let active = &mut self.active[..n];
             let (e_old, n_old, n_new) =
                 (&self.e_old[..n], &mut self.n_old[..n], &mut self.n_new[..n]);
