@@ -131,19 +131,16 @@ pub fn plan_cpu_work(scenes: &[Scene], threads: usize, lanes: Option<Width>) -> 
             None => buckets.push((key, vec![i])),
         }
     }
-    let nodes = |i: usize| crate::sweep::nodes_and_steps(&scenes[i]).0;
+    // Each run's estimated nodes and steps, once: the sort, the spans, the groups' checks
+    // and the halving read them again and again.
+    let est: Vec<(f64, f64)> = scenes.iter().map(crate::sweep::nodes_and_steps).collect();
+    let nodes = |i: usize| est[i].0;
     let cost = |w: &CpuWork| -> f64 {
         match w {
-            CpuWork::One(i) => {
-                let (nodes, steps) = crate::sweep::nodes_and_steps(&scenes[*i]);
-                nodes * steps
-            }
+            CpuWork::One(i) => est[*i].0 * est[*i].1,
             CpuWork::Lanes(_, runs) => {
                 let most = runs.iter().map(|&i| nodes(i)).fold(0.0, f64::max);
-                let steps: f64 = runs
-                    .iter()
-                    .map(|&i| crate::sweep::nodes_and_steps(&scenes[i]).1)
-                    .sum();
+                let steps: f64 = runs.iter().map(|&i| est[i].1).sum();
                 most * steps
             }
         }
@@ -157,17 +154,12 @@ pub fn plan_cpu_work(scenes: &[Scene], threads: usize, lanes: Option<Width>) -> 
         if group.len() < 2 {
             return false;
         }
-        let est: Vec<(f64, f64)> = group
-            .iter()
-            .map(|&i| crate::sweep::nodes_and_steps(&scenes[i]))
-            .collect();
-        let most = est.iter().map(|e| e.0).fold(0.0, f64::max);
-        let (longest, steps) = est
-            .iter()
-            .fold((0.0f64, 0.0), |(m, s), e| (m.max(e.1), s + e.1));
+        let of = || group.iter().map(|&i| est[i]);
+        let most = of().map(|e| e.0).fold(0.0, f64::max);
+        let (longest, steps) = of().fold((0.0f64, 0.0), |(m, s), e| (m.max(e.1), s + e.1));
         let lanes = w.lanes() as f64;
         let in_lanes = lanes / w.gain() * most * longest.max(steps / lanes);
-        let alone: f64 = est.iter().map(|e| e.0 * e.1).sum();
+        let alone: f64 = of().map(|e| e.0 * e.1).sum();
         in_lanes < alone
     };
     // Buckets are filled only with lanes on.
@@ -223,7 +215,8 @@ pub fn plan_cpu_work(scenes: &[Scene], threads: usize, lanes: Option<Width>) -> 
             }
         }
         if threads > 1 {
-            // Halving keeps the total.
+            // The total once: halving a group does not raise it (its halves' longest chains
+            // are at most its own).
             let (total, halvable) = (
                 work.iter().map(cost).sum::<f64>(),
                 2 * Width::ALL[0].lanes(),

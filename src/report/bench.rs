@@ -230,11 +230,10 @@ pub fn breakdown(segments_per_length: u32, t_end: f64, repeat: u32) -> anyhow::R
 }
 
 /// Runs the scenes of [`sweep_scenes`] (`runs` in rows of `per_row`, at `segments_per_length`
-/// to `t_end`) through
-/// the engine as a sweep runs them: on 1 thread with every run on the single-run path, then on
-/// 1 thread with the lane groups at each width the processor has the instructions for (runs
-/// of one segment length stepped side by side, [`crate::cpu::wide`]; four lanes where it has none), and
-/// on `threads` threads at the widest; prints node-steps per second of each, the lanes' gains
+/// to `t_end`) through the engine as a sweep runs them: on 1 thread with every run on the
+/// single-run path, then on 1 thread with the lane groups at each width the processor has the
+/// instructions for (runs of one segment length stepped side by side, [`crate::cpu::wide`];
+/// four lanes where it has none), and on `threads` threads at the widest; prints node-steps per second of each, the lanes' gains
 /// and the speed-up. With `reference`, also the independent reference script's one-core figure on the
 /// reference scene at the same mesh, and each figure's ratio to it. Every variant's
 /// summaries are checked to be the same (the lanes change no result).
