@@ -110,9 +110,10 @@ pub enum CpuWork {
 /// share groups with the chains nearest in length. Then, on more than one thread, while
 /// there are fewer than two shares per worker or the costliest share is more than one
 /// worker's part of the whole, the costliest group that can be halved (at least twice the
-/// narrowest width's lanes) is halved: a few chains of unequal cost (a large pulley's runs
-/// take three times a small one's) would otherwise leave a worker idle while another steps
-/// the costly chain. A group that a narrower width holds at once takes that width
+/// narrowest width's lanes) is halved, each half placed as a group is (in lanes where they
+/// pay, else halved again): a few chains of unequal cost (a large pulley's runs take three
+/// times a small one's) would otherwise leave a worker idle while another steps the costly
+/// chain. A group that a narrower width holds at once takes that width
 /// ([`Width::for_runs`]). The other runs, and a group's lone run, run alone. The shares come
 /// largest first, by the estimated node-steps of their runs
 /// ([`crate::sweep::nodes_and_steps`], a group's at its longest chain's nodes). The results
@@ -164,6 +165,22 @@ pub fn plan_cpu_work(scenes: &[Scene], threads: usize, lanes: Option<Width>) -> 
     };
     // Buckets are filled only with lanes on.
     if let Some(width) = lanes {
+        // `group` as a lane group of the width that holds it where its lanes pay, else
+        // halved, down to runs alone.
+        let place = |group: &[usize], work: &mut Vec<CpuWork>| {
+            let mut pending = vec![group];
+            while let Some(group) = pending.pop() {
+                let w = width.for_runs(group.len());
+                if lanes_pay(w, group) {
+                    work.push(CpuWork::Lanes(w, group.to_vec()));
+                } else if group.len() >= 4 {
+                    let (a, b) = group.split_at(group.len().div_ceil(2));
+                    pending.extend([b, a]);
+                } else {
+                    work.extend(group.iter().map(|&i| CpuWork::One(i)));
+                }
+            }
+        };
         for (_, mut runs) in buckets {
             // By node count, then chain (pi2, pulled length), then index: a chain's runs are
             // neighbours, and the order does not depend on the scenes' order but for ties.
@@ -197,19 +214,7 @@ pub fn plan_cpu_work(scenes: &[Scene], threads: usize, lanes: Option<Width>) -> 
                 let mut at = 0;
                 for g in 0..groups {
                     let take = base + usize::from(g < extra);
-                    // A group whose lanes do not pay is halved, down to runs alone.
-                    let mut pending = vec![&span[at..at + take]];
-                    while let Some(group) = pending.pop() {
-                        let w = width.for_runs(group.len());
-                        if lanes_pay(w, group) {
-                            work.push(CpuWork::Lanes(w, group.to_vec()));
-                        } else if group.len() >= 4 {
-                            let (a, b) = group.split_at(group.len().div_ceil(2));
-                            pending.extend([b, a]);
-                        } else {
-                            work.extend(group.iter().map(|&i| CpuWork::One(i)));
-                        }
-                    }
+                    place(&span[at..at + take], &mut work);
                     at += take;
                 }
             }
@@ -233,9 +238,11 @@ pub fn plan_cpu_work(scenes: &[Scene], threads: usize, lanes: Option<Width>) -> 
                 let CpuWork::Lanes(_, runs) = work.swap_remove(k) else {
                     unreachable!("only lane groups are halved")
                 };
+                // Each half is placed as a group is: a half whose lanes do not pay at its
+                // width (its share of a long run's steps is larger) is halved again.
                 let (a, b) = runs.split_at(runs.len().div_ceil(2));
                 for half in [a, b] {
-                    work.push(CpuWork::Lanes(width.for_runs(half.len()), half.to_vec()));
+                    place(half, &mut work);
                 }
             }
         }

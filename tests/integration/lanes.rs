@@ -395,3 +395,51 @@ fn costly_groups_are_halved_until_every_worker_has_its_share() {
         );
     }
 }
+
+/// On more than one thread the scheduler halves a costly group so that every worker has
+/// shares; each half is placed as a group is: in lanes only where they pay. Eight runs of a
+/// chain, the last at a `pi3` whose estimated steps are about 1.55 times the others': as
+/// eight they pay in lanes (its steps are a share of all eight runs'), but the half that
+/// holds it would leave three of four lanes idle for a third of its steps.
+#[test]
+fn halved_groups_are_placed_where_their_lanes_pay() {
+    let mut chain: Vec<Scene> = (0..7)
+        .map(|k| scene(0.2, 0.005 * k as f64, 0.5, 0.3))
+        .collect();
+    chain.push(scene(0.2, 1.4, 0.5, 0.3));
+    // Eight lanes: at four, eight runs are formed into two groups of four, each checked as it
+    // is formed, and nothing is halved.
+    {
+        let width = Width::X8;
+        // The premises, by the scheduler's own estimates: the eight pay in lanes, the half
+        // with the long run does not.
+        let one = plan_cpu_work(&chain, 1, Some(width));
+        assert!(
+            matches!(&one[..], [CpuWork::Lanes(_, g)] if g.len() == 8),
+            "{one:?}"
+        );
+        let half = plan_cpu_work(&chain[4..], 1, Some(width));
+        assert!(
+            half.iter().all(|w| matches!(w, CpuWork::One(_))),
+            "{half:?}"
+        );
+        let two = plan_cpu_work(&chain, 2, Some(width));
+        assert!(
+            two.contains(&CpuWork::Lanes(width.for_runs(4), vec![0, 1, 2, 3])),
+            "{two:?}"
+        );
+        for i in 4..8 {
+            assert!(two.contains(&CpuWork::One(i)), "run {i}: {two:?}");
+        }
+        assert_eq!(two.len(), 5, "{two:?}");
+    }
+    let off = Engine::cpu(Some(1))
+        .unwrap()
+        .with_lanes(None)
+        .run_all(&chain)
+        .unwrap();
+    let on = Engine::cpu(Some(2)).unwrap().run_all(&chain).unwrap();
+    for (i, (a, b)) in on.iter().zip(&off).enumerate() {
+        assert_eq!(strip(&a.0), strip(&b.0), "run {i}");
+    }
+}
