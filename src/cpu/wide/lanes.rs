@@ -429,8 +429,31 @@ fn eliminate(
     // compiler vectorises (selects on `bool`s it compiled to branches per lane). A row that
     // no lane couples (a node off the pulley in every run, the common row) takes the
     // decoupled path alone: one division per row on the chain.
-    let (cm, fm) = (bits(coupled), factor.bits);
+    let cm = bits(coupled);
     let any_coupled = cm != [0; LANES];
+    // A row that every lane couples (a node on the pulley in every run) takes the block path
+    // alone: no lane reads the decoupled pivot, neither here nor in the next row (which reads
+    // it only where this row is decoupled), so its two divisions are skipped.
+    let all_coupled = cm == [u64::MAX; LANES];
+    if all_coupled {
+        let pivot = match neighbour {
+            Some(nb) => mat_sub(diag, &mat_mul(drop, &nb.fac)),
+            None => *diag,
+        };
+        let (inv, det) = inverse(&pivot);
+        let full_fac = mat_mul(&inv, keep);
+        return finish_row(
+            (full_fac, inv, det, diag[3]),
+            (drop, keep),
+            neighbour,
+            (fac, pinv, rhs),
+            (coupled, cm),
+            factor,
+            front,
+            row,
+            failed,
+        );
+    }
     // The decoupled row's scalar pivot, and its blocks: `fac = [[0, 0], keep's row 1 / p]`,
     // `pinv = diag(1, 1/p)`.
     let p = match neighbour {
@@ -480,6 +503,36 @@ fn eliminate(
     } else {
         (dec_fac, dec_pinv, p)
     };
+    finish_row(
+        (new_fac, new_pinv, det, p),
+        (drop, keep),
+        neighbour,
+        (fac, pinv, rhs),
+        (coupled, cm),
+        factor,
+        front,
+        row,
+        failed,
+    )
+}
+
+/// The end of [`eliminate`], on its row's new blocks `(fac, pivot inverse, determinant,
+/// decoupled pivot)`: the singular pivots booked, the kept lanes' old blocks selected, the
+/// blocks stored and the right-hand side substituted.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn finish_row(
+    (new_fac, new_pinv, det, p): (LaneMat, LaneMat, Lane, Lane),
+    (drop, keep): (&LaneMat, &LaneMat),
+    neighbour: Option<&Carry>,
+    (fac, pinv, rhs): (&mut LaneMat, &mut LaneMat, &mut LaneVec),
+    (coupled, cm): (Mask, Bits),
+    factor: &Factorising,
+    front: Front,
+    row: usize,
+    failed: &mut [Option<usize>; LANES],
+) -> Carry {
+    let fm = factor.bits;
     let mut singular = 0u64;
     for l in 0..LANES {
         let zero_det = ((det[l] == 0.0) as u64).wrapping_neg();
@@ -523,6 +576,17 @@ fn substitute_row(
     front: Front,
 ) -> LaneVec {
     let decoupled = cm == [0; LANES];
+    if cm == [u64::MAX; LANES] {
+        // Every lane coupled: the block path alone, the values the selects below keep.
+        let mut r = *rhs;
+        if let Some(g) = g {
+            let c = mat_vec(drop, g);
+            r = vec_sub(rhs, &c);
+        }
+        let out = mat_vec(pinv, &r);
+        *rhs = out;
+        return out;
+    }
     let zero = [0.0; LANES];
     let mut r = *rhs;
     if let Some(g) = g {
