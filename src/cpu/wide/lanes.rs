@@ -436,12 +436,7 @@ fn eliminate(
     // it only where this row is decoupled), so its two divisions are skipped.
     let all_coupled = cm == [u64::MAX; LANES];
     if all_coupled {
-        let pivot = match neighbour {
-            Some(nb) => mat_sub(diag, &mat_mul(drop, &nb.fac)),
-            None => *diag,
-        };
-        let (inv, det) = inverse(&pivot);
-        let full_fac = mat_mul(&inv, keep);
+        let (full_fac, inv, det) = block_path(diag, drop, keep, neighbour);
         return finish_row(
             (full_fac, inv, det, diag[3]),
             (drop, keep),
@@ -488,12 +483,7 @@ fn eliminate(
     let dec_pinv = [one, zero, zero, inv_p];
     // The coupled row's pivot block, where a lane couples; the singular pivots.
     let (new_fac, new_pinv, det) = if any_coupled {
-        let pivot = match neighbour {
-            Some(nb) => mat_sub(diag, &mat_mul(drop, &nb.fac)),
-            None => *diag,
-        };
-        let (inv, det) = inverse(&pivot);
-        let full_fac = mat_mul(&inv, keep);
+        let (full_fac, inv, det) = block_path(diag, drop, keep, neighbour);
         let (mut f, mut pi) = ([zero; 4], [zero; 4]);
         for k in 0..4 {
             f[k] = select(&cm, &full_fac[k], &dec_fac[k]);
@@ -514,6 +504,24 @@ fn eliminate(
         row,
         failed,
     )
+}
+
+/// A coupled row's elimination in every lane: its pivot block (`diag` less the neighbour's
+/// coupling), the pivot's inverse and determinant, and `fac` (the inverse times `keep`), as
+/// `eliminate` of `cpu/solve.rs` computes them. Returns `(fac, inverse, determinant)`.
+#[inline(always)]
+fn block_path(
+    diag: &LaneMat,
+    drop: &LaneMat,
+    keep: &LaneMat,
+    neighbour: Option<&Carry>,
+) -> (LaneMat, LaneMat, Lane) {
+    let pivot = match neighbour {
+        Some(nb) => mat_sub(diag, &mat_mul(drop, &nb.fac)),
+        None => *diag,
+    };
+    let (inv, det) = inverse(&pivot);
+    (mat_mul(&inv, keep), inv, det)
 }
 
 /// The end of [`eliminate`], on its row's new blocks `(fac, pivot inverse, determinant,
