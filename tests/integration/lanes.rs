@@ -196,6 +196,16 @@ fn the_scheduler_groups_runs_by_chain_and_changes_no_result() {
     assert!(off.iter().any(|r| r.0.status == Status::UnderResolved));
 }
 
+/// Asserts that the scheduler, on one thread with lanes of `width`, runs every one of
+/// `scenes` alone.
+fn assert_all_alone(scenes: &[Scene], width: Width) {
+    let plan = plan_cpu_work(scenes, 1, Some(width));
+    assert!(
+        plan.iter().all(|w| matches!(w, CpuWork::One(_))),
+        "{plan:?}"
+    );
+}
+
 /// The scheduler puts runs in lanes only where the estimates say the lanes pay, and mixes
 /// chains of different lengths in a group only up to `MAX_PADDING`:
 /// - two runs of a chain would leave half of four lanes idle: they run alone;
@@ -215,21 +225,15 @@ fn lanes_are_formed_where_they_pay_and_pad_at_most_max_padding() {
             .len() as f64
     };
     for width in Width::ALL {
-        let two = vec![scene(0.2, 0.0, 0.5, 1.0), scene(0.2, 0.5, 0.5, 1.0)];
-        let plan = plan_cpu_work(&two, 1, Some(width));
-        assert!(
-            plan.iter().all(|w| matches!(w, CpuWork::One(_))),
-            "{plan:?}"
+        assert_all_alone(
+            &[scene(0.2, 0.0, 0.5, 1.0), scene(0.2, 0.5, 0.5, 1.0)],
+            width,
         );
         let uneven: Vec<Scene> = [0.0, 0.1, 0.2, 8.0]
             .into_iter()
             .map(|pi3| scene(0.2, pi3, 0.5, 1.0))
             .collect();
-        let plan = plan_cpu_work(&uneven, 1, Some(width));
-        assert!(
-            plan.iter().all(|w| matches!(w, CpuWork::One(_))),
-            "{plan:?}"
-        );
+        assert_all_alone(&uneven, width);
         let even: Vec<Scene> = [0.0, 0.1, 0.2, 0.3]
             .into_iter()
             .map(|pi3| scene(0.2, pi3, 0.5, 1.0))
@@ -418,11 +422,7 @@ fn halved_groups_are_placed_where_their_lanes_pay() {
             matches!(&one[..], [CpuWork::Lanes(_, g)] if g.len() == 8),
             "{one:?}"
         );
-        let half = plan_cpu_work(&chain[4..], 1, Some(width));
-        assert!(
-            half.iter().all(|w| matches!(w, CpuWork::One(_))),
-            "{half:?}"
-        );
+        assert_all_alone(&chain[4..], width);
         let two = plan_cpu_work(&chain, 2, Some(width));
         assert!(
             two.contains(&CpuWork::Lanes(width.for_runs(4), vec![0, 1, 2, 3])),

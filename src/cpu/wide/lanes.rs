@@ -435,22 +435,69 @@ fn eliminate(
     // alone: no lane reads the decoupled pivot, neither here nor in the next row (which reads
     // it only where this row is decoupled), so its two divisions are skipped.
     let all_coupled = cm == [u64::MAX; LANES];
-    if all_coupled {
+    let (new_fac, new_pinv, det, p) = if all_coupled {
         let (full_fac, inv, det) = block_path(diag, drop, keep, neighbour);
-        return finish_row(
-            (full_fac, inv, det, diag[3]),
-            (drop, keep),
-            neighbour,
-            (fac, pinv, rhs),
-            (coupled, cm),
-            factor,
-            front,
-            row,
-            failed,
-        );
+        // The decoupled pivot is read by no lane: the diagonal entry stands in for it.
+        (full_fac, inv, det, diag[3])
+    } else {
+        let (dec_fac, dec_pinv, p) = decoupled_path(diag, drop, keep, neighbour);
+        if any_coupled {
+            // The coupled row's pivot block, where a lane couples.
+            let (full_fac, inv, det) = block_path(diag, drop, keep, neighbour);
+            let zero = [0.0; LANES];
+            let (mut f, mut pi) = ([zero; 4], [zero; 4]);
+            for k in 0..4 {
+                f[k] = select(&cm, &full_fac[k], &dec_fac[k]);
+                pi[k] = select(&cm, &inv[k], &dec_pinv[k]);
+            }
+            (f, pi, det, p)
+        } else {
+            (dec_fac, dec_pinv, p, p)
+        }
+    };
+    // The singular pivots.
+    let fm = factor.bits;
+    let mut singular = 0u64;
+    for l in 0..LANES {
+        let zero_det = ((det[l] == 0.0) as u64).wrapping_neg();
+        let zero_p = ((p[l] == 0.0) as u64).wrapping_neg();
+        singular |= ((zero_det & cm[l]) | (zero_p & !cm[l])) & fm[l];
     }
-    // The decoupled row's scalar pivot, and its blocks: `fac = [[0, 0], keep's row 1 / p]`,
-    // `pinv = diag(1, 1/p)`.
+    if singular != 0 {
+        note_singular(&det, &p, coupled, factor.mask, row, failed);
+    }
+    let (mut o_fac, mut o_pinv) = (new_fac, new_pinv);
+    // Where every lane factorises, nothing is kept: the old blocks are not read.
+    if !factor.all {
+        for k in 0..4 {
+            o_fac[k] = select(&fm, &new_fac[k], &fac[k]);
+            o_pinv[k] = select(&fm, &new_pinv[k], &pinv[k]);
+        }
+    }
+    *fac = o_fac;
+    *pinv = o_pinv;
+    let out = substitute_row(drop, &o_pinv, rhs, neighbour.map(|nb| &nb.rhs), cm, front);
+    Carry {
+        fac: o_fac,
+        rhs: out,
+        coupled: cm,
+        p,
+        keep11: keep[3],
+    }
+}
+
+/// A decoupled row's elimination in every lane, `BlockTridiagonal::solve`'s scalar pivot
+/// chain: the pivot `p` (`diag`'s `(1,1)` entry less the neighbour's coupling, through the
+/// neighbour's kept `(1,1)` coupling and pivot where it was decoupled, its `fac` where it was
+/// coupled) and the row's blocks `fac = [[0, 0], keep's row 1 / p]`, `pinv = diag(1, 1/p)`.
+/// Returns `(fac, pinv, p)`.
+#[inline(always)]
+fn decoupled_path(
+    diag: &LaneMat,
+    drop: &LaneMat,
+    keep: &LaneMat,
+    neighbour: Option<&Carry>,
+) -> (LaneMat, LaneMat, Lane) {
     let p = match neighbour {
         Some(nb) => {
             let f = &nb.fac;
@@ -480,30 +527,7 @@ fn eliminate(
         dec_fac[2][l] = keep[2][l] * inv_p[l];
         dec_fac[3][l] = keep[3][l] * inv_p[l];
     }
-    let dec_pinv = [one, zero, zero, inv_p];
-    // The coupled row's pivot block, where a lane couples; the singular pivots.
-    let (new_fac, new_pinv, det) = if any_coupled {
-        let (full_fac, inv, det) = block_path(diag, drop, keep, neighbour);
-        let (mut f, mut pi) = ([zero; 4], [zero; 4]);
-        for k in 0..4 {
-            f[k] = select(&cm, &full_fac[k], &dec_fac[k]);
-            pi[k] = select(&cm, &inv[k], &dec_pinv[k]);
-        }
-        (f, pi, det)
-    } else {
-        (dec_fac, dec_pinv, p)
-    };
-    finish_row(
-        (new_fac, new_pinv, det, p),
-        (drop, keep),
-        neighbour,
-        (fac, pinv, rhs),
-        (coupled, cm),
-        factor,
-        front,
-        row,
-        failed,
-    )
+    (dec_fac, [one, zero, zero, inv_p], p)
 }
 
 /// A coupled row's elimination in every lane: its pivot block (`diag` less the neighbour's
@@ -522,52 +546,6 @@ fn block_path(
     };
     let (inv, det) = inverse(&pivot);
     (mat_mul(&inv, keep), inv, det)
-}
-
-/// The end of [`eliminate`], on its row's new blocks `(fac, pivot inverse, determinant,
-/// decoupled pivot)`: the singular pivots booked, the kept lanes' old blocks selected, the
-/// blocks stored and the right-hand side substituted.
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn finish_row(
-    (new_fac, new_pinv, det, p): (LaneMat, LaneMat, Lane, Lane),
-    (drop, keep): (&LaneMat, &LaneMat),
-    neighbour: Option<&Carry>,
-    (fac, pinv, rhs): (&mut LaneMat, &mut LaneMat, &mut LaneVec),
-    (coupled, cm): (Mask, Bits),
-    factor: &Factorising,
-    front: Front,
-    row: usize,
-    failed: &mut [Option<usize>; LANES],
-) -> Carry {
-    let fm = factor.bits;
-    let mut singular = 0u64;
-    for l in 0..LANES {
-        let zero_det = ((det[l] == 0.0) as u64).wrapping_neg();
-        let zero_p = ((p[l] == 0.0) as u64).wrapping_neg();
-        singular |= ((zero_det & cm[l]) | (zero_p & !cm[l])) & fm[l];
-    }
-    if singular != 0 {
-        note_singular(&det, &p, coupled, factor.mask, row, failed);
-    }
-    let (mut o_fac, mut o_pinv) = (new_fac, new_pinv);
-    // Where every lane factorises, nothing is kept: the old blocks are not read.
-    if !factor.all {
-        for k in 0..4 {
-            o_fac[k] = select(&fm, &new_fac[k], &fac[k]);
-            o_pinv[k] = select(&fm, &new_pinv[k], &pinv[k]);
-        }
-    }
-    *fac = o_fac;
-    *pinv = o_pinv;
-    let out = substitute_row(drop, &o_pinv, rhs, neighbour.map(|nb| &nb.rhs), cm, front);
-    Carry {
-        fac: o_fac,
-        rhs: out,
-        coupled: cm,
-        p,
-        keep11: keep[3],
-    }
 }
 
 /// One row's right-hand side in every lane: the neighbour's coupling (`drop` times its result
